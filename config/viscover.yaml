@@ -1,0 +1,67 @@
+# viscover parameters: one block per ROS node (/** is shared by all nodes).
+# Generated from viscover_ros/core/params.py; `viscover params --yaml` prints it.
+/**:
+  ros__parameters:
+    scene: maps/piazza  # scene bundle folder (see README, Scene bundle); any
+    robots: 2  # number of robots in the team (ids 0..robots-1) [robots]; [1, 256]
+    seed: 0  # seed of every random generator of the run; [0, 2147483647]
+    fov_deg: 30.0  # camera field of view, full cone angle (eq. 4) [deg]; (0, 180)
+    delta_min: 1.0  # focus limit: nearer points are not seen (eq. 6) [m]; [0, inf)
+    delta_max: 30.0  # resolution limit: farther points are not seen (eq. 5) [m]; (0, inf)
+    camera_height: 1.5  # optical centre height above the ground plane z = 0 [m]; (0, inf)
+    occlusion: false  # hide points behind occupied voxels (an extension; the paper has no occlusion); true or false
+    occlusion_min_points: 2  # scene points a voxel must hold to block the view when occlusion is on [points]; [1, inf)
+    map_frame: map  # frame id of the map (world) frame; any
+coverage_controller:
+  ros__parameters:
+    strategy: coordinated  # goal selection strategy; one of coordinated, uncoordinated, random, coordinated_plus
+    alpha: 15.0  # reward weight of the utility alpha * rew - moveCost (eq. 14) [1/m]; [0, inf)
+    lim_cov: 0.5  # expected coverage of a new observation, LimCov (eq. 11); (0, 1]
+    local_grid_cells: 21  # side of the square local grid of candidate cells (odd) [cells]; [1, 100001]
+    candidates: local  # candidate cells: the paper's local grid, or every free cell of the map; one of local, map
+    move_cost: straight  # travel part of moveCost: straight line (paper) or path length on the grid; one of straight, path
+    rotation_cost: 1.0  # moveCost of a 180 degree turn (SPEC: 1 m, as the paper defines alpha) [m/pi]; [0, inf)
+    reservation_timeout: 120.0  # coordinated_plus: a reservation with no observation after this long is dropped [s]; (0, inf)
+    robot_timeout: 30.0  # a robot with no observation or request for this long is marked lost [s]; (0, inf)
+    stats_period: 1.0  # period of /coverage/stats and /coverage/voxels [s]; (0, inf)
+    checkpoint: ''  # fused-map checkpoint file (empty: none); any
+camera_sim:
+  ros__parameters:
+    observe_on_arrival: true  # observe when a robot reports that it reached its goal; true or false
+diffdrive_sim:
+  ros__parameters:
+    robot_id: 0  # id of the robot this node simulates; [0, inf)
+    start_x: 0.0  # start position x in the map frame [m]; any
+    start_y: 0.0  # start position y in the map frame [m]; any
+    start_yaw: 0.0  # start heading in the map frame [rad]; any
+    max_linear_speed: 1.0  # linear velocity limit [m/s]; (0, inf)
+    max_angular_speed: 1.0  # angular velocity limit [rad/s]; (0, inf)
+    max_linear_accel: 1.0  # linear acceleration limit [m/s^2]; (0, inf)
+    max_angular_accel: 2.0  # angular acceleration limit [rad/s^2]; (0, inf)
+    odom_alpha1: 0.05  # odometry noise: rotation std per unit of rotation (Stage/amcl alpha1) [rad/rad]; [0, inf)
+    odom_alpha2: 0.01  # odometry noise: rotation std per metre of translation (alpha2) [rad/m]; [0, inf)
+    odom_alpha3: 0.05  # odometry noise: translation std per metre of translation (alpha3) [m/m]; [0, inf)
+    odom_alpha4: 0.01  # odometry noise: translation std per radian of rotation (alpha4) [m/rad]; [0, inf)
+    sim_rate: 1.0  # simulation speed factor (2 = twice real time) [x]; (0, inf)
+    update_rate: 20.0  # kinematics and odometry publishing rate (wall clock) [Hz]; (0, inf)
+    odom_frame: odom  # frame id of the odometry frame; any
+    base_frame: base_link  # frame id of the robot body; any
+explorer:
+  ros__parameters:
+    max_travel: 100.0  # battery: distance each robot may travel [m]; (0, inf)
+    max_steps: 200  # safety limit on goals per robot [goals]; [1, inf)
+    request_timeout: 5.0  # wait for one next_goal answer before retrying [s]; (0, inf)
+launcher:
+  ros__parameters:
+    start_area_radius: 10.0  # robots start at random free cells within this distance of the map origin [m]; (0, inf)
+scene_build:
+  ros__parameters:
+    voxel_size: 1.0  # voxel edge s [m]; (0, inf)
+    obstacle_min_z: 0.3  # lowest height that counts as an obstacle [m]; any
+    obstacle_max_z: 2.0  # highest height that counts as an obstacle [m]; any
+    occupied_threshold: 1  # a cell is occupied when its obstacle band holds more than this many points (footnote 6) [points]; [0, inf)
+    inflate_radius: 0.0  # grow occupied cells by this radius (robot footprint) [m]; [0, inf)
+    outlier_neighbors: 20  # statistical outlier removal: neighbours considered (0 disables) [points]; [0, inf)
+    outlier_std_ratio: 2.0  # statistical outlier removal: drop points this many std beyond the mean distance; (0, inf)
+    crop_percentile: 99.0  # keep points within this percentile of horizontal distance from the cameras [%]; (0, 100]
+    ground_percentile: 5.0  # ground height = this percentile of point heights under the cameras [%]; [0, 100]

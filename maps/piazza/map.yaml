@@ -1,0 +1,10 @@
+image: map.pgm
+mode: trinary
+resolution: 1.0
+origin:
+- -50.0
+- -40.0
+- 0.0
+negate: 0
+occupied_thresh: 0.65
+free_thresh: 0.25

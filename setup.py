@@ -1,0 +1,29 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'viscover_ros'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*', 'benchmarks', 'viscover_interfaces']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/config/experiments', glob('config/experiments/*.yaml')),
+        ('share/' + package_name + '/maps/piazza', glob('maps/piazza/*')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='viscover developers',
+    maintainer_email='viscover@example.org',
+    description='Visual coverage of large 3D scenes by a team of camera-carrying ground robots.',
+    license='BSD-3-Clause',
+    entry_points={
+        'console_scripts': [
+            'viscover = viscover_ros.cli:main',
+        ],
+    },
+)

@@ -1,0 +1,17 @@
+# The team's coverage metrics (SPEC.md, Metrics) on the fused map, and the controller's counters.
+std_msgs/Header header
+string strategy
+uint32 voxels_observed            # |F u E|
+uint32 voxels_full                # |F|
+uint32 voxels_empty               # |E|
+float64 distance_m                # team distance [m]
+float64 voxels_per_metre          # NaN before the first metre
+float64 mean_coverage             # mean psi over F, NaN when F is empty
+float64 coverage_deviation        # |mean_coverage - LimCov|
+uint32 rotations
+uint32 observations_fused
+uint32 observations_dropped       # malformed, empty, non-finite, unknown robot, outside the scene
+uint32 points_dropped             # points removed from accepted observations (outside the grid)
+uint32 requests
+uint32 requests_rejected
+RobotStats[] robots

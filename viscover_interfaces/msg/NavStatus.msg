@@ -1,0 +1,14 @@
+# Navigation status of one simulated robot (diffdrive_sim).
+uint8 IDLE=0
+uint8 ACTIVE=1
+uint8 SUCCEEDED=2
+uint8 REJECTED=3                  # the goal is not reachable on the occupancy grid
+uint8 ABORTED=4                   # bumped, battery spent, or preempted
+std_msgs/Header header
+uint8 status
+string message
+uint32 goal_seq                   # how many goals this robot has received
+geometry_msgs/PoseStamped goal
+geometry_msgs/Pose pose           # true pose (map frame) when the status was published
+float64 distance_m                # odometer: true distance travelled [m]
+float64 turning_rad               # true turning [rad]

@@ -1,0 +1,8 @@
+# One robot as the coverage controller sees it.
+uint32 robot_id
+bool lost                         # no observation or request within robot_timeout
+float64 distance_m                # odometer reported with its last observation [m]
+uint32 observations               # observations fused
+uint32 requests                   # next_goal requests answered
+uint32 rotations                  # goals that changed its principal heading
+uint32 blacklisted                # goals blacklisted for it

@@ -1,0 +1,1 @@
+"""The pure core of viscover: every algorithm, on numpy arrays; never imports rclpy."""

@@ -1,0 +1,155 @@
+"""The central coverage controller's state and logic, shared by the headless runner and the node.
+
+It fuses every robot's observations into the team's map (and, for the uncoordinated strategy,
+into each robot's own map), answers next-goal requests with the configured strategy, and keeps
+what coordinated_plus needs: the views reserved by goals already handed out, discounted for the
+other robots until the observation from that goal arrives.
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from viscover_ros.core.descriptor import describe
+from viscover_ros.core.fusion import CoverageMap
+from viscover_ros.core.planner import Planner
+from viscover_ros.core.visibility import Camera, Occluder, voxels_in_view
+
+STREAM_STARTS = 0  # seed-sequence spawn keys: one independent stream per purpose and robot
+STREAM_NOISE = 1
+STREAM_RANDOM = 2
+
+
+def generator(seed, stream, robot=0):
+    """Return the numpy Generator of ``stream`` for ``robot`` under the run's ``seed``."""
+    return np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(stream, robot)))
+
+
+class UnknownRobot(KeyError):
+    """A request or observation names a robot the controller does not know."""
+
+
+@dataclass
+class Reservation:
+    """A goal handed to a robot: its cell, the voxels in view from it, and when it was given."""
+
+    cell: tuple
+    voxels: np.ndarray
+    stamp: float
+
+
+@dataclass
+class RobotRecord:
+    """What the controller knows of one robot."""
+
+    observations: int = 0
+    requests: int = 0
+    points: int = 0
+    last_seen: float = 0.0
+    lost: bool = False
+    blacklist: set = field(default_factory=set)
+
+
+class CoverageController:
+    """Team coverage state. scene: core.scene.Scene; params: effective parameters."""
+
+    def __init__(self, scene, params, robots=None):
+        self.scene = scene
+        self.params = dict(params)
+        self.strategy = params['strategy']
+        self.lim_cov = float(params['lim_cov'])
+        self.camera = Camera.from_params(params)
+        self.planner = Planner(scene, params)
+        self.grid = scene.grid
+        n = int(params['robots'] if robots is None else robots)
+        self.robot_ids = list(range(n))
+        self.team = CoverageMap(self.grid.n_voxels)
+        self.own = ({r: CoverageMap(self.grid.n_voxels) for r in self.robot_ids}
+                    if self.strategy == 'uncoordinated' else {})
+        self.records = {r: RobotRecord() for r in self.robot_ids}
+        self.reservations = {}
+        self.rngs = {r: generator(params['seed'], STREAM_RANDOM, r) for r in self.robot_ids}
+        self.occluder = None
+        if params['occlusion']:
+            self.occluder = Occluder(self.grid, scene.point_voxels(),
+                                     int(params['occlusion_min_points']))
+
+    def record(self, robot):
+        """Return the RobotRecord of ``robot``; raise UnknownRobot for an id not in the team."""
+        try:
+            return self.records[int(robot)]
+        except (KeyError, ValueError, TypeError):
+            raise UnknownRobot(f'unknown robot id {robot!r} (the team is '
+                               f'{self.robot_ids[0]}..{self.robot_ids[-1]})') from None
+
+    def observe(self, robot, pose, points, now=0.0):
+        """Fuse what ``robot`` saw from pose (x, y, yaw): points (M, 3) [m]. Return the Observation.
+
+        The descriptor uses the camera centre of the pose; the robot's reservation, if any, is
+        released because the view it stood for has now arrived.
+        """
+        rec = self.record(robot)
+        c = self.camera.centre(pose)
+        obs = describe(c, self.camera.axis(pose[2]), points, self.grid, self.camera,
+                       self.occluder)
+        self.team.fuse(obs)
+        if robot in self.own:
+            self.own[robot].fuse(obs)
+        rec.observations += 1
+        rec.points += obs.points
+        rec.last_seen = now
+        rec.lost = False
+        self.reservations.pop(robot, None)
+        return obs
+
+    def gain_for(self, robot, now=0.0):
+        """Return the per-voxel gain (V,) the strategy plans with for ``robot``."""
+        if self.strategy == 'uncoordinated':
+            return self.own[robot].gain(self.lim_cov)
+        gain = self.team.gain(self.lim_cov)
+        if self.strategy != 'coordinated_plus':
+            return gain
+        others = [res for r, res in self.reservations.items() if r != robot
+                  and now - res.stamp <= self.params['reservation_timeout']]
+        if not others:
+            return gain
+        k = np.zeros(self.grid.n_voxels, dtype=np.float64)
+        for res in others:
+            k[res.voxels] += 1.0
+        # the gain once the reserved views arrive, each expected to give psi_hat (eq. 10-13
+        # with k more observations): |psi_hat - psi| * n / (n + k) / (n + k + 1)
+        n = self.team.n.astype(np.float64)
+        hit = k > 0
+        out = gain.copy()
+        out[hit] = gain[hit] * (n[hit] + 1.0) * n[hit] / ((n[hit] + k[hit])
+                                                         * (n[hit] + k[hit] + 1.0))
+        return out
+
+    def next_goal(self, robot, pose, now=0.0):
+        """Return the Decision for ``robot`` at pose (x, y, yaw), or None when none is left."""
+        rec = self.record(robot)
+        rec.requests += 1
+        rec.last_seen = now
+        rec.lost = False
+        excluded = set(rec.blacklist)
+        if self.strategy == 'coordinated_plus':
+            excluded |= {res.cell for r, res in self.reservations.items() if r != robot}
+        rng = self.rngs[robot] if self.strategy == 'random' else None
+        decision = self.planner.decide(self.gain_for(robot, now), pose, tuple(excluded), rng)
+        if decision is not None and self.strategy == 'coordinated_plus':
+            c = self.camera.centre(decision.goal)
+            self.reservations[robot] = Reservation(
+                decision.cell, voxels_in_view(self.camera, self.grid, c,
+                                              self.camera.axis(decision.goal[2])), now)
+        return decision
+
+    def blacklist(self, robot, cell):
+        """Never send ``robot`` to ``cell`` again (its goal there was unreachable or stuck)."""
+        self.record(robot).blacklist.add((int(cell[0]), int(cell[1])))
+        self.reservations.pop(robot, None)
+
+    def release(self, robot):
+        """Mark ``robot`` lost and drop its reservation (it stopped answering)."""
+        rec = self.record(robot)
+        rec.lost = True
+        self.reservations.pop(robot, None)

@@ -1,0 +1,185 @@
+"""Grid navigation: free-space components, straight-line checks, grid paths and path lengths.
+
+Robots drive only through free cells. A straight segment is allowed when every cell it touches
+is free (corner-touching cells included, so no corner is cut); otherwise the route is the
+shortest 8-connected grid path (no corner cutting, scipy's Dijkstra), shortened by keeping only
+the waypoints that a straight free segment cannot skip.
+"""
+
+import math
+
+import numpy as np
+from scipy import ndimage
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+
+_NEIGHBOURS = ((1, 0), (0, 1), (1, 1), (1, -1))  # half of the 8-neighbourhood; edges are symmetric
+
+
+class Navigator:
+    """Paths on an OccupancyGrid; built once per map."""
+
+    def __init__(self, occupancy):
+        self.occ = occupancy
+        self.free = occupancy.free
+        self.res = float(occupancy.resolution)
+        self.origin = np.asarray(occupancy.origin, dtype=np.float64)
+        nx, ny = self.free.shape
+        # 4-connected components: with no corner cutting, 8-connected moves join the same sets
+        self.labels, self.n_components = ndimage.label(self.free)
+        self._graph = None
+        self._ids = np.arange(nx * ny).reshape(nx, ny)
+
+    @property
+    def graph(self):
+        """Return the (nx*ny, nx*ny) sparse graph of 8-connected free cells [m]."""
+        if self._graph is None:
+            f = self.free
+            nx, ny = f.shape
+            ii, jj = np.nonzero(f)
+            rows, cols, w = [], [], []
+            for dx, dy in _NEIGHBOURS:
+                i2, j2 = ii + dx, jj + dy
+                ok = (i2 < nx) & (j2 >= 0) & (j2 < ny)
+                ok[ok] = f[i2[ok], j2[ok]]
+                if dx and dy:  # a diagonal step needs both side cells free (no corner cutting)
+                    ok[ok] = f[ii[ok] + dx, jj[ok]] & f[ii[ok], jj[ok] + dy]
+                a = ii[ok] * ny + jj[ok]
+                b = i2[ok] * ny + j2[ok]
+                step = self.res * (math.sqrt(2.0) if dx and dy else 1.0)
+                rows += [a, b]
+                cols += [b, a]
+                w += [np.full(len(a), step)] * 2
+            n = nx * ny
+            self._graph = coo_matrix((np.concatenate(w), (np.concatenate(rows),
+                                                          np.concatenate(cols))),
+                                     shape=(n, n)).tocsr()
+        return self._graph
+
+    def cell_of(self, xy):
+        """Return the (2,) int cell of a planar point [m]."""
+        return np.floor((np.asarray(xy, dtype=np.float64) - self.origin) / self.res).astype(int)
+
+    def cell_centre(self, cell):
+        """Return the centre (..., 2) [m] of cell(s)."""
+        return self.origin + (np.asarray(cell, dtype=np.float64) + 0.5) * self.res
+
+    def is_free_xy(self, xy):
+        """Return True when the point xy [m] lies in a free cell."""
+        c = self.cell_of(xy)
+        nx, ny = self.free.shape
+        return bool(0 <= c[0] < nx and 0 <= c[1] < ny and self.free[c[0], c[1]])
+
+    def reachable(self, xy):
+        """Return (nx, ny) bool: free cells connected to the cell of xy (all False if not free)."""
+        if not self.is_free_xy(xy):
+            return np.zeros_like(self.free)
+        c = self.cell_of(xy)
+        return self.labels == self.labels[c[0], c[1]]
+
+    def segment_free(self, a, b):
+        """Return True when every cell the segment a -> b [m] touches is free."""
+        return self.first_blocked(a, b) is None
+
+    def first_blocked(self, a, b):
+        """Return the fraction u in [0, 1] where a -> b first touches a non-free cell, or None.
+
+        A 2D DDA walks the cells in order; where the segment passes exactly through a cell
+        corner both side cells are checked too.
+        """
+        a = (np.asarray(a, dtype=np.float64) - self.origin) / self.res
+        b = (np.asarray(b, dtype=np.float64) - self.origin) / self.res
+        nx, ny = self.free.shape
+
+        def blocked(i, j):
+            return not (0 <= i < nx and 0 <= j < ny and self.free[i, j])
+
+        i, j = int(math.floor(a[0])), int(math.floor(a[1]))
+        gi, gj = int(math.floor(b[0])), int(math.floor(b[1]))
+        if blocked(i, j):
+            return 0.0
+        d = b - a
+        si = 1 if d[0] > 0 else -1
+        sj = 1 if d[1] > 0 else -1
+        tx = ((i + (si > 0)) - a[0]) / d[0] if d[0] != 0 else math.inf
+        ty = ((j + (sj > 0)) - a[1]) / d[1] if d[1] != 0 else math.inf
+        dtx = abs(1.0 / d[0]) if d[0] != 0 else math.inf
+        dty = abs(1.0 / d[1]) if d[1] != 0 else math.inf
+        for _ in range(abs(gi - i) + abs(gj - j) + 2):
+            if (i, j) == (gi, gj):
+                return None
+            t = min(tx, ty)
+            if t > 1.0:
+                return None
+            if abs(tx - ty) < 1e-12:  # through a corner: the two side cells count too
+                if blocked(i + si, j) or blocked(i, j + sj):
+                    return t
+                i, j = i + si, j + sj
+                tx += dtx
+                ty += dty
+            elif tx < ty:
+                i += si
+                tx += dtx
+            else:
+                j += sj
+                ty += dty
+            if blocked(i, j):
+                return t
+        return None
+
+    def distances(self, xy, limit=np.inf):
+        """Return (nx, ny) path lengths [m] from xy to every cell centre (inf if unreachable).
+
+        The length is |xy - its cell centre| plus the grid path between cell centres.
+        """
+        c = self.cell_of(xy)
+        nx, ny = self.free.shape
+        if not self.is_free_xy(xy):
+            return np.full((nx, ny), np.inf)
+        src = int(self._ids[c[0], c[1]])
+        dist = dijkstra(self.graph, indices=src, limit=limit).reshape(nx, ny)
+        return dist + float(np.hypot(*(np.asarray(xy) - self.cell_centre(c))))
+
+    def route(self, a, b):
+        """Return the waypoints (K, 2) [m] from a to b, or None when b cannot be reached.
+
+        K = 2 (straight) when the segment is free; otherwise the shortened grid path.
+        """
+        a = np.asarray(a, dtype=np.float64)
+        b = np.asarray(b, dtype=np.float64)
+        if not (self.is_free_xy(a) and self.is_free_xy(b)):
+            return None
+        if self.segment_free(a, b):
+            return np.array([a, b])
+        ca, cb = self.cell_of(a), self.cell_of(b)
+        if self.labels[ca[0], ca[1]] != self.labels[cb[0], cb[1]]:
+            return None
+        src = int(self._ids[ca[0], ca[1]])
+        dst = int(self._ids[cb[0], cb[1]])
+        _, pred = dijkstra(self.graph, indices=src, return_predecessors=True)
+        if pred[dst] < 0 and src != dst:
+            return None
+        cells = [dst]
+        while cells[-1] != src:
+            cells.append(int(pred[cells[-1]]))
+        cells.reverse()
+        nx, ny = self.free.shape
+        pts = [a] + [self.cell_centre(np.array(divmod(k, ny))) for k in cells[1:-1]] + [b]
+        return self._shorten(pts)
+
+    def _shorten(self, pts):
+        """Keep a waypoint only where the straight segment from the last kept one is blocked."""
+        out = [pts[0]]
+        k = 0
+        while k < len(pts) - 1:
+            m = k + 1
+            while m + 1 < len(pts) and self.segment_free(pts[k], pts[m + 1]):
+                m += 1
+            out.append(pts[m])
+            k = m
+        return np.array(out)
+
+
+def route_length(route):
+    """Return the length [m] of a polyline (K, 2)."""
+    return float(np.linalg.norm(np.diff(route, axis=0), axis=1).sum()) if len(route) > 1 else 0.0

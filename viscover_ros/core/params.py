@@ -1,0 +1,358 @@
+"""The one parameter schema of viscover: names, defaults, units, ranges and where they live.
+
+Every parameter is declared here once. The YAML file under ``config/`` is keyed by ROS node name
+then ``ros__parameters`` (``/**`` holds what several nodes share), the ROS nodes declare their
+parameters from this table, the headless runner reads the same file, and the README's parameter
+table is generated from it (a test keeps the three in step).
+"""
+
+from dataclasses import dataclass
+import math
+from pathlib import Path
+
+import yaml
+
+from viscover_ros.core.errors import ConfigError
+
+SHARED = '/**'
+CONTROLLER = 'coverage_controller'
+CAMERA = 'camera_sim'
+DIFFDRIVE = 'diffdrive_sim'
+EXPLORER = 'explorer'
+LAUNCHER = 'launcher'
+SCENE_BUILD = 'scene_build'
+SECTIONS = (SHARED, CONTROLLER, CAMERA, DIFFDRIVE, EXPLORER, LAUNCHER, SCENE_BUILD)
+
+STRATEGIES = ('coordinated', 'uncoordinated', 'random', 'coordinated_plus')
+
+
+@dataclass(frozen=True)
+class Param:
+    """One parameter: its YAML section, default, unit, allowed range and meaning."""
+
+    name: str
+    section: str
+    default: object
+    description: str
+    unit: str = ''
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    hi_open: bool = False
+    choices: tuple | None = None
+
+    @property
+    def kind(self):
+        """Return the Python type of the parameter (bool, int, float or str)."""
+        return type(self.default)
+
+    def range_text(self):
+        """Return the allowed values as text, e.g. ``(0, 180)`` or ``one of a, b``."""
+        if self.choices:
+            return 'one of ' + ', '.join(self.choices)
+        if self.lo is None and self.hi is None:
+            return 'any' if self.kind is not bool else 'true or false'
+        left = '(' if self.lo_open else '['
+        right = ')' if self.hi_open or self.hi is None else ']'
+        lo = '-inf' if self.lo is None else _fmt(self.lo)
+        hi = 'inf' if self.hi is None else _fmt(self.hi)
+        return f'{left}{lo}, {hi}{right}'
+
+    def check(self, value):
+        """Return ``value`` converted to this parameter's type, or raise ConfigError."""
+        kind = self.kind
+        if kind is bool:
+            if not isinstance(value, bool):
+                raise ConfigError(f'parameter {self.name}: expected true or false, got {value!r}')
+            return value
+        if kind is int:
+            if isinstance(value, bool) or not isinstance(value, int):
+                if isinstance(value, float) and value.is_integer():
+                    value = int(value)
+                else:
+                    raise ConfigError(
+                        f'parameter {self.name}: expected an integer in {self.range_text()}, '
+                        f'got {value!r}')
+        elif kind is float:
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ConfigError(
+                    f'parameter {self.name}: expected a number in {self.range_text()}, '
+                    f'got {value!r}')
+            value = float(value)
+            if not math.isfinite(value):
+                raise ConfigError(f'parameter {self.name}: must be finite, got {value!r}')
+        elif kind is str:
+            if not isinstance(value, str):
+                raise ConfigError(f'parameter {self.name}: expected a string, got {value!r}')
+        if self.choices and value not in self.choices:
+            raise ConfigError(
+                f'parameter {self.name}: {value!r} is not {self.range_text()}')
+        if kind in (int, float):
+            bad_lo = self.lo is not None and (value <= self.lo if self.lo_open else value < self.lo)
+            bad_hi = self.hi is not None and (value >= self.hi if self.hi_open else value > self.hi)
+            if bad_lo or bad_hi:
+                raise ConfigError(
+                    f'parameter {self.name}: {value!r} is outside the allowed range '
+                    f'{self.range_text()}' + (f' [{self.unit}]' if self.unit else ''))
+        return value
+
+
+def _fmt(x):
+    if float(x).is_integer() and abs(x) < 1e15:
+        return str(int(x))
+    return f'{x:g}'
+
+
+PARAMS = (
+    # --- shared by every node: the camera, the scene, the team ---
+    Param('scene', SHARED, 'maps/piazza', 'scene bundle folder (see README, Scene bundle)'),
+    Param('robots', SHARED, 2, 'number of robots in the team (ids 0..robots-1)', 'robots', 1, 256),
+    Param('seed', SHARED, 0, 'seed of every random generator of the run', '', 0, 2**31 - 1),
+    Param('fov_deg', SHARED, 30.0, 'camera field of view, full cone angle (eq. 4)', 'deg',
+          0.0, 180.0, lo_open=True, hi_open=True),
+    Param('delta_min', SHARED, 1.0, 'focus limit: nearer points are not seen (eq. 6)', 'm', 0.0),
+    Param('delta_max', SHARED, 30.0, 'resolution limit: farther points are not seen (eq. 5)',
+          'm', 0.0, lo_open=True),
+    Param('camera_height', SHARED, 1.5, 'optical centre height above the ground plane z = 0',
+          'm', 0.0, lo_open=True),
+    Param('occlusion', SHARED, False,
+          'hide points behind occupied voxels (an extension; the paper has no occlusion)'),
+    Param('occlusion_min_points', SHARED, 2,
+          'scene points a voxel must hold to block the view when occlusion is on', 'points', 1),
+    Param('map_frame', SHARED, 'map', 'frame id of the map (world) frame'),
+    # --- the central coverage controller (planner) ---
+    Param('strategy', CONTROLLER, 'coordinated', 'goal selection strategy', '',
+          choices=STRATEGIES),
+    Param('alpha', CONTROLLER, 15.0, 'reward weight of the utility alpha * rew - moveCost (eq. 14)',
+          '1/m', 0.0),
+    Param('lim_cov', CONTROLLER, 0.5, 'expected coverage of a new observation, LimCov (eq. 11)',
+          '', 0.0, 1.0, lo_open=True),
+    Param('local_grid_cells', CONTROLLER, 21,
+          'side of the square local grid of candidate cells (odd)', 'cells', 1, 100001),
+    Param('candidates', CONTROLLER, 'local',
+          'candidate cells: the paper\'s local grid, or every free cell of the map', '',
+          choices=('local', 'map')),
+    Param('move_cost', CONTROLLER, 'straight',
+          'travel part of moveCost: straight line (paper) or path length on the grid', '',
+          choices=('straight', 'path')),
+    Param('rotation_cost', CONTROLLER, 1.0,
+          'moveCost of a 180 degree turn (SPEC: 1 m, as the paper defines alpha)', 'm/pi', 0.0),
+    Param('reservation_timeout', CONTROLLER, 120.0,
+          'coordinated_plus: a reservation with no observation after this long is dropped',
+          's', 0.0, lo_open=True),
+    Param('robot_timeout', CONTROLLER, 30.0,
+          'a robot with no observation or request for this long is marked lost', 's', 0.0,
+          lo_open=True),
+    Param('stats_period', CONTROLLER, 1.0, 'period of /coverage/stats and /coverage/voxels', 's',
+          0.0, lo_open=True),
+    Param('checkpoint', CONTROLLER, '', 'fused-map checkpoint file (empty: none)'),
+    # --- the camera simulator ---
+    Param('observe_on_arrival', CAMERA, True,
+          'observe when a robot reports that it reached its goal'),
+    # --- the differential-drive simulator (one per robot) ---
+    Param('robot_id', DIFFDRIVE, 0, 'id of the robot this node simulates', '', 0),
+    Param('start_x', DIFFDRIVE, 0.0, 'start position x in the map frame', 'm'),
+    Param('start_y', DIFFDRIVE, 0.0, 'start position y in the map frame', 'm'),
+    Param('start_yaw', DIFFDRIVE, 0.0, 'start heading in the map frame', 'rad'),
+    Param('max_linear_speed', DIFFDRIVE, 1.0, 'linear velocity limit', 'm/s', 0.0, lo_open=True),
+    Param('max_angular_speed', DIFFDRIVE, 1.0, 'angular velocity limit', 'rad/s', 0.0,
+          lo_open=True),
+    Param('max_linear_accel', DIFFDRIVE, 1.0, 'linear acceleration limit', 'm/s^2', 0.0,
+          lo_open=True),
+    Param('max_angular_accel', DIFFDRIVE, 2.0, 'angular acceleration limit', 'rad/s^2', 0.0,
+          lo_open=True),
+    Param('odom_alpha1', DIFFDRIVE, 0.05,
+          'odometry noise: rotation std per unit of rotation (Stage/amcl alpha1)', 'rad/rad', 0.0),
+    Param('odom_alpha2', DIFFDRIVE, 0.01,
+          'odometry noise: rotation std per metre of translation (alpha2)', 'rad/m', 0.0),
+    Param('odom_alpha3', DIFFDRIVE, 0.05,
+          'odometry noise: translation std per metre of translation (alpha3)', 'm/m', 0.0),
+    Param('odom_alpha4', DIFFDRIVE, 0.01,
+          'odometry noise: translation std per radian of rotation (alpha4)', 'm/rad', 0.0),
+    Param('sim_rate', DIFFDRIVE, 1.0, 'simulation speed factor (2 = twice real time)', 'x', 0.0,
+          lo_open=True),
+    Param('update_rate', DIFFDRIVE, 20.0, 'kinematics and odometry publishing rate (wall clock)',
+          'Hz', 0.0, lo_open=True),
+    Param('odom_frame', DIFFDRIVE, 'odom', 'frame id of the odometry frame'),
+    Param('base_frame', DIFFDRIVE, 'base_link', 'frame id of the robot body'),
+    # --- the explorer (one per robot): the paper's loop ---
+    Param('max_travel', EXPLORER, 100.0, 'battery: distance each robot may travel', 'm', 0.0,
+          lo_open=True),
+    Param('max_steps', EXPLORER, 200, 'safety limit on goals per robot', 'goals', 1),
+    Param('request_timeout', EXPLORER, 5.0, 'wait for one next_goal answer before retrying', 's',
+          0.0, lo_open=True),
+    # --- the launcher and the headless runner: the episode ---
+    Param('start_area_radius', LAUNCHER, 10.0,
+          'robots start at random free cells within this distance of the map origin', 'm', 0.0,
+          lo_open=True),
+    # --- building a scene bundle (viscover scene build / synth) ---
+    Param('voxel_size', SCENE_BUILD, 1.0, 'voxel edge s', 'm', 0.0, lo_open=True),
+    Param('obstacle_min_z', SCENE_BUILD, 0.3, 'lowest height that counts as an obstacle', 'm'),
+    Param('obstacle_max_z', SCENE_BUILD, 2.0, 'highest height that counts as an obstacle', 'm'),
+    Param('occupied_threshold', SCENE_BUILD, 1,
+          'a cell is occupied when its obstacle band holds more than this many points '
+          '(footnote 6)', 'points', 0),
+    Param('inflate_radius', SCENE_BUILD, 0.0,
+          'grow occupied cells by this radius (robot footprint)', 'm', 0.0),
+    Param('outlier_neighbors', SCENE_BUILD, 20,
+          'statistical outlier removal: neighbours considered (0 disables)', 'points', 0),
+    Param('outlier_std_ratio', SCENE_BUILD, 2.0,
+          'statistical outlier removal: drop points this many std beyond the mean distance', '',
+          0.0, lo_open=True),
+    Param('crop_percentile', SCENE_BUILD, 99.0,
+          'keep points within this percentile of horizontal distance from the cameras', '%', 0.0,
+          100.0, lo_open=True),
+    Param('ground_percentile', SCENE_BUILD, 5.0,
+          'ground height = this percentile of point heights under the cameras', '%', 0.0, 100.0),
+)
+
+BY_NAME = {p.name: p for p in PARAMS}
+assert len(BY_NAME) == len(PARAMS), 'duplicate parameter name'
+
+
+def defaults():
+    """Return ``{name: default}`` for every parameter."""
+    return {p.name: p.default for p in PARAMS}
+
+
+def section_params(section, include_shared=True):
+    """Return the parameters a node named ``section`` declares (its block, plus ``/**``)."""
+    return [p for p in PARAMS
+            if p.section == section or (include_shared and p.section == SHARED)]
+
+
+def validate(values):
+    """Return a copy of ``values`` checked against the schema; raise ConfigError if any is bad.
+
+    Unknown names are refused; so are bad types and values out of range, with the name and the
+    allowed range in the message. Cross-parameter rules (delta_min < delta_max) are checked too.
+    """
+    out = {}
+    for name, value in values.items():
+        if name not in BY_NAME:
+            raise ConfigError(f'unknown parameter {name!r}')
+        out[name] = BY_NAME[name].check(value)
+    merged = {**defaults(), **out}
+    if merged['delta_min'] >= merged['delta_max']:
+        raise ConfigError(
+            f'parameter delta_min: {merged["delta_min"]!r} must be below delta_max '
+            f'({merged["delta_max"]!r})')
+    if merged['local_grid_cells'] % 2 == 0:
+        raise ConfigError(
+            f'parameter local_grid_cells: {merged["local_grid_cells"]} must be odd '
+            f'(the grid is centred on the robot)')
+    if merged['obstacle_min_z'] >= merged['obstacle_max_z']:
+        raise ConfigError('parameter obstacle_min_z: must be below obstacle_max_z')
+    return out
+
+
+def parse_override(text):
+    """Parse ``NAME=VALUE`` (VALUE read as YAML) into ``(name, value)`` checked by the schema."""
+    if '=' not in text:
+        raise ConfigError(f'override {text!r}: expected NAME=VALUE')
+    name, raw = text.split('=', 1)
+    name = name.strip()
+    if name not in BY_NAME:
+        raise ConfigError(f'unknown parameter {name!r}')
+    try:
+        value = yaml.safe_load(raw)
+    except yaml.YAMLError:
+        value = raw
+    if BY_NAME[name].kind is str and not isinstance(value, str):
+        value = raw
+    return name, BY_NAME[name].check(value)
+
+
+def load_yaml(path):
+    """Read a params file keyed by node name then ``ros__parameters``; return ``{name: value}``.
+
+    Sections that are not viscover's are refused, as are parameters in the wrong section, so that
+    a typo cannot silently leave a default in force.
+    """
+    path = Path(path)
+    try:
+        doc = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise ConfigError(f'{path}: cannot read parameters: {exc}') from None
+    if doc is None:
+        return {}
+    if not isinstance(doc, dict):
+        raise ConfigError(f'{path}: expected a mapping of node names')
+    values = {}
+    for section, block in doc.items():
+        if section not in SECTIONS:
+            raise ConfigError(f'{path}: unknown section {section!r} (expected one of '
+                              f'{", ".join(SECTIONS)})')
+        if not isinstance(block, dict) or set(block) != {'ros__parameters'}:
+            raise ConfigError(f'{path}: section {section!r} must hold only ros__parameters')
+        for name, value in (block['ros__parameters'] or {}).items():
+            param = BY_NAME.get(name)
+            if param is None:
+                raise ConfigError(f'{path}: unknown parameter {name!r} in {section!r}')
+            if param.section != section:
+                raise ConfigError(f'{path}: parameter {name!r} belongs in section '
+                                  f'{param.section!r}, not {section!r}')
+            values[name] = value
+    try:
+        return validate(values)
+    except ConfigError as exc:
+        raise ConfigError(f'{path}: {exc}') from None
+
+
+def resolve(path=None, overrides=None):
+    """Return every effective parameter: defaults, then the YAML file, then overrides."""
+    values = defaults()
+    if path is not None:
+        values.update(load_yaml(path))
+    if overrides:
+        values.update(validate(dict(overrides)))
+    validate(values)
+    return values
+
+
+def to_yaml_document(values=None):
+    """Return the params-file document (dict) for ``values`` (defaults when None)."""
+    values = {**defaults(), **(values or {})}
+    doc = {}
+    for section in SECTIONS:
+        block = {p.name: values[p.name] for p in PARAMS if p.section == section}
+        if block:
+            doc[section] = {'ros__parameters': block}
+    return doc
+
+
+def render_yaml(values=None):
+    """Return the params file as text, each value with its unit and range as a comment."""
+    values = {**defaults(), **(values or {})}
+    lines = ['# viscover parameters: one block per ROS node (/** is shared by all nodes).',
+             '# Generated from viscover_ros/core/params.py; `viscover params --yaml` prints it.']
+    for section in SECTIONS:
+        block = [p for p in PARAMS if p.section == section]
+        if not block:
+            continue
+        lines.append(f'{section}:')
+        lines.append('  ros__parameters:')
+        for p in block:
+            value = yaml.safe_dump(values[p.name], default_flow_style=True).strip()
+            if value.endswith('\n...'):
+                value = value[:-4].strip()
+            value = value.removesuffix('...').strip()
+            unit = f' [{p.unit}]' if p.unit else ''
+            lines.append(f'    {p.name}: {value}  # {p.description}{unit}; {p.range_text()}')
+    return '\n'.join(lines) + '\n'
+
+
+def markdown_table():
+    """Return the README's parameter table (Markdown) generated from the schema."""
+    rows = ['| parameter | section | default | unit | allowed | meaning |',
+            '|---|---|---|---|---|---|']
+    for p in PARAMS:
+        default = repr(p.default) if isinstance(p.default, str) else (
+            str(p.default).lower() if isinstance(p.default, bool) else _fmt_default(p.default))
+        rows.append(f'| `{p.name}` | `{p.section}` | {default} | {p.unit} | '
+                    f'{p.range_text()} | {p.description} |')
+    return '\n'.join(rows)
+
+
+def _fmt_default(x):
+    return f'{x:g}' if isinstance(x, float) else str(x)

@@ -1,0 +1,136 @@
+"""Rewards of every candidate view at once (eq. 12), by FFT correlation with heading stencils.
+
+A candidate sits at an occupancy cell centre with the camera at ``camera_height``, and voxel
+centres lie on the same lattice, so the voxel offsets visible from a candidate depend only on its
+heading: one stencil per heading (8), one 2D mask per voxel layer. The reward of every cell for
+heading h is then
+
+    rew_h(i, j) = sum_k sum_(dx, dy) M_hk(dx, dy) * gain(i + dx, j + dy, k),
+
+a 2D correlation per layer summed over layers, computed with real FFTs. The mask spectra depend
+only on the window's shape and are cached; the stencil of heading h + 180 deg is the point
+reflection of heading h's, so 4 spectra serve 8 headings (a correlation and a convolution of the
+same spectra). The result equals the plain per-voxel sum to ~1e-12 relative (float64 FFTs); a
+test checks it against the plain loop of SPEC.md.
+
+Points on the lattice make voxel-centre offsets (dx s, dy s, z_k - h) exact multiples of s, while
+a plain loop subtracts world coordinates; a voxel centre exactly on the cone's or a range's
+boundary can therefore fall on different sides in the two. That needs parameters tuned to the
+lattice (delta_max an exact lattice distance, say) and does not occur with the defaults.
+"""
+
+import math
+
+import numpy as np
+from scipy import fft as sfft
+
+from viscover_ros.core.visibility import HEADINGS, N_HEADINGS
+
+
+class Stencils:
+    """Heading stencils: masks (8, L, 2R + 1, 2R + 1) bool over cell offsets, for the L layers
+    that any heading can see. ``layers`` (L,) int are those layers' z indices; R = ceil(delta_max
+    / s) cells."""
+
+    def __init__(self, grid, camera):
+        s = grid.size
+        self.radius = r = int(math.ceil(camera.delta_max / s))
+        d = np.arange(-r, r + 1) * s
+        dx, dy = np.meshgrid(d, d, indexing='ij')
+        zrel = grid.origin[2] + (np.arange(grid.dims[2]) + 0.5) * s - camera.height
+        masks = np.zeros((N_HEADINGS, grid.dims[2], 2 * r + 1, 2 * r + 1), dtype=bool)
+        flat_xy = np.stack([dx.ravel(), dy.ravel()], axis=1)
+        for k, z in enumerate(zrel):
+            if abs(z) >= camera.delta_max:
+                continue
+            rel = np.column_stack([flat_xy, np.full(len(flat_xy), z)])
+            for h, yaw in enumerate(HEADINGS):
+                masks[h, k] = camera.visible(rel, camera.axis(yaw)).reshape(dx.shape)
+        used = masks.any(axis=(0, 2, 3))
+        self.layers = np.flatnonzero(used)
+        self.masks = masks[:, used]
+
+    def offsets(self, h):
+        """Return the (K, 3) int64 (dx, dy, k) visible from heading h (k a grid layer index)."""
+        a, b, c = np.nonzero(self.masks[h])
+        r = self.radius
+        return np.stack([b - r, c - r, self.layers[a]], axis=1)
+
+    @property
+    def size(self):
+        """Return the number of visible voxel offsets per heading (8,)."""
+        return self.masks.sum(axis=(1, 2, 3))
+
+
+class RewardEngine:
+    """Computes rew(n_i) for every cell of a window and all 8 headings in one pass."""
+
+    def __init__(self, grid, camera):
+        self.grid = grid
+        self.camera = camera
+        self.stencils = Stencils(grid, camera)
+        self._spectra = {}
+
+    def _mask_spectra(self, shape):
+        """Return (re, im) (4, L, Q) float64 of rfft2 of headings 0..3's masks, cached by shape."""
+        if shape not in self._spectra:
+            m = self.stencils.masks[:N_HEADINGS // 2].astype(np.float64)
+            spec = sfft.rfft2(m, s=shape, axes=(2, 3), workers=-1)
+            q = spec.shape[2] * spec.shape[3]
+            re = np.ascontiguousarray(spec.real.reshape(4, len(self.stencils.layers), q))
+            im = np.ascontiguousarray(spec.imag.reshape(4, len(self.stencils.layers), q))
+            self._spectra[shape] = (re, im, spec.shape[2:])
+        return self._spectra[shape]
+
+    def cache_bytes(self):
+        """Return the memory held by cached mask spectra [bytes]."""
+        return sum(re.nbytes + im.nbytes for re, im, _ in self._spectra.values())
+
+    def fields(self, gain, window=None):
+        """Return rewards (8, wx, wy) float64 for the cells of ``window`` = (i0, j0, wx, wy).
+
+        gain: (V,) float64, the per-voxel delta_k of eq. 13 (flat, C-order over the grid dims).
+        window None means the whole grid. Cells of the window outside the grid get rewards too
+        (of a camera placed there); callers only read free cells.
+        """
+        nx, ny, nz = self.grid.dims
+        if window is None:
+            window = (0, 0, nx, ny)
+        i0, j0, wx, wy = (int(v) for v in window)
+        r = self.stencils.radius
+        layers = self.stencils.layers
+        out = np.zeros((N_HEADINGS, wx, wy))
+        if len(layers) == 0:
+            return out
+        g3 = np.asarray(gain, dtype=np.float64).reshape(nx, ny, nz)
+        cx, cy = wx + 2 * r, wy + 2 * r
+        crop = np.zeros((len(layers), cx, cy))
+        a0, b0 = i0 - r, j0 - r  # grid index of crop[.., 0, 0]
+        sa, ea = max(a0, 0), min(a0 + cx, nx)
+        sb, eb = max(b0, 0), min(b0 + cy, ny)
+        if sa < ea and sb < eb:
+            crop[:, sa - a0:ea - a0, sb - b0:eb - b0] = \
+                np.moveaxis(g3[sa:ea, sb:eb][:, :, layers], 2, 0)
+        shape = (sfft.next_fast_len(cx, real=True), sfft.next_fast_len(cy, real=True))
+        mre, mim, spec_shape = self._mask_spectra(shape)
+        gs = sfft.rfft2(crop, s=shape, axes=(1, 2), workers=-1).reshape(len(layers), -1)
+        gre, gim = gs.real, gs.imag
+        # sum over layers of G * X (convolution) and G * conj(X) (correlation), in real parts
+        p1 = np.einsum('kq,hkq->hq', gre, mre)
+        p2 = np.einsum('kq,hkq->hq', gim, mim)
+        p3 = np.einsum('kq,hkq->hq', gre, mim)
+        p4 = np.einsum('kq,hkq->hq', gim, mre)
+        corr = ((p1 + p2) + 1j * (p4 - p3)).reshape((4,) + spec_shape)
+        conv = ((p1 - p2) + 1j * (p3 + p4)).reshape((4,) + spec_shape)
+        rc = sfft.irfft2(corr, s=shape, axes=(1, 2), workers=-1)
+        rv = sfft.irfft2(conv, s=shape, axes=(1, 2), workers=-1)
+        out[:4] = rc[:, :wx, :wy]
+        out[4:] = rv[:, 2 * r:2 * r + wx, 2 * r:2 * r + wy]
+        return out
+
+    def reward_at(self, gain, cell, h):
+        """Return rew of one candidate (cell (i, j), heading index h) by summing its stencil."""
+        off = self.stencils.offsets(h)
+        idx = off + np.array([cell[0], cell[1], 0])
+        ok = self.grid.inside(idx)
+        return float(np.asarray(gain)[self.grid.flat(idx[ok])].sum())

@@ -1,0 +1,565 @@
+"""Readers of reconstructions (BAL, PLY/PCD, COLMAP) and the scene bundle's reader and writer.
+
+Every reader raises SceneFormatError with one line that names the file, the line or byte offset
+where it applies, and what is wrong. Declared counts are checked against the file's size before
+anything is allocated, so a forged header cannot exhaust memory.
+"""
+
+import bz2
+from dataclasses import dataclass
+import math
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+import yaml
+
+from viscover_ros.core import atomic
+from viscover_ros.core.errors import SceneFormatError
+from viscover_ros.core.grid import FREE, OCCUPIED, OccupancyGrid, UNKNOWN, VoxelGrid
+
+MAX_DECOMPRESSED = 8 * 2**30  # refuse .bz2 inputs that inflate beyond this [bytes]
+MIN_OBS_LINE = 8  # bytes of the shortest BAL observation line, '0 0 0 0\n'
+MIN_VALUE = 2  # bytes of the shortest BAL parameter, '0\n'
+BUNDLE_FILES = ('points.npy', 'scene.yaml', 'map.pgm', 'map.yaml')
+PGM_FREE = 254  # map_saver's pixel values
+PGM_OCCUPIED = 0
+PGM_UNKNOWN = 205
+FREE_THRESH = 0.25
+OCCUPIED_THRESH = 0.65
+
+
+@dataclass
+class Cameras:
+    """The cameras of a reconstruction, in the reconstruction's frame.
+
+    centres: (C, 3) float64; up: (C, 3) unit image-up axes; forward: (C, 3) unit optical axes.
+    """
+
+    centres: np.ndarray
+    up: np.ndarray
+    forward: np.ndarray
+
+    def __len__(self):
+        return len(self.centres)
+
+    def as_array(self):
+        """Return (C, 9) float64: centre, up, forward."""
+        return np.hstack([self.centres, self.up, self.forward])
+
+    @classmethod
+    def from_array(cls, arr):
+        """Build from the (C, 9) layout of ``as_array``."""
+        arr = np.asarray(arr, dtype=np.float64).reshape(-1, 9)
+        return cls(arr[:, 0:3].copy(), arr[:, 3:6].copy(), arr[:, 6:9].copy())
+
+    def transformed(self, rotation, scale, translation):
+        """Return the cameras under x -> scale * rotation @ x + translation."""
+        return Cameras(scale * self.centres @ rotation.T + translation,
+                       self.up @ rotation.T, self.forward @ rotation.T)
+
+
+@dataclass
+class Reconstruction:
+    """Points and (optionally) cameras as read from a file. points: (N, 3) float64."""
+
+    points: np.ndarray
+    cameras: Cameras | None
+    source: str
+
+
+def _read_bytes(path):
+    path = Path(path)
+    try:
+        if path.suffix == '.bz2':
+            out = bytearray()
+            dec = bz2.BZ2Decompressor()
+            with open(path, 'rb') as f:
+                while True:
+                    chunk = f.read(1 << 20)
+                    if not chunk:
+                        break
+                    out += dec.decompress(chunk)
+                    if len(out) > MAX_DECOMPRESSED:
+                        raise SceneFormatError(
+                            f'{path}: decompresses to more than {MAX_DECOMPRESSED} bytes')
+                    if dec.eof:
+                        break
+            if not dec.eof:
+                raise SceneFormatError(f'{path}: truncated bz2 stream')
+            return bytes(out)
+        return path.read_bytes()
+    except FileNotFoundError:
+        raise SceneFormatError(f'{path}: no such file') from None
+    except IsADirectoryError:
+        raise SceneFormatError(f'{path}: is a folder, expected a file') from None
+    except OSError as exc:
+        if isinstance(exc, (PermissionError,)):
+            raise SceneFormatError(f'{path}: cannot read: {exc.strerror}') from None
+        raise SceneFormatError(f'{path}: not a valid bz2 file ({exc})') from None
+
+
+def _decode_text(path, data):
+    if not data.strip():
+        raise SceneFormatError(f'{path}: empty file')
+    nul = data.find(b'\0')
+    if nul >= 0:
+        raise SceneFormatError(f'{path}: offset {nul}: binary data (NUL byte), expected text')
+    try:
+        return data.decode('ascii')
+    except UnicodeDecodeError as exc:
+        raise SceneFormatError(
+            f'{path}: offset {exc.start}: binary data (byte 0x{data[exc.start]:02x}), '
+            f'expected ASCII text') from None
+
+
+def _floats(path, tokens, lines_of):
+    """Parse tokens (list of str) as finite float64; ``lines_of(i)`` gives token i's line."""
+    try:
+        values = np.array(tokens, dtype=np.float64)
+    except ValueError:
+        for i, tok in enumerate(tokens):
+            try:
+                float(tok)
+            except ValueError:
+                raise SceneFormatError(
+                    f'{path}: line {lines_of(i)}: {tok[:40]!r} is not a number') from None
+        raise
+    bad = np.flatnonzero(~np.isfinite(values))
+    if len(bad):
+        i = int(bad[0])
+        raise SceneFormatError(
+            f'{path}: line {lines_of(i)}: non-finite value {tokens[i][:40]!r}')
+    return values
+
+
+def read_bal(path):
+    """Read a BAL problem (``problem-*-pre.txt`` or ``.txt.bz2``).
+
+    Returns a Reconstruction with the points (the last 3 * num_points numbers) and the cameras:
+    centre C = -R^T t (R from the Rodrigues vector), image-up R^T (0, 1, 0), optical axis
+    R^T (0, 0, -1) (BAL cameras look along their -z axis).
+    """
+    path = Path(path)
+    text = _decode_text(path, _read_bytes(path))
+    lines = text.split('\n')
+    header = lines[0].split()
+    if len(header) != 3:
+        raise SceneFormatError(
+            f'{path}: line 1: expected "num_cameras num_points num_observations", '
+            f'found {len(header)} fields')
+    try:
+        nc, npt, nobs = (int(h) for h in header)
+    except ValueError:
+        raise SceneFormatError(
+            f'{path}: line 1: header counts must be integers, found {lines[0][:60]!r}') from None
+    if nc < 0 or npt < 0 or nobs < 0:
+        raise SceneFormatError(f'{path}: line 1: negative count in header')
+    if npt == 0:
+        raise SceneFormatError(f'{path}: line 1: the header declares no points')
+    need = 9 * nc + 3 * npt
+    least = len(lines[0]) + 1 + MIN_OBS_LINE * nobs + MIN_VALUE * need - 1
+    if least > len(text):
+        raise SceneFormatError(
+            f'{path}: line 1: the header declares {nc} cameras, {npt} points and {nobs} '
+            f'observations, which need at least {least} bytes; the file has {len(text)} '
+            f'(truncated, or counts that disagree with the content)')
+    if len(lines) < 1 + nobs:
+        raise SceneFormatError(
+            f'{path}: line {len(lines)}: expected {nobs} observation lines after the header, '
+            f'found {len(lines) - 1} (truncated?)')
+    obs_tokens = []
+    for i in range(1, 1 + nobs):
+        fields = lines[i].split()
+        if len(fields) != 4:
+            raise SceneFormatError(
+                f'{path}: line {i + 1}: expected an observation "camera point x y", '
+                f'found {len(fields)} fields (counts disagree with the content?)')
+        obs_tokens.extend(fields)
+    if nobs:
+        obs = _floats(path, obs_tokens, lambda k: 2 + k // 4).reshape(nobs, 4)
+        idx = obs[:, :2]
+        if np.any(idx != np.round(idx)) or np.any(idx < 0) or np.any(obs[:, 0] >= nc) \
+                or np.any(obs[:, 1] >= npt):
+            bad = int(np.flatnonzero((idx != np.round(idx)).any(1) | (idx < 0).any(1)
+                                     | (obs[:, 0] >= nc) | (obs[:, 1] >= npt))[0])
+            raise SceneFormatError(
+                f'{path}: line {bad + 2}: observation refers to camera {obs[bad, 0]:g} / point '
+                f'{obs[bad, 1]:g}, outside the {nc} cameras and {npt} points of the header')
+    tail = lines[1 + nobs:]
+    tokens = []
+    token_line = []
+    for j, line in enumerate(tail):
+        fields = line.split()
+        tokens.extend(fields)
+        token_line.extend([2 + nobs + j] * len(fields))
+    if len(tokens) < need:
+        last = 1 + nobs + len(tail)
+        raise SceneFormatError(
+            f'{path}: line {last}: expected {need} camera and point values after the '
+            f'observations (9 x {nc} + 3 x {npt}), found {len(tokens)} (truncated?)')
+    if len(tokens) > need:
+        raise SceneFormatError(
+            f'{path}: line {token_line[need]}: {len(tokens) - need} values beyond the '
+            f'{nc} cameras and {npt} points of the header (counts disagree with the content)')
+    values = _floats(path, tokens, lambda k: token_line[k])
+    cam = values[:9 * nc].reshape(nc, 9)
+    points = values[9 * nc:].reshape(npt, 3)
+    cameras = None
+    if nc:
+        rot = Rotation.from_rotvec(cam[:, 0:3]).as_matrix()  # (C, 3, 3) world -> camera
+        rt = np.transpose(rot, (0, 2, 1))
+        centres = -np.einsum('nij,nj->ni', rt, cam[:, 3:6])
+        cameras = Cameras(centres, rt[:, :, 1].copy(), -rt[:, :, 2].copy())
+    return Reconstruction(points, cameras, str(path))
+
+
+def _check_ply_header(path, data):
+    """Check a PLY header's declared vertex count against the file size before open3d reads it."""
+    end = data.find(b'end_header')
+    if not data.startswith(b'ply') or end < 0:
+        raise SceneFormatError(f'{path}: offset 0: not a PLY file (no "ply ... end_header")')
+    try:
+        header = data[:end].decode('ascii').split('\n')
+    except UnicodeDecodeError as exc:
+        raise SceneFormatError(f'{path}: offset {exc.start}: non-ASCII byte in PLY header') \
+            from None
+    sizes = {'char': 1, 'uchar': 1, 'int8': 1, 'uint8': 1, 'short': 2, 'ushort': 2, 'int16': 2,
+             'uint16': 2, 'int': 4, 'uint': 4, 'int32': 4, 'uint32': 4, 'float': 4,
+             'float32': 4, 'double': 8, 'float64': 8}
+    fmt, vertices, stride, element, props = None, None, 0, None, set()
+    for number, line in enumerate(header, start=1):
+        f = line.split()
+        if not f:
+            continue
+        if f[0] == 'format' and len(f) >= 2:
+            fmt = f[1]
+        elif f[0] == 'element' and len(f) == 3:
+            element = f[1]
+            if element == 'vertex':
+                try:
+                    vertices = int(f[2])
+                except ValueError:
+                    raise SceneFormatError(
+                        f'{path}: line {number}: vertex count {f[2]!r} is not an integer') \
+                        from None
+                if vertices < 0:
+                    raise SceneFormatError(f'{path}: line {number}: negative vertex count')
+        elif f[0] == 'property' and element == 'vertex':
+            if len(f) >= 3 and f[1] == 'list':
+                stride = None
+            elif len(f) >= 3:
+                if f[1] not in sizes:
+                    raise SceneFormatError(
+                        f'{path}: line {number}: unknown PLY property type {f[1]!r}')
+                if stride is not None:
+                    stride += sizes[f[1]]
+                props.add(f[-1])
+    if fmt not in ('ascii', 'binary_little_endian', 'binary_big_endian'):
+        raise SceneFormatError(f'{path}: PLY header: unknown or missing format {fmt!r}')
+    if not vertices:
+        raise SceneFormatError(f'{path}: PLY header declares no vertices')
+    if not {'x', 'y', 'z'} <= props:
+        raise SceneFormatError(f'{path}: PLY vertices lack x, y, z properties')
+    body = len(data) - end - len(b'end_header\n')
+    least = vertices * (stride if (fmt != 'ascii' and stride) else 6)
+    if least > body:
+        raise SceneFormatError(
+            f'{path}: PLY header declares {vertices} vertices, which need at least {least} '
+            f'bytes; the file holds {body} after the header (truncated?)')
+
+
+def _check_pcd_header(path, data):
+    """Check a PCD header's declared point count against the file size."""
+    head = data[:4096]
+    points = None
+    for line in head.split(b'\n'):
+        f = line.split()
+        if f and f[0] == b'POINTS' and len(f) == 2:
+            try:
+                points = int(f[1])
+            except ValueError:
+                raise SceneFormatError(f'{path}: PCD header: POINTS {f[1]!r} is not an integer') \
+                    from None
+        if f and f[0] == b'DATA':
+            break
+    if points is None:
+        raise SceneFormatError(f'{path}: offset 0: not a PCD file (no POINTS line)')
+    if points <= 0:
+        raise SceneFormatError(f'{path}: PCD header declares no points')
+    if points * 6 > len(data):
+        raise SceneFormatError(
+            f'{path}: PCD header declares {points} points but the file has only {len(data)} '
+            f'bytes (truncated?)')
+
+
+def read_point_cloud(path):
+    """Read a PLY or PCD point cloud through open3d; return a Reconstruction without cameras."""
+    import open3d as o3d  # heavy; loaded only when a point cloud is read
+
+    path = Path(path)
+    data = _read_bytes(path)
+    if not data.strip():
+        raise SceneFormatError(f'{path}: empty file')
+    if path.suffix.lower() == '.ply':
+        _check_ply_header(path, data)
+    else:
+        _check_pcd_header(path, data)
+    with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+        cloud = o3d.io.read_point_cloud(str(path))
+    points = np.asarray(cloud.points, dtype=np.float64)
+    if len(points) == 0:
+        raise SceneFormatError(f'{path}: no points could be read (malformed file?)')
+    bad = np.flatnonzero(~np.isfinite(points).all(axis=1))
+    if len(bad):
+        raise SceneFormatError(f'{path}: point {int(bad[0])}: non-finite coordinates')
+    return Reconstruction(points.copy(), None, str(path))
+
+
+def read_colmap(path):
+    """Read COLMAP ``points3D.txt``; cameras come from ``images.txt`` beside it when present.
+
+    COLMAP stores world-to-camera quaternions (QW, QX, QY, QZ) and translations; its cameras look
+    along +z with image y down, so the image-up axis is R^T (0, -1, 0).
+    """
+    path = Path(path)
+    text = _decode_text(path, _read_bytes(path))
+    coords, where = [], []
+    for number, line in enumerate(text.split('\n'), start=1):
+        s = line.strip()
+        if not s or s.startswith('#'):
+            continue
+        f = s.split()
+        if len(f) < 8:
+            raise SceneFormatError(
+                f'{path}: line {number}: expected "POINT3D_ID X Y Z R G B ERROR TRACK[]", '
+                f'found {len(f)} fields')
+        coords.extend(f[1:4])
+        where.append(number)
+    if not coords:
+        raise SceneFormatError(f'{path}: no points')
+    points = _floats(path, coords, lambda k: where[k // 3]).reshape(-1, 3)
+    cameras = None
+    images = path.with_name('images.txt')
+    if images.exists():
+        cameras = _read_colmap_images(images)
+    return Reconstruction(points, cameras, str(path))
+
+
+def _read_colmap_images(path):
+    text = _decode_text(path, _read_bytes(path))
+    rows, where = [], []
+    lines = [(n, s.strip()) for n, s in enumerate(text.split('\n'), start=1)]
+    lines = [(n, s) for n, s in lines if not s.startswith('#')]
+    # images.txt alternates an image line and its (possibly empty) 2D points line
+    for k in range(0, len(lines), 2):
+        number, s = lines[k]
+        if not s:
+            continue
+        f = s.split()
+        if len(f) < 10:
+            raise SceneFormatError(
+                f'{path}: line {number}: expected "IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME"')
+        rows.extend(f[1:8])
+        where.append(number)
+    if not rows:
+        return None
+    v = _floats(path, rows, lambda k: where[k // 7]).reshape(-1, 7)
+    quat = v[:, [1, 2, 3, 0]]  # scipy wants (x, y, z, w)
+    if np.any(np.linalg.norm(quat, axis=1) < 1e-12):
+        raise SceneFormatError(f'{path}: an image has a zero quaternion')
+    rt = np.transpose(Rotation.from_quat(quat).as_matrix(), (0, 2, 1))
+    centres = -np.einsum('nij,nj->ni', rt, v[:, 4:7])
+    return Cameras(centres, -rt[:, :, 1].copy(), rt[:, :, 2].copy())
+
+
+READERS = {'.txt': 'bal_or_colmap', '.bz2': 'bal', '.ply': 'cloud', '.pcd': 'cloud'}
+
+
+def read_reconstruction(path):
+    """Read any supported input, chosen by its extension; raise SceneFormatError otherwise."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix == '.bz2' and path.stem.lower().endswith('.txt'):
+        return read_bal(path)
+    if suffix == '.txt':
+        if path.name == 'points3D.txt':
+            return read_colmap(path)
+        return read_bal(path)
+    if suffix in ('.ply', '.pcd'):
+        return read_point_cloud(path)
+    raise SceneFormatError(
+        f'{path}: unknown extension {path.suffix!r} (expected .txt or .txt.bz2 for BAL, '
+        f'points3D.txt for COLMAP, .ply or .pcd)')
+
+
+# ----------------------------------------------------------------------------- scene bundle
+
+def write_pgm(path_or_none, image):
+    """Return (and optionally write) a binary PGM (P5) of an (H, W) uint8 image."""
+    h, w = image.shape
+    data = f'P5\n{w} {h}\n255\n'.encode('ascii') + np.ascontiguousarray(image, np.uint8).tobytes()
+    if path_or_none is not None:
+        atomic.write_bytes(path_or_none, data)
+    return data
+
+
+def read_pgm(path):
+    """Read a binary (P5) or ASCII (P2) PGM; return (H, W) uint8 and the max value."""
+    path = Path(path)
+    data = _read_bytes(path)
+    tokens, pos = [], 0
+    while len(tokens) < 4:
+        while pos < len(data) and data[pos:pos + 1].isspace():
+            pos += 1
+        if pos < len(data) and data[pos:pos + 1] == b'#':
+            while pos < len(data) and data[pos:pos + 1] != b'\n':
+                pos += 1
+            continue
+        start = pos
+        while pos < len(data) and not data[pos:pos + 1].isspace():
+            pos += 1
+        if start == pos:
+            raise SceneFormatError(f'{path}: offset {pos}: truncated PGM header')
+        tokens.append(data[start:pos])
+    magic = tokens[0]
+    try:
+        w, h, maxval = (int(t) for t in tokens[1:])
+    except ValueError:
+        raise SceneFormatError(f'{path}: offset 0: malformed PGM header') from None
+    if magic not in (b'P5', b'P2') or w <= 0 or h <= 0 or not 0 < maxval < 256:
+        raise SceneFormatError(f'{path}: offset 0: not an 8-bit PGM (magic {magic!r})')
+    if magic == b'P5':
+        body = data[pos + 1:]
+        if len(body) < w * h:
+            raise SceneFormatError(
+                f'{path}: offset {pos + 1 + len(body)}: PGM holds {len(body)} pixels of {w * h}')
+        img = np.frombuffer(body[:w * h], dtype=np.uint8).reshape(h, w)
+    else:
+        vals = data[pos:].split()
+        if len(vals) < w * h:
+            raise SceneFormatError(f'{path}: PGM holds {len(vals)} pixels of {w * h}')
+        img = np.array(vals[:w * h], dtype=np.int64).clip(0, 255).astype(np.uint8).reshape(h, w)
+    return img, maxval
+
+
+def occupancy_to_image(occ):
+    """Return the map_saver image (H, W) uint8 of an OccupancyGrid (row 0 is the top, max y)."""
+    img = np.full(occ.cells.shape, PGM_UNKNOWN, dtype=np.uint8)
+    img[occ.cells == FREE] = PGM_FREE
+    img[occ.cells == OCCUPIED] = PGM_OCCUPIED
+    return np.flipud(img.T)
+
+
+def image_to_occupancy(img, origin, resolution, negate=0, occupied_thresh=OCCUPIED_THRESH,
+                       free_thresh=FREE_THRESH):
+    """Return an OccupancyGrid from a map_server image in trinary mode."""
+    p = img.astype(np.float64) / 255.0
+    occ_prob = p if negate else 1.0 - p
+    cells = np.full(img.shape, UNKNOWN, dtype=np.int8)
+    cells[occ_prob > occupied_thresh] = OCCUPIED
+    cells[occ_prob < free_thresh] = FREE
+    return OccupancyGrid(np.flipud(cells).T.copy(), (float(origin[0]), float(origin[1])),
+                         float(resolution))
+
+
+def map_yaml(occ, image='map.pgm'):
+    """Return the map_server YAML document of an OccupancyGrid."""
+    return {'image': image, 'mode': 'trinary', 'resolution': float(occ.resolution),
+            'origin': [float(occ.origin[0]), float(occ.origin[1]), 0.0], 'negate': 0,
+            'occupied_thresh': OCCUPIED_THRESH, 'free_thresh': FREE_THRESH}
+
+
+def write_bundle(out, points, grid, occupancy, meta, cameras=None):
+    """Write a scene bundle folder atomically: nothing half-written is ever left at ``out``.
+
+    points: (N, 3) float64 [m]; grid: VoxelGrid; occupancy: OccupancyGrid; meta: dict merged into
+    scene.yaml (must hold ``metres_per_unit`` and ``source``); cameras: Cameras or None.
+    """
+    out = Path(out)
+    doc = {**grid.to_dict(), **meta, 'points': int(len(points)),
+           'cameras': 0 if cameras is None else int(len(cameras))}
+    with atomic.folder(out) as tmp:
+        np.save(tmp / 'points.npy', np.ascontiguousarray(points, dtype=np.float64),
+                allow_pickle=False)
+        if cameras is not None:
+            np.save(tmp / 'cameras.npy', cameras.as_array(), allow_pickle=False)
+        (tmp / 'scene.yaml').write_text(yaml.safe_dump(doc, sort_keys=False))
+        (tmp / 'map.pgm').write_bytes(write_pgm(None, occupancy_to_image(occupancy)))
+        (tmp / 'map.yaml').write_text(yaml.safe_dump(map_yaml(occupancy), sort_keys=False))
+
+
+def _load_npy(path, ncols):
+    try:
+        with open(path, 'rb') as f:
+            version = np.lib.format.read_magic(f)
+            read = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                    else np.lib.format.read_array_header_2_0)
+            shape, _, dtype = read(f)
+    except FileNotFoundError:
+        raise SceneFormatError(f'{path}: missing') from None
+    except (ValueError, OSError, SyntaxError) as exc:
+        raise SceneFormatError(f'{path}: not a .npy array ({exc})') from None
+    if len(shape) != 2 or shape[1] != ncols or dtype.kind != 'f':
+        raise SceneFormatError(f'{path}: expected an (N, {ncols}) float array, found {shape} '
+                               f'{dtype}')
+    need = shape[0] * shape[1] * dtype.itemsize
+    if path.stat().st_size < need:
+        raise SceneFormatError(f'{path}: truncated: holds fewer than {shape[0]} rows')
+    try:
+        arr = np.load(path, allow_pickle=False)
+    except (ValueError, OSError) as exc:
+        raise SceneFormatError(f'{path}: cannot load ({exc})') from None
+    arr = np.asarray(arr, dtype=np.float64)
+    bad = np.flatnonzero(~np.isfinite(arr).all(axis=1))
+    if len(bad):
+        raise SceneFormatError(f'{path}: row {int(bad[0])}: non-finite values')
+    return arr
+
+
+def read_bundle_parts(folder):
+    """Read a scene bundle folder; return (points, grid, occupancy, meta, cameras or None)."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise SceneFormatError(f'{folder}: no such scene bundle folder')
+    for name in BUNDLE_FILES:
+        if not (folder / name).is_file():
+            raise SceneFormatError(f'{folder / name}: missing (not a scene bundle?)')
+    try:
+        meta = yaml.safe_load((folder / 'scene.yaml').read_text())
+    except (yaml.YAMLError, UnicodeDecodeError) as exc:
+        raise SceneFormatError(f'{folder / "scene.yaml"}: not valid YAML ({exc})') from None
+    if not isinstance(meta, dict):
+        raise SceneFormatError(f'{folder / "scene.yaml"}: expected a mapping')
+    for key in ('voxel_size', 'origin', 'dims', 'metres_per_unit', 'source'):
+        if key not in meta:
+            raise SceneFormatError(f'{folder / "scene.yaml"}: missing key {key!r}')
+    try:
+        size = float(meta['voxel_size'])
+        origin = [float(v) for v in meta['origin']]
+        dims = [int(v) for v in meta['dims']]
+        if len(origin) != 3 or len(dims) != 3 or not all(map(math.isfinite, origin + [size])):
+            raise ValueError('origin and dims need 3 values')
+        grid = VoxelGrid(tuple(origin), size, tuple(dims))
+    except (TypeError, ValueError) as exc:
+        raise SceneFormatError(f'{folder / "scene.yaml"}: bad voxel grid ({exc})') from None
+    points = _load_npy(folder / 'points.npy', 3)
+    cameras = None
+    if (folder / 'cameras.npy').is_file():
+        cameras = Cameras.from_array(_load_npy(folder / 'cameras.npy', 9))
+    try:
+        mdoc = yaml.safe_load((folder / 'map.yaml').read_text())
+        res = float(mdoc['resolution'])
+        morigin = mdoc['origin']
+        negate = int(mdoc.get('negate', 0))
+        occ_t = float(mdoc.get('occupied_thresh', OCCUPIED_THRESH))
+        free_t = float(mdoc.get('free_thresh', FREE_THRESH))
+    except (yaml.YAMLError, TypeError, KeyError, ValueError, UnicodeDecodeError) as exc:
+        raise SceneFormatError(f'{folder / "map.yaml"}: bad map_server YAML ({exc})') from None
+    img, _ = read_pgm(folder / mdoc.get('image', 'map.pgm'))
+    if img.shape != (dims[1], dims[0]):
+        raise SceneFormatError(
+            f'{folder / "map.pgm"}: image is {img.shape[1]} x {img.shape[0]} cells, the voxel '
+            f'grid has {dims[0]} x {dims[1]} columns')
+    occ = image_to_occupancy(img, morigin, res, negate, occ_t, free_t)
+    return points, grid, occ, meta, cameras
