@@ -3,8 +3,8 @@ mode: trinary
 resolution: 1.0
 origin:
 - -50.0
-- -40.0
+- -39.0
 - 0.0
 negate: 0
 occupied_thresh: 0.65
-free_thresh: 0.25
+free_thresh: 0.196

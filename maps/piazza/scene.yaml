@@ -1,17 +1,17 @@
 voxel_size: 1.0
 origin:
 - -50.0
-- -40.0
+- -39.0
 - -1.0
 dims:
 - 100
-- 79
-- 21
+- 78
+- 22
 source: synthetic piazza, seed 0
 metres_per_unit: 1.0
 seed: 0
 camera_height: 1.5
-points_read: 74812
+points_read: 78295
 build:
   voxel_size: 1.0
   obstacle_min_z: 0.3
@@ -22,5 +22,5 @@ build:
   outlier_std_ratio: 2.0
   crop_percentile: 99.0
   ground_percentile: 5.0
-points: 73142
+points: 77176
 cameras: 40

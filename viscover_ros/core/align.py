@@ -124,14 +124,31 @@ def align(points, cameras, camera_height, metres_per_unit=None, up=None, ground_
     return Alignment(rot, s, translation, up, inliers)
 
 
+def canonical_xy(xy, reference):
+    """Return planar points xy (N, 2) in the principal axes of ``reference`` (K, 2).
+
+    Extents measured along those axes do not depend on the heading of the reconstruction's
+    arbitrary frame (the per-axis extents of the raw frame would).
+    """
+    reference = np.asarray(reference, dtype=np.float64)
+    if len(reference) < 2:
+        return np.asarray(xy, dtype=np.float64)
+    _, vecs = np.linalg.eigh(np.cov(reference.T))
+    return (np.asarray(xy, dtype=np.float64) - reference.mean(axis=0)) @ vecs
+
+
 def _ground_under(p, cams, percentile):
     """Return the ground height: a low percentile of the point heights under the cameras.
 
-    "Under the cameras" is within half the cameras' horizontal spread of any camera (at least a
-    tenth of the points' spread), so a handful of cameras in one corner still finds its ground.
+    "Under the cameras" is within half the cameras' horizontal extent of any camera (at least a
+    tenth of the points' extent), so a handful of cameras in one corner still finds its ground.
+    Extents are taken along the cameras' principal axes, so that the result does not depend on
+    the heading of the reconstruction's frame.
     """
-    span = np.ptp(cams[:, :2], axis=0).max() if len(cams) > 1 else 0.0
-    radius = max(0.5 * span, 0.1 * np.ptp(p[:, :2], axis=0).max())
+    cxy = canonical_xy(cams[:, :2], cams[:, :2])
+    pxy = canonical_xy(p[:, :2], cams[:, :2])
+    span = np.ptp(cxy, axis=0).max() if len(cams) > 1 else 0.0
+    radius = max(0.5 * span, 0.1 * np.ptp(pxy, axis=0).max())
     dist, _ = cKDTree(cams[:, :2]).query(p[:, :2])
     under = p[dist <= radius, 2]
     if len(under) < MIN_FOOTPRINT_POINTS:

@@ -12,6 +12,20 @@ import shutil
 import tempfile
 
 
+def _read_umask():
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+# mkstemp and mkdtemp create private (0600 / 0700) entries; what we rename into place gets the
+# permissions an ordinary open() or mkdir() would give. Read once, at import, because setting
+# the umask to read it is not thread-safe.
+_UMASK = _read_umask()
+FILE_MODE = 0o666 & ~_UMASK
+FOLDER_MODE = 0o777 & ~_UMASK
+
+
 def _fsync_dir(path):
     try:
         fd = os.open(path, os.O_RDONLY)
@@ -31,6 +45,7 @@ def write_bytes(path, data):
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f'.{path.name}.', suffix='.tmp', dir=path.parent)
     try:
+        os.fchmod(fd, FILE_MODE)
         with os.fdopen(fd, 'wb') as f:
             f.write(data)
             f.flush()
@@ -64,6 +79,7 @@ def folder(path):
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f'.{path.name}.', suffix='.tmp', dir=path.parent))
     try:
+        os.chmod(tmp, FOLDER_MODE)
         yield tmp
         for child in tmp.iterdir():
             if child.is_file():

@@ -52,7 +52,11 @@ class VoxelGrid:
         sits at ``(k + 0.5) * size``. points: (N, 3) float64 [m].
         """
         points = np.asarray(points, dtype=np.float64)
-        lo = np.floor(points.min(axis=0) / size) * size
+        mn = points.min(axis=0)
+        k = np.floor(mn / size)
+        # k * size can round above a minimum within an ulp of the lattice, which would leave
+        # that point in voxel -1: step one voxel down there
+        lo = np.where(k * size > mn, (k - 1) * size, k * size)
         hi = points.max(axis=0)
         dims = np.floor((hi - lo) / size).astype(np.int64) + 1
         return cls(tuple(lo), size, tuple(dims))
@@ -197,6 +201,12 @@ def build_occupancy(points, grid, obstacle_min_z, obstacle_max_z, occupied_thres
         occupied = ndimage.binary_dilation(occupied, structure=disk)
     hull_xy = points[:, :2] if known_xy is None else np.vstack([points[:, :2], known_xy])
     inside = footprint_mask(hull_xy, grid)
+    if known_xy is not None and len(known_xy):
+        # where a camera stood is known ground, even when its cell's centre falls just outside
+        # the hull (a camera on the hull's boundary)
+        kc = grid.cell_of(np.asarray(known_xy, dtype=np.float64)[:, :2])
+        ok = (kc[:, 0] >= 0) & (kc[:, 0] < nx) & (kc[:, 1] >= 0) & (kc[:, 1] < ny)
+        inside[kc[ok, 0], kc[ok, 1]] = True
     cells = np.full((nx, ny), UNKNOWN, dtype=np.int8)
     cells[inside] = FREE
     cells[occupied] = OCCUPIED

@@ -9,6 +9,7 @@ import bz2
 from dataclasses import dataclass
 import math
 from pathlib import Path
+import tokenize
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -25,7 +26,9 @@ BUNDLE_FILES = ('points.npy', 'scene.yaml', 'map.pgm', 'map.yaml')
 PGM_FREE = 254  # map_saver's pixel values
 PGM_OCCUPIED = 0
 PGM_UNKNOWN = 205
-FREE_THRESH = 0.25
+# map_server's trinary thresholds for map_saver's pixels (ROS 1 map_saver, nav2 PR #5278): with
+# 0.25 the unknown grey 205 (occupancy (255 - 205) / 255 = 0.196) would load back as free
+FREE_THRESH = 0.196
 OCCUPIED_THRESH = 0.65
 
 
@@ -194,7 +197,7 @@ def read_bal(path):
         tokens.extend(fields)
         token_line.extend([2 + nobs + j] * len(fields))
     if len(tokens) < need:
-        last = 1 + nobs + len(tail)
+        last = token_line[-1] if token_line else 1 + nobs  # the last line holding a value
         raise SceneFormatError(
             f'{path}: line {last}: expected {need} camera and point values after the '
             f'observations (9 x {nc} + 3 x {npt}), found {len(tokens)} (truncated?)')
@@ -210,12 +213,22 @@ def read_bal(path):
         rot = Rotation.from_rotvec(cam[:, 0:3]).as_matrix()  # (C, 3, 3) world -> camera
         rt = np.transpose(rot, (0, 2, 1))
         centres = -np.einsum('nij,nj->ni', rt, cam[:, 3:6])
+        bad = np.flatnonzero(~np.isfinite(np.hstack([centres, rt.reshape(nc, 9)])).all(axis=1))
+        if len(bad):  # finite but huge values overflow in the rotation or the centre
+            i = int(bad[0])
+            raise SceneFormatError(
+                f'{path}: line {token_line[9 * i]}: camera {i}: rotation or translation too '
+                f'large (the centre overflows)')
         cameras = Cameras(centres, rt[:, :, 1].copy(), -rt[:, :, 2].copy())
     return Reconstruction(points, cameras, str(path))
 
 
 def _check_ply_header(path, data):
-    """Check a PLY header's declared vertex count against the file size before open3d reads it."""
+    """Check a PLY header's declared vertex count against the file size before open3d reads it.
+
+    Return (format, vertices, the vertex properties' names in order or None when one is a list,
+    whether the vertices are the first element, the line number of end_header).
+    """
     end = data.find(b'end_header')
     if not data.startswith(b'ply') or end < 0:
         raise SceneFormatError(f'{path}: offset 0: not a PLY file (no "ply ... end_header")')
@@ -227,7 +240,8 @@ def _check_ply_header(path, data):
     sizes = {'char': 1, 'uchar': 1, 'int8': 1, 'uint8': 1, 'short': 2, 'ushort': 2, 'int16': 2,
              'uint16': 2, 'int': 4, 'uint': 4, 'int32': 4, 'uint32': 4, 'float': 4,
              'float32': 4, 'double': 8, 'float64': 8}
-    fmt, vertices, stride, element, props = None, None, 0, None, set()
+    fmt, vertices, stride, element, props = None, None, 0, None, []
+    first_element = None
     for number, line in enumerate(header, start=1):
         f = line.split()
         if not f:
@@ -236,6 +250,7 @@ def _check_ply_header(path, data):
             fmt = f[1]
         elif f[0] == 'element' and len(f) == 3:
             element = f[1]
+            first_element = first_element or element
             if element == 'vertex':
                 try:
                     vertices = int(f[2])
@@ -254,12 +269,12 @@ def _check_ply_header(path, data):
                         f'{path}: line {number}: unknown PLY property type {f[1]!r}')
                 if stride is not None:
                     stride += sizes[f[1]]
-                props.add(f[-1])
+                props.append(f[-1])
     if fmt not in ('ascii', 'binary_little_endian', 'binary_big_endian'):
         raise SceneFormatError(f'{path}: PLY header: unknown or missing format {fmt!r}')
     if not vertices:
         raise SceneFormatError(f'{path}: PLY header declares no vertices')
-    if not {'x', 'y', 'z'} <= props:
+    if not {'x', 'y', 'z'} <= set(props):
         raise SceneFormatError(f'{path}: PLY vertices lack x, y, z properties')
     body = len(data) - end - len(b'end_header\n')
     least = vertices * (stride if (fmt != 'ascii' and stride) else 6)
@@ -267,47 +282,164 @@ def _check_ply_header(path, data):
         raise SceneFormatError(
             f'{path}: PLY header declares {vertices} vertices, which need at least {least} '
             f'bytes; the file holds {body} after the header (truncated?)')
+    return (fmt, vertices, props if stride is not None else None, first_element == 'vertex',
+            len(header))
+
+
+PCD_SIZES = {'I': (1, 2, 4, 8), 'U': (1, 2, 4, 8), 'F': (4, 8)}  # bytes per value by TYPE
+PCD_DATA = ('ascii', 'binary', 'binary_compressed')
+PCD_KEYS = ('VERSION', 'FIELDS', 'SIZE', 'TYPE', 'COUNT', 'WIDTH', 'HEIGHT', 'VIEWPOINT',
+            'POINTS', 'DATA')
 
 
 def _check_pcd_header(path, data):
-    """Check a PCD header's declared point count against the file size."""
-    head = data[:4096]
-    points = None
-    for line in head.split(b'\n'):
+    """Check a PCD header before open3d reads it: open3d trusts the header (a field with
+    COUNT 0, say, crashes it), so its fields, sizes, types, counts, dimensions and encoding must
+    agree, x y z must be among the fields, and the declared points must fit in the file."""
+    head = {}
+    end = 0  # offset just past the line being read
+    for number, line in enumerate(data[:4096].split(b'\n'), start=1):
+        end += len(line) + 1
         f = line.split()
-        if f and f[0] == b'POINTS' and len(f) == 2:
-            try:
-                points = int(f[1])
-            except ValueError:
-                raise SceneFormatError(f'{path}: PCD header: POINTS {f[1]!r} is not an integer') \
-                    from None
-        if f and f[0] == b'DATA':
+        if not f or f[0].startswith(b'#'):
+            continue
+        bad = [c for c in line if not (32 <= c < 127 or c in b'\t\r')]
+        if bad:
+            raise SceneFormatError(f'{path}: line {number}: byte 0x{bad[0]:02x} in PCD header, '
+                                   f'expected printable ASCII')
+        key, values = f[0].decode('ascii'), [v.decode('ascii') for v in f[1:]]
+        if key not in PCD_KEYS:
+            if not head:
+                raise SceneFormatError(f'{path}: offset 0: not a PCD file (no POINTS line)')
+            raise SceneFormatError(f'{path}: line {number}: unknown PCD header entry '
+                                   f'{key[:20]!r}')
+        head[key] = (number, values)
+        if key == 'DATA':
             break
-    if points is None:
+    if 'POINTS' not in head:
         raise SceneFormatError(f'{path}: offset 0: not a PCD file (no POINTS line)')
-    if points <= 0:
+    for key in ('FIELDS', 'SIZE', 'TYPE', 'WIDTH', 'HEIGHT', 'DATA'):
+        if key not in head:
+            raise SceneFormatError(f'{path}: PCD header has no {key} line')
+
+    def ints(key, lo):
+        number, values = head[key]
+        try:
+            out = [int(v) for v in values]
+        except ValueError:
+            out = []
+        if not out or min(out) < lo:
+            raise SceneFormatError(f'{path}: line {number}: PCD {key} needs integers >= {lo}, '
+                                   f'found {" ".join(values)[:60]!r}')
+        return out
+
+    fields = head['FIELDS'][1]
+    sizes = ints('SIZE', 1)
+    types = head['TYPE'][1]
+    counts = ints('COUNT', 1) if 'COUNT' in head else [1] * len(fields)
+    if not len(fields) == len(sizes) == len(types) == len(counts):
+        raise SceneFormatError(f'{path}: line {head["SIZE"][0]}: PCD FIELDS, SIZE, TYPE and '
+                               f'COUNT list different numbers of entries')
+    for name, size, kind in zip(fields, sizes, types):
+        if size not in PCD_SIZES.get(kind, ()):
+            raise SceneFormatError(f'{path}: line {head["TYPE"][0]}: PCD field {name[:20]!r} '
+                                   f'has TYPE {kind[:10]!r} and SIZE {size}, not a valid pair')
+    if not {'x', 'y', 'z'} <= set(fields):
+        raise SceneFormatError(f'{path}: line {head["FIELDS"][0]}: PCD fields lack x, y, z')
+    points = ints('POINTS', 0)[0]
+    if points == 0:
         raise SceneFormatError(f'{path}: PCD header declares no points')
+    width, height = ints('WIDTH', 1)[0], ints('HEIGHT', 1)[0]
+    if width * height != points:
+        raise SceneFormatError(f'{path}: line {head["POINTS"][0]}: PCD WIDTH x HEIGHT = '
+                               f'{width * height}, but POINTS = {points}')
+    number, encoding = head['DATA']
+    if len(encoding) != 1 or encoding[0] not in PCD_DATA:
+        raise SceneFormatError(f'{path}: line {number}: PCD DATA must be one of '
+                               f'{", ".join(PCD_DATA)}')
     if points * 6 > len(data):
         raise SceneFormatError(
             f'{path}: PCD header declares {points} points but the file has only {len(data)} '
             f'bytes (truncated?)')
+    return encoding[0], fields, counts, points, number, end
+
+
+def _ascii_rows(path, data, start, line, rows, width, what, exact):
+    """Parse ``rows`` lines of ``width`` numbers from data[start:], the first being ``line``.
+
+    open3d's ASCII readers take a malformed row silently (uninitialised or shifted values),
+    so ASCII bodies are read here. exact: no further (non-blank) row may follow.
+    Returns (rows, width) float64.
+    """
+    try:
+        text = data[start:].decode('ascii')
+    except UnicodeDecodeError as exc:
+        raise SceneFormatError(f'{path}: offset {start + exc.start}: non-ASCII byte in the '
+                               f'{what} data') from None
+    lines = text.split('\n')
+    tokens, got, k, last = [], 0, 0, line - 1
+    while got < rows and k < len(lines):
+        fields = lines[k].split()
+        if fields:
+            if len(fields) != width:
+                raise SceneFormatError(f'{path}: line {line + k}: expected {width} values for '
+                                       f'{what} {got}, found {len(fields)}')
+            tokens.extend(fields)
+            got, last = got + 1, line + k
+        k += 1
+    if got < rows:
+        raise SceneFormatError(f'{path}: line {last}: the header declares {rows} {what}s, the '
+                               f'file holds {got} (truncated?)')
+    if exact and any(rest.strip() for rest in lines[k:]):
+        extra = next(j for j in range(k, len(lines)) if lines[j].strip())
+        raise SceneFormatError(f'{path}: line {line + extra}: more {what}s than the header\'s '
+                               f'{rows}')
+    first = line
+    return _floats(path, tokens, lambda i: first + _row_line(lines, i // width)).reshape(rows,
+                                                                                       width)
+
+
+def _row_line(lines, row):
+    """Return the offset (in lines) of the row-th non-blank line."""
+    seen = -1
+    for k, text in enumerate(lines):
+        if text.split():
+            seen += 1
+            if seen == row:
+                return k
+    return len(lines) - 1
 
 
 def read_point_cloud(path):
-    """Read a PLY or PCD point cloud through open3d; return a Reconstruction without cameras."""
+    """Read a PLY or PCD point cloud; return a Reconstruction without cameras.
+
+    ASCII bodies are parsed here, strictly; binary ones by open3d, after the header checks.
+    """
     import open3d as o3d  # heavy; loaded only when a point cloud is read
 
     path = Path(path)
     data = _read_bytes(path)
     if not data.strip():
         raise SceneFormatError(f'{path}: empty file')
+    points = None
     if path.suffix.lower() == '.ply':
-        _check_ply_header(path, data)
+        fmt, vertices, props, vertex_first, end_line = _check_ply_header(path, data)
+        if fmt == 'ascii' and props is not None and vertex_first:
+            start = data.find(b'end_header')
+            start = data.find(b'\n', start) + 1 if b'\n' in data[start:] else len(data)
+            rows = _ascii_rows(path, data, start, end_line + 1, vertices, len(props), 'vertex',
+                               False)
+            points = rows[:, [props.index('x'), props.index('y'), props.index('z')]]
     else:
-        _check_pcd_header(path, data)
-    with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
-        cloud = o3d.io.read_point_cloud(str(path))
-    points = np.asarray(cloud.points, dtype=np.float64)
+        encoding, fields, counts, n, data_line, start = _check_pcd_header(path, data)
+        if encoding == 'ascii':
+            rows = _ascii_rows(path, data, start, data_line + 1, n, sum(counts), 'point', True)
+            offset = np.concatenate([[0], np.cumsum(counts)])
+            points = rows[:, [offset[fields.index(c)] for c in 'xyz']]
+    if points is None:
+        with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+            cloud = o3d.io.read_point_cloud(str(path))
+        points = np.asarray(cloud.points, dtype=np.float64)
     if len(points) == 0:
         raise SceneFormatError(f'{path}: no points could be read (malformed file?)')
     bad = np.flatnonzero(~np.isfinite(points).all(axis=1))
@@ -439,7 +571,11 @@ def read_pgm(path):
         vals = data[pos:].split()
         if len(vals) < w * h:
             raise SceneFormatError(f'{path}: PGM holds {len(vals)} pixels of {w * h}')
-        img = np.array(vals[:w * h], dtype=np.int64).clip(0, 255).astype(np.uint8).reshape(h, w)
+        try:
+            img = np.array([int(v) for v in vals[:w * h]], dtype=np.int64)
+        except ValueError:
+            raise SceneFormatError(f'{path}: ASCII PGM pixels must be integers') from None
+        img = img.clip(0, 255).astype(np.uint8).reshape(h, w)
     return img, maxval
 
 
@@ -489,6 +625,9 @@ def write_bundle(out, points, grid, occupancy, meta, cameras=None):
         (tmp / 'map.yaml').write_text(yaml.safe_dump(map_yaml(occupancy), sort_keys=False))
 
 
+NPY_ERRORS = (ValueError, OSError, SyntaxError, TypeError, tokenize.TokenError)
+
+
 def _load_npy(path, ncols):
     try:
         with open(path, 'rb') as f:
@@ -498,8 +637,9 @@ def _load_npy(path, ncols):
             shape, _, dtype = read(f)
     except FileNotFoundError:
         raise SceneFormatError(f'{path}: missing') from None
-    except (ValueError, OSError, SyntaxError) as exc:
-        raise SceneFormatError(f'{path}: not a .npy array ({exc})') from None
+    except NPY_ERRORS as exc:  # numpy parses the header with tokenize and ast
+        raise SceneFormatError(f'{path}: not a .npy array ({" ".join(str(exc).split())})') \
+            from None
     if len(shape) != 2 or shape[1] != ncols or dtype.kind != 'f':
         raise SceneFormatError(f'{path}: expected an (N, {ncols}) float array, found {shape} '
                                f'{dtype}')
@@ -508,13 +648,21 @@ def _load_npy(path, ncols):
         raise SceneFormatError(f'{path}: truncated: holds fewer than {shape[0]} rows')
     try:
         arr = np.load(path, allow_pickle=False)
-    except (ValueError, OSError) as exc:
-        raise SceneFormatError(f'{path}: cannot load ({exc})') from None
+    except NPY_ERRORS as exc:
+        raise SceneFormatError(f'{path}: cannot load ({" ".join(str(exc).split())})') from None
     arr = np.asarray(arr, dtype=np.float64)
     bad = np.flatnonzero(~np.isfinite(arr).all(axis=1))
     if len(bad):
         raise SceneFormatError(f'{path}: row {int(bad[0])}: non-finite values')
     return arr
+
+
+def _yaml_problem(exc):
+    """Return a one-line account of a YAML (or decoding) error, with its line when known."""
+    mark = getattr(exc, 'problem_mark', None)
+    problem = getattr(exc, 'problem', None) or str(exc)
+    where = f'line {mark.line + 1}, column {mark.column + 1}: ' if mark is not None else ''
+    return where + ' '.join(str(problem).split())
 
 
 def read_bundle_parts(folder):
@@ -528,7 +676,8 @@ def read_bundle_parts(folder):
     try:
         meta = yaml.safe_load((folder / 'scene.yaml').read_text())
     except (yaml.YAMLError, UnicodeDecodeError) as exc:
-        raise SceneFormatError(f'{folder / "scene.yaml"}: not valid YAML ({exc})') from None
+        raise SceneFormatError(f'{folder / "scene.yaml"}: not valid YAML ({_yaml_problem(exc)})') \
+            from None
     if not isinstance(meta, dict):
         raise SceneFormatError(f'{folder / "scene.yaml"}: expected a mapping')
     for key in ('voxel_size', 'origin', 'dims', 'metres_per_unit', 'source'):
@@ -541,7 +690,9 @@ def read_bundle_parts(folder):
         if len(origin) != 3 or len(dims) != 3 or not all(map(math.isfinite, origin + [size])):
             raise ValueError('origin and dims need 3 values')
         grid = VoxelGrid(tuple(origin), size, tuple(dims))
-    except (TypeError, ValueError) as exc:
+        if not float(meta['metres_per_unit']) > 0:
+            raise ValueError(f'metres_per_unit must be positive, got {meta["metres_per_unit"]!r}')
+    except (TypeError, ValueError, OverflowError) as exc:
         raise SceneFormatError(f'{folder / "scene.yaml"}: bad voxel grid ({exc})') from None
     points = _load_npy(folder / 'points.npy', 3)
     cameras = None
@@ -550,13 +701,20 @@ def read_bundle_parts(folder):
     try:
         mdoc = yaml.safe_load((folder / 'map.yaml').read_text())
         res = float(mdoc['resolution'])
-        morigin = mdoc['origin']
+        morigin = [float(v) for v in mdoc['origin']][:2]
+        image = mdoc.get('image', 'map.pgm')
+        if len(morigin) != 2 or not all(map(math.isfinite, morigin + [res])) or not res > 0 \
+                or not isinstance(image, str):
+            raise ValueError('origin needs finite x, y, resolution a positive number and image '
+                             'a file name')
         negate = int(mdoc.get('negate', 0))
         occ_t = float(mdoc.get('occupied_thresh', OCCUPIED_THRESH))
         free_t = float(mdoc.get('free_thresh', FREE_THRESH))
-    except (yaml.YAMLError, TypeError, KeyError, ValueError, UnicodeDecodeError) as exc:
-        raise SceneFormatError(f'{folder / "map.yaml"}: bad map_server YAML ({exc})') from None
-    img, _ = read_pgm(folder / mdoc.get('image', 'map.pgm'))
+    except (yaml.YAMLError, TypeError, KeyError, ValueError, OverflowError,
+            UnicodeDecodeError) as exc:
+        raise SceneFormatError(f'{folder / "map.yaml"}: bad map_server YAML '
+                               f'({_yaml_problem(exc)})') from None
+    img, _ = read_pgm(folder / image)
     if img.shape != (dims[1], dims[0]):
         raise SceneFormatError(
             f'{folder / "map.pgm"}: image is {img.shape[1]} x {img.shape[0]} cells, the voxel '

@@ -168,10 +168,11 @@ def synth_piazza(seed=0, density=18.0):
     for x in np.arange(-HALF_X + 5.0, HALF_X - 4.0, 8.0):
         pts.append(_cylinder(rng, (x, -HALF_Y + 2.0), 0.15, 0.0, 0.9, int(density * 0.8)))
         pts.append(_cylinder(rng, (x + 4.0, -HALF_Y + 5.0), 0.1, 0.0, 4.0, int(density * 1.2)))
-    # the pavement: a thin scatter of features
+    # the pavement: paving joints and stains give SfM a scatter of ground features (about a tenth
+    # of the points, enough for the ground estimate of a reconstruction to find the pavement)
     area = 4 * HALF_X * HALF_Y
     ground = rng.uniform([-HALF_X, -HALF_Y, 0.0], [HALF_X, HALF_Y, 0.0],
-                         (int(0.15 * density * area / 10), 3))
+                         (int(0.7 * density * area / 10), 3))
     pts.append(ground)
     points = np.vstack(pts)
     points = points + rng.normal(0.0, NOISE, points.shape)

@@ -1,0 +1,86 @@
+"""Plain helpers shared by the core tests: a BAL writer, small reconstructions, CLI capture.
+
+The BAL writer is the inverse of SPEC.md's reading of the format, written independently of
+viscover's reader: camera i's rotation R maps world to camera coordinates, its rows are the
+camera's x (right), y (image-up) and z (backwards: BAL cameras look along -z) axes in the world,
+and t = -R C for the centre C.
+"""
+
+from pathlib import Path
+import contextlib
+import io
+import time
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from viscover_ros import cli
+
+REPO = Path(__file__).resolve().parent.parent
+DATA = Path('/work/shared/data/bal')
+TRAFALGAR = DATA / 'trafalgar' / 'problem-21-11315-pre.txt.bz2'
+DUBROVNIK = DATA / 'dubrovnik' / 'problem-16-22106-pre.txt.bz2'
+
+
+def bal_rotation(up, forward):
+    """Return the world-to-camera rotation (3, 3) of a BAL camera with these unit axes."""
+    up = np.asarray(up, dtype=np.float64)
+    forward = np.asarray(forward, dtype=np.float64)
+    z_cam = -forward / np.linalg.norm(forward)
+    y_cam = up - (up @ z_cam) * z_cam
+    y_cam /= np.linalg.norm(y_cam)
+    x_cam = np.cross(y_cam, z_cam)
+    return np.stack([x_cam, y_cam, z_cam])
+
+
+def bal_text(points, centres, ups, forwards, n_obs=None, focal=500.0):
+    """Return a BAL problem (str) with these points (N, 3) and cameras (C, 3) x 3.
+
+    n_obs observation lines are written (camera k % C sees point k % N at a made-up pixel);
+    by default one per point.
+    """
+    points = np.asarray(points, dtype=np.float64)
+    centres = np.asarray(centres, dtype=np.float64).reshape(-1, 3)
+    nc, npt = len(centres), len(points)
+    n_obs = npt if n_obs is None else n_obs
+    out = [f'{nc} {npt} {n_obs}']
+    for k in range(n_obs):
+        out.append(f'{k % nc} {k % npt} {(-1) ** k * 12.25:.6e} {k * 0.5:.6e}')
+    for c, u, f in zip(centres, ups, forwards):
+        rot = bal_rotation(u, f)
+        rvec = Rotation.from_matrix(rot).as_rotvec()
+        t = -rot @ c
+        out.extend(repr(float(v)) for v in (*rvec, *t, focal, 0.0, 0.0))
+    out.extend(repr(float(v)) for v in points.ravel())
+    return '\n'.join(out) + '\n'
+
+
+def tiny_bal(rng, n_points=6, n_cameras=2, n_obs=4):
+    """Return a small valid BAL text and its (points, centres, ups, forwards)."""
+    points = rng.uniform(-5.0, 5.0, (n_points, 3))
+    centres = rng.uniform(-2.0, 2.0, (n_cameras, 3))
+    yaw = rng.uniform(0, 2 * np.pi, n_cameras)
+    forwards = np.column_stack([np.cos(yaw), np.sin(yaw), np.zeros(n_cameras)])
+    ups = np.tile([0.0, 0.0, 1.0], (n_cameras, 1))
+    return bal_text(points, centres, ups, forwards, n_obs), (points, centres, ups, forwards)
+
+
+def run_cli(argv):
+    """Run ``viscover`` in-process; return (exit status, stdout, stderr)."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            rc = cli.main([str(a) for a in argv])
+        except SystemExit as exc:  # argparse usage errors
+            rc = exc.code
+    return rc, out.getvalue(), err.getvalue()
+
+
+def wait_for(condition, timeout=10.0, period=0.005):
+    """Return True once ``condition()`` holds, False after ``timeout`` [s] (steady clock)."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if condition():
+            return True
+        time.sleep(period)
+    return bool(condition())

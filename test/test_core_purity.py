@@ -1,0 +1,67 @@
+"""The pure core never imports rclpy (nor anything of viscover's above it)."""
+
+import ast
+import pkgutil
+import subprocess
+import sys
+
+import viscover_ros.core
+from helpers import REPO
+
+CORE = REPO / 'viscover_ros' / 'core'
+
+
+def _modules():
+    return sorted(f'viscover_ros.core.{m.name}' for m in pkgutil.iter_modules([str(CORE)]))
+
+
+MODULES = _modules()
+
+
+def test_the_core_has_the_expected_modules():
+    assert list(viscover_ros.core.__path__) == [str(CORE)]
+    for name in ('params', 'scene', 'scene_io', 'visibility', 'descriptor', 'fusion', 'reward',
+                 'planner', 'episode', 'metrics', 'atomic'):
+        assert f'viscover_ros.core.{name}' in MODULES
+
+
+def test_importing_every_core_module_loads_no_rclpy():
+    code = ('import importlib, sys\n'
+            f'for name in {_modules()!r}:\n'
+            '    importlib.import_module(name)\n'
+            "bad = sorted(m for m in sys.modules if m == 'rclpy' or m.startswith('rclpy.')\n"
+            "             or m.startswith('rosidl') or m.startswith('viscover_interfaces'))\n"
+            "print(len(sys.modules), bad)\n"
+            'sys.exit(1 if bad else 0)\n')
+    proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          cwd=REPO, timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert proc.stdout.strip().endswith('[]')
+
+
+def _imports(path):
+    """Return the module names a source file imports (any depth, including inside functions)."""
+    tree = ast.parse(path.read_text(), filename=str(path))
+    names = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names += [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            names.append('.' * node.level + (node.module or ''))
+    return names
+
+
+def test_no_core_source_imports_rclpy_or_the_layers_above():
+    files = sorted(CORE.glob('*.py'))
+    assert {f'viscover_ros.core.{p.stem}' for p in files} - set(_modules()) == \
+        {'viscover_ros.core.__init__'}
+    for path in files:
+        for name in _imports(path):
+            top = name.split('.')[0]
+            assert top not in ('rclpy', 'rosidl_runtime_py', 'viscover_interfaces'), (path, name)
+            if top == 'viscover_ros':
+                assert name.startswith('viscover_ros.core'), (path, name)
+            assert not name.startswith('..'), (path, name)
+        # and no dynamic import spelled out in a string
+        text = path.read_text()
+        assert "import_module('rclpy" not in text and '__import__(' not in text, path
