@@ -12,6 +12,7 @@ at most 2^-33 ~ 1.2e-10 per observation, far below anything the metrics report.
 import numpy as np
 
 FIXED_ONE = 2**32  # fixed-point unit of the psi sums
+INCREMENTAL_SHARE = 0.25  # update the cached gain in place while fewer voxels than this changed
 
 
 def to_fixed(psi):
@@ -29,15 +30,23 @@ class CoverageMap:
         self.seen_empty = np.zeros(self.n_voxels, dtype=bool)
         self.observations = 0
         self.version = 0  # bumped by every change; caches of derived fields key on it
-        self._gain = None
+        self._gain = None  # (lim_cov, version, (V,) float64) of the last gain computed
+        self._touched = []  # voxel ids fused since then ...
+        self._touched_count = 0
+        self._touched_version = -1  # ... a complete account up to this version
 
     def fuse(self, obs):
         """Fuse one Observation (eq. 9). Its ``full`` ids must be unique (they are, sorted)."""
+        tracked = self._touched_version == self.version
         self.n[obs.full] += 1
         self.sum_fixed[obs.full] += to_fixed(obs.psi)
         self.seen_empty[obs.empty] = True
         self.observations += 1
         self.version += 1
+        if tracked:
+            self._touched += [obs.full, obs.empty]
+            self._touched_count += len(obs.full) + len(obs.empty)
+            self._touched_version = self.version
 
     def merge(self, other):
         """Fuse every observation of another map into this one (the union of two teams' maps)."""
@@ -84,14 +93,33 @@ class CoverageMap:
         """Return delta_k (V,) float64 = |psi_hat_k - psi^P_k| / (n_k + 1) (eq. 13).
 
         psi_hat is 0 on E and lim_cov elsewhere, so an unseen voxel gains lim_cov and one known
-        to be empty gains 0. Cached until the map changes.
+        to be empty gains 0. Cached until the map changes; after a few fusions only the voxels
+        they touched are recomputed (into a fresh array: one handed out is never changed), so
+        a decision after each observation does not pay for the whole grid. Any other change
+        (merge, or the arrays edited with a version bump) recomputes everything.
         """
-        key = (self.version, float(lim_cov))
-        if self._gain is None or self._gain[0] != key:
-            psi_hat = np.where(self.empty, 0.0, lim_cov)
-            g = np.abs(psi_hat - self.psi()) / (self.n + 1.0)
-            self._gain = (key, g)
-        return self._gain[1]
+        lim = float(lim_cov)
+        cached = self._gain
+        if cached is not None and cached[0] == lim:
+            if cached[1] == self.version:
+                return cached[2]
+            if (self._touched_version == self.version
+                    and self._touched_count <= INCREMENTAL_SHARE * self.n_voxels):
+                g = cached[2].copy()
+                if self._touched_count:
+                    ids = np.concatenate(self._touched)
+                    g[ids] = _gain_of(self.n[ids], self.sum_fixed[ids], self.seen_empty[ids], lim)
+                self._remember(lim, g)
+                return g
+        g = _gain_of(self.n, self.sum_fixed, self.seen_empty, lim)
+        self._remember(lim, g)
+        return g
+
+    def _remember(self, lim, g):
+        self._gain = (lim, self.version, g)
+        self._touched = []
+        self._touched_count = 0
+        self._touched_version = self.version
 
     def counts(self):
         """Return (observed |F u E|, full |F|, empty |E|)."""
@@ -121,3 +149,24 @@ class CoverageMap:
         out.observations = int(arrays['observations'])
         out.version = 1
         return out
+
+
+def _gain_of(n, sum_fixed, seen_empty, lim_cov):
+    """Return delta_k of voxels with these n (K,), sums (K,) and seen-empty flags (K,).
+
+    The one formula of eq. 13, so that a full and an incremental update agree bit for bit;
+    worked in place, as it runs over every voxel of large grids.
+    """
+    nf = n.astype(np.float64)
+    out = nf * FIXED_ONE
+    with np.errstate(divide='ignore', invalid='ignore'):
+        np.divide(sum_fixed, out, out=out)  # psi^P, NaN where n = 0
+    unseen = n == 0
+    out[unseen] = 0.0
+    psi_hat = np.full(len(out), float(lim_cov))
+    psi_hat[unseen & seen_empty] = 0.0
+    np.subtract(psi_hat, out, out=out)
+    np.abs(out, out=out)
+    nf += 1.0
+    out /= nf
+    return out

@@ -33,6 +33,23 @@ class Decision:
     candidates: int
 
 
+TIE_TOLERANCE = 1e-9  # utilities within this fraction of the largest are a tie
+
+
+def argmax_ties(util):
+    """Return the flat index of the largest utility, the first (in C order) among ties.
+
+    Utilities within TIE_TOLERANCE of the largest |utility| count as equal: the FFT rewards
+    carry ~1e-13 relative rounding that may differ between processes (SIMD alignment), and
+    symmetric views (unseen space to the left and to the right) tie exactly in theory, so
+    without this the choice among them would not be reproducible.
+    """
+    finite = np.isfinite(util)
+    scale = TIE_TOLERANCE * max(1.0, float(np.abs(util[finite]).max()))
+    best = float(util[finite].max())
+    return int(np.flatnonzero((util >= best - scale) & finite)[0])
+
+
 def nearest_heading(yaw):
     """Return the index in Theta of the principal heading nearest to ``yaw`` [rad]."""
     return int(np.round(float(wrap(yaw)) / (2 * np.pi / N_HEADINGS))) % N_HEADINGS
@@ -58,13 +75,20 @@ class Planner:
         self.rotation_cost = float(params['rotation_cost'])
 
     def window(self, pose):
-        """Return the candidate window (i0, j0, wx, wy) of cells for a robot at pose."""
+        """Return the candidate window (i0, j0, wx, wy) of cells for a robot at pose.
+
+        The local grid centred on the robot (or the whole map), clipped to the grid: a cell
+        outside it is never a candidate, and the rewards of fewer cells cost less. Clipping
+        keeps the C order of the cells, so ties and the random strategy pick as before.
+        """
         nx, ny = self.grid.dims[:2]
         if self.whole_map or (self.local_cells >= 2 * nx and self.local_cells >= 2 * ny):
             return 0, 0, nx, ny
         c = self.nav.cell_of(pose[:2])
         h = self.local_cells // 2
-        return int(c[0]) - h, int(c[1]) - h, self.local_cells, self.local_cells
+        i0, i1 = max(int(c[0]) - h, 0), min(int(c[0]) + h + 1, nx)
+        j0, j1 = max(int(c[1]) - h, 0), min(int(c[1]) + h + 1, ny)
+        return i0, j0, max(i1 - i0, 0), max(j1 - j0, 0)
 
     def valid_cells(self, pose, window, excluded=()):
         """Return (wx, wy) bool: window cells that are free, reachable and not excluded."""
@@ -107,6 +131,8 @@ class Planner:
         pose = np.asarray(pose, dtype=np.float64)
         window = self.window(pose)
         i0, j0, wx, wy = window
+        if wx == 0 or wy == 0:
+            return None
         valid = np.broadcast_to(self.valid_cells(pose, window, excluded),
                                 (N_HEADINGS, wx, wy)).copy()
         own = self.nav.cell_of(pose[:2]) - (i0, j0)
@@ -124,7 +150,7 @@ class Planner:
         else:
             rewards = self.engine.fields(gain, window)
             util = np.where(valid, self.alpha * rewards - cost, -np.inf)
-            h, a, b = np.unravel_index(int(np.argmax(util)), util.shape)
+            h, a, b = np.unravel_index(argmax_ties(util), util.shape)
             reward = float(rewards[h, a, b])
         ci, cj = int(a + i0), int(b + j0)
         x, y = self.grid.cell_centre(ci, cj)

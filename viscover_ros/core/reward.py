@@ -74,12 +74,17 @@ class RewardEngine:
     def _mask_spectra(self, shape):
         """Return (re, im) (4, L, Q) float64 of rfft2 of headings 0..3's masks, cached by shape."""
         if shape not in self._spectra:
-            m = self.stencils.masks[:N_HEADINGS // 2].astype(np.float64)
-            spec = sfft.rfft2(m, s=shape, axes=(2, 3), workers=-1)
-            q = spec.shape[2] * spec.shape[3]
-            re = np.ascontiguousarray(spec.real.reshape(4, len(self.stencils.layers), q))
-            im = np.ascontiguousarray(spec.imag.reshape(4, len(self.stencils.layers), q))
-            self._spectra[shape] = (re, im, spec.shape[2:])
+            n_layers = len(self.stencils.layers)
+            spec_shape = (shape[0], shape[1] // 2 + 1)
+            q = spec_shape[0] * spec_shape[1]
+            re = np.empty((N_HEADINGS // 2, n_layers, q))
+            im = np.empty((N_HEADINGS // 2, n_layers, q))
+            for h in range(N_HEADINGS // 2):  # one heading at a time: no (4, L, Q) complex copy
+                m = self.stencils.masks[h].astype(np.float64)
+                spec = sfft.rfft2(m, s=shape, axes=(1, 2), workers=-1).reshape(n_layers, q)
+                re[h] = spec.real
+                im[h] = spec.imag
+            self._spectra[shape] = (re, im, spec_shape)
         return self._spectra[shape]
 
     def cache_bytes(self):
@@ -92,6 +97,10 @@ class RewardEngine:
         gain: (V,) float64, the per-voxel delta_k of eq. 13 (flat, C-order over the grid dims).
         window None means the whole grid. Cells of the window outside the grid get rewards too
         (of a camera placed there); callers only read free cells.
+
+        Only the gains inside the grid are transformed, and the transform is circular: it
+        needs no zero padding beyond what keeps wrapped-around terms on zeros, which is one
+        stencil radius on a side where the grid ends (the whole map: nx + R, not nx + 2R).
         """
         nx, ny, nz = self.grid.dims
         if window is None:
@@ -102,30 +111,43 @@ class RewardEngine:
         out = np.zeros((N_HEADINGS, wx, wy))
         if len(layers) == 0:
             return out
+        # the grid cells whose gains reach the window: [a0, a1) x [b0, b1)
+        a0, a1 = max(i0 - r, 0), min(i0 + wx + r, nx)
+        b0, b1 = max(j0 - r, 0), min(j0 + wy + r, ny)
+        if a1 <= a0 or b1 <= b0:
+            return out
+        shape = (_circular_size(i0, wx, r, a0, a1), _circular_size(j0, wy, r, b0, b1))
         g3 = np.asarray(gain, dtype=np.float64).reshape(nx, ny, nz)
-        cx, cy = wx + 2 * r, wy + 2 * r
-        crop = np.zeros((len(layers), cx, cy))
-        a0, b0 = i0 - r, j0 - r  # grid index of crop[.., 0, 0]
-        sa, ea = max(a0, 0), min(a0 + cx, nx)
-        sb, eb = max(b0, 0), min(b0 + cy, ny)
-        if sa < ea and sb < eb:
-            crop[:, sa - a0:ea - a0, sb - b0:eb - b0] = \
-                np.moveaxis(g3[sa:ea, sb:eb][:, :, layers], 2, 0)
-        shape = (sfft.next_fast_len(cx, real=True), sfft.next_fast_len(cy, real=True))
+        l0, l1 = int(layers[0]), int(layers[-1]) + 1
+        if l1 - l0 == len(layers):  # the visible layers are a contiguous range (they are)
+            block = g3[a0:a1, b0:b1, l0:l1]
+        else:
+            block = g3[a0:a1, b0:b1][:, :, layers]
+        crop = np.ascontiguousarray(np.moveaxis(block, 2, 0))
         mre, mim, spec_shape = self._mask_spectra(shape)
         gs = sfft.rfft2(crop, s=shape, axes=(1, 2), workers=-1).reshape(len(layers), -1)
-        gre, gim = gs.real, gs.imag
+        del crop
+        gre = np.ascontiguousarray(gs.real)  # einsum runs faster on contiguous operands
+        gim = np.ascontiguousarray(gs.imag)
+        del gs
         # sum over layers of G * X (convolution) and G * conj(X) (correlation), in real parts
         p1 = np.einsum('kq,hkq->hq', gre, mre)
         p2 = np.einsum('kq,hkq->hq', gim, mim)
         p3 = np.einsum('kq,hkq->hq', gre, mim)
         p4 = np.einsum('kq,hkq->hq', gim, mre)
+        del gre, gim
+        ci, cj = np.arange(i0, i0 + wx), np.arange(j0, j0 + wy)
+        # cell i reads the correlation at i - R - a0 and the convolution at i + R - a0 (mod S)
         corr = ((p1 + p2) + 1j * (p4 - p3)).reshape((4,) + spec_shape)
-        conv = ((p1 - p2) + 1j * (p3 + p4)).reshape((4,) + spec_shape)
         rc = sfft.irfft2(corr, s=shape, axes=(1, 2), workers=-1)
+        del corr
+        xs, ys = (ci - r - a0) % shape[0], (cj - r - b0) % shape[1]
+        out[:4] = rc[:, xs[:, None], ys[None, :]]
+        del rc
+        conv = ((p1 - p2) + 1j * (p3 + p4)).reshape((4,) + spec_shape)
         rv = sfft.irfft2(conv, s=shape, axes=(1, 2), workers=-1)
-        out[:4] = rc[:, :wx, :wy]
-        out[4:] = rv[:, 2 * r:2 * r + wx, 2 * r:2 * r + wy]
+        xs, ys = (ci + r - a0) % shape[0], (cj + r - b0) % shape[1]
+        out[4:] = rv[:, xs[:, None], ys[None, :]]
         return out
 
     def reward_at(self, gain, cell, h):
@@ -134,3 +156,16 @@ class RewardEngine:
         idx = off + np.array([cell[0], cell[1], 0])
         ok = self.grid.inside(idx)
         return float(np.asarray(gain)[self.grid.flat(idx[ok])].sum())
+
+
+def _circular_size(i0, w, r, a0, a1):
+    """Return the FFT length for window cells [i0, i0 + w) over grid data [a0, a1), radius r.
+
+    Terms reach data indices i - a0 + [-r, r]. Those past the right end must not wrap
+    (length >= i0 + w + r - a0), and those left of the data, r - (i0 - a0) at most, wrap onto
+    the zeros after it (length >= a1 - a0 + that). The length may be below the stencil's
+    2r + 1: rfft2 then crops the masks, and every offset it drops reaches past the data.
+    """
+    left = max(r - (i0 - a0), 0)
+    need = max(i0 + w + r - a0, a1 - a0 + left)
+    return sfft.next_fast_len(need, real=True)
