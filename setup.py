@@ -24,6 +24,11 @@ setup(
     entry_points={
         'console_scripts': [
             'viscover = viscover_ros.cli:main',
+            'coverage_controller = viscover_ros.nodes.coverage_controller:main',
+            'camera_sim = viscover_ros.nodes.camera_sim:main',
+            'diffdrive_sim = viscover_ros.nodes.diffdrive_sim:main',
+            'explorer = viscover_ros.nodes.explorer:main',
+            'recorder = viscover_ros.nodes.recorder:main',
         ],
     },
 )

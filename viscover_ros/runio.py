@@ -72,8 +72,9 @@ def summary_lines(metrics):
     ]
     for r in m['per_robot']:
         lines.append(f"  robot {r['robot']}: {r['distance_m']:.1f} m, {r['moves']} moves, "
-                     f"{r['rotations']} rotations, {r['observations']} observations, "
-                     f"stopped: {r['stopped'] or 'running'}")
+                     f"{r['rotations']} rotations, {r['observations']} observations; "
+                     + (f"stopped: {r['stopped']}" if r.get('stopped') else
+                        'lost' if r.get('lost') else ''))
     return lines
 
 

@@ -11,7 +11,11 @@ float64 coverage_deviation        # |mean_coverage - LimCov|
 uint32 rotations
 uint32 observations_fused
 uint32 observations_dropped       # malformed, empty, non-finite, unknown robot, outside the scene
+uint32 observations_missed        # gaps in the robots' step counters: sent but never received
 uint32 points_dropped             # points removed from accepted observations (outside the grid)
 uint32 requests
 uint32 requests_rejected
+float64 fusion_lag_max_s          # largest (receive time - stamp) of the observations fused since the last stats
+float64 fused_points_per_s        # points fused per second since the last stats
+uint32 restored_observations      # observations restored from the checkpoint at start (0: fresh start)
 RobotStats[] robots

@@ -7,6 +7,7 @@ uint8 ABORTED=4                   # bumped, battery spent, or preempted
 std_msgs/Header header
 uint8 status
 string message
+bool arrived                      # the robot stopped at the end of a motion (reached, bumped, battery); false when preempted or rejected
 uint32 goal_seq                   # how many goals this robot has received
 geometry_msgs/PoseStamped goal
 geometry_msgs/Pose pose           # true pose (map frame) when the status was published

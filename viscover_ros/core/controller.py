@@ -68,6 +68,7 @@ class CoverageController:
                     if self.strategy == 'uncoordinated' else {})
         self.records = {r: RobotRecord() for r in self.robot_ids}
         self.reservations = {}
+        self.positions = {}  # robot -> its cell when last heard of (coordinated_plus)
         self.rngs = {r: generator(params['seed'], STREAM_RANDOM, r) for r in self.robot_ids}
         self.occluder = None
         if params['occlusion']:
@@ -100,6 +101,7 @@ class CoverageController:
         rec.last_seen = now
         rec.lost = False
         self.reservations.pop(robot, None)
+        self.positions[robot] = tuple(int(v) for v in self.grid.cell_of(np.asarray(pose[:2])))
         return obs
 
     def gain_for(self, robot, now=0.0):
@@ -133,7 +135,10 @@ class CoverageController:
         rec.lost = False
         excluded = set(rec.blacklist)
         if self.strategy == 'coordinated_plus':
+            # never send two robots to one cell: not where another is going, nor where it is
+            self.positions[robot] = tuple(int(v) for v in self.grid.cell_of(np.asarray(pose[:2])))
             excluded |= {res.cell for r, res in self.reservations.items() if r != robot}
+            excluded |= {cell for r, cell in self.positions.items() if r != robot}
         rng = self.rngs[robot] if self.strategy == 'random' else None
         decision = self.planner.decide(self.gain_for(robot, now), pose, tuple(excluded), rng)
         if decision is not None and self.strategy == 'coordinated_plus':
@@ -153,3 +158,4 @@ class CoverageController:
         rec = self.record(robot)
         rec.lost = True
         self.reservations.pop(robot, None)
+        self.positions.pop(robot, None)

@@ -118,15 +118,20 @@ class Kinematics:
 class MoveResult:
     """The outcome of driving a route.
 
-    poses: (K, 3) true poses (x, y, yaw) after each turn and translation, start first;
-    times: (K,) [s] and travelled: (K,) [m] since the start of the move at each pose;
-    distance [m] and turning [rad] actually travelled; duration [s]; reached: False when the
-    robot bumped or ran out of battery (``reason``).
+    poses: (K, 3) true poses (x, y, yaw) at each keyframe, start first; between two keyframes
+    the robot either turns in place or drives straight. times: (K,) [s] and travelled: (K,) [m]
+    since the start of the move; turned: (K,) [rad] turning since the start;
+    odometry: (K - 1, 2) what the wheel encoders report for each segment (turn [rad],
+    forward [m]): the commanded amounts, scaled to the part executed, so dead reckoning drifts
+    from the truth by the noise. distance [m] and turning [rad] actually
+    travelled; duration [s]; reached: False when the robot bumped or ran out of battery.
     """
 
     poses: np.ndarray
     times: np.ndarray
     travelled: np.ndarray
+    turned: np.ndarray
+    odometry: np.ndarray
     distance: float
     turning: float
     duration: float
@@ -146,27 +151,38 @@ def drive(nav, route, start, goal_yaw, noise, kin, rng, battery):
     only when noise is on); battery: distance [m] left. Returns a MoveResult.
     """
     x, y, th = float(start[0]), float(start[1]), float(start[2])
-    poses = [(x, y, th)]
-    times = [0.0]
-    travelled = [0.0]
+    poses, times, travelled, turned, odometry = [(x, y, th)], [0.0], [0.0], [0.0], []
     dist = turn = dur = 0.0
     reached, reason = True, ''
-    n_legs = len(route) - 1
-    for leg in range(max(n_legs, 1)):
-        last = leg == max(n_legs, 1) - 1
-        if n_legs >= 1:
+
+    def turn_by(angle, commanded, target=None):
+        nonlocal th, turn, dur
+        new = float(wrap(target)) if target is not None else float(wrap(th + angle))
+        if new == th:
+            return
+        th = new
+        turn += abs(angle)
+        dur += kin.turn_time(angle)
+        poses.append((x, y, th))
+        times.append(dur)
+        travelled.append(dist)
+        turned.append(turn)
+        odometry.append((commanded, 0.0))
+
+    n_legs = max(len(route) - 1, 1)
+    for leg in range(n_legs):
+        last = leg == n_legs - 1
+        if len(route) > 1:
             wx, wy = route[leg + 1]
-            dx, dy = wx - x, wy - y
-            trans = math.hypot(dx, dy)
-            rot1 = float(wrap(math.atan2(dy, dx) - th)) if trans > EPS else 0.0
+            trans = math.hypot(wx - x, wy - y)
+            rot1 = float(wrap(math.atan2(wy - y, wx - x) - th)) if trans > EPS else 0.0
         else:
             trans, rot1 = 0.0, 0.0
         rot2 = float(wrap(goal_yaw - (th + rot1))) if last else 0.0
-        r1, tr, r2 = noise.sample(rot1, trans, rot2, rng)
-        th = float(wrap(th + r1))
-        turn += abs(r1)
-        dur += kin.turn_time(r1)
-        if tr > 0:
+        r1, tr_noisy, r2 = noise.sample(rot1, trans, rot2, rng)
+        turn_by(r1, rot1)
+        if tr_noisy > 0:
+            tr = tr_noisy
             if tr > battery - dist:
                 tr = max(0.0, battery - dist)
                 reached, reason = False, 'battery'
@@ -182,23 +198,20 @@ def drive(nav, route, start, goal_yaw, noise, kin, rng, battery):
                 reached, reason = False, 'bumped'
             elif tr == trans:  # no noise: land exactly on the waypoint, free of rounding
                 ex, ey = float(wx), float(wy)
-            x, y = ex, ey
-            dist += tr
-            dur += kin.drive_time(tr)
-        poses.append((x, y, th))
-        times.append(dur)
-        travelled.append(dist)
+            if tr > 0:
+                x, y = ex, ey
+                dist += tr
+                dur += kin.drive_time(tr)
+                poses.append((x, y, th))
+                times.append(dur)
+                travelled.append(dist)
+                turned.append(turn)
+                odometry.append((0.0, trans * tr / tr_noisy))
         if not reached:
             break
         if last:
             # without noise, end exactly at the goal heading, free of rounding
-            th_end = float(wrap(goal_yaw)) if r2 == rot2 else float(wrap(th + r2))
-            if th_end != th:
-                th = th_end
-                turn += abs(r2)
-                dur += kin.turn_time(r2)
-                poses.append((x, y, th))
-                times.append(dur)
-                travelled.append(dist)
-    return MoveResult(np.array(poses), np.array(times), np.array(travelled), dist, turn, dur,
+            turn_by(r2, rot2, goal_yaw if r2 == rot2 else None)
+    return MoveResult(np.array(poses), np.array(times), np.array(travelled), np.array(turned),
+                      np.array(odometry, dtype=np.float64).reshape(-1, 2), dist, turn, dur,
                       reached, reason)

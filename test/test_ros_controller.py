@@ -1,0 +1,213 @@
+"""The coverage_controller node as a client sees it: real processes, real DDS on loopback.
+
+The client code here uses only what the README documents: the service /coverage/next_goal
+(viscover_interfaces/srv/NextGoal), the topic /observations (viscover_interfaces/msg/Observation,
+reliable) and /coverage/stats (viscover_interfaces/msg/CoverageStats).
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from ros_helpers import call, domain_id, PIAZZA, Processes, requires_ros, ros_context, spin_until
+
+pytestmark = [pytest.mark.ros, requires_ros]
+
+ROBOTS = 2
+
+
+@pytest.fixture(scope='module')
+def scene():
+    from viscover_ros.core.scene import Scene
+
+    return Scene.load(PIAZZA)
+
+
+@pytest.fixture(scope='module')
+def controller(tmp_path_factory):
+    """A coverage_controller process for 2 robots on the piazza; yields (domain, process)."""
+    tmp = tmp_path_factory.mktemp('controller')
+    params = tmp / 'params.yaml'
+    params.write_text(f'/**:\n  ros__parameters:\n    scene: {PIAZZA}\n    robots: {ROBOTS}\n'
+                      f'/**/coverage_controller:\n  ros__parameters:\n    stats_period: 0.2\n'
+                      f'    observation_wait: 0.5\n')
+    domain = domain_id()
+    procs = Processes(domain, tmp)
+    proc = procs.start('viscover_ros.nodes.coverage_controller', '--params-file', str(params))
+    yield domain, proc
+    status = procs.stop(proc)
+    procs.close()
+    assert status == 0, f'controller did not stop cleanly: {proc.log_path.read_text()[-2000:]}'
+
+
+def request(robot, x, y, yaw, frame='map'):
+    from viscover_interfaces.srv import NextGoal
+
+    from viscover_ros import convert
+
+    req = NextGoal.Request()
+    req.robot_id = robot
+    from builtin_interfaces.msg import Time
+
+    req.pose = convert.pose_stamped(x, y, yaw, frame, Time())
+    return req
+
+
+def start_pose(scene, robot=0):
+    from viscover_ros.core.episode import start_poses
+
+    return start_poses(scene, ROBOTS, 10.0, 0)[robot]
+
+
+def test_next_goal_is_a_reachable_free_cell(controller, scene):
+    from viscover_interfaces.srv import NextGoal
+
+    from viscover_ros.core.navigation import Navigator
+
+    domain, proc = controller
+    x, y, yaw = start_pose(scene)
+    with ros_context(domain) as (_, node, ex):
+        client = node.create_client(NextGoal, '/coverage/next_goal')
+        resp = call(ex, client, request(0, x, y, yaw))
+    assert resp.success, resp.message
+    assert resp.goal.header.frame_id == 'map'
+    gx, gy = resp.goal.pose.position.x, resp.goal.pose.position.y
+    nav = Navigator(scene.occupancy)
+    assert nav.is_free_xy((gx, gy))
+    assert nav.route((x, y), (gx, gy)) is not None
+    q = resp.goal.pose.orientation
+    gyaw = 2 * math.atan2(q.z, q.w)
+    k = gyaw / (math.pi / 4)
+    assert abs(k - round(k)) < 1e-9, 'goal heading is one of the 8 principal angles'
+    assert resp.reward > 0 and resp.candidates > 0
+    assert resp.utility == pytest.approx(15.0 * resp.reward - resp.move_cost)
+    assert proc.poll() is None
+
+
+def test_unknown_robot_is_refused_and_service_goes_on(controller, scene):
+    from viscover_interfaces.srv import NextGoal
+
+    domain, proc = controller
+    x, y, yaw = start_pose(scene)
+    with ros_context(domain) as (_, node, ex):
+        client = node.create_client(NextGoal, '/coverage/next_goal')
+        bad = call(ex, client, request(7, x, y, yaw))
+        assert not bad.success
+        assert 'unknown robot' in bad.message and '7' in bad.message
+        off_map = call(ex, client, request(1, 1e4, 1e4, 0.0))
+        assert not off_map.success and 'free cell' in off_map.message
+        good = call(ex, client, request(1, x, y, yaw))
+    assert good.success, good.message
+    assert proc.poll() is None
+
+
+def _observation(robot, step, pose, xyz, index, stamp=None):
+    from viscover_interfaces.msg import Observation
+
+    from viscover_ros import convert
+
+    msg = Observation()
+    msg.header.frame_id = 'map'
+    if stamp is not None:
+        msg.header.stamp = stamp
+    msg.robot_id = robot
+    msg.step = step
+    msg.camera_pose = convert.pose_msg(*pose)
+    msg.points = convert.points_cloud(xyz, index, 'map', msg.header.stamp)
+    return msg
+
+
+def test_bad_observations_are_dropped_counted_and_service_goes_on(controller, scene):
+    from builtin_interfaces.msg import Time
+    from sensor_msgs.msg import PointCloud2, PointField
+
+    from viscover_interfaces.msg import CoverageStats, Observation
+    from viscover_interfaces.srv import NextGoal
+
+    from viscover_ros.core.visibility import Camera, PointVisibility
+    from viscover_ros.nodes.common import OBSERVATIONS
+
+    domain, proc = controller
+    pose = start_pose(scene, 1)
+    vis = PointVisibility(scene.points, Camera())
+    idx = vis.visible(pose)
+    assert len(idx) > 10
+    pts = scene.points[idx]
+
+    bad = []
+    nan = pts.copy()
+    nan[0, 0] = np.nan
+    bad.append(_observation(1, 100, pose, nan, idx))
+    inf = pts.copy()
+    inf[1, 2] = np.inf
+    bad.append(_observation(1, 101, pose, inf, idx))
+    empty = Observation(robot_id=1, step=102)
+    empty.camera_pose.orientation.w = 1.0
+    empty.points = PointCloud2()  # no fields, no points
+    bad.append(empty)
+    far = _observation(1, 103, pose, pts + 1e4, np.full(len(pts), -1))
+    bad.append(far)
+    fields = _observation(1, 104, pose, pts, idx)
+    fields.points.fields = [PointField(name=n, offset=4 * k, datatype=PointField.FLOAT32,
+                                       count=1) for k, n in enumerate('abc')]
+    bad.append(fields)
+    step = _observation(1, 105, pose, pts, idx)
+    step.points.point_step = 4  # fields at offsets 4..12 no longer fit
+    bad.append(step)
+    quat = _observation(1, 106, pose, pts, idx)
+    quat.camera_pose.orientation.w = 2.0
+    bad.append(quat)
+    unknown = _observation(9, 0, pose, pts, idx)
+    bad.append(unknown)
+    future = _observation(1, 107, pose, pts, idx, Time(sec=2**31 - 1))
+    bad.append(future)
+    good = _observation(1, 0, pose, pts, idx)
+    again = _observation(1, 0, pose, pts, idx)  # the same step twice: a duplicate
+
+    stats = []
+    with ros_context(domain) as (_, node, ex):
+        pub = node.create_publisher(Observation, '/observations', OBSERVATIONS)
+        node.create_subscription(CoverageStats, '/coverage/stats', stats.append, 10)
+        assert spin_until(ex, lambda: pub.get_subscription_count() > 0, 20.0)
+        assert spin_until(ex, lambda: stats, 20.0), 'no /coverage/stats'
+        before = stats[-1]
+        for msg in bad + [good, again]:
+            pub.publish(msg)
+        want_dropped = before.observations_dropped + len(bad) + 1
+        assert spin_until(ex, lambda: stats[-1].observations_dropped >= want_dropped
+                          and stats[-1].observations_fused >= before.observations_fused + 1,
+                          20.0), f'stats: {stats[-1]}'
+        last = stats[-1]
+        assert last.observations_dropped == want_dropped
+        assert last.observations_fused == before.observations_fused + 1
+        assert last.voxels_full > before.voxels_full
+        client = node.create_client(NextGoal, '/coverage/next_goal')
+        resp = call(ex, client, request(1, *pose))
+    assert resp.success, resp.message
+    assert proc.poll() is None, 'the controller died on a bad message'
+    log = proc.log_path.read_text()
+    for reason in ('malformed', 'empty', 'outside_scene', 'unknown_robot', 'duplicate'):
+        assert f'observation dropped ({reason})' in log
+
+
+@pytest.mark.parametrize('override, word', [('alpha: -1.0', 'alpha'),
+                                            ('fov_deg: 200.0', 'fov_deg'),
+                                            ('alhpa: 3.0', 'alhpa'),
+                                            ('local_grid_cells: 2.5', 'local_grid_cells')])
+def test_bad_parameters_are_refused_at_start(tmp_path, override, word):
+    import subprocess
+    import sys
+
+    from viscover_ros.launcher import ros_env
+
+    params = tmp_path / 'p.yaml'
+    params.write_text(f'/**:\n  ros__parameters:\n    scene: {PIAZZA}\n'
+                      f'/**/coverage_controller:\n  ros__parameters:\n    {override}\n')
+    done = subprocess.run([sys.executable, '-m', 'viscover_ros.nodes.coverage_controller',
+                           '--ros-args', '--params-file', str(params)],
+                          env=ros_env(domain_id()), capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2
+    lines = [ln for ln in done.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, done.stderr
+    assert word in lines[0] and 'Traceback' not in done.stderr

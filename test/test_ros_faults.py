@@ -1,0 +1,183 @@
+"""Faults injected for real into a running ROS 2 graph: killed robots, a killed controller, a
+killed recorder, unreachable goals and a frozen robot. Each run is short (sim_rate 20)."""
+
+import csv
+import json
+import signal
+import subprocess
+import sys
+
+import numpy as np
+import psutil
+import pytest
+
+from ros_helpers import domain_id, PIAZZA, requires_ros, wait_for
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow, requires_ros]
+
+
+class Launch:
+    """`viscover launch` running in the background."""
+
+    def __init__(self, run, *args):
+        self.run = run
+        argv = [sys.executable, '-m', 'viscover_ros.cli', 'launch', '--scene', str(PIAZZA),
+                '--domain-id', str(domain_id()), '--rate', '20', *args]
+        self.out = open(run.parent / f'{run.name}.stdout', 'w+')
+        self.proc = subprocess.Popen(argv, stdout=self.out, stderr=subprocess.STDOUT, text=True)
+
+    def rows(self):
+        path = self.run / 'observations.csv'
+        if not path.exists():
+            return []
+        with open(path, newline='') as f:
+            return list(csv.DictReader(f))
+
+    def children(self, needle):
+        """Return the node processes of this run whose command line contains ``needle``."""
+        out = []
+        for p in psutil.process_iter(['cmdline']):
+            cmd = ' '.join(p.info['cmdline'] or [])
+            if str(self.run) in cmd and needle in cmd and 'viscover_ros.cli' not in cmd:
+                out.append(p)
+        return out
+
+    def kill(self, needle):
+        procs = self.children(needle)
+        assert procs, f'no process matching {needle!r}'
+        for p in procs:
+            p.send_signal(signal.SIGKILL)
+        return procs
+
+    def finish(self, timeout=240):
+        try:
+            self.proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.send_signal(signal.SIGINT)
+            self.proc.wait(30)
+            raise
+        self.out.seek(0)
+        text = self.out.read()
+        left = self.children('viscover_ros')
+        assert not left, f'processes left behind: {[p.cmdline() for p in left]}'
+        return self.proc.returncode, text
+
+    def metrics(self):
+        return json.loads((self.run / 'metrics.json').read_text())
+
+
+def last_stats(bag):
+    from rosbags.highlevel import AnyReader
+
+    from viscover_ros.nodes.recorder import typestore
+
+    with AnyReader([bag], default_typestore=typestore()) as reader:
+        conns = [c for c in reader.connections if c.topic == '/coverage/stats']
+        msgs = [reader.deserialize(raw, c.msgtype)
+                for c, _, raw in reader.messages(connections=conns)]
+    return msgs
+
+
+def test_killed_robot_is_marked_lost_and_the_others_finish(tmp_path):
+    run = tmp_path / 'kill_robot'
+    launch = Launch(run, '--robots', '3', '--strategy', 'coordinated_plus', '--seed', '1',
+                    '--record', str(run), '--set', 'max_travel=50.0',
+                    '--set', 'robot_timeout=3.0')
+    assert wait_for(lambda: sum(r['robot'] == '1' for r in launch.rows()) >= 2, 120), \
+        'robot 1 never observed'
+    launch.kill('__ns:=/robot_1')
+    status, out = launch.finish()
+    assert status == 1, out  # a node crashed: the launcher says so
+    assert 'robot_1/explorer died' in out or 'robot_1/diffdrive_sim died' in out
+    assert 'the other robots go on' in out or 'died (exit -9)' in out
+    metrics = launch.metrics()
+    assert metrics['robots_lost'] == [1]
+    per = {r['robot']: r for r in metrics['per_robot']}
+    assert per[1]['lost'] and not per[0]['lost'] and not per[2]['lost']
+    assert per[0]['stopped'] == 'battery' and per[2]['stopped'] == 'battery'
+    log = (run / 'logs' / 'coverage_controller.log').read_text()
+    assert 'robot 1 lost' in log and 'reservation are released' in log
+    stats = last_stats(run / 'bag')
+    final = {r.robot_id: r for r in stats[-1].robots}
+    assert final[1].lost and not final[1].finished
+    assert final[0].finished and final[2].finished
+    assert any(not {r.robot_id: r for r in s.robots}[1].lost for s in stats), \
+        'robot 1 was alive before it was killed'
+
+
+def test_killed_controller_restarts_from_its_checkpoint(tmp_path):
+    from viscover_ros.core import params as P
+    from viscover_ros.core.metrics import replay
+    from viscover_ros.core.scene import Scene
+
+    run = tmp_path / 'kill_controller'
+    launch = Launch(run, '--robots', '2', '--strategy', 'coordinated', '--seed', '2',
+                    '--out', str(run), '--set', 'max_travel=60.0')
+    assert wait_for(lambda: len(launch.rows()) >= 6, 120)
+    launch.kill('viscover_ros.nodes.coverage_controller')
+    # the checkpoint of the controller that was killed: the state to come back to
+    before = np.load(run / 'checkpoint.npz')
+    saved = json.loads(before['meta'].tobytes().decode())['extra']['rows']
+    status, out = launch.finish()
+    assert 'coverage_controller died (exit -9); restarting it' in out
+    assert status == 1, 'a crash, even one recovered from, is reported'
+    metrics = launch.metrics()
+    assert metrics['restored_observations'] >= len(saved) >= 6
+    rows = launch.rows()
+    poses = [(float(r['x']), float(r['y']), float(r['yaw'])) for r in rows]
+    assert [tuple(map(float, s[2:5])) for s in saved] == poses[:len(saved)], \
+        'the restarted map starts from the one before the kill'
+    assert len(rows) > len(saved), 'and goes on from there'
+    params = {**P.defaults(), **{k: v for k, v in metrics['params'].items() if k in P.BY_NAME}}
+    cmap = replay(Scene.load(PIAZZA), params, np.array(poses))
+    assert cmap.counts()[0] == metrics['voxels_observed']
+    assert cmap.counts()[1] == metrics['voxels_full']
+    # nothing lost: every observation the explorers sent was fused
+    total = 0
+    for r in range(2):
+        log = (run / 'logs' / f'robot_{r}_explorer.log').read_text()
+        total += int(log.rsplit('observations ', 1)[1].split()[0])
+    assert metrics['observations'] == total
+
+
+def test_unreachable_and_frozen_goals_are_blacklisted(tmp_path):
+    run = tmp_path / 'blacklist'
+    launch = Launch(run, '--robots', '1', '--strategy', 'coordinated', '--seed', '4',
+                    '--out', str(run), '--set', 'max_travel=40.0',
+                    '--set', 'fault_reject_goal=2', '--set', 'fault_stall_goal=4',
+                    '--set', 'stuck_timeout=2.0')
+    status, out = launch.finish()
+    assert status == 0, out
+    explorer = (run / 'logs' / 'robot_0_explorer.log').read_text()
+    controller = (run / 'logs' / 'coverage_controller.log').read_text()
+    assert 'abandoned' in explorer
+    assert controller.count('blacklisted') == 2
+    assert '(unreachable' in controller and '(stuck' in controller
+    with open(run / 'decisions.csv', newline='') as f:
+        decisions = list(csv.DictReader(f))
+    goals = [(d['goal_x'], d['goal_y']) for d in decisions]
+    # the goal rejected (the 2nd) and the one it froze on (the 4th) are never handed out again
+    for k in (1, 3):
+        assert goals[k] not in goals[k + 1:]
+    assert launch.metrics()['per_robot'][0]['stopped'] == 'battery'
+
+
+def test_killed_recorder_leaves_a_readable_bag(tmp_path):
+    from viscover_ros import bagtools
+
+    run = tmp_path / 'kill_recorder'
+    launch = Launch(run, '--robots', '2', '--strategy', 'coordinated', '--seed', '5',
+                    '--record', str(run), '--set', 'max_travel=50.0')
+    assert wait_for(lambda: len(launch.rows()) >= 6, 120)
+    # let the recorder flush at least one chunk with observations in it
+    assert wait_for(lambda: (run / 'bag' / 'bag.mcap').stat().st_size > 1_200_000, 30)
+    launch.kill('viscover_ros.nodes.recorder')
+    status, out = launch.finish()
+    assert status == 1, out
+    assert 'truncated at byte' in out and 'recovered' in out
+    assert (run / 'bag' / 'metadata.yaml').exists()
+    assert (run / 'bag' / 'bag.mcap.truncated').exists()
+    counts = {t: n for t, (_, n) in bagtools.info(run / 'bag').items()}
+    assert counts['/map'] == 1 and counts['/scene/points'] == 1
+    assert counts['/observations'] >= 1
+    assert counts['/observations'] <= launch.metrics()['observations']

@@ -1,0 +1,94 @@
+"""The coverage controller's checkpoint: its whole state in one .npz, written atomically.
+
+Maps are stored sparse (only voxels that were ever observed), so a checkpoint of a large scene
+early in a run is small. A checkpoint written by a run of another scene or strategy is refused.
+"""
+
+import io
+import json
+from pathlib import Path
+import zipfile
+
+import numpy as np
+
+from viscover_ros.core import atomic
+from viscover_ros.core.errors import ViscoverError
+
+FORMAT = 1
+
+
+class CheckpointError(ViscoverError):
+    """A checkpoint cannot be read, or belongs to another run."""
+
+
+def _map_arrays(prefix, cmap):
+    touched = np.flatnonzero((cmap.n > 0) | cmap.seen_empty)
+    return {f'{prefix}ids': touched, f'{prefix}n': cmap.n[touched],
+            f'{prefix}sum': cmap.sum_fixed[touched], f'{prefix}empty': cmap.seen_empty[touched],
+            f'{prefix}obs': np.array(cmap.observations)}
+
+
+def _restore_map(prefix, arrays, cmap):
+    ids = arrays[f'{prefix}ids']
+    if len(ids) and (ids.min() < 0 or ids.max() >= cmap.n_voxels):
+        raise CheckpointError('checkpoint voxel ids do not fit the scene')
+    cmap.n[:] = 0
+    cmap.sum_fixed[:] = 0
+    cmap.seen_empty[:] = False
+    cmap.n[ids] = arrays[f'{prefix}n']
+    cmap.sum_fixed[ids] = arrays[f'{prefix}sum']
+    cmap.seen_empty[ids] = arrays[f'{prefix}empty']
+    cmap.observations = int(arrays[f'{prefix}obs'])
+    cmap.version += 1
+
+
+def save(path, ctrl, identity, extra):
+    """Write the checkpoint of a CoverageController ``ctrl`` atomically.
+
+    identity: dict that a later load must match (scene, strategy, robots, voxels);
+    extra: JSON-serialisable node state (tallies, rows, steps seen, ...).
+    """
+    arrays = _map_arrays('team_', ctrl.team)
+    for r, cmap in ctrl.own.items():
+        arrays.update(_map_arrays(f'own{r}_', cmap))
+    records = {str(r): {'observations': rec.observations, 'requests': rec.requests,
+                        'points': rec.points, 'lost': rec.lost,
+                        'blacklist': sorted(list(c) for c in rec.blacklist)}
+               for r, rec in ctrl.records.items()}
+    rngs = {str(r): g.bit_generator.state for r, g in ctrl.rngs.items()}
+    meta = {'format': FORMAT, 'identity': identity, 'records': records, 'rngs': rngs,
+            'extra': extra}
+    arrays['meta'] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    atomic.write_bytes(path, buf.getvalue())
+
+
+def load(path, ctrl, identity):
+    """Restore ``ctrl`` from the checkpoint at ``path``; return the saved ``extra`` dict."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+        meta = json.loads(arrays.pop('meta').tobytes().decode())
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile, UnicodeDecodeError) as exc:
+        raise CheckpointError(f'{path}: not a readable checkpoint ({exc})') from None
+    if meta.get('format') != FORMAT:
+        raise CheckpointError(f'{path}: checkpoint format {meta.get("format")}, expected '
+                              f'{FORMAT}')
+    if meta['identity'] != identity:
+        raise CheckpointError(f'{path}: checkpoint of another run ({meta["identity"]}, this '
+                              f'run is {identity})')
+    _restore_map('team_', arrays, ctrl.team)
+    for r, cmap in ctrl.own.items():
+        _restore_map(f'own{r}_', arrays, cmap)
+    for r, rec in ctrl.records.items():
+        saved = meta['records'][str(r)]
+        rec.observations = saved['observations']
+        rec.requests = saved['requests']
+        rec.points = saved['points']
+        rec.lost = saved['lost']
+        rec.blacklist = {tuple(c) for c in saved['blacklist']}
+    for r, g in ctrl.rngs.items():
+        g.bit_generator.state = meta['rngs'][str(r)]
+    return meta['extra']

@@ -1,0 +1,46 @@
+"""container: several viscover nodes in one process, as a ROS 2 component container does.
+
+    python -m viscover_ros.nodes.container SPEC.yaml
+
+SPEC.yaml lists the nodes: ``- {kind: diffdrive_sim, args: [--ros-args, -r, __ns:=/robot_3,
+--params-file, robot_3.yaml]}``; each node gets its own arguments (namespace, parameters,
+remappings). The launcher uses it to host many robots in few processes (--robots-per-process):
+one Python interpreter per node costs ~100 MB and a second of start-up, which 16 or 32 robots
+multiply. The process ends when every explorer in it has stopped, or at SIGINT.
+"""
+
+import functools
+import sys
+
+import yaml
+
+from viscover_ros.nodes.camera_sim import CameraSimNode
+from viscover_ros.nodes.common import spin_nodes
+from viscover_ros.nodes.coverage_controller import CoverageControllerNode
+from viscover_ros.nodes.diffdrive_sim import DiffDriveSimNode
+from viscover_ros.nodes.explorer import ExplorerNode
+
+KINDS = {'diffdrive_sim': DiffDriveSimNode, 'explorer': ExplorerNode,
+         'camera_sim': CameraSimNode, 'coverage_controller': CoverageControllerNode}
+THREADS_PER_NODE = 2
+
+
+def main(argv=None):
+    """Run the nodes of a container spec file; return the exit status."""
+    argv = sys.argv[1:] if argv is None else argv
+    if len(argv) < 1:
+        print('usage: python -m viscover_ros.nodes.container SPEC.yaml', file=sys.stderr)
+        return 2
+    with open(argv[0]) as f:
+        spec = yaml.safe_load(f)
+    factories = []
+    for entry in spec:
+        cls = KINDS[entry['kind']]
+        factory = functools.partial(cls, cli_args=[str(a) for a in entry['args']])
+        factory.__name__ = entry['kind']
+        factories.append(factory)
+    return spin_nodes(factories, None, threads=THREADS_PER_NODE * len(factories))
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,542 @@
+"""coverage_controller: the central controller of the paper (one for the team).
+
+Subscribes  observations             viscover_interfaces/Observation (reliable, transient local)
+            robot_<i>/nav_status     viscover_interfaces/NavStatus (liveness of each robot)
+            robot_<i>/explorer_state std_msgs/String (a robot that finished is not lost)
+Serves      coverage/next_goal       viscover_interfaces/NextGoal
+Publishes   map                      nav_msgs/OccupancyGrid (reliable, transient local)
+            scene/points             sensor_msgs/PointCloud2, the scene (transient local)
+            coverage/voxels          sensor_msgs/PointCloud2, full voxels coloured by coverage
+                                     (x, y, z, rgb, coverage, observations; transient local)
+            coverage/stats           viscover_interfaces/CoverageStats, every stats_period
+All names are relative: a namespace or a remapping rewires them. Frames: everything in map_frame.
+
+Observations are checked (robot id, pose, cloud layout, finite values, points inside the scene,
+duplicates by (robot, step)) and a bad one is dropped with a counted warning; no callback raises.
+The fusion, the decisions and the metrics are those of viscover_ros.core.controller, exactly as in
+the headless runner. A robot that is silent for robot_timeout, or whose explorer leaves the graph
+before it has stopped, is marked lost: its reservation is released and the others go on. With a
+checkpoint file the whole state is saved after every checkpoint_every fusions and restored at
+start, so a killed controller comes back where it was.
+"""
+
+import math
+import threading
+import time
+
+import numpy as np
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.node import Node
+from rclpy.task import Future
+from std_msgs.msg import String
+
+from viscover_interfaces.msg import CoverageStats, NavStatus, Observation, RobotStats
+from viscover_interfaces.srv import NextGoal
+
+from viscover_ros import checkpoint, convert
+from viscover_ros.cli import resolve_scene
+from viscover_ros.core import atomic
+from viscover_ros.core.controller import CoverageController, UnknownRobot
+from viscover_ros.core.metrics import team_metrics
+from viscover_ros.core.motion import wrap
+from viscover_ros.core.planner import nearest_heading
+from viscover_ros.core.scene import Scene
+from viscover_ros.nodes.common import (declare_parameters, LATCHED, OBSERVATIONS, RELIABLE,
+                                       spin_node, STATUS)
+from viscover_ros.runio import csv_text, DECISIONS_HEADER, OBSERVATIONS_HEADER
+
+POINT_MATCH_TOLERANCE = 1e-3  # [m] an indexed point must match the scene point (float32 cloud)
+FUTURE_STAMP_TOLERANCE = 60.0  # [s] observations stamped further ahead are refused
+WARN_PERIOD = 1.0  # [s] between two warnings of the same kind
+LIVENESS_PERIOD = 1.0  # [s] between two checks for lost robots
+
+
+class RobotTally:
+    """Per-robot figures for metrics.json, updated as observations arrive."""
+
+    FIELDS = ('distance', 'turning', 'rotations', 'rotations_in_place', 'rotation_rad',
+              'observations', 'pending', 'state', 'contacted')
+
+    def __init__(self):
+        self.distance = 0.0
+        self.turning = 0.0
+        self.rotations = 0
+        self.rotations_in_place = 0
+        self.rotation_rad = 0.0
+        self.observations = 0
+        self.pending = None  # (turned, in_place, rotation) of the goal it is driving to
+        self.state = ''  # the explorer's last explorer_state
+        self.heard = time.monotonic()  # last sign of life [s, steady clock]
+        self.contacted = False  # heard from at least once
+        self.absent_checks = 0  # liveness checks in a row that did not see its explorer
+
+    @property
+    def finished(self):
+        return self.state.startswith('stopped')
+
+    def summary(self, robot, lost):
+        """Return the per_robot entry of metrics.json."""
+        return {'robot': robot, 'distance_m': self.distance, 'rotations': self.rotations,
+                'rotations_in_place': self.rotations_in_place,
+                'rotation_rad': self.rotation_rad, 'turning_rad': self.turning,
+                'moves': max(0, self.observations - 1), 'observations': self.observations,
+                'lost': lost, 'stopped': self.state[len('stopped: '):].split(';')[0]
+                if self.finished else ''}
+
+    def to_dict(self):
+        return {k: getattr(self, k) for k in self.FIELDS}
+
+    def load(self, d):
+        for k, v in d.items():
+            setattr(self, k, tuple(v) if k == 'pending' and v is not None else v)
+
+
+class CoverageControllerNode(Node):
+    """Wiring of core.controller.CoverageController to topics and the next_goal service."""
+
+    def __init__(self, **kwargs):
+        super().__init__('coverage_controller', **kwargs)
+        self.params = declare_parameters(self, 'coverage_controller')
+        p = self.params
+        self.frame = p['map_frame']
+        self.scene_dir = resolve_scene(p['scene'])
+        self.scene = Scene.load(self.scene_dir)
+        self.ctrl = CoverageController(self.scene, p)
+        ids = self.ctrl.robot_ids
+        self.tally = {r: RobotTally() for r in ids}
+        self.processed = {r: 0 for r in ids}  # observations fused or dropped, per robot
+        self.steps = {r: set() for r in ids}  # (robot, step) seen: no duplicates
+        self.lock = threading.Lock()  # the core controller is not thread-safe
+        self.waiting = []  # (robot, observations wanted, Future) of requests waiting
+        self.rows = []  # observations.csv, in fusion order
+        self.decisions = []  # decisions.csv
+        self.dropped = {}
+        self.warned = {}
+        self.points_dropped = 0
+        self.rejected = 0
+        self.requests = 0
+        self.dirty = True
+        self.files_dirty = False
+        self.since_checkpoint = 0
+        self.lag_max = 0.0
+        self.points_window = (time.monotonic(), 0)
+        self.run_dir = p['run_dir']
+        self.restored = 0
+        if p['checkpoint']:
+            self._restore()
+
+        self.map_pub = self.create_publisher(convert.OccupancyGridMsg, 'map', LATCHED)
+        self.scene_pub = self.create_publisher(convert.PointCloud2, 'scene/points', LATCHED)
+        self.voxels_pub = self.create_publisher(convert.PointCloud2, 'coverage/voxels', LATCHED)
+        self.stats_pub = self.create_publisher(CoverageStats, 'coverage/stats', RELIABLE)
+        # observations and requests in separate groups: a request may wait for an observation
+        self.obs_group = MutuallyExclusiveCallbackGroup()
+        self.srv_group = ReentrantCallbackGroup()
+        misc = MutuallyExclusiveCallbackGroup()
+        self.create_subscription(Observation, 'observations', self.observation_callback,
+                                 OBSERVATIONS, callback_group=self.obs_group)
+        for r in ids:
+            self.create_subscription(NavStatus, f'robot_{r}/nav_status',
+                                     lambda msg, r=r: self.heard_from(r), STATUS,
+                                     callback_group=misc)
+            self.create_subscription(String, f'robot_{r}/explorer_state',
+                                     lambda msg, r=r: self.state_callback(r, msg), LATCHED,
+                                     callback_group=misc)
+        self.create_service(NextGoal, 'coverage/next_goal', self.next_goal_callback,
+                            callback_group=self.srv_group)
+        self.create_timer(p['stats_period'], self.stats_callback, callback_group=misc)
+        self.create_timer(LIVENESS_PERIOD, self.liveness_callback, callback_group=misc)
+        stamp = self.get_clock().now().to_msg()
+        self.map_pub.publish(convert.occupancy_msg(self.scene.occupancy, self.frame, stamp))
+        self.scene_pub.publish(convert.xyz_cloud(self.scene.points, self.frame, stamp))
+        self.get_logger().info(
+            f'scene {self.scene_dir}: {len(self.scene.points)} points, '
+            f'{self.scene.grid.n_voxels} voxels; strategy {self.ctrl.strategy}, {len(ids)} robots'
+            + (f'; restored {self.restored} observations from {p["checkpoint"]}'
+               if self.restored else ''))
+
+    # -------------------------------------------------------------- checkpoint
+
+    def identity(self):
+        return {'scene': str(self.scene_dir), 'strategy': self.ctrl.strategy,
+                'robots': len(self.ctrl.robot_ids), 'voxels': self.scene.grid.n_voxels}
+
+    def _restore(self):
+        from pathlib import Path
+
+        path = Path(self.params['checkpoint'])
+        if not path.exists():
+            return
+        extra = checkpoint.load(path, self.ctrl, self.identity())
+        for r, d in extra['tally'].items():
+            self.tally[int(r)].load(d)
+        self.processed = {int(r): v for r, v in extra['processed'].items()}
+        self.steps = {int(r): set(v) for r, v in extra['steps'].items()}
+        self.rows = [tuple(row) for row in extra['rows']]
+        self.decisions = [tuple(row) for row in extra['decisions']]
+        self.dropped = extra['dropped']
+        self.points_dropped = extra['points_dropped']
+        self.restored = len(self.rows)
+
+    def _save_checkpoint(self):
+        """Write the checkpoint (call with the lock held)."""
+        if not self.params['checkpoint']:
+            return
+        extra = {'tally': {str(r): t.to_dict() for r, t in self.tally.items()},
+                 'processed': {str(r): v for r, v in self.processed.items()},
+                 'steps': {str(r): sorted(v) for r, v in self.steps.items()},
+                 'rows': self.rows, 'decisions': self.decisions, 'dropped': self.dropped,
+                 'points_dropped': self.points_dropped}
+        checkpoint.save(self.params['checkpoint'], self.ctrl, self.identity(), extra)
+        self.since_checkpoint = 0
+
+    # ------------------------------------------------------------------ observations
+
+    def _drop(self, reason, detail):
+        """Count a dropped observation and warn (at most once a second per reason)."""
+        self.dropped[reason] = self.dropped.get(reason, 0) + 1
+        now = time.monotonic()
+        if now - self.warned.get(reason, -math.inf) >= WARN_PERIOD:
+            self.warned[reason] = now
+            self.get_logger().warning(f'observation dropped ({reason}): {detail} '
+                                      f'[{self.dropped[reason]} so far]')
+
+    def observation_callback(self, msg):
+        """Check, convert and fuse one Observation; drop and count a bad one.
+
+        A well-formed cloud with no points (fields x, y, z declared, width 0) is a real view of
+        empty space and is fused: its voxels in view become empty, as in the headless runner.
+        A cloud that declares nothing is dropped as empty. Once an observation is fused or
+        dropped it counts as processed for the robot's waiting next_goal request.
+        """
+        try:
+            robot = int(msg.robot_id)
+            self.ctrl.record(robot)
+        except UnknownRobot as exc:
+            return self._drop('unknown_robot', exc.args[0])
+        step = int(msg.step)
+        with self.lock:
+            if step in self.steps[robot]:
+                return self._drop('duplicate', f'robot {robot} step {step} again')
+            self.steps[robot].add(step)
+        try:
+            self._fuse(robot, msg)
+        finally:
+            with self.lock:
+                self.processed[robot] += 1
+                self._wake(robot)
+            self.heard_from(robot)
+
+    def _fuse(self, robot, msg):
+        try:
+            pose = convert.planar_pose(msg.camera_pose)
+            xyz, index = convert.observation_points(msg.points)
+            stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+            now = self.get_clock().now().nanoseconds * 1e-9
+            if stamp > now + FUTURE_STAMP_TOLERANCE:
+                raise convert.MessageError(f'stamped {stamp - now:.0f} s in the future')
+            if not (math.isfinite(msg.distance_m) and math.isfinite(msg.turning_rad)):
+                raise convert.MessageError('non-finite odometer')
+        except convert.MessageError as exc:
+            return self._drop('malformed', f'robot {robot}: {exc}')
+        if len(xyz) == 0:
+            if not {'x', 'y', 'z'} <= {f.name for f in msg.points.fields}:
+                return self._drop('empty', f'robot {robot} sent an empty cloud with no fields')
+            points, n_bad = xyz, 0
+        else:
+            points, n_bad = self._scene_points(xyz, index)
+            if len(points) == 0:
+                return self._drop('outside_scene', f'robot {robot}: no point lies in the scene')
+        with self.lock:
+            self.points_dropped += n_bad
+            self.ctrl.observe(robot, pose, points, time.monotonic())
+            t = self.tally[robot]
+            if t.pending is not None:
+                turned, in_place, rot = t.pending
+                t.rotations += int(turned)
+                t.rotations_in_place += int(in_place)
+                t.rotation_rad += rot
+                t.pending = None
+            t.observations += 1
+            t.distance = float(msg.distance_m)
+            t.turning = float(msg.turning_rad)
+            self.rows.append((robot, int(msg.step), *pose, float(msg.distance_m)))
+            if stamp > 0:
+                self.lag_max = max(self.lag_max, now - stamp)
+            start, n = self.points_window
+            self.points_window = (start, n + len(points))
+            self.dirty = self.files_dirty = True
+            self.since_checkpoint += 1
+            if self.since_checkpoint >= self.params['checkpoint_every']:
+                self._save_checkpoint()
+
+    def _scene_points(self, xyz, index):
+        """Return (points (K, 3) [m] to fuse, count dropped): scene points by index when given.
+
+        An indexed point must lie where the scene has it (a cloud from another scene is
+        refused point by point); an unindexed point (a real robot) is used as sent, and points
+        outside the voxel grid are dropped.
+        """
+        scene = self.scene.points
+        idx_ok = (index >= 0) & (index < len(scene))
+        use = xyz.copy()
+        if idx_ok.any():
+            ref = scene[index[idx_ok]]
+            match = np.all(np.abs(ref - xyz[idx_ok]) <= POINT_MATCH_TOLERANCE
+                           + 1e-6 * np.abs(ref), axis=1)
+            sel = np.flatnonzero(idx_ok)
+            use[sel[match]] = ref[match]  # the exact float64 scene point
+            idx_ok[sel[~match]] = False
+        bad_index = (index >= 0) & ~idx_ok
+        # a box test (no voxel indices: the descriptor computes those once, and ignores the
+        # rare point a rounding puts on the far boundary)
+        lo = self.scene.grid.origin_array
+        hi = lo + self.scene.grid.extent
+        inside = np.all((use >= lo) & (use < hi), axis=1) & ~bad_index
+        if inside.all():
+            return use, 0
+        return use[inside], int(len(use) - inside.sum())
+
+    # ------------------------------------------------------------------ liveness
+
+    def heard_from(self, robot):
+        """Note a sign of life of ``robot`` (its simulator or explorer talked)."""
+        with self.lock:
+            self.tally[robot].heard = time.monotonic()
+            self.tally[robot].contacted = True
+            if self.ctrl.records[robot].lost:
+                self.ctrl.records[robot].lost = False
+                self.get_logger().info(f'robot {robot} is back')
+
+    def state_callback(self, robot, msg):
+        with self.lock:
+            self.tally[robot].state = msg.data
+            self.files_dirty = True
+        self.heard_from(robot)
+
+    def liveness_callback(self):
+        """Mark lost the robots that went silent or whose explorer left the graph."""
+        now = time.monotonic()
+        explorers = {ns for name, ns in self.get_node_names_and_namespaces()
+                     if name == 'explorer'}
+        changed = False
+        with self.lock:
+            for r in self.ctrl.robot_ids:
+                t, rec = self.tally[r], self.ctrl.records[r]
+                if rec.lost or t.finished or not t.contacted:
+                    continue  # a robot that never showed up is not lost, just not started
+                silent = now - t.heard > self.params['robot_timeout']
+                absent = rec.requests > 0 and f'/robot_{r}' not in explorers
+                t.absent_checks = t.absent_checks + 1 if absent else 0
+                # absent twice in a row: discovery churn, or a last explorer_state still on its
+                # way from a robot that just finished, is not a lost robot
+                gone = t.absent_checks >= 2
+                if silent or gone:
+                    self.ctrl.release(r)
+                    t.pending = None
+                    self.files_dirty = self.dirty = True
+                    why = (f'silent for {now - t.heard:.0f} s' if silent
+                           else 'its explorer left the graph')
+                    self.get_logger().warning(f'robot {r} lost ({why}): its goal and '
+                                              f'reservation are released')
+                    changed = True
+        if changed:
+            self.stats_callback()  # say so at once
+
+    # ---------------------------------------------------------------------- requests
+
+    async def _processed_at_least(self, robot, want, timeout):
+        """Return True once ``want`` observations of ``robot`` are processed, False after
+        ``timeout``. A coroutine: waiting blocks no executor thread, so 16 or 32 robots waiting
+        at once cannot starve the observation callback that would wake them."""
+        with self.lock:
+            if self.processed[robot] >= want:
+                return True
+            fut = Future()
+            self.waiting.append((robot, want, fut))
+        timer = self.create_timer(timeout, lambda: self._settle(fut, False),
+                                  callback_group=self.srv_group)
+        try:
+            return await fut
+        finally:
+            timer.cancel()
+            self.destroy_timer(timer)
+
+    def _settle(self, fut, value):
+        with self.lock:
+            if not fut.done():
+                fut.set_result(value)
+
+    def _wake(self, robot):
+        """Settle the requests of ``robot`` waiting for what is processed now (lock held)."""
+        keep = []
+        for r, want, fut in self.waiting:
+            if r == robot and self.processed[r] >= want:
+                if not fut.done():
+                    fut.set_result(True)
+            else:
+                keep.append((r, want, fut))
+        self.waiting = keep
+
+    async def next_goal_callback(self, request, response):
+        """Answer NextGoal: wait for the robot's latest observation, then decide."""
+        self.requests += 1
+        try:
+            robot = int(request.robot_id)
+            self.ctrl.record(robot)
+            pose = convert.planar_pose(request.pose.pose)
+        except (UnknownRobot, convert.MessageError) as exc:
+            self.rejected += 1
+            response.success = False
+            response.message = exc.args[0] if isinstance(exc, UnknownRobot) else str(exc)
+            return response
+        self.heard_from(robot)
+        want = int(request.observations_sent)
+        ok = await self._processed_at_least(robot, want, self.params['observation_wait'])
+        note = '' if ok else (f' (answered without waiting further for observation {want}: '
+                              f'{self.processed[robot]} processed)')
+        with self.lock:
+            if request.previous_goal_failed:
+                g = request.failed_goal.pose.position
+                cell = self.scene.grid.cell_of(np.array([g.x, g.y]))
+                self.ctrl.blacklist(robot, tuple(int(v) for v in cell))
+                self.get_logger().info(f'robot {robot}: goal ({g.x:.1f}, {g.y:.1f}) blacklisted'
+                                       f' ({request.previous_goal_failure})')
+            if not self.scene.occupancy.is_free(self.scene.grid.cell_of(
+                    np.array(pose[:2]))[None])[0]:
+                self.rejected += 1
+                response.success = False
+                response.message = f'robot {robot}: pose ({pose[0]:.2f}, {pose[1]:.2f}) is not ' \
+                                   f'on a free cell of the map'
+                return response
+            decision = self.ctrl.next_goal(robot, pose, time.monotonic())
+            if decision is None:
+                response.success = False
+                response.message = f'robot {robot}: no reachable candidate left'
+                return response
+            turned = nearest_heading(pose[2]) != decision.heading
+            in_place = turned and tuple(self.ctrl.planner.nav.cell_of(pose[:2])) == decision.cell
+            self.tally[robot].pending = (turned, in_place,
+                                         abs(float(wrap(decision.goal[2] - pose[2]))))
+            self.decisions.append((robot, self.tally[robot].observations,
+                                   self.get_clock().now().nanoseconds * 1e-9, *decision.goal,
+                                   decision.utility, decision.reward, decision.move_cost,
+                                   decision.candidates))
+            self.files_dirty = True
+        stamp = self.get_clock().now().to_msg()
+        response.success = True
+        response.message = 'ok' + note
+        response.goal = convert.pose_stamped(*decision.goal, self.frame, stamp)
+        response.utility = decision.utility
+        response.reward = decision.reward
+        response.move_cost = decision.move_cost
+        response.travel_m = decision.travel
+        response.candidates = decision.candidates
+        return response
+
+    # ------------------------------------------------------------------ publishing
+
+    def metrics(self):
+        """Return the metrics.json document of the fused map (call with the lock held)."""
+        per_robot = [self.tally[r].summary(r, self.ctrl.records[r].lost)
+                     for r in self.ctrl.robot_ids]
+        return team_metrics(self.ctrl.team, per_robot, self.params,
+                            {'scene': str(self.scene_dir), 'engine': 'ros',
+                             'observations_dropped': dict(sorted(self.dropped.items())),
+                             'points_dropped': self.points_dropped,
+                             'observations_missed': self.missed(),
+                             'robots_lost': [r for r in self.ctrl.robot_ids
+                                             if self.ctrl.records[r].lost],
+                             'restored_observations': self.restored})
+
+    def missed(self):
+        """Return how many observations never arrived: gaps in each robot's step counter
+        (steps are 0, 1, 2, ... per robot), under the lock."""
+        return sum(max(steps) + 1 - len(steps) for steps in self.steps.values() if steps)
+
+    def _write_run(self):
+        """Rewrite metrics.json, observations.csv and decisions.csv (lock held)."""
+        if not self.run_dir or not self.files_dirty:
+            return
+        atomic.write_json(f'{self.run_dir}/metrics.json', self.metrics())
+        atomic.write_text(f'{self.run_dir}/observations.csv',
+                          csv_text(OBSERVATIONS_HEADER, self.rows))
+        atomic.write_text(f'{self.run_dir}/decisions.csv', csv_text(DECISIONS_HEADER,
+                                                                    self.decisions))
+        self.files_dirty = False
+
+    def stats_callback(self):
+        """Publish coverage/stats (and coverage/voxels when the map changed); save the run."""
+        with self.lock:
+            self._write_run()
+            m = self.metrics()
+            dirty, self.dirty = self.dirty, False
+            if dirty:
+                full = np.flatnonzero(self.ctrl.team.n)
+                psi = self.ctrl.team.psi()[full]
+                n = self.ctrl.team.n[full].astype(np.float32)
+            lag, self.lag_max = self.lag_max, 0.0
+            start, points = self.points_window
+            now = time.monotonic()
+            self.points_window = (now, 0)
+            robots = [(r, self.tally[r], self.ctrl.records[r]) for r in self.ctrl.robot_ids]
+            summary = [(r, t.finished, t.state, len(rec.blacklist), rec.requests)
+                       for r, t, rec in robots]
+        msg = CoverageStats()
+        msg.header.frame_id = self.frame
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.strategy = self.ctrl.strategy
+        msg.voxels_observed = m['voxels_observed']
+        msg.voxels_full = m['voxels_full']
+        msg.voxels_empty = m['voxels_empty']
+        msg.distance_m = m['distance_m']
+        nan = float('nan')
+        msg.voxels_per_metre = nan if m['voxels_per_metre'] is None else m['voxels_per_metre']
+        msg.mean_coverage = nan if m['mean_coverage'] is None else m['mean_coverage']
+        msg.coverage_deviation = (nan if m['coverage_deviation'] is None
+                                  else m['coverage_deviation'])
+        msg.rotations = m['rotations']
+        msg.observations_fused = m['observations']
+        msg.observations_dropped = sum(m['observations_dropped'].values())
+        msg.observations_missed = m['observations_missed']
+        msg.points_dropped = self.points_dropped
+        msg.requests = self.requests
+        msg.requests_rejected = self.rejected
+        msg.fusion_lag_max_s = float(lag)
+        msg.fused_points_per_s = points / max(now - start, 1e-9)
+        msg.restored_observations = self.restored
+        for (r, finished, state, blacklisted, requests), entry in zip(summary, m['per_robot']):
+            rs = RobotStats()
+            rs.robot_id = r
+            rs.lost = bool(entry['lost'])
+            rs.finished = finished
+            rs.distance_m = entry['distance_m']
+            rs.observations = entry['observations']
+            rs.requests = requests
+            rs.rotations = entry['rotations']
+            rs.blacklisted = blacklisted
+            rs.state = state
+            msg.robots.append(rs)
+        self.stats_pub.publish(msg)
+        if dirty:
+            centres = self.scene.grid.centres(full)
+            self.voxels_pub.publish(convert.xyz_cloud(
+                centres, self.frame, msg.header.stamp,
+                {'rgb': convert.coverage_rgb(psi), 'coverage': psi, 'observations': n}))
+
+    def close(self):
+        """Write the run files and the checkpoint one last time."""
+        with self.lock:
+            self.files_dirty = True
+            self._write_run()
+            if self.since_checkpoint:
+                self._save_checkpoint()
+
+
+def main(args=None):
+    """Run the coverage_controller node."""
+    return spin_node(CoverageControllerNode, args, threads=6)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
