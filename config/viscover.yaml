@@ -1,9 +1,11 @@
-# viscover parameters: one block per ROS node (/** is shared by all nodes).
+# viscover parameters: one block per ROS node (/** is shared by all nodes; /**/name
+# matches the node in any namespace, e.g. /robot_0/explorer).
 # Generated from viscover_ros/core/params.py; `viscover params --yaml` prints it.
 /**:
   ros__parameters:
     scene: maps/piazza  # scene bundle folder (see README, Scene bundle); any
     robots: 2  # number of robots in the team (ids 0..robots-1) [robots]; [1, 256]
+    robot_id: 0  # id of the robot a per-robot node serves (diffdrive_sim, explorer); [0, 255]
     seed: 0  # seed of every random generator of the run; [0, 2147483647]
     fov_deg: 30.0  # camera field of view, full cone angle (eq. 4) [deg]; (0, 180)
     delta_min: 1.0  # focus limit: nearer points are not seen (eq. 6) [m]; [0, inf)
@@ -12,7 +14,8 @@
     occlusion: false  # hide points behind occupied voxels (an extension; the paper has no occlusion); true or false
     occlusion_min_points: 2  # scene points a voxel must hold to block the view when occlusion is on [points]; [1, inf)
     map_frame: map  # frame id of the map (world) frame; any
-coverage_controller:
+    max_travel: 100.0  # battery: distance each robot may travel [m]; (0, inf)
+/**/coverage_controller:
   ros__parameters:
     strategy: coordinated  # goal selection strategy; one of coordinated, uncoordinated, random, coordinated_plus
     alpha: 15.0  # reward weight of the utility alpha * rew - moveCost (eq. 14) [1/m]; [0, inf)
@@ -24,13 +27,16 @@ coverage_controller:
     reservation_timeout: 120.0  # coordinated_plus: a reservation with no observation after this long is dropped [s]; (0, inf)
     robot_timeout: 30.0  # a robot with no observation or request for this long is marked lost [s]; (0, inf)
     stats_period: 1.0  # period of /coverage/stats and /coverage/voxels [s]; (0, inf)
-    checkpoint: ''  # fused-map checkpoint file (empty: none); any
-camera_sim:
+    checkpoint: ''  # fused-map checkpoint file, loaded at start when it exists (empty: none); any
+    checkpoint_every: 1  # write the checkpoint after this many fused observations (and at shutdown) [observations]; [1, inf)
+    run_dir: ''  # folder for metrics.json and observations.csv, rewritten after every fusion (empty: none); any
+    observation_wait: 3.0  # a next_goal request waits this long for the robot's latest observation to be fused [s]; [0, inf)
+/**/camera_sim:
   ros__parameters:
     observe_on_arrival: true  # observe when a robot reports that it reached its goal; true or false
-diffdrive_sim:
+    observation_history: 10  # observations kept for late or restarted subscribers (transient local depth) [messages]; [1, 1000]
+/**/diffdrive_sim:
   ros__parameters:
-    robot_id: 0  # id of the robot this node simulates; [0, inf)
     start_x: 0.0  # start position x in the map frame [m]; any
     start_y: 0.0  # start position y in the map frame [m]; any
     start_yaw: 0.0  # start heading in the map frame [rad]; any
@@ -44,16 +50,26 @@ diffdrive_sim:
     odom_alpha4: 0.01  # odometry noise: translation std per radian of rotation (alpha4) [m/rad]; [0, inf)
     sim_rate: 1.0  # simulation speed factor (2 = twice real time) [x]; (0, inf)
     update_rate: 20.0  # kinematics and odometry publishing rate (wall clock) [Hz]; (0, inf)
+    fault_stall_goal: 0  # fault injection: the robot freezes (stays ACTIVE) on this goal number (0: never) [goal]; [0, inf)
+    fault_reject_goal: 0  # fault injection: this goal number is rejected as unreachable (0: never) [goal]; [0, inf)
     odom_frame: odom  # frame id of the odometry frame; any
     base_frame: base_link  # frame id of the robot body; any
-explorer:
+/**/explorer:
   ros__parameters:
-    max_travel: 100.0  # battery: distance each robot may travel [m]; (0, inf)
     max_steps: 200  # safety limit on goals per robot [goals]; [1, inf)
-    request_timeout: 5.0  # wait for one next_goal answer before retrying [s]; (0, inf)
+    stuck_timeout: 60.0  # a goal with no motion for this long (wall clock) is abandoned and blacklisted [s]; (0, inf)
+    request_log: ''  # CSV of every next_goal call (time, latency, success), written at exit (empty: none); any
+    request_timeout: 15.0  # wait for one service answer before retrying (above observation_wait) [s]; (0, inf)
+/**/recorder:
+  ros__parameters:
+    bag_path: ''  # rosbag2 folder to write (must not exist); any
+    record_topics: ''  # comma-separated topics to record (absolute names); any
 launcher:
   ros__parameters:
     start_area_radius: 10.0  # robots start at random free cells within this distance of the map origin [m]; (0, inf)
+    stuck_moves: 3  # headless episode: a robot whose goal this many moves in a row failed to get it closer is stuck, and the goal is blacklisted (0 disables) [moves]; [0, inf)
+    progress_timeout: 60.0  # headless episode: a robot with no progress to its goal for this long (simulated time) is stuck, and the goal is blacklisted (0 disables) [s]; [0, inf)
+    stuck_blacklist_radius: 2.0  # headless episode: a stuck robot's goal is blacklisted with the cells within this distance of it [m]; [0, inf)
 scene_build:
   ros__parameters:
     voxel_size: 1.0  # voxel edge s [m]; (0, inf)

@@ -169,6 +169,80 @@ def cmd_run(args):
     return 0
 
 
+def cmd_launch(args):
+    from viscover_ros.launcher import Launcher
+    from viscover_ros.runio import summary_lines
+
+    params = effective_params(args, {'robots': args.robots, 'strategy': args.strategy,
+                                     'seed': args.seed, 'scene': args.scene,
+                                     'sim_rate': args.rate})
+    folder = resolve_scene(params['scene'])
+    run_dir = Path(args.record or args.out or
+                   f'runs/launch_{params["strategy"]}_{params["robots"]}_{params["seed"]}')
+    domain = args.domain_id if args.domain_id is not None else 1 + os.getpid() % 100
+    launcher = Launcher(folder, params, run_dir, domain, record=bool(args.record),
+                        duration=args.duration, startup_timeout=args.startup_timeout,
+                        robots_per_process=args.robots_per_process,
+                        respawn=not args.no_respawn)
+    result = launcher.run()
+    if result.metrics:
+        for line in summary_lines(result.metrics):
+            print(line)
+        figure = _run_figure(folder, run_dir, result.metrics)
+        print(f'metrics: {run_dir / "metrics.json"}, observations: '
+              f'{run_dir / "observations.csv"}' + (f', figure: {figure}' if figure else ''))
+    if result.bag is not None:
+        print(f'bag: {result.bag} (rosbag2, MCAP storage)')
+    print(f'logs: {run_dir / "logs"}')
+    for note in result.notes:
+        print(f'note: {note}')
+    if result.message:
+        print(f'viscover launch: {result.message}', file=sys.stderr)
+    return result.status
+
+
+def _run_figure(scene_dir, run_dir, metrics):
+    """Write the run's top-down figure; return its path (None if matplotlib is missing)."""
+    try:
+        from viscover_ros.experiments.figures import run_figure
+    except ImportError:
+        return None
+    return run_figure(scene_dir, run_dir, metrics)
+
+
+def cmd_bench(args):
+    from viscover_ros.bench import cmd_bench as run_bench
+
+    return run_bench(args)
+
+
+def cmd_bag(args):
+    from viscover_ros import bagtools
+
+    if args.bag_command == 'recover':
+        report = bagtools.recover(args.bag)
+        print(f'{args.bag}: recovered {report["messages"]} messages in {report["chunks"]} '
+              f'complete chunks (the truncated file is kept as {report["kept"]})')
+        return 0
+    for topic, (msgtype, count) in bagtools.info(args.bag).items():
+        print(f'{count:8d}  {topic}  [{msgtype}]')
+    return 0
+
+
+def cmd_experiment(args):
+    from viscover_ros.experiments.commands import experiment
+
+    return experiment(args.file, args.out, workers=args.workers, scheduler=args.scheduler,
+                      retry_failed=args.retry_failed, engine=args.engine, runs=args.runs,
+                      progress=not args.no_progress, domain_id=args.domain_id)
+
+
+def cmd_plot(args):
+    from viscover_ros.experiments.commands import plot
+
+    return plot(args.results, report=args.report)
+
+
 def cmd_params(args):
     if args.format == 'yaml':
         sys.stdout.write(P.render_yaml())
@@ -241,6 +315,100 @@ def build_parser():
     _add_param_options(r)
     r.set_defaults(func=cmd_run)
 
+    la = sub.add_parser('launch', help='run an episode through the real ROS 2 graph',
+                        description='Start every node as its own process (private '
+                        'ROS_DOMAIN_ID, discovery on localhost), wait for the graph, run until '
+                        'every battery is spent or --duration passes, stop cleanly.')
+    la.add_argument('--scene', help='bundle folder or name (default: parameter scene)')
+    la.add_argument('--robots', type=int, help='team size (default: parameter robots)')
+    la.add_argument('--strategy', choices=P.STRATEGIES, help='default: parameter strategy')
+    la.add_argument('--seed', type=int, help='default: parameter seed')
+    la.add_argument('--record', metavar='DIR', help='record a rosbag2 (MCAP) folder DIR/bag; '
+                    'DIR is the run folder (metrics.json beside the bag)')
+    la.add_argument('--out', metavar='DIR', help='run folder when not recording')
+    la.add_argument('--rate', type=float, help='simulation speed factor (default: parameter '
+                    'sim_rate)')
+    la.add_argument('--duration', type=float, help='stop after this many wall seconds')
+    la.add_argument('--domain-id', type=int, help='ROS_DOMAIN_ID (default: 1 + pid mod 100)')
+    la.add_argument('--startup-timeout', type=float, default=60.0,
+                    help='seconds to wait for the graph to come up (default 60)')
+    la.add_argument('--robots-per-process', type=int, default=1, metavar='K',
+                    help='host K robots (simulator and explorer nodes) per process, as a '
+                    'component container does (default 1: one process per node)')
+    la.add_argument('--no-respawn', action='store_true',
+                    help='do not restart the controller when it dies')
+    _add_param_options(la)
+    la.set_defaults(func=cmd_launch)
+
+    b = sub.add_parser('bench', help='measure the fast path beside a plain baseline',
+                       description='Benchmark observation integration, next-goal decisions '
+                       '(local grid and whole map), headless episodes and peak memory, each '
+                       'beside the plain SPEC.md baseline of benchmarks/baseline.py measured '
+                       'in the same run; check that both agree. Prints a table (medians of '
+                       'repeats); exits 1 if fast and baseline disagree.')
+    b.add_argument('--scene', action='append', metavar='SCENE',
+                   help='bundle folder or name, trafalgar, dubrovnik (built from the BAL '
+                   'problems), a BAL file, or synthetic:POINTS[,VOXELS]; repeatable (default: '
+                   'maps/piazza, trafalgar, dubrovnik, synthetic:1e6)')
+    b.add_argument('--json', metavar='OUT', help='write every figure and check as JSON')
+    b.add_argument('--repeat', type=int, help='timed runs per figure, median (default 5; 2 '
+                   'with --quick)')
+    b.add_argument('--quick', action='store_true',
+                   help='a short configuration for CI (piazza, small samples, a 1e5 memory '
+                   'scene)')
+    b.add_argument('--series', action='store_true',
+                   help='add the synthetic scale series (1e4 .. 4e6 points and voxels)')
+    b.add_argument('--plot', metavar='OUT.png',
+                   help='plot the series log-log to OUT.png and OUT.svg (implies --series)')
+    b.add_argument('--paper-grid', action='store_true',
+                   help='also time the paper grid: 3 scenes x 4 robot counts x 3 strategies '
+                   'x 10 repetitions, headless')
+    _add_param_options(b)
+    b.set_defaults(func=cmd_bench)
+
+    bg = sub.add_parser('bag', help='inspect or repair a recorded rosbag2 (MCAP) folder',
+                        description='Inspect a recorded bag, or repair one whose recorder was '
+                        'killed (no metadata.yaml, a truncated MCAP).')
+    bsub = bg.add_subparsers(dest='bag_command', required=True, metavar='SUBCOMMAND')
+    for name, text in (('info', 'print the topics, types and message counts'),
+                       ('recover', 'rewrite a truncated bag from its complete chunks')):
+        bp = bsub.add_parser(name, help=text, description=text)
+        bp.add_argument('bag', help='rosbag2 folder')
+        bp.set_defaults(func=cmd_bag)
+
+    ex = sub.add_parser('experiment', help='run a sweep of headless episodes (resumable)',
+                        description='Run every combination of an experiment file (scenes x '
+                        'robot counts x strategies x seeds) as headless episodes on a process '
+                        'pool (or a Dask cluster), appending one row per run to OUT/runs.csv '
+                        'as each finishes; then write OUT/summary.csv and summary.md. The same '
+                        'command resumes a sweep, skipping finished runs. A scene file that '
+                        'does not exist is an error before any run starts.')
+    ex.add_argument('file', help='experiment file, e.g. config/experiments/paper.yaml')
+    ex.add_argument('--out', required=True, help='results folder, e.g. results/paper')
+    ex.add_argument('--workers', type=int, help='processes of the pool (default: every core)')
+    ex.add_argument('--scheduler', metavar='tcp://HOST:PORT',
+                    help='run on this Dask distributed scheduler instead of a local pool')
+    ex.add_argument('--retry-failed', action='store_true',
+                    help='run again the runs recorded as failed (default: keep their error)')
+    ex.add_argument('--engine', choices=('headless', 'ros'), default='headless',
+                    help='ros: repeat --runs runs through the real ROS 2 graph and compare '
+                    'them with the headless runs of the same seeds (default headless)')
+    ex.add_argument('--runs', type=int, metavar='K', help='with --engine ros: how many runs')
+    ex.add_argument('--domain-id', type=int,
+                    help='with --engine ros: first ROS_DOMAIN_ID (default: from the pid)')
+    ex.add_argument('--no-progress', action='store_true', help='no progress bar')
+    ex.set_defaults(func=cmd_experiment)
+
+    pl = sub.add_parser('plot', help='draw the figures of results folders and the report',
+                        description='Write the figures of each results folder (PNG and SVG, '
+                        'in RESULTS/figures: Fig. 4, coverage curves, trajectories, the alpha '
+                        'sweep) and the reproduction report.')
+    pl.add_argument('results', nargs='+', help='results folders, e.g. results/paper '
+                    'results/alpha')
+    pl.add_argument('--report', metavar='FILE',
+                    help='report to write (default: REPORT.md beside the first folder)')
+    pl.set_defaults(func=cmd_plot)
+
     pp = sub.add_parser('params', help='print every parameter with its default, unit, range',
                         description='Print the parameter schema.')
     pp.add_argument('--format', choices=('markdown', 'yaml'), default='markdown')
@@ -259,6 +427,9 @@ def main(argv=None):
         return EXIT_USAGE
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:  # the reader of our output went away (`viscover ... | head`)
+        sys.stderr.close()
+        return 0
 
 
 if __name__ == '__main__':

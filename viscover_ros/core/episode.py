@@ -7,6 +7,14 @@ next event is always the robot that arrives first (ties by id), so a decision se
 observations that had arrived by then. A robot stops when its battery cannot cover the next move
 (or is spent), when no candidate is left, or after max_steps goals; the episode ends when all
 have stopped.
+
+Two kinds of goal are given up and blacklisted for the robot (CoverageController.blacklist):
+one whose route cannot be planned (MAX_ROUTE_RETRIES in a row stop the robot), and one the
+robot is stuck on: moves that end short of it without getting closer (core.progress, after
+stuck_moves moves or progress_timeout seconds of simulated time; with it go the cells within
+stuck_blacklist_radius). Routes are planned on the scene's map, all that the robots know;
+``world`` may give the occupancy grid they really move in, with obstacles the map lacks (rubble
+fallen since the reconstruction), which they bump into.
 """
 
 from dataclasses import dataclass, field
@@ -19,8 +27,9 @@ from viscover_ros.core.controller import (CoverageController, generator, STREAM_
 from viscover_ros.core.errors import SceneError
 from viscover_ros.core.metrics import team_metrics
 from viscover_ros.core.motion import drive, Kinematics, OdometryNoise, wrap
-from viscover_ros.core.navigation import route_length
+from viscover_ros.core.navigation import Navigator, route_length
 from viscover_ros.core.planner import nearest_heading
+from viscover_ros.core.progress import cells_near, ProgressMonitor
 from viscover_ros.core.visibility import HEADINGS, PointVisibility
 
 EMPTY_BATTERY = 1e-9  # [m]
@@ -83,8 +92,11 @@ class RobotRun:
     moves: int = 0
     observations: int = 0
     bumps: int = 0
+    stuck: int = 0
     stopped: str = ''
     goals: list = field(default_factory=list)
+    monitor: ProgressMonitor = field(default_factory=ProgressMonitor)
+    reached: bool = True
 
     def summary(self):
         """Return the per_robot entry of metrics.json."""
@@ -92,6 +104,7 @@ class RobotRun:
                 'rotations_in_place': self.rotations_in_place,
                 'rotation_rad': self.rotation_rad, 'turning_rad': self.turning,
                 'moves': self.moves, 'observations': self.observations, 'bumps': self.bumps,
+                'stuck': self.stuck,
                 'battery_left_m': max(0.0, self.battery), 'stopped': self.stopped}
 
 
@@ -111,11 +124,12 @@ class EpisodeResult:
     controller: object
 
 
-def run_episode(scene, params, starts=None, progress=None):
+def run_episode(scene, params, starts=None, progress=None, world=None):
     """Run one headless episode; return an EpisodeResult.
 
     scene: core.scene.Scene; params: effective parameters (validated); starts: (n, 3) start
-    poses or None (from start_poses); progress: callable(event_count) or None.
+    poses or None (from start_poses); progress: callable(event_count) or None; world: the
+    OccupancyGrid the robots collide with (same shape as the scene's), or None for the scene's.
     """
     n = int(params['robots'])
     seed = int(params['seed'])
@@ -123,12 +137,15 @@ def run_episode(scene, params, starts=None, progress=None):
         starts = start_poses(scene, n, params['start_area_radius'], seed)
     ctrl = CoverageController(scene, params, n)
     nav = ctrl.planner.nav
+    body = nav if world is None else Navigator(world)
     vis = PointVisibility(scene.points, ctrl.camera, ctrl.occluder)
     noise = OdometryNoise.from_params(params)
     kin = Kinematics.from_params(params)
     max_steps = int(params['max_steps'])
+    stuck_radius = float(params['stuck_blacklist_radius']) / nav.res  # [cells]
     robots = [RobotRun(r, np.asarray(starts[r], dtype=np.float64), float(params['max_travel']),
-                       generator(seed, STREAM_NOISE, r)) for r in range(n)]
+                       generator(seed, STREAM_NOISE, r),
+                       monitor=ProgressMonitor.from_params(params)) for r in range(n)]
     obs_rows, traj_rows, curve, decisions = [], [], [], []
     for rb in robots:
         traj_rows.append((rb.robot, 0, 0.0, *rb.pose, 0.0))
@@ -155,6 +172,13 @@ def run_episode(scene, params, starts=None, progress=None):
         if rb.moves >= max_steps:
             rb.stopped = STOP_MAX_STEPS
             continue
+        goal_cell = rb.monitor.cell
+        if goal_cell is not None and rb.monitor.arrived(
+                rb.reached, _distance_to_cell(nav, rb.pose, goal_cell), t):
+            for cell in cells_near(goal_cell, stuck_radius, nav.free.shape):
+                ctrl.blacklist(r, cell)  # stuck: give the goal and its area up
+            rb.monitor.clear()
+            rb.stuck += 1
         route = decision = None
         for _ in range(MAX_ROUTE_RETRIES):
             decision = ctrl.next_goal(r, rb.pose, t)
@@ -175,12 +199,13 @@ def run_episode(scene, params, starts=None, progress=None):
             continue
         decisions.append((r, rb.moves, t, *decision.goal, decision.utility, decision.reward,
                           decision.move_cost, decision.candidates))
+        rb.monitor.goal(decision.cell, _distance_to_cell(nav, rb.pose, decision.cell), t)
         turned = nearest_heading(rb.pose[2]) != decision.heading
         rb.rotations += int(turned)
         rb.rotation_rad += abs(float(wrap(decision.goal[2] - rb.pose[2])))
         if turned and tuple(nav.cell_of(rb.pose[:2])) == decision.cell:
             rb.rotations_in_place += 1
-        res = drive(nav, route, rb.pose, decision.goal[2], noise, kin, rb.rng, rb.battery)
+        res = drive(body, route, rb.pose, decision.goal[2], noise, kin, rb.rng, rb.battery)
         rb.moves += 1
         for k in range(1, len(res.poses)):
             traj_rows.append((r, rb.moves, t + res.times[k], *res.poses[k],
@@ -190,9 +215,18 @@ def run_episode(scene, params, starts=None, progress=None):
         rb.battery -= res.distance
         rb.turning += res.turning
         rb.bumps += int(res.reason == 'bumped')
+        rb.reached = bool(res.reached)
         heapq.heappush(queue, (t + res.duration, r, res.distance))
     per_robot = [rb.summary() for rb in robots]
     metrics = team_metrics(ctrl.team, per_robot, params,
                            {'sim_time_s': max(row[0] for row in curve),
-                            'scene': scene.source})
+                            'scene': scene.source,
+                            'bumps': sum(rb.bumps for rb in robots),
+                            'stuck': sum(rb.stuck for rb in robots)})
     return EpisodeResult(metrics, obs_rows, traj_rows, curve, decisions, ctrl)
+
+
+def _distance_to_cell(nav, pose, cell):
+    """Return the straight-line distance [m] from pose (x, y, ...) to the centre of cell."""
+    centre = nav.cell_centre(np.asarray(cell))
+    return float(np.hypot(pose[0] - centre[0], pose[1] - centre[1]))

@@ -19,9 +19,22 @@ CONTROLLER = 'coverage_controller'
 CAMERA = 'camera_sim'
 DIFFDRIVE = 'diffdrive_sim'
 EXPLORER = 'explorer'
+RECORDER = 'recorder'
 LAUNCHER = 'launcher'
 SCENE_BUILD = 'scene_build'
-SECTIONS = (SHARED, CONTROLLER, CAMERA, DIFFDRIVE, EXPLORER, LAUNCHER, SCENE_BUILD)
+SECTIONS = (SHARED, CONTROLLER, CAMERA, DIFFDRIVE, EXPLORER, RECORDER, LAUNCHER, SCENE_BUILD)
+NODE_SECTIONS = (CONTROLLER, CAMERA, DIFFDRIVE, EXPLORER, RECORDER)  # the ROS nodes
+
+
+def section_key(section):
+    """Return the params-file key of a section: nodes match in any namespace ('/**/name')."""
+    return f'/**/{section}' if section in NODE_SECTIONS else section
+
+
+def key_section(key):
+    """Return the section of a params-file key ('/**/explorer', 'explorer', '/**', ...)."""
+    name = key[4:] if key.startswith('/**/') else key.lstrip('/') if key != SHARED else key
+    return name if name in SECTIONS else None
 
 STRATEGIES = ('coordinated', 'uncoordinated', 'random', 'coordinated_plus')
 
@@ -107,6 +120,8 @@ PARAMS = (
     # --- shared by every node: the camera, the scene, the team ---
     Param('scene', SHARED, 'maps/piazza', 'scene bundle folder (see README, Scene bundle)'),
     Param('robots', SHARED, 2, 'number of robots in the team (ids 0..robots-1)', 'robots', 1, 256),
+    Param('robot_id', SHARED, 0, 'id of the robot a per-robot node serves (diffdrive_sim, '
+          'explorer)', '', 0, 255),
     Param('seed', SHARED, 0, 'seed of every random generator of the run', '', 0, 2**31 - 1),
     Param('fov_deg', SHARED, 30.0, 'camera field of view, full cone angle (eq. 4)', 'deg',
           0.0, 180.0, lo_open=True, hi_open=True),
@@ -120,6 +135,8 @@ PARAMS = (
     Param('occlusion_min_points', SHARED, 2,
           'scene points a voxel must hold to block the view when occlusion is on', 'points', 1),
     Param('map_frame', SHARED, 'map', 'frame id of the map (world) frame'),
+    Param('max_travel', SHARED, 100.0, 'battery: distance each robot may travel', 'm', 0.0,
+          lo_open=True),
     # --- the central coverage controller (planner) ---
     Param('strategy', CONTROLLER, 'coordinated', 'goal selection strategy', '',
           choices=STRATEGIES),
@@ -145,12 +162,24 @@ PARAMS = (
           lo_open=True),
     Param('stats_period', CONTROLLER, 1.0, 'period of /coverage/stats and /coverage/voxels', 's',
           0.0, lo_open=True),
-    Param('checkpoint', CONTROLLER, '', 'fused-map checkpoint file (empty: none)'),
+    Param('checkpoint', CONTROLLER, '',
+          'fused-map checkpoint file, loaded at start when it exists (empty: none)'),
+    Param('checkpoint_every', CONTROLLER, 1,
+          'write the checkpoint after this many fused observations (and at shutdown)',
+          'observations', 1),
+    Param('run_dir', CONTROLLER, '',
+          'folder for metrics.json and observations.csv, rewritten after every fusion '
+          '(empty: none)'),
+    Param('observation_wait', CONTROLLER, 3.0,
+          'a next_goal request waits this long for the robot\'s latest observation to be fused',
+          's', 0.0),
     # --- the camera simulator ---
     Param('observe_on_arrival', CAMERA, True,
           'observe when a robot reports that it reached its goal'),
+    Param('observation_history', CAMERA, 10,
+          'observations kept for late or restarted subscribers (transient local depth)',
+          'messages', 1, 1000),
     # --- the differential-drive simulator (one per robot) ---
-    Param('robot_id', DIFFDRIVE, 0, 'id of the robot this node simulates', '', 0),
     Param('start_x', DIFFDRIVE, 0.0, 'start position x in the map frame', 'm'),
     Param('start_y', DIFFDRIVE, 0.0, 'start position y in the map frame', 'm'),
     Param('start_yaw', DIFFDRIVE, 0.0, 'start heading in the map frame', 'rad'),
@@ -173,18 +202,39 @@ PARAMS = (
           lo_open=True),
     Param('update_rate', DIFFDRIVE, 20.0, 'kinematics and odometry publishing rate (wall clock)',
           'Hz', 0.0, lo_open=True),
+    Param('fault_stall_goal', DIFFDRIVE, 0,
+          'fault injection: the robot freezes (stays ACTIVE) on this goal number (0: never)',
+          'goal', 0),
+    Param('fault_reject_goal', DIFFDRIVE, 0,
+          'fault injection: this goal number is rejected as unreachable (0: never)', 'goal', 0),
     Param('odom_frame', DIFFDRIVE, 'odom', 'frame id of the odometry frame'),
     Param('base_frame', DIFFDRIVE, 'base_link', 'frame id of the robot body'),
     # --- the explorer (one per robot): the paper's loop ---
-    Param('max_travel', EXPLORER, 100.0, 'battery: distance each robot may travel', 'm', 0.0,
-          lo_open=True),
     Param('max_steps', EXPLORER, 200, 'safety limit on goals per robot', 'goals', 1),
-    Param('request_timeout', EXPLORER, 5.0, 'wait for one next_goal answer before retrying', 's',
+    Param('stuck_timeout', EXPLORER, 60.0,
+          'a goal with no motion for this long (wall clock) is abandoned and blacklisted', 's',
           0.0, lo_open=True),
+    Param('request_log', EXPLORER, '',
+          'CSV of every next_goal call (time, latency, success), written at exit (empty: none)'),
+    Param('request_timeout', EXPLORER, 15.0,
+          'wait for one service answer before retrying (above observation_wait)', 's',
+          0.0, lo_open=True),
+    # --- the recorder (rosbag2 folder, MCAP storage) ---
+    Param('bag_path', RECORDER, '', 'rosbag2 folder to write (must not exist)'),
+    Param('record_topics', RECORDER, '', 'comma-separated topics to record (absolute names)'),
     # --- the launcher and the headless runner: the episode ---
     Param('start_area_radius', LAUNCHER, 10.0,
           'robots start at random free cells within this distance of the map origin', 'm', 0.0,
           lo_open=True),
+    Param('stuck_moves', LAUNCHER, 3,
+          'headless episode: a robot whose goal this many moves in a row failed to get it '
+          'closer is stuck, and the goal is blacklisted (0 disables)', 'moves', 0),
+    Param('progress_timeout', LAUNCHER, 60.0,
+          'headless episode: a robot with no progress to its goal for this long (simulated '
+          'time) is stuck, and the goal is blacklisted (0 disables)', 's', 0.0),
+    Param('stuck_blacklist_radius', LAUNCHER, 2.0,
+          'headless episode: a stuck robot\'s goal is blacklisted with the cells within this '
+          'distance of it', 'm', 0.0),
     # --- building a scene bundle (viscover scene build / synth) ---
     Param('voxel_size', SCENE_BUILD, 1.0, 'voxel edge s', 'm', 0.0, lo_open=True),
     Param('obstacle_min_z', SCENE_BUILD, 0.3, 'lowest height that counts as an obstacle', 'm'),
@@ -279,10 +329,11 @@ def load_yaml(path):
     if not isinstance(doc, dict):
         raise ConfigError(f'{path}: expected a mapping of node names')
     values = {}
-    for section, block in doc.items():
-        if section not in SECTIONS:
-            raise ConfigError(f'{path}: unknown section {section!r} (expected one of '
-                              f'{", ".join(SECTIONS)})')
+    for key, block in doc.items():
+        section = key_section(str(key))
+        if section is None:
+            raise ConfigError(f'{path}: unknown section {key!r} (expected one of '
+                              f'{", ".join(section_key(s) for s in SECTIONS)})')
         if not isinstance(block, dict) or set(block) != {'ros__parameters'}:
             raise ConfigError(f'{path}: section {section!r} must hold only ros__parameters')
         for name, value in (block['ros__parameters'] or {}).items():
@@ -317,20 +368,21 @@ def to_yaml_document(values=None):
     for section in SECTIONS:
         block = {p.name: values[p.name] for p in PARAMS if p.section == section}
         if block:
-            doc[section] = {'ros__parameters': block}
+            doc[section_key(section)] = {'ros__parameters': block}
     return doc
 
 
 def render_yaml(values=None):
     """Return the params file as text, each value with its unit and range as a comment."""
     values = {**defaults(), **(values or {})}
-    lines = ['# viscover parameters: one block per ROS node (/** is shared by all nodes).',
+    lines = ['# viscover parameters: one block per ROS node (/** is shared by all nodes; /**/name',
+             '# matches the node in any namespace, e.g. /robot_0/explorer).',
              '# Generated from viscover_ros/core/params.py; `viscover params --yaml` prints it.']
     for section in SECTIONS:
         block = [p for p in PARAMS if p.section == section]
         if not block:
             continue
-        lines.append(f'{section}:')
+        lines.append(f'{section_key(section)}:')
         lines.append('  ros__parameters:')
         for p in block:
             value = yaml.safe_dump(values[p.name], default_flow_style=True).strip()

@@ -1,0 +1,61 @@
+"""What ``viscover experiment`` and ``viscover plot`` do, behind their argument parsing."""
+
+from pathlib import Path
+import sys
+
+from viscover_ros.core.errors import ViscoverError
+
+ENGINES = ('headless', 'ros')
+EXIT_ABORTED = 1
+
+
+def experiment(file, out, workers=None, scheduler=None, retry_failed=False, engine='headless',
+               runs=None, progress=True, domain_id=None, echo=print):
+    """Run (or resume) a sweep, or its ROS check; print where things are; return the status."""
+    if engine not in ENGINES:
+        raise ViscoverError(f'--engine {engine!r}: expected one of {", ".join(ENGINES)}')
+    if engine == 'ros':
+        from viscover_ros.experiments.ros_check import run_ros_check
+
+        if scheduler:
+            raise ViscoverError('--engine ros runs on this machine; drop --scheduler')
+        report = run_ros_check(file, out, runs or 1, domain_id=domain_id, progress=progress,
+                               log=echo)
+        for line in report.lines:
+            echo(line)
+        return 0 if report.ok else EXIT_ABORTED
+    if runs is not None:
+        raise ViscoverError('--runs counts the runs of --engine ros; the headless sweep runs '
+                            'them all')
+    from viscover_ros.experiments.runner import run_sweep
+
+    res = run_sweep(file, out, workers=workers, scheduler=scheduler, retry_failed=retry_failed,
+                    progress=progress, log=echo)
+    where = f'a pool of {res.workers} workers' if res.engine == 'pool' else scheduler
+    echo(f'{res.done} runs done ({res.errors} failed), {res.skipped} skipped as already done, '
+         f'in {res.wall_s:.1f} s on {where}')
+    out = Path(out)
+    if res.aborted:
+        print(f'viscover experiment: {res.aborted}', file=sys.stderr)
+        return EXIT_ABORTED
+    echo(f'results: {out / "runs.csv"}, {out / "summary.md"}, {out / "summary.csv"}'
+         + ('; failed runs are listed in summary.md (re-run them with --retry-failed)'
+            if res.errors else ''))
+    return 0
+
+
+def plot(folders, report=None, echo=print):
+    """Write the figures of results folders, their summaries, and the reproduction report."""
+    from viscover_ros.experiments.plots import write_figures
+    from viscover_ros.experiments.report import write_report
+    from viscover_ros.experiments.summary import write_summary
+
+    folders = [Path(f) for f in folders]
+    for folder in folders:
+        write_summary(folder)
+        files = write_figures(folder)
+        echo(f'{folder}: {len(files)} figure files in {folder / "figures"}')
+    report = Path(report) if report else folders[0].parent / 'REPORT.md'
+    write_report(folders, report)
+    echo(f'report: {report}')
+    return 0
