@@ -137,7 +137,8 @@ def flood(domain, seconds, robots, points, hz, workdir):
         rss.append((time.monotonic() - t0, proc.memory_info().rss / 2**20))
     end = time.monotonic() + 60
     while time.monotonic() < end and not (stats and stats[-1].observations_fused
-                                          + stats[-1].observations_dropped >= sent):
+                                          + stats[-1].observations_dropped
+                                          + stats[-1].observations_missed >= sent):
         ex.spin_once(timeout_sec=0.2)
         rss.append((time.monotonic() - t0, proc.memory_info().rss / 2**20))
     drain = time.monotonic() - t0 - seconds
@@ -153,6 +154,7 @@ def flood(domain, seconds, robots, points, hz, workdir):
             'offered_points_per_s': robots * hz * points, 'published': sent,
             'fused': last.observations_fused if last else 0,
             'dropped': last.observations_dropped if last else 0,
+            'missed_reported': last.observations_missed if last else 0,
             'fused_points_per_s_median': float(np.median([s.fused_points_per_s for s in stats
                                                           if s.fused_points_per_s > 0]))
             if stats else 0.0,
@@ -190,7 +192,8 @@ def main(argv=None):
             out['flood'] = f
             print(f'flood: offered {f["offered_obs_per_s"]:.0f} obs/s x {f["points_per_obs"]} '
                   f'points = {f["offered_points_per_s"] / 1e6:.1f} M points/s; published '
-                  f'{f["published"]}, fused {f["fused"]}, dropped {f["dropped"]}; fused '
+                  f'{f["published"]}, fused {f["fused"]}, dropped {f["dropped"]}, reported '
+                  f'missed (never received) {f["missed_reported"]}; fused '
                   f'{f["fused_points_per_s_median"] / 1e6:.2f} M points/s (median); max lag '
                   f'{f["lag_max_s"]:.2f} s; drained {f["drain_after_publishing_s"]:.1f} s after '
                   f'publishing stopped; controller RSS max {f["rss_mb_first_half_max"]:.0f} MB '

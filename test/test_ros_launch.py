@@ -111,26 +111,32 @@ def test_observations_csv_replays_to_the_metrics(recorded):
     assert cmap.mean_coverage() == pytest.approx(metrics['mean_coverage'], abs=1e-9)
 
 
-@pytest.mark.parametrize('strategy', ['coordinated', 'random'])
-def test_noise_free_single_robot_matches_the_headless_runner(tmp_path, strategy):
-    """With noise off and one robot, the graph's goals are exactly the headless runner's."""
+@pytest.mark.parametrize('strategy, noise', [('coordinated', False), ('random', False),
+                                             ('coordinated', True)])
+def test_single_robot_matches_the_headless_runner(tmp_path, strategy, noise):
+    """With one robot the graph's goals are exactly the headless runner's: with noise off, and
+    with the default odometry noise too (one robot, one noise stream, nothing interleaves)."""
     from viscover_ros.core import params as P
     from viscover_ros.core.episode import run_episode
     from viscover_ros.core.scene import Scene
 
     run = tmp_path / 'ros'
     done = launch(run, '--robots', '1', '--strategy', strategy, '--seed', '3', '--out', str(run),
-                  '--set', 'max_travel=60.0', *NOISE_OFF)
+                  '--set', 'max_travel=60.0', *([] if noise else NOISE_OFF))
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
-    overrides = {'robots': 1, 'strategy': strategy, 'seed': 3, 'max_travel': 60.0,
-                 'odom_alpha1': 0.0, 'odom_alpha2': 0.0, 'odom_alpha3': 0.0,
-                 'odom_alpha4': 0.0}
+    overrides = {'robots': 1, 'strategy': strategy, 'seed': 3, 'max_travel': 60.0}
+    if not noise:
+        overrides.update(odom_alpha1=0.0, odom_alpha2=0.0, odom_alpha3=0.0, odom_alpha4=0.0)
     headless = run_episode(Scene.load(PIAZZA), P.resolve(overrides=overrides))
     with open(run / 'observations.csv', newline='') as f:
         ros_poses = [(float(r['x']), float(r['y']), float(r['yaw'])) for r in csv.DictReader(f)]
     head_poses = [tuple(row[2:5]) for row in headless.observations]
     assert len(head_poses) >= 5
-    assert ros_poses == head_poses
+    if noise:  # a noisy yaw goes through a quaternion and may come back an ulp off
+        assert len(ros_poses) == len(head_poses)
+        assert np.allclose(ros_poses, head_poses, rtol=0, atol=1e-12)
+    else:
+        assert ros_poses == head_poses
     ros = json.loads((run / 'metrics.json').read_text())
     for key in ('voxels_observed', 'voxels_full', 'voxels_empty', 'rotations', 'moves'):
         assert ros[key] == headless.metrics[key], key

@@ -72,16 +72,22 @@ def points_cloud(xyz, index, frame, stamp):
     if len(xyz):
         arr['x'], arr['y'], arr['z'] = np.asarray(xyz, dtype=np.float64).T
         arr['index'] = index
+    return structured_cloud(arr, frame, stamp)
+
+
+def structured_cloud(arr, frame, stamp):
+    """Return a PointCloud2 (height 1, dense, little-endian) of a structured array, one
+    PointField per field (float32, int32 or uint32)."""
+    codes = {v: k for k, v in _FIELD_TYPES.items()}
     msg = PointCloud2()
     msg.header.frame_id = frame
     msg.header.stamp = stamp
-    msg.height = 1
-    msg.width = len(arr)
-    msg.fields = [PointField(name=n, offset=OBS_DTYPE.fields[n][1],
-                             datatype=PointField.INT32 if n == 'index' else PointField.FLOAT32,
-                             count=1) for n in OBS_DTYPE.names]
+    msg.height, msg.width = 1, len(arr)
+    msg.fields = [PointField(name=n, offset=arr.dtype.fields[n][1],
+                             datatype=codes[arr.dtype.fields[n][0].str[1:]], count=1)
+                  for n in arr.dtype.names]
     msg.is_bigendian = False
-    msg.point_step = OBS_DTYPE.itemsize
+    msg.point_step = arr.dtype.itemsize
     msg.row_step = msg.point_step * msg.width
     msg.is_dense = True
     msg.data = arr.tobytes()
@@ -183,18 +189,7 @@ def xyz_cloud(xyz, frame, stamp, extra=None):
                 arr[n] = np.asarray(v, dtype=np.uint32).view(np.float32)
             else:
                 arr[n] = v
-    msg = PointCloud2()
-    msg.header.frame_id = frame
-    msg.header.stamp = stamp
-    msg.height, msg.width = 1, len(arr)
-    msg.fields = [PointField(name=n, offset=dtype.fields[n][1], datatype=PointField.FLOAT32,
-                             count=1) for n in names]
-    msg.is_bigendian = False
-    msg.point_step = dtype.itemsize
-    msg.row_step = msg.point_step * msg.width
-    msg.is_dense = True
-    msg.data = arr.tobytes()
-    return msg
+    return structured_cloud(arr, frame, stamp)
 
 
 def coverage_rgb(psi):

@@ -1,8 +1,9 @@
 """camera_sim: the team's camera simulator (the paper's "ad-hoc procedures").
 
 For each robot i (ids 0..robots-1) it
-  subscribes  robot_<i>/nav_status   viscover_interfaces/NavStatus (the true pose on arrival)
-              robot_<i>/ground_truth nav_msgs/Odometry (the true pose, for on-request views)
+  subscribes  robot_<i>/nav_status   viscover_interfaces/NavStatus (the true pose, on arrival
+                                     and in the 1 s heartbeat; ground_truth at update_rate
+                                     would cost a team of 32 robots 640 messages a second)
   serves      robot_<i>/observe      std_srvs/Trigger: observe now, from the latest true pose
   publishes   robot_<i>/observations_sent std_msgs/UInt32 (transient local): how many so far
 and publishes observations            viscover_interfaces/Observation (reliable, transient local,
@@ -18,7 +19,6 @@ observations.csv does.
 import threading
 
 import numpy as np
-from nav_msgs.msg import Odometry
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from std_msgs.msg import UInt32
@@ -70,22 +70,9 @@ class CameraSimNode(Node):
             self.create_subscription(NavStatus, f'{ns}/nav_status',
                                      lambda msg, r=r: self.status_callback(r, msg), STATUS,
                                      callback_group=group)
-            self.create_subscription(Odometry, f'{ns}/ground_truth',
-                                     lambda msg, r=r: self.truth_callback(r, msg), 10,
-                                     callback_group=group)
             self.create_service(Trigger, f'{ns}/observe',
                                 lambda req, resp, r=r: self.observe_callback(r, req, resp),
                                 callback_group=group)
-
-    def truth_callback(self, robot, msg):
-        """Keep the latest true pose of ``robot``."""
-        try:
-            pose = convert.planar_pose(msg.pose.pose)
-        except convert.MessageError as exc:
-            self.get_logger().warning(f'robot {robot}: ground truth ignored: {exc}')
-            return
-        with self.lock:
-            self.robots[robot].pose = pose
 
     def status_callback(self, robot, msg):
         """Observe when ``robot`` arrives somewhere (once per goal)."""
