@@ -1,6 +1,6 @@
 """Shared fixtures: parameters, the committed piazza, the scenes built from the real BAL data.
 
-The BAL problems are read in place from /work/shared/data (never copied into the repository);
+The BAL problems are read in place from ../shared/data (never copied into the repository);
 tests that need them skip with a reason when they are absent.
 """
 

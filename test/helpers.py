@@ -17,7 +17,10 @@ from scipy.spatial.transform import Rotation
 from viscover_ros import cli
 
 REPO = Path(__file__).resolve().parent.parent
-DATA = Path('/work/shared/data/bal')
+# the real reconstructions live beside the repository, in ../shared (never copied into it);
+# VISCOVER_BAL_DIR points elsewhere
+DATA = Path(__import__('os').environ.get('VISCOVER_BAL_DIR',
+                                         REPO.parent / 'shared' / 'data' / 'bal'))
 TRAFALGAR = DATA / 'trafalgar' / 'problem-21-11315-pre.txt.bz2'
 DUBROVNIK = DATA / 'dubrovnik' / 'problem-16-22106-pre.txt.bz2'
 

@@ -1,6 +1,6 @@
 """`viscover scene fetch` against a local HTTP server on loopback that honours Range requests.
 
-The server serves a copy of the Trafalgar problem (read from /work/shared into tmp_path) and
+The server serves a copy of the Trafalgar problem (read from ../shared into tmp_path) and
 can be told to cut a response after N body bytes, or to declare a wrong size.
 """
 
