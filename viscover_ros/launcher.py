@@ -39,8 +39,8 @@ MAX_RESPAWNS = 3  # restarts of a respawning node (the controller) before the ru
 PR_SET_PDEATHSIG = 1
 
 
-def _die_with_parent():
-    """Ask the kernel to SIGTERM this (child) process when its parent dies."""
+def die_with_parent():
+    """Ask the kernel to SIGTERM this (child) process when its parent dies (no orphans)."""
     try:
         ctypes.CDLL('libc.so.6', use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
     except OSError:
@@ -222,7 +222,7 @@ class Launcher:
         log = open(c.log, 'ab')
         c.proc = subprocess.Popen(c.argv, env=self.env, stdout=log, stderr=subprocess.STDOUT,
                                   stdin=subprocess.DEVNULL, start_new_session=True,
-                                  preexec_fn=_die_with_parent)
+                                  preexec_fn=die_with_parent)
         log.close()
 
     def print_commands(self):

@@ -57,6 +57,10 @@ def read_observations(path):
                 for a, b, c, d, e, g in r]
 
 
+def _rounded(x, digits=4):
+    return 'n/a' if x is None else round(x, digits)
+
+
 def summary_lines(metrics):
     """Return a short human summary of a metrics document."""
     m = metrics
@@ -66,9 +70,9 @@ def summary_lines(metrics):
         f"voxels observed {m['voxels_observed']} (full {m['voxels_full']}, empty "
         f"{m['voxels_empty']}) over {m['distance_m']:.1f} m: "
         f"{'n/a' if vpm is None else f'{vpm:.2f}'} voxels per metre",
-        f"mean coverage {m['mean_coverage'] if m['mean_coverage'] is None else round(m['mean_coverage'], 4)}"
-        f" (deviation from LimCov {m['coverage_deviation'] if m['coverage_deviation'] is None else round(m['coverage_deviation'], 4)}),"
-        f" {m['rotations']} rotations, {m['moves']} moves, {m['observations']} observations",
+        f"mean coverage {_rounded(m['mean_coverage'])} (deviation from LimCov "
+        f"{_rounded(m['coverage_deviation'])}), {m['rotations']} rotations, {m['moves']} moves, "
+        f"{m['observations']} observations",
     ]
     for r in m['per_robot']:
         lines.append(f"  robot {r['robot']}: {r['distance_m']:.1f} m, {r['moves']} moves, "

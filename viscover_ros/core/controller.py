@@ -84,7 +84,9 @@ class CoverageController:
                                f'{self.robot_ids[0]}..{self.robot_ids[-1]})') from None
 
     def observe(self, robot, pose, points, now=0.0):
-        """Fuse what ``robot`` saw from pose (x, y, yaw): points (M, 3) [m]. Return the Observation.
+        """Fuse the view of ``robot`` from pose (x, y, yaw): points (M, 3) [m]; return it.
+
+        The return value is the Observation (eq. 8) that was fused.
 
         The descriptor uses the camera centre of the pose; the robot's reservation, if any, is
         released because the view it stood for has now arrived.

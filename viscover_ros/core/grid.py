@@ -144,7 +144,8 @@ class OccupancyGrid:
 
     def cell_centre(self, cell):
         """Return the (..., 2) centre [m] of cell index(es) (..., 2)."""
-        return np.asarray(self.origin) + (np.asarray(cell, dtype=np.float64) + 0.5) * self.resolution
+        cell = np.asarray(cell, dtype=np.float64)
+        return np.asarray(self.origin) + (cell + 0.5) * self.resolution
 
     def in_bounds(self, cell):
         """Return (...,) bool: which cell indices (..., 2) lie in the grid."""
@@ -181,8 +182,9 @@ def build_occupancy(points, grid, obstacle_min_z, obstacle_max_z, occupied_thres
     A cell is occupied when the points of its column with height in
     [obstacle_min_z, obstacle_max_z] [m] number more than ``occupied_threshold``; cells outside
     the convex hull of the points' (x, y) and of ``known_xy`` (K, 2) [m] (where the cameras stood)
-    are unknown; occupied cells are grown by ``inflate_radius`` [m]. Counting points by height is the voxel formulation of SPEC.md when the
-    band's bounds are voxel faces, and stays faithful when they are not.
+    are unknown; occupied cells are grown by ``inflate_radius`` [m]. Counting points by height
+    is the voxel formulation of SPEC.md when the band's bounds are voxel faces, and stays
+    faithful when they are not.
     points: (N, 3) float64 [m]. Returns an OccupancyGrid.
     """
     points = np.asarray(points, dtype=np.float64)

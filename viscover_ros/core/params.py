@@ -101,8 +101,9 @@ class Param:
             raise ConfigError(
                 f'parameter {self.name}: {value!r} is not {self.range_text()}')
         if kind in (int, float):
-            bad_lo = self.lo is not None and (value <= self.lo if self.lo_open else value < self.lo)
-            bad_hi = self.hi is not None and (value >= self.hi if self.hi_open else value > self.hi)
+            lo, hi = self.lo, self.hi
+            bad_lo = lo is not None and (value <= lo if self.lo_open else value < lo)
+            bad_hi = hi is not None and (value >= hi if self.hi_open else value > hi)
             if bad_lo or bad_hi:
                 raise ConfigError(
                     f'parameter {self.name}: {value!r} is outside the allowed range '
@@ -140,7 +141,8 @@ PARAMS = (
     # --- the central coverage controller (planner) ---
     Param('strategy', CONTROLLER, 'coordinated', 'goal selection strategy', '',
           choices=STRATEGIES),
-    Param('alpha', CONTROLLER, 15.0, 'reward weight of the utility alpha * rew - moveCost (eq. 14)',
+    Param('alpha', CONTROLLER, 15.0,
+          'reward weight of the utility alpha * rew - moveCost (eq. 14)',
           '1/m', 0.0),
     Param('lim_cov', CONTROLLER, 0.5, 'expected coverage of a new observation, LimCov (eq. 11)',
           '', 0.0, 1.0, lo_open=True),

@@ -60,7 +60,8 @@ def _facade(rng, origin, u, width, height, density):
         for b in range(n_bays):
             x0 = margin + b * bay + (bay - win_w) / 2
             c = [origin + (x0) * u + z0 * up, origin + (x0 + win_w) * u + z0 * up,
-                 origin + (x0 + win_w) * u + (z0 + win_h) * up, origin + x0 * u + (z0 + win_h) * up]
+                 origin + (x0 + win_w) * u + (z0 + win_h) * up,
+                 origin + x0 * u + (z0 + win_h) * up]
             for k in range(4):
                 pts.append(_segment(rng, c[k], c[(k + 1) % 4], per_edge))
         pts.append(_segment(rng, origin + f * floor * up, origin + width * u + f * floor * up,

@@ -42,12 +42,9 @@ _CODE = {}  # per worker process: the engine's code digest, computed on first us
 
 def _worker_init():
     """Make a pool worker die with its parent (no orphaned workers after a kill)."""
-    try:
-        import ctypes
-        import signal
-        ctypes.CDLL('libc.so.6', use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
+    from viscover_ros.launcher import die_with_parent
+
+    die_with_parent()
 
 
 def _scene_for(folder):
