@@ -11,6 +11,8 @@ import time
 
 import pytest
 
+from helpers import wait_for  # noqa: F401 (the tests of ROS processes import it from here)
+
 ROOT = Path(__file__).resolve().parents[1]
 PIAZZA = ROOT / 'maps' / 'piazza'
 _DOMAINS = itertools.count((os.getpid() * 7) % 60 + 120)  # 120..~200: clear of the CLI default
@@ -39,16 +41,6 @@ def node_env(domain):
     from viscover_ros.launcher import ros_env
 
     return ros_env(domain)
-
-
-def wait_for(condition, timeout, step=0.05):
-    """Return True once condition() is true, False after ``timeout`` seconds (steady clock)."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        time.sleep(step)
-    return bool(condition())
 
 
 class Processes:

@@ -130,30 +130,27 @@ def test_the_seeds_are_valid(tmp_path):
         assert np.allclose(recon.points, [[0, 0, 0], [1, 0, 0], [0, 1, 0.5], [0.25, 0.75, 2]])
 
 
-@FUZZ
-@given(mutated(VALID_BAL))
-def test_bal_reader_fuzz(data):
+def _read_bal_or_one_line_error(data, name):
     with tempfile.TemporaryDirectory() as folder:
-        path = _write(folder, 'problem-2-6-pre.txt', data)
+        path = _write(folder, name, data)
         try:
             recon = read_bal(path)
         except SceneFormatError as exc:
             _one_line(exc, path)
         else:
             _check_reconstruction(recon)
+
+
+@FUZZ
+@given(mutated(VALID_BAL))
+def test_bal_reader_fuzz(data):
+    _read_bal_or_one_line_error(data, 'problem-2-6-pre.txt')
 
 
 @FUZZ
 @given(mutated(bz2.compress(VALID_BAL)))
 def test_bal_bz2_reader_fuzz(data):
-    with tempfile.TemporaryDirectory() as folder:
-        path = _write(folder, 'problem-2-6-pre.txt.bz2', data)
-        try:
-            recon = read_bal(path)
-        except SceneFormatError as exc:
-            _one_line(exc, path)
-        else:
-            _check_reconstruction(recon)
+    _read_bal_or_one_line_error(data, 'problem-2-6-pre.txt.bz2')
 
 
 @FUZZ
