@@ -14,7 +14,7 @@ scenes:
   - name: piazza
     bundle: maps/piazza
     note: >-
-      The embedded synthetic city square (about 100 m x 80 m, 73k points), built with the
+      The embedded synthetic city square (about 100 m x 80 m, 77k points), built with the
       default scene parameters (viscover scene synth --seed 0).
   - name: trafalgar
     bal: ../shared/data/bal/trafalgar/problem-21-11315-pre.txt.bz2
