@@ -46,14 +46,13 @@ def test_write_bytes_killed_before_the_rename_leaves_the_old_file(tmp_path):
     marker = tmp_path / 'marker'
     # the child blocks inside write_bytes after writing everything but before the rename
     proc = _child(f'''
-        import os, time
+        import os, signal
         from viscover_ros.core import atomic
         real = os.fsync
         def fsync(fd):
             real(fd)
             open({str(marker)!r}, 'w').close()
-            while True:
-                time.sleep(1)
+            signal.pause()  # blocked here until the test kills it
         os.fsync = fsync
         atomic.write_bytes({str(target)!r}, b'n' * {BIG})
     ''')
@@ -86,13 +85,12 @@ def test_folder_killed_midway_leaves_no_target(tmp_path):
     target = tmp_path / 'scene'
     marker = tmp_path / 'marker'
     proc = _child(f'''
-        import time
+        import signal
         from viscover_ros.core import atomic
         with atomic.folder({str(target)!r}) as tmp:
             (tmp / 'points.npy').write_bytes(b'x' * 1000)
             open({str(marker)!r}, 'w').close()
-            while True:
-                time.sleep(1)
+            signal.pause()  # blocked here until the test kills it
     ''')
     met, err = _kill_when(proc, marker.exists)
     assert met, err
@@ -107,14 +105,13 @@ def test_folder_killed_midway_leaves_the_old_folder(tmp_path):
     (target / 'metrics.json').write_text('old')
     marker = tmp_path / 'marker'
     proc = _child(f'''
-        import time
+        import signal
         from viscover_ros.core import atomic
         with atomic.folder({str(target)!r}) as tmp:
             (tmp / 'metrics.json').write_text('new')
             (tmp / 'observations.csv').write_text('robot,step')
             open({str(marker)!r}, 'w').close()
-            while True:
-                time.sleep(1)
+            signal.pause()  # blocked here until the test kills it
     ''')
     met, err = _kill_when(proc, marker.exists)
     assert met, err
