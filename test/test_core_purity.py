@@ -47,7 +47,9 @@ def _imports(path):
         if isinstance(node, ast.Import):
             names += [a.name for a in node.names]
         elif isinstance(node, ast.ImportFrom):
-            names.append('.' * node.level + (node.module or ''))
+            module = '.' * node.level + (node.module or '')
+            names.append(module)
+            names += [f'{module}.{a.name}' for a in node.names]  # from pkg import submodule
     return names
 
 
@@ -65,3 +67,12 @@ def test_no_core_source_imports_rclpy_or_the_layers_above():
         # and no dynamic import spelled out in a string
         text = path.read_text()
         assert "import_module('rclpy" not in text and '__import__(' not in text, path
+
+
+def test_nodes_and_core_never_import_the_cli():
+    """The CLI sits on top: nodes and the core find scenes through viscover_ros.resources."""
+    for folder in ('nodes', 'core'):
+        for path in sorted((REPO / 'viscover_ros' / folder).glob('*.py')):
+            for name in _imports(path):
+                assert name not in ('viscover_ros.cli', 'viscover_ros.bench'), (path, name)
+                assert not name.startswith('viscover_ros.cli.'), (path, name)

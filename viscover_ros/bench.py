@@ -112,7 +112,7 @@ class Figure:
 
 def load_baseline():
     """Return the benchmarks/baseline.py module (the source tree's; it is not installed)."""
-    from viscover_ros.cli import package_root
+    from viscover_ros.resources import package_root
 
     candidates = [package_root() / 'benchmarks' / 'baseline.py',
                   Path(__file__).resolve().parent.parent / 'benchmarks' / 'baseline.py']
@@ -128,7 +128,7 @@ def load_baseline():
 
 def bal_dir():
     """Return the folder of the BAL problems (VISCOVER_BAL_DIR, else ../shared/data/bal)."""
-    from viscover_ros.cli import package_root
+    from viscover_ros.resources import package_root
 
     env = os.environ.get('VISCOVER_BAL_DIR')
     if env:
@@ -250,7 +250,7 @@ def load_scene(spec, params):
             scale_scene(n_points, n_voxels)
     if spec.endswith(('.txt', '.txt.bz2')) and Path(spec).is_file():
         return Path(spec).name.split('.')[0], build_scene(read_bal(spec), params)
-    from viscover_ros.cli import resolve_scene
+    from viscover_ros.resources import resolve_scene
 
     folder = resolve_scene(spec)
     return folder.name, Scene.load(folder)

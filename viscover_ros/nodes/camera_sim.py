@@ -27,7 +27,7 @@ from std_srvs.srv import Trigger
 from viscover_interfaces.msg import NavStatus, Observation
 
 from viscover_ros import convert
-from viscover_ros.cli import resolve_scene
+from viscover_ros.resources import resolve_scene
 from viscover_ros.core.scene import Scene
 from viscover_ros.core.visibility import Camera, Occluder, PointVisibility
 from viscover_ros.nodes.common import (declare_parameters, LATCHED, matched_all,

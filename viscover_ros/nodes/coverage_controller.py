@@ -34,7 +34,7 @@ from viscover_interfaces.msg import CoverageStats, NavStatus, Observation, Robot
 from viscover_interfaces.srv import NextGoal
 
 from viscover_ros import checkpoint, convert
-from viscover_ros.cli import resolve_scene
+from viscover_ros.resources import resolve_scene
 from viscover_ros.core import atomic
 from viscover_ros.core.controller import CoverageController, UnknownRobot
 from viscover_ros.core.metrics import team_metrics

@@ -27,7 +27,7 @@ from geometry_msgs.msg import PoseStamped
 from viscover_interfaces.msg import NavStatus
 
 from viscover_ros import convert
-from viscover_ros.cli import resolve_scene
+from viscover_ros.resources import resolve_scene
 from viscover_ros.core.controller import generator, STREAM_NOISE
 from viscover_ros.core.motion import (drive, Kinematics, OdometryNoise, profile_position, wrap)
 from viscover_ros.core.navigation import Navigator, route_length
