@@ -16,11 +16,18 @@ from helpers import wait_for  # noqa: F401 (the tests of ROS processes import it
 ROOT = Path(__file__).resolve().parents[1]
 PIAZZA = ROOT / 'maps' / 'piazza'
 _DOMAINS = itertools.count((os.getpid() * 7) % 60 + 120)  # 120..~200: clear of the CLI default
+# VISCOVER_TEST_DOMAINS=LO-HI keeps this session's domains in [LO, HI] (two test sessions on one
+# machine, each in its own band, never see each other's nodes)
+_BAND = os.environ.get('VISCOVER_TEST_DOMAINS')
 
 
 def domain_id():
     """Return a ROS_DOMAIN_ID no other test of this session uses (0..232 are valid)."""
-    return next(_DOMAINS) % 200 + 20
+    k = next(_DOMAINS)
+    if _BAND:
+        lo, hi = (int(v) for v in _BAND.split('-'))
+        return lo + k % (hi - lo + 1)
+    return k % 200 + 20
 
 
 def ros_available():
