@@ -14,7 +14,10 @@ give the same fused map and the same rewards and decisions.
   candidate's view cone and the gains delta_k of the visible ones are summed.
 - Decision (eq. 14): the free cells of the local grid (or of the whole map) that a 4-connected
   flood fill reaches from the robot's cell, times the 8 headings; straight-line travel plus
-  rotation cost; the argmax of alpha * rew - moveCost.
+  rotation cost; the argmax of alpha * rew - moveCost. With reward_scale ``view`` (the default)
+  rew is divided by what a view of only unseen voxels is worth: lim_cov times the number of
+  voxel centres a camera at a cell centre sees, counted on the grid's layers extended
+  sideways without end, averaged over the 8 headings.
 
 This file imports numpy only; it takes the scene's grids as plain attributes (origin, size,
 dims; free cells) so that it shares no code with the fast path it checks.
@@ -214,6 +217,20 @@ class PlainPlanner:
         if params['move_cost'] != 'straight':
             raise ValueError('the baseline implements the straight-line move cost only')
         self.centres = voxel_centres(self.origin, self.size, self.dims)
+        self.unit = 1.0
+        if params.get('reward_scale', 'voxels') == 'view':
+            self.unit = self.new_view_reward(float(params['lim_cov'])) or 1.0
+
+    def new_view_reward(self, lim_cov):
+        """Return lim_cov x the mean number of voxel centres in view of a camera at a cell
+        centre (a grid as tall as this one, wide enough for the whole view)."""
+        r = int(math.ceil(self.camera.delta_max / self.size))
+        side = 2 * r + 1
+        origin = (-(r + 0.5) * self.size, -(r + 0.5) * self.size, self.origin[2])
+        centres = voxel_centres(origin, self.size, (side, side, self.dims[2]))
+        c = self.camera.centre(0.0, 0.0)
+        counts = [int(self.camera.visible(centres - c, axis_of(yaw)).sum()) for yaw in HEADINGS]
+        return lim_cov * sum(counts) / len(counts)
 
     def cell_of(self, x, y):
         """Return the cell (i, j) holding (x, y) [m]."""
@@ -241,11 +258,11 @@ class PlainPlanner:
         return out
 
     def reward(self, gain, cand):
-        """Return rew of candidate (i, j, h)."""
+        """Return rew of candidate (i, j, h), in the unit of reward_scale."""
         i, j, h = cand
         x, y = self.cell_centre(i, j)
         return reward(gain, self.camera.centre(x, y), axis_of(HEADINGS[h]), self.centres,
-                      self.camera)
+                      self.camera) / self.unit
 
     def move_cost(self, pose, cand):
         """Return (moveCost, travel [m]) from pose to candidate (i, j, h)."""

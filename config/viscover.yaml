@@ -14,11 +14,13 @@
     occlusion: false  # hide points behind occupied voxels (an extension; the paper has no occlusion); true or false
     occlusion_min_points: 2  # scene points a voxel must hold to block the view when occlusion is on [points]; [1, inf)
     map_frame: map  # frame id of the map (world) frame; any
-    max_travel: 100.0  # battery: distance each robot may travel [m]; (0, inf)
+    max_travel: 100.0  # battery of each robot, in metres of straight driving (turning spends it too: turn_energy) [m]; (0, inf)
+    turn_energy: 0.25  # battery spent per radian turned (differential drive: each wheel of a robot of track b rolls b/2 per radian turned in place; 0.25 = a 0.5 m track) [m/rad]; [0, inf)
 /**/coverage_controller:
   ros__parameters:
-    strategy: coordinated  # goal selection strategy; one of coordinated, uncoordinated, random, coordinated_plus
-    alpha: 15.0  # reward weight of the utility alpha * rew - moveCost (eq. 14) [1/m]; [0, inf)
+    strategy: coordinated  # goal selection strategy; one of coordinated, uncoordinated, random, random_heading, coordinated_plus
+    alpha: 15.0  # reward weight of the utility alpha * rew - moveCost (eq. 14); with reward_scale view, what a view of only unseen voxels is worth in metres of travel [m]; [0, inf)
+    reward_scale: view  # unit of rew in the utility: view (rew / (lim_cov x voxels in a view), so a view of only unseen voxels is worth 1 whatever the voxel size) or voxels (the plain sum of eq. 12, SPEC.md); one of view, voxels
     lim_cov: 0.5  # expected coverage of a new observation, LimCov (eq. 11); (0, 1]
     local_grid_cells: 21  # side of the square local grid of candidate cells (odd) [cells]; [1, 100001]
     candidates: local  # candidate cells: the paper's local grid, or every free cell of the map; one of local, map
@@ -44,19 +46,29 @@
     max_angular_speed: 1.0  # angular velocity limit [rad/s]; (0, inf)
     max_linear_accel: 1.0  # linear acceleration limit [m/s^2]; (0, inf)
     max_angular_accel: 2.0  # angular acceleration limit [rad/s^2]; (0, inf)
-    odom_alpha1: 0.05  # odometry noise: rotation std per unit of rotation (Stage/amcl alpha1) [rad/rad]; [0, inf)
-    odom_alpha2: 0.01  # odometry noise: rotation std per metre of translation (alpha2) [rad/m]; [0, inf)
-    odom_alpha3: 0.05  # odometry noise: translation std per metre of translation (alpha3) [m/m]; [0, inf)
-    odom_alpha4: 0.01  # odometry noise: translation std per radian of rotation (alpha4) [m/rad]; [0, inf)
+    odom_alpha1: 0.2  # odometry noise: rotation std per unit of rotation, drawn per control step (Stage/amcl alpha1; the paper: 0.2) [rad/rad]; [0, inf)
+    odom_alpha2: 0.2  # odometry noise: rotation std per metre of translation (alpha2) [rad/m]; [0, inf)
+    odom_alpha3: 0.2  # odometry noise: translation std per metre of translation (alpha3) [m/m]; [0, inf)
+    odom_alpha4: 0.2  # odometry noise: translation std per radian of rotation (alpha4) [m/rad]; [0, inf)
     sim_rate: 1.0  # simulation speed factor (2 = twice real time) [x]; (0, inf)
     update_rate: 20.0  # kinematics and odometry publishing rate (wall clock) [Hz]; (0, inf)
     fault_stall_goal: 0  # fault injection: the robot freezes (stays ACTIVE) on this goal number (0: never) [goal]; [0, inf)
     fault_reject_goal: 0  # fault injection: this goal number is rejected as unreachable (0: never) [goal]; [0, inf)
+    localisation: amcl  # what the robot navigates on: amcl (a particle filter on the odometry and a simulated laser on the map, closed loop), exact (closed loop on the true pose) or open_loop (turn, drive, turn per route leg, no correction within a leg); one of amcl, exact, open_loop
+    xy_goal_tolerance: 0.25  # a goal is reached when the estimate is this close to it (nav2 default) [m]; (0, inf)
+    yaw_goal_tolerance: 0.25  # and its heading within this of the goal heading (nav2 default) [rad]; (0, inf)
+    control_step: 0.5  # closed loop: the follower re-aims, and the odometry noise and the localisation update are applied, after each straight step of at most this length [m]; (0, inf)
+    particles: 300  # amcl: particles of the localisation filter [particles]; [10, 100000]
+    laser_beams: 60  # amcl: laser beams used per update (nav2 amcl max_beams) [beams]; [1, 10000]
+    laser_max_range: 30.0  # amcl: laser range; farther obstacles give no return [m]; (0, inf)
+    laser_sigma_hit: 0.2  # amcl: std of a beam end point around the nearest obstacle, likelihood field model [m]; (0, inf)
+    initial_pose_sd_xy: 0.1  # amcl: std of the initial position estimate around the start pose [m]; [0, inf)
+    initial_pose_sd_yaw: 0.05  # amcl: std of the initial heading estimate around the start heading [rad]; [0, inf)
     odom_frame: odom  # frame id of the odometry frame; any
     base_frame: base_link  # frame id of the robot body; any
 /**/explorer:
   ros__parameters:
-    max_steps: 200  # safety limit on goals per robot [goals]; [1, inf)
+    max_steps: 1000  # safety limit on goals per robot (with turn_energy > 0 a 100 m battery allows at most about 510 goals, so it does not bind) [goals]; [1, inf)
     stuck_timeout: 60.0  # a goal with no motion for this long (wall clock) is abandoned and blacklisted [s]; (0, inf)
     request_log: ''  # CSV of every next_goal call (time, latency, success), written at exit (empty: none); any
     request_timeout: 15.0  # wait for one service answer before retrying (above observation_wait) [s]; (0, inf)
@@ -66,13 +78,15 @@
     record_topics: ''  # comma-separated topics to record (absolute names); any
 launcher:
   ros__parameters:
-    start_area_radius: 10.0  # robots start at random free cells within this distance of the map origin [m]; (0, inf)
+    start_area: centroid  # centre of the start area: centroid (of the free cells, the paper's centre of the map) or origin (the map origin: the centroid of the photographers' cameras); one of centroid, origin
+    start_area_radius: 10.0  # robots start at random free cells within this distance of the start area's centre [m]; (0, inf)
     stuck_moves: 3  # headless episode: a robot whose goal this many moves in a row failed to get it closer is stuck, and the goal is blacklisted (0 disables) [moves]; [0, inf)
     progress_timeout: 60.0  # headless episode: a robot with no progress to its goal for this long (simulated time) is stuck, and the goal is blacklisted (0 disables) [s]; [0, inf)
     stuck_blacklist_radius: 2.0  # headless episode: a stuck robot's goal is blacklisted with the cells within this distance of it [m]; [0, inf)
 scene_build:
   ros__parameters:
     voxel_size: 1.0  # voxel edge s [m]; (0, inf)
+    grid_offset: 0.0  # shift of the voxel lattice (and the occupancy cells) along x, y and z, in voxels: checks that a result does not hinge on where the lattice falls [voxels]; [0, 1)
     obstacle_min_z: 0.3  # lowest height that counts as an obstacle [m]; any
     obstacle_max_z: 2.0  # highest height that counts as an obstacle [m]; any
     occupied_threshold: 1  # a cell is occupied when its obstacle band holds more than this many points (footnote 6) [points]; [0, inf)

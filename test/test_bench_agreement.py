@@ -128,7 +128,7 @@ def test_fused_maps_agree(seed, base):
 def _fast_rewards(ctrl, pose, gain):
     planner = ctrl.planner
     window = planner.window(pose)
-    return window, planner.engine.fields(gain, window)
+    return window, planner.rewards(gain, window)  # in the unit of reward_scale, as the baseline
 
 
 @pytest.mark.parametrize('kind', ['local', 'map'])

@@ -31,7 +31,11 @@ def test_batteries_are_respected(episodes, strategy):
     assert len(per_robot) == 2
     for r in per_robot:
         assert 0.0 < r['distance_m'] <= MAX_TRAVEL + 1e-9
-        assert r['battery_left_m'] == pytest.approx(MAX_TRAVEL - r['distance_m'], abs=1e-9)
+        # the battery is spent by driving and by turning
+        energy = r['distance_m'] + result.metrics['params']['turn_energy'] * r['turning_rad']
+        assert r['energy_m'] == pytest.approx(energy, abs=1e-9)
+        assert r['energy_m'] <= MAX_TRAVEL + 1e-9
+        assert r['battery_left_m'] == pytest.approx(MAX_TRAVEL - energy, abs=1e-9)
     for row in result.observations:
         assert row[5] <= MAX_TRAVEL + 1e-9
 
@@ -40,7 +44,7 @@ def test_batteries_are_respected(episodes, strategy):
 def test_no_robot_enters_an_occupied_cell(episodes, strategy, trafalgar):
     nav = Navigator(trafalgar.occupancy)
     by_robot = defaultdict(list)
-    for robot, _, _, x, y, _, _ in episodes[strategy].trajectory:
+    for robot, _, _, x, y, *_ in episodes[strategy].trajectory:
         by_robot[robot].append((x, y))
     assert sorted(by_robot) == [0, 1]
     for robot, poses in by_robot.items():
@@ -56,7 +60,7 @@ def test_no_robot_enters_an_occupied_cell(episodes, strategy, trafalgar):
 def test_distance_is_the_length_of_the_trajectory(episodes, strategy):
     result = episodes[strategy]
     by_robot = defaultdict(list)
-    for robot, _, t, x, y, _, dist in result.trajectory:
+    for robot, _, t, x, y, _, dist, *_ in result.trajectory:
         by_robot[robot].append((t, x, y, dist))
     for r in result.metrics['per_robot']:
         rows = np.array(by_robot[r['robot']])

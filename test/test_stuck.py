@@ -94,7 +94,11 @@ def corridor_runs():
     out = {}
     for name, overrides in (('detect', {}), ('off', {'stuck_moves': 0, 'progress_timeout': 0.0}),
                             ('timeout', {'stuck_moves': 0, 'progress_timeout': 5.0})):
+        # the plain reward (1 m voxels: a new view is worth hundreds of metres at alpha 15)
+        # makes the rich views beyond the rubble worth any detour, which is what is tested
+        # here; max_steps 200 bounds the run without detection, which bumps without end
         params = P.resolve(overrides={'robots': 1, 'seed': 0, 'max_travel': BATTERY,
+                                      'reward_scale': 'voxels', 'max_steps': 200,
                                       **overrides})
         out[name] = run_episode(scene, params, starts=np.array([START]), world=world)
     return scene, world, out
@@ -106,6 +110,7 @@ def test_the_rubble_is_not_on_the_map(corridor_runs):
 
 
 def test_without_detection_the_robot_bumps_until_max_steps(corridor_runs):
+    """(max_steps binds here only because every move ends at once against the rubble.)"""
     _, _, runs = corridor_runs
     r = runs['off']
     robot = r.metrics['per_robot'][0]
@@ -122,7 +127,8 @@ def test_a_stuck_robot_gives_the_goal_up_and_explores_the_rest(corridor_runs, na
     robot = r.metrics['per_robot'][0]
     assert robot['stuck'] >= 1 and r.metrics['stuck'] == robot['stuck']
     assert robot['stopped'] == 'battery'  # it went on exploring until the battery ran out
-    assert robot['distance_m'] > 0.8 * BATTERY
+    assert robot['energy_m'] > BATTERY - 1e-6  # spent, on driving and turning
+    assert robot['distance_m'] > 5 * off.metrics['per_robot'][0]['distance_m']
     assert max(row[3] for row in r.trajectory) < RUBBLE_X
     blacklist = r.controller.records[0].blacklist
     # what it gave up is at the rubble or beyond (radius 2 m around goals beyond it)
@@ -139,7 +145,8 @@ def test_goals_beyond_the_rubble_stop_once_blacklisted(corridor_runs):
     _, _, runs = corridor_runs
     r = runs['detect']
     blacklist = r.controller.records[0].blacklist
-    beyond = [k for k, row in enumerate(r.decisions) if scene_cell(row)[0] > RUBBLE_X]
+    # the rubble's own column is as unreachable as what lies beyond it
+    beyond = [k for k, row in enumerate(r.decisions) if scene_cell(row)[0] >= RUBBLE_X]
     assert beyond, 'the robot was never tempted beyond the rubble'
     # after the last goal beyond the rubble, the robot explores its own side only
     assert len(r.decisions) - 1 - beyond[-1] >= 5

@@ -347,7 +347,8 @@ def bench_decision(scene, params, kind, views, cfg, base, rng):
     """Return the fast and baseline figures of one decision (kind 'local' or 'map')."""
     from viscover_ros.core.controller import CoverageController
 
-    q = dict(params, candidates=kind, local_grid_cells=PAPER_LOCAL_CELLS)
+    # every candidate is weighed, as by the baseline: no battery limit cuts the far ones off
+    q = dict(params, candidates=kind, local_grid_cells=PAPER_LOCAL_CELLS, max_travel=1e12)
     ctrl = CoverageController(scene, q)
     origin, size, dims = _plain_grid(scene)
     cam = base.PlainCamera.from_params(q)
@@ -437,10 +438,9 @@ def decision_agreement(ctrl, q, pose, decision, planner, gain, rewards, best, be
                        n_cands):
     """Compare every baseline-evaluated candidate's reward with the fast path's, and the goal."""
     fast_gain = ctrl.gain_for(0)
-    engine = ctrl.planner.engine
     window = ctrl.planner.window(np.asarray(pose))
     i0, j0 = window[0], window[1]
-    fields = engine.fields(fast_gain, window)
+    fields = ctrl.planner.rewards(fast_gain, window)  # in the unit of reward_scale
     valid = ctrl.planner.valid_cells(np.asarray(pose), window)
     largest = float(np.max(np.abs(fields[:, valid]), initial=0.0)) if valid.any() else 0.0
     worst = 0.0
@@ -775,7 +775,7 @@ def bench_paper_grid(scenes, params, cfg, records, log, robots=PAPER_GRID_ROBOTS
                     episodes += 1
                     if rec is not None:
                         cands = sum(row[-1] for row in result.decisions)
-                        if strategy == 'random':
+                        if strategy in ('random', 'random_heading'):
                             cands = len(result.decisions)
                         est += episode_baseline_estimate(
                             {'seconds': dt, 'candidates': cands,

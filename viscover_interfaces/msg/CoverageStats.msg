@@ -9,6 +9,10 @@ float64 voxels_per_metre          # NaN before the first metre
 float64 mean_coverage             # mean psi over F, NaN when F is empty
 float64 coverage_deviation        # |mean_coverage - LimCov|
 uint32 rotations
+uint32 voxels_above_terrain       # F u E without the voxel centres below the terrain (core.metrics)
+float64 energy_m                  # battery spent by the team: distance + turn_energy x turning [m]
+float64 voxels_per_energy         # voxels_observed / energy_m, NaN before any
+float64 turning_rad               # team turning [rad]
 uint32 observations_fused
 uint32 observations_dropped       # malformed, empty, non-finite, unknown robot, outside the scene
 uint32 observations_missed        # gaps in the robots' step counters: sent but never received

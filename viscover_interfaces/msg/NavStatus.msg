@@ -11,5 +11,6 @@ bool arrived                      # the robot stopped at the end of a motion (re
 uint32 goal_seq                   # how many goals this robot has received
 geometry_msgs/PoseStamped goal
 geometry_msgs/Pose pose           # true pose (map frame) when the status was published
+geometry_msgs/Pose estimate       # the robot's localisation estimate (map frame): what it plans from
 float64 distance_m                # odometer: true distance travelled [m]
 float64 turning_rad               # true turning [rad]

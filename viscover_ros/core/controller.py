@@ -12,12 +12,16 @@ import numpy as np
 
 from viscover_ros.core.descriptor import describe
 from viscover_ros.core.fusion import CoverageMap
-from viscover_ros.core.planner import Planner
+from viscover_ros.core.metrics import above_terrain
+from viscover_ros.core.motion import energy_used
+from viscover_ros.core.navigation import SNAP_CELLS
+from viscover_ros.core.planner import NO_CANDIDATE, NoGoal, Planner
 from viscover_ros.core.visibility import Camera, Occluder, voxels_in_view
 
 STREAM_STARTS = 0  # seed-sequence spawn keys: one independent stream per purpose and robot
 STREAM_NOISE = 1
 STREAM_RANDOM = 2
+STREAM_LOCALISATION = 3
 
 
 def generator(seed, stream, robot=0):
@@ -48,6 +52,9 @@ class RobotRecord:
     last_seen: float = 0.0
     lost: bool = False
     blacklist: set = field(default_factory=set)
+    distance: float = 0.0  # odometer [m] and turning [rad] at its last observation
+    turning: float = 0.0
+    refusal: NoGoal | None = None  # why its last request got no goal
 
 
 class CoverageController:
@@ -70,6 +77,7 @@ class CoverageController:
         self.reservations = {}
         self.positions = {}  # robot -> its cell when last heard of (coordinated_plus)
         self.rngs = {r: generator(params['seed'], STREAM_RANDOM, r) for r in self.robot_ids}
+        self.terrain = above_terrain(scene)  # (V,) voxels a camera on the ground could see
         self.occluder = None
         if params['occlusion']:
             self.occluder = Occluder(self.grid, scene.point_voxels(),
@@ -83,10 +91,12 @@ class CoverageController:
             raise UnknownRobot(f'unknown robot id {robot!r} (the team is '
                                f'{self.robot_ids[0]}..{self.robot_ids[-1]})') from None
 
-    def observe(self, robot, pose, points, now=0.0):
+    def observe(self, robot, pose, points, now=0.0, distance_m=None, turning_rad=None):
         """Fuse the view of ``robot`` from pose (x, y, yaw): points (M, 3) [m]; return it.
 
-        The return value is the Observation (eq. 8) that was fused.
+        The return value is the Observation (eq. 8) that was fused. distance_m [m] and
+        turning_rad [rad], the robot's odometer when it took the view, tell what is left of its
+        battery for its next request (both engines pass them, so both decide alike).
 
         The descriptor uses the camera centre of the pose; the robot's reservation, if any, is
         released because the view it stood for has now arrived.
@@ -102,6 +112,10 @@ class CoverageController:
         rec.points += obs.points
         rec.last_seen = now
         rec.lost = False
+        if distance_m is not None:
+            rec.distance = max(rec.distance, float(distance_m))
+        if turning_rad is not None:
+            rec.turning = max(rec.turning, float(turning_rad))
         self.reservations.pop(robot, None)
         self.positions[robot] = tuple(int(v) for v in self.grid.cell_of(np.asarray(pose[:2])))
         return obs
@@ -129,21 +143,54 @@ class CoverageController:
                                                          * (n[hit] + k[hit] + 1.0))
         return out
 
+    def battery(self, robot):
+        """Return the battery [m] ``robot`` has left after its last observation."""
+        rec = self.record(robot)
+        return float(self.params['max_travel']) - energy_used(
+            rec.distance, rec.turning, self.params['turn_energy'])
+
+    def planning_pose(self, pose):
+        """Return the pose (3,) to plan from for a robot that believes it is at ``pose``.
+
+        A localisation estimate may stray a little off the free map (next to a wall): it is
+        planned from the centre of the nearest free cell, within SNAP_CELLS cells (the true
+        robot is on free space; its planner would clear the costmap around it). None when
+        the estimate is farther than that from any free cell.
+        """
+        pose = np.asarray(pose, dtype=np.float64)
+        nav = self.planner.nav
+        if nav.is_free_xy(pose[:2]):
+            return pose
+        xy = nav.snap(pose[:2], SNAP_CELLS)
+        return None if xy is None else np.array([xy[0], xy[1], pose[2]])
+
     def next_goal(self, robot, pose, now=0.0):
-        """Return the Decision for ``robot`` at pose (x, y, yaw), or None when none is left."""
+        """Return the Decision for ``robot`` at pose (x, y, yaw), or None when none is left.
+
+        Only goals the robot can afford with what is left of its battery are weighed; when
+        it gets None, ``record(robot).refusal`` says why (core.planner.NoGoal).
+        """
         rec = self.record(robot)
         rec.requests += 1
         rec.last_seen = now
         rec.lost = False
+        pose = self.planning_pose(pose)
+        if pose is None:
+            rec.refusal = NoGoal(NO_CANDIDATE)
+            return None
         excluded = set(rec.blacklist)
         if self.strategy == 'coordinated_plus':
             # never send two robots to one cell: not where another is going, nor where it is
             self.positions[robot] = tuple(int(v) for v in self.grid.cell_of(np.asarray(pose[:2])))
             excluded |= {res.cell for r, res in self.reservations.items() if r != robot}
             excluded |= {cell for r, cell in self.positions.items() if r != robot}
-        rng = self.rngs[robot] if self.strategy == 'random' else None
-        decision = self.planner.decide(self.gain_for(robot, now), pose, tuple(excluded), rng)
-        if decision is not None and self.strategy == 'coordinated_plus':
+        rng = self.rngs[robot] if self.strategy in ('random', 'random_heading') else None
+        decision = self.planner.decide(self.gain_for(robot, now), pose, tuple(excluded), rng,
+                                       self.battery(robot))
+        rec.refusal = decision if isinstance(decision, NoGoal) else None
+        if rec.refusal is not None:
+            return None
+        if self.strategy == 'coordinated_plus':
             c = self.camera.centre(decision.goal)
             self.reservations[robot] = Reservation(
                 decision.cell, voxels_in_view(self.camera, self.grid, c,

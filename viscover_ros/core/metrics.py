@@ -1,4 +1,16 @@
-"""The figures of a run (SPEC.md, Metrics), and the replay that checks them from the poses."""
+"""The figures of a run (SPEC.md, Metrics), and the replay that checks them from the poses.
+
+Beside SPEC's figures, what search and rescue needs (issue 8):
+- energy: the battery spent, distance + turn_energy x turning [m]; voxels_per_energy;
+- voxels_above_terrain: the observed voxels (F u E) a camera standing on the ground could see,
+  i.e. without the voxel centres below the terrain that SPEC's voxel visibility (a cone) counts
+  as empty. The ground height of a column is min(0, its lowest scene point): the plane z = 0
+  the robots drive on (alignment puts the ground there), lowered where the reconstruction has
+  points below it (terrain falling away, as in Dubrovnik); a column without points keeps 0.
+  A full voxel always counts (a point was seen in it). The rest of F u E is air: empty space
+  seen through, which is information too (nothing stands there);
+- voxels_full and mean_coverage (SPEC's) are the surfaces seen and how well.
+"""
 
 import math
 
@@ -8,7 +20,27 @@ from viscover_ros.core.descriptor import describe
 from viscover_ros.core.fusion import CoverageMap
 from viscover_ros.core.visibility import Camera, Occluder, PointVisibility
 
-METRICS_VERSION = 1
+METRICS_VERSION = 2
+
+
+def ground_heights(scene):
+    """Return (nx, ny) float64 [m]: each column's ground height, min(0, lowest point)."""
+    g = scene.grid
+    nx, ny, _ = g.dims
+    low = np.zeros((nx, ny))
+    if len(scene.points):
+        vi = g.voxel_index(scene.points)
+        inside = g.inside(vi)
+        np.minimum.at(low, (vi[inside, 0], vi[inside, 1]), scene.points[inside, 2])
+    return low
+
+
+def above_terrain(scene):
+    """Return (V,) bool: voxels whose centre lies at or above their column's ground height."""
+    g = scene.grid
+    nx, ny, nz = g.dims
+    zc = g.origin[2] + (np.arange(nz) + 0.5) * g.size
+    return (zc[None, None, :] >= ground_heights(scene)[:, :, None]).ravel()
 
 
 def _num(x, digits=None):
@@ -19,14 +51,20 @@ def _num(x, digits=None):
     return round(x, digits) if digits is not None else x
 
 
-def team_metrics(team_map, per_robot, params, extra=None):
+def team_metrics(team_map, per_robot, params, extra=None, terrain=None):
     """Return the metrics.json document.
 
     team_map: the union CoverageMap; per_robot: list of dicts with at least distance_m,
-    rotations, rotation_rad, turning_rad, moves, observations; params: effective parameters.
+    rotations, rotation_rad, turning_rad, moves, observations; params: effective parameters;
+    terrain: (V,) bool above_terrain mask, or None (voxels_above_terrain is then None).
     """
     observed, full, empty = team_map.counts()
     distance = float(sum(r['distance_m'] for r in per_robot))
+    te = float(params.get('turn_energy', 0.0))
+    energy = float(sum(r['distance_m'] + te * r['turning_rad'] for r in per_robot))
+    above = None
+    if terrain is not None:
+        above = int(np.count_nonzero(team_map.full | (team_map.seen_empty & terrain)))
     mean_cov = team_map.mean_coverage()
     doc = {
         'metrics_version': METRICS_VERSION,
@@ -36,6 +74,12 @@ def team_metrics(team_map, per_robot, params, extra=None):
         'distance_m': distance,
         'voxels_per_metre': _num(observed / distance) if distance > 0 else None,
         'full_voxels_per_metre': _num(full / distance) if distance > 0 else None,
+        'energy_m': energy,
+        'voxels_per_energy': _num(observed / energy) if energy > 0 else None,
+        'full_voxels_per_energy': _num(full / energy) if energy > 0 else None,
+        'voxels_above_terrain': above,
+        'terrain_voxels_per_energy': _num(above / energy) if energy > 0 and above is not None
+        else None,
         'mean_coverage': _num(mean_cov),
         'coverage_deviation': _num(abs(mean_cov - params['lim_cov'])),
         'rotations': int(sum(r['rotations'] for r in per_robot)),

@@ -13,6 +13,7 @@ from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
+SNAP_CELLS = 2.0  # [cells] a pose estimate this close to the free map is planned from it
 _NEIGHBOURS = ((1, 0), (0, 1), (1, 1), (1, -1))  # half of the 8-neighbourhood; edges are symmetric
 
 
@@ -29,6 +30,7 @@ class Navigator:
         self.labels, self.n_components = ndimage.label(self.free)
         self._graph = None
         self._ids = np.arange(nx * ny).reshape(nx, ny)
+        self._nearest = None
 
     @property
     def graph(self):
@@ -69,6 +71,43 @@ class Navigator:
         c = self.cell_of(xy)
         nx, ny = self.free.shape
         return bool(0 <= c[0] < nx and 0 <= c[1] < ny and self.free[c[0], c[1]])
+
+    def nearest_free(self, xy):
+        """Return (cell (2,) int of the free cell nearest to the cell of xy [m], its distance
+        [cells]); the cell itself when it is free. None when the map has no free cell."""
+        if not self.free.any():
+            return None
+        if self._nearest is None:
+            dist, idx = ndimage.distance_transform_edt(~self.free, return_indices=True)
+            self._nearest = (dist, idx)
+        dist, idx = self._nearest
+        nx, ny = self.free.shape
+        c = np.clip(self.cell_of(xy), 0, [nx - 1, ny - 1])
+        out = np.array([idx[0][c[0], c[1]], idx[1][c[0], c[1]]])
+        return out, float(dist[c[0], c[1]]) + float(np.hypot(*(self.cell_of(xy) - c)))
+
+    def snap(self, xy, max_cells):
+        """Return xy (2,) [m] itself when it lies on a free cell, else the centre of the
+        nearest free cell if that is within ``max_cells`` cells, else None."""
+        xy = np.asarray(xy, dtype=np.float64)
+        if self.is_free_xy(xy):
+            return xy
+        near = self.nearest_free(xy)
+        if near is None or near[1] > max_cells:
+            return None
+        return self.cell_centre(near[0])
+
+    def route_from(self, xy, goal, max_cells):
+        """Return the route (K, 2) [m] from xy, which may lie just off the free map (a pose
+        estimate next to a wall): through ``snap``, starting at xy itself. None if none."""
+        xy = np.asarray(xy, dtype=np.float64)
+        start = self.snap(xy, max_cells)
+        if start is None:
+            return None
+        route = self.route(start, goal)
+        if route is None or start is xy:
+            return route
+        return np.vstack([xy, route])
 
     def reachable(self, xy):
         """Return (nx, ny) bool: free cells connected to the cell of xy (all False if not free)."""

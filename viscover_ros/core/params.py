@@ -36,7 +36,10 @@ def key_section(key):
     name = key[4:] if key.startswith('/**/') else key.lstrip('/') if key != SHARED else key
     return name if name in SECTIONS else None
 
-STRATEGIES = ('coordinated', 'uncoordinated', 'random', 'coordinated_plus')
+STRATEGIES = ('coordinated', 'uncoordinated', 'random', 'random_heading', 'coordinated_plus')
+REWARD_SCALES = ('view', 'voxels')
+START_AREAS = ('centroid', 'origin')
+LOCALISATIONS = ('amcl', 'exact', 'open_loop')
 
 
 @dataclass(frozen=True)
@@ -136,14 +139,22 @@ PARAMS = (
     Param('occlusion_min_points', SHARED, 2,
           'scene points a voxel must hold to block the view when occlusion is on', 'points', 1),
     Param('map_frame', SHARED, 'map', 'frame id of the map (world) frame'),
-    Param('max_travel', SHARED, 100.0, 'battery: distance each robot may travel', 'm', 0.0,
-          lo_open=True),
+    Param('max_travel', SHARED, 100.0,
+          'battery of each robot, in metres of straight driving (turning spends it too: '
+          'turn_energy)', 'm', 0.0, lo_open=True),
+    Param('turn_energy', SHARED, 0.25,
+          'battery spent per radian turned (differential drive: each wheel of a robot of track '
+          'b rolls b/2 per radian turned in place; 0.25 = a 0.5 m track)', 'm/rad', 0.0),
     # --- the central coverage controller (planner) ---
     Param('strategy', CONTROLLER, 'coordinated', 'goal selection strategy', '',
           choices=STRATEGIES),
     Param('alpha', CONTROLLER, 15.0,
-          'reward weight of the utility alpha * rew - moveCost (eq. 14)',
-          '1/m', 0.0),
+          'reward weight of the utility alpha * rew - moveCost (eq. 14); with reward_scale view, '
+          'what a view of only unseen voxels is worth in metres of travel', 'm', 0.0),
+    Param('reward_scale', CONTROLLER, 'view',
+          'unit of rew in the utility: view (rew / (lim_cov x voxels in a view), so a view of '
+          'only unseen voxels is worth 1 whatever the voxel size) or voxels (the plain sum of '
+          'eq. 12, SPEC.md)', '', choices=REWARD_SCALES),
     Param('lim_cov', CONTROLLER, 0.5, 'expected coverage of a new observation, LimCov (eq. 11)',
           '', 0.0, 1.0, lo_open=True),
     Param('local_grid_cells', CONTROLLER, 21,
@@ -192,13 +203,14 @@ PARAMS = (
           lo_open=True),
     Param('max_angular_accel', DIFFDRIVE, 2.0, 'angular acceleration limit', 'rad/s^2', 0.0,
           lo_open=True),
-    Param('odom_alpha1', DIFFDRIVE, 0.05,
-          'odometry noise: rotation std per unit of rotation (Stage/amcl alpha1)', 'rad/rad', 0.0),
-    Param('odom_alpha2', DIFFDRIVE, 0.01,
+    Param('odom_alpha1', DIFFDRIVE, 0.2,
+          'odometry noise: rotation std per unit of rotation, drawn per control step '
+          '(Stage/amcl alpha1; the paper: 0.2)', 'rad/rad', 0.0),
+    Param('odom_alpha2', DIFFDRIVE, 0.2,
           'odometry noise: rotation std per metre of translation (alpha2)', 'rad/m', 0.0),
-    Param('odom_alpha3', DIFFDRIVE, 0.05,
+    Param('odom_alpha3', DIFFDRIVE, 0.2,
           'odometry noise: translation std per metre of translation (alpha3)', 'm/m', 0.0),
-    Param('odom_alpha4', DIFFDRIVE, 0.01,
+    Param('odom_alpha4', DIFFDRIVE, 0.2,
           'odometry noise: translation std per radian of rotation (alpha4)', 'm/rad', 0.0),
     Param('sim_rate', DIFFDRIVE, 1.0, 'simulation speed factor (2 = twice real time)', 'x', 0.0,
           lo_open=True),
@@ -209,10 +221,40 @@ PARAMS = (
           'goal', 0),
     Param('fault_reject_goal', DIFFDRIVE, 0,
           'fault injection: this goal number is rejected as unreachable (0: never)', 'goal', 0),
+    Param('localisation', DIFFDRIVE, 'amcl',
+          'what the robot navigates on: amcl (a particle filter on the odometry and a simulated '
+          'laser on the map, closed loop), exact (closed loop on the true pose) or open_loop '
+          '(turn, drive, turn per route leg, no correction within a leg)', '',
+          choices=LOCALISATIONS),
+    Param('xy_goal_tolerance', DIFFDRIVE, 0.25,
+          'a goal is reached when the estimate is this close to it (nav2 default)', 'm', 0.0,
+          lo_open=True),
+    Param('yaw_goal_tolerance', DIFFDRIVE, 0.25,
+          'and its heading within this of the goal heading (nav2 default)', 'rad', 0.0,
+          lo_open=True),
+    Param('control_step', DIFFDRIVE, 0.5,
+          'closed loop: the follower re-aims, and the odometry noise and the localisation '
+          'update are applied, after each straight step of at most this length', 'm', 0.0,
+          lo_open=True),
+    Param('particles', DIFFDRIVE, 300, 'amcl: particles of the localisation filter', 'particles',
+          10, 100000),
+    Param('laser_beams', DIFFDRIVE, 60, 'amcl: laser beams used per update (nav2 amcl max_beams)',
+          'beams', 1, 10000),
+    Param('laser_max_range', DIFFDRIVE, 30.0,
+          'amcl: laser range; farther obstacles give no return', 'm', 0.0, lo_open=True),
+    Param('laser_sigma_hit', DIFFDRIVE, 0.2,
+          'amcl: std of a beam end point around the nearest obstacle, likelihood field model',
+          'm', 0.0, lo_open=True),
+    Param('initial_pose_sd_xy', DIFFDRIVE, 0.1,
+          'amcl: std of the initial position estimate around the start pose', 'm', 0.0),
+    Param('initial_pose_sd_yaw', DIFFDRIVE, 0.05,
+          'amcl: std of the initial heading estimate around the start heading', 'rad', 0.0),
     Param('odom_frame', DIFFDRIVE, 'odom', 'frame id of the odometry frame'),
     Param('base_frame', DIFFDRIVE, 'base_link', 'frame id of the robot body'),
     # --- the explorer (one per robot): the paper's loop ---
-    Param('max_steps', EXPLORER, 200, 'safety limit on goals per robot', 'goals', 1),
+    Param('max_steps', EXPLORER, 1000,
+          'safety limit on goals per robot (with turn_energy > 0 a 100 m battery allows at '
+          'most about 510 goals, so it does not bind)', 'goals', 1),
     Param('stuck_timeout', EXPLORER, 60.0,
           'a goal with no motion for this long (wall clock) is abandoned and blacklisted', 's',
           0.0, lo_open=True),
@@ -225,9 +267,13 @@ PARAMS = (
     Param('bag_path', RECORDER, '', 'rosbag2 folder to write (must not exist)'),
     Param('record_topics', RECORDER, '', 'comma-separated topics to record (absolute names)'),
     # --- the launcher and the headless runner: the episode ---
+    Param('start_area', LAUNCHER, 'centroid',
+          'centre of the start area: centroid (of the free cells, the paper\'s centre of the '
+          'map) or origin (the map origin: the centroid of the photographers\' cameras)', '',
+          choices=START_AREAS),
     Param('start_area_radius', LAUNCHER, 10.0,
-          'robots start at random free cells within this distance of the map origin', 'm', 0.0,
-          lo_open=True),
+          'robots start at random free cells within this distance of the start area\'s centre',
+          'm', 0.0, lo_open=True),
     Param('stuck_moves', LAUNCHER, 3,
           'headless episode: a robot whose goal this many moves in a row failed to get it '
           'closer is stuck, and the goal is blacklisted (0 disables)', 'moves', 0),
@@ -239,6 +285,10 @@ PARAMS = (
           'distance of it', 'm', 0.0),
     # --- building a scene bundle (viscover scene build / synth) ---
     Param('voxel_size', SCENE_BUILD, 1.0, 'voxel edge s', 'm', 0.0, lo_open=True),
+    Param('grid_offset', SCENE_BUILD, 0.0,
+          'shift of the voxel lattice (and the occupancy cells) along x, y and z, in voxels: '
+          'checks that a result does not hinge on where the lattice falls', 'voxels', 0.0, 1.0,
+          hi_open=True),
     Param('obstacle_min_z', SCENE_BUILD, 0.3, 'lowest height that counts as an obstacle', 'm'),
     Param('obstacle_max_z', SCENE_BUILD, 2.0, 'highest height that counts as an obstacle', 'm'),
     Param('occupied_threshold', SCENE_BUILD, 1,

@@ -6,9 +6,21 @@ util = alpha * rew - moveCost with moveCost = travel + rotation_cost * |wrap(phi
 the travel part is the straight-line distance (the paper) or the path length on the grid.
 The robot's own cell at its own principal heading is never a candidate (it would re-take the
 view it has), nor is a blacklisted or (coordinated_plus) another robot's reserved cell.
+
+Three things sit between eq. 12 and the argmax, each in one place:
+- the reward's unit (``rewards``): with reward_scale ``view`` rew is divided by what a view of
+  only unseen voxels is worth (RewardEngine.new_view_reward), so that alpha is what such a view
+  is worth in metres of travel, whatever the voxel size; ``voxels`` keeps SPEC's plain sum;
+- affordability (``energy``): given the battery left, a candidate whose route (grid path
+  length, Navigator.distances) plus turning (to face the cell, then to the goal heading,
+  times turn_energy) costs more than that is not a candidate;
+- the random strategies (``_random``): ``random`` picks a free cell and arrives facing its
+  direction of travel (the last route segment's, nearest principal heading), as move_base
+  orients a goal given without a heading; ``random_heading`` also draws the heading.
 """
 
 from dataclasses import dataclass
+import math
 
 import numpy as np
 
@@ -19,9 +31,25 @@ from viscover_ros.core.visibility import Camera, HEADINGS, N_HEADINGS
 
 
 @dataclass
+class NoGoal:
+    """Why a robot got no goal. reason: NO_CANDIDATE or NO_BATTERY; cheapest: the energy [m]
+    of the cheapest candidate (inf when there was none); battery: what was left [m]."""
+
+    reason: str
+    cheapest: float = math.inf
+    battery: float = math.inf
+
+
+NO_CANDIDATE = 'no_candidate'
+NO_BATTERY = 'battery'
+
+
+@dataclass
 class Decision:
     """A next goal. goal: (x, y, yaw) [m, rad] at a cell centre; cell: (ix, iy); heading: index
-    into Theta; utility, reward, move_cost, travel [m]; candidates: how many were weighed."""
+    into Theta; utility, reward (in the unit of reward_scale), move_cost, travel [m]; candidates:
+    how many were weighed; energy: the battery [m] the move is expected to cost (nan when the
+    battery was not given)."""
 
     goal: tuple
     cell: tuple
@@ -31,6 +59,7 @@ class Decision:
     move_cost: float
     travel: float
     candidates: int
+    energy: float = math.nan
 
 
 TIE_TOLERANCE = 1e-9  # utilities within this fraction of the largest are a tie
@@ -68,7 +97,13 @@ class Planner:
         self.camera = Camera.from_params(params)
         self.nav = nav if nav is not None else Navigator(scene.occupancy)
         self.engine = RewardEngine(self.grid, self.camera)
+        self.reward_unit = (self.engine.new_view_reward(params['lim_cov'])
+                            if params['reward_scale'] == 'view' else 1.0)
+        if not self.reward_unit > 0:
+            self.reward_unit = 1.0  # a camera that sees no voxel at all: nothing to scale
         self.alpha = float(params['alpha'])
+        self.turn_energy = float(params['turn_energy'])
+        self.strategy = params['strategy']
         self.local_cells = int(params['local_grid_cells'])
         self.whole_map = params['candidates'] == 'map'
         self.path_cost = params['move_cost'] == 'path'
@@ -105,55 +140,150 @@ class Planner:
                 valid[ci - i0, cj - j0] = False
         return valid
 
+    def _window_of(self, full, window, fill):
+        """Return the (wx, wy) part of a grid-sized array (nx, ny) under ``window``."""
+        i0, j0, wx, wy = window
+        out = np.full((wx, wy), fill, dtype=np.float64)
+        nx, ny = self.grid.dims[:2]
+        sa, ea = max(i0, 0), min(i0 + wx, nx)
+        sb, eb = max(j0, 0), min(j0 + wy, ny)
+        if sa < ea and sb < eb:
+            out[sa - i0:ea - i0, sb - j0:eb - j0] = full[sa:ea, sb:eb]
+        return out
+
     def costs(self, pose, window):
         """Return (travel (wx, wy) [m], rotation cost (8,) [m]) from pose to the window's cells."""
         i0, j0, wx, wy = window
         if self.path_cost:
-            d = self.nav.distances(pose[:2])
-            travel = np.full((wx, wy), np.inf)
-            nx, ny = self.grid.dims[:2]
-            sa, ea = max(i0, 0), min(i0 + wx, nx)
-            sb, eb = max(j0, 0), min(j0 + wy, ny)
-            if sa < ea and sb < eb:
-                travel[sa - i0:ea - i0, sb - j0:eb - j0] = d[sa:ea, sb:eb]
+            travel = self._window_of(self.nav.distances(pose[:2]), window, np.inf)
         else:
             cx, cy = self.grid.cell_centre(np.arange(i0, i0 + wx), np.arange(j0, j0 + wy))
             travel = np.hypot(cx[:, None] - pose[0], cy[None, :] - pose[1])
         rot = self.rotation_cost * np.abs(wrap(HEADINGS - pose[2])) / np.pi
         return travel, rot
 
-    def decide(self, gain, pose, excluded=(), rng=None):
-        """Return the best Decision for a robot at pose (x, y, yaw), or None without candidates.
+    def rewards(self, gain, window):
+        """Return rew (8, wx, wy) of the window's candidates, in the unit of reward_scale."""
+        return self.engine.fields(gain, window) / self.reward_unit
+
+    def reward_at(self, gain, cell, h):
+        """Return rew of one candidate (cell, heading index h), in the unit of reward_scale."""
+        return self.engine.reward_at(gain, cell, h) / self.reward_unit
+
+    def travel_directions(self, pose, window):
+        """Return (direction (wx, wy) [rad] from pose to each cell centre, straight distance
+        (wx, wy) [m])."""
+        i0, j0, wx, wy = window
+        cx, cy = self.grid.cell_centre(np.arange(i0, i0 + wx), np.arange(j0, j0 + wy))
+        dx = np.broadcast_to(cx[:, None] - pose[0], (wx, wy))
+        dy = np.broadcast_to(cy[None, :] - pose[1], (wx, wy))
+        return np.arctan2(dy, dx), np.hypot(dx, dy)
+
+    def energy(self, pose, window, limit=np.inf):
+        """Return (8, wx, wy) battery [m] that moving to each candidate costs.
+
+        The grid path length from pose (Navigator.distances: 8-connected, so at least the
+        length of the route actually driven, which straightens it) plus turn_energy times the
+        turning of turn-and-go: face the cell, drive, turn to the candidate's heading. A
+        candidate at the robot's position costs the turn to its heading only. Cells farther
+        than ``limit`` [m] along the grid get inf.
+        """
+        path = self._window_of(self.nav.distances(pose[:2], limit), window, np.inf)
+        if self.turn_energy == 0:
+            return np.broadcast_to(path, (N_HEADINGS,) + path.shape)
+        direction, straight = self.travel_directions(pose, window)
+        here = straight < 1e-9
+        face = np.where(here, 0.0, np.abs(wrap(direction - pose[2])))
+        arrive = np.abs(wrap(HEADINGS[:, None, None] - direction[None]))
+        arrive = np.where(here[None], np.abs(wrap(HEADINGS - pose[2]))[:, None, None], arrive)
+        return path[None] + self.turn_energy * (face[None] + arrive)
+
+    def decide(self, gain, pose, excluded=(), rng=None, battery=None):
+        """Return the best Decision for a robot at pose (x, y, yaw), or a NoGoal.
 
         gain: (V,) float64 per-voxel delta_k; excluded: cells (ix, iy) never to choose;
-        rng: a Generator for the random strategy (uniform over the candidates) or None (argmax).
+        rng: a Generator for the random strategies, else None (argmax); battery: what the
+        robot has left [m] (None: no limit), so that only affordable candidates count.
         """
         pose = np.asarray(pose, dtype=np.float64)
         window = self.window(pose)
         i0, j0, wx, wy = window
         if wx == 0 or wy == 0:
-            return None
+            return NoGoal(NO_CANDIDATE)
         valid = np.broadcast_to(self.valid_cells(pose, window, excluded),
                                 (N_HEADINGS, wx, wy)).copy()
         own = self.nav.cell_of(pose[:2]) - (i0, j0)
         if 0 <= own[0] < wx and 0 <= own[1] < wy:
             valid[nearest_heading(pose[2]), own[0], own[1]] = False
+        if not valid.any():
+            return NoGoal(NO_CANDIDATE)
+        energy = None
+        if battery is not None:
+            energy = self.energy(pose, window, float(battery) + ENERGY_SLACK + 1.0)
+            affordable = valid & (energy <= float(battery) + ENERGY_SLACK)
+            if not affordable.any():
+                return NoGoal(NO_BATTERY, float(energy[valid].min()), float(battery))
+            valid = affordable
         n_valid = int(valid.sum())
-        if n_valid == 0:
-            return None
         travel, rot = self.costs(pose, window)
         cost = travel[None, :, :] + rot[:, None, None]
         if rng is not None:
-            pick = int(rng.integers(n_valid))
-            h, a, b = (int(v[pick]) for v in np.nonzero(valid))
-            reward = self.engine.reward_at(gain, (a + i0, b + j0), h)
+            h, a, b = self._random(pose, window, valid, energy, battery, rng)
+            reward = self.reward_at(gain, (a + i0, b + j0), h)
         else:
-            rewards = self.engine.fields(gain, window)
+            rewards = self.rewards(gain, window)
             util = np.where(valid, self.alpha * rewards - cost, -np.inf)
             h, a, b = np.unravel_index(argmax_ties(util), util.shape)
             reward = float(rewards[h, a, b])
         ci, cj = int(a + i0), int(b + j0)
         x, y = self.grid.cell_centre(ci, cj)
         mc = float(cost[h, a, b])
+        spent = math.nan if energy is None else float(energy[h, a, b])
         return Decision((float(x), float(y), float(wrap(HEADINGS[h]))), (ci, cj), int(h),
-                        self.alpha * reward - mc, reward, mc, float(travel[a, b]), n_valid)
+                        self.alpha * reward - mc, reward, mc, float(travel[a, b]), n_valid,
+                        spent)
+
+    def _random(self, pose, window, valid, energy, battery, rng):
+        """Return (h, a, b): a random candidate of ``valid`` (8, wx, wy) (see the module).
+
+        random_heading: uniform over the valid (cell, heading) pairs, in C order. random: a
+        uniform cell among those with a valid heading other than the robot's own cell, then
+        the heading of arrival, the nearest principal heading to the route's last segment
+        (the straight line to the cell when no route is planned); with a battery, a cell
+        whose arrival heading (of the straight line) is not affordable is not drawn.
+        """
+        if self.strategy == 'random_heading':
+            pick = int(rng.integers(int(valid.sum())))
+            return tuple(int(v[pick]) for v in np.nonzero(valid))
+        i0, j0, wx, wy = window
+        direction, straight = self.travel_directions(pose, window)
+        arrive = nearest_headings(direction)
+        cells = valid.any(axis=0) & (straight >= 1e-9)
+        own = self.nav.cell_of(pose[:2]) - (i0, j0)
+        if 0 <= own[0] < wx and 0 <= own[1] < wy:
+            cells[own[0], own[1]] = False
+        if energy is not None:
+            a_idx, b_idx = np.indices((wx, wy))
+            cells &= energy[arrive, a_idx, b_idx] <= float(battery) + ENERGY_SLACK
+        if not cells.any():  # only turns in place are left: take one of those
+            pick = int(rng.integers(int(valid.sum())))
+            return tuple(int(v[pick]) for v in np.nonzero(valid))
+        a_all, b_all = np.nonzero(cells)
+        pick = int(rng.integers(len(a_all)))
+        a, b = int(a_all[pick]), int(b_all[pick])
+        goal = self.grid.cell_centre(a + i0, b + j0)
+        route = self.nav.route(pose[:2], goal)
+        h = int(arrive[a, b])
+        if route is not None and len(route) >= 2:
+            seg = route[-1] - route[-2]
+            if np.hypot(*seg) > 1e-9:
+                h = nearest_heading(math.atan2(seg[1], seg[0]))
+        return h, a, b
+
+
+ENERGY_SLACK = 1e-9  # [m] a candidate that costs the battery left to within this is affordable
+
+
+def nearest_headings(yaw):
+    """Return the indices (...) int in Theta of the principal headings nearest to yaw [rad]."""
+    return (np.round(wrap(yaw) / (2 * np.pi / N_HEADINGS)).astype(np.int64)) % N_HEADINGS

@@ -87,6 +87,17 @@ class RewardEngine:
             self._spectra[shape] = (re, im, spec_shape)
         return self._spectra[shape]
 
+    def new_view_reward(self, lim_cov):
+        """Return what a view of nothing but unseen voxels is worth in eq. 12: lim_cov times
+        the mean number of voxels in view over the 8 headings (float).
+
+        The 8 stencils differ slightly in size (the lattice cuts a cone along an axis and along
+        a diagonal differently: 1,492 and 1,504 voxels on the piazza), so one mean serves all
+        headings: dividing by it is a change of unit that leaves every decision as it was with
+        alpha divided by the same number, and an all-new view is worth 1 within that spread.
+        """
+        return float(lim_cov) * float(np.mean(self.stencils.size))
+
     def cache_bytes(self):
         """Return the memory held by cached mask spectra [bytes]."""
         return sum(re.nbytes + im.nbytes for re, im, _ in self._spectra.values())

@@ -249,7 +249,8 @@ class CoverageControllerNode(Node):
                 return self._drop('outside_scene', f'robot {robot}: no point lies in the scene')
         with self.lock:
             self.points_dropped += n_bad
-            self.ctrl.observe(robot, pose, points, time.monotonic())
+            self.ctrl.observe(robot, pose, points, time.monotonic(), float(msg.distance_m),
+                              float(msg.turning_rad))
             t = self.tally[robot]
             if t.pending is not None:
                 turned, in_place, rot = t.pending
@@ -402,17 +403,21 @@ class CoverageControllerNode(Node):
                 self.ctrl.blacklist(robot, tuple(int(v) for v in cell))
                 self.get_logger().info(f'robot {robot}: goal ({g.x:.1f}, {g.y:.1f}) blacklisted'
                                        f' ({request.previous_goal_failure})')
-            if not self.scene.occupancy.is_free(self.scene.grid.cell_of(
-                    np.array(pose[:2]))[None])[0]:
+            if self.ctrl.planning_pose(pose) is None:
                 self.rejected += 1
                 response.success = False
                 response.message = f'robot {robot}: pose ({pose[0]:.2f}, {pose[1]:.2f}) is not ' \
-                                   f'on a free cell of the map'
+                                   f'on (or next to) a free cell of the map'
                 return response
             decision = self.ctrl.next_goal(robot, pose, time.monotonic())
             if decision is None:
+                why = self.ctrl.record(robot).refusal
                 response.success = False
-                response.message = f'robot {robot}: no reachable candidate left'
+                response.message = (
+                    f'robot {robot}: battery: no affordable candidate ({why.battery:.2f} m '
+                    f'left, the cheapest costs {why.cheapest:.2f} m)'
+                    if why is not None and why.reason == 'battery'
+                    else f'robot {robot}: no reachable candidate left')
                 return response
             turned = nearest_heading(pose[2]) != decision.heading
             in_place = turned and tuple(self.ctrl.planner.nav.cell_of(pose[:2])) == decision.cell
@@ -447,7 +452,8 @@ class CoverageControllerNode(Node):
                              'observations_missed': self.missed(),
                              'robots_lost': [r for r in self.ctrl.robot_ids
                                              if self.ctrl.records[r].lost],
-                             'restored_observations': self.restored})
+                             'restored_observations': self.restored},
+                            terrain=self.ctrl.terrain)
 
     def missed(self):
         """Return how many observations never arrived: gaps in each robot's step counter
@@ -496,6 +502,10 @@ class CoverageControllerNode(Node):
         msg.coverage_deviation = (nan if m['coverage_deviation'] is None
                                   else m['coverage_deviation'])
         msg.rotations = m['rotations']
+        msg.voxels_above_terrain = m['voxels_above_terrain']
+        msg.energy_m = m['energy_m']
+        msg.voxels_per_energy = nan if m['voxels_per_energy'] is None else m['voxels_per_energy']
+        msg.turning_rad = m['turning_rad']
         msg.observations_fused = m['observations']
         msg.observations_dropped = sum(m['observations_dropped'].values())
         msg.observations_missed = m['observations_missed']

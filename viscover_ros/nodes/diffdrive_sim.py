@@ -4,17 +4,21 @@ Run one per robot in its namespace (/robot_<i>).
 Subscribes  goal_pose     geometry_msgs/PoseStamped (map frame; reliable)
 Publishes   odom          nav_msgs/Odometry, dead reckoning (odom_frame -> base_frame), drifting
                           from the truth by the odometry noise
-            ground_truth  nav_msgs/Odometry, the true pose (map_frame -> base_frame), also the
-                          localisation the explorer uses (amcl is taken as exact)
+            ground_truth  nav_msgs/Odometry, the true pose (map_frame -> base_frame)
             plan          nav_msgs/Path, the route of the current goal (transient local)
-            nav_status    viscover_interfaces/NavStatus (reliable, transient local, depth 10)
+            nav_status    viscover_interfaces/NavStatus (reliable, transient local, depth 10):
+                          the true pose and the localisation estimate (what the explorer
+                          sends the controller), odometer, turning, battery energy
 
-A goal is planned on the occupancy grid (straight when the segment is free, else the shortened
-8-connected grid path); an unreachable goal, or one whose route is longer than the battery left,
-is REJECTED with a message. The route is driven turn-and-go by core.motion.drive (odometry noise
-proportional to the motion, bumping instead of entering a non-free cell) and played back in time
-with trapezoidal velocity profiles within the speed and acceleration limits, sim_rate times
-faster than real time. A new goal preempts the current one where the robot is.
+A goal is planned on the occupancy grid from the robot's estimate (straight when the segment is
+free, else the shortened 8-connected grid path); an unreachable goal, or any goal once the
+battery is spent, is REJECTED with a message. The route is driven by core.motion.Body.move,
+the code the headless episode runs: closed loop on the localisation estimate (core.localisation,
+amcl-like) to within the goal tolerances, odometry noise per control step, bumping instead of
+entering a non-free cell, the battery spent by driving and by turning (turn_energy); the result
+is played back in time with trapezoidal velocity profiles within the speed and acceleration
+limits, sim_rate times faster than real time. A new goal preempts the current one where the
+robot is (its localisation restarts around the estimate it had there).
 """
 
 import math
@@ -28,8 +32,8 @@ from viscover_interfaces.msg import NavStatus
 
 from viscover_ros import convert
 from viscover_ros.resources import resolve_scene
-from viscover_ros.core.controller import generator, STREAM_NOISE
-from viscover_ros.core.motion import (drive, Kinematics, OdometryNoise, profile_position, wrap)
+from viscover_ros.core.controller import generator, STREAM_LOCALISATION, STREAM_NOISE
+from viscover_ros.core.motion import Body, energy_used, Kinematics, profile_position, wrap
 from viscover_ros.core.navigation import Navigator, route_length
 from viscover_ros.core.scene import Scene
 from viscover_ros.nodes.common import declare_parameters, LATCHED, RELIABLE, spin_node, STATUS
@@ -50,6 +54,12 @@ class Playback:
             th = th + turn
             self.odom.append(np.array([x + forward * math.cos(th), y + forward * math.sin(th),
                                        th]))
+
+    def estimate_at(self, t):
+        """Return the localisation estimate (3,) after the keyframes reached by t [s]."""
+        r = self.result
+        k = int(np.searchsorted(r.times, t, side='right')) - 1
+        return r.estimates[min(max(k, 0), len(r.times) - 1)]
 
     @property
     def duration(self):
@@ -95,11 +105,15 @@ class DiffDriveSimNode(Node):
                                                             p['base_frame'])
         scene = Scene.load(resolve_scene(p['scene']))
         self.nav = Navigator(scene.occupancy)
-        self.noise = OdometryNoise.from_params(p)
         self.kin = Kinematics.from_params(p)
-        self.rng = generator(p['seed'], STREAM_NOISE, p['robot_id'])
         self.rate = p['sim_rate']
         self.pose = np.array([p['start_x'], p['start_y'], float(wrap(p['start_yaw']))])
+        # the robot's body: the same core code and the same seeded streams as the headless
+        # episode, so that the same seed gives the same motion and localisation
+        self.body = Body(self.nav, scene.occupancy, p,
+                         generator(p['seed'], STREAM_NOISE, p['robot_id']),
+                         generator(p['seed'], STREAM_LOCALISATION, p['robot_id']), self.pose)
+        self.estimate = self.body.estimate
         if not self.nav.is_free_xy(self.pose[:2]):
             self.get_logger().warning(f'start ({p["start_x"]}, {p["start_y"]}) is not on a free '
                                       f'cell: every goal will be rejected')
@@ -134,6 +148,8 @@ class DiffDriveSimNode(Node):
         if self.play is not None:
             if not self.stalled:
                 self.advance(self.sim_time())
+            self.body.stop_at(self.pose, self.play.estimate_at(self.sim_time() - self.play_start))
+            self.estimate = self.body.estimate
             self.play = None
             self.publish_status(NavStatus.ABORTED, 'preempted by a new goal', self.goal_seq - 1,
                                 arrived=False)
@@ -144,18 +160,19 @@ class DiffDriveSimNode(Node):
         if msg.header.frame_id and msg.header.frame_id != self.map_frame:
             return self.publish_status(NavStatus.REJECTED, f'goal in frame '
                                        f'{msg.header.frame_id!r}, expected {self.map_frame!r}')
-        route = self.nav.route(self.pose[:2], (gx, gy))
+        route = self.body.route_to(self.nav, (gx, gy))
         if self.goal_seq == self.params['fault_reject_goal']:
             route = None  # fault injection: an obstacle the map does not have
         if route is None:
             return self.publish_status(NavStatus.REJECTED, f'unreachable: no free path to '
                                        f'({gx:.2f}, {gy:.2f})')
-        left = self.params['max_travel'] - self.distance
+        left = self.params['max_travel'] - energy_used(self.distance, self.turning,
+                                                       self.params['turn_energy'])
         length = route_length(route)
-        if left <= EMPTY_BATTERY or length > left + EMPTY_BATTERY:
+        if left <= EMPTY_BATTERY:
             return self.publish_status(NavStatus.REJECTED, f'battery: route {length:.2f} m, '
                                        f'{max(left, 0.0):.2f} m left')
-        result = drive(self.nav, route, self.pose, gyaw, self.noise, self.kin, self.rng, left)
+        result = self.body.move(route, gyaw, left)
         self.play = Playback(result, self.kin, self.odom_pose)
         self.stalled = self.goal_seq == self.params['fault_stall_goal']  # fault injection
         self.play_start = self.sim_time()
@@ -185,6 +202,7 @@ class DiffDriveSimNode(Node):
             if done:
                 result = self.play.result
                 self.pose = result.final.copy()
+                self.estimate = result.final_estimate.copy()
                 self.distance = self.play_base[0] + result.distance
                 self.turning = self.play_base[1] + result.turning
                 self.play = None
@@ -230,6 +248,7 @@ class DiffDriveSimNode(Node):
         if self.goal is not None:
             msg.goal = self.goal
         msg.pose = convert.pose_msg(*self.pose)
+        msg.estimate = convert.pose_msg(*self.estimate)
         msg.distance_m = float(self.distance)
         msg.turning_rad = float(self.turning)
         self.status_pub.publish(msg)

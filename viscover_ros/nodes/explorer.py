@@ -223,7 +223,8 @@ class ExplorerNode(Node):
                 return self.stop('max_steps')
             req = NextGoal.Request()
             req.robot_id = self.robot
-            req.pose = convert.pose_stamped(*convert.planar_pose(status.pose), self.frame,
+            # the robot asks from where it believes it is (its localisation estimate)
+            req.pose = convert.pose_stamped(*convert.planar_pose(status.estimate), self.frame,
                                             self.get_clock().now().to_msg())
             req.observations_sent = self.sent
             if failed is not None:
