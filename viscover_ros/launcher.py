@@ -159,7 +159,7 @@ class Launcher:
         logs.mkdir(exist_ok=True)
         scene = Scene.load(self.scene_dir)
         starts = start_poses(scene, self.n, self.params['start_area_radius'],
-                             self.params['seed'])
+                             self.params['seed'], self.params['start_area'])
         values = {**self.params, 'scene': str(self.scene_dir), 'run_dir': str(self.run_dir),
                   'checkpoint': str(self.run_dir / 'checkpoint.npz')}
         if self.record:

@@ -1,16 +1,18 @@
 # Tuning alpha, as the paper did (section V-B: "the best results were obtained with alpha = 15",
 # found by trial and error on all the scenarios). alpha weighs the reward against moveCost:
-# it is the reward worth moving 1 m or turning 180 degrees.
+# "the reward that has the same value for moving 1 meter or rotating by 180 degrees". With the
+# default reward_scale (view) a view of only unseen voxels is worth 1, so alpha is what such a
+# view is worth in metres of travel.
 # Run:  viscover experiment config/experiments/alpha.yaml --out results/alpha
-#       viscover plot results/alpha
-# 3 scenes x 2 team sizes x 1 strategy x 13 alphas x 10 seeds = 780 headless episodes.
-# alpha = 0 is left out: with no reward a robot turns in place forever (rotation costs no
-# battery), so voxels per metre is undefined.
+#       viscover plot results/paper results/alpha
+# 3 scenes x 2 team sizes x 1 strategy x 14 alphas x 10 seeds = 840 headless episodes.
+# Turning costs battery (turn_energy), so every robot stops by battery even at alpha = 0; the
+# goal cap max_steps (1000 by default) never binds here (the report counts how often it does).
 name: alpha
 description: >-
-  Voxels observed per metre (and voxels observed) of the coordinated strategy against alpha,
-  for 1 and 2 robots on every scene, 10 seeds each; every other parameter is the schema
-  default.
+  Voxels observed at a fixed battery (100 m), voxels per metre and voxels per unit of energy
+  of the coordinated strategy against alpha over four decades, for 1 and 2 robots on every
+  scene, 10 seeds each; every other parameter is the schema default.
 scenes:
   - name: piazza
     bundle: maps/piazza
@@ -24,7 +26,7 @@ seeds: 10
 strategies:
   - name: coordinated
 sweep:
-  alpha: [0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0, 15.0, 20.0, 50.0, 100.0]
+  alpha: [0.0, 0.1, 0.3, 1.0, 3.0, 5.0, 10.0, 15.0, 20.0, 30.0, 50.0, 100.0, 300.0, 1000.0]
 keep_runs:
   robots: []
   seeds: []

@@ -1,15 +1,19 @@
 # The paper's evaluation (SSRR 2013, section V; Fig. 4, Table I), plus coordinated_plus.
 # Run:  viscover experiment config/experiments/paper.yaml --out results/paper
-# Then: viscover plot results/paper results/alpha   (figures, and results/REPORT.md)
-# 3 scenes x 4 team sizes x 4 strategies x 10 seeds = 480 headless episodes.
+# Then: viscover plot results/paper results/alpha results/ablation results/table1_offset \
+#         results/sensitivity_*   (figures, and results/REPORT.md)
+# 3 scenes x 4 team sizes x 5 strategies x 10 seeds = 600 headless episodes.
 # Paths are relative to this file's folder, else to the current folder (the repository root).
 name: paper
 description: >-
   Voxels observed per metre, average coverage and rotations of the coordinated, uncoordinated
-  and random strategies of the paper, and of coordinated_plus, on two real reconstructions and
-  the synthetic piazza; 1 to 4 robots; 10 repetitions (seeds 0..9) each. Every parameter is the
-  schema default (config/viscover.yaml: alpha 15, fov 30 deg, 100 m battery, Stage-like
-  odometry noise); nothing is tuned per strategy beyond what defines it.
+  and random strategies of the paper (random as the paper words it, and random_heading, the
+  random of SPEC.md), and of coordinated_plus, on two real reconstructions and the synthetic
+  piazza; 1 to 4 robots; 10 repetitions (seeds 0..9) each. Every parameter is the schema
+  default, the paper's setting (config/viscover.yaml: alpha 15 on the normalised reward, fov 30
+  deg, 100 m battery spent by driving and turning, starts around the centre of the free space,
+  odometry noise 0.2 with amcl-like closed-loop navigation); nothing is tuned per strategy
+  beyond what defines it.
 scenes:
   - name: piazza
     bundle: maps/piazza
@@ -43,7 +47,11 @@ strategies:
   - name: uncoordinated
     note: each robot plans on its own map only
   - name: random
-    note: a random free cell of the local grid and a random heading
+    note: >-
+      the paper's random: a random free cell of the local grid, reached facing the direction
+      of travel (move_base's path orientation, nearest principal heading)
+  - name: random_heading
+    note: a random free cell of the local grid and a random heading (SPEC.md's random)
   - name: coordinated_plus
     params: {move_cost: path}
     note: >-

@@ -45,18 +45,20 @@ class VoxelGrid:
                              f'{MAX_VOXELS}; use a larger voxel size')
 
     @classmethod
-    def covering(cls, points, size):
+    def covering(cls, points, size, offset=0.0):
         """Return the grid of voxel edge ``size`` [m] whose lattice holds every point.
 
-        The lattice is aligned to multiples of ``size`` from the map origin, so a cell centre
-        sits at ``(k + 0.5) * size``. points: (N, 3) float64 [m].
+        The lattice is aligned to multiples of ``size`` from the map origin, shifted by
+        ``offset`` voxels along x, y and z, so a cell centre sits at ``(k + offset + 0.5) *
+        size``. points: (N, 3) float64 [m].
         """
         points = np.asarray(points, dtype=np.float64)
         mn = points.min(axis=0)
-        k = np.floor(mn / size)
-        # k * size can round above a minimum within an ulp of the lattice, which would leave
-        # that point in voxel -1: step one voxel down there
-        lo = np.where(k * size > mn, (k - 1) * size, k * size)
+        off = float(offset)
+        k = np.floor(mn / size - off)
+        # (k + off) * size can round above a minimum within an ulp of the lattice, which would
+        # leave that point in voxel -1: step one voxel down there
+        lo = np.where((k + off) * size > mn, (k - 1 + off) * size, (k + off) * size)
         hi = points.max(axis=0)
         dims = np.floor((hi - lo) / size).astype(np.int64) + 1
         return cls(tuple(lo), size, tuple(dims))

@@ -87,6 +87,17 @@ def team_metrics(team_map, per_robot, params, extra=None, terrain=None):
         'rotation_rad': float(sum(r['rotation_rad'] for r in per_robot)),
         'turning_rad': float(sum(r['turning_rad'] for r in per_robot)),
         'moves': int(sum(r['moves'] for r in per_robot)),
+        # why the robots stopped, what they left, how well they knew where they were
+        'robots_battery': sum(1 for r in per_robot if r.get('stopped') == 'battery'),
+        'robots_max_steps': sum(1 for r in per_robot if r.get('stopped') == 'max_steps'),
+        'battery_left_m': float(sum(r.get('battery_left_m', 0.0) for r in per_robot)),
+        'unconverged': int(sum(r.get('unconverged', 0) for r in per_robot)),
+        'localisation_error_max_m': float(max([r.get('localisation_error_max_m', 0.0)
+                                               for r in per_robot] + [0.0])),
+        'localisation_error_mean_m': float(np.mean([r.get('localisation_error_mean_m', 0.0)
+                                                    for r in per_robot])) if per_robot else 0.0,
+        'heading_error_max_rad': float(max([r.get('heading_error_max_rad', 0.0)
+                                            for r in per_robot] + [0.0])),
         'observations': int(sum(r['observations'] for r in per_robot)),
         'robots': len(per_robot),
         'strategy': params['strategy'],

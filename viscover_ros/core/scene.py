@@ -134,7 +134,7 @@ def finish_scene(points, cameras, params, meta):
     if cameras is not None:
         grid_points = np.vstack([points, cameras.centres * [1.0, 1.0, 0.0]])
         known = cameras.centres[:, :2]
-    grid = VoxelGrid.covering(grid_points, params['voxel_size'])
+    grid = VoxelGrid.covering(grid_points, params['voxel_size'], params['grid_offset'])
     occ = build_occupancy(points, grid, params['obstacle_min_z'], params['obstacle_max_z'],
                           params['occupied_threshold'], params['inflate_radius'], known)
     if not np.any(occ.cells == FREE):
@@ -142,7 +142,8 @@ def finish_scene(points, cameras, params, meta):
                          f'on (occupied_threshold {params["occupied_threshold"]}, voxel size '
                          f'{params["voxel_size"]} m)')
     meta = {**meta, 'camera_height': float(params['camera_height']), 'points_read': int(n_read),
-            'build': {k: params[k] for k in ('voxel_size', 'obstacle_min_z', 'obstacle_max_z',
+            'build': {k: params[k] for k in ('voxel_size', 'grid_offset', 'obstacle_min_z',
+                                             'obstacle_max_z',
                                              'occupied_threshold', 'inflate_radius',
                                              'outlier_neighbors', 'outlier_std_ratio',
                                              'crop_percentile', 'ground_percentile')}}

@@ -5,7 +5,8 @@ An experiment file (YAML; see config/experiments/paper.yaml) names
     name, description        free text
     scenes                   a list of {name, bundle: FOLDER} or {name, bal: FILE.txt[.bz2],
                              metres_per_unit (optional), build: {scene_build overrides},
-                             note: why this scale / these settings}
+                             note: why this scale / these settings}; a bundle's build may
+                             re-voxelise it (voxel_size, grid_offset)
     robots                   team sizes, e.g. [1, 2, 3, 4]
     seeds                    a count n (seeds 0..n-1) or a list of seeds
     strategies               a list of {name, strategy (default: name), params: {overrides}}
@@ -314,8 +315,9 @@ def _scene(path, i, s):
             raise _err(path, f'scene {name}: metres_per_unit: a positive number, for bal scenes')
         mpu = float(mpu)
     build = _check_overrides(path, f'scene {name}: build', s.get('build'))
-    if build and kind != 'bal':
-        raise _err(path, f'scene {name}: build: only bal scenes are built')
+    if build and kind != 'bal' and set(build) - {'voxel_size', 'grid_offset'}:
+        raise _err(path, f'scene {name}: build: a bundle is only re-voxelised (voxel_size, '
+                   f'grid_offset)')
     return SceneSpec(name, kind, where, mpu, build, str(s.get('note') or '').strip())
 
 

@@ -21,11 +21,18 @@ KEY_COLUMNS = ('scene', 'robots', 'strategy', 'variant', 'seed', 'params_hash')
 METRIC_COLUMNS = ('voxels_observed', 'voxels_full', 'voxels_empty', 'distance_m',
                   'voxels_per_metre', 'full_voxels_per_metre', 'mean_coverage',
                   'coverage_deviation', 'rotations', 'rotations_in_place', 'rotation_rad',
-                  'moves', 'observations', 'bumps', 'stuck', 'sim_time_s')
+                  'moves', 'observations', 'bumps', 'stuck', 'sim_time_s',
+                  # issue 8: energy, what search and rescue needs, why robots stopped
+                  'turning_rad', 'energy_m', 'voxels_per_energy', 'full_voxels_per_energy',
+                  'voxels_above_terrain', 'terrain_voxels_per_energy', 'battery_left_m',
+                  'robots_battery', 'robots_max_steps', 'unconverged',
+                  'localisation_error_max_m', 'localisation_error_mean_m',
+                  'heading_error_max_rad')
 RUN_COLUMNS = KEY_COLUMNS + ('status',) + METRIC_COLUMNS + ('overlap', 'wall_s', 'error')
 CURVE_COLUMNS = KEY_COLUMNS + ('t_s', 'team_distance_m', 'voxels_observed', 'voxels_full')
 INT_COLUMNS = {'robots', 'seed', 'voxels_observed', 'voxels_full', 'voxels_empty', 'rotations',
-               'rotations_in_place', 'moves', 'observations', 'bumps', 'stuck'}
+               'rotations_in_place', 'moves', 'observations', 'bumps', 'stuck',
+               'voxels_above_terrain', 'robots_battery', 'robots_max_steps', 'unconverged'}
 STR_COLUMNS = {'scene', 'strategy', 'variant', 'params_hash', 'status', 'error', 'engine',
                'launch_status', 'headless_hash'}
 STATUS_OK = 'ok'

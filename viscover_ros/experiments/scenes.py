@@ -46,7 +46,9 @@ def build_params(exp, spec):
 def _build_key(exp, spec):
     from viscover_ros.experiments.plan import code_digest
 
-    doc = {'bal': file_digest(spec.path), 'metres_per_unit': spec.metres_per_unit,
+    source = (file_digest(spec.path) if spec.kind == 'bal'
+              else bundle_fingerprint(spec.path))
+    doc = {spec.kind: source, 'metres_per_unit': spec.metres_per_unit,
            'code': code_digest(),
            'build': {k: v for k, v in sorted(build_params(exp, spec).items())
                      if P.BY_NAME[k].section in (P.SCENE_BUILD,) or k == 'camera_height'}}
@@ -57,14 +59,33 @@ def prepare_scenes(exp, out, log=print):
     """Return {scene name: (bundle folder, fingerprint, Scene)} for every scene of ``exp``.
 
     BAL scenes are built (or reused from ``out/scenes/NAME``); bundle scenes are loaded where
-    they are. Errors in a scene (a corrupt file, no free cell) raise ViscoverError.
+    they are, or, with ``build`` overrides, re-voxelised from their points into
+    ``out/scenes/NAME`` (no second crop or outlier removal: the points are the bundle's).
+    Errors in a scene (a corrupt file, no free cell) raise ViscoverError.
     """
+    from viscover_ros.core.scene import finish_scene
     from viscover_ros.core.scene_io import read_bal
 
     out = Path(out)
     result = {}
     for spec in exp.scenes:
-        if spec.kind == 'bundle':
+        if spec.kind == 'bundle' and spec.build:
+            folder = out / SCENES_DIR / spec.name
+            key = _build_key(exp, spec)
+            cached = None
+            if (folder / 'scene.yaml').is_file():
+                cached = (yaml.safe_load((folder / 'scene.yaml').read_text()) or {}).get(
+                    'build_key')
+            if cached != key:
+                log(f're-voxelising scene {spec.name} from {spec.path}')
+                src = Scene.load(spec.path)
+                q = dict(build_params(exp, spec), crop_percentile=100.0, outlier_neighbors=0)
+                meta = {k: v for k, v in src.meta.items()
+                        if k not in ('voxel_size', 'origin', 'dims', 'build')}
+                scene = finish_scene(src.points, src.cameras, q, meta)
+                scene.meta['build_key'] = key
+                scene.save(folder)
+        elif spec.kind == 'bundle':
             folder = spec.path
         else:
             folder = out / SCENES_DIR / spec.name
