@@ -240,6 +240,11 @@ class _Trace:
         return self.battery - energy_used(self.dist, self.turn, self.turn_energy)
 
     def _key(self, commanded_turn, commanded_forward):
+        # between localisation updates the estimate follows the odometry (dead reckoning)
+        e = self.est
+        e[2] = float(wrap(e[2] + commanded_turn))
+        e[0] += commanded_forward * math.cos(e[2])
+        e[1] += commanded_forward * math.sin(e[2])
         self.poses.append((self.x, self.y, self.th))
         self.estimates.append(tuple(self.est))
         self.times.append(self.dur)

@@ -220,9 +220,12 @@ class Planner:
         energy = None
         if battery is not None:
             energy = self.energy(pose, window, float(battery) + ENERGY_SLACK + 1.0)
-            affordable = valid & (energy <= float(battery) + ENERGY_SLACK)
+            costs = energy
+            if self.strategy == 'random':  # its candidates: other cells, reached facing travel
+                costs = np.where(self._random_cells(pose, window, valid), energy, np.inf)
+            affordable = valid & (costs <= float(battery) + ENERGY_SLACK)
             if not affordable.any():
-                return NoGoal(NO_BATTERY, float(energy[valid].min()), float(battery))
+                return NoGoal(NO_BATTERY, float(costs[valid].min()), float(battery))
             valid = affordable
         n_valid = int(valid.sum())
         travel, rot = self.costs(pose, window)
@@ -243,37 +246,45 @@ class Planner:
                         self.alpha * reward - mc, reward, mc, float(travel[a, b]), n_valid,
                         spent)
 
+    def _random_cells(self, pose, window, valid):
+        """Return (8, wx, wy) bool: for the random strategy, each cell other than the robot's
+        own with a valid candidate, at the heading it is reached with along the straight line
+        (nearest principal heading of the direction of travel)."""
+        i0, j0, wx, wy = window
+        direction, straight = self.travel_directions(pose, window)
+        cells = valid.any(axis=0) & (straight >= 1e-9)
+        own = self.nav.cell_of(pose[:2]) - (i0, j0)
+        if 0 <= own[0] < wx and 0 <= own[1] < wy:
+            cells[own[0], own[1]] = False
+        out = np.zeros((N_HEADINGS, wx, wy), dtype=bool)
+        a, b = np.nonzero(cells)
+        out[nearest_headings(direction[a, b]), a, b] = True
+        return out
+
     def _random(self, pose, window, valid, energy, battery, rng):
         """Return (h, a, b): a random candidate of ``valid`` (8, wx, wy) (see the module).
 
         random_heading: uniform over the valid (cell, heading) pairs, in C order. random: a
-        uniform cell among those with a valid heading other than the robot's own cell, then
-        the heading of arrival, the nearest principal heading to the route's last segment
-        (the straight line to the cell when no route is planned); with a battery, a cell
-        whose arrival heading (of the straight line) is not affordable is not drawn.
+        uniform cell among those other than the robot's own with a valid candidate (with a
+        battery: an affordable one, reached along the straight line), then the heading of
+        arrival, the nearest principal heading to the route's last segment (the straight line
+        when no route is planned).
         """
         if self.strategy == 'random_heading':
             pick = int(rng.integers(int(valid.sum())))
             return tuple(int(v[pick]) for v in np.nonzero(valid))
         i0, j0, wx, wy = window
-        direction, straight = self.travel_directions(pose, window)
-        arrive = nearest_headings(direction)
-        cells = valid.any(axis=0) & (straight >= 1e-9)
-        own = self.nav.cell_of(pose[:2]) - (i0, j0)
-        if 0 <= own[0] < wx and 0 <= own[1] < wy:
-            cells[own[0], own[1]] = False
-        if energy is not None:
-            a_idx, b_idx = np.indices((wx, wy))
-            cells &= energy[arrive, a_idx, b_idx] <= float(battery) + ENERGY_SLACK
-        if not cells.any():  # only turns in place are left: take one of those
+        cells = (self._random_cells(pose, window, valid) & valid).any(axis=0)
+        a_all, b_all = np.nonzero(cells)
+        if len(a_all) == 0:  # the robot's own cell is all there is: turn on the spot
             pick = int(rng.integers(int(valid.sum())))
             return tuple(int(v[pick]) for v in np.nonzero(valid))
-        a_all, b_all = np.nonzero(cells)
         pick = int(rng.integers(len(a_all)))
         a, b = int(a_all[pick]), int(b_all[pick])
         goal = self.grid.cell_centre(a + i0, b + j0)
         route = self.nav.route(pose[:2], goal)
-        h = int(arrive[a, b])
+        direction, _ = self.travel_directions(pose, window)
+        h = int(nearest_headings(direction[a, b]))
         if route is not None and len(route) >= 2:
             seg = route[-1] - route[-2]
             if np.hypot(*seg) > 1e-9:
