@@ -375,10 +375,14 @@ def test_alpha_sweep_figure_and_best_alpha(tmp_path):
     assert png in files and png.stat().st_size > 10_000
     plan, rows, _ = plan_rows(out)
     claim, best = REP.alpha_section(plan, rows)
-    means = {a: statistics.fmean(r['voxels_per_metre'] for r in rows
-                                 if r['variant'] == f'alpha={a:g}') for a in (2.0, 15.0)}
-    assert best == max(means, key=means.get)
-    assert claim.verdict == (REP.HOLDS if best == 15.0 else REP.FAILS)
+    bests = {}
+    for metric in ('voxels_observed', 'voxels_per_metre'):
+        means = {a: statistics.fmean(r[metric] for r in rows if r['variant'] == f'alpha={a:g}')
+                 for a in (2.0, 15.0)}
+        bests[metric] = max(means, key=means.get)
+    assert best == bests['voxels_observed']  # at a fixed battery
+    fifteen = sum(b == 15.0 for b in bests.values())
+    assert claim.verdict == (REP.HOLDS, REP.PARTLY, REP.FAILS)[2 - fifteen]
 
 
 # ------------------------------------------------------------------ the report's verdicts
@@ -416,7 +420,8 @@ def crafted(holds, rng):
                                  'coverage_deviation': dev * (1 + 0.1 * rng.standard_normal()),
                                  'mean_coverage': 0.5 - dev, 'overlap': 0.1,
                                  'rotations': rot + int(rng.integers(0, 2)), 'moves': 12,
-                                 'rotations_in_place': 2, 'rotation_rad': rot * 1.5})
+                                 'rotations_in_place': 2, 'rotation_rad': rot * 1.5,
+                                 'turning_rad': rot * 2.0, 'distance_m': 100.0})
     return plan, rows
 
 

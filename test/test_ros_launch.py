@@ -88,6 +88,13 @@ def test_bag_holds_every_topic_and_reads_back(recorded):
         observed = [s.voxels_observed for s in stats]
         assert observed == sorted(observed), 'observed voxels never decrease'
         assert observed[-1] == metrics['voxels_observed'] > observed[0]
+        # the search-and-rescue figures travel with the paper's (issue 8)
+        last = stats[-1]
+        assert last.voxels_above_terrain == metrics['voxels_above_terrain']
+        assert metrics['voxels_full'] <= last.voxels_above_terrain < last.voxels_observed
+        assert last.energy_m == pytest.approx(metrics['energy_m'], abs=1e-9)
+        assert last.energy_m > last.distance_m  # turning spent battery too
+        assert last.voxels_per_energy == pytest.approx(metrics['voxels_per_energy'])
         obs = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(
             connections=[c for c in reader.connections if c.topic == '/observations'])]
         assert {o.robot_id for o in obs} == {0, 1}

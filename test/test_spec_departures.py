@@ -99,22 +99,28 @@ def test_near_ties_go_to_the_first_candidate():
     assert argmax_ties(util) == 2
 
 
-def test_an_episode_ends_even_when_rotations_are_free(piazza):
-    """7. turning in place costs no battery (the battery is max_travel metres of travel); every
-    robot still stops, by battery, no candidate, or max_steps goals."""
+def test_turning_spends_the_battery_and_only_affordable_goals_count(piazza):
+    """7. the battery (max_travel metres) is spent by driving and by turning (turn_energy
+    metres per radian), and a robot weighs only the goals it can afford (grid path + turning
+    within what is left), going on until none is left: SPEC's robot stops at the first goal
+    whose route exceeds the battery, with turning free."""
     from viscover_ros.core.episode import run_episode
 
-    params = P.resolve(overrides={'robots': 1, 'max_travel': 5.0, 'max_steps': 12})
+    params = P.resolve(overrides={'robots': 1, 'seed': 1, 'max_travel': 12.0})
     res = run_episode(piazza, params)
     robot = res.metrics['per_robot'][0]
-    assert robot['stopped'] in ('battery', 'max_steps', 'no_candidate')
-    assert robot['moves'] <= 12 and robot['distance_m'] <= 5.0 + 1e-9
+    spent = robot['distance_m'] + params['turn_energy'] * robot['turning_rad']
+    assert robot['energy_m'] == pytest.approx(spent) and robot['distance_m'] < spent
+    assert robot['stopped'] == 'battery' and robot['battery_left_m'] < 0.5
+    if robot['cheapest_goal_m'] is not None:
+        assert robot['battery_left_m'] < robot['cheapest_goal_m']
 
 
-def test_noise_perturbs_the_motion_not_the_localisation(piazza):
-    """8. odometry noise makes the executed motion differ from the commanded one (the robot
-    lands near its goal, not on it), and the next decision starts from where it really is
-    (amcl is taken as exact); the observation is taken from that true pose."""
+def test_the_robot_moves_on_its_estimate_and_observes_from_the_truth(piazza):
+    """8. noise and localisation: the robot executes noisy motions, follows its route closed
+    loop on an amcl-like estimate to within the goal tolerances, and asks the controller from
+    its estimate; the observation is taken (and fused, and written to observations.csv) from
+    the true pose. With the noise off both are exact and a move lands on its goal."""
     from viscover_ros.core.episode import run_episode
 
     noisy = run_episode(piazza, P.resolve(overrides={'robots': 1, 'max_travel': 40.0}))
@@ -122,6 +128,10 @@ def test_noise_perturbs_the_motion_not_the_localisation(piazza):
     goals = {(round(d[3], 6), round(d[4], 6)) for d in noisy.decisions}
     off_goal = [row for row in moved if (round(row[2], 6), round(row[3], 6)) not in goals]
     assert off_goal, 'with noise the observation poses are not the goal cell centres'
+    for m, row in zip(noisy.moves, moved):
+        assert row[2:5] == pytest.approx(m[5:8], abs=1e-12)  # observed from the truth
+        if m[11]:  # reached: the estimate is within the tolerances of the goal
+            assert math.hypot(m[8] - m[2], m[9] - m[3]) <= 0.25 + 1e-9
     exact = run_episode(piazza, P.resolve(overrides={
         'robots': 1, 'max_travel': 40.0, 'odom_alpha1': 0.0, 'odom_alpha2': 0.0,
         'odom_alpha3': 0.0, 'odom_alpha4': 0.0}))
@@ -161,3 +171,63 @@ def test_quaternion_round_trip_snaps_to_the_principal_headings():
         assert back == pytest.approx(yaw, abs=1e-15) or abs(abs(back) - math.pi) < 1e-15
     off = convert.planar_pose(convert.pose_msg(0.0, 0.0, 0.3))[2]
     assert off == pytest.approx(0.3, abs=1e-12) and off != 0.0
+
+
+def test_the_reward_is_divided_by_what_a_new_view_is_worth(piazza):
+    """13. with reward_scale view (the default) the utility is alpha * rew / u - moveCost,
+    u = lim_cov x the mean voxels in view: the same decisions as SPEC's plain reward with
+    alpha / u, and a view of only unseen voxels worth 1."""
+    from viscover_ros.core.controller import CoverageController
+    from viscover_ros.core.episode import start_poses
+
+    view = CoverageController(piazza, P.resolve(), 1)
+    u = view.planner.reward_unit
+    assert u == pytest.approx(0.5 * np.mean(view.planner.engine.stencils.size))
+    plain = CoverageController(piazza, P.resolve(overrides={'reward_scale': 'voxels',
+                                                            'alpha': 15.0 / u}), 1)
+    rng = np.random.default_rng(13)
+    for pose in start_poses(piazza, 4, 20.0, 13):
+        gain = rng.uniform(0.0, 0.5, piazza.grid.n_voxels)
+        a, b = view.planner.decide(gain, pose), plain.planner.decide(gain, pose)
+        assert (a.cell, a.heading) == (b.cell, b.heading)
+        assert a.reward * u == pytest.approx(b.reward, rel=1e-12)
+
+
+def test_random_arrives_facing_its_travel_and_random_heading_is_specs(piazza):
+    """14. random (the paper's words: a random location of the local grid) arrives facing its
+    direction of travel; SPEC's random, which also draws the heading, is random_heading."""
+    from viscover_ros.core.navigation import Navigator
+
+    nav = Navigator(piazza.occupancy)
+    gain = np.full(piazza.grid.n_voxels, 0.5)
+    pose = np.array([0.5, 0.5, 0.0])
+    headings = {}
+    for strategy in ('random', 'random_heading'):
+        planner = Planner(piazza, P.resolve(overrides={'strategy': strategy}))
+        rng = np.random.default_rng(14)
+        match = 0
+        for _ in range(40):
+            d = planner.decide(gain, pose, rng=rng)
+            route = nav.route(pose[:2], np.array(d.goal[:2]))
+            seg = route[-1] - route[-2]
+            match += nearest_heading(math.atan2(seg[1], seg[0])) == d.heading
+        headings[strategy] = match
+    assert headings['random'] == 40 and headings['random_heading'] < 20
+
+
+def test_an_estimate_just_off_the_free_map_is_planned_from_the_nearest_free_cell(piazza):
+    """15. SPEC plans from the robot's pose, which must lie on a free cell; a localisation
+    estimate can stray a little into an obstacle's cell, and is then planned from the centre
+    of the nearest free cell (within 2 cells; farther it is refused)."""
+    from viscover_ros.core.controller import CoverageController
+
+    ctrl = CoverageController(piazza, P.resolve(), 1)
+    occ = np.argwhere(piazza.occupancy.cells == OCCUPIED)
+    nav = ctrl.planner.nav
+    near_free = [c for c in occ if nav.nearest_free(nav.cell_centre(c))[1] <= 1.0]
+    cell = near_free[len(near_free) // 2]
+    pose = np.array([*nav.cell_centre(cell), 0.0])
+    snapped = ctrl.planning_pose(pose)
+    assert snapped is not None and nav.is_free_xy(snapped[:2])
+    assert math.hypot(*(snapped[:2] - pose[:2])) <= 1.5 * nav.res
+    assert ctrl.next_goal(0, pose) is not None

@@ -244,6 +244,34 @@ def claim_coverage_closest(plan, rows):
     return Claim(title, _verdict(n_ok, len(plan['scenes'])), summary, lines)
 
 
+ROTATION_DEFINITIONS = (
+    ('rotations', 'goals that change the principal heading (the primary reading)'),
+    ('rotations_in_place', 'turns in place (a new heading at the same cell)'),
+    ('rotation_rad', 'angle turned to goal headings [rad]'),
+    ('turning_rad', 'all turning [rad], also to face the travel direction and the closed '
+                    'loop\'s corrections'),
+    ('rotations_per_metre', 'goals that change heading, per metre driven'),
+    ('turning_per_metre', 'all turning per metre driven [rad/m]'),
+)
+
+
+def _rotation_value(row, key):
+    if key == 'rotations_per_metre':
+        return row['rotations'] / row['distance_m'] if row['distance_m'] else math.nan
+    if key == 'turning_per_metre':
+        return row['turning_rad'] / row['distance_m'] if row['distance_m'] else math.nan
+    return row[key]
+
+
+def _pooled_ratio(rows_a, rows_b, key):
+    """Return the ratio of the means over runs of a key (per-metre keys: of the run values)."""
+    a = [_rotation_value(r, key) for r in rows_a]
+    b = [_rotation_value(r, key) for r in rows_b]
+    a = [x for x in a if x is not None and math.isfinite(x)]
+    b = [x for x in b if x is not None and math.isfinite(x)]
+    return (np.mean(a) / np.mean(b)) if a and b and np.mean(b) else math.nan
+
+
 def claim_rotations(plan, rows):
     """The paper: coordinated robots perform about three times more rotations than random."""
     title = 'Coordinated robots rotate about three times more than random ones'
@@ -252,51 +280,69 @@ def claim_rotations(plan, rows):
         return Claim(title, UNTESTED, 'the experiment lacks the strategies to compare')
     v = plan['variants'][0]
     by = groups(rows)
-    lines = ['| scene | robots | rotations coordinated | rotations random | ratio | '
-             'moves coordinated | moves random | in-place rotations coordinated | random |',
-             '|---|---|---|---|---|---|---|---|---|']
-    tot = {'coordinated': [0, 0, 0, 0.0], 'random': [0, 0, 0, 0.0]}
+    randoms = [r for r in ('random', 'random_heading') if r in names]
+
+    def ok_rows(st, scene=None, n=None):
+        return [r for r in rows if r['strategy'] == st and r['variant'] == v
+                and r['status'] == R.STATUS_OK and (scene is None or r['scene'] == scene)
+                and (n is None or r['robots'] == n)]
+
+    lines = ['| scene | robots | rotations coordinated | ' + ' | '.join(
+        f'{r} | ratio' for r in randoms) + ' | in place coordinated | '
+        + ' | '.join(f'{r}' for r in randoms) + ' |',
+        '|---|---|---|' + '---|---|' * len(randoms) + '---|' + '---|' * len(randoms)]
     ratios = []
-    for s in plan['scenes']:
+    for sc in plan['scenes']:
         for n in plan['robots']:
-            m = {}
-            for st in ('coordinated', 'random'):
-                rs = [r for r in by.get((s['name'], n, st, v), []) if r['status'] == R.STATUS_OK]
-                m[st] = (mean_se([r['rotations'] for r in rs])[1],
-                         mean_se([r['moves'] for r in rs])[1],
-                         mean_se([r['rotations_in_place'] for r in rs])[1])
-                for k, key in enumerate(('rotations', 'moves', 'rotations_in_place',
-                                         'rotation_rad')):
-                    tot[st][k] += sum(r[key] for r in rs)
-            ratio = m['coordinated'][0] / m['random'][0] if m['random'][0] else math.nan
-            ratios.append(ratio)
-            lines.append(f'| {s["name"]} | {n} | {_f(m["coordinated"][0], 1)} | '
-                         f'{_f(m["random"][0], 1)} | {_f(ratio)} | {_f(m["coordinated"][1], 1)} '
-                         f'| {_f(m["random"][1], 1)} | {_f(m["coordinated"][2], 1)} | '
-                         f'{_f(m["random"][2], 1)} |')
-    c, r = tot['coordinated'], tot['random']
-    pooled = c[0] / r[0] if r[0] else math.nan
+            c = mean_se([r['rotations'] for r in ok_rows('coordinated', sc['name'], n)])[1]
+            cells = [_f(c, 1)]
+            ip = [_f(mean_se([r['rotations_in_place'] for r in ok_rows(
+                'coordinated', sc['name'], n)])[1], 1)]
+            for rnd in randoms:
+                m = mean_se([r['rotations'] for r in ok_rows(rnd, sc['name'], n)])[1]
+                ratio = c / m if m else math.nan
+                if rnd == 'random':
+                    ratios.append(ratio)
+                cells += [_f(m, 1), _f(ratio)]
+                ip.append(_f(mean_se([r['rotations_in_place'] for r in ok_rows(
+                    rnd, sc['name'], n)])[1], 1))
+            lines.append(f'| {sc["name"]} | {n} | ' + ' | '.join(cells + ip) + ' |')
+    defs = {}
+    lines += ['', 'The ratio coordinated / random over all runs, by definition of a rotation:',
+              '', '| definition | ' + ' | '.join(f'vs {r}' for r in randoms) + ' |',
+              '|---|' + '---|' * len(randoms)]
+    for key, what in ROTATION_DEFINITIONS:
+        row = [_pooled_ratio(ok_rows('coordinated'), ok_rows(rnd), key) for rnd in randoms]
+        defs[key] = row
+        lines.append(f'| {what} | ' + ' | '.join(_f(x) for x in row) + ' |')
+    pooled = defs['rotations'][0]
     ok = abs(pooled - ROTATION_RATIO) <= ROTATION_TOLERANCE
-    per_move_c = c[0] / c[1] if c[1] else math.nan
-    per_move_r = r[0] / r[1] if r[1] else math.nan
-    moves_ratio = c[1] / r[1] if r[1] else math.nan
     within = sum(1 for x in ratios if abs(x - ROTATION_RATIO) <= ROTATION_TOLERANCE)
-    summary = (f'coordinated robots rotate {_f(pooled)} times as often as random ones over '
-               f'all runs (the claim: about {ROTATION_RATIO:g}, taken as within '
-               f'{ROTATION_TOLERANCE:g}); {within} of {len(ratios)} cells are within it')
-    lines += ['', f'Why: a random goal has a random heading, so random robots turn in '
-              f'{100 * per_move_r:.0f} % of their moves (7/8 expected); coordinated robots turn '
-              f'in {100 * per_move_c:.0f} % and make {_f(moves_ratio)} times as many moves '
-              f'(turning in place is cheap: 1 m of cost for 180 degrees), of which '
-              f'{c[2]} rotations in place against {r[2]} for random. The ratio of rotations '
-              f'is the ratio of moves times that of turns per move '
-              f'({_f(moves_ratio)} x {_f(per_move_c / per_move_r if per_move_r else math.nan)}).',
-              'A rotation is a move whose goal heading differs from the principal heading the '
-              'robot had. Other readings of the claim: the total angle turned to goal headings '
-              f'is {_f(c[3] / r[3] if r[3] else math.nan)} times random\'s, and rotations in '
-              f'place (a new heading, the same cell) are {c[2]} against {r[2]}'
-              + (f' ({_f(c[2] / r[2], 0)} times)' if r[2] else '') + '.']
+    readings = [k for k, _ in ROTATION_DEFINITIONS
+                if abs(defs[k][0] - ROTATION_RATIO) <= ROTATION_TOLERANCE]
+    c_rows, r_rows = ok_rows('coordinated'), ok_rows('random')
+    moves_ratio = (np.mean([r['moves'] for r in c_rows]) / np.mean([r['moves'] for r in r_rows])
+                   if c_rows and r_rows else math.nan)
+    summary = (f'coordinated robots make {_f(pooled)} times as many goals that change heading '
+               f'as the paper\'s random (the claim: about {ROTATION_RATIO:g}, taken as within '
+               f'{ROTATION_TOLERANCE:g}); {within} of {len(ratios)} cells are within it; under '
+               f'the other readings the ratio is '
+               + ', '.join(f'{_f(defs[k][0])} ({k})' for k, _ in ROTATION_DEFINITIONS[1:])
+               + f'; the readings within 3 +- 1: {", ".join(readings) or "none"}')
+    lines += ['', f'Coordinated robots make {_f(moves_ratio)} times as many moves as random '
+              f'ones (many of them turns in place, which a turn_energy of '
+              f'{_fmt_param(plan_param(plan, "turn_energy"))} m/rad makes cheap but not free); '
+              f'the paper\'s random reaches each goal facing its direction of travel, so it '
+              f'changes heading whenever it travels in a new direction, and turns in place '
+              f'only when nothing else is affordable. random_heading (SPEC.md\'s random) draws '
+              f'the heading too.']
     return Claim(title, HOLDS if ok else FAILS, summary, lines)
+
+
+def plan_param(plan, name):
+    """Return the effective value of a parameter for the plan's runs (schema default or the
+    experiment's override)."""
+    return P.resolve(overrides=plan.get('params') or {})[name]
 
 
 def gain_section(plan, rows, strategy='coordinated_plus', baseline='coordinated'):
@@ -364,38 +410,14 @@ def robustness_lines(plan, rows):
     return lines
 
 
-def decision_scale(folder, strategy='coordinated'):
-    """Return (median reward, median move cost [m], decisions) over the kept runs' decisions.csv
-    of ``strategy`` in a results folder, or None without any."""
-    import csv
-
-    from viscover_ros.experiments.runner import RUNS_DIR
-
-    rewards, costs = [], []
-    runs = Path(folder) / RUNS_DIR
-    if not runs.is_dir():
-        return None
-    for run in sorted(runs.iterdir()):
-        path = run / 'decisions.csv'
-        metrics = run / 'metrics.json'
-        if not path.is_file() or not metrics.is_file():
-            continue
-        if json.loads(metrics.read_text())['strategy'] != strategy:
-            continue
-        with open(path, newline='') as f:
-            for row in csv.DictReader(f):
-                rewards.append(float(row['reward']))
-                costs.append(float(row['move_cost']))
-    if not rewards:
-        return None
-    return float(np.median(rewards)), float(np.median(costs)), len(rewards)
+ALPHA_METRICS = (('voxels_observed', 'voxels observed at a fixed battery', 0),
+                 ('voxels_per_metre', 'voxels observed per metre (the paper\'s metric)', 1),
+                 ('voxels_per_energy', 'voxels observed per metre of battery', 1))
 
 
-def alpha_section(plan, rows, paper_folder=None):
-    """Return (Claim, best alpha on average) of an alpha sweep."""
-    title = 'The best alpha is 15 (the paper\'s tuning, on average over the scenarios)'
-    if 'alpha' not in plan.get('sweep', {}) or len(plan['sweep']) != 1:
-        return Claim(title, UNTESTED, 'no alpha sweep'), None
+def _alpha_table(plan, rows, metric, digits):
+    """Return (lines, average of each cell divided by its best (A,), best alpha, cells where 15
+    is within noise of the best, cells) of one metric of an alpha sweep."""
     by = groups(rows)
     alphas = [float(a) for a in plan['sweep']['alpha']]
     variants = plan['variants']
@@ -403,12 +425,10 @@ def alpha_section(plan, rows, paper_folder=None):
     lines = ['| scene | robots | ' + ' | '.join(f'{a:g}' for a in alphas)
              + ' | best | alpha 15 vs best: p |', '|---|---|' + '---|' * len(alphas) + '---|---|']
     norm, cells_ok, cells = [], 0, 0
-    obs_lines = ['| scene | robots | ' + ' | '.join(f'{a:g}' for a in alphas) + ' |',
-                 '|---|---|' + '---|' * len(alphas)]
     has15 = 15.0 in alphas
-    for s in plan['scenes']:
+    for sc in plan['scenes']:
         for n in plan['robots']:
-            vals = [_cell(by, s['name'], n, st, v, 'voxels_per_metre') for v in variants]
+            vals = [_cell(by, sc['name'], n, st, v, metric) for v in variants]
             means = np.array([mean_se(x)[1] for x in vals])
             if not np.isfinite(means).any():
                 continue
@@ -419,45 +439,200 @@ def alpha_section(plan, rows, paper_folder=None):
                 cells += 1
                 cells_ok += not p < SIGNIFICANCE
             norm.append(means / np.nanmax(means))
-            observed = [mean_se(_cell(by, s['name'], n, st, v, 'voxels_observed'))[1]
-                        for v in variants]
-            lines.append(f'| {s["name"]} | {n} | ' + ' | '.join(_f(m, 1) for m in means)
+            lines.append(f'| {sc["name"]} | {n} | ' + ' | '.join(_f(m, digits) for m in means)
                          + f' | {alphas[k]:g} | {fmt_p(p)} |')
-            obs_lines.append(f'| {s["name"]} | {n} | ' + ' | '.join(_f(m, 0) for m in observed)
-                             + ' |')
     if not norm:
-        return Claim(title, UNTESTED, 'no finished runs'), None
+        return lines, None, None, 0, 0
     avg = np.nanmean(np.array(norm), axis=0)
-    best = alphas[int(np.nanargmax(avg))]
-    share15 = avg[alphas.index(15.0)] if has15 else math.nan
-    lines += ['', 'Averaged over scenes and team sizes (each cell divided by its best): '
-              + ', '.join(f'{a:g}: {x:.3f}' for a, x in zip(alphas, avg)) + '.', '',
-              'Voxels observed within the battery (mean over the seeds):', ''] + obs_lines
-    scale = decision_scale(paper_folder) if paper_folder is not None else None
-    if scale is not None:
-        med_r, med_c, count = scale
-        lines += ['', f'Why alpha = 15 does not transfer: here a goal\'s reward (eq. 12, the sum '
-                  f'of delta over the voxels in view of 1 m voxels) is a median {med_r:.0f} '
-                  f'against a median move cost of {med_c:.1f} m (over {count} decisions of the '
-                  f'kept coordinated runs of {paper_folder}), so at alpha = 15 the reward term '
-                  f'is about {15 * med_r / med_c:.0f} times the cost and the cost hardly steers '
-                  f'the choice: the robot goes for the richest view in the local grid. With a '
-                  f'smaller alpha it prefers nearer views and turns in place more, which spends '
-                  f'less battery per view. The reward scales with the number of voxels in view '
-                  f'(voxel size, scene density), which the paper does not give, so its alpha '
-                  f'is not comparable. At alpha = 0 (left out of the sweep) a robot only turns '
-                  f'in place, since turning costs no battery: voxels per metre then measures '
-                  f'how little it drives, not how much it sees, so the voxels observed above '
-                  f'are the check on any alpha chosen by voxels per metre.']
-    edge = ''
-    if best in (alphas[0], alphas[-1]):
-        edge = (f' (the {"smallest" if best == alphas[0] else "largest"} value tried: the '
-                f'optimum lies at or beyond the edge of the range)')
-    summary = (f'the best alpha on average is {best:g}{edge}; alpha = 15 reaches '
-               f'{100 * share15:.1f} % '
-               f'of each cell\'s best on average, and is not significantly worse than the best '
-               f'alpha (p >= {SIGNIFICANCE}) in {cells_ok} of {cells} cells')
-    return Claim(title, HOLDS if best == 15.0 else FAILS, summary, lines), best
+    return lines, avg, alphas[int(np.nanargmax(avg))], cells_ok, cells
+
+
+def alpha_section(plan, rows, paper_folder=None):
+    """Return (Claim, best alpha on average by voxels observed) of an alpha sweep."""
+    title = 'The best alpha is 15 (the paper\'s tuning, on average over the scenarios)'
+    if 'alpha' not in plan.get('sweep', {}) or len(plan['sweep']) != 1:
+        return Claim(title, UNTESTED, 'no alpha sweep'), None
+    alphas = [float(a) for a in plan['sweep']['alpha']]
+    lines, bests, parts = [], {}, []
+    for metric, what, digits in ALPHA_METRICS:
+        table, avg, best, ok15, cells = _alpha_table(plan, rows, metric, digits)
+        if avg is None:
+            continue
+        bests[metric] = best
+        share15 = avg[alphas.index(15.0)] if 15.0 in alphas else math.nan
+        edge = ''
+        if best in (alphas[0], alphas[-1]):
+            edge = (f', the {"smallest" if best == alphas[0] else "largest"} value tried')
+        parts.append(f'by {metric} the best on average is {best:g}{edge} (15 reaches '
+                     f'{100 * share15:.1f} % of each cell\'s best and is within noise of it in '
+                     f'{ok15} of {cells} cells)')
+        lines += [f'{what[0].upper() + what[1:]} (mean over the seeds):', ''] + table + [
+            '', 'Averaged over scenes and team sizes (each cell divided by its best): '
+            + ', '.join(f'{a:g}: {x:.3f}' for a, x in zip(alphas, avg)) + '.', '']
+    if not bests:
+        return Claim(title, UNTESTED, 'no finished runs'), None
+    by = groups(rows)
+    st = plan['strategies'][0]['name']
+    caps = sum(r['robots_max_steps'] or 0 for r in rows if r['status'] == R.STATUS_OK)
+    robots = sum(r['robots'] for r in rows if r['status'] == R.STATUS_OK)
+    lines += [f'The goal cap (max_steps {plan_param(plan, "max_steps")}) stopped {caps} of the '
+              f'{robots} robots of the sweep; every other robot stopped when no goal was left '
+              f'that it could afford (or its battery ran out on the way).',
+              '', 'Moves per robot and rotations in place per robot, mean over the runs, for '
+              'alpha ' + ', '.join(f'{a:g}' for a in alphas) + ': '
+              + '; '.join(f'{a:g}: ' + _f(np.mean([r['moves'] / r['robots'] for v in
+                                                   [plan['variants'][i]]
+                                                   for sc in plan['scenes']
+                                                   for n in plan['robots']
+                                                   for r in by.get((sc['name'], n, st, v), [])
+                                                   if r['status'] == R.STATUS_OK] or [math.nan]),
+                                          0)
+                          for i, a in enumerate(alphas)) + '.',
+              '', 'With reward_scale view a view of only unseen voxels is worth 1, so alpha is '
+              'what such a view is worth in metres of travel (the paper: "the reward that has '
+              'the same value for moving 1 meter or rotating by 180 degrees", i.e. 1/alpha of '
+              'a new view). At small alpha the robots turn in place (the cheapest move) and see '
+              'little; at large alpha they cross the local grid for the richest view and spend '
+              'the battery on driving.']
+    holds = [m for m in ('voxels_observed', 'voxels_per_metre') if bests.get(m) == 15.0]
+    verdict = HOLDS if len(holds) == 2 else PARTLY if holds else FAILS
+    return Claim(title, verdict, '; '.join(parts), lines), bests.get('voxels_observed')
+
+
+def table_i_lines(plan, rows, offset=None):
+    """Return lines of Table I with its noise: the deviation and the mean coverage, mean and
+    standard error over the seeds, and (given an offset folder's (plan, rows)) the same cells
+    with the voxel lattice shifted by half a voxel."""
+    n = table_i_robots(plan)
+    names = [o for o in ('coordinated', 'uncoordinated', 'random', 'random_heading')
+             if o in _strategies(plan)]
+    v = plan['variants'][0]
+    by = groups(rows)
+    oby = groups(offset[1]) if offset is not None else {}
+    ov = offset[0]['variants'][0] if offset is not None else None
+    head = '| scene | strategy | deviation | mean coverage | s.e. of the mean coverage |'
+    rule = '|---|---|---|---|---|'
+    if offset is not None:
+        head += ' deviation, lattice shifted by half a voxel | change |'
+        rule += '---|---|'
+    lines = [head, rule]
+    changes = []
+    for sc in plan['scenes']:
+        for st in names:
+            dev = mean_se(_cell(by, sc['name'], n, st, v, 'coverage_deviation'))
+            cov = mean_se(_cell(by, sc['name'], n, st, v, 'mean_coverage'))
+            row = (f'| {sc["name"]} | {st} | {_f(dev[1], 4)} ± {_f(dev[2], 4)} | '
+                   f'{_f(cov[1], 4)} ± {_f(cov[2], 4)} | {_f(cov[2], 4)} |')
+            if offset is not None:
+                odev = mean_se(ok_values(oby.get((sc['name'], n, st, ov), []),
+                                         'coverage_deviation'))
+                change = (odev[1] - dev[1]) / dev[1] if dev[1] else math.nan
+                if st == 'coordinated' and math.isfinite(change):
+                    changes.append(abs(change))
+                row += f' {_f(odev[1], 4)} ± {_f(odev[2], 4)} | {_pct(change)} % |'
+            lines.append(row)
+    lines += ['', 'A deviation comparable to the standard error of the mean coverage, and one '
+              'that moves when the lattice moves by half a voxel, is sampling noise, not a '
+              'property of the strategy.']
+    if changes:
+        lines.append(f'Shifting the lattice changes coordinated\'s deviation by '
+                     f'{100 * min(changes):.0f} to {100 * max(changes):.0f} % across the '
+                     f'scenes.')
+    return lines
+
+
+SAR_METRICS = (('voxels_above_terrain', 'voxels observed above the terrain', 0),
+               ('voxels_full', 'full voxels observed (surfaces seen)', 0),
+               ('mean_coverage', 'their mean coverage', 4),
+               ('terrain_voxels_per_energy', 'voxels above the terrain per metre of battery', 1),
+               ('voxels_per_energy', 'voxels observed per metre of battery', 1))
+
+
+def sar_lines(plan, summary_rows):
+    """Return the search-and-rescue metrics' tables (means ± s.e. over the seeds)."""
+    lines = []
+    for metric, what, digits in SAR_METRICS:
+        lines += [f'{what[0].upper() + what[1:]}:', ''] + metric_table(
+            plan, summary_rows, metric, digits) + ['']
+    return lines
+
+
+def battery_lines(plan, rows):
+    """Return lines on how the batteries were spent and how well the robots were localised."""
+    lines = ['| strategy | robots | battery left per robot [m], mean (max) | stopped by '
+             'max_steps | energy on turning | localisation error, mean (max) [m] | heading '
+             'error max [rad] | moves not converged | bumps per run |',
+             '|---|---|---|---|---|---|---|---|---|']
+    te = plan_param(plan, 'turn_energy')
+    for st in _strategies(plan):
+        rs = [r for r in rows if r['strategy'] == st and r['status'] == R.STATUS_OK]
+        if not rs:
+            continue
+        robots = sum(r['robots'] for r in rs)
+        left = [r['battery_left_m'] / r['robots'] for r in rs]
+        turning = sum(te * r['turning_rad'] for r in rs) / max(sum(r['energy_m'] for r in rs),
+                                                                1e-12)
+        lines.append(f'| {st} | {robots} | {_f(np.mean(left))} ({_f(max(left))}) | '
+                     f'{sum(r["robots_max_steps"] for r in rs)} | {_pct0(turning)} | '
+                     f'{_f(np.mean([r["localisation_error_mean_m"] for r in rs]))} '
+                     f'({_f(max(r["localisation_error_max_m"] for r in rs))}) | '
+                     f'{_f(max(r["heading_error_max_rad"] for r in rs))} | '
+                     f'{sum(r["unconverged"] for r in rs)} | '
+                     f'{_f(np.mean([r["bumps"] for r in rs]))} |')
+    lines += ['', 'Battery left: what a robot had when no goal it could afford was left (a '
+              'robot whose battery ran out during its last move has 0). Localisation error: '
+              'the distance between the true pose and the estimate at the end of each move.']
+    return lines
+
+
+SENSITIVITY_PREFIX = 'sensitivity_'  # experiment names of the sensitivity grids
+OFFSET_NAME = 'table1_offset'  # the experiment of Table I with the lattice shifted
+SENSITIVITY_CLAIMS = (claim_coordinated_best, claim_falls_with_robots, claim_coverage_closest,
+                      claim_rotations)
+
+
+def _restricted(plan, robots, strategies):
+    """Return a copy of ``plan`` limited to these team sizes and strategies."""
+    out = dict(plan)
+    out['robots'] = [n for n in plan['robots'] if n in robots]
+    out['strategies'] = [s for s in plan['strategies'] if s['name'] in strategies]
+    return out
+
+
+def _setting_text(plan):
+    return ', '.join(f'{k} = {_fmt_param(v)}' for k, v in sorted(plan['params'].items())) \
+        or 'the default setting'
+
+
+def sensitivity_lines(paper, others):
+    """Return (lines, verdict rows) of how each claim's verdict moves with the setting.
+
+    paper: (folder, plan, rows) of the default grid; others: [(folder, plan, rows)] of the
+    sensitivity grids (the same scenes and strategies, fewer team sizes, one setting changed).
+    The default grid is restricted to the same team sizes and strategies, so each row is
+    computed on the same cells.
+    """
+    if not others:
+        return [], []
+    robots = others[0][1]['robots']
+    strategies = [s['name'] for s in others[0][1]['strategies']]
+    titles = [f(paper[1], paper[2]).title for f in SENSITIVITY_CLAIMS]
+    lines = ['| setting | ' + ' | '.join(f'claim {k}' for k in range(1, len(titles) + 1))
+             + ' |', '|---|' + '---|' * len(titles)]
+    table = []
+    settings = [('default (paper.yaml, robots ' + ', '.join(map(str, robots)) + ')',
+                 _restricted(paper[1], robots, strategies), paper[2])]
+    settings += [(f'`{o[1]["name"]}`: {_setting_text(o[1])}', o[1], o[2]) for o in others]
+    for label, plan, rows in settings:
+        claims = [f(plan, rows) for f in SENSITIVITY_CLAIMS]
+        table.append((label, claims))
+        lines.append(f'| {label} | ' + ' | '.join(f'**{c.verdict}**: {c.summary}'
+                                                    for c in claims) + ' |')
+    lines = ['Claims: ' + '; '.join(f'{k}. {t}' for k, t in enumerate(titles, 1)) + '.', '',
+             'Each verdict computed on the same cells (robots ' + ', '.join(map(str, robots))
+             + '; strategies ' + ', '.join(strategies) + '; 10 seeds), the setting changed one '
+             'at a time:', ''] + lines
+    return lines, table
 
 
 PAPER_STRATEGIES = ('coordinated', 'uncoordinated', 'random')
@@ -583,8 +758,11 @@ def write_report(folders, out):
     for f in folders:
         plan, rows, _ = plan_rows(f)
         loaded.append((f, plan, rows))
-    paper = next(((f, p, r) for f, p, r in loaded if 'alpha' not in p.get('sweep', {})), None)
     alpha = next(((f, p, r) for f, p, r in loaded if 'alpha' in p.get('sweep', {})), None)
+    sensitivity = [x for x in loaded if x[1]['name'].startswith(SENSITIVITY_PREFIX)]
+    offset = next((x for x in loaded if x[1]['name'] == OFFSET_NAME), None)
+    paper = next(((f, p, r) for f, p, r in loaded if 'alpha' not in p.get('sweep', {})
+                  and (f, p, r) not in sensitivity and (f, p, r) is not offset), None)
     cmd_folders = ' '.join(str(f) for f in folders)
     lines = ['# Reproduction report: Visual Coverage Using Autonomous Mobile Robots (SSRR 2013)',
              '', f'Generated by `viscover plot {cmd_folders}` from the results folders; do not '
@@ -608,6 +786,19 @@ def write_report(folders, out):
         lines += [f'## Average coverage deviation from 0.5, {t1} robots (the paper\'s Table I)',
                   '']
         lines += metric_table(plan, summary, 'coverage_deviation', 4, robots=t1) + ['']
+        lines += ['With its noise: mean ± standard error over the seeds'
+                  + (f', and the same cells with the voxel lattice shifted by half a voxel '
+                     f'(`{offset[0]}`, `viscover experiment {offset[1]["file"]}`)'
+                     if offset is not None else '') + ':', '']
+        lines += table_i_lines(plan, rows, offset[1:] if offset is not None else None) + ['']
+        lines += ['## What search and rescue needs', '',
+                  'Beside the paper\'s figures: the voxels a camera on the ground could see '
+                  '(without the voxel centres below the terrain that the view cones sweep), the '
+                  'surfaces seen and how well, and the battery each costs (driving and '
+                  'turning). Mean ± standard error over the seeds.', '']
+        lines += sar_lines(plan, summary)
+        lines += ['## Batteries and localisation', '']
+        lines += battery_lines(plan, rows) + ['']
         lines += ['## The paper\'s claims', '']
         for k, c in enumerate(claims, 1):
             lines += _claim_block(k, c)
@@ -640,8 +831,15 @@ def write_report(folders, out):
                   f'{plan["strategies"][0]["name"]} for each alpha; every other parameter as '
                   f'above.', '']
         lines += _claim_block(len(verdicts), claim)
+    if paper is not None and sensitivity:
+        sl, table = sensitivity_lines(paper, sensitivity)
+        lines += ['## Sensitivity of every verdict', '',
+                  'Produced by `viscover experiment config/experiments/sensitivity_NAME.yaml '
+                  '--out results/sensitivity_NAME` for each setting below.', ''] + sl + ['']
     for folder, plan, rows in loaded:
         if paper is not None and folder == paper[0] or alpha is not None and folder == alpha[0]:
+            continue
+        if (folder, plan, rows) in sensitivity or (offset is not None and folder == offset[0]):
             continue
         summary = summarise(plan, rows)
         lines += [f'## {plan["name"]} (`{folder}`)', ''] + setup_lines(plan, rows) + ['']

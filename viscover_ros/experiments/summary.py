@@ -16,7 +16,9 @@ from viscover_ros.experiments.stats import mean_se
 SUMMARY_METRICS = ('voxels_per_metre', 'full_voxels_per_metre', 'voxels_observed',
                    'voxels_full', 'distance_m', 'mean_coverage', 'coverage_deviation',
                    'rotations', 'rotations_in_place', 'rotation_rad', 'moves', 'overlap',
-                   'bumps', 'stuck', 'wall_s')
+                   'bumps', 'stuck', 'wall_s', 'turning_rad', 'energy_m', 'voxels_per_energy',
+                   'voxels_above_terrain', 'terrain_voxels_per_energy', 'battery_left_m',
+                   'localisation_error_mean_m')
 GROUP_COLUMNS = ('scene', 'robots', 'strategy', 'variant')
 SUMMARY_COLUMNS = GROUP_COLUMNS + ('n', 'errors') + tuple(
     f'{m}_{s}' for m in SUMMARY_METRICS for s in ('mean', 'se'))
