@@ -421,7 +421,12 @@ def crafted(holds, rng):
                                  'mean_coverage': 0.5 - dev, 'overlap': 0.1,
                                  'rotations': rot + int(rng.integers(0, 2)), 'moves': 12,
                                  'rotations_in_place': 2, 'rotation_rad': rot * 1.5,
-                                 'turning_rad': rot * 2.0, 'distance_m': 100.0})
+                                 'turning_rad': rot * 2.0, 'distance_m': 100.0,
+                                 'energy_m': 100.0 + 0.25 * rot * 2.0,
+                                 'battery_left_m': 0.1 * n, 'robots_max_steps': 0,
+                                 'localisation_error_mean_m': 0.1,
+                                 'localisation_error_max_m': 0.4 + 0.01 * seed,
+                                 'heading_error_max_rad': 0.1, 'unconverged': 0, 'bumps': 0})
     return plan, rows
 
 
@@ -441,6 +446,60 @@ def test_report_verdicts_are_computed(holds, rng):
         text = '\n'.join(claims[0].lines)
         assert 'coordinated is lower' in text
         assert 'rises from' in '\n'.join(claims[1].lines)
+
+
+def test_table_i_carries_its_standard_errors_and_the_offset_check(rng):
+    plan, rows = crafted(True, rng)
+    shifted = [dict(r, coverage_deviation=r['coverage_deviation'] * 1.5) for r in rows]
+    text = '\n'.join(REP.table_i_lines(plan, rows, (plan, shifted)))
+    assert text.count('+50.0 %') == 2 * 3  # 2 scenes x 3 strategies of the paper
+    assert "changes coordinated's deviation by 50 to 50 %" in text
+    coord = [r['coverage_deviation'] for r in rows if r['scene'] == 's1' and r['robots'] == 2
+             and r['strategy'] == 'coordinated']
+    assert f'{statistics.fmean(coord):.4f} ± {statistics.stdev(coord) / 10 ** 0.5:.4f}' in text
+
+
+def test_the_sensitivity_table_gives_each_setting_its_verdicts(rng):
+    plan, rows = crafted(True, rng)
+    _, bad = crafted(False, rng)
+    sens = dict(plan, name='sensitivity_free_turns', params={'turn_energy': 0.0},
+                robots=[2, 3])
+    bad = [r for r in bad if r['robots'] in (2, 3)]
+    lines, table = REP.sensitivity_lines(('paper', plan, rows), [('s', sens, bad)])
+    verdicts = [[c.verdict for c in claims] for _, claims in table]
+    assert verdicts == [[REP.HOLDS] * 4, [REP.FAILS] * 4]
+    assert 'turn_energy = 0' in table[1][0] and 'robots 2, 3' in table[0][0]
+    assert len([ln for ln in lines if ln.startswith('| ')]) == 1 + 2  # header and two rows
+
+
+def test_battery_lines_count_the_robots_the_cap_stopped(rng):
+    plan, rows = crafted(True, rng)
+    rows[0]['robots_max_steps'] = 1
+    text = '\n'.join(REP.battery_lines(plan, rows))
+    coord = next(ln for ln in text.splitlines() if ln.startswith('| coordinated |'))
+    cells = [c.strip() for c in coord.strip('|').split('|')]
+    assert cells[1] == str(2 * 10 * (1 + 2 + 3))  # robots over the runs
+    assert cells[3] == str(int(rows[0]['strategy'] == 'coordinated'))
+    assert cells[5].endswith('(0.49)')  # the largest localisation error of its runs
+
+
+def test_a_bundle_with_a_lattice_offset_is_revoxelised(tmp_path):
+    from viscover_ros.core.scene import Scene
+    from viscover_ros.experiments.plan import load_experiment
+    from viscover_ros.experiments.scenes import prepare_scenes
+
+    exp = load_experiment(write_experiment(tmp_path / 'offset.yaml', scenes=[
+        {'name': 'shifted', 'bundle': str(PIAZZA), 'build': {'grid_offset': 0.5}}],
+        ros={'scene': 'shifted'}))
+    scenes = prepare_scenes(exp, tmp_path / 'out', log=lambda *_: None)
+    folder, _, scene = scenes['shifted']
+    assert folder == tmp_path / 'out' / 'scenes' / 'shifted'
+    base = Scene.load(PIAZZA)
+    assert np.array_equal(scene.points, base.points)  # the same points, not cleaned again
+    frac = np.mod(np.asarray(scene.grid.origin) / scene.grid.size, 1.0)
+    assert np.allclose(frac, 0.5) and not np.allclose(scene.grid.origin, base.grid.origin)
+    again = prepare_scenes(exp, tmp_path / 'out', log=lambda *_: pytest.fail('rebuilt'))
+    assert again['shifted'][1] == scenes['shifted'][1]  # cached: the same fingerprint
 
 
 def test_a_claim_that_holds_on_one_scene_only_partly_holds(rng):

@@ -130,3 +130,16 @@ def test_cell_of_and_centre(xy, cell):
     assert tuple(occ.cell_of(xy)) == cell
     assert np.allclose(occ.cell_centre(cell), np.array([-1.0, -0.5]) + (np.array(cell) + 0.5)
                        * 0.5)
+
+
+@pytest.mark.parametrize('offset', [0.25, 0.5])
+def test_covering_grid_with_a_lattice_offset(offset, rng):
+    points = rng.uniform(-7.3, 9.1, (200, 3))
+    plain = VoxelGrid.covering(points, 1.5)
+    grid = VoxelGrid.covering(points, 1.5, offset)
+    frac = np.mod(np.asarray(grid.origin) / 1.5, 1.0)
+    assert np.allclose(frac, offset, atol=1e-9)  # the lattice moved by offset voxels
+    k = np.asarray(plain.origin) / 1.5
+    assert np.allclose(k, np.round(k), atol=1e-9)  # without an offset: multiples of the edge
+    idx = grid.voxel_index(points)
+    assert grid.inside(idx).all()

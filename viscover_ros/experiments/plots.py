@@ -264,8 +264,8 @@ def alpha_figure(plan, rows, out):
                     ax.plot(alphas[k], m[k], '*', ms=11, color=colour)
                     norm_lines.append(m / np.nanmax(m))
     for a in (ax, ax1):
-        a.set_xscale('log')
-        a.set_xlabel('alpha (reward per metre of move cost)')
+        a.set_xscale('symlog', linthresh=0.1)  # alpha = 0 is in the sweep
+        a.set_xlabel('alpha (metres of travel an all-new view is worth)')
         a.grid(alpha=0.3, which='both')
         a.axvline(15.0, color='tab:gray', ls='--', lw=0.8)
     ax.set_ylabel('voxels observed per metre')
@@ -280,7 +280,7 @@ def alpha_figure(plan, rows, out):
         ax2.plot(alphas[k], avg[k], '*', ms=14, color='tab:red',
                  label=f'best on average: alpha = {alphas[k]:g}')
         ax2.axvline(15.0, color='tab:gray', ls='--', lw=0.8, label='the paper: alpha = 15')
-        ax2.set_xscale('log')
+        ax2.set_xscale('symlog', linthresh=0.1)
         ax2.set_xlabel('alpha')
         ax2.set_ylabel('voxels per metre / best of its scene and team')
         ax2.set_title('averaged over scenes and team sizes', fontsize=9)
@@ -303,7 +303,8 @@ def write_figures(results):
         names = [s['name'] for s in plan['strategies']]
         if BASELINE in names:
             for name in names:
-                if name != BASELINE and name not in ('uncoordinated', 'random'):
+                if name != BASELINE and name not in ('uncoordinated', 'random',
+                                                     'random_heading'):
                     files += gain_figure(plan, rows, out, name)
         files += trajectory_figures(plan, out)
     if (results / R.CURVES_FILE).is_file():
