@@ -19,7 +19,14 @@ module is the amcl part. ``ParticleFilter`` is MCL with amcl's two models:
   over 250 moves). Beams with no return are skipped, as amcl skips max-range readings.
 
 After each update the particles are resampled (systematic, low variance; amcl resamples every
-update by default) and the estimate is their mean (circular mean for the heading).
+update by default) and the estimate is their mean (circular mean for the heading). A filter
+whose particles have all gathered at a wrong pose would stay there (a robot wedged against a
+wall, whose estimate looks elsewhere, drove into it a thousand times in the first sweep), so
+the filter recovers as amcl does (augmented MCL, its recovery_alpha_slow/fast): it follows the
+short- and long-term averages of the per-beam likelihood, and when the short-term one falls
+below the long-term one, that share of the resampled particles (1 - fast / slow) is drawn
+afresh, around the estimate (RECOVERY_SD) rather than over the whole map as amcl does, since a
+robot here never loses its whole bearings.
 
 ``Rangefinder`` is the simulated laser (a scanning laser of LASER_FOV, like a Hokuyo UTM-30LX):
 it marches each beam through the world's occupancy grid at a quarter of a cell and returns the
@@ -45,6 +52,9 @@ LIKELIHOOD_MAX_DIST = 2.0  # [m] amcl laser_likelihood_max_dist
 Z_HIT = 0.95  # amcl laser_z_hit
 Z_RAND = 0.05  # amcl laser_z_rand
 LIKELIHOOD_TEMPER = 0.3  # the beams' log-likelihoods are summed and scaled by this
+RECOVERY_ALPHA_SLOW = 0.001  # amcl recovery_alpha_slow: the long-term average likelihood ...
+RECOVERY_ALPHA_FAST = 0.1  # ... and recovery_alpha_fast, the short-term one (amcl's values)
+RECOVERY_SD = (1.0, math.pi / 2)  # [m, rad] spread of the particles drawn in afresh
 EXACT, AMCL = 'exact', 'amcl'
 
 
@@ -145,6 +155,7 @@ class ParticleFilter:
         self.particles[:, 2] = _wrap(self.particles[:, 2])
         self.weights = np.full(n, 1.0 / n)
         self._estimate = pose.copy()
+        self.w_slow = self.w_fast = 0.0  # the averages of the per-beam likelihood
 
     def predict(self, rot1, trans, rot2, rng):
         """Move every particle by the odometry (rot1 [rad], trans [m], rot2 [rad]) with noise."""
@@ -169,12 +180,21 @@ class ParticleFilter:
         d = self.field.distance(ends)
         q = Z_HIT * np.exp(-d * d / (2.0 * self.sigma_hit ** 2)) + Z_RAND / self.laser.max_range
         lw = LIKELIHOOD_TEMPER * np.sum(np.log(q), axis=1)
-        w = self.weights * np.exp(lw - lw.max())
+        top = float(lw.max())
+        # the geometric mean over the beams of the likelihood of the average particle
+        log_avg = top + math.log(float(self.weights @ np.exp(lw - top)))
+        avg = math.exp(log_avg / (LIKELIHOOD_TEMPER * len(z)))
+        if self.w_slow == 0.0:
+            self.w_slow = self.w_fast = avg
+        else:
+            self.w_slow += RECOVERY_ALPHA_SLOW * (avg - self.w_slow)
+            self.w_fast += RECOVERY_ALPHA_FAST * (avg - self.w_fast)
+        w = self.weights * np.exp(lw - top)
         total = w.sum()
         self.weights = w / total if total > 0 else np.full(len(w), 1.0 / len(w))
 
     def resample(self, rng):
-        """Systematic resampling; the weights become uniform."""
+        """Systematic resampling, with recovery (see the module); the weights become uniform."""
         n = len(self.particles)
         positions = (rng.random() + np.arange(n)) / n
         cum = np.cumsum(self.weights)
@@ -182,6 +202,15 @@ class ParticleFilter:
         idx = np.searchsorted(cum, positions)
         self.particles = self.particles[idx]
         self.weights = np.full(n, 1.0 / n)
+        fresh = 1.0 - self.w_fast / self.w_slow if self.w_slow > 0 else 0.0
+        if fresh > 0:
+            new = rng.random(n) < fresh
+            k = int(new.sum())
+            if k:
+                spread = np.array([RECOVERY_SD[0], RECOVERY_SD[0], RECOVERY_SD[1]])
+                drawn = self._estimate + rng.normal(0.0, 1.0, (k, 3)) * spread
+                drawn[:, 2] = _wrap(drawn[:, 2])
+                self.particles[new] = drawn
 
     def update_estimate(self):
         """Recompute the estimate: weighted mean position and circular mean heading."""

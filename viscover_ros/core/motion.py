@@ -21,8 +21,11 @@ commanded one, so dead reckoning drifts from the truth by exactly the noise.
   within yaw_goal_tolerance, and goes back if a turn's slip took it out of the xy tolerance
   (a target behind and within one step is reached by reversing, not by turning round). A
   move that does not converge within MAX_STEPS_PER_METRE steps per metre of route (plus
-  MIN_STEPS) ends unreached ('tolerance'). With the noise off the estimate is the truth, every
-  leg is one step and lands exactly on its waypoint.
+  MIN_STEPS) ends unreached ('tolerance'); one that bumps backs away BACKUP metres (a robot
+  whose route, planned from an estimate a few centimetres off, grazes an obstacle's corner
+  would otherwise bump into it again on every goal) and ends unreached ('bumped'). With the
+  noise off the estimate is the truth, every leg is one step and lands exactly on its
+  waypoint.
 - ``open_loop``: turn, drive, turn once per route leg with the noise of the whole leg, re-aimed
   at each waypoint from the true pose (the model before closed loop: the arrival heading then
   carries all of the final turn's and the legs' noise).
@@ -47,6 +50,8 @@ MAX_STEPS_PER_METRE = 8  # closed loop: control steps allowed per metre of route
 MIN_STEPS = 60  # ... plus this many, before a move is given up as not converging
 TURN_STEP = math.pi / 6  # [rad] closed loop: the largest turn of one control step (amcl's
 # update_min_a: the filter follows a turn, so a half turn's noise cannot flip the estimate)
+BACKUP = 0.25  # [m] closed loop: after a bump the robot backs away this far (nav2's BackUp
+# recovery), so that its next route does not start against the obstacle's corner
 REACHED, BUMPED, BATTERY, TOLERANCE = '', 'bumped', 'battery', 'tolerance'
 
 
@@ -402,11 +407,26 @@ def follow(nav, route, goal_yaw, truth, localiser, noise, kin, follower, rng, ba
         rows = np.array(tr_.odometry[first:], dtype=np.float64).reshape(-1, 2)
         _settle(tr_, localiser, (float(rows[:1, 0].sum()), float(rows[:, 1].sum()),
                                  float(rows[1:, 0].sum())))
+        if tr_.reason == BUMPED:
+            _back_up(tr_, localiser, noise, rng)
         if not ok or (exact and target is not None):
             break
     else:
         tr_.reason = TOLERANCE
     return tr_.result(steps)
+
+
+def _back_up(trace, localiser, noise, rng):
+    """Reverse BACKUP metres after a bump (a noisy control step of its own), if the battery
+    allows; the move stays 'bumped'."""
+    _, t, r2 = noise.sample(0.0, -BACKUP, 0.0, rng)
+    trace.reason = REACHED
+    first = len(trace.odometry)
+    trace.translate(t, -BACKUP) and trace.rotate(r2, 0.0)
+    rows = np.array(trace.odometry[first:], dtype=np.float64).reshape(-1, 2)
+    if len(rows):
+        _settle(trace, localiser, (0.0, float(rows[:, 1].sum()), 0.0))
+    trace.reason = BUMPED if trace.reason != BATTERY else BATTERY
 
 
 def _settle(trace, localiser, odometry):

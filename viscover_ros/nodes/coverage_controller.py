@@ -38,7 +38,7 @@ from viscover_ros.resources import resolve_scene
 from viscover_ros.core import atomic
 from viscover_ros.core.controller import CoverageController, UnknownRobot
 from viscover_ros.core.metrics import team_metrics
-from viscover_ros.core.motion import wrap
+from viscover_ros.core.motion import energy_used, wrap
 from viscover_ros.core.planner import nearest_heading
 from viscover_ros.core.scene import Scene
 from viscover_ros.nodes.common import (declare_parameters, LATCHED, OBSERVATIONS, RELIABLE,
@@ -445,6 +445,10 @@ class CoverageControllerNode(Node):
         """Return the metrics.json document of the fused map (call with the lock held)."""
         per_robot = [self.tally[r].summary(r, self.ctrl.records[r].lost)
                      for r in self.ctrl.robot_ids]
+        for entry in per_robot:  # the battery as the controller knows it (core: energy_used)
+            entry['energy_m'] = energy_used(entry['distance_m'], entry['turning_rad'],
+                                            self.params['turn_energy'])
+            entry['battery_left_m'] = max(0.0, self.params['max_travel'] - entry['energy_m'])
         return team_metrics(self.ctrl.team, per_robot, self.params,
                             {'scene': str(self.scene_dir), 'engine': 'ros',
                              'observations_dropped': dict(sorted(self.dropped.items())),
