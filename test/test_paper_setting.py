@@ -239,7 +239,8 @@ def _cheapest_by_hand(ctrl, robot, pose, te):
                 if straight < 1e-9:
                     turn = abs(float(wrap(yaw - pose[2])))
                 else:
-                    turn = abs(float(wrap(direction - pose[2]))) + abs(float(wrap(yaw - direction)))
+                    turn = (abs(float(wrap(direction - pose[2])))
+                            + abs(float(wrap(yaw - direction))))
                 best = min(best, dist[i, j] + te * turn)
     return best
 
