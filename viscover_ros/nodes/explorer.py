@@ -235,6 +235,10 @@ class ExplorerNode(Node):
             if resp is None:
                 return
             if not resp.success:
+                # the controller refuses a robot whose battery affords no goal (core.planner
+                # NO_BATTERY) with a message naming the battery: it stopped by battery
+                if 'battery:' in resp.message:
+                    return self.stop('battery')
                 return self.stop(f'no goal: {resp.message}')
             seq = status.goal_seq + 1
             before = self.sent
