@@ -111,8 +111,10 @@ def test_killed_controller_restarts_from_its_checkpoint(tmp_path):
     from viscover_ros.core.scene import Scene
 
     run = tmp_path / 'kill_controller'
+    # 25 m: coordinated robots turn in place a lot (turning costs battery, not many metres),
+    # so 25 m still make dozens of goals each, before and after the kill
     launch = Launch(run, '--robots', '2', '--strategy', 'coordinated', '--seed', '2',
-                    '--out', str(run), '--set', 'max_travel=60.0')
+                    '--out', str(run), '--set', 'max_travel=25.0')
     assert wait_for(lambda: len(launch.rows()) >= 6, 120)
     launch.kill('viscover_ros.nodes.coverage_controller')
     # the checkpoint of the controller that was killed: the state to come back to

@@ -45,8 +45,15 @@ def _save(fig, path):
     return [path.with_suffix('.png'), path.with_suffix('.svg')]
 
 
-def fig4(plan, rows, out):
-    """Write Fig. 4 (voxels observed per metre); return the files."""
+FIG4_METRICS = (('voxels_per_metre', 'voxels observed per metre', 'fig4_voxels_per_metre'),
+                ('voxels_per_energy', 'voxels observed per metre of battery (driving and '
+                 'turning)', 'fig4_voxels_per_energy'))
+
+
+def fig4(plan, rows, out, metric='voxels_per_metre'):
+    """Write Fig. 4 (voxels observed per metre, or another metric of FIG4_METRICS); return the
+    files."""
+    _, what, name = next(m for m in FIG4_METRICS if m[0] == metric)
     cols = column_labels(plan)
     colours = _colours([c[2] for c in cols])
     by = groups(rows)
@@ -56,7 +63,7 @@ def fig4(plan, rows, out):
     width = 0.8 / len(cols)
     for ax, scene in zip(axes[0], scenes):
         for k, (st, v, label) in enumerate(cols):
-            stats_ = [mean_se(ok_values(by.get((scene, n, st, v), []), 'voxels_per_metre'))
+            stats_ = [mean_se(ok_values(by.get((scene, n, st, v), []), metric))
                       for n in robots]
             means = [s[1] for s in stats_]
             errs = [0.0 if s[2] != s[2] else s[2] for s in stats_]
@@ -67,12 +74,12 @@ def fig4(plan, rows, out):
         ax.set_xlabel('robots')
         ax.set_title(scene)
         ax.grid(axis='y', alpha=0.3)
-    axes[0][0].set_ylabel('voxels observed per metre')
+    axes[0][0].set_ylabel(what)
     axes[0][-1].legend(fontsize=8)
-    fig.suptitle('Voxels observed per metre (mean, whiskers: standard error, '
+    fig.suptitle(f'{what[0].upper() + what[1:]} (mean, whiskers: standard error, '
                  f'{len(plan["seeds"])} seeds)', fontsize=10)
     fig.tight_layout()
-    return _save(fig, out / 'fig4_voxels_per_metre')
+    return _save(fig, out / name)
 
 
 def read_curves(out):
@@ -300,6 +307,8 @@ def write_figures(results):
         files += alpha_figure(plan, rows, out)
     if len(plan['variants']) == 1:
         files += fig4(plan, rows, out)
+        if any(r.get('voxels_per_energy') is not None for r in rows):
+            files += fig4(plan, rows, out, 'voxels_per_energy')
         names = [s['name'] for s in plan['strategies']]
         if BASELINE in names:
             for name in names:
