@@ -28,11 +28,13 @@ SATURATION = 0.9  # a cell observing this share of the most any run saw on its s
 BOOTSTRAP_SEED = 20130  # the bootstrap's Generator seed (fixed: the interval is reproducible)
 HOLDS, PARTLY, FAILS, UNTESTED = 'holds', 'partly holds', 'does not hold', 'not tested'
 GAINS, LOSES, NO_DIFFERENCE = 'gains', 'loses', 'no significant difference'
-SETUP_PARAMS = ('alpha', 'fov_deg', 'delta_min', 'delta_max', 'camera_height', 'max_travel',
-                'local_grid_cells', 'candidates', 'move_cost', 'lim_cov', 'rotation_cost',
-                'odom_alpha1', 'odom_alpha2', 'odom_alpha3', 'odom_alpha4', 'start_area_radius',
-                'occlusion', 'stuck_moves', 'progress_timeout', 'stuck_blacklist_radius',
-                'voxel_size')
+SETUP_PARAMS = ('alpha', 'reward_scale', 'fov_deg', 'delta_min', 'delta_max', 'camera_height',
+                'max_travel', 'turn_energy', 'max_steps', 'local_grid_cells', 'candidates',
+                'move_cost', 'lim_cov', 'rotation_cost', 'odom_alpha1', 'odom_alpha2',
+                'odom_alpha3', 'odom_alpha4', 'localisation', 'particles', 'laser_beams',
+                'laser_max_range', 'control_step', 'xy_goal_tolerance', 'yaw_goal_tolerance',
+                'start_area', 'start_area_radius', 'occlusion', 'stuck_moves', 'progress_timeout',
+                'stuck_blacklist_radius', 'voxel_size')
 
 
 @dataclass
@@ -264,12 +266,21 @@ def _rotation_value(row, key):
 
 
 def _pooled_ratio(rows_a, rows_b, key):
-    """Return the ratio of the means over runs of a key (per-metre keys: of the run values)."""
+    """Return the ratio of the means over runs of a key (per-metre keys: of the run values);
+    inf when only b's mean is 0."""
     a = [_rotation_value(r, key) for r in rows_a]
     b = [_rotation_value(r, key) for r in rows_b]
     a = [x for x in a if x is not None and math.isfinite(x)]
     b = [x for x in b if x is not None and math.isfinite(x)]
-    return (np.mean(a) / np.mean(b)) if a and b and np.mean(b) else math.nan
+    if not a or not b:
+        return math.nan
+    if np.mean(b) == 0:
+        return math.inf if np.mean(a) > 0 else math.nan
+    return float(np.mean(a) / np.mean(b))
+
+
+def _ratio_text(x):
+    return 'infinite (none for random)' if x == math.inf else _f(x)
 
 
 def claim_rotations(plan, rows):
@@ -314,7 +325,7 @@ def claim_rotations(plan, rows):
     for key, what in ROTATION_DEFINITIONS:
         row = [_pooled_ratio(ok_rows('coordinated'), ok_rows(rnd), key) for rnd in randoms]
         defs[key] = row
-        lines.append(f'| {what} | ' + ' | '.join(_f(x) for x in row) + ' |')
+        lines.append(f'| {what} | ' + ' | '.join(_ratio_text(x) for x in row) + ' |')
     pooled = defs['rotations'][0]
     ok = abs(pooled - ROTATION_RATIO) <= ROTATION_TOLERANCE
     within = sum(1 for x in ratios if abs(x - ROTATION_RATIO) <= ROTATION_TOLERANCE)
@@ -327,14 +338,15 @@ def claim_rotations(plan, rows):
                f'as the paper\'s random (the claim: about {ROTATION_RATIO:g}, taken as within '
                f'{ROTATION_TOLERANCE:g}); {within} of {len(ratios)} cells are within it; under '
                f'the other readings the ratio is '
-               + ', '.join(f'{_f(defs[k][0])} ({k})' for k, _ in ROTATION_DEFINITIONS[1:])
+               + ', '.join(f'{_ratio_text(defs[k][0])} ({k})'
+                           for k, _ in ROTATION_DEFINITIONS[1:])
                + f'; the readings within 3 +- 1: {", ".join(readings) or "none"}')
     lines += ['', f'Coordinated robots make {_f(moves_ratio)} times as many moves as random '
               f'ones (many of them turns in place, which a turn_energy of '
               f'{_fmt_param(plan_param(plan, "turn_energy"))} m/rad makes cheap but not free); '
               f'the paper\'s random reaches each goal facing its direction of travel, so it '
-              f'changes heading whenever it travels in a new direction, and turns in place '
-              f'only when nothing else is affordable. random_heading (SPEC.md\'s random) draws '
+              f'changes heading whenever it travels in a new direction, and never turns in '
+              f'place (its goals are other cells). random_heading (SPEC.md\'s random) draws '
               f'the heading too.']
     return Claim(title, HOLDS if ok else FAILS, summary, lines)
 
