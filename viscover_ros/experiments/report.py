@@ -490,8 +490,7 @@ def alpha_section(plan, rows, paper_folder=None):
     lines += [f'The goal cap (max_steps {plan_param(plan, "max_steps")}) stopped {caps} of the '
               f'{robots} robots of the sweep; every other robot stopped when no goal was left '
               f'that it could afford (or its battery ran out on the way).',
-              '', 'Moves per robot and rotations in place per robot, mean over the runs, for '
-              'alpha ' + ', '.join(f'{a:g}' for a in alphas) + ': '
+              '', 'Moves per robot, mean over the runs: '
               + '; '.join(f'{a:g}: ' + _f(np.mean([r['moves'] / r['robots'] for v in
                                                    [plan['variants'][i]]
                                                    for sc in plan['scenes']
@@ -505,7 +504,9 @@ def alpha_section(plan, rows, paper_folder=None):
               'the same value for moving 1 meter or rotating by 180 degrees", i.e. 1/alpha of '
               'a new view). At small alpha the robots turn in place (the cheapest move) and see '
               'little; at large alpha they cross the local grid for the richest view and spend '
-              'the battery on driving.']
+              'the battery on driving. Every robot spends its whole battery, so voxels per '
+              'metre of battery ranks the alphas as voxels observed does; voxels per metre '
+              'driven rewards the alphas that turn more and drive less.']
     holds = [m for m in ('voxels_observed', 'voxels_per_metre') if bests.get(m) == 15.0]
     verdict = HOLDS if len(holds) == 2 else PARTLY if holds else FAILS
     return Claim(title, verdict, '; '.join(parts), lines), bests.get('voxels_observed')
