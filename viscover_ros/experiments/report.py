@@ -293,10 +293,12 @@ def claim_rotations(plan, rows):
     by = groups(rows)
     randoms = [r for r in ('random', 'random_heading') if r in names]
 
+    cells_of_plan = {(sc['name'], n) for sc in plan['scenes'] for n in plan['robots']}
+
     def ok_rows(st, scene=None, n=None):
         return [r for r in rows if r['strategy'] == st and r['variant'] == v
-                and r['status'] == R.STATUS_OK and (scene is None or r['scene'] == scene)
-                and (n is None or r['robots'] == n)]
+                and r['status'] == R.STATUS_OK and (r['scene'], r['robots']) in cells_of_plan
+                and (scene is None or r['scene'] == scene) and (n is None or r['robots'] == n)]
 
     lines = ['| scene | robots | rotations coordinated | ' + ' | '.join(
         f'{r} | ratio' for r in randoms) + ' | in place coordinated | '
@@ -639,8 +641,8 @@ def sensitivity_lines(paper, others):
     for label, plan, rows in settings:
         claims = [f(plan, rows) for f in SENSITIVITY_CLAIMS]
         table.append((label, claims))
-        lines.append(f'| {label} | ' + ' | '.join(f'**{c.verdict}**: {c.summary}'
-                                                    for c in claims) + ' |')
+        lines.append(f'| {label} | ' + ' | '.join(
+            f'**{c.verdict}**: {"; ".join(c.summary.split("; ")[:2])}' for c in claims) + ' |')
     lines = ['Claims: ' + '; '.join(f'{k}. {t}' for k, t in enumerate(titles, 1)) + '.', '',
              'Each verdict computed on the same cells (robots ' + ', '.join(map(str, robots))
              + '; strategies ' + ', '.join(strategies) + '; 10 seeds), the setting changed one '
