@@ -1,9 +1,12 @@
-# viscover parameters: one block per ROS node (/** is shared by all nodes; /**/name
-# matches the node in any namespace, e.g. /robot_0/explorer).
-# Generated from viscover_ros/core/params.py; `viscover params --yaml` prints it.
+# viscover parameters, all in one /** section: every node reads the ones it has and
+# ignores the others, so that `--ros-args -p name:=value` (given after this file)
+# overrides any of them for any node (rcl would rank a per-node section above -p).
+# "live": may change in a running node (ros2 param set); the others are read-only.
+# Generated from viscover_ros/core/params.py; `viscover params --format yaml` prints it.
 /**:
   ros__parameters:
-    scene: maps/piazza  # scene bundle folder (see README, Scene bundle); any
+    # --- every node ---
+    scene: piazza  # scene bundle: a folder, or a name looked up in ./maps/ and then in the installed share/viscover_ros/maps/; any
     robots: 2  # number of robots in the team (ids 0..robots-1) [robots]; [1, 256]
     robot_id: 0  # id of the robot a per-robot node serves (diffdrive_sim, explorer); [0, 255]
     seed: 0  # seed of every random generator of the run; [0, 2147483647]
@@ -14,64 +17,66 @@
     occlusion: false  # hide points behind occupied voxels (an extension; the paper has no occlusion); true or false
     occlusion_min_points: 2  # scene points a voxel must hold to block the view when occlusion is on [points]; [1, inf)
     map_frame: map  # frame id of the map (world) frame; any
+    frame_prefix: ''  # prefix of a robot's own frames (empty: from the namespace, /robot_0 gives robot_0/); any
+    odom_frame: odom  # frame id of a robot's odometry frame (after the prefix); any
+    base_frame: base_link  # frame id of a robot's body (after the prefix); any
+    camera_frame: camera_link  # frame id of the camera body, x forward (REP 103; after the prefix); any
+    optical_frame: camera_optical_frame  # frame id of the camera optical frame, z forward, x right, y down (after the prefix); any
     max_travel: 100.0  # battery: distance each robot may travel [m]; (0, inf)
-/**/coverage_controller:
-  ros__parameters:
-    strategy: coordinated  # goal selection strategy; one of coordinated, uncoordinated, random, coordinated_plus
-    alpha: 15.0  # reward weight of the utility alpha * rew - moveCost (eq. 14) [1/m]; [0, inf)
-    lim_cov: 0.5  # expected coverage of a new observation, LimCov (eq. 11); (0, 1]
-    local_grid_cells: 21  # side of the square local grid of candidate cells (odd) [cells]; [1, 100001]
-    candidates: local  # candidate cells: the paper's local grid, or every free cell of the map; one of local, map
-    move_cost: straight  # travel part of moveCost: straight line (paper) or path length on the grid; one of straight, path
-    rotation_cost: 1.0  # moveCost of a 180 degree turn (SPEC: 1 m, as the paper defines alpha) [m/pi]; [0, inf)
-    reservation_timeout: 120.0  # coordinated_plus: a reservation with no observation after this long is dropped [s]; (0, inf)
-    robot_timeout: 30.0  # a robot with no observation or request for this long is marked lost [s]; (0, inf)
-    stats_period: 1.0  # period of /coverage/stats and /coverage/voxels [s]; (0, inf)
+    max_robots: 64  # most robots the controller and the camera serve at once: robots beyond the initial team join on their first request or view up to this many [robots]; [1, 256]; live
+    # --- coverage_controller ---
+    strategy: coordinated  # goal selection strategy (a running controller switches to uncoordinated only if it started so); one of coordinated, uncoordinated, random, coordinated_plus; live
+    alpha: 15.0  # reward weight of the utility alpha * rew - moveCost (eq. 14) [1/m]; [0, inf); live
+    lim_cov: 0.5  # expected coverage of a new observation, LimCov (eq. 11); (0, 1]; live
+    local_grid_cells: 21  # side of the square local grid of candidate cells (odd) [cells]; [1, 100001]; live
+    candidates: local  # candidate cells: the paper's local grid, or every free cell of the map; one of local, map; live
+    move_cost: straight  # travel part of moveCost: straight line (paper) or path length on the grid; one of straight, path; live
+    rotation_cost: 1.0  # moveCost of a 180 degree turn (SPEC: 1 m, as the paper defines alpha) [m/pi]; [0, inf); live
+    reservation_timeout: 120.0  # coordinated_plus: a reservation with no observation after this long is dropped [s]; (0, inf); live
+    robot_timeout: 30.0  # a robot whose explorer is silent (no heartbeat, no request) for this long is marked lost [s]; (0, inf); live
+    stats_period: 1.0  # period of /coverage/stats and /coverage/voxels [s]; (0, inf); live
     checkpoint: ''  # fused-map checkpoint file, loaded at start when it exists (empty: none); any
-    checkpoint_every: 1  # write the checkpoint after this many fused observations (and at shutdown) [observations]; [1, inf)
+    checkpoint_every: 1  # write the checkpoint after this many fused observations (and at shutdown) [observations]; [1, inf); live
     run_dir: ''  # folder for metrics.json and observations.csv, rewritten after every fusion (empty: none); any
-    observation_wait: 3.0  # a next_goal request waits this long for the robot's latest observation to be fused [s]; [0, inf)
-/**/camera_sim:
-  ros__parameters:
-    observe_on_arrival: true  # observe when a robot reports that it reached its goal; true or false
+    observation_wait: 3.0  # a next_goal request waits this long for the robot's latest observation to be fused [s]; [0, inf); live
+    # --- camera_sim ---
+    observe_on_arrival: false  # also observe when a robot reports an arrival on nav_status (for goals not sent by an explorer, which asks for its views itself); true or false; live
     observation_history: 10  # observations kept for late or restarted subscribers (transient local depth) [messages]; [1, 1000]
-/**/diffdrive_sim:
-  ros__parameters:
+    camera_output: observations  # observations: publish Observation and serve robot_<i>/observe; features: publish what each camera sees as robot_<i>/features (PointCloud2 in its optical frame) for an observation_adapter, as a real camera would; one of observations, features
+    features_rate: 2.0  # camera_output features: clouds per second per robot [Hz]; (0, 100]; live
+    # --- diffdrive_sim ---
     start_x: 0.0  # start position x in the map frame [m]; any
     start_y: 0.0  # start position y in the map frame [m]; any
     start_yaw: 0.0  # start heading in the map frame [rad]; any
-    max_linear_speed: 1.0  # linear velocity limit [m/s]; (0, inf)
-    max_angular_speed: 1.0  # angular velocity limit [rad/s]; (0, inf)
-    max_linear_accel: 1.0  # linear acceleration limit [m/s^2]; (0, inf)
-    max_angular_accel: 2.0  # angular acceleration limit [rad/s^2]; (0, inf)
-    odom_alpha1: 0.05  # odometry noise: rotation std per unit of rotation (Stage/amcl alpha1) [rad/rad]; [0, inf)
-    odom_alpha2: 0.01  # odometry noise: rotation std per metre of translation (alpha2) [rad/m]; [0, inf)
-    odom_alpha3: 0.05  # odometry noise: translation std per metre of translation (alpha3) [m/m]; [0, inf)
-    odom_alpha4: 0.01  # odometry noise: translation std per radian of rotation (alpha4) [m/rad]; [0, inf)
-    sim_rate: 1.0  # simulation speed factor (2 = twice real time) [x]; (0, inf)
-    update_rate: 20.0  # kinematics and odometry publishing rate (wall clock) [Hz]; (0, inf)
-    fault_stall_goal: 0  # fault injection: the robot freezes (stays ACTIVE) on this goal number (0: never) [goal]; [0, inf)
-    fault_reject_goal: 0  # fault injection: this goal number is rejected as unreachable (0: never) [goal]; [0, inf)
-    odom_frame: odom  # frame id of the odometry frame; any
-    base_frame: base_link  # frame id of the robot body; any
-/**/explorer:
-  ros__parameters:
-    max_steps: 200  # safety limit on goals per robot [goals]; [1, inf)
-    stuck_timeout: 60.0  # a goal with no motion for this long (wall clock) is abandoned and blacklisted [s]; (0, inf)
+    max_linear_speed: 1.0  # linear velocity limit (from the next goal on) [m/s]; (0, inf); live
+    max_angular_speed: 1.0  # angular velocity limit (from the next goal on) [rad/s]; (0, inf); live
+    max_linear_accel: 1.0  # linear acceleration limit (from the next goal on) [m/s^2]; (0, inf); live
+    max_angular_accel: 2.0  # angular acceleration limit (from the next goal on) [rad/s^2]; (0, inf); live
+    odom_alpha1: 0.05  # odometry noise: rotation std per unit of rotation (Stage/amcl alpha1) [rad/rad]; [0, inf); live
+    odom_alpha2: 0.01  # odometry noise: rotation std per metre of translation (alpha2) [rad/m]; [0, inf); live
+    odom_alpha3: 0.05  # odometry noise: translation std per metre of translation (alpha3) [m/m]; [0, inf); live
+    odom_alpha4: 0.01  # odometry noise: translation std per radian of rotation (alpha4) [m/rad]; [0, inf); live
+    sim_rate: 1.0  # simulation speed factor (2 = twice real time) [x]; (0, inf); live
+    update_rate: 20.0  # kinematics, odometry and /tf publishing rate (wall clock) [Hz]; (0, inf); live
+    fault_stall_goal: 0  # fault injection: the robot freezes (stays ACTIVE) on this goal number (0: never) [goal]; [0, inf); live
+    fault_reject_goal: 0  # fault injection: this goal number is rejected (navigate_to_pose answers not accepted; 0: never) [goal]; [0, inf); live
+    # --- explorer ---
+    max_steps: 200  # safety limit on goals per robot [goals]; [1, inf); live
+    stuck_timeout: 60.0  # a goal with no motion for this long (wall clock) is cancelled and blacklisted [s]; (0, inf); live
     request_log: ''  # CSV of every next_goal call (time, latency, success), written at exit (empty: none); any
-    request_timeout: 15.0  # wait for one service answer before retrying (above observation_wait) [s]; (0, inf)
-/**/recorder:
-  ros__parameters:
+    request_timeout: 15.0  # wait for one service answer before retrying (above observation_wait) [s]; (0, inf); live
+    heartbeat_period: 1.0  # explorer_state is repeated this often: the controller's sign that the explorer lives [s]; (0, inf); live
+    # --- recorder ---
     bag_path: ''  # rosbag2 folder to write (must not exist); any
-    record_topics: ''  # comma-separated topics to record (absolute names); any
-launcher:
-  ros__parameters:
+    record_topics: ''  # comma-separated topic names to record (absolute, e.g. /map,/tf); a name may carry its type as /map=nav_msgs/msg/OccupancyGrid, else the type is discovered; any
+    # --- observation_adapter ---
+    observe_timeout: 2.0  # observe waits this long for a features cloud taken after the request, and its transform [s]; (0, inf); live
+    # --- the launcher and the headless runner ---
     start_area_radius: 10.0  # robots start at random free cells within this distance of the map origin [m]; (0, inf)
     stuck_moves: 3  # headless episode: a robot whose goal this many moves in a row failed to get it closer is stuck, and the goal is blacklisted (0 disables) [moves]; [0, inf)
     progress_timeout: 60.0  # headless episode: a robot with no progress to its goal for this long (simulated time) is stuck, and the goal is blacklisted (0 disables) [s]; [0, inf)
     stuck_blacklist_radius: 2.0  # headless episode: a stuck robot's goal is blacklisted with the cells within this distance of it [m]; [0, inf)
-scene_build:
-  ros__parameters:
+    # --- viscover scene build / synth / fetch ---
     voxel_size: 1.0  # voxel edge s [m]; (0, inf)
     obstacle_min_z: 0.3  # lowest height that counts as an obstacle [m]; any
     obstacle_max_z: 2.0  # highest height that counts as an obstacle [m]; any

@@ -28,23 +28,37 @@ if [ ! -f "$stamp" ] || ! cmp -s requirements.txt "$stamp"; then
   cp requirements.txt "$stamp"
 fi
 
-ifstamp=$VENV/.viscover-interfaces
-ifsum=$(cat viscover_interfaces/CMakeLists.txt viscover_interfaces/package.xml \
-        viscover_interfaces/msg/* viscover_interfaces/srv/* | sha1sum | cut -d' ' -f1)
-if [ ! -f "$ifstamp" ] || [ "$(cat "$ifstamp")" != "$ifsum" ]; then
-  echo '[install] viscover_interfaces (rosidl, with the wheels)'
+# build_interfaces NAME FOLDER: an interface package (rosidl) built with the wheels' CMake into
+# the venv, again only when its sources changed (a stamp holds their checksum)
+build_interfaces() {
+  local name=$1 src=$2 stamp=$VENV/.viscover-$1 sum build
+  sum=$(find "$src" -type f | sort | xargs cat | sha1sum | cut -d' ' -f1)
+  if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$sum" ]; then
+    return 0
+  fi
+  echo "[install] $name (rosidl, with the wheels)"
   build=$(mktemp -d)
-  trap 'rm -rf "$build"' EXIT
   (
     export PATH=$VENV/bin:$PATH
-    cmake -S viscover_interfaces -B "$build" -DCMAKE_PREFIX_PATH="$VENV" \
+    cmake -S "$src" -B "$build" -DCMAKE_PREFIX_PATH="$VENV" \
       -DCMAKE_INSTALL_PREFIX="$VENV" -DPython3_EXECUTABLE="$VENV/bin/python" \
       -DBUILD_TESTING=OFF >"$build/log" 2>&1 \
     && cmake --build "$build" -j2 >>"$build/log" 2>&1 \
     && cmake --install "$build" >>"$build/log" 2>&1
-  ) || { tail -40 "$build/log"; echo '[install] building viscover_interfaces failed'; exit 1; }
-  echo "$ifsum" > "$ifstamp"
-fi
+  ) || { tail -40 "$build/log"; rm -rf "$build"; echo "[install] building $name failed"; exit 1; }
+  rm -rf "$build"
+  echo "$sum" > "$stamp"
+}
+
+# tf2_msgs and nav2_msgs have no wheel: build viscover's fallback copies of their definitions
+# (fallback_interfaces/, identical fields) only where no real package can be imported (a
+# venv made on a ROS 2 machine with its packages visible uses the real ones)
+for pkg in tf2_msgs nav2_msgs; do
+  if [ -f "$VENV/.viscover-$pkg" ] || ! "$VENV/bin/python" -c "import $pkg" 2>/dev/null; then
+    build_interfaces "$pkg" "fallback_interfaces/$pkg"
+  fi
+done
+build_interfaces viscover_interfaces viscover_interfaces
 
 if ! "$VENV/bin/python" -c 'import viscover_ros, sys; sys.exit(0)' 2>/dev/null \
    || [ ! -x "$VENV/bin/viscover" ]; then

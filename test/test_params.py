@@ -129,24 +129,42 @@ def _key_of(doc, name):
     return next(k for k, block in doc.items() if name in block['ros__parameters'])
 
 
-def test_parameter_in_the_wrong_section(tmp_path):
+def _per_node_document(values=None):
+    """Return the older params-file layout: one section per node, /** for the shared ones."""
+    values = {**P.defaults(), **(values or {})}
+    doc = {}
+    for p in P.PARAMS:
+        doc.setdefault(P.section_key(p.section), {'ros__parameters': {}})
+        doc[P.section_key(p.section)]['ros__parameters'][p.name] = values[p.name]
+    return doc
+
+
+def test_the_file_is_one_flat_section_that_both_layouts_load_from(tmp_path):
     doc = P.to_yaml_document()
-    shared, controller = _key_of(doc, 'fov_deg'), _key_of(doc, 'strategy')
-    assert shared != controller
-    doc[controller]['ros__parameters']['fov_deg'] = doc[shared]['ros__parameters'].pop('fov_deg')
+    assert list(doc) == ['/**'] and set(doc['/**']['ros__parameters']) == set(P.BY_NAME)
+    values = {'strategy': 'random', 'start_x': 3.5, 'voxel_size': 0.5, 'fov_deg': 40.0}
+    old = _doc_file(tmp_path, _per_node_document(values))
+    flat = tmp_path / 'flat.yaml'
+    flat.write_text(P.render_yaml(values))
+    assert P.load_yaml(old) == P.load_yaml(flat) == {**P.defaults(), **values}
+
+
+def test_parameter_in_the_wrong_section(tmp_path):
+    doc = _per_node_document()
+    doc['/**/coverage_controller']['ros__parameters']['start_x'] = 1.0
     with pytest.raises(ConfigError) as info:
         P.load_yaml(_doc_file(tmp_path, doc))
     msg = str(info.value)
-    assert "'fov_deg'" in msg and 'belongs in section' in msg and "'/**'" in msg
+    assert "'start_x'" in msg and 'belongs in section' in msg and "'diffdrive_sim'" in msg
 
 
 def test_unknown_section_and_unknown_name_in_a_file(tmp_path):
     with pytest.raises(ConfigError, match="unknown section 'planner'"):
         P.load_yaml(_doc_file(tmp_path, {'planner': {'ros__parameters': {'alpha': 1.0}}}))
-    doc = P.to_yaml_document()
-    doc[_key_of(doc, 'strategy')]['ros__parameters']['alpah'] = 1.0
-    with pytest.raises(ConfigError, match="unknown parameter 'alpah'"):
-        P.load_yaml(_doc_file(tmp_path, doc))
+    for doc in (P.to_yaml_document(), _per_node_document()):
+        doc[_key_of(doc, 'strategy')]['ros__parameters']['alpah'] = 1.0
+        with pytest.raises(ConfigError, match="unknown parameter 'alpah'"):
+            P.load_yaml(_doc_file(tmp_path, doc))
 
 
 def test_bad_value_in_a_file_names_the_file(tmp_path):

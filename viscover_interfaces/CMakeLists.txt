@@ -13,6 +13,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/CoverageStats.msg"
   "msg/NavStatus.msg"
   "srv/NextGoal.srv"
+  "srv/Observe.srv"
+  "srv/Stop.srv"
   DEPENDENCIES std_msgs geometry_msgs sensor_msgs
 )
 

@@ -57,7 +57,7 @@ def save(path, ctrl, identity, extra):
                for r, rec in ctrl.records.items()}
     rngs = {str(r): g.bit_generator.state for r, g in ctrl.rngs.items()}
     meta = {'format': FORMAT, 'identity': identity, 'records': records, 'rngs': rngs,
-            'extra': extra}
+            'robot_ids': list(ctrl.robot_ids), 'extra': extra}
     arrays['meta'] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
     buf = io.BytesIO()
     np.savez(buf, **arrays)
@@ -79,6 +79,8 @@ def load(path, ctrl, identity):
     if meta['identity'] != identity:
         raise CheckpointError(f'{path}: checkpoint of another run ({meta["identity"]}, this '
                               f'run is {identity})')
+    for r in meta.get('robot_ids', []):
+        ctrl.add_robot(r)  # robots that had joined the team
     _restore_map('team_', arrays, ctrl.team)
     for r, cmap in ctrl.own.items():
         _restore_map(f'own{r}_', arrays, cmap)

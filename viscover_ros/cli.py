@@ -145,8 +145,12 @@ def cmd_run(args):
 
 
 def cmd_launch(args):
+    import json
+    import threading
+
     from viscover_ros.launcher import Launcher
     from viscover_ros.runio import summary_lines
+
 
     params = effective_params(args, {'robots': args.robots, 'strategy': args.strategy,
                                      'seed': args.seed, 'scene': args.scene,
@@ -158,12 +162,20 @@ def cmd_launch(args):
     launcher = Launcher(folder, params, run_dir, domain, record=bool(args.record),
                         duration=args.duration, startup_timeout=args.startup_timeout,
                         robots_per_process=args.robots_per_process,
-                        respawn=not args.no_respawn)
+                        respawn=not args.no_respawn,
+                        on_final=lambda d: _run_figure(
+                            folder, d, json.loads((d / 'metrics.json').read_text())))
+    if args.print_ros2_run:
+        launcher.prepare()
+        print('\n'.join(launcher.ros2_run_lines()))
+        return 0
+    # matplotlib takes seconds to import: do it while the graph runs, not after it
+    threading.Thread(target=_import_figures, daemon=True).start()
     result = launcher.run()
     if result.metrics:
         for line in summary_lines(result.metrics):
             print(line)
-        figure = _run_figure(folder, run_dir, result.metrics)
+        figure = launcher.final_output
         print(f'metrics: {run_dir / "metrics.json"}, observations: '
               f'{run_dir / "observations.csv"}' + (f', figure: {figure}' if figure else ''))
     if result.bag is not None:
@@ -174,6 +186,13 @@ def cmd_launch(args):
     if result.message:
         print(f'viscover launch: {result.message}', file=sys.stderr)
     return result.status
+
+
+def _import_figures():
+    try:
+        import viscover_ros.experiments.figures  # noqa: F401
+    except ImportError:
+        pass
 
 
 def _run_figure(scene_dir, run_dir, metrics):
@@ -216,6 +235,19 @@ def cmd_plot(args):
     from viscover_ros.experiments.commands import plot
 
     return plot(args.results, report=args.report)
+
+
+def cmd_rviz(args):
+    from viscover_ros.core import atomic
+    from viscover_ros.rviz import rviz_config
+
+    text = rviz_config(args.robots, args.map_frame)
+    if args.out:
+        atomic.write_text(args.out, text)
+        print(f'wrote {args.out}: rviz2 -d {args.out}')
+    else:
+        sys.stdout.write(text)
+    return 0
 
 
 def cmd_params(args):
@@ -312,6 +344,10 @@ def build_parser():
                     'component container does (default 1: one process per node)')
     la.add_argument('--no-respawn', action='store_true',
                     help='do not restart the controller when it dies')
+    la.add_argument('--print-ros2-run', action='store_true',
+                    help='start nothing: write the run folder\'s params file and print the '
+                    'graph as `ros2 run viscover_ros <node> --ros-args ...` lines, one per '
+                    'process, to start by hand on a ROS 2 machine')
     _add_param_options(la)
     la.set_defaults(func=cmd_launch)
 
@@ -383,6 +419,16 @@ def build_parser():
     pl.add_argument('--report', metavar='FILE',
                     help='report to write (default: REPORT.md beside the first folder)')
     pl.set_defaults(func=cmd_plot)
+
+    rv = sub.add_parser('rviz', help='write the RViz 2 config for a team of N robots',
+                        description='Write the RViz 2 display config (map, scene, voxels, TF, '
+                        'markers, each robot\'s pose and plan) for robots 0..N-1.')
+    rv.add_argument('--robots', type=int, default=P.BY_NAME['robots'].default,
+                    help='team size (default: parameter robots)')
+    rv.add_argument('--map-frame', default=P.BY_NAME['map_frame'].default,
+                    help='fixed frame (default: parameter map_frame)')
+    rv.add_argument('--out', metavar='FILE', help='file to write (default: print it)')
+    rv.set_defaults(func=cmd_rviz)
 
     pp = sub.add_parser('params', help='print every parameter with its default, unit, range',
                         description='Print the parameter schema.')

@@ -7,10 +7,14 @@ import math
 
 import numpy as np
 
-from geometry_msgs.msg import Pose, PoseStamped
+from builtin_interfaces.msg import Duration, Time
+from geometry_msgs.msg import Point, Pose, PoseStamped, TransformStamped
 from nav_msgs.msg import OccupancyGrid as OccupancyGridMsg, Path
 from sensor_msgs.msg import PointCloud2, PointField
+from std_msgs.msg import ColorRGBA
+from visualization_msgs.msg import Marker, MarkerArray
 
+from viscover_ros.core import transforms as T
 from viscover_ros.core.grid import OccupancyGrid
 from viscover_ros.core.motion import wrap
 from viscover_ros.core.visibility import HEADINGS
@@ -215,3 +219,120 @@ def path_msg(points_xy, yaw_end, frame, stamp):
             yaw = yaw_end
         msg.poses.append(pose_stamped(x, y, yaw, frame, stamp))
     return msg
+
+
+def duration_msg(seconds):
+    """Return a builtin_interfaces/Duration of ``seconds`` (>= 0)."""
+    ns = int(round(max(float(seconds), 0.0) * 1e9))
+    return Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def time_msg(ns):
+    """Return a builtin_interfaces/Time of integer nanoseconds."""
+    return Time(sec=int(ns) // 1_000_000_000, nanosec=int(ns) % 1_000_000_000)
+
+
+def stamp_ns(stamp):
+    """Return a builtin_interfaces/Time as integer nanoseconds."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def transform_msg(t, parent, child, stamp):
+    """Return a geometry_msgs/TransformStamped of T_parent_child (4, 4)."""
+    msg = TransformStamped()
+    msg.header.frame_id = parent
+    msg.header.stamp = stamp
+    msg.child_frame_id = child
+    (x, y, z), (qx, qy, qz, qw) = T.translation_quaternion(t)
+    tr, rot = msg.transform.translation, msg.transform.rotation
+    tr.x, tr.y, tr.z = float(x), float(y), float(z)
+    rot.x, rot.y, rot.z, rot.w = float(qx), float(qy), float(qz), float(qw)
+    return msg
+
+
+def transform_edges(msg):
+    """Return [(parent, child, stamp [ns], T (4, 4))] of a tf2_msgs/TFMessage; raise
+    MessageError for a non-finite transform or a non-unit quaternion."""
+    out = []
+    for ts in msg.transforms:
+        tr, q = ts.transform.translation, ts.transform.rotation
+        vals = (tr.x, tr.y, tr.z, q.x, q.y, q.z, q.w)
+        if not all(math.isfinite(v) for v in vals):
+            raise MessageError(f'transform {ts.header.frame_id} -> {ts.child_frame_id} has '
+                               f'non-finite values')
+        norm = math.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w)
+        if abs(norm - 1.0) > QUATERNION_TOLERANCE:
+            raise MessageError(f'transform {ts.header.frame_id} -> {ts.child_frame_id}: '
+                               f'quaternion is not unit (|q| = {norm:.6g})')
+        out.append((ts.header.frame_id, ts.child_frame_id, stamp_ns(ts.header.stamp),
+                    T.matrix((tr.x, tr.y, tr.z), (q.x, q.y, q.z, q.w))))
+    return out
+
+
+# robot colours of the markers (RGB in [0, 1]); robot i takes PALETTE[i % len]
+PALETTE = ((0.90, 0.10, 0.10), (0.10, 0.60, 0.10), (0.10, 0.30, 0.90), (0.90, 0.60, 0.00),
+           (0.60, 0.10, 0.80), (0.00, 0.70, 0.70), (0.50, 0.50, 0.50), (0.80, 0.30, 0.50))
+HEAT_HEIGHT = 0.05  # [m] thickness of the heat map's cells
+
+
+def heat_rgb(values):
+    """Return (K, 3) colours in [0, 1] of values (K,): blue for the lowest, red the highest."""
+    v = np.asarray(values, dtype=np.float64)
+    if len(v) == 0:
+        return np.zeros((0, 3))
+    lo, hi = float(v.min()), float(v.max())
+    f = (v - lo) / (hi - lo) if hi > lo else np.ones_like(v)
+    return np.column_stack([f, 1.0 - np.abs(2.0 * f - 1.0), 1.0 - f])
+
+
+def _marker(ns, mid, kind, frame, stamp, rgb, alpha=1.0):
+    m = Marker()
+    m.header.frame_id = frame
+    m.header.stamp = stamp
+    m.ns, m.id, m.type, m.action = ns, int(mid), kind, Marker.ADD
+    m.pose.orientation.w = 1.0
+    m.color = ColorRGBA(r=float(rgb[0]), g=float(rgb[1]), b=float(rgb[2]), a=float(alpha))
+    return m
+
+
+def _points(xyz):
+    return [Point(x=float(x), y=float(y), z=float(z)) for x, y, z in np.asarray(xyz)]
+
+
+def coverage_markers(robots, cells_xy, utility, cell_size, camera_height, frame, stamp):
+    """Return the controller's visualization_msgs/MarkerArray.
+
+    robots: [(id, pose (x, y, yaw) of its last view, goal (x, y, yaw) or None, frustum
+    segments (K, 2, 3) [m], state text)]; cells_xy (K, 2) [m] and utility (K,): the last
+    decision's candidate cells and their best utilities (None: no decision yet), drawn as a
+    heat map of cubes; cell_size [m]. Namespaces: goal, frustum, name, heat; ids are robot ids.
+    """
+    out = MarkerArray()
+    out.markers.append(Marker(action=Marker.DELETEALL))
+    for robot, pose, goal, frustum, state in robots:
+        rgb = PALETTE[robot % len(PALETTE)]
+        if goal is not None:
+            m = _marker('goal', robot, Marker.ARROW, frame, stamp, rgb)
+            m.pose = pose_msg(goal[0], goal[1], goal[2], camera_height)
+            m.scale.x, m.scale.y, m.scale.z = 1.5, 0.25, 0.25
+            out.markers.append(m)
+        m = _marker('frustum', robot, Marker.LINE_LIST, frame, stamp, rgb, 0.8)
+        m.scale.x = 0.05
+        m.points = _points(np.asarray(frustum).reshape(-1, 3))
+        out.markers.append(m)
+        m = _marker('name', robot, Marker.TEXT_VIEW_FACING, frame, stamp, rgb)
+        m.pose.position.x, m.pose.position.y = float(pose[0]), float(pose[1])
+        m.pose.position.z = float(camera_height) + 1.0
+        m.scale.z = 1.0
+        m.text = f'robot_{robot} ({state})'
+        out.markers.append(m)
+    if cells_xy is not None and len(cells_xy):
+        m = _marker('heat', 0, Marker.CUBE_LIST, frame, stamp, (1.0, 1.0, 1.0), 0.6)
+        m.scale.x = m.scale.y = float(cell_size)
+        m.scale.z = HEAT_HEIGHT
+        xy = np.asarray(cells_xy, dtype=np.float64)
+        m.points = _points(np.column_stack([xy, np.zeros(len(xy))]))
+        m.colors = [ColorRGBA(r=float(r), g=float(g), b=float(b), a=0.6)
+                    for r, g, b in heat_rgb(utility)]
+        out.markers.append(m)
+    return out

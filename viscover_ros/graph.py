@@ -1,4 +1,5 @@
-"""The launcher's window on the ROS graph: what is up, the latest stats, the explorers' states."""
+"""The launcher's window on the ROS graph: what is up, the latest stats, the explorers' states,
+and the explorers' stop services."""
 
 import re
 import time
@@ -8,6 +9,7 @@ from rclpy.node import Node
 from std_msgs.msg import String
 
 from viscover_interfaces.msg import CoverageStats
+from viscover_interfaces.srv import Stop
 
 from viscover_ros.nodes.common import LATCHED, RELIABLE
 
@@ -50,8 +52,9 @@ class GraphWatcher(Node):
         return [s for s in services if s not in have_s] + [t for t in topics if t not in have_t]
 
     def recorder_missing(self, topics):
-        """Return the recorded topics on which the recorder's subscription is not visible."""
-        return [t for t in topics if not any(
+        """Return the recorded topics that have publishers but no recorder subscription yet
+        (the recorder subscribes to a topic once it has a publisher, as ros2 bag does)."""
+        return [t for t in topics if self.get_publishers_info_by_topic(t) and not any(
             i.node_name == 'recorder' for i in self.get_subscriptions_info_by_topic(t))]
 
     def wait_recorder(self, topics, timeout, abort):
@@ -82,14 +85,37 @@ class GraphWatcher(Node):
             total += int(m.group(1))
         return total
 
-    def wait_fused(self, timeout, robots):
-        """Wait until the controller has fused every observation the stopped explorers of
-        ``robots`` say they sent (robots that died are not waited for)."""
+    def settled(self, robots):
+        """Return True when the controller's stats have every observation the stopped
+        explorers of ``robots`` say they sent, and show each of them stopped or lost."""
+        want = self.expected_observations(robots)
+        if want is None or self.stats is None or self.stats.observations_fused < want:
+            return False
+        seen = {r.robot_id: r for r in self.stats.robots}
+        return all(r in seen and (seen[r].finished or seen[r].lost) for r in robots)
+
+    def wait_settled(self, timeout, robots):
+        """Wait until settled(robots) (robots that died are not waited for); return it."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            want = self.expected_observations(robots)
-            if want is not None and self.stats is not None \
-                    and self.stats.observations_fused >= want:
+            if self.settled(robots):
                 return True
-            self.spin(0.2)
+            self.spin(0.1)
         return False
+
+    def stop_explorers(self, robots, reason, timeout, ended):
+        """Ask the explorers of ``robots`` to stop for ``reason`` (their stop service); wait
+        until ended() or ``timeout``; return the robots whose explorer did not answer."""
+        clients = {r: self.create_client(Stop, f'/robot_{r}/stop') for r in robots}
+        futures = {}
+        deadline = time.monotonic() + timeout
+        try:
+            while time.monotonic() < deadline and not ended():
+                for r, client in clients.items():
+                    if r not in futures and client.service_is_ready():
+                        futures[r] = client.call_async(Stop.Request(reason=reason))
+                self.spin(0.05)
+        finally:
+            for client in clients.values():
+                self.destroy_client(client)
+        return [r for r in robots if r not in futures or not futures[r].done()]

@@ -1,11 +1,16 @@
 """Start, watch and stop the viscover ROS 2 graph (ROS 2 launch has no PyPI wheel).
 
-Every node runs as its own process with the run's params file, its namespace and a private
-ROS_DOMAIN_ID, discovery limited to localhost. The launcher waits until the graph is up
-(services and topics discovered), runs until every explorer has stopped (batteries spent) or
-``duration`` passes, then stops every child: SIGINT, then SIGTERM, then SIGKILL after timeouts.
-Children die with the launcher (PR_SET_PDEATHSIG), so none is left orphaned even if the
-launcher itself is killed. The exit status is non-zero when a node crashed.
+Every node runs as its own process with the run's params file (one flat /** section), its
+namespace and per-robot ``-p`` values, a private ROS_DOMAIN_ID, discovery limited to localhost.
+The launcher waits until the graph is up (services and topics discovered, the recorder
+subscribed), starts the explorers, runs until every explorer has stopped (batteries spent) or
+``duration`` passes from then, asks the explorers still running to stop (their stop service,
+with the reason), waits for the controller to have every last view and state, then stops the
+rest in order: simulators and camera, then the controller (its final metrics.json and stats),
+then the recorder (which takes in what arrived, then closes the bag); each with SIGINT, then
+SIGTERM, then SIGKILL after timeouts. Children die with the launcher (PR_SET_PDEATHSIG), so
+none is left orphaned even if the launcher itself is killed. The exit status is non-zero when
+a node crashed. ``ros2_run_lines`` gives the same graph as ``ros2 run`` commands.
 """
 
 import ctypes
@@ -13,6 +18,7 @@ from dataclasses import dataclass, field
 import json
 import os
 from pathlib import Path
+import shlex
 import signal
 import subprocess
 import sys
@@ -35,6 +41,9 @@ NODE_MODULES = {
 SIGINT_TIMEOUT = 10.0  # [s] before SIGTERM
 SIGTERM_TIMEOUT = 5.0  # [s] before SIGKILL
 FUSE_TIMEOUT = 15.0  # [s] wait for the last observations to be fused before stopping
+EXPLORER_STOP_TIMEOUT = 15.0  # [s] for explorers asked to stop to end by themselves
+PACKAGE = 'viscover_ros'
+
 MAX_RESPAWNS = 3  # restarts of a respawning node (the controller) before the run is aborted
 PR_SET_PDEATHSIG = 1
 
@@ -63,31 +72,39 @@ def ros_env(domain_id, base=None):
 
 
 def recorded_topics(robots):
-    """Return [(topic, type)] of every topic a run records."""
+    """Return [(topic, type)] of every topic a run records (every topic the graph publishes)."""
     topics = [('/map', 'nav_msgs/msg/OccupancyGrid'),
               ('/scene/points', 'sensor_msgs/msg/PointCloud2'),
               ('/coverage/voxels', 'sensor_msgs/msg/PointCloud2'),
               ('/coverage/stats', 'viscover_interfaces/msg/CoverageStats'),
-              ('/observations', 'viscover_interfaces/msg/Observation')]
+              ('/coverage/markers', 'visualization_msgs/msg/MarkerArray'),
+              ('/observations', 'viscover_interfaces/msg/Observation'),
+              ('/tf', 'tf2_msgs/msg/TFMessage'),
+              ('/tf_static', 'tf2_msgs/msg/TFMessage')]
     for r in range(robots):
         ns = f'/robot_{r}'
         topics += [(f'{ns}/odom', 'nav_msgs/msg/Odometry'),
                    (f'{ns}/ground_truth', 'nav_msgs/msg/Odometry'),
                    (f'{ns}/plan', 'nav_msgs/msg/Path'),
-                   (f'{ns}/goal_pose', 'geometry_msgs/msg/PoseStamped'),
                    (f'{ns}/nav_status', 'viscover_interfaces/msg/NavStatus'),
-                   (f'{ns}/explorer_state', 'std_msgs/msg/String')]
+                   (f'{ns}/navigate_to_pose/_action/status', 'action_msgs/msg/GoalStatusArray'),
+                   (f'{ns}/explorer_state', 'std_msgs/msg/String'),
+                   (f'{ns}/observations_sent', 'std_msgs/msg/UInt32')]
     return topics
 
 
 @dataclass
 class Child:
     """One node process. finishes: it ends by itself when its robots stop (explorers);
-    respawn: restarted when it dies (the controller, which resumes from its checkpoint)."""
+    respawn: restarted when it dies (the controller, which resumes from its checkpoint);
+    stage: the order in which the launcher stops children (explorers 0, then simulators,
+    camera and controller 1, the recorder 2 last); ros2_run: the same as a `ros2 run` line."""
 
     name: str
     argv: list
     log: Path
+    stage: int = 1
+    ros2_run: str = ''
     finishes: bool = False
     respawn: bool = False
     robots: tuple = ()
@@ -127,12 +144,14 @@ class Launcher:
     run_dir: where params files, logs, metrics.json, the checkpoint and (with record) the bag
     go; domain_id: a private ROS_DOMAIN_ID; record: write a rosbag2 (MCAP) folder run_dir/bag;
     robots_per_process: host that many robots (simulator and explorer) per process;
-    respawn: restart the controller when it dies (it resumes from its checkpoint).
+    respawn: restart the controller when it dies (it resumes from its checkpoint);
+    on_final: callable(run_dir) run once the controller has written its final files (while
+    the recorder closes the bag), its return value kept as final_output.
     """
 
     def __init__(self, scene_dir, params, run_dir, domain_id, record=False, duration=None,
                  startup_timeout=60.0, echo=print, robots_per_process=1, respawn=True,
-                 env=None):
+                 env=None, on_final=None):
         self.scene_dir = Path(scene_dir).resolve()
         self.params = dict(params)
         self.run_dir = Path(run_dir).resolve()
@@ -147,70 +166,100 @@ class Launcher:
         self.respawn = respawn
         self.env = ros_env(self.domain_id, env)
         self.bag = self.run_dir / 'bag' if record else None
+        self.t0 = None  # when the graph was up (the explorers started)
+        self.on_final = on_final  # callable(run_dir) once the controller's files are final
+        self.final_output = None
+        self.starts = None  # (robots, 3) start poses, from prepare()
+        self.params_file = self.run_dir / 'params.yaml'
 
     # ---------------------------------------------------------------- set-up
 
     def prepare(self):
-        """Write the run's params files; return the list of Child (not started)."""
+        """Write the run's params file and rviz config; return the list of Child (not
+        started)."""
         if self.run_dir.exists() and any(self.run_dir.iterdir()):
             raise ViscoverError(f'{self.run_dir}: run folder exists and is not empty')
-        self.run_dir.mkdir(parents=True, exist_ok=True)
-        logs = self.run_dir / 'logs'
-        logs.mkdir(exist_ok=True)
         scene = Scene.load(self.scene_dir)
-        starts = start_poses(scene, self.n, self.params['start_area_radius'],
-                             self.params['seed'])
+        self.starts = start_poses(scene, self.n, self.params['start_area_radius'],
+                                  self.params['seed'])
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        (self.run_dir / 'logs').mkdir(exist_ok=True)
         values = {**self.params, 'scene': str(self.scene_dir), 'run_dir': str(self.run_dir),
                   'checkpoint': str(self.run_dir / 'checkpoint.npz')}
         if self.record:
             values['bag_path'] = str(self.bag)
             values['record_topics'] = ','.join(f'{t}={ty}' for t, ty in
                                                recorded_topics(self.n))
-        main = self.run_dir / 'params.yaml'
-        atomic.write_text(main, P.render_yaml(values))
-        py = sys.executable
-        def node(name):
-            return [py, '-m', NODE_MODULES[name], '--ros-args', '--params-file', str(main)]
+        self.params_file = self.run_dir / 'params.yaml'
+        atomic.write_text(self.params_file, P.render_yaml(values))
+        from viscover_ros.rviz import rviz_config
 
-        children = [Child('coverage_controller', node('coverage_controller'),
-                          logs / 'coverage_controller.log', respawn=self.respawn),
-                    Child('camera_sim', node('camera_sim'), logs / 'camera_sim.log')]
+        atomic.write_text(self.run_dir / 'viscover.rviz',
+                          rviz_config(self.n, self.params['map_frame']))
+        self.children = self._children()
+        return self.children
+
+    def ros_args(self, node, robot=None):
+        """Return the --ros-args of ``node`` (of robot ``robot`` for per-robot nodes)."""
+        args = ['--ros-args', '--params-file', str(self.params_file)]
+        if robot is None:
+            return args
+        x, y, yaw = (float(v) for v in self.starts[robot])
+        args += ['-r', f'__ns:=/robot_{robot}', '-p', f'robot_id:={robot}']
+        if node == 'diffdrive_sim':
+            args += ['-p', f'start_x:={x!r}', '-p', f'start_y:={y!r}',
+                     '-p', f'start_yaw:={yaw!r}']
+        elif node == 'explorer':
+            log = self.run_dir / 'logs' / f'robot_{robot}_requests.csv'
+            args += ['-p', f'request_log:={log}', '-r', 'next_goal:=/coverage/next_goal']
+        return args
+
+    def _child(self, node, robot=None, **kw):
+        name = node if robot is None else f'robot_{robot}/{node}'
+        log = self.run_dir / 'logs' / (name.replace('/', '_') + '.log')
+        args = self.ros_args(node, robot)
+        return Child(name, [sys.executable, '-m', NODE_MODULES[node]] + args, log,
+                     ros2_run=shlex.join(['ros2', 'run', PACKAGE, node] + args), **kw)
+
+    def _children(self):
+        """Return every Child of the graph: one process per node, or robots per container."""
+        children = [self._child('coverage_controller', respawn=self.respawn),
+                    self._child('camera_sim')]
         if self.record:
-            children.insert(0, Child('recorder', node('recorder'), logs / 'recorder.log'))
-        robot_args = {}
-        for r in range(self.n):
-            robot = self.run_dir / f'robot_{r}.yaml'
-            atomic.write_text(
-                robot, f'/**:\n  ros__parameters:\n    robot_id: {r}\n'
-                f'/**/diffdrive_sim:\n  ros__parameters:\n'
-                f'    start_x: {float(starts[r][0])!r}\n    start_y: {float(starts[r][1])!r}\n'
-                f'    start_yaw: {float(starts[r][2])!r}\n'
-                f'/**/explorer:\n  ros__parameters:\n'
-                f'    request_log: {logs / f"robot_{r}_requests.csv"}\n')
-            ns = ['--params-file', str(robot), '-r', f'__ns:=/robot_{r}']
-            robot_args[r] = (['--ros-args', '--params-file', str(main)] + ns,
-                             ['-r', 'next_goal:=/coverage/next_goal'])
-            if self.per_process == 1:
-                children.append(Child(f'robot_{r}/diffdrive_sim', node('diffdrive_sim') + ns,
-                                      logs / f'robot_{r}_diffdrive_sim.log', robots=(r,)))
-                children.append(Child(f'robot_{r}/explorer', node('explorer') + ns
-                                      + robot_args[r][1], logs / f'robot_{r}_explorer.log',
-                                      finishes=True, robots=(r,)))
-        if self.per_process > 1:
-            for first in range(0, self.n, self.per_process):
-                group = tuple(range(first, min(first + self.per_process, self.n)))
-                spec = []
-                for r in group:
-                    spec.append({'kind': 'diffdrive_sim', 'args': robot_args[r][0]})
-                    spec.append({'kind': 'explorer', 'args': robot_args[r][0] + robot_args[r][1]})
-                name = f'robots_{group[0]}-{group[-1]}'
-                path = self.run_dir / f'{name}.yaml'
-                atomic.write_text(path, yaml.safe_dump(spec))
-                children.append(Child(f'{name}/container',
-                                      [py, '-m', 'viscover_ros.nodes.container', str(path)],
-                                      logs / f'{name}.log', finishes=True, robots=group))
-        self.children = children
+            children.insert(0, self._child('recorder', stage=2))
+        if self.per_process == 1:
+            for r in range(self.n):
+                children.append(self._child('diffdrive_sim', r, robots=(r,)))
+                children.append(self._child('explorer', r, finishes=True, robots=(r,),
+                                            stage=0))
+            return children
+        for first in range(0, self.n, self.per_process):
+            group = tuple(range(first, min(first + self.per_process, self.n)))
+            spec = [{'kind': kind, 'args': self.ros_args(kind, r)}
+                    for r in group for kind in ('diffdrive_sim', 'explorer')]
+            name = f'robots_{group[0]}-{group[-1]}'
+            path = self.run_dir / f'{name}.yaml'
+            atomic.write_text(path, yaml.safe_dump(spec))
+            children.append(Child(f'{name}/container',
+                                  [sys.executable, '-m', 'viscover_ros.nodes.container',
+                                   str(path)], self.run_dir / 'logs' / f'{name}.log',
+                                  finishes=True, robots=group, stage=0))
         return children
+
+    def ros2_run_lines(self):
+        """Return the graph as `ros2 run` commands, one per node process (prepare() first)."""
+        lines = [f'# viscover graph: {self.n} robots, {self.params["strategy"]}, seed '
+                 f'{self.params["seed"]}; run folder {self.run_dir}',
+                 '# each line in its own shell, after sourcing ROS 2 and the workspace '
+                 '(install/setup.bash, or setup.sh),',
+                 '# all with the same ROS_DOMAIN_ID; the explorers last, once the others are up']
+        kinds = [('recorder', None)] if self.record else []
+        kinds += [('coverage_controller', None), ('camera_sim', None)]
+        kinds += [('diffdrive_sim', r) for r in range(self.n)]
+        kinds += [('explorer', r) for r in range(self.n)]
+        for node, robot in kinds:
+            lines.append(shlex.join(['ros2', 'run', PACKAGE, node] + self.ros_args(node, robot)))
+        return lines
 
     def start(self, which=None):
         """Start the children selected by ``which`` (a predicate on Child; None: all)."""
@@ -294,48 +343,102 @@ class Launcher:
         try:
             watcher = GraphWatcher(self.n)
             self.print_commands()
-            # the explorers start last: by then the controller, the camera, the simulators and
-            # the recorder are all up and subscribed, so no goal or view is lost
-            self.start(lambda c: not c.finishes or self.per_process > 1)
-            t0 = time.monotonic()
-            def abort():
-                return any(self.failed(c) for c in self.children)
-
-            missing = watcher.wait_graph(self.startup_timeout, self.record, abort)
-            if not missing and self.record:
-                missing = watcher.wait_recorder([t for t, _ in recorded_topics(self.n)],
-                                                self.startup_timeout, abort)
-            if missing:
-                result.status = 1
-                result.message = ('graph not up after '
-                                  f'{self.startup_timeout:.0f} s: missing {", ".join(missing)}'
-                                  if not abort() else 'a node crashed at start')
-            else:
-                self.start()
-                self.echo(f'graph up in {time.monotonic() - t0:.1f} s: controller, camera, '
-                          f'{self.n} robots{", recorder" if self.record else ""}')
-                while self.finishers_running():
-                    if not self._watch(result):
-                        break
-                    if self.duration is not None and time.monotonic() - t0 > self.duration:
-                        result.timed_out = True
-                        self.echo(f'duration of {self.duration:.0f} s reached')
-                        break
-                    watcher.spin(0.2)
-                self._watch(result)
-                for c in self.finishers_running():
-                    self._stop(c)
-                done = [r for c in self.children if c.finishes and not self.failed(c)
-                        for r in c.robots]
-                watcher.wait_fused(FUSE_TIMEOUT, done)
+            if self._bring_up(watcher, result):
+                reason = self._run_loop(watcher, result)
+                self._wind_down(watcher, result, reason)
         except KeyboardInterrupt:
             result.message = 'interrupted'
             result.status = 130
+            try:  # a second Ctrl-C skips the orderly stop
+                self._wind_down(watcher, result, 'interrupted (Ctrl-C)')
+            except KeyboardInterrupt:
+                pass
         finally:
             self.stop_all()
             if watcher is not None:
                 watcher.destroy_node()
             rclpy.try_shutdown()
+        self._conclude(result)
+        return result
+
+    def _bring_up(self, watcher, result):
+        """Start the graph, the explorers last; return False (and say why) if it is not up."""
+        # the explorers start last: by then the controller, the camera, the simulators and
+        # the recorder are all up and subscribed, so no goal or view is lost
+        self.start(lambda c: not c.finishes or self.per_process > 1)
+        t0 = time.monotonic()
+
+        def abort():
+            return any(self.failed(c) for c in self.children)
+
+        missing = watcher.wait_graph(self.startup_timeout, self.record, abort)
+        if not missing and self.record:
+            missing = watcher.wait_recorder([t for t, _ in recorded_topics(self.n)],
+                                            self.startup_timeout, abort)
+        if missing:
+            result.status = 1
+            result.message = ('graph not up after '
+                              f'{self.startup_timeout:.0f} s: missing {", ".join(missing)}'
+                              if not abort() else 'a node crashed at start')
+            return False
+        self.start()
+        self.t0 = time.monotonic()  # --duration counts from here: the graph is up
+        self.echo(f'graph up in {self.t0 - t0:.1f} s: controller, camera, {self.n} robots'
+                  f'{", recorder" if self.record else ""}')
+        return True
+
+    def _run_loop(self, watcher, result):
+        """Run until every explorer has stopped or the duration is over; return why the
+        explorers still running are to stop (None when none is)."""
+        while self.finishers_running():
+            if not self._watch(result):
+                return 'the run was aborted'
+            if self.duration is not None and time.monotonic() - self.t0 > self.duration:
+                result.timed_out = True
+                self.echo(f'duration of {self.duration:g} s reached')
+                return f'duration {self.duration:g} s reached'
+            watcher.spin(0.2)
+        return None
+
+    def _wind_down(self, watcher, result, reason):
+        """Stop the explorers still running (saying why), wait until the controller has every
+        last view and state, then stop the rest in order (the recorder last)."""
+        running = [r for c in self.finishers_running() for r in c.robots]
+        if running and watcher is not None and reason:
+            watcher.stop_explorers(running, reason, EXPLORER_STOP_TIMEOUT,
+                                   lambda: not self.finishers_running())
+        self._stop_stage(0)
+        self._watch(result)
+        done = [r for c in self.children if c.finishes and not self.failed(c)
+                for r in c.robots]
+        if watcher is not None:
+            watcher.wait_settled(FUSE_TIMEOUT, done)
+        self._stop_stage(1)
+        # the controller has written its final files: the results can be drawn while the
+        # recorder takes in the last stats and closes the bag
+        worker = self._start_on_final()
+        self._stop_stage(2)
+        if worker is not None:
+            worker.join()
+
+    def _start_on_final(self):
+        """Run on_final(run_dir) in a thread (None without one)."""
+        if self.on_final is None or not (self.run_dir / 'metrics.json').exists():
+            return None
+        import threading
+
+        def work():
+            try:
+                self.final_output = self.on_final(self.run_dir)
+            except Exception as exc:  # a figure must not turn a good run into a failed one
+                self.echo(f'after the run: {exc!r}')
+
+        worker = threading.Thread(target=work, name='on_final', daemon=True)
+        worker.start()
+        return worker
+
+    def _conclude(self, result):
+        """Repair the bag if needed, collect crashes and the final metrics."""
         self._check_bag(result)
         crashed = self.crashed()
         result.crashed = [f'{c.name} (exit {c.failures[0] if c.failures else c.returncode}, '
@@ -346,7 +449,6 @@ class Launcher:
         metrics = self.run_dir / 'metrics.json'
         if metrics.exists():
             result.metrics = json.loads(metrics.read_text())
-        return result
 
     def _check_bag(self, result):
         """After the run: a bag whose recorder did not close it is recovered and reported."""
@@ -371,27 +473,40 @@ class Launcher:
 
     # -------------------------------------------------------------- stopping
 
-    def _stop(self, child):
-        """Stop one child: SIGINT, then SIGTERM, then SIGKILL after timeouts."""
-        if child.proc is None or child.proc.poll() is not None:
-            return
-        child.stopped_by_us = True
+    def _stop_group(self, children):
+        """Stop children together: SIGINT, then SIGTERM, then SIGKILL after timeouts."""
+        live = [c for c in children if c.proc is not None and c.proc.poll() is None]
+        for c in live:
+            c.stopped_by_us = True
         for sig, timeout in ((signal.SIGINT, SIGINT_TIMEOUT), (signal.SIGTERM, SIGTERM_TIMEOUT)):
-            try:
-                child.proc.send_signal(sig)
-                child.proc.wait(timeout)
+            for c in live:
+                try:
+                    c.proc.send_signal(sig)
+                except ProcessLookupError:
+                    pass
+            deadline = time.monotonic() + timeout
+            for c in live:
+                try:
+                    c.proc.wait(max(deadline - time.monotonic(), 0.0))
+                except subprocess.TimeoutExpired:
+                    self.echo(f'{c.name} ignored {sig.name}')
+            live = [c for c in live if c.proc.poll() is None]
+            if not live:
                 return
-            except subprocess.TimeoutExpired:
-                self.echo(f'{child.name} ignored {sig.name}')
-            except ProcessLookupError:
-                return
-        child.killed = True
-        child.proc.kill()
-        child.proc.wait()
+        for c in live:
+            c.killed = True
+            c.proc.kill()
+            c.proc.wait()
+
+    def _stop(self, child):
+        """Stop one child (see _stop_group)."""
+        self._stop_group([child])
+
+    def _stop_stage(self, stage):
+        self._stop_group([c for c in self.children if c.stage == stage])
 
     def stop_all(self):
-        """Stop every child, robots first and the recorder last (so it sees everything)."""
-        order = sorted(self.children, key=lambda c: (c.name == 'recorder',
-                                                     c.name == 'coverage_controller'))
-        for c in order:
-            self._stop(c)
+        """Stop every child still running, stage by stage: explorers, simulators and camera,
+        the controller (its final metrics and stats), the recorder last (so it has them)."""
+        for stage in sorted({c.stage for c in self.children}):
+            self._stop_stage(stage)

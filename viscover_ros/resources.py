@@ -25,13 +25,21 @@ def package_root():
 
 
 def resolve_scene(name):
-    """Return the bundle folder for a path or a name under maps/ (cwd first, then the package)."""
+    """Return the bundle folder of a scene given as a folder or by name.
+
+    A folder that exists is used as it is. A name (``piazza``) is looked up in ``./maps/`` and
+    then in the package's ``maps/`` (the installed share), and so is a relative path that does
+    not exist from here (``maps/piazza``): the default params file then works from any folder.
+    """
     p = Path(name)
     if p.is_dir():
         return p
-    for base in (Path.cwd() / 'maps', package_root() / 'maps'):
-        if (base / name).is_dir():
-            return base / name
+    candidates = [Path.cwd() / 'maps' / p, package_root() / 'maps' / p]
+    if not p.is_absolute():
+        candidates.append(package_root() / p)
+    for folder in candidates:
+        if folder.is_dir():
+            return folder
     hint = ''
     if Path(name).name == 'piazza':
         hint = ' (make it with: viscover scene synth --out maps/piazza --seed 0)'

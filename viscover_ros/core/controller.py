@@ -29,6 +29,15 @@ class UnknownRobot(KeyError):
     """A request or observation names a robot the controller does not know."""
 
 
+class TeamFull(ValueError):
+    """A robot cannot join: the team already has max_robots robots."""
+
+
+# what reconfigure() may change in a running controller (the planner's weights and candidates,
+# the strategy, timeouts); the rest (scene, camera, seed, team layout) is fixed at start
+PLANNER_PARAMS = ('alpha', 'local_grid_cells', 'candidates', 'move_cost', 'rotation_cost')
+
+
 @dataclass
 class Reservation:
     """A goal handed to a robot: its cell, the voxels in view from it, and when it was given."""
@@ -62,26 +71,65 @@ class CoverageController:
         self.planner = Planner(scene, params)
         self.grid = scene.grid
         n = int(params['robots'] if robots is None else robots)
-        self.robot_ids = list(range(n))
+        self.robot_ids = []  # in the order they joined: 0..n-1, then any that join later
         self.team = CoverageMap(self.grid.n_voxels)
-        self.own = ({r: CoverageMap(self.grid.n_voxels) for r in self.robot_ids}
-                    if self.strategy == 'uncoordinated' else {})
-        self.records = {r: RobotRecord() for r in self.robot_ids}
+        # each robot's own map exists only when the run starts uncoordinated (it must hold
+        # every view of its robot from the first one on)
+        self.own_maps = self.strategy == 'uncoordinated'
+        self.own = {}
+        self.records = {}
         self.reservations = {}
         self.positions = {}  # robot -> its cell when last heard of (coordinated_plus)
-        self.rngs = {r: generator(params['seed'], STREAM_RANDOM, r) for r in self.robot_ids}
+        self.rngs = {}
+        for r in range(n):
+            self.add_robot(r)
         self.occluder = None
         if params['occlusion']:
             self.occluder = Occluder(self.grid, scene.point_voxels(),
                                      int(params['occlusion_min_points']))
+
+    def add_robot(self, robot, limit=None):
+        """Add ``robot`` (an id >= 0) to the team; return its RobotRecord.
+
+        limit: the most robots allowed (None: no limit); TeamFull when the team has that many.
+        A robot's random stream depends on its id only, so the team's order of arrival does not
+        change any robot's draws.
+        """
+        robot = int(robot)
+        if robot in self.records:
+            return self.records[robot]
+        if robot < 0:
+            raise UnknownRobot(f'robot id {robot} is negative')
+        if limit is not None and len(self.robot_ids) >= limit:
+            raise TeamFull(f'robot {robot} cannot join: the team has its {limit} robots '
+                           f'(max_robots)')
+        self.robot_ids.append(robot)
+        self.records[robot] = RobotRecord()
+        self.rngs[robot] = generator(self.params['seed'], STREAM_RANDOM, robot)
+        if self.own_maps:
+            self.own[robot] = CoverageMap(self.grid.n_voxels)
+        return self.records[robot]
 
     def record(self, robot):
         """Return the RobotRecord of ``robot``; raise UnknownRobot for an id not in the team."""
         try:
             return self.records[int(robot)]
         except (KeyError, ValueError, TypeError):
-            raise UnknownRobot(f'unknown robot id {robot!r} (the team is '
-                               f'{self.robot_ids[0]}..{self.robot_ids[-1]})') from None
+            team = ', '.join(map(str, sorted(self.robot_ids))) or 'empty'
+            raise UnknownRobot(f'unknown robot id {robot!r} (the team is {team})') from None
+
+    def reconfigure(self, changes):
+        """Apply parameter changes in a running controller (PLANNER_PARAMS, strategy, lim_cov,
+        reservation_timeout); raise ValueError for one it cannot apply now."""
+        strategy = changes.get('strategy', self.strategy)
+        if strategy == 'uncoordinated' and not self.own_maps:
+            raise ValueError('strategy uncoordinated needs each robot\'s own map from the first '
+                             'view: start the controller with it')
+        self.params.update(changes)
+        self.strategy = strategy
+        self.lim_cov = float(self.params['lim_cov'])
+        if any(k in changes for k in PLANNER_PARAMS):
+            self.planner = Planner(self.scene, self.params, nav=self.planner.nav)
 
     def observe(self, robot, pose, points, now=0.0):
         """Fuse the view of ``robot`` from pose (x, y, yaw): points (M, 3) [m]; return it.
@@ -135,12 +183,9 @@ class CoverageController:
         rec.requests += 1
         rec.last_seen = now
         rec.lost = False
-        excluded = set(rec.blacklist)
         if self.strategy == 'coordinated_plus':
-            # never send two robots to one cell: not where another is going, nor where it is
             self.positions[robot] = tuple(int(v) for v in self.grid.cell_of(np.asarray(pose[:2])))
-            excluded |= {res.cell for r, res in self.reservations.items() if r != robot}
-            excluded |= {cell for r, cell in self.positions.items() if r != robot}
+        excluded = self._excluded(robot)
         rng = self.rngs[robot] if self.strategy == 'random' else None
         decision = self.planner.decide(self.gain_for(robot, now), pose, tuple(excluded), rng)
         if decision is not None and self.strategy == 'coordinated_plus':
@@ -149,6 +194,21 @@ class CoverageController:
                 decision.cell, voxels_in_view(self.camera, self.grid, c,
                                               self.camera.axis(decision.goal[2])), now)
         return decision
+
+    def _excluded(self, robot):
+        """Return the cells never to send ``robot`` to: its blacklist and, coordinated_plus,
+        where another robot is going or stands (never two robots to one cell)."""
+        excluded = set(self.record(robot).blacklist)
+        if self.strategy == 'coordinated_plus':
+            excluded |= {res.cell for r, res in self.reservations.items() if r != robot}
+            excluded |= {cell for r, cell in self.positions.items() if r != robot}
+        return excluded
+
+    def heat_map(self, robot, pose, now=0.0):
+        """Return (cells (K, 2), utility (K,)): each candidate cell's best utility for ``robot``
+        at pose (x, y, yaw), as its decision weighs them (the heat map of a decision)."""
+        return self.planner.utility_field(self.gain_for(robot, now), pose,
+                                          tuple(self._excluded(robot)))
 
     def blacklist(self, robot, cell):
         """Never send ``robot`` to ``cell`` again (its goal there was unreachable or stuck)."""

@@ -1,9 +1,13 @@
-"""The one parameter schema of viscover: names, defaults, units, ranges and where they live.
+"""The one parameter schema of viscover: names, defaults, units, ranges and who reads them.
 
-Every parameter is declared here once. The YAML file under ``config/`` is keyed by ROS node name
-then ``ros__parameters`` (``/**`` holds what several nodes share), the ROS nodes declare their
-parameters from this table, the headless runner reads the same file, and the README's parameter
-table is generated from it (a test keeps the three in step).
+Every parameter is declared here once. The params file under ``config/`` holds them all in one
+``/**`` section (names are unique across nodes): rcl ranks a node-specific section above a
+command-line ``-p name:=value`` (which is ``/**`` too), so a flat file is what lets ``-p``
+override it for every node. Each ROS node declares only its own parameters (its section and
+the shared ones) and ignores those of the other nodes; the headless runner reads the same file;
+the README's parameter table is generated from this table (a test keeps the three in step).
+``live`` parameters may change in a running node through its parameter services; the others
+are read-only there (scene, voxel size, team layout, frames, ...).
 """
 
 from dataclasses import dataclass
@@ -20,14 +24,17 @@ CAMERA = 'camera_sim'
 DIFFDRIVE = 'diffdrive_sim'
 EXPLORER = 'explorer'
 RECORDER = 'recorder'
+ADAPTER = 'observation_adapter'
 LAUNCHER = 'launcher'
 SCENE_BUILD = 'scene_build'
-SECTIONS = (SHARED, CONTROLLER, CAMERA, DIFFDRIVE, EXPLORER, RECORDER, LAUNCHER, SCENE_BUILD)
-NODE_SECTIONS = (CONTROLLER, CAMERA, DIFFDRIVE, EXPLORER, RECORDER)  # the ROS nodes
+SECTIONS = (SHARED, CONTROLLER, CAMERA, DIFFDRIVE, EXPLORER, RECORDER, ADAPTER, LAUNCHER,
+            SCENE_BUILD)
+NODE_SECTIONS = (CONTROLLER, CAMERA, DIFFDRIVE, EXPLORER, RECORDER, ADAPTER)  # the ROS nodes
 
 
 def section_key(section):
-    """Return the params-file key of a section: nodes match in any namespace ('/**/name')."""
+    """Return the key of a section in the old per-node layout: nodes match in any namespace
+    ('/**/name'), the others by their name (still read by load_yaml, no longer written)."""
     return f'/**/{section}' if section in NODE_SECTIONS else section
 
 
@@ -53,6 +60,7 @@ class Param:
     lo_open: bool = False
     hi_open: bool = False
     choices: tuple | None = None
+    live: bool = False  # may change in a running node (else read-only there)
 
     @property
     def kind(self):
@@ -119,7 +127,8 @@ def _fmt(x):
 
 PARAMS = (
     # --- shared by every node: the camera, the scene, the team ---
-    Param('scene', SHARED, 'maps/piazza', 'scene bundle folder (see README, Scene bundle)'),
+    Param('scene', SHARED, 'piazza', 'scene bundle: a folder, or a name looked up in ./maps/ '
+          'and then in the installed share/viscover_ros/maps/'),
     Param('robots', SHARED, 2, 'number of robots in the team (ids 0..robots-1)', 'robots', 1, 256),
     Param('robot_id', SHARED, 0, 'id of the robot a per-robot node serves (diffdrive_sim, '
           'explorer)', '', 0, 255),
@@ -136,94 +145,132 @@ PARAMS = (
     Param('occlusion_min_points', SHARED, 2,
           'scene points a voxel must hold to block the view when occlusion is on', 'points', 1),
     Param('map_frame', SHARED, 'map', 'frame id of the map (world) frame'),
+    Param('frame_prefix', SHARED, '',
+          'prefix of a robot\'s own frames (empty: from the namespace, /robot_0 gives robot_0/)'),
+    Param('odom_frame', SHARED, 'odom',
+          'frame id of a robot\'s odometry frame (after the prefix)'),
+    Param('base_frame', SHARED, 'base_link', 'frame id of a robot\'s body (after the prefix)'),
+    Param('camera_frame', SHARED, 'camera_link',
+          'frame id of the camera body, x forward (REP 103; after the prefix)'),
+    Param('optical_frame', SHARED, 'camera_optical_frame',
+          'frame id of the camera optical frame, z forward, x right, y down (after the prefix)'),
     Param('max_travel', SHARED, 100.0, 'battery: distance each robot may travel', 'm', 0.0,
           lo_open=True),
+    Param('max_robots', SHARED, 64,
+          'most robots the controller and the camera serve at once: robots beyond the initial '
+          'team join on their first request or view up to this many', 'robots', 1, 256,
+          live=True),
     # --- the central coverage controller (planner) ---
-    Param('strategy', CONTROLLER, 'coordinated', 'goal selection strategy', '',
-          choices=STRATEGIES),
+    Param('strategy', CONTROLLER, 'coordinated', 'goal selection strategy (a running controller '
+          'switches to uncoordinated only if it started so)', '', choices=STRATEGIES, live=True),
     Param('alpha', CONTROLLER, 15.0,
           'reward weight of the utility alpha * rew - moveCost (eq. 14)',
-          '1/m', 0.0),
+          '1/m', 0.0, live=True),
     Param('lim_cov', CONTROLLER, 0.5, 'expected coverage of a new observation, LimCov (eq. 11)',
-          '', 0.0, 1.0, lo_open=True),
+          '', 0.0, 1.0, lo_open=True, live=True),
     Param('local_grid_cells', CONTROLLER, 21,
-          'side of the square local grid of candidate cells (odd)', 'cells', 1, 100001),
+          'side of the square local grid of candidate cells (odd)', 'cells', 1, 100001,
+          live=True),
     Param('candidates', CONTROLLER, 'local',
           'candidate cells: the paper\'s local grid, or every free cell of the map', '',
-          choices=('local', 'map')),
+          choices=('local', 'map'), live=True),
     Param('move_cost', CONTROLLER, 'straight',
           'travel part of moveCost: straight line (paper) or path length on the grid', '',
-          choices=('straight', 'path')),
+          choices=('straight', 'path'), live=True),
     Param('rotation_cost', CONTROLLER, 1.0,
-          'moveCost of a 180 degree turn (SPEC: 1 m, as the paper defines alpha)', 'm/pi', 0.0),
+          'moveCost of a 180 degree turn (SPEC: 1 m, as the paper defines alpha)', 'm/pi', 0.0,
+          live=True),
     Param('reservation_timeout', CONTROLLER, 120.0,
           'coordinated_plus: a reservation with no observation after this long is dropped',
-          's', 0.0, lo_open=True),
+          's', 0.0, lo_open=True, live=True),
     Param('robot_timeout', CONTROLLER, 30.0,
-          'a robot with no observation or request for this long is marked lost', 's', 0.0,
-          lo_open=True),
+          'a robot whose explorer is silent (no heartbeat, no request) for this long is marked '
+          'lost', 's', 0.0, lo_open=True, live=True),
     Param('stats_period', CONTROLLER, 1.0, 'period of /coverage/stats and /coverage/voxels', 's',
-          0.0, lo_open=True),
+          0.0, lo_open=True, live=True),
     Param('checkpoint', CONTROLLER, '',
           'fused-map checkpoint file, loaded at start when it exists (empty: none)'),
     Param('checkpoint_every', CONTROLLER, 1,
           'write the checkpoint after this many fused observations (and at shutdown)',
-          'observations', 1),
+          'observations', 1, live=True),
     Param('run_dir', CONTROLLER, '',
           'folder for metrics.json and observations.csv, rewritten after every fusion '
           '(empty: none)'),
     Param('observation_wait', CONTROLLER, 3.0,
           'a next_goal request waits this long for the robot\'s latest observation to be fused',
-          's', 0.0),
+          's', 0.0, live=True),
     # --- the camera simulator ---
-    Param('observe_on_arrival', CAMERA, True,
-          'observe when a robot reports that it reached its goal'),
+    Param('observe_on_arrival', CAMERA, False,
+          'also observe when a robot reports an arrival on nav_status (for goals not sent by '
+          'an explorer, which asks for its views itself)', live=True),
     Param('observation_history', CAMERA, 10,
           'observations kept for late or restarted subscribers (transient local depth)',
           'messages', 1, 1000),
+    Param('camera_output', CAMERA, 'observations',
+          'observations: publish Observation and serve robot_<i>/observe; features: publish '
+          'what each camera sees as robot_<i>/features (PointCloud2 in its optical frame) for '
+          'an observation_adapter, as a real camera would', '',
+          choices=('observations', 'features')),
+    Param('features_rate', CAMERA, 2.0, 'camera_output features: clouds per second per robot',
+          'Hz', 0.0, 100.0, lo_open=True, live=True),
     # --- the differential-drive simulator (one per robot) ---
     Param('start_x', DIFFDRIVE, 0.0, 'start position x in the map frame', 'm'),
     Param('start_y', DIFFDRIVE, 0.0, 'start position y in the map frame', 'm'),
     Param('start_yaw', DIFFDRIVE, 0.0, 'start heading in the map frame', 'rad'),
-    Param('max_linear_speed', DIFFDRIVE, 1.0, 'linear velocity limit', 'm/s', 0.0, lo_open=True),
-    Param('max_angular_speed', DIFFDRIVE, 1.0, 'angular velocity limit', 'rad/s', 0.0,
-          lo_open=True),
-    Param('max_linear_accel', DIFFDRIVE, 1.0, 'linear acceleration limit', 'm/s^2', 0.0,
-          lo_open=True),
-    Param('max_angular_accel', DIFFDRIVE, 2.0, 'angular acceleration limit', 'rad/s^2', 0.0,
-          lo_open=True),
+    Param('max_linear_speed', DIFFDRIVE, 1.0, 'linear velocity limit (from the next goal on)',
+          'm/s', 0.0, lo_open=True, live=True),
+    Param('max_angular_speed', DIFFDRIVE, 1.0, 'angular velocity limit (from the next goal on)',
+          'rad/s', 0.0, lo_open=True, live=True),
+    Param('max_linear_accel', DIFFDRIVE, 1.0, 'linear acceleration limit (from the next goal on)',
+          'm/s^2', 0.0, lo_open=True, live=True),
+    Param('max_angular_accel', DIFFDRIVE, 2.0,
+          'angular acceleration limit (from the next goal on)', 'rad/s^2', 0.0, lo_open=True,
+          live=True),
     Param('odom_alpha1', DIFFDRIVE, 0.05,
-          'odometry noise: rotation std per unit of rotation (Stage/amcl alpha1)', 'rad/rad', 0.0),
+          'odometry noise: rotation std per unit of rotation (Stage/amcl alpha1)', 'rad/rad', 0.0,
+          live=True),
     Param('odom_alpha2', DIFFDRIVE, 0.01,
-          'odometry noise: rotation std per metre of translation (alpha2)', 'rad/m', 0.0),
+          'odometry noise: rotation std per metre of translation (alpha2)', 'rad/m', 0.0,
+          live=True),
     Param('odom_alpha3', DIFFDRIVE, 0.05,
-          'odometry noise: translation std per metre of translation (alpha3)', 'm/m', 0.0),
+          'odometry noise: translation std per metre of translation (alpha3)', 'm/m', 0.0,
+          live=True),
     Param('odom_alpha4', DIFFDRIVE, 0.01,
-          'odometry noise: translation std per radian of rotation (alpha4)', 'm/rad', 0.0),
+          'odometry noise: translation std per radian of rotation (alpha4)', 'm/rad', 0.0,
+          live=True),
     Param('sim_rate', DIFFDRIVE, 1.0, 'simulation speed factor (2 = twice real time)', 'x', 0.0,
-          lo_open=True),
-    Param('update_rate', DIFFDRIVE, 20.0, 'kinematics and odometry publishing rate (wall clock)',
-          'Hz', 0.0, lo_open=True),
+          lo_open=True, live=True),
+    Param('update_rate', DIFFDRIVE, 20.0,
+          'kinematics, odometry and /tf publishing rate (wall clock)', 'Hz', 0.0, lo_open=True,
+          live=True),
     Param('fault_stall_goal', DIFFDRIVE, 0,
           'fault injection: the robot freezes (stays ACTIVE) on this goal number (0: never)',
-          'goal', 0),
+          'goal', 0, live=True),
     Param('fault_reject_goal', DIFFDRIVE, 0,
-          'fault injection: this goal number is rejected as unreachable (0: never)', 'goal', 0),
-    Param('odom_frame', DIFFDRIVE, 'odom', 'frame id of the odometry frame'),
-    Param('base_frame', DIFFDRIVE, 'base_link', 'frame id of the robot body'),
+          'fault injection: this goal number is rejected (navigate_to_pose answers not '
+          'accepted; 0: never)', 'goal', 0, live=True),
     # --- the explorer (one per robot): the paper's loop ---
-    Param('max_steps', EXPLORER, 200, 'safety limit on goals per robot', 'goals', 1),
+    Param('max_steps', EXPLORER, 200, 'safety limit on goals per robot', 'goals', 1, live=True),
     Param('stuck_timeout', EXPLORER, 60.0,
-          'a goal with no motion for this long (wall clock) is abandoned and blacklisted', 's',
-          0.0, lo_open=True),
+          'a goal with no motion for this long (wall clock) is cancelled and blacklisted', 's',
+          0.0, lo_open=True, live=True),
     Param('request_log', EXPLORER, '',
           'CSV of every next_goal call (time, latency, success), written at exit (empty: none)'),
     Param('request_timeout', EXPLORER, 15.0,
           'wait for one service answer before retrying (above observation_wait)', 's',
-          0.0, lo_open=True),
+          0.0, lo_open=True, live=True),
+    Param('heartbeat_period', EXPLORER, 1.0,
+          'explorer_state is repeated this often: the controller\'s sign that the explorer '
+          'lives', 's', 0.0, lo_open=True, live=True),
     # --- the recorder (rosbag2 folder, MCAP storage) ---
     Param('bag_path', RECORDER, '', 'rosbag2 folder to write (must not exist)'),
-    Param('record_topics', RECORDER, '', 'comma-separated topics to record (absolute names)'),
+    Param('record_topics', RECORDER, '',
+          'comma-separated topic names to record (absolute, e.g. /map,/tf); a name may carry '
+          'its type as /map=nav_msgs/msg/OccupancyGrid, else the type is discovered'),
+    # --- the observation adapter (one per real robot): features + TF -> Observation ---
+    Param('observe_timeout', ADAPTER, 2.0,
+          'observe waits this long for a features cloud taken after the request, and its '
+          'transform', 's', 0.0, lo_open=True, live=True),
     # --- the launcher and the headless runner: the episode ---
     Param('start_area_radius', LAUNCHER, 10.0,
           'robots start at random free cells within this distance of the map origin', 'm', 0.0,
@@ -316,10 +363,12 @@ def parse_override(text):
 
 
 def load_yaml(path):
-    """Read a params file keyed by node name then ``ros__parameters``; return ``{name: value}``.
+    """Read a params file (``/**`` then ``ros__parameters``); return ``{name: value}``.
 
-    Sections that are not viscover's are refused, as are parameters in the wrong section, so that
-    a typo cannot silently leave a default in force.
+    ``/**`` may hold any parameter (the layout render_yaml writes). The older layout, one
+    section per node (``/**/explorer``, ``launcher``, ...), is read too. Sections that are not
+    viscover's are refused, as are unknown names and, in a node's section, another node's
+    parameters, so that a typo cannot silently leave a default in force.
     """
     path = Path(path)
     try:
@@ -342,7 +391,7 @@ def load_yaml(path):
             param = BY_NAME.get(name)
             if param is None:
                 raise ConfigError(f'{path}: unknown parameter {name!r} in {section!r}')
-            if param.section != section:
+            if section != SHARED and param.section != section:
                 raise ConfigError(f'{path}: parameter {name!r} belongs in section '
                                   f'{param.section!r}, not {section!r}')
             values[name] = value
@@ -366,45 +415,54 @@ def resolve(path=None, overrides=None):
 def to_yaml_document(values=None):
     """Return the params-file document (dict) for ``values`` (defaults when None)."""
     values = {**defaults(), **(values or {})}
-    doc = {}
-    for section in SECTIONS:
-        block = {p.name: values[p.name] for p in PARAMS if p.section == section}
-        if block:
-            doc[section_key(section)] = {'ros__parameters': block}
-    return doc
+    return {SHARED: {'ros__parameters': {p.name: values[p.name] for p in _ordered()}}}
+
+
+def _ordered():
+    return [p for section in SECTIONS for p in PARAMS if p.section == section]
+
+
+READERS = {SHARED: 'every node', LAUNCHER: 'the launcher and the headless runner',
+           SCENE_BUILD: 'viscover scene build / synth / fetch'}
 
 
 def render_yaml(values=None):
     """Return the params file as text, each value with its unit and range as a comment."""
     values = {**defaults(), **(values or {})}
-    lines = ['# viscover parameters: one block per ROS node (/** is shared by all nodes; /**/name',
-             '# matches the node in any namespace, e.g. /robot_0/explorer).',
-             '# Generated from viscover_ros/core/params.py; `viscover params --yaml` prints it.']
+    lines = ['# viscover parameters, all in one /** section: every node reads the ones it has and',
+             '# ignores the others, so that `--ros-args -p name:=value` (given after this file)',
+             '# overrides any of them for any node (rcl would rank a per-node section above -p).',
+             '# "live": may change in a running node (ros2 param set); the others are read-only.',
+             '# Generated from viscover_ros/core/params.py; `viscover params --format yaml` '
+             'prints it.',
+             f'{SHARED}:', '  ros__parameters:']
     for section in SECTIONS:
         block = [p for p in PARAMS if p.section == section]
         if not block:
             continue
-        lines.append(f'{section_key(section)}:')
-        lines.append('  ros__parameters:')
+        lines.append(f'    # --- {READERS.get(section, section)} ---')
         for p in block:
             value = yaml.safe_dump(values[p.name], default_flow_style=True).strip()
             if value.endswith('\n...'):
                 value = value[:-4].strip()
             value = value.removesuffix('...').strip()
             unit = f' [{p.unit}]' if p.unit else ''
-            lines.append(f'    {p.name}: {value}  # {p.description}{unit}; {p.range_text()}')
+            live = '; live' if p.live else ''
+            lines.append(f'    {p.name}: {value}  # {p.description}{unit}; {p.range_text()}'
+                         f'{live}')
     return '\n'.join(lines) + '\n'
 
 
 def markdown_table():
     """Return the README's parameter table (Markdown) generated from the schema."""
-    rows = ['| parameter | section | default | unit | allowed | meaning |',
-            '|---|---|---|---|---|---|']
+    rows = ['| parameter | read by | default | unit | allowed | live | meaning |',
+            '|---|---|---|---|---|---|---|']
     for p in PARAMS:
         default = repr(p.default) if isinstance(p.default, str) else (
             str(p.default).lower() if isinstance(p.default, bool) else _fmt_default(p.default))
-        rows.append(f'| `{p.name}` | `{p.section}` | {default} | {p.unit} | '
-                    f'{p.range_text()} | {p.description} |')
+        who = 'all nodes' if p.section == SHARED else f'`{p.section}`'
+        rows.append(f'| `{p.name}` | {who} | {default} | {p.unit} | '
+                    f'{p.range_text()} | {"yes" if p.live else ""} | {p.description} |')
     return '\n'.join(rows)
 
 

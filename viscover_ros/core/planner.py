@@ -157,3 +157,22 @@ class Planner:
         mc = float(cost[h, a, b])
         return Decision((float(x), float(y), float(wrap(HEADINGS[h]))), (ci, cj), int(h),
                         self.alpha * reward - mc, reward, mc, float(travel[a, b]), n_valid)
+
+    def utility_field(self, gain, pose, excluded=()):
+        """Return (cells (K, 2) int, utility (K,)) of the candidate cells for a robot at pose.
+
+        Each cell's utility is the best over the 8 headings (the heat map of a decision); the
+        cells are those decide() weighs (free, reachable, not excluded), in C order.
+        """
+        pose = np.asarray(pose, dtype=np.float64)
+        window = self.window(pose)
+        i0, j0, wx, wy = window
+        if wx == 0 or wy == 0:
+            return np.zeros((0, 2), dtype=np.int64), np.zeros(0)
+        valid = self.valid_cells(pose, window, excluded)
+        travel, rot = self.costs(pose, window)
+        rewards = self.engine.fields(gain, window)
+        util = np.where(valid[None], self.alpha * rewards - (travel[None] + rot[:, None, None]),
+                        -np.inf).max(axis=0)
+        a, b = np.nonzero(np.isfinite(util))
+        return np.column_stack([a + i0, b + j0]).astype(np.int64), util[a, b]

@@ -60,6 +60,27 @@ class Camera:
         return ((rel @ axis) > self.cos_half_fov * dist) & (dist > self.delta_min) \
             & (dist < self.delta_max)
 
+    def frustum(self, pose, sides=12):
+        """Return line segments (K, 2, 3) [m] drawing the view cone of robot pose (x, y, yaw).
+
+        The cone between delta_min and delta_max: ``sides`` rays from the near rim to the far
+        rim, and both rims as polygons of ``sides`` edges (RViz's LINE_LIST takes them as they
+        are). The cone is the visibility test's, so what is drawn is what is seen.
+        """
+        c, d = self.centre(pose), self.axis(float(pose[2]))
+        u = np.array([-d[1], d[0], 0.0])  # left of the axis, horizontal
+        w = np.cross(d, u)  # up
+        half = math.radians(self.fov_deg) / 2.0
+        a = np.linspace(0.0, 2.0 * np.pi, sides, endpoint=False)
+        rays = (math.cos(half) * d[None, :] + math.sin(half) * (
+            np.cos(a)[:, None] * u[None, :] + np.sin(a)[:, None] * w[None, :]))
+        near = c + self.delta_min * rays
+        far = c + self.delta_max * rays
+        nxt = np.roll(np.arange(sides), -1)
+        return np.concatenate([np.stack([near, far], axis=1),
+                               np.stack([near, near[nxt]], axis=1),
+                               np.stack([far, far[nxt]], axis=1)])
+
     def cone_bounds(self, centre, axis):
         """Return (lo, hi) (3,) of a box that holds the whole view cone from ``centre`` [m]."""
         lo, hi = self._cone_extent(axis)

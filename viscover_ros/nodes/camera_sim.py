@@ -1,43 +1,67 @@
 """camera_sim: the team's camera simulator (the paper's "ad-hoc procedures").
 
-For each robot i (ids 0..robots-1) it
-  subscribes  robot_<i>/nav_status   viscover_interfaces/NavStatus (the true pose, on arrival
-                                     and in the 1 s heartbeat; ground_truth at update_rate
-                                     would cost a team of 32 robots 640 messages a second)
-  serves      robot_<i>/observe      std_srvs/Trigger: observe now, from the latest true pose
-  publishes   robot_<i>/observations_sent std_msgs/UInt32 (transient local): how many so far
-and publishes observations            viscover_interfaces/Observation (reliable, transient local,
-                                      depth observation_history)
-whenever a robot arrives (a status with arrived set, once per goal; observe_on_arrival) or on
-request (refused until the coverage controller's subscription is matched, so that the first view
-of a robot is not published into the void). The visible features come from the core's visibility
-model (FoV cone, focus and resolution ranges, occlusion when enabled) applied to the scene from
-the robot's TRUE pose; the message carries that pose as camera_pose, as SPEC.md's
-observations.csv does.
+For each robot i (ids 0..robots-1 from the start, and any robot_<i>/nav_status that appears in
+the graph later, up to max_robots) it
+  subscribes  robot_<i>/nav_status   viscover_interfaces/NavStatus (the true pose and odometer,
+                                     on every change and in the 1 s heartbeat; ground_truth at
+                                     update_rate would cost a team of 32 robots 640 messages a
+                                     second)
+and, with camera_output observations (the default),
+  serves      robot_<i>/observe      viscover_interfaces/srv/Observe: take a view now, once the
+                                     robot is at rest, from its true pose; the answer gives the
+                                     step, the pose and the odometer of the view
+  publishes   observations           viscover_interfaces/Observation (reliable, transient local,
+                                     depth observation_history): header (stamp, map_frame),
+                                     robot_id, step, camera_pose, distance_m, turning_rad, points
+                                     (x, y, z float32 in map_frame, index int32 into the scene)
+              robot_<i>/observations_sent std_msgs/UInt32 (transient local): how many so far
+or, with camera_output features, what a real camera and feature tracker would give an
+observation_adapter instead:
+  publishes   robot_<i>/features     sensor_msgs/PointCloud2 (x, y, z float32) of the features in
+                                     view, in robot_<i>/camera_optical_frame, features_rate a
+                                     second, stamped with the /tf time of the pose they were
+                                     seen from
+  subscribes  /tf, /tf_static        tf2_msgs/TFMessage (that pose: map -> optical frame)
+A view is refused until the coverage controller's subscription is matched (so that the first
+view of a robot is not published into the void). The visible features come from the core's
+visibility model (FoV cone, focus and resolution ranges, occlusion when enabled) applied to the
+scene from the robot's TRUE pose; the message carries that pose as camera_pose, as SPEC.md's
+observations.csv does. observe_on_arrival also takes a view on every arrival nav_status reports
+(for goals that no explorer sent).
 """
 
+import re
 import threading
 
 import numpy as np
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
 from std_msgs.msg import UInt32
-from std_srvs.srv import Trigger
 
+from tf2_msgs.msg import TFMessage
 from viscover_interfaces.msg import NavStatus, Observation
+from viscover_interfaces.srv import Observe
 
 from viscover_ros import convert
 from viscover_ros.resources import resolve_scene
+from viscover_ros.core import transforms as T
 from viscover_ros.core.scene import Scene
 from viscover_ros.core.visibility import Camera, Occluder, PointVisibility
 from viscover_ros.nodes.common import (declare_parameters, LATCHED, matched_all,
-                                       observations_qos, spin_node, STATUS)
+                                       observations_qos, RELIABLE, spin_node, STATUS, TF,
+                                       TF_STATIC_SUB, Waiter)
+
+REST_TIMEOUT = 3.0  # [s] observe waits this long for a driving robot to come to rest
+DISCOVERY_PERIOD = 1.0  # [s] between two looks for robots that joined
+_STATUS_TOPIC = re.compile(r'robot_(\d+)/nav_status$')
+
 
 class RobotView:
     """What the camera knows of one robot."""
 
     def __init__(self):
         self.pose = None  # latest true pose (x, y, yaw)
+        self.status = None  # latest NavStatus.status
         self.distance = 0.0
         self.turning = 0.0
         self.step = 0
@@ -49,7 +73,7 @@ class CameraSimNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('camera_sim', **kwargs)
-        self.params = p = declare_parameters(self, 'camera_sim')
+        self.params = p = declare_parameters(self, 'camera_sim', apply=self.apply_parameters)
         self.frame = p['map_frame']
         scene = Scene.load(resolve_scene(p['scene']))
         self.points = scene.points
@@ -58,24 +82,81 @@ class CameraSimNode(Node):
         if p['occlusion']:
             occluder = Occluder(scene.grid, scene.point_voxels(), p['occlusion_min_points'])
         self.vis = PointVisibility(scene.points, camera, occluder)
+        self.features = p['camera_output'] == 'features'
         self.lock = threading.Lock()
-        self.robots = {r: RobotView() for r in range(p['robots'])}
-        self.pub = self.create_publisher(Observation, 'observations',
-                                         observations_qos(p['observation_history']))
-        group = MutuallyExclusiveCallbackGroup()  # one observation at a time, in order
+        self.waiter = Waiter()
+        self.robots = {}
         self.count_pubs = {}
-        for r in self.robots:
-            ns = f'robot_{r}'
-            self.count_pubs[r] = self.create_publisher(UInt32, f'{ns}/observations_sent', LATCHED)
-            self.create_subscription(NavStatus, f'{ns}/nav_status',
-                                     lambda msg, r=r: self.status_callback(r, msg), STATUS,
-                                     callback_group=group)
-            self.create_service(Trigger, f'{ns}/observe',
-                                lambda req, resp, r=r: self.observe_callback(r, req, resp),
-                                callback_group=group)
+        self.feature_pubs = {}
+        self.pub = None
+        if not self.features:
+            self.pub = self.create_publisher(Observation, 'observations',
+                                             observations_qos(p['observation_history']))
+        self.status_group = ReentrantCallbackGroup()
+        self.view_group = MutuallyExclusiveCallbackGroup()  # one view at a time, in order
+        self.tree = T.TransformTree()
+        if self.features:
+            self.create_subscription(TFMessage, '/tf', lambda m: self.tf_callback(m, False), TF,
+                                     callback_group=self.status_group)
+            self.create_subscription(TFMessage, '/tf_static', lambda m: self.tf_callback(m, True),
+                                     TF_STATIC_SUB, callback_group=self.status_group)
+            self.feature_timer = self.create_timer(1.0 / p['features_rate'],
+                                                   self.features_callback,
+                                                   callback_group=self.view_group)
+        for r in range(p['robots']):
+            self.add_robot(r)
+        self.create_timer(DISCOVERY_PERIOD, self.discovery_callback,
+                          callback_group=self.status_group)
+
+    def apply_parameters(self, changed):
+        if 'features_rate' in changed and self.features:
+            self.feature_timer.cancel()
+            self.destroy_timer(self.feature_timer)
+            self.feature_timer = self.create_timer(1.0 / changed['features_rate'],
+                                                   self.features_callback,
+                                                   callback_group=self.view_group)
+
+    # ---------------------------------------------------------------- the team
+
+    def add_robot(self, robot):
+        """Serve robot ``robot`` (its nav_status, and its observe service or features)."""
+        with self.lock:
+            if robot in self.robots or len(self.robots) >= self.params['max_robots']:
+                return
+            self.robots[robot] = RobotView()
+        ns = f'robot_{robot}'
+        self.create_subscription(NavStatus, f'{ns}/nav_status',
+                                 lambda msg, r=robot: self.status_callback(r, msg), STATUS,
+                                 callback_group=self.status_group)
+        if self.features:
+            self.feature_pubs[robot] = self.create_publisher(convert.PointCloud2,
+                                                             f'{ns}/features', RELIABLE)
+            return
+        self.count_pubs[robot] = self.create_publisher(UInt32, f'{ns}/observations_sent',
+                                                       LATCHED)
+        self.create_service(Observe, f'{ns}/observe',
+                            lambda req, resp, r=robot: self.observe_callback(r, req, resp),
+                            callback_group=self.view_group)
+        if robot >= self.params['robots']:
+            self.get_logger().info(f'robot {robot} joined')
+
+    def discovery_callback(self):
+        """Serve the robots whose nav_status appeared in the graph (robots that join)."""
+        ns = self.get_namespace().rstrip('/') + '/'
+        for name, _ in self.get_topic_names_and_types():
+            m = _STATUS_TOPIC.match(name[len(ns):]) if name.startswith(ns) else None
+            if m is not None and int(m.group(1)) not in self.robots:
+                if len(self.robots) >= self.params['max_robots']:
+                    self.get_logger().warning(
+                        f'robot {m.group(1)} not served: max_robots ({self.params["max_robots"]})'
+                        f' reached', throttle_duration_sec=10.0)
+                    continue
+                self.add_robot(int(m.group(1)))
+
+    # ---------------------------------------------------------------- status and views
 
     def status_callback(self, robot, msg):
-        """Observe when ``robot`` arrives somewhere (once per goal)."""
+        """Keep the robot's true pose; observe on an arrival when observe_on_arrival is set."""
         try:
             pose = convert.planar_pose(msg.pose)
         except convert.MessageError as exc:
@@ -84,17 +165,21 @@ class CameraSimNode(Node):
         view = self.robots[robot]
         with self.lock:
             view.pose = pose
+            view.status = msg.status
             view.distance = msg.distance_m
             view.turning = msg.turning_rad
             arrived = msg.arrived and msg.goal_seq != view.last_goal
             if arrived:
                 view.last_goal = msg.goal_seq
-        if arrived and self.params['observe_on_arrival']:
+        self.waiter.notify()
+        if arrived and self.params['observe_on_arrival'] and not self.features \
+                and self.controller_listening():
             self.observe(robot)
 
     def observe_callback(self, robot, request, response):
-        """Trigger: observe from the latest true pose; the message says which step it was."""
-        if self.robots[robot].pose is None:
+        """Observe: a view from the robot's true pose once it is at rest."""
+        view = self.robots[robot]
+        if view.pose is None:
             response.success = False
             response.message = f'robot {robot}: no pose received yet'
             return response
@@ -102,9 +187,19 @@ class CameraSimNode(Node):
             response.success = False
             response.message = 'the coverage controller is not subscribed to observations yet'
             return response
-        step, n = self.observe(robot)
+        # the explorer asks right after its navigation ended; the simulator's last status
+        # (sent before the result) may still be on its way: wait for the robot at rest
+        if not self.waiter.wait_for(lambda: view.status != NavStatus.ACTIVE, REST_TIMEOUT):
+            self.get_logger().warning(f'robot {robot}: observed while still driving')
+        step, n, pose, distance, turning, stamp = self.observe(robot)
         response.success = True
         response.message = f'step {step}: {n} points'
+        response.step = step
+        response.observations_sent = step + 1
+        response.camera_pose = convert.pose_stamped(*pose, self.frame, stamp)
+        response.distance_m = float(distance)
+        response.turning_rad = float(turning)
+        response.points = n
         return response
 
     def controller_listening(self):
@@ -113,7 +208,10 @@ class CameraSimNode(Node):
         return matched_all(self, self.pub, 'coverage_controller')
 
     def observe(self, robot):
-        """Publish the Observation of ``robot`` from its latest true pose; return (step, n)."""
+        """Publish the Observation of ``robot`` from its latest true pose.
+
+        Returns (step, points, pose (x, y, yaw), distance [m], turning [rad], stamp).
+        """
         with self.lock:
             view = self.robots[robot]
             pose = view.pose
@@ -132,12 +230,43 @@ class CameraSimNode(Node):
         msg.points = convert.points_cloud(self.points[idx], idx, self.frame, msg.header.stamp)
         self.pub.publish(msg)
         self.count_pubs[robot].publish(UInt32(data=step + 1))
-        return step, len(idx)
+        return step, len(idx), pose, distance, turning, msg.header.stamp
+
+    # ---------------------------------------------------------------- features mode
+
+    def tf_callback(self, msg, static):
+        try:
+            edges = convert.transform_edges(msg)
+        except convert.MessageError as exc:
+            self.get_logger().warning(f'/tf ignored: {exc}', throttle_duration_sec=5.0)
+            return
+        with self.lock:
+            for parent, child, stamp, t in edges:
+                self.tree.set(parent, child, stamp, t, static)
+
+    def features_callback(self):
+        """Publish each robot's features in its optical frame, from the pose /tf gives."""
+        p = self.params
+        for robot in list(self.robots):
+            prefix = f'robot_{robot}/'
+            optical, base = prefix + p['optical_frame'], prefix + p['base_frame']
+            try:
+                with self.lock:
+                    stamp = self.tree.newest(self.frame, optical)
+                    t_map_optical = self.tree.lookup(self.frame, optical, stamp)
+                    pose = T.planar_pose(self.tree.lookup(self.frame, base, stamp))
+            except T.TransformError:
+                continue  # this robot's frames are not up yet
+            idx = self.vis.visible(np.asarray(pose))
+            xyz = T.apply(T.inverse(t_map_optical), self.points[idx])
+            ns = stamp if stamp is not None else self.get_clock().now().nanoseconds
+            cloud = convert.xyz_cloud(xyz, optical, convert.time_msg(ns))
+            self.feature_pubs[robot].publish(cloud)
 
 
 def main(args=None):
     """Run the camera_sim node."""
-    return spin_node(CameraSimNode, args, threads=2)
+    return spin_node(CameraSimNode, args, threads=3)
 
 
 if __name__ == '__main__':

@@ -1,18 +1,46 @@
-"""What every viscover node shares: parameters declared from the schema, QoS, and main()."""
+"""What every viscover node shares: parameters declared from the schema, QoS, and main().
 
+Parameters: each node declares its own (its section of the schema and the shared ones) with a
+descriptor that gives the description, unit, range (floating_point_range / integer_range) and
+read_only for those that cannot change in a running node. Values from the params file or the
+command line are checked against the schema at start (a bad one stops the node with one line,
+exit 2); the parameters of the other nodes, which the one flat params file carries too, are
+ignored, and a name the schema does not have is refused. Live changes through the parameter
+services are checked the same way (type, range, choices, cross-parameter rules, and what the
+node itself can apply) and refused with the reason, or applied through the node's
+``apply_parameters(changed)``.
+
+Stopping: SIGINT or SIGTERM asks every node to stop (``request_stop(reason)``), waits a moment
+for the nodes that must finish something (an explorer cancels its goal and says why it
+stopped), lets every node close (the controller writes its final metrics and publishes its
+final stats, the recorder drains and closes its bag), then shuts down. A second signal stops at
+once.
+"""
+
+import math
+import signal
 import sys
 import threading
+import time
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
 from rclpy.executors import (ExternalShutdownException, MultiThreadedExecutor,
                              SingleThreadedExecutor)
+from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
+from rclpy.signals import SignalHandlerOptions
 
 from viscover_ros.core import params as P
-from viscover_ros.core.errors import ViscoverError
+from viscover_ros.core.errors import ConfigError, ViscoverError
 
 EXIT_CONFIG = 2  # a node refused its parameters
+STOP_GRACE = 8.0  # [s] after a stop request, for nodes with a ``done`` future to finish
+SETTLE = 0.1  # [s] of spinning after a stop request, for what it set off (a goal's result)
+DRAIN_QUIET = 0.15  # [s] a draining node (the recorder) with nothing new for this long is done
+DRAIN_MAX = 2.0  # [s] at most this long draining
+INT64_MIN, INT64_MAX = -2**63, 2**63 - 1
 
 LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                      reliability=ReliabilityPolicy.RELIABLE,
@@ -29,6 +57,19 @@ OBSERVATIONS = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,
                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
+# tf2's QoS: /tf as the dynamic broadcaster (reliable, volatile, depth 100), /tf_static as the
+# static one (reliable, transient local, depth 1: late subscribers get the mounting at once)
+TF = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,
+                reliability=ReliabilityPolicy.RELIABLE)
+TF_STATIC = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# subscribers of /tf_static must keep one message per publisher (one per robot)
+TF_STATIC_SUB = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,
+                           reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
 def observations_qos(depth):
     """Return the observations QoS with a history of ``depth`` messages (publisher side)."""
     return QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST,
@@ -36,33 +77,125 @@ def observations_qos(depth):
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-def declare_parameters(node, section):
-    """Declare every schema parameter of ``section`` (and /**); return {name: checked value}.
+def descriptor(p):
+    """Return the ParameterDescriptor of schema parameter ``p``: description with unit and
+    range, the range machine-readable, read_only unless it may change in a running node."""
+    unit = f' [{p.unit}]' if p.unit else ''
+    desc = ParameterDescriptor(description=f'{p.description}{unit}; {p.range_text()}',
+                               read_only=not p.live)
+    if p.choices:
+        desc.additional_constraints = 'one of: ' + ', '.join(p.choices)
+    elif p.lo is not None or p.hi is not None:
+        # ROS ranges are closed; an open end (fov_deg's 0 and 180) is refused by the schema
+        # check in the on-set callback, and said so here
+        if p.lo_open or p.hi_open:
+            desc.additional_constraints = f'range {p.range_text()} (open ends excluded)'
+        if p.kind is float:
+            desc.floating_point_range = [FloatingPointRange(
+                from_value=-math.inf if p.lo is None else float(p.lo),
+                to_value=math.inf if p.hi is None else float(p.hi), step=0.0)]
+        elif p.kind is int:
+            desc.integer_range = [IntegerRange(
+                from_value=INT64_MIN if p.lo is None else int(p.lo),
+                to_value=INT64_MAX if p.hi is None else int(p.hi), step=1)]
+    return desc
 
-    Each is declared once, with a description that gives its unit and allowed range. Values are
-    checked against the schema; a value of the wrong type or out of range, or a parameter the
-    node does not have, raises ConfigError naming it.
+
+class LiveParameters:
+    """A node's schema parameters: declared, checked at start, kept true on live changes.
+
+    ``values`` is the dict of current values the node reads. ``check(changed, merged)`` (the
+    node's, optional) raises ConfigError for a change the node cannot apply now; ``apply(changed)``
+    applies an accepted change.
     """
-    values = {}
-    for p in P.section_params(section):
-        unit = f' [{p.unit}]' if p.unit else ''
-        desc = ParameterDescriptor(description=f'{p.description}{unit}; {p.range_text()}',
-                                   dynamic_typing=True)
-        value = node.declare_parameter(p.name, p.default, desc).value
-        values[p.name] = p.check(value)
-    known = set(values) | {'use_sim_time'}
-    # rclpy keeps every --params-file / -p value for this node; refuse names it does not declare
-    # (a misspelt parameter would otherwise leave its default silently in force)
-    overrides = getattr(node, '_parameter_overrides', {})
-    unknown = sorted(set(overrides) - known)
-    if unknown:
-        others = [n for n in unknown if n in P.BY_NAME]
-        if others:
-            raise P.ConfigError(f'parameter {others[0]!r} is not a parameter of {section} '
-                                f'(it belongs to {P.BY_NAME[others[0]].section})')
-        raise P.ConfigError(f'unknown parameter {unknown[0]!r} for node {section}')
-    P.validate(values)
-    return values
+
+    def __init__(self, node, section, check=None, apply=None):
+        self.node = node
+        self.section = section
+        self.params = {p.name: p for p in P.section_params(section)}
+        self.check = check
+        self.apply = apply
+        self.lock = threading.Lock()
+        builtin = set(node._parameters)  # use_sim_time, start_type_description_service, ...
+        # rclpy keeps every --params-file / -p value for this node (the flat /** file gives it
+        # every node's parameters): check ours, ignore the other nodes', refuse unknown names
+        # (a misspelt parameter would otherwise leave its default silently in force)
+        overrides = dict(getattr(node, '_parameter_overrides', {}))
+        unknown = sorted(n for n in overrides if n not in P.BY_NAME and n not in builtin
+                         and not n.startswith('qos_overrides.'))
+        if unknown:
+            raise ConfigError(f'unknown parameter {unknown[0]!r} for node {section}')
+        self.values = {}
+        for name, p in self.params.items():
+            value = p.check(overrides[name].value) if name in overrides else p.default
+            node.declare_parameter(name, value, descriptor(p), ignore_override=True)
+            self.values[name] = value
+        P.validate(self.values)
+        node.add_pre_set_parameters_callback(self._coerce)
+        node.add_on_set_parameters_callback(self._validate)
+        node.add_post_set_parameters_callback(self._applied)
+
+    def _coerce(self, parameters):
+        """Turn an integer given for a float parameter into a float (``ros2 param set x 10``)."""
+        out = []
+        for param in parameters:
+            p = self.params.get(param.name)
+            if p is not None and p.kind is float and param.type_ == Parameter.Type.INTEGER:
+                param = Parameter(param.name, Parameter.Type.DOUBLE, float(param.value))
+            out.append(param)
+        return out
+
+    def _validate(self, parameters):
+        """Refuse, with the reason, a change the schema or the node does not allow."""
+        changed = {}
+        try:
+            for param in parameters:
+                p = self.params.get(param.name)
+                if p is None:
+                    continue
+                if not p.live:
+                    raise ConfigError(f'parameter {p.name} cannot change in a running node')
+                changed[p.name] = p.check(param.value)
+            with self.lock:
+                merged = {**self.values, **changed}
+            P.validate(merged)
+            if self.check is not None and changed:
+                self.check(changed, merged)
+        except ConfigError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _applied(self, parameters):
+        changed = {param.name: self.params[param.name].check(param.value)
+                   for param in parameters if param.name in self.params}
+        if not changed:
+            return
+        with self.lock:
+            self.values.update(changed)
+        self.node.get_logger().info('parameters changed: ' + ', '.join(
+            f'{k}={v!r}' for k, v in changed.items()))
+        if self.apply is not None:
+            try:
+                self.apply(changed)
+            except Exception as exc:  # a running node never dies on a parameter change
+                self.node.get_logger().error(f'applying {sorted(changed)} failed: {exc!r}')
+
+
+def declare_parameters(node, section, check=None, apply=None):
+    """Declare the schema parameters of ``section`` (and /**); return {name: value}, kept
+    current on live changes (see LiveParameters). A value of the wrong type or out of range,
+    or a name the schema does not have, raises ConfigError naming it."""
+    node.live_parameters = LiveParameters(node, section, check, apply)
+    return node.live_parameters.values
+
+
+def frame_prefix(node, configured):
+    """Return the prefix of a robot's frames: ``configured``, or the node's namespace without
+    its leading slash ('/robot_0' gives 'robot_0/', the root namespace gives '')."""
+    if configured:
+        return configured
+    ns = node.get_namespace().strip('/')
+    return f'{ns}/' if ns else ''
 
 
 def spin_node(factory, args=None, threads=None):
@@ -76,10 +209,34 @@ def spin_node(factory, args=None, threads=None):
     return spin_nodes([factory], args, threads)
 
 
+class StopSignal:
+    """SIGINT and SIGTERM as a stop request (the first) or an immediate stop (the second)."""
+
+    def __init__(self):
+        self.reason = None
+        self._old = {}
+
+    def install(self):
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._old[sig] = signal.signal(sig, self._handler)
+
+    def restore(self):
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+
+    def _handler(self, signum, frame):
+        if self.reason is not None:
+            raise KeyboardInterrupt
+        self.reason = f'interrupted ({signal.Signals(signum).name})'
+
+
 def spin_nodes(factories, args=None, threads=None):
     """Like spin_node for several nodes in one process (a container); ends when every node
-    with a ``done`` future has completed, or at shutdown."""
-    rclpy.init(args=args)
+    with a ``done`` future has completed, or at a stop signal (see the module docstring)."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = StopSignal()
+    if threading.current_thread() is threading.main_thread():
+        stop.install()
     nodes = []
     status = 0
     try:
@@ -91,13 +248,13 @@ def spin_nodes(factories, args=None, threads=None):
             executor.add_node(node)
         finishing = [n.done for n in nodes if getattr(n, 'done', None) is not None]
         try:
-            if finishing:
-                while rclpy.ok() and not all(f.done() for f in finishing):
-                    executor.spin_once(timeout_sec=0.2)
-            else:
-                executor.spin()
+            while rclpy.ok() and stop.reason is None and not (
+                    finishing and all(f.done() for f in finishing)):
+                executor.spin_once(timeout_sec=0.2)
+            if stop.reason is not None:
+                _stop_gracefully(executor, nodes, finishing, stop.reason)
         finally:
-            executor.shutdown()
+            _shutdown(executor)
     except ViscoverError as exc:
         name = getattr(factories[len(nodes)] if len(nodes) < len(factories) else factories[0],
                        '__name__', 'node')
@@ -109,10 +266,57 @@ def spin_nodes(factories, args=None, threads=None):
         for node in nodes:
             close = getattr(node, 'close', None)
             if close is not None:
-                close()
+                try:
+                    close()
+                except Exception as exc:  # close the others all the same
+                    print(f'{node.get_name()}: error while closing: {exc!r}', file=sys.stderr)
             node.destroy_node()
         rclpy.try_shutdown()
+        stop.restore()
     return status
+
+
+def _shutdown(executor):
+    """Shut the executor down once the callbacks it has handed to its threads are done.
+
+    rclpy 9.1.2's Executor.shutdown() sets its shut-down flag before it tests it, so it never
+    waits for the work a MultiThreadedExecutor has queued in its thread pool; a queued callback
+    that runs after the executor's guard condition is destroyed raises in its thread
+    ("exception never retrieved"). Draining the pool first avoids that.
+    """
+    pool = getattr(executor, '_executor', None)
+    if pool is not None:
+        for node in executor.get_nodes():
+            for timer in list(node.timers):
+                timer.cancel()
+        pool.shutdown(wait=True)
+    executor.shutdown()
+
+
+def _stop_gracefully(executor, nodes, finishing, reason):
+    """Ask every node to stop for ``reason``; spin while they finish and drain."""
+    for node in nodes:
+        request = getattr(node, 'request_stop', None)
+        if request is not None:
+            request(reason)
+    deadline = time.monotonic() + STOP_GRACE
+    settle = time.monotonic() + SETTLE
+    while rclpy.ok() and (time.monotonic() < settle or finishing and not all(
+            f.done() for f in finishing) and time.monotonic() < deadline):
+        executor.spin_once(timeout_sec=0.05)
+    # nodes that record what others publish take what has already arrived before closing
+    drains = [n for n in nodes if getattr(n, 'activity', None) is not None]
+    if not drains:
+        return
+    deadline = time.monotonic() + DRAIN_MAX
+    last, since = None, time.monotonic()
+    while time.monotonic() < deadline and rclpy.ok():
+        executor.spin_once(timeout_sec=0.05)
+        now_activity = tuple(n.activity() for n in drains)
+        if now_activity != last:
+            last, since = now_activity, time.monotonic()
+        elif time.monotonic() - since > DRAIN_QUIET:
+            return
 
 
 def matched_all(node, publisher, required_node=None):

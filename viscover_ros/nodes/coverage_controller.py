@@ -1,54 +1,70 @@
 """coverage_controller: the central controller of the paper (one for the team).
 
 Subscribes  observations             viscover_interfaces/Observation (reliable, transient local)
-            robot_<i>/nav_status     viscover_interfaces/NavStatus (liveness of each robot)
-            robot_<i>/explorer_state std_msgs/String (a robot that finished is not lost)
+            robot_<i>/explorer_state std_msgs/String (transient local): each explorer's state,
+                                     repeated as its heartbeat
 Serves      coverage/next_goal       viscover_interfaces/NextGoal
 Publishes   map                      nav_msgs/OccupancyGrid (reliable, transient local)
             scene/points             sensor_msgs/PointCloud2, the scene (transient local)
             coverage/voxels          sensor_msgs/PointCloud2, full voxels coloured by coverage
                                      (x, y, z, rgb, coverage, observations; transient local)
-            coverage/stats           viscover_interfaces/CoverageStats, every stats_period
+            coverage/stats           viscover_interfaces/CoverageStats, every stats_period, at
+                                     once when a robot stops or is lost, and a last time at
+                                     shutdown, after the last metrics.json (so the two agree)
+            coverage/markers         visualization_msgs/MarkerArray (transient local): each
+                                     robot's goal, camera frustum and name, and the last
+                                     decision's candidate utilities as a heat map
 All names are relative: a namespace or a remapping rewires them. Frames: everything in map_frame.
 
-Observations are checked (robot id, pose, cloud layout, finite values, points inside the scene,
-duplicates by (robot, step)) and a bad one is dropped with a counted warning; no callback raises.
-The fusion, the decisions and the metrics are those of viscover_ros.core.controller, exactly as in
-the headless runner. A robot that is silent for robot_timeout, or whose explorer leaves the graph
-before it has stopped, is marked lost: its reservation is released and the others go on. With a
-checkpoint file the whole state is saved after every checkpoint_every fusions and restored at
-start, so a killed controller comes back where it was.
+The team: robots 0..robots-1 from the start; a robot with another id joins on its first view
+or request, up to max_robots (a request beyond that is answered with success false and the
+reason, a view is dropped and counted). A robot is lost when its explorer is silent for
+robot_timeout (no heartbeat, no request) or leaves the graph without having said that it
+stopped; it is back when its explorer talks again. A robot that stops or is lost is released
+(its coordinated_plus reservation and position dropped). Observations are checked (robot id,
+pose, cloud layout, finite values, points inside the scene, duplicates by (robot, step)) and a
+bad one is dropped with a counted warning; no callback raises. The fusion, the decisions and
+the metrics are those of viscover_ros.core.controller, exactly as in the headless runner. With
+a checkpoint file the whole state (the lost and stopped robots too) is saved after every
+checkpoint_every fusions and at every change of a robot's state, and restored at start, so a
+killed controller comes back where it was. Live parameter changes (alpha, strategy, timeouts,
+...) take effect at the next decision.
 """
 
 import math
+from pathlib import Path
 import threading
 import time
 
 import numpy as np
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.task import Future
 from std_msgs.msg import String
+from visualization_msgs.msg import MarkerArray
 
-from viscover_interfaces.msg import CoverageStats, NavStatus, Observation, RobotStats
+from viscover_interfaces.msg import CoverageStats, Observation, RobotStats
 from viscover_interfaces.srv import NextGoal
 
 from viscover_ros import checkpoint, convert
 from viscover_ros.resources import resolve_scene
 from viscover_ros.core import atomic
-from viscover_ros.core.controller import CoverageController, UnknownRobot
+from viscover_ros.core.controller import CoverageController, TeamFull, UnknownRobot
+from viscover_ros.core.errors import ConfigError
 from viscover_ros.core.metrics import team_metrics
 from viscover_ros.core.motion import wrap
 from viscover_ros.core.planner import nearest_heading
 from viscover_ros.core.scene import Scene
 from viscover_ros.nodes.common import (declare_parameters, LATCHED, OBSERVATIONS, RELIABLE,
-                                       spin_node, STATUS)
+                                       spin_node)
 from viscover_ros.runio import csv_text, DECISIONS_HEADER, OBSERVATIONS_HEADER
 
 POINT_MATCH_TOLERANCE = 1e-3  # [m] an indexed point must match the scene point (float32 cloud)
 FUTURE_STAMP_TOLERANCE = 60.0  # [s] observations stamped further ahead are refused
 WARN_PERIOD = 1.0  # [s] between two warnings of the same kind
 LIVENESS_PERIOD = 1.0  # [s] between two checks for lost robots
+FINAL_ACK_TIMEOUT = 3.0  # [s] the last stats wait this long for every subscriber to have them
 
 
 class RobotTally:
@@ -66,8 +82,8 @@ class RobotTally:
         self.observations = 0
         self.pending = None  # (turned, in_place, rotation) of the goal it is driving to
         self.state = ''  # the explorer's last explorer_state
-        self.heard = time.monotonic()  # last sign of life [s, steady clock]
-        self.contacted = False  # heard from at least once
+        self.heard = time.monotonic()  # the explorer's last sign of life [s, steady clock]
+        self.contacted = False  # its explorer was heard from at least once
         self.absent_checks = 0  # liveness checks in a row that did not see its explorer
 
     @property
@@ -96,17 +112,18 @@ class CoverageControllerNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('coverage_controller', **kwargs)
-        self.params = declare_parameters(self, 'coverage_controller')
+        self.params = declare_parameters(self, 'coverage_controller', check=self.check_parameters,
+                                         apply=self.apply_parameters)
         p = self.params
         self.frame = p['map_frame']
         self.scene_dir = resolve_scene(p['scene'])
         self.scene = Scene.load(self.scene_dir)
         self.ctrl = CoverageController(self.scene, p)
-        ids = self.ctrl.robot_ids
-        self.tally = {r: RobotTally() for r in ids}
-        self.processed = {r: 0 for r in ids}  # observations fused or dropped, per robot
-        self.steps = {r: set() for r in ids}  # (robot, step) seen: no duplicates
-        self.lock = threading.Lock()  # the core controller is not thread-safe
+        self.lock = threading.RLock()  # the core controller is not thread-safe
+        self.tally, self.processed, self.steps = {}, {}, {}
+        self.last_pose = {}  # robot -> (x, y, yaw) of its last view
+        self.last_goal = {}  # robot -> (x, y, yaw) of its last goal
+        self.heat = None  # (cells (K, 2), utility (K,)) of the last decision
         self.waiting = []  # (robot, observations wanted, Future) of requests waiting
         self.rows = []  # observations.csv, in fusion order
         self.decisions = []  # decisions.csv
@@ -117,57 +134,106 @@ class CoverageControllerNode(Node):
         self.requests = 0
         self.dirty = True
         self.files_dirty = False
+        self.markers_dirty = True
         self.since_checkpoint = 0
         self.lag_max = 0.0
         self.points_window = (time.monotonic(), 0)
         self.run_dir = p['run_dir']
         self.restored = 0
-        if p['checkpoint']:
-            self._restore()
 
         self.map_pub = self.create_publisher(convert.OccupancyGridMsg, 'map', LATCHED)
         self.scene_pub = self.create_publisher(convert.PointCloud2, 'scene/points', LATCHED)
         self.voxels_pub = self.create_publisher(convert.PointCloud2, 'coverage/voxels', LATCHED)
         self.stats_pub = self.create_publisher(CoverageStats, 'coverage/stats', RELIABLE)
+        self.markers_pub = self.create_publisher(MarkerArray, 'coverage/markers', LATCHED)
         # observations and requests in separate groups: a request may wait for an observation
         self.obs_group = MutuallyExclusiveCallbackGroup()
         self.srv_group = ReentrantCallbackGroup()
-        misc = MutuallyExclusiveCallbackGroup()
+        self.misc = MutuallyExclusiveCallbackGroup()
+        for r in list(self.ctrl.robot_ids):
+            self._track(r)
+        if p['checkpoint']:
+            self._restore()
         self.create_subscription(Observation, 'observations', self.observation_callback,
                                  OBSERVATIONS, callback_group=self.obs_group)
-        for r in ids:
-            self.create_subscription(NavStatus, f'robot_{r}/nav_status',
-                                     lambda msg, r=r: self.heard_from(r), STATUS,
-                                     callback_group=misc)
-            self.create_subscription(String, f'robot_{r}/explorer_state',
-                                     lambda msg, r=r: self.state_callback(r, msg), LATCHED,
-                                     callback_group=misc)
         self.create_service(NextGoal, 'coverage/next_goal', self.next_goal_callback,
                             callback_group=self.srv_group)
-        self.create_timer(p['stats_period'], self.stats_callback, callback_group=misc)
-        self.create_timer(LIVENESS_PERIOD, self.liveness_callback, callback_group=misc)
+        self.stats_timer = self.create_timer(p['stats_period'], self.stats_callback,
+                                             callback_group=self.misc)
+        self.create_timer(LIVENESS_PERIOD, self.liveness_callback, callback_group=self.misc)
         stamp = self.get_clock().now().to_msg()
         self.map_pub.publish(convert.occupancy_msg(self.scene.occupancy, self.frame, stamp))
         self.scene_pub.publish(convert.xyz_cloud(self.scene.points, self.frame, stamp))
         self.get_logger().info(
             f'scene {self.scene_dir}: {len(self.scene.points)} points, '
-            f'{self.scene.grid.n_voxels} voxels; strategy {self.ctrl.strategy}, {len(ids)} robots'
+            f'{self.scene.grid.n_voxels} voxels; strategy {self.ctrl.strategy}, '
+            f'{len(self.ctrl.robot_ids)} robots (up to {p["max_robots"]})'
             + (f'; restored {self.restored} observations from {p["checkpoint"]}'
                if self.restored else ''))
+
+    # -------------------------------------------------------------- the team
+
+    def _track(self, robot):
+        """Start following robot ``robot``: its tallies and its explorer's state."""
+        self.tally[robot] = RobotTally()
+        self.processed[robot] = 0
+        self.steps[robot] = set()
+        self.create_subscription(String, f'robot_{robot}/explorer_state',
+                                 lambda msg, r=robot: self.state_callback(r, msg), LATCHED,
+                                 callback_group=self.misc)
+
+    def join(self, robot):
+        """Make sure ``robot`` is in the team (it joins up to max_robots robots); raise
+        UnknownRobot or TeamFull with the reason otherwise."""
+        robot = int(robot)
+        with self.lock:
+            if robot in self.ctrl.records:
+                return robot
+            active = [r for r in self.ctrl.robot_ids
+                      if not self.ctrl.records[r].lost and not self.tally[r].finished]
+            if len(active) >= self.params['max_robots']:
+                raise TeamFull(f'robot {robot} cannot join: {len(active)} robots are active '
+                               f'(max_robots {self.params["max_robots"]})')
+            self.ctrl.add_robot(robot)
+            self._track(robot)
+            self.files_dirty = self.dirty = True
+        self.get_logger().info(f'robot {robot} joined the team')
+        return robot
+
+    # -------------------------------------------------------------- parameters
+
+    def check_parameters(self, changed, merged):
+        """Refuse a live change the controller cannot apply (raise ConfigError)."""
+        if changed.get('strategy') == 'uncoordinated' and not self.ctrl.own_maps:
+            raise ConfigError('parameter strategy: uncoordinated needs each robot\'s own map '
+                              'from its first view: start the controller with it')
+
+    def apply_parameters(self, changed):
+        """Apply accepted live changes: the planner, the strategy, the stats period."""
+        with self.lock:
+            self.ctrl.reconfigure({k: v for k, v in changed.items()
+                                   if k in self.ctrl.params})
+            self.files_dirty = True
+        if 'stats_period' in changed:
+            self.stats_timer.cancel()
+            self.destroy_timer(self.stats_timer)
+            self.stats_timer = self.create_timer(changed['stats_period'], self.stats_callback,
+                                                 callback_group=self.misc)
 
     # -------------------------------------------------------------- checkpoint
 
     def identity(self):
-        return {'scene': str(self.scene_dir), 'strategy': self.ctrl.strategy,
-                'robots': len(self.ctrl.robot_ids), 'voxels': self.scene.grid.n_voxels}
+        return {'scene': str(self.scene_dir), 'strategy': self.params['strategy'],
+                'robots': int(self.params['robots']), 'voxels': self.scene.grid.n_voxels}
 
     def _restore(self):
-        from pathlib import Path
-
         path = Path(self.params['checkpoint'])
         if not path.exists():
             return
         extra = checkpoint.load(path, self.ctrl, self.identity())
+        for r in self.ctrl.robot_ids:
+            if r not in self.tally:
+                self._track(r)  # a robot that had joined before the restart
         for r, d in extra['tally'].items():
             self.tally[int(r)].load(d)
         self.processed = {int(r): v for r, v in extra['processed'].items()}
@@ -177,6 +243,8 @@ class CoverageControllerNode(Node):
         self.dropped = extra['dropped']
         self.points_dropped = extra['points_dropped']
         self.restored = len(self.rows)
+        for robot, *pose, _ in self.rows:
+            self.last_pose[robot] = tuple(pose[1:4])
 
     def _save_checkpoint(self):
         """Write the checkpoint (call with the lock held)."""
@@ -207,13 +275,15 @@ class CoverageControllerNode(Node):
         A well-formed cloud with no points (fields x, y, z declared, width 0) is a real view of
         empty space and is fused: its voxels in view become empty, as in the headless runner.
         A cloud that declares nothing is dropped as empty. Once an observation is fused or
-        dropped it counts as processed for the robot's waiting next_goal request.
+        dropped it counts as processed for the robot's waiting next_goal request. A robot not
+        in the team joins with its first view.
         """
         try:
-            robot = int(msg.robot_id)
-            self.ctrl.record(robot)
+            robot = self.join(msg.robot_id)
         except UnknownRobot as exc:
             return self._drop('unknown_robot', exc.args[0])
+        except TeamFull as exc:
+            return self._drop('team_full', str(exc))
         step = int(msg.step)
         with self.lock:
             if step in self.steps[robot]:
@@ -225,7 +295,6 @@ class CoverageControllerNode(Node):
             with self.lock:
                 self.processed[robot] += 1
                 self._wake(robot)
-            self.heard_from(robot)
 
     def _fuse(self, robot, msg):
         try:
@@ -249,7 +318,11 @@ class CoverageControllerNode(Node):
                 return self._drop('outside_scene', f'robot {robot}: no point lies in the scene')
         with self.lock:
             self.points_dropped += n_bad
+            rec = self.ctrl.records[robot]
+            lost = rec.lost
             self.ctrl.observe(robot, pose, points, time.monotonic())
+            rec.lost = lost  # a view is the camera's doing: only the explorer says it lives
+            self.last_pose[robot] = pose
             t = self.tally[robot]
             if t.pending is not None:
                 turned, in_place, rot = t.pending
@@ -300,22 +373,40 @@ class CoverageControllerNode(Node):
     # ------------------------------------------------------------------ liveness
 
     def heard_from(self, robot):
-        """Note a sign of life of ``robot`` (its simulator or explorer talked)."""
+        """Note a sign of life of ``robot``'s explorer (its heartbeat or a request)."""
         with self.lock:
-            self.tally[robot].heard = time.monotonic()
-            self.tally[robot].contacted = True
-            if self.ctrl.records[robot].lost:
-                self.ctrl.records[robot].lost = False
+            t, rec = self.tally[robot], self.ctrl.records[robot]
+            t.heard = time.monotonic()
+            t.contacted = True
+            t.absent_checks = 0
+            if rec.lost and not t.finished:
+                rec.lost = False
+                self.files_dirty = self.dirty = True
+                self._save_checkpoint()
                 self.get_logger().info(f'robot {robot} is back')
 
     def state_callback(self, robot, msg):
+        """explorer_state: the explorer's heartbeat; 'stopped: ...' releases the robot."""
         with self.lock:
-            self.tally[robot].state = msg.data
-            self.files_dirty = True
+            t, rec = self.tally[robot], self.ctrl.records[robot]
+            stopping = msg.data.startswith('stopped') and not t.finished
+            if msg.data != t.state:
+                t.state = msg.data
+                self.files_dirty = True
+            if stopping:
+                rec.lost = False  # it said why it stopped: stopped, not lost
+                self.ctrl.release(robot)
+                rec.lost = False
+                t.pending = None
+                self.dirty = self.markers_dirty = True
+                self._save_checkpoint()
         self.heard_from(robot)
+        if stopping:
+            self.get_logger().info(f'robot {robot} {msg.data}')
+            self.stats_callback()  # say so at once
 
     def liveness_callback(self):
-        """Mark lost the robots that went silent or whose explorer left the graph."""
+        """Mark lost the robots whose explorer went silent or left the graph."""
         now = time.monotonic()
         explorers = {ns for name, ns in self.get_node_names_and_namespaces()
                      if name == 'explorer'}
@@ -326,7 +417,7 @@ class CoverageControllerNode(Node):
                 if rec.lost or t.finished or not t.contacted:
                     continue  # a robot that never showed up is not lost, just not started
                 silent = now - t.heard > self.params['robot_timeout']
-                absent = rec.requests > 0 and f'/robot_{r}' not in explorers
+                absent = f'/robot_{r}' not in explorers
                 t.absent_checks = t.absent_checks + 1 if absent else 0
                 # absent twice in a row: discovery churn, or a last explorer_state still on its
                 # way from a robot that just finished, is not a lost robot
@@ -334,12 +425,14 @@ class CoverageControllerNode(Node):
                 if silent or gone:
                     self.ctrl.release(r)
                     t.pending = None
-                    self.files_dirty = self.dirty = True
-                    why = (f'silent for {now - t.heard:.0f} s' if silent
+                    self.files_dirty = self.dirty = self.markers_dirty = True
+                    why = (f'its explorer is silent for {now - t.heard:.0f} s' if silent
                            else 'its explorer left the graph')
                     self.get_logger().warning(f'robot {r} lost ({why}): its goal and '
                                               f'reservation are released')
                     changed = True
+            if changed:
+                self._save_checkpoint()
         if changed:
             self.stats_callback()  # say so at once
 
@@ -382,10 +475,9 @@ class CoverageControllerNode(Node):
         """Answer NextGoal: wait for the robot's latest observation, then decide."""
         self.requests += 1
         try:
-            robot = int(request.robot_id)
-            self.ctrl.record(robot)
+            robot = self.join(request.robot_id)
             pose = convert.planar_pose(request.pose.pose)
-        except (UnknownRobot, convert.MessageError) as exc:
+        except (UnknownRobot, TeamFull, convert.MessageError) as exc:
             self.rejected += 1
             response.success = False
             response.message = exc.args[0] if isinstance(exc, UnknownRobot) else str(exc)
@@ -409,15 +501,21 @@ class CoverageControllerNode(Node):
                 response.message = f'robot {robot}: pose ({pose[0]:.2f}, {pose[1]:.2f}) is not ' \
                                    f'on a free cell of the map'
                 return response
-            decision = self.ctrl.next_goal(robot, pose, time.monotonic())
+            now = time.monotonic()
+            decision = self.ctrl.next_goal(robot, pose, now)
             if decision is None:
                 response.success = False
                 response.message = f'robot {robot}: no reachable candidate left'
                 return response
+            if self.markers_pub.get_subscription_count():
+                self.heat = self.ctrl.heat_map(robot, pose, now)
             turned = nearest_heading(pose[2]) != decision.heading
             in_place = turned and tuple(self.ctrl.planner.nav.cell_of(pose[:2])) == decision.cell
             self.tally[robot].pending = (turned, in_place,
                                          abs(float(wrap(decision.goal[2] - pose[2]))))
+            self.last_pose.setdefault(robot, pose)
+            self.last_goal[robot] = decision.goal
+            self.markers_dirty = True
             self.decisions.append((robot, self.tally[robot].observations,
                                    self.get_clock().now().nanoseconds * 1e-9, *decision.goal,
                                    decision.utility, decision.reward, decision.move_cost,
@@ -482,6 +580,8 @@ class CoverageControllerNode(Node):
             robots = [(r, self.tally[r], self.ctrl.records[r]) for r in self.ctrl.robot_ids]
             summary = [(r, t.finished, t.state, len(rec.blacklist), rec.requests)
                        for r, t, rec in robots]
+            markers = self._markers() if self.markers_dirty else None
+            self.markers_dirty = False
         msg = CoverageStats()
         msg.header.frame_id = self.frame
         msg.header.stamp = self.get_clock().now().to_msg()
@@ -518,19 +618,48 @@ class CoverageControllerNode(Node):
             rs.state = state
             msg.robots.append(rs)
         self.stats_pub.publish(msg)
+        if markers is not None:
+            self.markers_pub.publish(markers)
         if dirty:
             centres = self.scene.grid.centres(full)
             self.voxels_pub.publish(convert.xyz_cloud(
                 centres, self.frame, msg.header.stamp,
                 {'rgb': convert.coverage_rgb(psi), 'coverage': psi, 'observations': n}))
 
+    def _markers(self):
+        """Return the MarkerArray of the robots and the last decision (lock held)."""
+        camera = self.ctrl.camera
+        robots = []
+        for r in self.ctrl.robot_ids:
+            pose = self.last_pose.get(r)
+            if pose is None:
+                continue
+            rec, t = self.ctrl.records[r], self.tally[r]
+            state = 'lost' if rec.lost else 'stopped' if t.finished else 'running'
+            robots.append((r, pose, self.last_goal.get(r) if state == 'running' else None,
+                           camera.frustum(pose), state))
+        cells = utility = None
+        if self.heat is not None:
+            cells, utility = self.heat
+            cells = np.column_stack(self.scene.grid.cell_centre(cells[:, 0], cells[:, 1]))
+        return convert.coverage_markers(robots, cells, utility, self.scene.grid.size,
+                                        camera.height, self.frame,
+                                        self.get_clock().now().to_msg())
+
     def close(self):
-        """Write the run files and the checkpoint one last time."""
+        """Write the run files and the checkpoint one last time, then the last stats.
+
+        The stats go out after the last metrics.json, under the same lock, so the two agree;
+        they wait (bounded) until every subscriber (the recorder, the launcher) has them.
+        """
         with self.lock:
             self.files_dirty = True
             self._write_run()
-            if self.since_checkpoint:
+            if self.since_checkpoint or self.params['checkpoint']:
                 self._save_checkpoint()
+            self.dirty = self.markers_dirty = True
+            self.stats_callback()
+        self.stats_pub.wait_for_all_acked(Duration(seconds=FINAL_ACK_TIMEOUT))
 
 
 def main(args=None):

@@ -1,41 +1,65 @@
-"""diffdrive_sim: one differential-drive robot, standing in for Stage + amcl + move_base.
+"""diffdrive_sim: one differential-drive robot, standing in for a robot running nav2.
 
 Run one per robot in its namespace (/robot_<i>).
-Subscribes  goal_pose     geometry_msgs/PoseStamped (map frame; reliable)
-Publishes   odom          nav_msgs/Odometry, dead reckoning (odom_frame -> base_frame), drifting
-                          from the truth by the odometry noise
-            ground_truth  nav_msgs/Odometry, the true pose (map_frame -> base_frame), also the
-                          localisation the explorer uses (amcl is taken as exact)
-            plan          nav_msgs/Path, the route of the current goal (transient local)
-            nav_status    viscover_interfaces/NavStatus (reliable, transient local, depth 10)
+Serves      navigate_to_pose  nav2_msgs/action/NavigateToPose, as nav2's bt_navigator does: a
+                              goal in map_frame is planned and driven; feedback (current_pose,
+                              navigation_time, estimated_time_remaining, distance_remaining) at
+                              update_rate; the result NONE when reached, UNKNOWN with error_msg
+                              ("unreachable: ...", "battery: ...", "bumped: ...") when aborted;
+                              a cancel stops the robot where it is; a new goal preempts (aborts)
+                              the current one. A goal in another frame, or not a pose, is
+                              rejected (not accepted).
+Subscribes  goal_pose         geometry_msgs/PoseStamped (reliable, volatile): a goal without the
+                              action, as RViz's "2D Goal Pose" tool sends to bt_navigator
+Publishes   odom              nav_msgs/Odometry, dead reckoning (<prefix>odom -> <prefix>base_link),
+                              drifting from the truth by the odometry noise
+            ground_truth      nav_msgs/Odometry, the true pose (map_frame -> <prefix>base_link)
+            plan              nav_msgs/Path, the route of the current goal (transient local)
+            nav_status        viscover_interfaces/NavStatus (reliable, transient local, depth 10;
+                              repeated every second): the true pose and odometer, for camera_sim
+            /tf               map -> <prefix>odom (the localisation correction, which makes
+                              map -> base_link the true pose: amcl taken as exact) and
+                              <prefix>odom -> <prefix>base_link, at update_rate
+            /tf_static        <prefix>base_link -> <prefix>camera_link (camera_height up) ->
+                              <prefix>camera_optical_frame (REP 103), transient local
+The prefix is frame_prefix, by default the namespace (robot_0/).
 
 A goal is planned on the occupancy grid (straight when the segment is free, else the shortened
-8-connected grid path); an unreachable goal, or one whose route is longer than the battery left,
-is REJECTED with a message. The route is driven turn-and-go by core.motion.drive (odometry noise
-proportional to the motion, bumping instead of entering a non-free cell) and played back in time
-with trapezoidal velocity profiles within the speed and acceleration limits, sim_rate times
-faster than real time. A new goal preempts the current one where the robot is.
+8-connected grid path); one that is unreachable, or whose route is longer than the battery left,
+is aborted at once with the reason. The route is driven turn-and-go by core.motion.drive
+(odometry noise proportional to the motion, bumping instead of entering a non-free cell: the
+goal is then aborted where the robot stopped) and played back in time with trapezoidal velocity
+profiles within the speed and acceleration limits, sim_rate times faster than real time.
 """
 
 import math
+import threading
 
 import numpy as np
 from nav_msgs.msg import Odometry
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
+from rclpy.task import Future
 
 from geometry_msgs.msg import PoseStamped
+from nav2_msgs.action import NavigateToPose
+from tf2_msgs.msg import TFMessage
 from viscover_interfaces.msg import NavStatus
 
 from viscover_ros import convert
 from viscover_ros.resources import resolve_scene
+from viscover_ros.core import transforms as T
 from viscover_ros.core.controller import generator, STREAM_NOISE
 from viscover_ros.core.motion import (drive, Kinematics, OdometryNoise, profile_position, wrap)
 from viscover_ros.core.navigation import Navigator, route_length
 from viscover_ros.core.scene import Scene
-from viscover_ros.nodes.common import declare_parameters, LATCHED, RELIABLE, spin_node, STATUS
+from viscover_ros.nodes.common import (declare_parameters, frame_prefix, LATCHED, RELIABLE,
+                                       spin_node, STATUS, TF, TF_STATIC)
 
 EMPTY_BATTERY = 1e-9  # [m]
-HEARTBEAT = 1.0  # [s] nav_status is repeated this often while driving (liveness)
+HEARTBEAT = 1.0  # [s] nav_status is repeated this often (liveness, the camera's pose)
+SUCCEEDED, ABORTED, CANCELED = 'succeeded', 'aborted', 'canceled'
 
 
 class Playback:
@@ -85,120 +109,271 @@ class Playback:
         return true, odo, r.travelled[k], turned_before + d, 0.0, w
 
 
+class Navigation:
+    """The goal being driven: its action handle (None for a goal_pose goal), the future its
+    execute callback awaits, and the playback."""
+
+    def __init__(self, seq, handle, future):
+        self.seq = seq
+        self.handle = handle
+        self.future = future
+        self.play = None
+        self.start = 0.0  # [s] sim time at the start of the playback
+        self.wall_start = 0.0  # [s] wall clock at the start
+        self.route_m = 0.0
+
+    def settle(self, outcome, message):
+        if self.future is not None and not self.future.done():
+            self.future.set_result((outcome, message))
+
+
 class DiffDriveSimNode(Node):
-    """Kinematics, odometry and navigation of one robot."""
+    """Kinematics, odometry, TF and navigation of one robot."""
 
     def __init__(self, **kwargs):
         super().__init__('diffdrive_sim', **kwargs)
-        self.params = p = declare_parameters(self, 'diffdrive_sim')
-        self.map_frame, self.odom_frame, self.base_frame = (p['map_frame'], p['odom_frame'],
-                                                            p['base_frame'])
+        self.params = p = declare_parameters(self, 'diffdrive_sim', apply=self.apply_parameters)
+        prefix = frame_prefix(self, p['frame_prefix'])
+        self.map_frame = p['map_frame']
+        self.odom_frame = prefix + p['odom_frame']
+        self.base_frame = prefix + p['base_frame']
+        self.camera_frame = prefix + p['camera_frame']
+        self.optical_frame = prefix + p['optical_frame']
         scene = Scene.load(resolve_scene(p['scene']))
         self.nav = Navigator(scene.occupancy)
-        self.noise = OdometryNoise.from_params(p)
-        self.kin = Kinematics.from_params(p)
         self.rng = generator(p['seed'], STREAM_NOISE, p['robot_id'])
+        self.lock = threading.RLock()  # the timer, the action callbacks and goal_pose share state
         self.rate = p['sim_rate']
+        now = self.wall()
+        self.clock_base = (now, now * self.rate)  # (wall, sim) at the last sim_rate change
         self.pose = np.array([p['start_x'], p['start_y'], float(wrap(p['start_yaw']))])
         if not self.nav.is_free_xy(self.pose[:2]):
             self.get_logger().warning(f'start ({p["start_x"]}, {p["start_y"]}) is not on a free '
-                                      f'cell: every goal will be rejected')
+                                      f'cell: every goal will be aborted')
         self.odom_pose = np.zeros(3)  # the odom frame starts at the start pose
         self.distance = 0.0
         self.turning = 0.0
-        self.goal_seq = 0
+        self.goal_seq = 0  # goals received (action and goal_pose), accepted or not
         self.goal = None
-        self.play = None
-        self.play_start = 0.0
-        self.play_base = (0.0, 0.0)
+        self.active = None  # the Navigation being driven
         self.last_v = (0.0, 0.0)
         self.status = None  # the last NavStatus published
+        self.status_time = 0.0
         self.stalled = False
         self.odom_pub = self.create_publisher(Odometry, 'odom', RELIABLE)
         self.truth_pub = self.create_publisher(Odometry, 'ground_truth', RELIABLE)
         self.plan_pub = self.create_publisher(convert.Path, 'plan', LATCHED)
         self.status_pub = self.create_publisher(NavStatus, 'nav_status', STATUS)
-        self.create_subscription(PoseStamped, 'goal_pose', self.goal_callback, RELIABLE)
-        self.create_timer(1.0 / p['update_rate'], self.timer_callback)
+        # tf2's topics are absolute (remap /tf:=tf to keep a robot's tree in its namespace)
+        self.tf_pub = self.create_publisher(TFMessage, '/tf', TF)
+        self.tf_static_pub = self.create_publisher(TFMessage, '/tf_static', TF_STATIC)
+        group = ReentrantCallbackGroup()
+        self.create_subscription(PoseStamped, 'goal_pose', self.goal_pose_callback, RELIABLE,
+                                 callback_group=group)
+        self.action = ActionServer(self, NavigateToPose, 'navigate_to_pose',
+                                   self.execute_callback, goal_callback=self.goal_callback,
+                                   handle_accepted_callback=self.accepted_callback,
+                                   cancel_callback=self.cancel_callback, callback_group=group)
+        self.timer = self.create_timer(1.0 / p['update_rate'], self.timer_callback)
+        self.publish_static()
         self.publish_status(NavStatus.IDLE, 'waiting for a goal')
         self.publish_state()
 
-    def sim_time(self):
-        """Return the simulated time [s] (wall clock x sim_rate)."""
-        return self.get_clock().now().nanoseconds * 1e-9 * self.rate
+    # ------------------------------------------------------------------ clock, parameters
 
-    def goal_callback(self, msg):
-        """Plan and start a new goal (preempting the current one where the robot is)."""
-        self.goal_seq += 1
-        self.goal = msg
-        if self.play is not None:
-            if not self.stalled:
-                self.advance(self.sim_time())
-            self.play = None
-            self.publish_status(NavStatus.ABORTED, 'preempted by a new goal', self.goal_seq - 1,
-                                arrived=False)
+    def wall(self):
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def sim_time(self):
+        """Return the simulated time [s]: wall clock x sim_rate, continuous across changes."""
+        wall0, sim0 = self.clock_base
+        return sim0 + (self.wall() - wall0) * self.rate
+
+    def apply_parameters(self, changed):
+        """Apply live changes: the clock rate, the timer; the rest is read per goal."""
+        with self.lock:
+            if 'sim_rate' in changed:
+                self.clock_base = (self.wall(), self.sim_time())
+                self.rate = changed['sim_rate']
+            if 'update_rate' in changed:
+                self.timer.cancel()
+                self.destroy_timer(self.timer)
+                self.timer = self.create_timer(1.0 / changed['update_rate'], self.timer_callback)
+
+    # ------------------------------------------------------------------ goals
+
+    def goal_callback(self, request):
+        """Accept a goal that is a pose in map_frame (fault injection may refuse one)."""
+        with self.lock:
+            self.goal_seq += 1
+            seq = self.goal_seq
+        reason = self._goal_problem(request.pose)
+        if reason is None and seq == self.params['fault_reject_goal']:
+            reason = 'fault injection: fault_reject_goal'
+        if reason is not None:
+            self.get_logger().info(f'goal {seq} rejected: {reason}')
+            return GoalResponse.REJECT
+        return GoalResponse.ACCEPT
+
+    def _goal_problem(self, msg):
+        """Return why a PoseStamped cannot be a goal, or None."""
         try:
-            gx, gy, gyaw = convert.planar_pose(msg.pose)
+            convert.planar_pose(msg.pose)
         except convert.MessageError as exc:
-            return self.publish_status(NavStatus.REJECTED, f'bad goal: {exc}')
-        if msg.header.frame_id and msg.header.frame_id != self.map_frame:
-            return self.publish_status(NavStatus.REJECTED, f'goal in frame '
-                                       f'{msg.header.frame_id!r}, expected {self.map_frame!r}')
+            return f'bad goal: {exc}'
+        if msg.header.frame_id and msg.header.frame_id.lstrip('/') != self.map_frame:
+            return f'goal in frame {msg.header.frame_id!r}, expected {self.map_frame!r}'
+        return None
+
+    def accepted_callback(self, handle):
+        """A new goal preempts the current one (nav2's behaviour), then executes."""
+        with self.lock:
+            self._preempt()
+        handle.execute()
+
+    def cancel_callback(self, request):
+        return CancelResponse.ACCEPT
+
+    def _preempt(self, why='preempted by a new goal'):
+        """Stop the current navigation where the robot is; its goal ends aborted (lock held)."""
+        nav = self.active
+        if nav is None:
+            return
+        if nav.play is not None and not self.stalled:
+            self.advance(nav, self.sim_time())
+        self.active = None
+        self.last_v = (0.0, 0.0)
+        self.publish_status(NavStatus.ABORTED, why, nav.seq, arrived=False)
+        nav.settle(ABORTED, why)
+
+    async def execute_callback(self, handle):
+        """Drive to the goal; the timer settles the outcome (reached, bumped, cancelled)."""
+        future = Future()
+        with self.lock:
+            nav = Navigation(self.goal_seq, handle, future)
+            error = self.start(nav, handle.request.pose)
+        result = NavigateToPose.Result()
+        if error is not None:
+            outcome, message = ABORTED, error
+        else:
+            outcome, message = await future
+        if outcome == SUCCEEDED:
+            handle.succeed()
+        elif outcome == CANCELED:
+            handle.canceled()
+        else:
+            handle.abort()
+            result.error_code = NavigateToPose.Result.UNKNOWN
+        result.error_msg = message
+        return result
+
+    def goal_pose_callback(self, msg):
+        """A goal from the goal_pose topic: driven like an action goal, without a handle."""
+        with self.lock:
+            self.goal_seq += 1
+            self._preempt()
+            problem = self._goal_problem(msg)
+            if problem is not None:
+                return self.publish_status(NavStatus.REJECTED, problem)
+            self.start(Navigation(self.goal_seq, None, None), msg)
+
+    def start(self, nav, msg):
+        """Plan and start ``nav`` to PoseStamped msg; return an error text or None (lock held)."""
+        self.goal = msg
+        gx, gy, gyaw = convert.planar_pose(msg.pose)
         route = self.nav.route(self.pose[:2], (gx, gy))
-        if self.goal_seq == self.params['fault_reject_goal']:
-            route = None  # fault injection: an obstacle the map does not have
         if route is None:
-            return self.publish_status(NavStatus.REJECTED, f'unreachable: no free path to '
-                                       f'({gx:.2f}, {gy:.2f})')
+            message = f'unreachable: no free path to ({gx:.2f}, {gy:.2f})'
+            self.publish_status(NavStatus.REJECTED, message, nav.seq)
+            return message
         left = self.params['max_travel'] - self.distance
         length = route_length(route)
         if left <= EMPTY_BATTERY or length > left + EMPTY_BATTERY:
-            return self.publish_status(NavStatus.REJECTED, f'battery: route {length:.2f} m, '
-                                       f'{max(left, 0.0):.2f} m left')
-        result = drive(self.nav, route, self.pose, gyaw, self.noise, self.kin, self.rng, left)
-        self.play = Playback(result, self.kin, self.odom_pose)
-        self.stalled = self.goal_seq == self.params['fault_stall_goal']  # fault injection
-        self.play_start = self.sim_time()
-        self.play_base = (self.distance, self.turning)
+            message = f'battery: route {length:.2f} m, {max(left, 0.0):.2f} m left'
+            self.publish_status(NavStatus.REJECTED, message, nav.seq)
+            return message
+        kin = Kinematics.from_params(self.params)
+        result = drive(self.nav, route, self.pose, gyaw, OdometryNoise.from_params(self.params),
+                       kin, self.rng, left)
+        nav.play = Playback(result, kin, self.odom_pose)
+        nav.route_m = length
+        nav.start = self.sim_time()
+        nav.wall_start = self.wall()
+        nav.base = (self.distance, self.turning)
+        self.stalled = nav.seq == self.params['fault_stall_goal']  # fault injection
+        self.active = nav
         self.plan_pub.publish(convert.path_msg(route, gyaw, self.map_frame,
                                                self.get_clock().now().to_msg()))
-        self.publish_status(NavStatus.ACTIVE, f'driving {length:.2f} m')
+        self.publish_status(NavStatus.ACTIVE, f'driving {length:.2f} m', nav.seq)
+        return None
 
-    def advance(self, now):
-        """Move the robot along the current playback to sim time ``now``; True when done."""
-        t = now - self.play_start
-        true, odo, travelled, turned, v, w = self.play.at(t)
+    def advance(self, nav, now):
+        """Move the robot along nav's playback to sim time ``now``; True when done."""
+        t = now - nav.start
+        true, odo, travelled, turned, v, w = nav.play.at(t)
         self.pose = np.array(true, dtype=np.float64)
         self.pose[2] = float(wrap(self.pose[2]))
         self.odom_pose = np.array(odo, dtype=np.float64)
-        self.distance = self.play_base[0] + travelled
-        self.turning = self.play_base[1] + turned
+        self.distance = nav.base[0] + travelled
+        self.turning = nav.base[1] + turned
         self.last_v = (v * self.rate, w * self.rate)
-        return t >= self.play.duration
+        return t >= nav.play.duration
 
     def timer_callback(self):
-        """Advance the motion, publish odometry and ground truth, report arrival."""
-        if self.play is not None and self.stalled:
-            self.play_start = self.sim_time()  # frozen: the motion never progresses
-        elif self.play is not None:
-            done = self.advance(self.sim_time())
-            if done:
-                result = self.play.result
-                self.pose = result.final.copy()
-                self.distance = self.play_base[0] + result.distance
-                self.turning = self.play_base[1] + result.turning
-                self.play = None
+        """Advance the motion, settle goals, publish odometry, ground truth, TF, feedback."""
+        with self.lock:
+            nav = self.active
+            if nav is not None and nav.handle is not None and nav.handle.is_cancel_requested:
+                if not self.stalled:
+                    self.advance(nav, self.sim_time())
+                self.active = None
                 self.last_v = (0.0, 0.0)
-                if result.reached:
-                    self.publish_status(NavStatus.SUCCEEDED, 'goal reached', arrived=True)
-                else:
-                    self.publish_status(NavStatus.ABORTED, f'stopped: {result.reason}',
-                                        arrived=True)
-        self.publish_state()
-        now = self.get_clock().now().nanoseconds * 1e-9
-        if self.status is not None and now - self.status_time >= HEARTBEAT:
-            self.publish_status(self.status.status, self.status.message, self.status.goal_seq,
-                                self.status.arrived)
+                self.publish_status(NavStatus.ABORTED, 'cancelled', nav.seq, arrived=True)
+                nav.settle(CANCELED, 'cancelled: stopped where it was')
+            elif nav is not None and self.stalled:
+                nav.start = self.sim_time()  # frozen: the motion never progresses
+            elif nav is not None and self.advance(nav, self.sim_time()):
+                self.finish(nav)
+            self.publish_state()
+            if self.active is not None and self.active.handle is not None:
+                self.publish_feedback(self.active)
+            if self.status is not None and self.wall() - self.status_time >= HEARTBEAT:
+                self.publish_status(self.status.status, self.status.message,
+                                    self.status.goal_seq, self.status.arrived)
+
+    def finish(self, nav):
+        """The playback of ``nav`` is over: the robot reached the goal or stopped short."""
+        result = nav.play.result
+        self.pose = result.final.copy()
+        self.distance = nav.base[0] + result.distance
+        self.turning = nav.base[1] + result.turning
+        self.active = None
+        self.last_v = (0.0, 0.0)
+        self.publish_state()  # the final pose goes out (odom, /tf) before the result
+        if result.reached:
+            self.publish_status(NavStatus.SUCCEEDED, 'goal reached', nav.seq, arrived=True)
+            nav.settle(SUCCEEDED, '')
+        else:
+            message = f'{result.reason}: stopped {self._left_to_goal():.2f} m short of the goal'
+            self.publish_status(NavStatus.ABORTED, f'stopped: {message}', nav.seq, arrived=True)
+            nav.settle(ABORTED, message)
+
+    def _left_to_goal(self):
+        g = self.goal.pose.position
+        return math.hypot(g.x - self.pose[0], g.y - self.pose[1])
+
+    # ------------------------------------------------------------------ publishing
+
+    def publish_feedback(self, nav):
+        fb = NavigateToPose.Feedback()
+        now = self.get_clock().now()
+        fb.current_pose = convert.pose_stamped(*self.pose, self.map_frame, now.to_msg())
+        elapsed = self.wall() - nav.wall_start
+        fb.navigation_time = convert.duration_msg(elapsed)
+        left = max(nav.play.duration - (self.sim_time() - nav.start), 0.0) / self.rate
+        fb.estimated_time_remaining = convert.duration_msg(left)
+        fb.distance_remaining = float(max(nav.route_m - (self.distance - nav.base[0]), 0.0))
+        nav.handle.publish_feedback(fb)
 
     def odometry(self, frame, pose, stamp):
         msg = Odometry()
@@ -211,10 +386,24 @@ class DiffDriveSimNode(Node):
         return msg
 
     def publish_state(self):
-        """Publish odom (dead reckoning) and ground_truth (true pose)."""
+        """Publish odom (dead reckoning), ground_truth (true pose) and /tf."""
         stamp = self.get_clock().now().to_msg()
         self.odom_pub.publish(self.odometry(self.odom_frame, self.odom_pose, stamp))
         self.truth_pub.publish(self.odometry(self.map_frame, self.pose, stamp))
+        self.tf_pub.publish(TFMessage(transforms=[
+            convert.transform_msg(T.map_to_odom(self.pose, self.odom_pose), self.map_frame,
+                                  self.odom_frame, stamp),
+            convert.transform_msg(T.planar(*self.odom_pose), self.odom_frame, self.base_frame,
+                                  stamp)]))
+
+    def publish_static(self):
+        """Publish the camera's mounting on /tf_static (latched, as tf2's static broadcaster)."""
+        stamp = self.get_clock().now().to_msg()
+        self.tf_static_pub.publish(TFMessage(transforms=[
+            convert.transform_msg(T.camera_mount(self.params['camera_height']), self.base_frame,
+                                  self.camera_frame, stamp),
+            convert.transform_msg(T.optical_in_camera(), self.camera_frame, self.optical_frame,
+                                  stamp)]))
 
     def publish_status(self, status, message, seq=None, arrived=False):
         """Publish nav_status with the true pose and the odometer (repeated as a heartbeat)."""
@@ -234,14 +423,26 @@ class DiffDriveSimNode(Node):
         msg.turning_rad = float(self.turning)
         self.status_pub.publish(msg)
         self.status = msg
-        self.status_time = self.get_clock().now().nanoseconds * 1e-9
+        self.status_time = self.wall()
         if status in (NavStatus.REJECTED, NavStatus.ABORTED) and not repeat:
             self.get_logger().info(f'goal {msg.goal_seq}: {message}')
 
 
+    def request_stop(self, reason):
+        """End the goal being driven (aborted, the robot stops) while the node still spins."""
+        with self.lock:
+            self._preempt(f'the simulator is stopping: {reason}')
+
+    def close(self):
+        """End the goal being driven and the action server, before the node goes."""
+        with self.lock:
+            self._preempt('the simulator is shutting down')
+        self.action.destroy()
+
+
 def main(args=None):
     """Run the diffdrive_sim node."""
-    return spin_node(DiffDriveSimNode, args)
+    return spin_node(DiffDriveSimNode, args, threads=2)
 
 
 if __name__ == '__main__':

@@ -2,47 +2,58 @@
 
     observe -> send -> ask for the next goal -> drive -> observe again, until the battery is spent
 
-Calls       observe           std_srvs/Trigger (camera_sim: the first view, at the start pose)
-            next_goal         viscover_interfaces/NextGoal (remap to /coverage/next_goal)
-Publishes   goal_pose         geometry_msgs/PoseStamped (reliable, transient local) to the sim
-            explorer_state    std_msgs/String (transient local): running, or stopped: <why>
-Subscribes  nav_status        viscover_interfaces/NavStatus (pose, odometer, arrival)
-            observations_sent std_msgs/UInt32 (camera_sim's count of this robot's views)
+Calls       observe           viscover_interfaces/srv/Observe (camera_sim, or the robot's
+                              observation_adapter): a view now; the answer gives the pose it was
+                              taken from, the odometer and how many views were sent
+            next_goal         viscover_interfaces/srv/NextGoal (remap to /coverage/next_goal)
+            navigate_to_pose  nav2_msgs/action/NavigateToPose (diffdrive_sim, or a real robot's
+                              nav2 bt_navigator), as nav2_simple_commander drives it: a goal,
+                              its feedback, its result; cancelled when the explorer stops
+Serves      stop              viscover_interfaces/srv/Stop: stop the robot, saying why
+Publishes   explorer_state    std_msgs/String (reliable, transient local), repeated every
+                              heartbeat_period (the controller's sign that this explorer lives):
+                              "running; observations N", then "stopped: <why>; observations N"
 
-A goal on which the robot makes no progress for stuck_timeout is abandoned and blacklisted like
-an unreachable one. After an arrival the camera simulator observes on its own; the explorer
-sends the camera's count of views with every request, so the controller answers with the robot's
-own latest view fused. A request that times out (the controller is away) is retried
-with exponential backoff; a goal the robot cannot reach is reported in the next request, which
-blacklists it. The node exits (status 0) when the robot stops: battery spent or too short for the
-next route, no candidate left, max_steps goals, or too many unreachable goals in a row.
+After a navigation that succeeded (or that was aborted after the robot moved, as a bump leaves
+it), the explorer asks for a view and sends the count of views with its next request, so the
+controller answers with the robot's own latest view fused. A goal that navigate_to_pose rejects
+or aborts, or on which the robot makes no progress for stuck_timeout (it is then cancelled), is
+reported as failed in the next request, which blacklists it. A request that times out (the
+controller is away) is retried with exponential backoff. The node ends (status 0) when the robot
+stops: battery spent or too short for the next route, no candidate left, max_steps goals, too
+many failed goals in a row, or a stop request (the stop service, SIGINT, SIGTERM); its last
+explorer_state says why, once the coverage controller has it (bounded wait).
 """
 
+import math
 import threading
 import time
 
+from action_msgs.msg import GoalStatus
+from rclpy.action import ActionClient
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.task import Future
+from rclpy.duration import Duration
 from rclpy.node import Node
-from std_msgs.msg import String, UInt32
-from std_srvs.srv import Trigger
+from rclpy.task import Future
+from std_msgs.msg import String
 
-from geometry_msgs.msg import PoseStamped
-from viscover_interfaces.msg import NavStatus
-from viscover_interfaces.srv import NextGoal
+from nav2_msgs.action import NavigateToPose
+from viscover_interfaces.srv import NextGoal, Observe, Stop
 
 from viscover_ros import convert
 from viscover_ros.core import atomic
 from viscover_ros.runio import csv_text
-from viscover_ros.nodes.common import (declare_parameters, LATCHED, matched_all, spin_node,
-                                       STATUS, Waiter)
+from viscover_ros.nodes.common import declare_parameters, LATCHED, matched_all, spin_node
 
-TERMINAL = (NavStatus.SUCCEEDED, NavStatus.ABORTED, NavStatus.REJECTED)
-STUCK = object()  # wait_arrival's answer when the robot stopped making progress
-MAX_UNREACHABLE = 5  # unreachable goals in a row before the robot gives up
+MAX_FAILED = 5  # failed goals in a row before the robot gives up
 BACKOFF_MAX = 8.0  # [s] longest wait between retries of a request
-POLL = 0.5  # [s] how often blocking waits re-check for shutdown
+POLL = 0.5  # [s] how often blocking waits re-check for a stop
 FIRST_CALL_TIMEOUT = 5.0  # [s] the first call to a service (see call_with_retry)
+FINAL_ACK_TIMEOUT = 10.0  # [s] at most this long for the controller to take the last state
+CANCEL_TIMEOUT = 3.0  # [s] for a cancelled goal's result
+MOVED = 1e-6  # [m, rad] feedback poses this far from the start: the robot moved
+EPS = 1e-9  # [m]
+SUCCEEDED, FAILED, STOPPING = 'succeeded', 'failed', 'stopping'
 
 
 class ExplorerNode(Node):
@@ -50,72 +61,90 @@ class ExplorerNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('explorer', **kwargs)
-        self.params = p = declare_parameters(self, 'explorer')
+        self.params = p = declare_parameters(self, 'explorer', apply=self.apply_parameters)
         self.robot = p['robot_id']
         self.frame = p['map_frame']
         self.group = ReentrantCallbackGroup()
-        self.status = None
-        self.waiter = Waiter()
-        # transient local: a recorder that matched late still gets the goals (the simulator
-        # subscribes volatile, so it never replays an old goal)
-        self.goal_pub = self.create_publisher(PoseStamped, 'goal_pose', STATUS)
+        self.state = 'running; observations 0'
         self.state_pub = self.create_publisher(String, 'explorer_state', LATCHED)
-        self.create_subscription(NavStatus, 'nav_status', self.status_callback, STATUS,
-                                 callback_group=self.group)
-        self.create_subscription(UInt32, 'observations_sent', self.sent_callback, LATCHED,
-                                 callback_group=self.group)
-        self.observe_client = self.create_client(Trigger, 'observe', callback_group=self.group)
+        self.observe_client = self.create_client(Observe, 'observe', callback_group=self.group)
         self.goal_client = self.create_client(NextGoal, 'next_goal', callback_group=self.group)
-        self.stopped = threading.Event()
+        self.nav = ActionClient(self, NavigateToPose, 'navigate_to_pose',
+                                callback_group=self.group)
+        self.create_service(Stop, 'stop', self.stop_callback, callback_group=self.group)
+        self.heartbeat = self.create_timer(p['heartbeat_period'], self.heartbeat_callback,
+                                           callback_group=self.group)
+        self.stop_requested = threading.Event()
+        self.stop_reason = ''
         self.done = Future()  # completed when the robot has stopped: the process may end
         self.reason = ''
-        self.sent = 0  # observations the camera says it has published for this robot
+        self.sent = 0  # views of this robot published so far (the observer says)
         self.calls = []  # (wall time [s], latency [s], answered, attempt) of next_goal calls
         self.answered_once = set()  # clients that got an answer at least once
+        self.feedback = None  # (time [s, steady clock], pose (x, y, yaw)) of the last change
+        self.active_goal = None  # the ClientGoalHandle being driven
         self.thread = threading.Thread(target=self.loop, name='explorer', daemon=True)
         self.thread.start()
 
-    def status_callback(self, msg):
-        """Keep the latest navigation status."""
-        self.status = msg
-        self.waiter.notify()
+    # ---------------------------------------------------------------- state and stopping
 
-    def sent_callback(self, msg):
-        """Keep the camera's count of this robot's observations (it is what the controller must
-        have fused before it answers; counting here would miss views of a retried request)."""
-        self.sent = max(self.sent, int(msg.data))
-        self.waiter.notify()
+    def apply_parameters(self, changed):
+        if 'heartbeat_period' in changed:
+            self.heartbeat.cancel()
+            self.destroy_timer(self.heartbeat)
+            self.heartbeat = self.create_timer(changed['heartbeat_period'],
+                                               self.heartbeat_callback,
+                                               callback_group=self.group)
 
-    def wait_sent(self, at_least, timeout):
-        """Wait until the camera has published ``at_least`` observations; False on timeout."""
-        deadline = time.monotonic() + timeout
-        while self.alive() and time.monotonic() < deadline:
-            if self.waiter.wait_for(lambda: self.sent >= at_least, POLL):
-                return True
-        return self.sent >= at_least
+    def heartbeat_callback(self):
+        self.state_pub.publish(String(data=self.state))
 
     def publish_state(self, text):
+        self.state = text
         self.state_pub.publish(String(data=text))
         self.get_logger().info(f'robot {self.robot}: {text}')
 
+    def stop_callback(self, request, response):
+        """Stop: cancel the goal, say why; the node ends once the controller has heard it."""
+        self.request_stop(request.reason or 'stop requested')
+        response.success = True
+        response.message = f'robot {self.robot} stopping: {self.stop_reason}'
+        return response
+
+    def request_stop(self, reason):
+        """Ask the loop to stop for ``reason`` (the stop service, SIGINT, SIGTERM)."""
+        if not self.stop_requested.is_set():
+            self.stop_reason = reason
+            self.stop_requested.set()
+
     def alive(self):
-        return self.context.ok() and not self.stopped.is_set()
+        return self.context.ok() and not self.stop_requested.is_set()
+
+    # ---------------------------------------------------------------- calls
+
+    def wait_future(self, future, timeout):
+        """Return True once ``future`` is done, False after ``timeout`` or at a stop request."""
+        done = threading.Event()
+        future.add_done_callback(lambda _: done.set())
+        end = time.monotonic() + timeout
+        while self.alive():
+            left = end - time.monotonic()
+            if left <= 0:
+                return False
+            if done.wait(min(POLL, left)):
+                return True
+        return future.done()
 
     def call(self, client, request, timeout):
-        """Call a service and return the response, or None after ``timeout`` or at shutdown."""
-        done = threading.Event()
+        """Call a service and return the response, or None after ``timeout`` or at a stop."""
         future = client.call_async(request)
-        future.add_done_callback(lambda _: done.set())
-        waited = 0.0
-        while waited < timeout and self.alive():
-            if done.wait(min(POLL, timeout - waited)):
-                return future.result()
-            waited += POLL
+        if self.wait_future(future, timeout):
+            return future.result()
         client.remove_pending_request(future)
         return None
 
     def call_with_retry(self, client, request, what):
-        """Call until answered, backing off exponentially; None only at shutdown.
+        """Call until answered, backing off exponentially; None only at a stop.
 
         The first call to a service gets a short timeout: DDS may drop the response of a call
         made just after the service was discovered (its response writer not yet matched to this
@@ -140,51 +169,128 @@ class ExplorerNode(Node):
                     return resp
                 self.get_logger().warning(f'robot {self.robot}: {what} timed out; retrying in '
                                           f'{delay:.2f} s', throttle_duration_sec=5.0)
-            self.stopped.wait(delay)
+            self.stop_requested.wait(delay)
             delay = min(2 * delay, BACKOFF_MAX)
         return None
 
-    def wait_status(self, predicate):
-        """Block until the latest status satisfies predicate; None at shutdown."""
+    def observe(self):
+        """Take a view now; return the Observe response (None at a stop)."""
         while self.alive():
-            if self.waiter.wait_for(lambda: self.status is not None and predicate(self.status),
-                                    POLL):
-                return self.status
+            resp = self.call_with_retry(self.observe_client, Observe.Request(), 'observe')
+            if resp is None:
+                return None
+            if resp.success:
+                self.sent = max(self.sent, int(resp.observations_sent))
+                self.state = f'running; observations {self.sent}'
+                return resp
+            self.get_logger().info(f'robot {self.robot}: observe: {resp.message}',
+                                   throttle_duration_sec=5.0)
+            self.stop_requested.wait(POLL)
         return None
 
-    def wait_arrival(self, seq):
-        """Return the final status of goal ``seq``; STUCK when the robot does not move for
-        stuck_timeout (a frozen robot, a goal that never reached the simulator); None at
-        shutdown."""
-        last, since = None, time.monotonic()
-        while self.alive():
-            if self.waiter.wait_for(lambda: self.status is not None and
-                                    self.status.goal_seq >= seq and
-                                    self.status.status in TERMINAL, POLL):
-                return self.status
-            s = self.status
-            odo = (s.distance_m, s.turning_rad, s.goal_seq)
-            if odo != last:
-                last, since = odo, time.monotonic()
-            elif time.monotonic() - since > self.params['stuck_timeout']:
-                return STUCK
-        return None
+    # ---------------------------------------------------------------- navigation
 
-    def stop(self, reason):
-        self.reason = reason
-        self.publish_state(f'stopped: {reason}; observations {self.sent}')
+    def feedback_callback(self, msg):
+        try:
+            pose = convert.planar_pose(msg.feedback.current_pose.pose)
+        except convert.MessageError:
+            return
+        last = self.feedback
+        if last is None or _moved(last[1], pose):
+            self.feedback = (time.monotonic(), pose)
+
+    def navigate(self, goal, start):
+        """Drive to PoseStamped ``goal`` through navigate_to_pose, from pose ``start``.
+
+        Returns (outcome, message, moved): outcome SUCCEEDED, FAILED (rejected, aborted, or
+        cancelled for no progress within stuck_timeout) or STOPPING (a stop request: the goal
+        was cancelled); moved tells whether the robot left ``start``.
+        """
+        while self.alive() and not self.nav.wait_for_server(timeout_sec=POLL):
+            self.get_logger().info(f'robot {self.robot}: waiting for navigate_to_pose',
+                                   throttle_duration_sec=10.0)
+        if not self.alive():
+            return STOPPING, 'stopped', False
+        request = NavigateToPose.Goal()
+        request.pose = goal
+        self.feedback = (time.monotonic(), start)
+        sent = self.nav.send_goal_async(request, feedback_callback=self.feedback_callback)
+        if not self.wait_future(sent, self.params['request_timeout']):
+            return (STOPPING, 'stopped', False) if not self.alive() else (
+                FAILED, 'navigate_to_pose did not answer the goal', False)
+        handle = sent.result()
+        if not handle.accepted:
+            return FAILED, 'rejected by navigate_to_pose', False
+        self.active_goal = handle
+        result = handle.get_result_async()
+        outcome = None
+        while outcome is None:
+            if self.wait_future(result, POLL):
+                break
+            if not self.alive():
+                outcome = STOPPING, 'stopped'
+            elif time.monotonic() - self.feedback[0] > self.params['stuck_timeout']:
+                self.get_logger().warning(f'robot {self.robot}: no motion for '
+                                          f'{self.params["stuck_timeout"]:.0f} s: goal cancelled')
+                outcome = FAILED, f'stuck: no motion for {self.params["stuck_timeout"]} s'
+        if outcome is not None:
+            self.cancel_goal()
+        self.active_goal = None
+        moved = _moved(start, self.feedback[1])
+        if outcome is not None:
+            return outcome[0], outcome[1], moved
+        res = result.result()
+        if res.status == GoalStatus.STATUS_SUCCEEDED:
+            return SUCCEEDED, '', moved
+        kind = {GoalStatus.STATUS_ABORTED: 'aborted',
+                GoalStatus.STATUS_CANCELED: 'cancelled'}.get(res.status, f'status {res.status}')
+        return FAILED, res.result.error_msg or kind, moved
+
+    def cancel_goal(self):
+        """Cancel the goal being driven and wait (bounded) for it to end."""
+        handle = self.active_goal
+        if handle is None:
+            return
+        future = handle.cancel_goal_async()
+        end = time.monotonic() + CANCEL_TIMEOUT
+        while not future.done() and time.monotonic() < end and self.context.ok():
+            time.sleep(0.02)
+        result = handle.get_result_async()
+        while not result.done() and time.monotonic() < end and self.context.ok():
+            time.sleep(0.02)
+
+    # ---------------------------------------------------------------- the loop
 
     def loop(self):
         """The coverage loop; completes ``done`` when the robot stops."""
+        reason = None
         try:
-            self._loop()
+            reason = self._loop()
         except Exception as exc:  # a bug must not leave the process hanging
             self.get_logger().error(f'robot {self.robot}: explorer failed: {exc!r}')
-            self.reason = f'error: {exc!r}'
+            reason = f'error: {exc!r}'
         finally:
-            self.stopped.set()
+            try:
+                if reason is None:
+                    reason = self.stop_reason or 'shutdown'
+                self.cancel_goal()
+                self.finish(reason)
+            except Exception as exc:  # the context went away first: nothing more to say
+                self.get_logger().warning(f'robot {self.robot}: final state not sent: {exc!r}')
             self._write_calls()
-            self.done.set_result(self.reason)
+            self.reason = reason
+            self.done.set_result(reason)
+
+    def finish(self, reason):
+        """Publish the last state, and wait (bounded) until the coverage controller has it."""
+        self.publish_state(f'stopped: {reason}; observations {self.sent}')
+        end = time.monotonic() + min(self.params['request_timeout'], FINAL_ACK_TIMEOUT)
+        while self.context.ok() and time.monotonic() < end:
+            if matched_all(self, self.state_pub, 'coverage_controller'):
+                if self.state_pub.wait_for_all_acked(Duration(seconds=max(
+                        end - time.monotonic(), 0.0))):
+                    return
+            time.sleep(0.05)
 
     def _write_calls(self):
         if self.params['request_log']:
@@ -192,39 +298,20 @@ class ExplorerNode(Node):
                 ('wall_time_s', 'latency_s', 'answered', 'attempt'), self.calls))
 
     def _loop(self):
-        self.publish_state('running')
-        status = self.wait_status(lambda s: True)
-        if status is None:
-            return
-        # goals must reach the simulator (and a recorder) from the first one on
-        deadline = self.get_clock().now().nanoseconds + int(self.params['request_timeout'] * 1e9)
-        while self.alive() and not matched_all(self, self.goal_pub, 'diffdrive_sim'):
-            if self.get_clock().now().nanoseconds > deadline:
-                self.get_logger().warning(f'robot {self.robot}: goal_pose not matched yet')
-                break
-            self.stopped.wait(0.05)
-        while self.alive():  # the first view, from the start pose
-            resp = self.call_with_retry(self.observe_client, Trigger.Request(), 'observe')
-            if resp is None:
-                return
-            if resp.success:
-                break
-            self.stopped.wait(POLL)
-        self.wait_sent(1, self.params['request_timeout'])
-        moves = 0
-        unreachable = 0
+        """Return why the robot stopped, or None when asked to stop."""
+        self.publish_state(self.state)
+        view = self.observe()  # the first view, from the start pose
+        moves = failures = 0
         failed = None
-        eps = 1e-9
-        while self.alive():
-            status = self.status
-            if status.distance_m >= self.params['max_travel'] - eps:
-                return self.stop('battery')
+        while view is not None and self.alive():
+            if view.distance_m >= self.params['max_travel'] - EPS:
+                return 'battery'
             if moves >= self.params['max_steps']:
-                return self.stop('max_steps')
+                return 'max_steps'
+            pose = convert.planar_pose(view.camera_pose.pose)
             req = NextGoal.Request()
             req.robot_id = self.robot
-            req.pose = convert.pose_stamped(*convert.planar_pose(status.pose), self.frame,
-                                            self.get_clock().now().to_msg())
+            req.pose = convert.pose_stamped(*pose, self.frame, self.get_clock().now().to_msg())
             req.observations_sent = self.sent
             if failed is not None:
                 req.previous_goal_failed = True
@@ -232,51 +319,47 @@ class ExplorerNode(Node):
                 req.previous_goal_failure = failed[1]
             resp = self.call_with_retry(self.goal_client, req, 'next_goal')
             if resp is None:
-                return
+                return None
             if not resp.success:
-                return self.stop(f'no goal: {resp.message}')
-            seq = status.goal_seq + 1
-            before = self.sent
+                return f'no goal: {resp.message}'
             g = resp.goal.pose.position
-            self.get_logger().info(f'robot {self.robot}: goal {seq} ({g.x:.1f}, {g.y:.1f}), '
+            self.get_logger().info(f'robot {self.robot}: goal ({g.x:.1f}, {g.y:.1f}), '
                                    f'utility {resp.utility:.2f}, reward {resp.reward:.2f}, '
                                    f'move cost {resp.move_cost:.2f}')
-            self.goal_pub.publish(resp.goal)
-            done = self.wait_arrival(seq)
-            if done is None:
-                return
-            if done is STUCK:
-                self.get_logger().warning(f'robot {self.robot}: no motion for '
-                                          f'{self.params["stuck_timeout"]:.0f} s on goal {seq}: '
-                                          f'abandoned')
-                unreachable += 1
-                if unreachable >= MAX_UNREACHABLE:
-                    return self.stop('stuck')
-                failed = (resp.goal, f'stuck: no motion for {self.params["stuck_timeout"]} s')
-                continue
-            if done.status == NavStatus.REJECTED:
-                if done.message.startswith('battery'):
-                    return self.stop('battery')
-                unreachable += 1
-                if unreachable >= MAX_UNREACHABLE:
-                    return self.stop('unreachable')
-                failed = (resp.goal, done.message)
-                continue
-            unreachable = 0
-            failed = None
-            moves += 1
-            # camera_sim observes on arrival: wait for its count to move on (bounded)
-            self.wait_sent(before + 1, self.params['request_timeout'])
+            outcome, message, moved = self.navigate(resp.goal, pose)
+            if outcome == STOPPING:
+                return None
+            if outcome == SUCCEEDED:
+                failures, failed = 0, None
+            elif message.startswith('battery'):
+                return 'battery'
+            else:
+                self.get_logger().info(f'robot {self.robot}: goal failed: {message}')
+                failures += 1
+                if failures >= MAX_FAILED:
+                    return 'stuck' if message.startswith('stuck') else 'unreachable'
+                failed = (resp.goal, message)
+            if outcome == SUCCEEDED or moved:
+                moves += 1
+                view = self.observe()
+        return None
 
     def close(self):
         """Stop the loop thread and wait for it (before the context goes away)."""
-        self.stopped.set()
-        self.thread.join(timeout=5.0)
+        self.request_stop(self.stop_reason or 'shutdown')
+        self.thread.join(timeout=FINAL_ACK_TIMEOUT)
+        self.nav.destroy()
+
+
+def _moved(a, b):
+    """Return True when planar poses a and b (x, y, yaw) differ by more than MOVED."""
+    return (math.hypot(a[0] - b[0], a[1] - b[1]) > MOVED
+            or abs(math.remainder(a[2] - b[2], 2 * math.pi)) > MOVED)
 
 
 def main(args=None):
     """Run the explorer node."""
-    return spin_node(ExplorerNode, args, threads=2)
+    return spin_node(ExplorerNode, args, threads=3)
 
 
 if __name__ == '__main__':

@@ -1,11 +1,14 @@
 """recorder: writes a rosbag2 folder (MCAP storage, metadata.yaml) of the topics it is given.
 
-Parameters bag_path (the folder, which must not exist) and record_topics ("name=pkg/msg/Type"
-comma-separated, absolute names). Messages are received serialized (raw subscriptions) and
-written as CDR with rosbags, which ros2 bag, Foxglove and rosbags itself read. Topics whose
-publishers keep a history (map, scene/points, coverage/voxels, observations, plan, nav_status,
-goal_pose, explorer_state) are subscribed transient local, so what was published before the
-recorder matched is still recorded. SIGINT or SIGTERM
+Parameters bag_path (the folder, which must not exist) and record_topics (comma-separated
+absolute topic names, each optionally with its type: "/map" or "/map=nav_msgs/msg/OccupancyGrid").
+As ros2 bag record does, a topic is subscribed once a publisher of it is discovered: its type
+comes from the graph (it must match a type given), metadata.yaml lists the QoS profiles its
+publishers offer (offered_qos_profiles, so a replay serves /map transient local again), and the
+subscription takes the QoS they allow (reliable if all are reliable, transient local if all keep
+a history: what was published before the recorder matched is still recorded). Messages are
+received serialized (raw subscriptions) and written as CDR with rosbags, which ros2 bag,
+Foxglove and rosbags itself read. SIGINT or SIGTERM takes in what has already arrived, then
 closes the bag properly (metadata.yaml is written on close); a SIGKILL loses at most the last
 FLUSH_PERIOD of messages, and bagtools.recover (which the launcher runs) repairs the folder.
 """
@@ -16,6 +19,8 @@ from pathlib import Path
 
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
+                                QosTime)
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import get_typestore, get_types_from_msg, Stores
 
@@ -52,20 +57,48 @@ def message_class(type_name):
 
 
 def parse_topics(text):
-    """Return [(topic, type)] from 'name=pkg/msg/Type,...'."""
+    """Return [(topic, type or None)] from '/name,/other=pkg/msg/Type,...' (absolute names)."""
     out = []
     for item in filter(None, (t.strip() for t in text.split(','))):
-        if '=' not in item or item.count('/') < 3:
-            raise ConfigError(f'parameter record_topics: {item!r} is not name=pkg/msg/Type')
-        topic, type_name = item.split('=', 1)
+        topic, _, type_name = item.partition('=')
+        topic, type_name = topic.strip(), type_name.strip() or None
+        if not topic.startswith('/') or topic.endswith('/') or '//' in topic:
+            raise ConfigError(f'parameter record_topics: {topic!r} is not an absolute topic '
+                              f'name (e.g. /map)')
+        if type_name is not None and (type_name.count('/') != 2 or '' in type_name.split('/')):
+            raise ConfigError(f'parameter record_topics: {item!r}: the type must be '
+                              f'pkg/msg/Type')
         out.append((topic, type_name))
     return out
 
 
+def bag_qos(profile):
+    """Return the rosbags Qos of an rclpy QoSProfile (the enums share the rmw values)."""
+    def t(duration):
+        ns = duration.nanoseconds
+        return QosTime(ns // 1_000_000_000, ns % 1_000_000_000)
+
+    return Qos(QosHistory(int(profile.history)), int(profile.depth),
+               QosReliability(int(profile.reliability)), QosDurability(int(profile.durability)),
+               t(profile.deadline), t(profile.lifespan), QosLiveliness(int(profile.liveliness)),
+               t(profile.liveliness_lease_duration),
+               bool(profile.avoid_ros_namespace_conventions))
+
+
+def subscription_qos(offered):
+    """Return the QoS to record with, given the publishers' profiles (as ros2 bag adapts it)."""
+    reliable = all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
+    latched = all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
+    return QoSProfile(depth=max([100] + [int(q.depth) for q in offered]),
+                      history=HistoryPolicy.KEEP_LAST,
+                      reliability=(ReliabilityPolicy.RELIABLE if reliable
+                                   else ReliabilityPolicy.BEST_EFFORT),
+                      durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
+                                  else DurabilityPolicy.VOLATILE))
+
+
 FLUSH_PERIOD = 1.0  # [s] at most this much of the recording is lost if the recorder is killed
-LATCHED_TOPICS = ('/map', '/scene/points', '/coverage/voxels', '/observations')
-LATCHED_SUFFIXES = ('/plan', '/nav_status', '/explorer_state', '/goal_pose',
-                    '/observations_sent')
+DISCOVERY_PERIOD = 0.1  # [s] between two looks for publishers of the topics not recorded yet
 
 
 class RecorderNode(Node):
@@ -76,24 +109,50 @@ class RecorderNode(Node):
         p = declare_parameters(self, 'recorder')
         if not p['bag_path']:
             raise ConfigError('parameter bag_path: required (the rosbag2 folder to write)')
-        topics = parse_topics(p['record_topics'])
-        store = typestore()
+        self.wanted = dict(parse_topics(p['record_topics']))
+        self.store = typestore()
         self.writer = Writer(p['bag_path'], version=9, storage_plugin=StoragePlugin.MCAP)
         self.writer.open()
-        self.counts = {}
-        for topic, type_name in topics:
-            conn = self.writer.add_connection(topic, type_name, typestore=store)
-            latched = topic in LATCHED_TOPICS or topic.endswith(LATCHED_SUFFIXES)
-            qos = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,
-                             reliability=ReliabilityPolicy.RELIABLE,
-                             durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
-                                         else DurabilityPolicy.VOLATILE))
-            self.counts[topic] = 0
-            self.create_subscription(message_class(type_name), topic,
-                                     lambda data, c=conn, t=topic: self.write(c, t, data), qos,
-                                     raw=True)
+        self.counts = {}  # topic -> messages written, for the topics subscribed so far
+        self.refused = set()
+        self.create_timer(DISCOVERY_PERIOD, self.discovery_callback)
         self.create_timer(FLUSH_PERIOD, self.flush_callback)
-        self.get_logger().info(f'recording {len(topics)} topics to {p["bag_path"]}')
+        self.discovery_callback()
+        self.get_logger().info(f'recording {len(self.wanted)} topics to {p["bag_path"]}')
+
+    def discovery_callback(self):
+        """Subscribe to every wanted topic that has publishers now."""
+        for topic, want in self.wanted.items():
+            if topic in self.counts or topic in self.refused:
+                continue
+            infos = self.get_publishers_info_by_topic(topic)
+            if not infos:
+                continue
+            types = {i.topic_type for i in infos}
+            type_name = want or sorted(types)[0]
+            if len(types) > 1 or type_name not in types:
+                self.refused.add(topic)
+                self.get_logger().error(f'{topic}: not recorded: published as '
+                                        f'{", ".join(sorted(types))}, expected {type_name}')
+                continue
+            offered = [i.qos_profile for i in infos]
+            try:
+                cls = message_class(type_name)
+                conn = self.writer.add_connection(
+                    topic, type_name, typestore=self.store,
+                    offered_qos_profiles=[bag_qos(q) for q in offered])
+            except Exception as exc:  # a type rosbags or rclpy does not know
+                self.refused.add(topic)
+                self.get_logger().error(f'{topic}: not recorded: {exc}')
+                continue
+            self.counts[topic] = 0
+            self.create_subscription(cls, topic,
+                                     lambda data, c=conn, t=topic: self.write(c, t, data),
+                                     subscription_qos(offered), raw=True)
+
+    def activity(self):
+        """Return how many messages were written (a drain waits until it stops growing)."""
+        return sum(self.counts.values())
 
     def flush_callback(self):
         """Close the pending MCAP chunk and flush it to disk.
