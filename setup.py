@@ -11,7 +11,10 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/config', glob('config/*.yaml')),
+        # the default params file, the RViz config (and a Foxglove layout when there is one):
+        # a scene given by name and the default params work from any folder after install
+        ('share/' + package_name + '/config',
+         sorted(glob('config/*.yaml') + glob('config/*.rviz') + glob('config/*.json'))),
         ('share/' + package_name + '/config/experiments', glob('config/experiments/*.yaml')),
         ('share/' + package_name + '/maps/piazza', glob('maps/piazza/*')),
     ],
@@ -29,6 +32,7 @@ setup(
             'diffdrive_sim = viscover_ros.nodes.diffdrive_sim:main',
             'explorer = viscover_ros.nodes.explorer:main',
             'recorder = viscover_ros.nodes.recorder:main',
+            'observation_adapter = viscover_ros.nodes.observation_adapter:main',
         ],
     },
 )

@@ -29,8 +29,9 @@ def controller(tmp_path_factory):
     """A coverage_controller process for 2 robots on the piazza; yields (domain, process)."""
     tmp = tmp_path_factory.mktemp('controller')
     params = tmp / 'params.yaml'
+    # max_robots = robots: a robot with another id cannot join this team
     params.write_text(f'/**:\n  ros__parameters:\n    scene: {PIAZZA}\n    robots: {ROBOTS}\n'
-                      f'/**/coverage_controller:\n  ros__parameters:\n    stats_period: 0.2\n'
+                      f'    max_robots: {ROBOTS}\n    stats_period: 0.2\n'
                       f'    observation_wait: 0.5\n')
     domain = domain_id()
     procs = Processes(domain, tmp)
@@ -85,7 +86,7 @@ def test_next_goal_is_a_reachable_free_cell(controller, scene):
     assert proc.poll() is None
 
 
-def test_unknown_robot_is_refused_and_service_goes_on(controller, scene):
+def test_a_robot_beyond_max_robots_is_refused_and_service_goes_on(controller, scene):
     from viscover_interfaces.srv import NextGoal
 
     domain, proc = controller
@@ -94,7 +95,7 @@ def test_unknown_robot_is_refused_and_service_goes_on(controller, scene):
         client = node.create_client(NextGoal, '/coverage/next_goal')
         bad = call(ex, client, request(7, x, y, yaw))
         assert not bad.success
-        assert 'unknown robot' in bad.message and '7' in bad.message
+        assert 'robot 7 cannot join' in bad.message and 'max_robots 2' in bad.message
         off_map = call(ex, client, request(1, 1e4, 1e4, 0.0))
         assert not off_map.success and 'free cell' in off_map.message
         good = call(ex, client, request(1, x, y, yaw))
@@ -187,7 +188,7 @@ def test_bad_observations_are_dropped_counted_and_service_goes_on(controller, sc
     assert resp.success, resp.message
     assert proc.poll() is None, 'the controller died on a bad message'
     log = proc.log_path.read_text()
-    for reason in ('malformed', 'empty', 'outside_scene', 'unknown_robot', 'duplicate'):
+    for reason in ('malformed', 'empty', 'outside_scene', 'team_full', 'duplicate'):
         assert f'observation dropped ({reason})' in log
 
 

@@ -21,8 +21,9 @@ class Launch:
 
     def __init__(self, run, *args):
         self.run = run
+        self.domain = domain_id()
         argv = [sys.executable, '-m', 'viscover_ros.cli', 'launch', '--scene', str(PIAZZA),
-                '--domain-id', str(domain_id()), '--rate', '20', *args]
+                '--domain-id', str(self.domain), '--rate', '20', *args]
         self.out = open(run.parent / f'{run.name}.stdout', 'w+')
         self.proc = subprocess.Popen(argv, stdout=self.out, stderr=subprocess.STDOUT, text=True)
 
@@ -33,21 +34,26 @@ class Launch:
         with open(path, newline='') as f:
             return list(csv.DictReader(f))
 
-    def children(self, needle):
-        """Return the node processes of this run whose command line contains ``needle``."""
+    def children(self, *needles):
+        """Return the node processes of this run whose command line contains every needle."""
         out = []
         for p in psutil.process_iter(['cmdline']):
             cmd = ' '.join(p.info['cmdline'] or [])
-            if str(self.run) in cmd and needle in cmd and 'viscover_ros.cli' not in cmd:
+            if str(self.run) in cmd and all(n in cmd for n in needles) \
+                    and 'viscover_ros.cli' not in cmd:
                 out.append(p)
         return out
 
-    def kill(self, needle):
-        procs = self.children(needle)
-        assert procs, f'no process matching {needle!r}'
+    def kill(self, *needles):
+        procs = self.children(*needles)
+        assert procs, f'no process matching {needles!r}'
         for p in procs:
             p.send_signal(signal.SIGKILL)
         return procs
+
+    def log(self, name):
+        path = self.run / 'logs' / f'{name}.log'
+        return path.read_text() if path.exists() else ''
 
     def finish(self, timeout=240):
         try:
@@ -78,31 +84,40 @@ def last_stats(bag):
     return msgs
 
 
-def test_killed_robot_is_marked_lost_and_the_others_finish(tmp_path):
+def test_killed_explorer_is_lost_stays_lost_and_the_others_finish(tmp_path):
+    """Robot 1's explorer is SIGKILLed (its simulator lives on, still publishing its status):
+    lost, and still lost after the controller is killed and restarted; the others finish."""
     run = tmp_path / 'kill_robot'
     launch = Launch(run, '--robots', '3', '--strategy', 'coordinated_plus', '--seed', '1',
                     '--record', str(run), '--set', 'max_travel=50.0',
                     '--set', 'robot_timeout=3.0')
     assert wait_for(lambda: sum(r['robot'] == '1' for r in launch.rows()) >= 2, 120), \
         'robot 1 never observed'
-    launch.kill('__ns:=/robot_1')
+    launch.kill('viscover_ros.nodes.explorer', '__ns:=/robot_1')
+    assert wait_for(lambda: 'robot 1 lost' in launch.log('coverage_controller'), 30)
+    assert wait_for(lambda: json.loads(np.load(run / 'checkpoint.npz')['meta'].tobytes())[
+        'records']['1']['lost'], 30), 'the lost robot is in the checkpoint'
+    launch.kill('viscover_ros.nodes.coverage_controller')
     status, out = launch.finish()
     assert status == 1, out  # a node crashed: the launcher says so
-    assert 'robot_1/explorer died' in out or 'robot_1/diffdrive_sim died' in out
-    assert 'the other robots go on' in out or 'died (exit -9)' in out
+    assert 'robot_1/explorer died' in out
+    assert 'coverage_controller died (exit -9); restarting it' in out
     metrics = launch.metrics()
     assert metrics['robots_lost'] == [1]
     per = {r['robot']: r for r in metrics['per_robot']}
     assert per[1]['lost'] and not per[0]['lost'] and not per[2]['lost']
     assert per[0]['stopped'] == 'battery' and per[2]['stopped'] == 'battery'
-    log = (run / 'logs' / 'coverage_controller.log').read_text()
+    log = launch.log('coverage_controller')
     assert 'robot 1 lost' in log and 'reservation are released' in log
+    assert 'robot 1 is back' not in log, 'its simulator\'s status is not its explorer\'s life'
     stats = last_stats(run / 'bag')
     final = {r.robot_id: r for r in stats[-1].robots}
     assert final[1].lost and not final[1].finished
     assert final[0].finished and final[2].finished
-    assert any(not {r.robot_id: r for r in s.robots}[1].lost for s in stats), \
-        'robot 1 was alive before it was killed'
+    lost = [{r.robot_id: r for r in s.robots}[1].lost for s in stats]
+    assert not lost[0], 'robot 1 was alive before it was killed'
+    first = lost.index(True)
+    assert all(lost[first:]), 'once lost, robot 1 stays lost (also across the restart)'
 
 
 def test_killed_controller_restarts_from_its_checkpoint(tmp_path):
@@ -150,9 +165,9 @@ def test_unreachable_and_frozen_goals_are_blacklisted(tmp_path):
     assert status == 0, out
     explorer = (run / 'logs' / 'robot_0_explorer.log').read_text()
     controller = (run / 'logs' / 'coverage_controller.log').read_text()
-    assert 'abandoned' in explorer
+    assert 'goal cancelled' in explorer  # no motion for stuck_timeout
     assert controller.count('blacklisted') == 2
-    assert '(unreachable' in controller and '(stuck' in controller
+    assert '(rejected by navigate_to_pose)' in controller and '(stuck' in controller
     with open(run / 'decisions.csv', newline='') as f:
         decisions = list(csv.DictReader(f))
     goals = [(d['goal_x'], d['goal_y']) for d in decisions]

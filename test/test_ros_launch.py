@@ -6,14 +6,17 @@ Kept short for CI (batteries of 30-40 m, sim_rate 25): each launch takes 15-30 s
 import csv
 import json
 from pathlib import Path
+import re
+import signal
 import subprocess
 import sys
+import time
 
 import numpy as np
 import psutil
 import pytest
 
-from ros_helpers import domain_id, PIAZZA, requires_ros
+from ros_helpers import domain_id, PIAZZA, requires_ros, wait_for
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow, requires_ros]
 
@@ -80,9 +83,9 @@ def test_bag_holds_every_topic_and_reads_back(recorded):
         assert counts['/observations'] == metrics['observations']
         for r in range(2):
             moves = metrics['per_robot'][r]['moves']
-            assert counts[f'/robot_{r}/goal_pose'] >= moves
             assert counts[f'/robot_{r}/nav_status'] >= 2 * moves  # ACTIVE and arrival
             assert counts[f'/robot_{r}/odom'] > 10
+            assert counts[f'/robot_{r}/observations_sent'] >= 1
         stats = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(
             connections=[c for c in reader.connections if c.topic == '/coverage/stats'])]
         observed = [s.voxels_observed for s in stats]
@@ -92,6 +95,99 @@ def test_bag_holds_every_topic_and_reads_back(recorded):
             connections=[c for c in reader.connections if c.topic == '/observations'])]
         assert {o.robot_id for o in obs} == {0, 1}
         assert all(o.points.width > 0 for o in obs[:2])
+
+
+def test_bag_metadata_offers_the_publishers_qos_as_rosbag2_does(recorded):
+    import yaml
+
+    run, _ = recorded
+    meta = yaml.safe_load((run / 'bag' / 'metadata.yaml').read_text())
+    topics = {t['topic_metadata']['name']: t['topic_metadata']
+              for t in meta['rosbag2_bagfile_information']['topics_with_message_count']}
+    for name, info in topics.items():
+        assert info['offered_qos_profiles'], f'{name}: no offered_qos_profiles'
+    durability = {n: {q['durability'] for q in t['offered_qos_profiles']}
+                  for n, t in topics.items()}
+    for latched in ('/map', '/scene/points', '/coverage/voxels', '/tf_static',
+                    '/robot_0/explorer_state'):
+        assert durability[latched] == {'transient_local'}, latched
+    assert durability['/tf'] == {'volatile'}
+
+
+def test_tf_gives_every_robot_its_frames_and_its_true_pose(recorded):
+    """/tf: map -> robot_i/odom -> robot_i/base_link, the chain equal to the true pose;
+    /tf_static: the camera at camera_height and its optical frame (REP 103)."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import get_typestore, Stores
+
+    from viscover_ros.core import transforms as T
+    from viscover_ros.nodes.recorder import typestore
+
+    run, _ = recorded
+    tree = T.TransformTree()
+    truth = {}
+    edges = set()
+    with AnyReader([run / 'bag'], default_typestore=typestore()) as reader:
+        tf_conns = [c for c in reader.connections if c.topic in ('/tf', '/tf_static')]
+        # the definition built from tf2_msgs (no wheel) is Kilted's own: the same type hash
+        kilted = get_typestore(Stores.ROS2_KILTED).hash_rihs01('tf2_msgs/msg/TFMessage')
+        assert {c.digest for c in tf_conns} == {kilted}
+        conns = tf_conns + [c for c in reader.connections if c.topic.endswith('/ground_truth')]
+        for c, _, raw in reader.messages(connections=conns):
+            msg = reader.deserialize(raw, c.msgtype)
+            if c.topic.endswith('/ground_truth'):
+                stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+                q = msg.pose.pose.orientation
+                truth.setdefault(c.topic.split('/')[1], []).append(
+                    (stamp, msg.pose.pose.position.x, msg.pose.pose.position.y,
+                     2 * np.arctan2(q.z, q.w)))
+                continue
+            for ts in msg.transforms:
+                tr, q = ts.transform.translation, ts.transform.rotation
+                stamp = ts.header.stamp.sec * 10**9 + ts.header.stamp.nanosec
+                edges.add((ts.header.frame_id, ts.child_frame_id))
+                tree.set(ts.header.frame_id, ts.child_frame_id, stamp,
+                         T.matrix((tr.x, tr.y, tr.z), (q.x, q.y, q.z, q.w)),
+                         static=c.topic == '/tf_static')
+        for r in range(2):
+            p = f'robot_{r}/'
+            assert {('map', p + 'odom'), (p + 'odom', p + 'base_link'),
+                    (p + 'base_link', p + 'camera_link'),
+                    (p + 'camera_link', p + 'camera_optical_frame')} <= edges
+            mount = tree.lookup(p + 'base_link', p + 'camera_optical_frame')
+            assert mount[:3, 3] == pytest.approx([0.0, 0.0, 1.5])
+            # the optical frame looks along the body's x, its x right and y down
+            assert mount[:3, 2] == pytest.approx([1, 0, 0])
+            assert mount[:3, 0] == pytest.approx([0, -1, 0])
+            assert mount[:3, 1] == pytest.approx([0, 0, -1])
+            # map -> odom -> base_link is the true pose the simulator publishes at that stamp
+            stamp, x, y, yaw = truth[f'robot_{r}'][-1]
+            got = T.planar_pose(tree.lookup('map', p + 'base_link', stamp))
+            assert got[:2] == pytest.approx((x, y), abs=1e-6)
+            assert np.cos(got[2] - yaw) == pytest.approx(1.0, abs=1e-9)
+
+
+def test_metrics_equal_the_bags_last_stats(recorded):
+    run, _ = recorded
+    metrics = json.loads((run / 'metrics.json').read_text())
+    assert_metrics_match_last_stats(run, metrics)
+
+
+def assert_metrics_match_last_stats(run, metrics):
+    """The controller's last /coverage/stats in the bag says what metrics.json says."""
+    from test_ros_faults import last_stats
+
+    last = last_stats(run / 'bag')[-1]
+    for key in ('voxels_observed', 'voxels_full', 'voxels_empty', 'rotations'):
+        assert getattr(last, key) == metrics[key], key
+    assert last.observations_fused == metrics['observations']
+    assert last.distance_m == pytest.approx(metrics['distance_m'], abs=1e-12)
+    per = {r['robot']: r for r in metrics['per_robot']}
+    assert {r.robot_id for r in last.robots} == set(per)
+    for r in last.robots:
+        assert r.lost == per[r.robot_id]['lost']
+        assert r.observations == per[r.robot_id]['observations']
+        assert r.finished == bool(per[r.robot_id]['stopped'])
 
 
 def test_observations_csv_replays_to_the_metrics(recorded):
@@ -152,3 +248,53 @@ def test_launch_refuses_an_existing_run_folder(tmp_path):
     assert done.returncode == 2
     assert 'not empty' in done.stderr and 'Traceback' not in done.stderr
     assert not Path(run / 'logs').exists()
+
+
+def explorer_times(run):
+    """Return {robot: (wall time of its first state, of its 'stopped' state)} from the logs."""
+    out = {}
+    for log in sorted((run / 'logs').glob('robot_*_explorer.log')):
+        stamps = [(float(m.group(1)), m.group(2)) for m in re.finditer(
+            r'\[INFO\] \[(\d+\.\d+)\] \[robot_\d+\.explorer\]: robot \d+: (\w+)',
+            log.read_text())]
+        robot = int(log.name.split('_')[1])
+        out[robot] = (stamps[0][0], max(t for t, word in stamps if word == 'stopped'))
+    return out
+
+
+def test_duration_stops_the_robots_as_stopped_and_counts_from_the_graph_up(tmp_path):
+    run = tmp_path / 'duration'
+    done = launch(run, '--robots', '2', '--seed', '1', '--record', str(run),
+                  '--set', 'max_travel=1000.0', '--duration', '6')
+    ended = time.time()
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    assert 'duration of 6 s reached' in done.stdout
+    metrics = json.loads((run / 'metrics.json').read_text())
+    assert metrics['robots_lost'] == []
+    for robot in metrics['per_robot']:
+        assert not robot['lost'] and robot['stopped'] == 'duration 6 s reached', robot
+    times = explorer_times(run)
+    for first, stopped in times.values():
+        assert stopped - first >= 6.0 - 0.5, 'the explorers ran the whole duration'
+    last_stop = max(stopped for _, stopped in times.values())
+    assert ended - last_stop <= 3.0, f'the launcher took {ended - last_stop:.1f} s to exit'
+    assert 'lost' not in (run / 'logs' / 'coverage_controller.log').read_text()
+    assert_metrics_match_last_stats(run, metrics)
+
+
+def test_sigint_stops_the_robots_as_interrupted_not_lost(tmp_path):
+    from test_ros_faults import Launch
+
+    run = tmp_path / 'sigint'
+    launch = Launch(run, '--robots', '2', '--seed', '2', '--record', str(run),
+                    '--set', 'max_travel=1000.0')
+    assert wait_for(lambda: len(launch.rows()) >= 4, 120), 'the robots did not observe'
+    launch.proc.send_signal(signal.SIGINT)
+    status, out = launch.finish(60)
+    assert status == 130, out
+    metrics = launch.metrics()
+    assert metrics['robots_lost'] == []
+    for robot in metrics['per_robot']:
+        assert not robot['lost'] and robot['stopped'] == 'interrupted (Ctrl-C)', robot
+    assert len(launch.rows()) == metrics['observations']
+    assert_metrics_match_last_stats(run, metrics)

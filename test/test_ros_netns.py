@@ -131,13 +131,11 @@ def test_link_cut_and_restored_loses_no_observation(tmp_path):
             rob.start('camera', 'viscover_ros.nodes.camera_sim', *common)
             explorers = []
             for r in range(robots):
-                f = run / f'robot_{r}.yaml'
-                f.write_text(f'/**:\n  ros__parameters:\n    robot_id: {r}\n'
-                             f'/**/diffdrive_sim:\n  ros__parameters:\n'
-                             f'    start_x: {starts[r][0]!r}\n    start_y: {starts[r][1]!r}\n'
-                             f'    start_yaw: {starts[r][2]!r}\n')
-                ns = ['--params-file', str(f), '-r', f'__ns:=/robot_{r}']
-                rob.start(f'robot_{r}_sim', 'viscover_ros.nodes.diffdrive_sim', *common, *ns)
+                ns = ['-r', f'__ns:=/robot_{r}', '-p', f'robot_id:={r}']
+                x, y, yaw = (float(v) for v in starts[r])
+                rob.start(f'robot_{r}_sim', 'viscover_ros.nodes.diffdrive_sim', *common, *ns,
+                          '-p', f'start_x:={x!r}', '-p', f'start_y:={y!r}',
+                          '-p', f'start_yaw:={yaw!r}')
                 explorers.append(rob.start(f'robot_{r}_explorer', 'viscover_ros.nodes.explorer',
                                            *common, *ns, '-r', 'next_goal:=/coverage/next_goal'))
 

@@ -23,6 +23,7 @@ class GraphWatcher(Node):
         super().__init__('viscover_launcher')
         self.robots = robots
         self.stats = None
+        self.stats_time = 0.0  # [s, steady clock] when the last stats arrived
         self.states = {}
         self.create_subscription(CoverageStats, '/coverage/stats', self._stats, RELIABLE)
         for r in range(robots):
@@ -32,6 +33,7 @@ class GraphWatcher(Node):
 
     def _stats(self, msg):
         self.stats = msg
+        self.stats_time = time.monotonic()
 
     def spin(self, seconds):
         """Process callbacks for up to ``seconds``."""
@@ -85,20 +87,22 @@ class GraphWatcher(Node):
             total += int(m.group(1))
         return total
 
-    def settled(self, robots):
-        """Return True when the controller's stats have every observation the stopped
-        explorers of ``robots`` say they sent, and show each of them stopped or lost."""
+    def settled(self, robots, since=0.0):
+        """Return True when the controller's stats (received after ``since``, steady clock)
+        have every observation the stopped explorers of ``robots`` say they sent, and show
+        each of them stopped or lost."""
         want = self.expected_observations(robots)
-        if want is None or self.stats is None or self.stats.observations_fused < want:
+        if want is None or self.stats is None or self.stats_time <= since \
+                or self.stats.observations_fused < want:
             return False
         seen = {r.robot_id: r for r in self.stats.robots}
         return all(r in seen and (seen[r].finished or seen[r].lost) for r in robots)
 
-    def wait_settled(self, timeout, robots):
-        """Wait until settled(robots) (robots that died are not waited for); return it."""
+    def wait_settled(self, timeout, robots, since=0.0):
+        """Wait until settled(robots, since) (robots that died are not waited for)."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            if self.settled(robots):
+            if self.settled(robots, since):
                 return True
             self.spin(0.1)
         return False

@@ -37,6 +37,7 @@ NODE_MODULES = {
     'diffdrive_sim': 'viscover_ros.nodes.diffdrive_sim',
     'explorer': 'viscover_ros.nodes.explorer',
     'recorder': 'viscover_ros.nodes.recorder',
+    'observation_adapter': 'viscover_ros.nodes.observation_adapter',
 }
 SIGINT_TIMEOUT = 10.0  # [s] before SIGTERM
 SIGTERM_TIMEOUT = 5.0  # [s] before SIGKILL
@@ -109,6 +110,7 @@ class Child:
     respawn: bool = False
     robots: tuple = ()
     proc: subprocess.Popen | None = None
+    started_at: float = 0.0  # [s, steady clock] of its last (re)start
     stopped_by_us: bool = False
     killed: bool = False
     restarts: int = 0
@@ -268,6 +270,7 @@ class Launcher:
                 self._spawn(c)
 
     def _spawn(self, c):
+        c.started_at = time.monotonic()
         log = open(c.log, 'ab')
         c.proc = subprocess.Popen(c.argv, env=self.env, stdout=log, stderr=subprocess.STDOUT,
                                   stdin=subprocess.DEVNULL, start_new_session=True,
@@ -412,7 +415,9 @@ class Launcher:
         done = [r for c in self.children if c.finishes and not self.failed(c)
                 for r in c.robots]
         if watcher is not None:
-            watcher.wait_settled(FUSE_TIMEOUT, done)
+            # from the controller running now: one restarted late has to restore and say so
+            since = max([c.started_at for c in self.children if c.respawn], default=0.0)
+            watcher.wait_settled(FUSE_TIMEOUT, done, since)
         self._stop_stage(1)
         # the controller has written its final files: the results can be drawn while the
         # recorder takes in the last stats and closes the bag

@@ -19,9 +19,11 @@ from viscover_ros.nodes.common import spin_nodes
 from viscover_ros.nodes.coverage_controller import CoverageControllerNode
 from viscover_ros.nodes.diffdrive_sim import DiffDriveSimNode
 from viscover_ros.nodes.explorer import ExplorerNode
+from viscover_ros.nodes.observation_adapter import ObservationAdapterNode
 
 KINDS = {'diffdrive_sim': DiffDriveSimNode, 'explorer': ExplorerNode,
-         'camera_sim': CameraSimNode, 'coverage_controller': CoverageControllerNode}
+         'camera_sim': CameraSimNode, 'coverage_controller': CoverageControllerNode,
+         'observation_adapter': ObservationAdapterNode}
 THREADS_PER_NODE = 2
 
 

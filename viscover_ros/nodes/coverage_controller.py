@@ -140,6 +140,7 @@ class CoverageControllerNode(Node):
         self.points_window = (time.monotonic(), 0)
         self.run_dir = p['run_dir']
         self.restored = 0
+        self.events = 0  # messages and requests handled (a stop drains until it settles)
 
         self.map_pub = self.create_publisher(convert.OccupancyGridMsg, 'map', LATCHED)
         self.scene_pub = self.create_publisher(convert.PointCloud2, 'scene/points', LATCHED)
@@ -278,6 +279,7 @@ class CoverageControllerNode(Node):
         dropped it counts as processed for the robot's waiting next_goal request. A robot not
         in the team joins with its first view.
         """
+        self.events += 1
         try:
             robot = self.join(msg.robot_id)
         except UnknownRobot as exc:
@@ -387,6 +389,7 @@ class CoverageControllerNode(Node):
 
     def state_callback(self, robot, msg):
         """explorer_state: the explorer's heartbeat; 'stopped: ...' releases the robot."""
+        self.events += 1
         with self.lock:
             t, rec = self.tally[robot], self.ctrl.records[robot]
             stopping = msg.data.startswith('stopped') and not t.finished
@@ -474,6 +477,7 @@ class CoverageControllerNode(Node):
     async def next_goal_callback(self, request, response):
         """Answer NextGoal: wait for the robot's latest observation, then decide."""
         self.requests += 1
+        self.events += 1
         try:
             robot = self.join(request.robot_id)
             pose = convert.planar_pose(request.pose.pose)
@@ -645,6 +649,11 @@ class CoverageControllerNode(Node):
         return convert.coverage_markers(robots, cells, utility, self.scene.grid.size,
                                         camera.height, self.frame,
                                         self.get_clock().now().to_msg())
+
+    def activity(self):
+        """Return how many messages and requests were handled: at a stop, the node spins
+        until this settles, so that a last view or state already received is in the end."""
+        return self.events
 
     def close(self):
         """Write the run files and the checkpoint one last time, then the last stats.

@@ -83,6 +83,7 @@ class ExplorerNode(Node):
         self.answered_once = set()  # clients that got an answer at least once
         self.feedback = None  # (time [s, steady clock], pose (x, y, yaw)) of the last change
         self.active_goal = None  # the ClientGoalHandle being driven
+        self.controller_seen = False  # the controller has followed explorer_state
         self.thread = threading.Thread(target=self.loop, name='explorer', daemon=True)
         self.thread.start()
 
@@ -98,6 +99,8 @@ class ExplorerNode(Node):
 
     def heartbeat_callback(self):
         self.state_pub.publish(String(data=self.state))
+        if not self.controller_seen and matched_all(self, self.state_pub, 'coverage_controller'):
+            self.controller_seen = True
 
     def publish_state(self, text):
         self.state = text
@@ -282,7 +285,12 @@ class ExplorerNode(Node):
             self.done.set_result(reason)
 
     def finish(self, reason):
-        """Publish the last state, and wait (bounded) until the coverage controller has it."""
+        """Publish the last state, and wait (bounded) until the coverage controller has it.
+
+        A controller that followed this robot and is away (restarting) is waited for, so that
+        it learns that the robot stopped rather than finding its explorer gone; one that never
+        followed it (the robot never joined) is not.
+        """
         self.publish_state(f'stopped: {reason}; observations {self.sent}')
         end = time.monotonic() + min(self.params['request_timeout'], FINAL_ACK_TIMEOUT)
         while self.context.ok() and time.monotonic() < end:
@@ -290,6 +298,8 @@ class ExplorerNode(Node):
                 if self.state_pub.wait_for_all_acked(Duration(seconds=max(
                         end - time.monotonic(), 0.0))):
                     return
+            elif not self.controller_seen:
+                return
             time.sleep(0.05)
 
     def _write_calls(self):
