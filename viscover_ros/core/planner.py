@@ -162,17 +162,22 @@ class Planner:
         """Return (cells (K, 2) int, utility (K,)) of the candidate cells for a robot at pose.
 
         Each cell's utility is the best over the 8 headings (the heat map of a decision); the
-        cells are those decide() weighs (free, reachable, not excluded), in C order.
+        candidates are those decide() weighs (free, reachable, not excluded, not the robot's
+        own view), the cells in C order.
         """
         pose = np.asarray(pose, dtype=np.float64)
         window = self.window(pose)
         i0, j0, wx, wy = window
         if wx == 0 or wy == 0:
             return np.zeros((0, 2), dtype=np.int64), np.zeros(0)
-        valid = self.valid_cells(pose, window, excluded)
+        valid = np.broadcast_to(self.valid_cells(pose, window, excluded),
+                                (N_HEADINGS, wx, wy)).copy()
+        own = self.nav.cell_of(pose[:2]) - (i0, j0)
+        if 0 <= own[0] < wx and 0 <= own[1] < wy:
+            valid[nearest_heading(pose[2]), own[0], own[1]] = False  # as decide() does
         travel, rot = self.costs(pose, window)
         rewards = self.engine.fields(gain, window)
-        util = np.where(valid[None], self.alpha * rewards - (travel[None] + rot[:, None, None]),
+        util = np.where(valid, self.alpha * rewards - (travel[None] + rot[:, None, None]),
                         -np.inf).max(axis=0)
         a, b = np.nonzero(np.isfinite(util))
         return np.column_stack([a + i0, b + j0]).astype(np.int64), util[a, b]
