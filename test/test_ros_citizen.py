@@ -303,8 +303,8 @@ def test_navigate_to_pose_round_trip_with_rejection_abort_and_cancel(graph, scen
         assert _set(ex, node, '/robot_0/diffdrive_sim', sim_rate=8.0)['sim_rate'][0]
 
 
-def test_observation_adapter_turns_a_camera_cloud_and_tf_into_an_observation(graph, scene,
-                                                                           starts):
+def test_observation_adapter_turns_a_camera_cloud_and_tf_into_an_observation(
+        graph, scene, starts):
     """The contract for a real camera: a PointCloud2 in the optical frame plus TF."""
     from viscover_interfaces.msg import CoverageStats, Observation
     from viscover_interfaces.srv import Observe

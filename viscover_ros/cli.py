@@ -151,7 +151,6 @@ def cmd_launch(args):
     from viscover_ros.launcher import Launcher
     from viscover_ros.runio import summary_lines
 
-
     params = effective_params(args, {'robots': args.robots, 'strategy': args.strategy,
                                      'seed': args.seed, 'scene': args.scene,
                                      'sim_rate': args.rate})

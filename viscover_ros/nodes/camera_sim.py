@@ -38,7 +38,6 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallb
 from rclpy.node import Node
 from std_msgs.msg import UInt32
 
-from tf2_msgs.msg import TFMessage
 from viscover_interfaces.msg import NavStatus, Observation
 from viscover_interfaces.srv import Observe
 
@@ -48,8 +47,8 @@ from viscover_ros.core import transforms as T
 from viscover_ros.core.scene import Scene
 from viscover_ros.core.visibility import Camera, Occluder, PointVisibility
 from viscover_ros.nodes.common import (declare_parameters, LATCHED, matched_all,
-                                       observations_qos, RELIABLE, spin_node, STATUS, TF,
-                                       TF_STATIC_SUB, Waiter)
+                                       observations_qos, RELIABLE, spin_node, STATUS,
+                                       TfListener, Waiter)
 
 REST_TIMEOUT = 3.0  # [s] observe waits this long for a driving robot to come to rest
 DISCOVERY_PERIOD = 1.0  # [s] between two looks for robots that joined
@@ -94,12 +93,8 @@ class CameraSimNode(Node):
                                              observations_qos(p['observation_history']))
         self.status_group = ReentrantCallbackGroup()
         self.view_group = MutuallyExclusiveCallbackGroup()  # one view at a time, in order
-        self.tree = T.TransformTree()
         if self.features:
-            self.create_subscription(TFMessage, '/tf', lambda m: self.tf_callback(m, False), TF,
-                                     callback_group=self.status_group)
-            self.create_subscription(TFMessage, '/tf_static', lambda m: self.tf_callback(m, True),
-                                     TF_STATIC_SUB, callback_group=self.status_group)
+            self.tf = TfListener(self, self.status_group)
             self.feature_timer = self.create_timer(1.0 / p['features_rate'],
                                                    self.features_callback,
                                                    callback_group=self.view_group)
@@ -234,16 +229,6 @@ class CameraSimNode(Node):
 
     # ---------------------------------------------------------------- features mode
 
-    def tf_callback(self, msg, static):
-        try:
-            edges = convert.transform_edges(msg)
-        except convert.MessageError as exc:
-            self.get_logger().warning(f'/tf ignored: {exc}', throttle_duration_sec=5.0)
-            return
-        with self.lock:
-            for parent, child, stamp, t in edges:
-                self.tree.set(parent, child, stamp, t, static)
-
     def features_callback(self):
         """Publish each robot's features in its optical frame, from the pose /tf gives."""
         p = self.params
@@ -251,10 +236,11 @@ class CameraSimNode(Node):
             prefix = f'robot_{robot}/'
             optical, base = prefix + p['optical_frame'], prefix + p['base_frame']
             try:
-                with self.lock:
-                    stamp = self.tree.newest(self.frame, optical)
-                    t_map_optical = self.tree.lookup(self.frame, optical, stamp)
-                    pose = T.planar_pose(self.tree.lookup(self.frame, base, stamp))
+                with self.tf.lock:
+                    tree = self.tf.tree
+                    stamp = tree.newest(self.frame, optical)
+                    t_map_optical = tree.lookup(self.frame, optical, stamp)
+                    pose = T.planar_pose(tree.lookup(self.frame, base, stamp))
             except T.TransformError:
                 continue  # this robot's frames are not up yet
             idx = self.vis.visible(np.asarray(pose))

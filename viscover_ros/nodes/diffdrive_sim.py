@@ -11,8 +11,8 @@ Serves      navigate_to_pose  nav2_msgs/action/NavigateToPose, as nav2's bt_navi
                               rejected (not accepted).
 Subscribes  goal_pose         geometry_msgs/PoseStamped (reliable, volatile): a goal without the
                               action, as RViz's "2D Goal Pose" tool sends to bt_navigator
-Publishes   odom              nav_msgs/Odometry, dead reckoning (<prefix>odom -> <prefix>base_link),
-                              drifting from the truth by the odometry noise
+Publishes   odom              nav_msgs/Odometry, dead reckoning (<prefix>odom ->
+                              <prefix>base_link), drifting from the truth by the odometry noise
             ground_truth      nav_msgs/Odometry, the true pose (map_frame -> <prefix>base_link)
             plan              nav_msgs/Path, the route of the current goal (transient local)
             nav_status        viscover_interfaces/NavStatus (reliable, transient local, depth 10;
@@ -426,7 +426,6 @@ class DiffDriveSimNode(Node):
         self.status_time = self.wall()
         if status in (NavStatus.REJECTED, NavStatus.ABORTED) and not repeat:
             self.get_logger().info(f'goal {msg.goal_seq}: {message}')
-
 
     def request_stop(self, reason):
         """End the goal being driven (aborted, the robot stops) while the node still spins."""

@@ -1,4 +1,4 @@
-"""observation_adapter: a real robot's camera to viscover's Observation (one per robot, /robot_<i>).
+"""observation_adapter: a real robot's camera to an Observation (one per robot, /robot_<i>).
 
 This is the observation contract for a real camera: a feature tracker that publishes the
 features it sees as a standard point cloud, plus TF, is all a robot needs; this node turns them
@@ -34,15 +34,14 @@ from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import UInt32
 
-from tf2_msgs.msg import TFMessage
 from viscover_interfaces.msg import Observation
 from viscover_interfaces.srv import Observe
 
 from viscover_ros import convert
 from viscover_ros.core import transforms as T
 from viscover_ros.nodes.common import (declare_parameters, frame_prefix, LATCHED,
-                                       observations_qos, OBSERVATIONS, RELIABLE, spin_node, TF,
-                                       TF_STATIC_SUB, Waiter)
+                                       observations_qos, OBSERVATIONS, RELIABLE, spin_node,
+                                       TfListener, Waiter)
 
 
 class ObservationAdapterNode(Node):
@@ -54,7 +53,6 @@ class ObservationAdapterNode(Node):
         self.robot = p['robot_id']
         self.frame = p['map_frame']
         self.base_frame = frame_prefix(self, p['frame_prefix']) + p['base_frame']
-        self.tree = T.TransformTree()
         self.odometer = T.Odometer()
         self.lock = threading.Lock()
         self.waiter = Waiter()
@@ -68,10 +66,7 @@ class ObservationAdapterNode(Node):
                                  callback_group=inputs)
         self.create_subscription(Odometry, 'odom', self.odom_callback, RELIABLE,
                                  callback_group=inputs)
-        self.create_subscription(TFMessage, '/tf', lambda m: self.tf_callback(m, False), TF,
-                                 callback_group=inputs)
-        self.create_subscription(TFMessage, '/tf_static', lambda m: self.tf_callback(m, True),
-                                 TF_STATIC_SUB, callback_group=inputs)
+        self.tf = TfListener(self, inputs, on_update=self.waiter.notify)
         self.create_service(Observe, 'observe', self.observe_callback,
                             callback_group=MutuallyExclusiveCallbackGroup())
 
@@ -88,17 +83,6 @@ class ObservationAdapterNode(Node):
         with self.lock:
             self.odometer.update(*pose)
 
-    def tf_callback(self, msg, static):
-        try:
-            edges = convert.transform_edges(msg)
-        except convert.MessageError as exc:
-            self.get_logger().warning(f'/tf ignored: {exc}', throttle_duration_sec=5.0)
-            return
-        with self.lock:
-            for parent, child, stamp, t in edges:
-                self.tree.set(parent, child, stamp, t, static)
-        self.waiter.notify()
-
     def _ready(self, since):
         """Return (cloud, T_map_cloud, base pose) once a cloud stamped at or after ``since``
         [ns] and its transforms are there, else None (lock held)."""
@@ -107,8 +91,9 @@ class ObservationAdapterNode(Node):
             return None
         stamp = convert.stamp_ns(cloud.header.stamp)
         try:
-            t_map_cloud = self.tree.lookup(self.frame, cloud.header.frame_id, stamp)
-            pose = T.planar_pose(self.tree.lookup(self.frame, self.base_frame, stamp))
+            with self.tf.lock:
+                t_map_cloud = self.tf.tree.lookup(self.frame, cloud.header.frame_id, stamp)
+                pose = T.planar_pose(self.tf.tree.lookup(self.frame, self.base_frame, stamp))
         except T.TransformError:
             return None
         return cloud, t_map_cloud, pose
