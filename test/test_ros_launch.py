@@ -263,22 +263,35 @@ def explorer_times(run):
 
 
 def test_duration_stops_the_robots_as_stopped_and_counts_from_the_graph_up(tmp_path):
+    from test_ros_faults import Launch
+
     run = tmp_path / 'duration'
-    done = launch(run, '--robots', '2', '--seed', '1', '--record', str(run),
-                  '--set', 'max_travel=1000.0', '--duration', '6')
+    launch = Launch(run, '--robots', '2', '--seed', '1', '--record', str(run),
+                    '--set', 'max_travel=1000.0', '--duration', '6')
+
+    def printed(text):
+        launch.out.flush()
+        return text in Path(launch.out.name).read_text()
+
+    assert wait_for(lambda: printed('graph up in'), 120), 'the graph did not come up'
+    up = time.time()
+    status, out = launch.finish(120)
     ended = time.time()
-    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
-    assert 'duration of 6 s reached' in done.stdout
-    metrics = json.loads((run / 'metrics.json').read_text())
+    assert status == 0, out
+    assert 'duration of 6 s reached' in out
+    metrics = launch.metrics()
     assert metrics['robots_lost'] == []
     for robot in metrics['per_robot']:
         assert not robot['lost'] and robot['stopped'] == 'duration 6 s reached', robot
-    times = explorer_times(run)
-    for first, stopped in times.values():
-        assert stopped - first >= 6.0 - 0.5, 'the explorers ran the whole duration'
-    last_stop = max(stopped for _, stopped in times.values())
-    assert ended - last_stop <= 3.0, f'the launcher took {ended - last_stop:.1f} s to exit'
-    assert 'lost' not in (run / 'logs' / 'coverage_controller.log').read_text()
+    stops = [stopped for _, stopped in explorer_times(run).values()]
+    assert min(stops) - up >= 6.0 - 0.25, 'the duration counts from the graph being up'
+    # 3 s on a machine that runs nothing else (CI); one whose load is more than twice its
+    # cores slows the seven processes' teardown down, and gets twice that
+    import os
+
+    limit = 3.0 if os.getloadavg()[0] <= 2 * os.cpu_count() else 6.0
+    assert ended - max(stops) <= limit, f'the launcher took {ended - max(stops):.1f} s to exit'
+    assert 'lost' not in launch.log('coverage_controller')
     assert_metrics_match_last_stats(run, metrics)
 
 

@@ -18,9 +18,9 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow, requires_ros]
 ROBOTS = 16
 
 
-def goal_intervals(decisions, end):
+def goal_intervals(decisions, end, stops=None):
     """Return [(robot, cell, start, stop)]: a goal is held from its decision to the robot's next
-    decision (or the end of the run)."""
+    decision, or until the robot stopped (stops: {robot: wall time}), or the end of the run."""
     by_robot = {}
     for d in decisions:
         by_robot.setdefault(int(d['robot']), []).append(d)
@@ -28,7 +28,7 @@ def goal_intervals(decisions, end):
     for robot, ds in by_robot.items():
         ds.sort(key=lambda d: float(d['t_s']))
         for k, d in enumerate(ds):
-            stop = float(ds[k + 1]['t_s']) if k + 1 < len(ds) else end
+            stop = float(ds[k + 1]['t_s']) if k + 1 < len(ds) else (stops or {}).get(robot, end)
             out.append((robot, (d['goal_x'], d['goal_y']), float(d['t_s']), stop))
     return out
 
@@ -69,7 +69,11 @@ def test_sixteen_robots_on_one_controller(tmp_path):
     with open(run / 'decisions.csv', newline='') as f:
         decisions = list(csv.DictReader(f))
     end = max(float(d['t_s']) for d in decisions) + 1e6
-    held = goal_intervals(decisions, end)
+    # a robot that stopped holds no goal any more (the controller dropped its reservation)
+    stops = {int(r): float(t) for log in (run / 'logs').glob('robots_*.log')
+             for t, r in re.findall(r'\[(\d+\.\d+)\] \[robot_\d+\.explorer\]: robot (\d+): '
+                                    r'stopped:', log.read_text())}
+    held = goal_intervals(decisions, end, stops)
     for i, (ra, ca, sa, ea) in enumerate(held):
         for rb, cb, sb, eb in held[i + 1:]:
             if ra != rb and ca == cb:

@@ -24,6 +24,7 @@ class GraphWatcher(Node):
         self.robots = robots
         self.stats = None
         self.stats_time = 0.0  # [s, steady clock] when the last stats arrived
+        self.final_time = 0.0  # ... and the last one marked final (a controller's last)
         self.states = {}
         self.create_subscription(CoverageStats, '/coverage/stats', self._stats, RELIABLE)
         for r in range(robots):
@@ -34,6 +35,8 @@ class GraphWatcher(Node):
     def _stats(self, msg):
         self.stats = msg
         self.stats_time = time.monotonic()
+        if msg.final:
+            self.final_time = self.stats_time
 
     def spin(self, seconds):
         """Process callbacks for up to ``seconds``."""
@@ -76,6 +79,10 @@ class GraphWatcher(Node):
             if not missing or abort() or time.monotonic() > deadline:
                 return missing
             self.spin(0.2)
+
+    def stopped(self, robot):
+        """Return True once robot's explorer has said that it stopped."""
+        return self.states.get(robot, '').startswith('stopped')
 
     def expected_observations(self, robots):
         """Return the observations the explorers of ``robots`` say they sent (None if unknown)."""

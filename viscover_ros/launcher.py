@@ -112,6 +112,7 @@ class Child:
     proc: subprocess.Popen | None = None
     started_at: float = 0.0  # [s, steady clock] of its last (re)start
     stopped_by_us: bool = False
+    interrupted: bool = False  # SIGINT sent (an orderly stop under way)
     killed: bool = False
     restarts: int = 0
     failures: list = field(default_factory=list)
@@ -271,6 +272,7 @@ class Launcher:
 
     def _spawn(self, c):
         c.started_at = time.monotonic()
+        c.interrupted = False
         log = open(c.log, 'ab')
         c.proc = subprocess.Popen(c.argv, env=self.env, stdout=log, stderr=subprocess.STDOUT,
                                   stdin=subprocess.DEVNULL, start_new_session=True,
@@ -390,41 +392,91 @@ class Launcher:
                   f'{", recorder" if self.record else ""}')
         return True
 
+    def _active(self, watcher):
+        """Return the explorer processes running whose robots have not all said they stopped
+        (an explorer that said so is on its way out: the controller has its last state)."""
+        return [c for c in self.finishers_running()
+                if not all(watcher.stopped(r) for r in c.robots)]
+
     def _run_loop(self, watcher, result):
         """Run until every explorer has stopped or the duration is over; return why the
         explorers still running are to stop (None when none is)."""
-        while self.finishers_running():
+        while self._active(watcher):
             if not self._watch(result):
                 return 'the run was aborted'
             if self.duration is not None and time.monotonic() - self.t0 > self.duration:
                 result.timed_out = True
                 self.echo(f'duration of {self.duration:g} s reached')
                 return f'duration {self.duration:g} s reached'
-            watcher.spin(0.2)
+            watcher.spin(0.1)
         return None
 
     def _wind_down(self, watcher, result, reason):
         """Stop the explorers still running (saying why), wait until the controller has every
         last view and state, then stop the rest in order (the recorder last)."""
-        running = [r for c in self.finishers_running() for r in c.robots]
-        if running and watcher is not None and reason:
+        if watcher is None:
+            return
+        running = [r for c in self._active(watcher) for r in c.robots]
+        if running and reason:
             watcher.stop_explorers(running, reason, EXPLORER_STOP_TIMEOUT,
-                                   lambda: not self.finishers_running())
-        self._stop_stage(0)
+                                   lambda: not self._active(watcher))
+        for c in self._active(watcher):  # did not answer its stop service
+            self._signal(c, signal.SIGINT)
         self._watch(result)
         done = [r for c in self.children if c.finishes and not self.failed(c)
                 for r in c.robots]
-        if watcher is not None:
-            # from the controller running now: one restarted late has to restore and say so
-            since = max([c.started_at for c in self.children if c.respawn], default=0.0)
-            watcher.wait_settled(FUSE_TIMEOUT, done, since)
-        self._stop_stage(1)
-        # the controller has written its final files: the results can be drawn while the
-        # recorder takes in the last stats and closes the bag
+        # from the controller running now: one restarted late has to restore and say so
+        since = max([c.started_at for c in self.children if c.respawn], default=0.0)
+        watcher.wait_settled(FUSE_TIMEOUT, done, since)
+        self._stop_final(watcher)
+
+    def _stop_final(self, watcher):
+        """Stop the simulators, the camera and the controller, then the recorder.
+
+        The recorder is asked to stop as soon as the controller's last stats (marked final,
+        published after its final metrics.json when it is asked to stop) arrive here; it keeps
+        recording until the controller has left the graph, then closes the bag, so the bag
+        ends with those stats. The results are drawn meanwhile, from the final files.
+        """
+        stage1 = [c for c in self.children if c.stage == 1]
+        recorder = [c for c in self.children if c.stage == 2]
+        signalled = time.monotonic()
+        for c in stage1:
+            self._signal(c, signal.SIGINT)
+        controller = next((c for c in stage1 if c.respawn), None)
+        if watcher is not None and controller is not None:
+            deadline = signalled + SIGINT_TIMEOUT
+            while controller.running and watcher.final_time <= signalled \
+                    and time.monotonic() < deadline:
+                watcher.spin(0.02)
         worker = self._start_on_final()
-        self._stop_stage(2)
+        for c in recorder:
+            self._signal(c, signal.SIGINT)
+        self._stop_group(stage1)
+        self._stop_group(recorder)
+        # the explorers end by themselves once they have said why (SIGINT after a timeout)
+        explorers = [c for c in self.children if c.stage == 0]
+        deadline = time.monotonic() + SIGINT_TIMEOUT
+        while any(c.running for c in explorers) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        self._stop_group(explorers)
         if worker is not None:
             worker.join()
+
+    def _signal(self, child, sig):
+        """Send ``sig`` to a running child (it counts as stopped by the launcher); a second
+        SIGINT would cut its orderly stop short, so SIGINT goes once."""
+        if child.proc is None or child.proc.poll() is not None:
+            return
+        child.stopped_by_us = True
+        if sig == signal.SIGINT:
+            if child.interrupted:
+                return
+            child.interrupted = True
+        try:
+            child.proc.send_signal(sig)
+        except ProcessLookupError:
+            pass
 
     def _start_on_final(self):
         """Run on_final(run_dir) in a thread (None without one)."""
@@ -485,10 +537,7 @@ class Launcher:
             c.stopped_by_us = True
         for sig, timeout in ((signal.SIGINT, SIGINT_TIMEOUT), (signal.SIGTERM, SIGTERM_TIMEOUT)):
             for c in live:
-                try:
-                    c.proc.send_signal(sig)
-                except ProcessLookupError:
-                    pass
+                self._signal(c, sig)
             deadline = time.monotonic() + timeout
             for c in live:
                 try:

@@ -18,4 +18,5 @@ uint32 requests_rejected
 float64 fusion_lag_max_s          # largest (receive time - stamp) of the observations fused since the last stats
 float64 fused_points_per_s        # points fused per second since the last stats
 uint32 restored_observations      # observations restored from the checkpoint at start (0: fresh start)
+bool final                        # the controller's last stats (at its shutdown, after its final metrics.json)
 RobotStats[] robots

@@ -215,6 +215,12 @@ class CoverageController:
         self.record(robot).blacklist.add((int(cell[0]), int(cell[1])))
         self.reservations.pop(robot, None)
 
+    def retire(self, robot):
+        """``robot`` stopped: drop its reservation (it will not take that view); it keeps its
+        cell (it stands there, so coordinated_plus sends no other robot onto it)."""
+        self.record(robot)
+        self.reservations.pop(robot, None)
+
     def release(self, robot):
         """Mark ``robot`` lost and drop its reservation (it stopped answering)."""
         rec = self.record(robot)

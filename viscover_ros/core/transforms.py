@@ -22,8 +22,8 @@ from scipy.spatial.transform import Rotation, Slerp
 OPTICAL_IN_CAMERA = np.array([[0.0, 0.0, 1.0],
                               [-1.0, 0.0, 0.0],
                               [0.0, -1.0, 0.0]])
-HISTORY_S = 10.0  # [s] of dynamic transforms kept per edge
-EXTRAPOLATION_S = 0.0  # [s] a lookup may reach past the newest transform of an edge
+HISTORY_NS = 10 * 10**9  # [ns] of dynamic transforms kept per edge (integers: exact stamps)
+EXTRAPOLATION_NS = 0  # [ns] a lookup may reach past the newest transform of an edge
 
 
 class TransformError(LookupError):
@@ -111,7 +111,7 @@ class _Edge:
             return
         self.stamps.append(stamp_ns)
         self.matrices.append(t)
-        while self.stamps and stamp_ns - self.stamps[0] > HISTORY_S * 1e9:
+        while self.stamps and stamp_ns - self.stamps[0] > HISTORY_NS:
             self.stamps.popleft()
             self.matrices.popleft()
 
@@ -120,7 +120,7 @@ class _Edge:
         if self.static or stamp_ns is None:
             return self.matrices[-1]
         stamps = self.stamps
-        if stamp_ns > stamps[-1] + EXTRAPOLATION_S * 1e9:
+        if stamp_ns > stamps[-1] + EXTRAPOLATION_NS:
             raise TransformError(f'{self.parent} -> {name}: no transform at '
                                  f'{stamp_ns * 1e-9:.3f} s yet (newest {stamps[-1] * 1e-9:.3f} s)')
         if stamp_ns < stamps[0]:

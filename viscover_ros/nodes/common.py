@@ -12,9 +12,10 @@ node itself can apply) and refused with the reason, or applied through the node'
 
 Stopping: SIGINT or SIGTERM asks every node to stop (``request_stop(reason)``), waits a moment
 for the nodes that must finish something (an explorer cancels its goal and says why it
-stopped), lets every node close (the controller writes its final metrics and publishes its
-final stats, the recorder drains and closes its bag), then shuts down. A second signal stops at
-once.
+stopped), lets the nodes that take in what others publish drain (``activity()`` settles, and
+``holding()`` says whether to wait longer: the recorder waits for the controller to leave),
+lets every node close (the controller writes its final metrics and publishes its final stats,
+the recorder closes its bag), then shuts down. A second signal stops at once.
 """
 
 import math
@@ -39,7 +40,7 @@ EXIT_CONFIG = 2  # a node refused its parameters
 STOP_GRACE = 8.0  # [s] after a stop request, for nodes with a ``done`` future to finish
 SETTLE = 0.1  # [s] of spinning after a stop request, for what it set off (a goal's result)
 DRAIN_QUIET = 0.15  # [s] a draining node (the recorder) with nothing new for this long is done
-DRAIN_MAX = 2.0  # [s] at most this long draining
+DRAIN_MAX = 5.0  # [s] at most this long draining (a recorder waits for the controller to go)
 INT64_MIN, INT64_MAX = -2**63, 2**63 - 1
 
 LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
@@ -250,7 +251,7 @@ def spin_nodes(factories, args=None, threads=None):
         try:
             while rclpy.ok() and stop.reason is None and not (
                     finishing and all(f.done() for f in finishing)):
-                executor.spin_once(timeout_sec=0.2)
+                executor.spin_once(timeout_sec=0.1)
             if stop.reason is not None:
                 _stop_gracefully(executor, nodes, finishing, stop.reason)
         finally:
@@ -315,7 +316,8 @@ def _stop_gracefully(executor, nodes, finishing, reason):
         now_activity = tuple(n.activity() for n in drains)
         if now_activity != last:
             last, since = now_activity, time.monotonic()
-        elif time.monotonic() - since > DRAIN_QUIET:
+        elif time.monotonic() - since > DRAIN_QUIET and not any(
+                getattr(n, 'holding', lambda: False)() for n in drains):
             return
 
 

@@ -20,8 +20,9 @@ The team: robots 0..robots-1 from the start; a robot with another id joins on it
 or request, up to max_robots (a request beyond that is answered with success false and the
 reason, a view is dropped and counted). A robot is lost when its explorer is silent for
 robot_timeout (no heartbeat, no request) or leaves the graph without having said that it
-stopped; it is back when its explorer talks again. A robot that stops or is lost is released
-(its coordinated_plus reservation and position dropped). Observations are checked (robot id,
+stopped; it is back when its explorer talks again. A robot that stops is released from its
+coordinated_plus reservation (it keeps its cell: it stands there); one that is lost from its
+reservation and its cell. Observations are checked (robot id,
 pose, cloud layout, finite values, points inside the scene, duplicates by (robot, step)) and a
 bad one is dropped with a counted warning; no callback raises. The fusion, the decisions and
 the metrics are those of viscover_ros.core.controller, exactly as in the headless runner. With
@@ -71,7 +72,7 @@ class RobotTally:
     """Per-robot figures for metrics.json, updated as observations arrive."""
 
     FIELDS = ('distance', 'turning', 'rotations', 'rotations_in_place', 'rotation_rad',
-              'observations', 'pending', 'state', 'contacted')
+              'observations', 'pending', 'state', 'contacted', 'explorer_seen')
 
     def __init__(self):
         self.distance = 0.0
@@ -84,6 +85,7 @@ class RobotTally:
         self.state = ''  # the explorer's last explorer_state
         self.heard = time.monotonic()  # the explorer's last sign of life [s, steady clock]
         self.contacted = False  # its explorer was heard from at least once
+        self.explorer_seen = False  # its explorer_state was received (the explorer exists)
         self.absent_checks = 0  # liveness checks in a row that did not see its explorer
 
     @property
@@ -393,13 +395,13 @@ class CoverageControllerNode(Node):
         with self.lock:
             t, rec = self.tally[robot], self.ctrl.records[robot]
             stopping = msg.data.startswith('stopped') and not t.finished
+            t.explorer_seen = True
             if msg.data != t.state:
                 t.state = msg.data
                 self.files_dirty = True
             if stopping:
                 rec.lost = False  # it said why it stopped: stopped, not lost
-                self.ctrl.release(robot)
-                rec.lost = False
+                self.ctrl.retire(robot)
                 t.pending = None
                 self.dirty = self.markers_dirty = True
                 self._save_checkpoint()
@@ -420,7 +422,9 @@ class CoverageControllerNode(Node):
                 if rec.lost or t.finished or not t.contacted:
                     continue  # a robot that never showed up is not lost, just not started
                 silent = now - t.heard > self.params['robot_timeout']
-                absent = f'/robot_{r}' not in explorers
+                # only an explorer that was seen can leave the graph (a client that only sends
+                # requests is judged by its silence)
+                absent = t.explorer_seen and f'/robot_{r}' not in explorers
                 t.absent_checks = t.absent_checks + 1 if absent else 0
                 # absent twice in a row: discovery churn, or a last explorer_state still on its
                 # way from a robot that just finished, is not a lost robot
@@ -567,8 +571,10 @@ class CoverageControllerNode(Node):
                                                                     self.decisions))
         self.files_dirty = False
 
-    def stats_callback(self):
-        """Publish coverage/stats (and coverage/voxels when the map changed); save the run."""
+    def stats_callback(self, final=False):
+        """Publish coverage/stats (and coverage/voxels when the map changed); save the run.
+
+        final: the last stats of this controller (at shutdown), marked so."""
         with self.lock:
             self._write_run()
             m = self.metrics()
@@ -609,6 +615,7 @@ class CoverageControllerNode(Node):
         msg.fusion_lag_max_s = float(lag)
         msg.fused_points_per_s = points / max(now - start, 1e-9)
         msg.restored_observations = self.restored
+        msg.final = final
         for (r, finished, state, blacklisted, requests), entry in zip(summary, m['per_robot']):
             rs = RobotStats()
             rs.robot_id = r
@@ -667,7 +674,7 @@ class CoverageControllerNode(Node):
             if self.since_checkpoint or self.params['checkpoint']:
                 self._save_checkpoint()
             self.dirty = self.markers_dirty = True
-            self.stats_callback()
+            self.stats_callback(final=True)
         self.stats_pub.wait_for_all_acked(Duration(seconds=FINAL_ACK_TIMEOUT))
 
 

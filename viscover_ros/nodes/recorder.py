@@ -154,6 +154,12 @@ class RecorderNode(Node):
         """Return how many messages were written (a drain waits until it stops growing)."""
         return sum(self.counts.values())
 
+    def holding(self):
+        """Return True while a drain should go on: /coverage/stats is recorded and its
+        publisher (the controller, whose last stats end a run) is still in the graph."""
+        return '/coverage/stats' in self.counts and bool(
+            self.get_publishers_info_by_topic('/coverage/stats'))
+
     def flush_callback(self):
         """Close the pending MCAP chunk and flush it to disk.
 
