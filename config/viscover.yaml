@@ -7,7 +7,7 @@
   ros__parameters:
     # --- every node ---
     scene: piazza  # scene bundle: a folder, or a name looked up in ./maps/ and then in the installed share/viscover_ros/maps/; any
-    robots: 2  # number of robots in the team (ids 0..robots-1) [robots]; [1, 256]
+    robots: 2  # robots of the initial team (ids 0..robots-1; others may join up to max_robots) [robots]; [1, 256]
     robot_id: 0  # id of the robot a per-robot node serves (diffdrive_sim, explorer); [0, 255]
     seed: 0  # seed of every random generator of the run; [0, 2147483647]
     fov_deg: 30.0  # camera field of view, full cone angle (eq. 4) [deg]; (0, 180)

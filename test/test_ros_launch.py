@@ -95,6 +95,14 @@ def test_bag_holds_every_topic_and_reads_back(recorded):
             connections=[c for c in reader.connections if c.topic == '/observations'])]
         assert {o.robot_id for o in obs} == {0, 1}
         assert all(o.points.width > 0 for o in obs[:2])
+        markers = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(
+            connections=[c for c in reader.connections if c.topic == '/coverage/markers'])]
+    kinds = {(m.ns, m.id) for msg in markers for m in msg.markers if m.ns}
+    assert {('goal', 0), ('goal', 1), ('frustum', 0), ('name', 1), ('heat', 0)} <= kinds
+    heat = [m for msg in markers for m in msg.markers if m.ns == 'heat'][-1]
+    assert len(heat.points) == len(heat.colors) > 10
+    names = [m.text for m in markers[-1].markers if m.ns == 'name']
+    assert sorted(names) == ['robot_0 (stopped)', 'robot_1 (stopped)']
 
 
 def test_bag_metadata_offers_the_publishers_qos_as_rosbag2_does(recorded):

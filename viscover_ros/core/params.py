@@ -129,7 +129,8 @@ PARAMS = (
     # --- shared by every node: the camera, the scene, the team ---
     Param('scene', SHARED, 'piazza', 'scene bundle: a folder, or a name looked up in ./maps/ '
           'and then in the installed share/viscover_ros/maps/'),
-    Param('robots', SHARED, 2, 'number of robots in the team (ids 0..robots-1)', 'robots', 1, 256),
+    Param('robots', SHARED, 2, 'robots of the initial team (ids 0..robots-1; others may join up '
+          'to max_robots)', 'robots', 1, 256),
     Param('robot_id', SHARED, 0, 'id of the robot a per-robot node serves (diffdrive_sim, '
           'explorer)', '', 0, 255),
     Param('seed', SHARED, 0, 'seed of every random generator of the run', '', 0, 2**31 - 1),
