@@ -344,14 +344,16 @@ def test_a_third_robot_started_by_hand_joins_a_running_two_robot_graph(tmp_path,
     team of a running `viscover launch`: the camera serves it, the controller registers it
     with its first view, answers its requests, fuses its views; it stops as stopped."""
     import json
+    import signal
 
     from test_ros_faults import Launch
 
     from viscover_ros.core.episode import start_poses
 
     run = tmp_path / 'team'
+    # the team's batteries outlast robot 2's; the run is ended by Ctrl-C once robot 2 stopped
     launch = Launch(run, '--robots', '2', '--seed', '3', '--out', str(run),
-                    '--set', 'max_travel=70.0')
+                    '--set', 'max_travel=1000.0')
     procs = Processes(launch.domain, tmp_path)
     try:
         assert wait_for(lambda: len(launch.rows()) >= 2, 120), 'the team did not start'
@@ -363,18 +365,21 @@ def test_a_third_robot_started_by_hand_joins_a_running_two_robot_graph(tmp_path,
         explorer = procs.start('viscover_ros.nodes.explorer', *common,
                                '-r', 'next_goal:=/coverage/next_goal', name='explorer2')
         assert wait_for(lambda: explorer.poll() is not None, 120), \
-            'robot 2 did not finish: ' + sim.log_path.read_text()[-2000:]
+            'robot 2 did not finish: ' + explorer.log_path.read_text()[-2000:]
         assert explorer.returncode == 0, explorer.log_path.read_text()[-2000:]
         assert procs.stop(sim) == 0
+        assert launch.proc.poll() is None, 'the team was still running'
+        launch.proc.send_signal(signal.SIGINT)
         status, out = launch.finish()
     finally:
         procs.close()
-    assert status == 0, out
+    assert status == 130, out
     metrics = json.loads((run / 'metrics.json').read_text())
     per = {r['robot']: r for r in metrics['per_robot']}
     assert metrics['robots'] == 3 and set(per) == {0, 1, 2}
     assert per[2]['observations'] >= 2 and per[2]['distance_m'] <= 20.0 + 1e-6
     assert per[2]['stopped'] == 'battery' and not per[2]['lost']
+    assert per[0]['stopped'] == per[1]['stopped'] == 'interrupted (Ctrl-C)'
     assert metrics['robots_lost'] == []
     assert sum(r['robot'] == '2' for r in launch.rows()) == per[2]['observations']
     assert 'robot 2 joined' in launch.log('camera_sim')

@@ -410,6 +410,15 @@ class CoverageControllerNode(Node):
             self.get_logger().info(f'robot {robot} {msg.data}')
             self.stats_callback()  # say so at once
 
+    def _robot_stopped(self, robot, request, response):
+        """A stopping explorer's last request: note why it stopped, checkpoint, answer."""
+        state = String(data=f'stopped: {request.stopped}; observations '
+                            f'{int(request.observations_sent)}')
+        self.state_callback(robot, state)
+        response.success = True
+        response.message = f'robot {robot} stopped: {request.stopped}'
+        return response
+
     def liveness_callback(self):
         """Mark lost the robots whose explorer went silent or left the graph."""
         now = time.monotonic()
@@ -490,6 +499,8 @@ class CoverageControllerNode(Node):
             response.success = False
             response.message = exc.args[0] if isinstance(exc, UnknownRobot) else str(exc)
             return response
+        if request.stopped:
+            return self._robot_stopped(robot, request, response)
         self.heard_from(robot)
         want = int(request.observations_sent)
         ok = await self._processed_at_least(robot, want, self.params['observation_wait'])

@@ -32,7 +32,6 @@ import time
 from action_msgs.msg import GoalStatus
 from rclpy.action import ActionClient
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.task import Future
 from std_msgs.msg import String
@@ -285,22 +284,34 @@ class ExplorerNode(Node):
             self.done.set_result(reason)
 
     def finish(self, reason):
-        """Publish the last state, and wait (bounded) until the coverage controller has it.
+        """Publish the last state, and tell the coverage controller (bounded).
 
-        A controller that followed this robot and is away (restarting) is waited for, so that
-        it learns that the robot stopped rather than finding its explorer gone; one that never
-        followed it (the robot never joined) is not.
+        The last next_goal request carries ``stopped``: its answer confirms that the controller
+        has the reason (and has checkpointed it), so a controller restarting meanwhile learns
+        that the robot stopped rather than finding its explorer gone. A controller that never
+        answered this robot (it never joined) is not waited for.
         """
         self.publish_state(f'stopped: {reason}; observations {self.sent}')
+        if self.goal_client not in self.answered_once and not self.controller_seen:
+            return
+        req = NextGoal.Request(robot_id=self.robot, observations_sent=self.sent,
+                               stopped=reason)
+        req.pose.header.frame_id = self.frame
+        req.pose.pose.orientation.w = 1.0
         end = time.monotonic() + min(self.params['request_timeout'], FINAL_ACK_TIMEOUT)
+        delay = 0.25
         while self.context.ok() and time.monotonic() < end:
-            if matched_all(self, self.state_pub, 'coverage_controller'):
-                if self.state_pub.wait_for_all_acked(Duration(seconds=max(
-                        end - time.monotonic(), 0.0))):
+            if self.goal_client.wait_for_service(timeout_sec=POLL):
+                future = self.goal_client.call_async(req)
+                done = threading.Event()
+                future.add_done_callback(lambda _: done.set())
+                if done.wait(max(min(FIRST_CALL_TIMEOUT, end - time.monotonic()), 0.0)):
                     return
-            elif not self.controller_seen:
-                return
-            time.sleep(0.05)
+                self.goal_client.remove_pending_request(future)
+            time.sleep(delay)
+            delay = min(2 * delay, BACKOFF_MAX)
+        self.get_logger().warning(f'robot {self.robot}: the controller did not confirm that '
+                                  f'it has the stop')
 
     def _write_calls(self):
         if self.params['request_log']:
