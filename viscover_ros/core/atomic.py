@@ -2,14 +2,35 @@
 
 Everything viscover writes (scene bundles, metrics, checkpoints, results) goes through here:
 write to a temporary name beside the target, flush and fsync, then rename over the target.
+
+Temporary names say who made them: ``.NAME.<pid>-<host>-<random>.tmp`` (and ``.old`` for a
+replaced folder on its way out), where ``host`` is a short digest of the machine's name. A
+writer killed midway (SIGKILL, power loss) leaves such an entry; the next write to the same
+target removes the entries whose writer is gone (same host, pid no longer running, and for a
+folder: empty or holding viscover's marker), and puts a replaced folder back when its
+successor never arrived. Nothing else is ever touched.
+
+Folders are swapped under an exclusive lock on their parent folder (flock), with an atomic
+exchange (renameat2 RENAME_EXCHANGE) where the file system has one: two writers of the same
+target are serialised, the target is never missing in between, and an old folder is removed
+only once a new one is in place.
 """
 
 import contextlib
+import ctypes
+import errno
+import fcntl
+import hashlib
 import json
 import os
 from pathlib import Path
+import re
 import shutil
+import socket
 import tempfile
+
+MARKER = '.viscover.json'  # written into every folder viscover makes (see core.outputs)
+MARKER_FORMAT = 1
 
 
 def _read_umask():
@@ -24,6 +45,113 @@ def _read_umask():
 _UMASK = _read_umask()
 FILE_MODE = 0o666 & ~_UMASK
 FOLDER_MODE = 0o777 & ~_UMASK
+
+HOST = hashlib.sha1(socket.gethostname().encode('utf-8', 'replace')).hexdigest()[:6]
+# .NAME.PID-HOST-RANDOM.tmp|old; RANDOM is mkstemp's 8 characters (or token_hex)
+TEMP_RE = re.compile(r'^\.(?P<name>.+)\.(?P<pid>[0-9]+)-(?P<host>[0-9a-f]{6})-'
+                     r'(?P<rand>[a-z0-9_]{8})\.(?P<what>tmp|old)$')
+_cleaned = set()  # targets whose leftovers this process has already looked for
+
+
+def temp_prefix(path):
+    """Return the prefix of this process's temporary names beside ``path``."""
+    return f'.{Path(path).name}.{os.getpid()}-{HOST}-'
+
+
+def writer_alive(pid):
+    """Return True when process ``pid`` of this machine is running (or cannot be probed)."""
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError):
+        return True
+    return True
+
+
+def _is_marked(folder):
+    try:
+        return not any(os.scandir(folder)) or (Path(folder) / MARKER).is_file()
+    except OSError:
+        return False
+
+
+def leftovers(path):
+    """Return [(entry, 'tmp' or 'old')] beside ``path`` left by dead viscover writers.
+
+    Only entries whose name matches TEMP_RE for ``path``'s name, made on this machine by a
+    process that no longer runs, and (for folders) empty or holding the marker.
+    """
+    path = Path(path)
+    out = []
+    try:
+        entries = list(os.scandir(path.parent))
+    except OSError:
+        return out
+    for entry in entries:
+        m = TEMP_RE.match(entry.name)
+        if m is None or m['name'] != path.name or m['host'] != HOST:
+            continue
+        if writer_alive(int(m['pid'])):
+            continue
+        if entry.is_dir(follow_symlinks=False) and m['what'] == 'tmp' \
+                and not _is_marked(entry.path):
+            continue
+        out.append((Path(entry.path), m['what']))
+    return out
+
+
+def _remove(entry):
+    if entry.is_dir() and not entry.is_symlink():
+        shutil.rmtree(entry, ignore_errors=True)
+    else:
+        with contextlib.suppress(FileNotFoundError):
+            entry.unlink()
+
+
+def clean(path, force=False):
+    """Remove the leftovers of killed writers of ``path``; restore a lost folder; return them.
+
+    A replaced folder (``.old``) whose successor never arrived goes back to ``path``; every
+    other leftover is removed. Done once per process and target unless ``force``.
+    """
+    path = Path(os.path.abspath(path))
+    if path in _cleaned and not force:
+        return []
+    _cleaned.add(path)
+    found = leftovers(path)
+    if not found:
+        return []
+    with parent_lock(path.parent):
+        found = leftovers(path)  # again, under the lock
+        for entry, what in sorted(found, key=lambda f: f[1] != 'old'):
+            if what == 'old' and not os.path.lexists(path):
+                os.rename(entry, path)  # the swap was killed between its two renames
+            else:
+                _remove(entry)
+    if found:
+        _fsync_dir(path.parent)
+    return [e for e, _ in found]
+
+
+@contextlib.contextmanager
+def parent_lock(folder):
+    """Hold an exclusive flock on ``folder`` (a no-op where the file system refuses it)."""
+    try:
+        fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
+    except OSError:
+        yield
+        return
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+        except OSError:
+            pass  # e.g. some network file systems: no lock, the renames stay atomic
+        yield
+    finally:
+        os.close(fd)  # releases the lock
 
 
 def _fsync_dir(path):
@@ -43,7 +171,8 @@ def write_bytes(path, data):
     """Write ``data`` to ``path`` atomically (temporary file, fsync, rename)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f'.{path.name}.', suffix='.tmp', dir=path.parent)
+    clean(path)
+    fd, tmp = tempfile.mkstemp(prefix=temp_prefix(path), suffix='.tmp', dir=path.parent)
     try:
         os.fchmod(fd, FILE_MODE)
         with os.fdopen(fd, 'wb') as f:
@@ -68,32 +197,136 @@ def write_json(path, obj):
     write_text(path, json.dumps(obj, indent=2, sort_keys=True) + '\n')
 
 
-@contextlib.contextmanager
-def folder(path):
-    """Yield a temporary folder; on success it replaces ``path`` in one rename.
+def marker_text(kind):
+    """Return the content of the marker of a folder of ``kind`` (byte-stable)."""
+    return json.dumps({'format': MARKER_FORMAT, 'kind': kind, 'written_by': 'viscover'},
+                      sort_keys=True) + '\n'
 
-    On an exception the temporary folder is removed and ``path`` is left as it was. An existing
-    ``path`` is moved aside first and removed only after the new folder is in place.
-    """
+
+def write_marker(folder, kind):
+    """Write the marker saying that viscover wrote ``folder`` as a ``kind`` output."""
+    (Path(folder) / MARKER).write_text(marker_text(kind))
+
+
+def read_marker(folder):
+    """Return the kind recorded in ``folder``'s marker, or None (no marker, or not ours)."""
+    try:
+        with open(Path(folder) / MARKER, 'rb') as f:
+            doc = json.loads(f.read(4096))
+    except (OSError, ValueError):
+        return None
+    if not isinstance(doc, dict) or doc.get('written_by') != 'viscover':
+        return None
+    kind = doc.get('kind')
+    return kind if isinstance(kind, str) else None
+
+
+# renameat2(2) flags; glibc >= 2.28 has the wrapper
+_AT_FDCWD = -100
+_RENAME_EXCHANGE = 2
+try:
+    _renameat2 = ctypes.CDLL(None, use_errno=True).renameat2
+    _renameat2.argtypes = (ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p,
+                           ctypes.c_uint)
+except (AttributeError, OSError):
+    _renameat2 = None
+
+
+def exchange(a, b):
+    """Swap the entries at paths ``a`` and ``b`` in one step; return False if unsupported."""
+    if _renameat2 is None:
+        return False
+    if _renameat2(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.ENOSYS, errno.EINVAL, errno.ENOTSUP, errno.EOPNOTSUPP):
+        return False
+    raise OSError(err, os.strerror(err), str(b))
+
+
+def _fsync_tree(folder):
+    for root, _, files in os.walk(folder):
+        for name in files:
+            with open(os.path.join(root, name), 'rb') as f:
+                os.fsync(f.fileno())
+
+
+def old_name(path):
+    """Return a fresh name for a folder at ``path`` replaced by this process."""
     path = Path(path)
+    return path.parent / f'{temp_prefix(path)}{os.urandom(4).hex()}.old'
+
+
+def swap_into_place(tmp, path, check=None):
+    """Put the folder ``tmp`` at ``path`` (replacing what is there); return the replaced one.
+
+    Under the parent's lock: ``check(path)`` may raise to refuse; the old folder is exchanged
+    with the new one atomically (or, without RENAME_EXCHANGE, renamed aside then restored if
+    the second rename fails) and renamed to ``.NAME....old``, which the caller removes.
+    """
+    tmp, path = Path(tmp), Path(path)
+    with parent_lock(path.parent):
+        if check is not None:
+            check(path)
+        old = None
+        if os.path.lexists(path):
+            if path.is_symlink() or not path.is_dir():
+                raise FileExistsError(errno.EEXIST, 'exists and is not a folder', str(path))
+            old = old_name(path)
+            if exchange(tmp, path):
+                os.rename(tmp, old)
+            else:
+                os.rename(path, old)
+                try:
+                    os.rename(tmp, path)
+                except BaseException:
+                    os.rename(old, path)
+                    raise
+        else:
+            os.rename(tmp, path)
+        _fsync_dir(path.parent)
+    return old
+
+
+@contextlib.contextmanager
+def folder(path, kind=None, check=None):
+    """Yield a temporary folder; on success it replaces ``path`` in one step.
+
+    kind: when given, the folder gets viscover's marker for outputs of that kind (core.outputs);
+    check: callable(path), called under the parent's lock just before the swap, that raises to
+    refuse replacing what is at ``path`` then (core.outputs.check_replace). On an exception the
+    temporary folder is removed and ``path`` is left as it was. The replaced folder is removed
+    only after the new one is in place.
+    """
+    path = Path(os.path.abspath(path))
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f'.{path.name}.', suffix='.tmp', dir=path.parent))
+    clean(path)
+    tmp = Path(tempfile.mkdtemp(prefix=temp_prefix(path), suffix='.tmp', dir=path.parent))
     try:
         os.chmod(tmp, FOLDER_MODE)
+        if kind is not None:
+            write_marker(tmp, kind)
         yield tmp
-        for child in tmp.iterdir():
-            if child.is_file():
-                with open(child, 'rb') as f:
-                    os.fsync(f.fileno())
-        old = None
-        if path.exists():
-            old = Path(tempfile.mkdtemp(prefix=f'.{path.name}.', suffix='.old', dir=path.parent))
-            old.rmdir()
-            os.replace(path, old)
-        os.replace(tmp, path)
-        _fsync_dir(path.parent)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
+        _fsync_tree(tmp)
+        old = swap_into_place(tmp, path, check)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def scratch_folder(name, base=None):
+    """Yield a private working folder ``.NAME.PID-HOST-RANDOM.tmp`` in ``base`` (default: the
+    system's temporary folder), removed at the end; leftovers of killed users are cleaned first.
+    """
+    base = Path(base or tempfile.gettempdir())
+    target = base / name
+    clean(target)
+    tmp = Path(tempfile.mkdtemp(prefix=temp_prefix(target), suffix='.tmp', dir=base))
+    try:
+        write_marker(tmp, 'scratch')
+        yield tmp
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
