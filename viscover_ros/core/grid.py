@@ -6,6 +6,7 @@ Index conventions: a voxel is ``(ix, iy, iz)``; flat voxel ids are C-order over 
 """
 
 from dataclasses import dataclass
+import math
 
 import numpy as np
 from scipy import ndimage
@@ -36,7 +37,7 @@ class VoxelGrid:
         object.__setattr__(self, 'origin', tuple(float(v) for v in self.origin))
         object.__setattr__(self, 'size', float(self.size))
         object.__setattr__(self, 'dims', tuple(int(v) for v in self.dims))
-        if not self.size > 0:
+        if not (self.size > 0 and math.isfinite(self.size)):
             raise SceneError(f'voxel size must be positive, got {self.size}')
         if len(self.dims) != 3 or min(self.dims) < 1:
             raise SceneError(f'voxel grid dims must be 3 positive integers, got {self.dims}')
@@ -58,13 +59,19 @@ class VoxelGrid:
         # that point in voxel -1: step one voxel down there
         lo = np.where(k * size > mn, (k - 1) * size, k * size)
         hi = points.max(axis=0)
-        dims = np.floor((hi - lo) / size).astype(np.int64) + 1
-        return cls(tuple(lo), size, tuple(dims))
+        with np.errstate(over='ignore', invalid='ignore'):
+            span = np.floor((hi - lo) / size) + 1  # float: 1e12 m / 1 m must not wrap in int64
+        if not np.all(np.isfinite(span)) or math.prod(float(v) for v in span) > MAX_VOXELS:
+            raise SceneError(
+                f'the points span {" x ".join(f"{v:.3g}" for v in hi - lo)} m, which needs '
+                f'{" x ".join(f"{v:.3g}" for v in span)} voxels of {size:g} m, more than '
+                f'{MAX_VOXELS}; use a larger voxel size (or crop the cloud)')
+        return cls(tuple(lo), size, tuple(int(v) for v in span))
 
     @property
     def n_voxels(self):
-        """Return nx * ny * nz."""
-        return int(np.prod(np.asarray(self.dims, dtype=np.int64)))
+        """Return nx * ny * nz (Python integers: no int64 wrap-around for absurd dims)."""
+        return math.prod(self.dims)
 
     @property
     def origin_array(self):

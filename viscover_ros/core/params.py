@@ -12,6 +12,7 @@ from pathlib import Path
 
 import yaml
 
+from viscover_ros.core import yamlio
 from viscover_ros.core.errors import ConfigError
 
 SHARED = '/**'
@@ -299,17 +300,18 @@ def validate(values):
 
 
 def parse_override(text):
-    """Parse ``NAME=VALUE`` (VALUE read as YAML) into ``(name, value)`` checked by the schema."""
+    """Parse ``NAME=VALUE`` into ``(name, value)`` checked by the schema.
+
+    VALUE is read as one YAML 1.2 value (core.yamlio: 1e6 and 1e-9 are numbers, 010 is ten);
+    for a string parameter it is taken as written.
+    """
     if '=' not in text:
         raise ConfigError(f'override {text!r}: expected NAME=VALUE')
     name, raw = text.split('=', 1)
     name = name.strip()
     if name not in BY_NAME:
         raise ConfigError(f'unknown parameter {name!r}')
-    try:
-        value = yaml.safe_load(raw)
-    except yaml.YAMLError:
-        value = raw
+    value = yamlio.scalar(raw)
     if BY_NAME[name].kind is str and not isinstance(value, str):
         value = raw
     return name, BY_NAME[name].check(value)
@@ -319,29 +321,38 @@ def load_yaml(path):
     """Read a params file keyed by node name then ``ros__parameters``; return ``{name: value}``.
 
     Sections that are not viscover's are refused, as are parameters in the wrong section, so that
-    a typo cannot silently leave a default in force.
+    a typo cannot silently leave a default in force. The file is read by core.yamlio (bounded,
+    YAML 1.2 numbers); every problem is a one-line ConfigError naming the file.
     """
     path = Path(path)
     try:
-        doc = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise ConfigError(f'{path}: cannot read parameters: {exc}') from None
+        doc = yamlio.load(path, 'parameters file')
+    except yamlio.YamlError as exc:
+        raise ConfigError(str(exc)) from None
     if doc is None:
         return {}
     if not isinstance(doc, dict):
-        raise ConfigError(f'{path}: expected a mapping of node names')
+        raise ConfigError(f'{path}: expected a mapping of node names, found '
+                          f'{type(doc).__name__}')
     values = {}
     for key, block in doc.items():
         section = key_section(str(key))
         if section is None:
-            raise ConfigError(f'{path}: unknown section {key!r} (expected one of '
+            raise ConfigError(f'{path}: unknown section {str(key)[:80]!r} (expected one of '
                               f'{", ".join(section_key(s) for s in SECTIONS)})')
         if not isinstance(block, dict) or set(block) != {'ros__parameters'}:
             raise ConfigError(f'{path}: section {section!r} must hold only ros__parameters')
-        for name, value in (block['ros__parameters'] or {}).items():
-            param = BY_NAME.get(name)
+        params = block['ros__parameters']
+        if params is None:
+            continue
+        if not isinstance(params, dict):
+            raise ConfigError(f'{path}: section {section!r}: ros__parameters must be a mapping '
+                              f'of parameter: value, found {type(params).__name__}')
+        for name, value in params.items():
+            param = BY_NAME.get(name) if isinstance(name, str) else None
             if param is None:
-                raise ConfigError(f'{path}: unknown parameter {name!r} in {section!r}')
+                raise ConfigError(f'{path}: unknown parameter {str(name)[:80]!r} in '
+                                  f'{section!r}')
             if param.section != section:
                 raise ConfigError(f'{path}: parameter {name!r} belongs in section '
                                   f'{param.section!r}, not {section!r}')

@@ -44,11 +44,13 @@ class Scene:
         points, grid, occ, meta, cameras = scene_io.read_bundle_parts(folder)
         return cls(points, grid, occ, cameras, meta)
 
-    def save(self, folder):
-        """Write this scene as a bundle folder, atomically."""
+    def save(self, folder, force=False):
+        """Write this scene as a bundle folder, atomically (replacing only a previous bundle,
+        unless ``force``: see core.outputs)."""
         meta = {k: v for k, v in self.meta.items() if k not in ('voxel_size', 'origin', 'dims',
                                                                   'points', 'cameras')}
-        scene_io.write_bundle(folder, self.points, self.grid, self.occupancy, meta, self.cameras)
+        scene_io.write_bundle(folder, self.points, self.grid, self.occupancy, meta, self.cameras,
+                              force)
 
     def point_voxels(self):
         """Return the flat voxel id (N,) int64 of every point (all points lie in the grid)."""
@@ -56,8 +58,10 @@ class Scene:
 
     def info(self):
         """Return the scene's figures as a dict (points, voxels, extent, free cells, scale)."""
-        lo = self.points.min(axis=0)
-        hi = self.points.max(axis=0)
+        # a loaded bundle has points (scene_io refuses one without); the extent of none is 0
+        pts = self.points if len(self.points) else np.zeros((1, 3))
+        lo = pts.min(axis=0)
+        hi = pts.max(axis=0)
         cells = self.occupancy.cells
         occupied_voxels = len(np.unique(self.point_voxels()))
         return {
@@ -134,7 +138,10 @@ def finish_scene(points, cameras, params, meta):
     if cameras is not None:
         grid_points = np.vstack([points, cameras.centres * [1.0, 1.0, 0.0]])
         known = cameras.centres[:, :2]
-    grid = VoxelGrid.covering(grid_points, params['voxel_size'])
+    try:
+        grid = VoxelGrid.covering(grid_points, params['voxel_size'])
+    except SceneError as exc:  # far too large for its voxel size: say which input
+        raise SceneError(f'{meta.get("source", "scene")}: {exc}') from None
     occ = build_occupancy(points, grid, params['obstacle_min_z'], params['obstacle_max_z'],
                           params['occupied_threshold'], params['inflate_radius'], known)
     if not np.any(occ.cells == FREE):

@@ -9,15 +9,16 @@ import bz2
 from dataclasses import dataclass
 import math
 from pathlib import Path
+import stat
 import tokenize
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 import yaml
 
-from viscover_ros.core import atomic
-from viscover_ros.core.errors import SceneFormatError
-from viscover_ros.core.grid import FREE, OCCUPIED, OccupancyGrid, UNKNOWN, VoxelGrid
+from viscover_ros.core import atomic, outputs, yamlio
+from viscover_ros.core.errors import SceneError, SceneFormatError
+from viscover_ros.core.grid import FREE, MAX_VOXELS, OCCUPIED, OccupancyGrid, UNKNOWN, VoxelGrid
 
 MAX_DECOMPRESSED = 8 * 2**30  # refuse .bz2 inputs that inflate beyond this [bytes]
 MIN_OBS_LINE = 8  # bytes of the shortest BAL observation line, '0 0 0 0\n'
@@ -71,34 +72,68 @@ class Reconstruction:
     source: str
 
 
+def _read_bz2(path, f):
+    """Return the decompressed bytes of an open .bz2 file: every stream of it, in order.
+
+    bzcat reads concatenated streams and parallel compressors (pbzip2, lbzip2) write them, so a
+    file may hold several; what follows the last stream must be another stream.
+    """
+    out = bytearray()
+    dec = bz2.BZ2Decompressor()
+    streams = fed = offset = 0  # streams ended; bytes fed to the current one; file offset
+    while True:
+        chunk = f.read(1 << 20)
+        if not chunk:
+            break
+        while chunk:
+            try:
+                out += dec.decompress(chunk)
+            except OSError:
+                if streams:
+                    raise SceneFormatError(f'{path}: offset {offset}: data after bz2 stream '
+                                           f'{streams} is not a bz2 stream') from None
+                raise
+            if len(out) > MAX_DECOMPRESSED:
+                raise SceneFormatError(
+                    f'{path}: decompresses to more than {MAX_DECOMPRESSED} bytes')
+            if dec.eof:
+                rest = dec.unused_data
+                offset += fed + len(chunk) - len(rest)
+                streams += 1
+                dec, fed, chunk = bz2.BZ2Decompressor(), 0, rest
+            else:
+                fed += len(chunk)
+                chunk = b''
+    if fed or not streams:
+        raise SceneFormatError(f'{path}: truncated bz2 stream' +
+                               (f' (stream {streams + 1}, from offset {offset})' if streams
+                                else ''))
+    return bytes(out)
+
+
 def _read_bytes(path):
     path = Path(path)
     try:
-        if path.suffix == '.bz2':
-            out = bytearray()
-            dec = bz2.BZ2Decompressor()
-            with open(path, 'rb') as f:
-                while True:
-                    chunk = f.read(1 << 20)
-                    if not chunk:
-                        break
-                    out += dec.decompress(chunk)
-                    if len(out) > MAX_DECOMPRESSED:
-                        raise SceneFormatError(
-                            f'{path}: decompresses to more than {MAX_DECOMPRESSED} bytes')
-                    if dec.eof:
-                        break
-            if not dec.eof:
-                raise SceneFormatError(f'{path}: truncated bz2 stream')
-            return bytes(out)
-        return path.read_bytes()
+        st = path.stat()
+        if stat.S_ISDIR(st.st_mode):
+            raise SceneFormatError(f'{path}: is a folder, expected a file')
+        if not stat.S_ISREG(st.st_mode):
+            raise SceneFormatError(f'{path}: is not a regular file')
+        with open(path, 'rb') as f:
+            if path.suffix == '.bz2':
+                return _read_bz2(path, f)
+            return f.read()
     except FileNotFoundError:
         raise SceneFormatError(f'{path}: no such file') from None
     except IsADirectoryError:
         raise SceneFormatError(f'{path}: is a folder, expected a file') from None
+    except NotADirectoryError:
+        raise SceneFormatError(f'{path}: a component of the path is not a folder') from None
+    except PermissionError as exc:
+        raise SceneFormatError(f'{path}: cannot read: {exc.strerror}') from None
     except OSError as exc:
-        if isinstance(exc, (PermissionError,)):
-            raise SceneFormatError(f'{path}: cannot read: {exc.strerror}') from None
+        if path.suffix != '.bz2' or exc.errno is not None:
+            raise SceneFormatError(f'{path}: cannot read: {exc.strerror or exc}') from None
         raise SceneFormatError(f'{path}: not a valid bz2 file ({exc})') from None
 
 
@@ -606,16 +641,17 @@ def map_yaml(occ, image='map.pgm'):
             'occupied_thresh': OCCUPIED_THRESH, 'free_thresh': FREE_THRESH}
 
 
-def write_bundle(out, points, grid, occupancy, meta, cameras=None):
+def write_bundle(out, points, grid, occupancy, meta, cameras=None, force=False):
     """Write a scene bundle folder atomically: nothing half-written is ever left at ``out``.
 
     points: (N, 3) float64 [m]; grid: VoxelGrid; occupancy: OccupancyGrid; meta: dict merged into
-    scene.yaml (must hold ``metres_per_unit`` and ``source``); cameras: Cameras or None.
+    scene.yaml (must hold ``metres_per_unit`` and ``source``); cameras: Cameras or None. An
+    existing ``out`` is replaced only when it is a previous bundle (core.outputs) or ``force``.
     """
     out = Path(out)
     doc = {**grid.to_dict(), **meta, 'points': int(len(points)),
            'cameras': 0 if cameras is None else int(len(cameras))}
-    with atomic.folder(out) as tmp:
+    with atomic.folder(out, 'scene', outputs.replace_check('scene', force)) as tmp:
         np.save(tmp / 'points.npy', np.ascontiguousarray(points, dtype=np.float64),
                 allow_pickle=False)
         if cameras is not None:
@@ -657,67 +693,134 @@ def _load_npy(path, ncols):
     return arr
 
 
-def _yaml_problem(exc):
-    """Return a one-line account of a YAML (or decoding) error, with its line when known."""
-    mark = getattr(exc, 'problem_mark', None)
-    problem = getattr(exc, 'problem', None) or str(exc)
-    where = f'line {mark.line + 1}, column {mark.column + 1}: ' if mark is not None else ''
-    return where + ' '.join(str(problem).split())
+def _number(where, field, value, positive=False):
+    """Return ``value`` as a finite float, or raise naming the file and field."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) \
+            or not math.isfinite(value) or (positive and not value > 0):
+        want = 'a positive finite number' if positive else 'a finite number'
+        raise SceneFormatError(f'{where}: {field}: expected {want}, found {value!r}'[:300])
+    return float(value)
+
+
+def _numbers(where, field, value, n):
+    if not isinstance(value, list) or len(value) != n:
+        raise SceneFormatError(f'{where}: {field}: expected a list of {n} numbers, found '
+                               f'{value!r}'[:300])
+    return [_number(where, f'{field}[{i}]', v) for i, v in enumerate(value)]
+
+
+def _count(where, field, value, least):
+    """Return ``value`` as an int >= least (integral floats such as 22.0 are integers)."""
+    if isinstance(value, float) and math.isfinite(value) and value.is_integer():
+        value = int(value)
+    if isinstance(value, bool) or not isinstance(value, int) or value < least:
+        raise SceneFormatError(f'{where}: {field}: expected an integer >= {least}, found '
+                               f'{value!r}'[:300])
+    return value
+
+
+def _yaml_mapping(path, what):
+    try:
+        doc = yamlio.load(path, what)
+    except yamlio.YamlError as exc:
+        raise SceneFormatError(str(exc)) from None
+    if not isinstance(doc, dict):
+        raise SceneFormatError(f'{path}: expected a mapping, found {type(doc).__name__}')
+    return doc
 
 
 def read_bundle_parts(folder):
-    """Read a scene bundle folder; return (points, grid, occupancy, meta, cameras or None)."""
+    """Read and check a scene bundle folder; return (points, grid, occupancy, meta, cameras).
+
+    Every contradiction is a SceneFormatError of one line naming the file and the field: dims
+    that are not positive integers or whose voxel count is too large, non-finite or non-positive
+    sizes, a point outside the voxel grid, a point or camera count in scene.yaml that the arrays
+    do not have, an occupancy grid whose size, resolution or origin is not the voxel grid's,
+    camera axes that are not unit vectors.
+    """
     folder = Path(folder)
     if not folder.is_dir():
         raise SceneFormatError(f'{folder}: no such scene bundle folder')
     for name in BUNDLE_FILES:
         if not (folder / name).is_file():
             raise SceneFormatError(f'{folder / name}: missing (not a scene bundle?)')
-    try:
-        meta = yaml.safe_load((folder / 'scene.yaml').read_text())
-    except (yaml.YAMLError, UnicodeDecodeError) as exc:
-        raise SceneFormatError(f'{folder / "scene.yaml"}: not valid YAML ({_yaml_problem(exc)})') \
-            from None
-    if not isinstance(meta, dict):
-        raise SceneFormatError(f'{folder / "scene.yaml"}: expected a mapping')
+    sy = folder / 'scene.yaml'
+    meta = _yaml_mapping(sy, 'scene.yaml')
     for key in ('voxel_size', 'origin', 'dims', 'metres_per_unit', 'source'):
         if key not in meta:
-            raise SceneFormatError(f'{folder / "scene.yaml"}: missing key {key!r}')
+            raise SceneFormatError(f'{sy}: missing key {key!r}')
+    size = _number(sy, 'voxel_size', meta['voxel_size'], positive=True)
+    origin = _numbers(sy, 'origin', meta['origin'], 3)
+    if not isinstance(meta['dims'], list) or len(meta['dims']) != 3:
+        raise SceneFormatError(f'{sy}: dims: expected 3 integers [nx, ny, nz], found '
+                               f'{meta["dims"]!r}'[:300])
+    dims = [_count(sy, f'dims[{i}]', v, 1) for i, v in enumerate(meta['dims'])]
+    if math.prod(dims) > MAX_VOXELS:
+        raise SceneFormatError(f'{sy}: dims: {dims} make {math.prod(dims)} voxels, more than '
+                               f'{MAX_VOXELS}')
+    _number(sy, 'metres_per_unit', meta['metres_per_unit'], positive=True)
     try:
-        size = float(meta['voxel_size'])
-        origin = [float(v) for v in meta['origin']]
-        dims = [int(v) for v in meta['dims']]
-        if len(origin) != 3 or len(dims) != 3 or not all(map(math.isfinite, origin + [size])):
-            raise ValueError('origin and dims need 3 values')
         grid = VoxelGrid(tuple(origin), size, tuple(dims))
-        if not float(meta['metres_per_unit']) > 0:
-            raise ValueError(f'metres_per_unit must be positive, got {meta["metres_per_unit"]!r}')
-    except (TypeError, ValueError, OverflowError) as exc:
-        raise SceneFormatError(f'{folder / "scene.yaml"}: bad voxel grid ({exc})') from None
+    except SceneError as exc:
+        raise SceneFormatError(f'{sy}: {exc}') from None
     points = _load_npy(folder / 'points.npy', 3)
+    if len(points) == 0:
+        raise SceneFormatError(f'{folder / "points.npy"}: no points (a scene needs at least one)')
+    if 'points' in meta and _count(sy, 'points', meta['points'], 0) != len(points):
+        raise SceneFormatError(f'{sy}: points: {meta["points"]}, but points.npy holds '
+                               f'{len(points)} rows')
+    # grid.voxel_index in float: a point at 1e300 must not wrap around in int64
+    cell = np.floor((points - grid.origin_array) / grid.size)
+    outside = np.flatnonzero(~np.all((cell >= 0) & (cell < np.asarray(dims)), axis=1))
+    if len(outside):
+        k = int(outside[0])
+        raise SceneFormatError(
+            f'{folder / "points.npy"}: row {k} {[round(float(v), 3) for v in points[k]]} '
+            f'(and {len(outside) - 1} more) lies outside the voxel grid of scene.yaml (origin '
+            f'{origin}, dims {dims}, voxel_size {size:g})')
     cameras = None
     if (folder / 'cameras.npy').is_file():
         cameras = Cameras.from_array(_load_npy(folder / 'cameras.npy', 9))
-    try:
-        mdoc = yaml.safe_load((folder / 'map.yaml').read_text())
-        res = float(mdoc['resolution'])
-        morigin = [float(v) for v in mdoc['origin']][:2]
-        image = mdoc.get('image', 'map.pgm')
-        if len(morigin) != 2 or not all(map(math.isfinite, morigin + [res])) or not res > 0 \
-                or not isinstance(image, str):
-            raise ValueError('origin needs finite x, y, resolution a positive number and image '
-                             'a file name')
-        negate = int(mdoc.get('negate', 0))
-        occ_t = float(mdoc.get('occupied_thresh', OCCUPIED_THRESH))
-        free_t = float(mdoc.get('free_thresh', FREE_THRESH))
-    except (yaml.YAMLError, TypeError, KeyError, ValueError, OverflowError,
-            UnicodeDecodeError) as exc:
-        raise SceneFormatError(f'{folder / "map.yaml"}: bad map_server YAML '
-                               f'({_yaml_problem(exc)})') from None
+        for field, axes in (('image-up', cameras.up), ('optical', cameras.forward)):
+            bad = np.flatnonzero(np.abs(np.linalg.norm(axes, axis=1) - 1.0) > 1e-6)
+            if len(bad):
+                raise SceneFormatError(f'{folder / "cameras.npy"}: row {int(bad[0])}: the '
+                                       f'{field} axis is not a unit vector')
+    n_cameras = 0 if cameras is None else len(cameras)
+    if 'cameras' in meta and _count(sy, 'cameras', meta['cameras'], 0) != n_cameras:
+        raise SceneFormatError(f'{sy}: cameras: {meta["cameras"]}, but the bundle holds '
+                               f'{n_cameras} cameras' + ('' if cameras is not None
+                                                         else ' (no cameras.npy)'))
+    my = folder / 'map.yaml'
+    mdoc = _yaml_mapping(my, 'map.yaml')
+    for key in ('image', 'resolution', 'origin'):
+        if key not in mdoc:
+            raise SceneFormatError(f'{my}: missing key {key!r}')
+    res = _number(my, 'resolution', mdoc['resolution'], positive=True)
+    morigin = _numbers(my, 'origin', mdoc['origin'], 3)[:2]
+    image = mdoc['image']
+    if not isinstance(image, str) or not image or Path(image).name != image:
+        raise SceneFormatError(f'{my}: image: expected the name of a file beside it, found '
+                               f'{image!r}'[:300])
+    if mdoc.get('mode', 'trinary') != 'trinary':
+        raise SceneFormatError(f'{my}: mode: {mdoc["mode"]!r} is not supported (trinary)')
+    negate = _count(my, 'negate', mdoc.get('negate', 0), 0)
+    occ_t = _number(my, 'occupied_thresh', mdoc.get('occupied_thresh', OCCUPIED_THRESH))
+    free_t = _number(my, 'free_thresh', mdoc.get('free_thresh', FREE_THRESH))
+    if negate > 1 or not 0 <= free_t < occ_t <= 1:
+        raise SceneFormatError(f'{my}: negate must be 0 or 1 and 0 <= free_thresh < '
+                               f'occupied_thresh <= 1 (found {negate}, {free_t}, {occ_t})')
+    if not math.isclose(res, size, rel_tol=1e-9):
+        raise SceneFormatError(f'{my}: resolution: {res:g}, but the voxel grid of scene.yaml '
+                               f'has voxel_size {size:g}')
+    tol = 1e-9 * max(1.0, abs(origin[0]), abs(origin[1]))
+    if abs(morigin[0] - origin[0]) > tol or abs(morigin[1] - origin[1]) > tol:
+        raise SceneFormatError(f'{my}: origin: {morigin}, but the voxel grid of scene.yaml '
+                               f'starts at {origin[:2]}')
     img, _ = read_pgm(folder / image)
     if img.shape != (dims[1], dims[0]):
         raise SceneFormatError(
-            f'{folder / "map.pgm"}: image is {img.shape[1]} x {img.shape[0]} cells, the voxel '
-            f'grid has {dims[0]} x {dims[1]} columns')
+            f'{folder / image}: image is {img.shape[1]} x {img.shape[0]} cells, the voxel '
+            f'grid of scene.yaml has {dims[0]} x {dims[1]} columns (dims)')
     occ = image_to_occupancy(img, morigin, res, negate, occ_t, free_t)
     return points, grid, occ, meta, cameras
