@@ -236,7 +236,7 @@ def test_a_missing_scene_file_is_one_line_and_status_2_before_any_run(tmp_path):
 
 
 @pytest.mark.parametrize('change, message', [
-    ({'robots': [0, 1]}, 'robots: expected a non-empty list of integers >= 1'),
+    ({'robots': [0, 1]}, 'robots: expected a non-empty list of integers from 1 to 256'),
     ({'strategies': ['coordinated', 'coordinated']}, "name 'coordinated' is used twice"),
     ({'strategies': [{'name': 'x', 'strategy': 'greedy'}]}, "'greedy' is not one of"),
     ({'params': {'alpha': -1.0}}, 'params: parameter alpha'),

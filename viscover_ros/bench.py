@@ -34,12 +34,12 @@ import platform
 import statistics
 import subprocess
 import sys
-import tempfile
 import time
 
 import numpy as np
 
-from viscover_ros.core import params as P
+from viscover_ros import procs
+from viscover_ros.core import atomic, outputs, params as P
 from viscover_ros.core.errors import ViscoverError
 from viscover_ros.core.grid import FREE, OCCUPIED, OccupancyGrid, VoxelGrid
 
@@ -221,8 +221,51 @@ def scale_scene(n_points, n_voxels, seed=0, voxel_size=1.0):
                             f' seed {seed}', 'metres_per_unit': 1.0})
 
 
-def _parse_count(text):
-    return int(float(text))
+MAX_SYNTH_POINTS = 10**8  # a synthetic scale scene's points (24 bytes each)
+
+
+def _parse_count(text, lo, hi):
+    value = float(text)  # ValueError for text that is not a number
+    if not (math.isfinite(value) and lo <= value <= hi):
+        raise ValueError(text)
+    return int(value)
+
+
+def check_scene_spec(spec):
+    """Raise ViscoverError (one line) for a --scene value that load_scene could not load.
+
+    Done for every value before the benchmark starts, so that a mistyped last scene does not
+    cost the time of measuring the first ones.
+    """
+    if spec in BAL_PROBLEMS:
+        path = bal_dir() / BAL_PROBLEMS[spec]
+        if not path.is_file():
+            raise ViscoverError(f'{path}: no such BAL problem (set VISCOVER_BAL_DIR)')
+    elif spec.startswith('synthetic:'):
+        synthetic_sizes(spec)
+    elif not (spec.endswith(('.txt', '.txt.bz2')) and Path(spec).is_file()):
+        from viscover_ros.resources import resolve_scene
+
+        resolve_scene(spec)
+
+
+def synthetic_sizes(spec):
+    """Return (points, voxels) of ``synthetic:POINTS[,VOXELS]``, within what fits in memory."""
+    from viscover_ros.core.grid import MAX_VOXELS
+
+    sizes = spec.split(':', 1)[1].split(',')
+    try:
+        if len(sizes) > 2:
+            raise ValueError(spec)
+        n_points = _parse_count(sizes[0], 10, MAX_SYNTH_POINTS)
+        n_voxels = _parse_count(sizes[1], 64, MAX_VOXELS) if len(sizes) > 1 else n_points
+        if n_voxels < 64:
+            raise ValueError(spec)
+    except ValueError:
+        raise ViscoverError(f'--scene {spec[:80]!r}: expected synthetic:POINTS[,VOXELS] with '
+                            f'10 to {MAX_SYNTH_POINTS:.0e} points and 64 to {MAX_VOXELS} '
+                            f'voxels') from None
+    return n_points, n_voxels
 
 
 def load_scene(spec, params):
@@ -240,12 +283,7 @@ def load_scene(spec, params):
             raise ViscoverError(f'{path}: no such BAL problem (set VISCOVER_BAL_DIR)')
         return spec, build_scene(read_bal(path), params)
     if spec.startswith('synthetic:'):
-        sizes = spec.split(':', 1)[1].split(',')
-        try:
-            n_points = _parse_count(sizes[0])
-            n_voxels = _parse_count(sizes[1]) if len(sizes) > 1 else n_points
-        except ValueError:
-            raise ViscoverError(f'--scene {spec!r}: expected synthetic:POINTS[,VOXELS]') from None
+        n_points, n_voxels = synthetic_sizes(spec)
         return f'synthetic {n_points:.0e} pts {n_voxels:.0e} vox'.replace('+0', ''), \
             scale_scene(n_points, n_voxels)
     if spec.endswith(('.txt', '.txt.bz2')) and Path(spec).is_file():
@@ -574,14 +612,17 @@ def memory_probe(mode, n_points, n_voxels, observations, seed=0):
     fusion; plain rewards of a few candidates: its peak is per candidate). 'floor': the
     interpreter with numpy and scipy imported, nothing else.
     """
-    with tempfile.TemporaryDirectory(prefix='viscover-bench-') as tmp:
+    # a scratch folder (not tempfile's): a bench killed midway leaves one the next removes
+    with atomic.scratch_folder('viscover-bench') as tmp:
         if mode != 'floor':
             scale_scene(n_points, n_voxels, seed).save(Path(tmp) / 'scene')
         cmd = [sys.executable, '-m', 'viscover_ros.bench', '--probe', mode, str(Path(tmp) /
                'scene'), str(observations), str(seed)]
         # the child imports exactly what this process imports (not whatever the cwd holds)
         env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
-        out = subprocess.run(cmd, capture_output=True, text=True, check=False, cwd=tmp, env=env)
+        # the lifeline ends the probe if this process is killed (procs)
+        out = subprocess.run(cmd, capture_output=True, text=True, check=False, cwd=tmp,
+                             **procs.popen_kwargs(env))
     if out.returncode != 0:
         raise ViscoverError(f'memory probe {mode} failed: {out.stderr.strip()[-400:]}')
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -744,8 +785,9 @@ def plot_series(rows, out):
     out.parent.mkdir(parents=True, exist_ok=True)
     png = out.with_suffix('.png')
     svg = out.with_suffix('.svg')
-    fig.savefig(png, dpi=120)
-    fig.savefig(svg)
+    mark = outputs.file_mark('bench-plot')  # a later bench may replace these files
+    fig.savefig(png, dpi=120, metadata={'Software': mark})
+    fig.savefig(svg, metadata={'Creator': mark})
     plt.close(fig)
     return png, svg
 
@@ -833,8 +875,19 @@ def machine_info():
 
 
 def run(scene_specs, params, cfg, json_out=None, series=False, plot=None, paper_grid=False,
-        memory=True, log=print):
-    """Run the benchmark; print the table; return the JSON document (dict)."""
+        memory=True, log=print, force=False):
+    """Run the benchmark; print the table; return the JSON document (dict).
+
+    json_out, plot: output files, replaced only when a previous benchmark wrote them, or with
+    ``force`` (core.outputs); both are checked before anything is measured.
+    """
+    if json_out:
+        outputs.check_file(json_out, 'bench', force)
+    for path in ([Path(plot).with_suffix('.png'), Path(plot).with_suffix('.svg')]
+                 if plot else []):
+        outputs.check_file(path, 'bench-plot', force)
+    for spec in scene_specs:
+        check_scene_spec(spec)
     base = load_baseline()
     figures, records, loaded = [], {}, []
     t_all = time.perf_counter()
@@ -844,7 +897,8 @@ def run(scene_specs, params, cfg, json_out=None, series=False, plot=None, paper_
         figs, rec = bench_scene(name, scene, params, cfg, base, log)
         figures += figs
         records[name] = rec
-    doc = {'machine': machine_info(), 'config': asdict(cfg), 'scenes': records}
+    doc = {'written_by': outputs.file_mark('bench'), 'machine': machine_info(),
+           'config': asdict(cfg), 'scenes': records}
     if memory:
         figs, rec = bench_memory(cfg, log)
         figures += figs
@@ -875,8 +929,8 @@ def run(scene_specs, params, cfg, json_out=None, series=False, plot=None, paper_
         f'(maps; every evaluated candidate\'s reward within {AGREEMENT_TOL:g} of the largest; '
         f'the chosen goal)')
     if json_out:
-        Path(json_out).parent.mkdir(parents=True, exist_ok=True)
-        Path(json_out).write_text(json.dumps(doc, indent=1, default=_json_default))
+        outputs.check_file(json_out, 'bench', force)  # again: it may have appeared meanwhile
+        atomic.write_text(json_out, json.dumps(doc, indent=1, default=_json_default))
         log(f'wrote {json_out}')
     return doc
 
@@ -905,7 +959,7 @@ def cmd_bench(args):
     params = effective_params(args)
     specs = args.scene or default_scenes(args.quick)
     doc = run(specs, params, cfg, args.json, args.series or bool(args.plot), args.plot,
-              args.paper_grid)
+              args.paper_grid, force=args.force)
     return 0 if doc['all_agree'] else 1
 
 
@@ -913,6 +967,7 @@ def main(argv=None):
     """Run ``viscover bench`` with ``argv`` (the memory probe when it starts with --probe)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv[:1] == ['--probe']:
+        procs.watch_from_env()  # exit if the benchmark that started this probe dies
         _probe_main(argv[1], argv[2], int(argv[3]), int(argv[4]))
         return 0
     from viscover_ros import cli

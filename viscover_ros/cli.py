@@ -1,19 +1,93 @@
 """The ``viscover`` command: parses its arguments, then calls one function.
 
-Errors a user can fix (bad files, bad parameters) print one line and exit with status 2.
+Errors a user can fix print one line and exit with status 2, on every subcommand: bad files
+and parameters (ViscoverError), destinations that are read-only, full, busy or missing
+(OSError), inputs that ask for more memory than there is; so do usage errors. Every output a
+command writes is declared with its parser (``_add_output``) and checked in ``main`` before the
+command runs (core.outputs: only viscover's own outputs are replaced, or any with --force).
+``VISCOVER_TRACEBACK=1`` shows the traceback behind such a line.
 """
 
 import argparse
+import math
 import os
 from pathlib import Path
 import sys
 import time
 
-from viscover_ros.core import params as P
+from viscover_ros.core import atomic, outputs, params as P, yamlio
 from viscover_ros.core.errors import ViscoverError
 from viscover_ros.resources import resolve_scene
 
 EXIT_USAGE = 2
+MAX_MESSAGE = 2000  # [characters] of an error line
+MAX_DOMAIN_ID = 232  # Fast DDS maps domains 0..232 to ports (the only RMW of the wheels)
+
+
+class Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose usage errors are one line (and exit status 2)."""
+
+    def error(self, message):
+        self.exit(EXIT_USAGE, f'{self.prog}: error: {" ".join(message.split())} '
+                              f'(see {self.prog} --help)\n')
+
+
+def number(kind=float, lo=None, hi=None, lo_open=False):
+    """Return an argparse type reading a number by the rule of --set (core.yamlio: 1e6, 1e-9,
+    .5 and 010 are numbers; an integer may be written 1e3), finite and within [lo, hi]
+    (lo excluded when lo_open)."""
+    def parse(text):
+        value = yamlio.scalar(text)
+        if isinstance(value, float) and kind is int and math.isfinite(value) \
+                and value.is_integer():
+            value = int(value)
+        ok = not isinstance(value, bool) and isinstance(value, (int, float) if kind is float
+                                                        else int)
+        ok = ok and math.isfinite(value)
+        ok = ok and (lo is None or (value > lo if lo_open else value >= lo))
+        ok = ok and (hi is None or value <= hi)
+        if not ok:
+            what = 'an integer' if kind is int else 'a finite number'
+            bounds = [f'> {lo:g}' if lo_open else f'>= {lo:g}'] if lo is not None else []
+            bounds += [f'<= {hi:g}'] if hi is not None else []
+            raise argparse.ArgumentTypeError(
+                f'expected {what}{" " + " and ".join(bounds) if bounds else ""}, got '
+                f'{text[:60]!r}')
+        return kind(value)
+    parse.__name__ = 'integer' if kind is int else 'number'
+    return parse
+
+
+def _add_output(p, flag, kind, help, required=False, metavar=None, force=True):
+    """Declare an output of a subcommand: ``flag`` (a folder or file of ``kind``, see
+    core.outputs), checked by main() before the command runs; adds --force once."""
+    p.add_argument(flag, required=required, help=help, metavar=metavar)
+    declared = p.get_default('outputs') or ()
+    p.set_defaults(outputs=declared + ((flag.lstrip('-').replace('-', '_'), kind),))
+    if force and not any('--force' in a.option_strings for a in p._actions):
+        p.add_argument('--force', action='store_true',
+                       help='replace what is at the output path even if viscover did not '
+                       'write it (never a file by a folder)')
+
+
+def _output_paths(kind, value):
+    if kind == 'bench-plot':
+        return [Path(value).with_suffix('.png'), Path(value).with_suffix('.svg')]
+    return [Path(value)]
+
+
+def check_outputs(args):
+    """Refuse, before any work, an output path that holds what viscover may not replace."""
+    for attr, kind in getattr(args, 'outputs', ()):
+        value = getattr(args, attr, None)
+        if value is None:
+            continue
+        for path in _output_paths(kind, value):
+            if kind in outputs.FOLDER_KINDS:
+                outputs.check(path, kind, args.force,
+                              in_place=kind in ('launch', 'results'))
+            else:
+                outputs.check_file(path, kind, args.force)
 
 
 def effective_params(args, extra=None):
@@ -41,10 +115,11 @@ def cmd_scene_build(args):
     up = None
     if args.up:
         try:
-            up = [float(v) for v in args.up.split(',')]
-            assert len(up) == 3
-        except (ValueError, AssertionError):
-            raise ViscoverError(f'--up {args.up!r}: expected three numbers x,y,z') from None
+            up = [number()(v) for v in args.up.split(',')]
+            assert len(up) == 3 and any(up)
+        except (argparse.ArgumentTypeError, AssertionError):
+            raise ViscoverError(f'--up {args.up[:60]!r}: expected three finite numbers x,y,z, '
+                                f'not all zero') from None
     params = effective_params(args, {'voxel_size': args.voxel_size})
     t = time.perf_counter()
     recon = read_reconstruction(args.input)
@@ -52,7 +127,7 @@ def cmd_scene_build(args):
         print(f'{args.input}: no cameras: assuming up = {up or "+z"} and '
               f'{args.metres_per_unit or 1.0} m per unit (pass --up and --metres-per-unit)')
     scene = build_scene(recon, params, args.metres_per_unit, up)
-    scene.save(args.out)
+    scene.save(args.out, force=args.force)
     print(f'wrote {args.out} in {time.perf_counter() - t:.1f} s')
     _print_info(scene.info())
     return 0
@@ -79,7 +154,7 @@ def cmd_scene_synth(args):
 
     params = effective_params(args, {'voxel_size': args.voxel_size})
     scene = synth_scene(args.seed, params)
-    scene.save(args.out)
+    scene.save(args.out, force=args.force)
     print(f'wrote {args.out}')
     _print_info(scene.info())
     return 0
@@ -93,7 +168,11 @@ def cmd_scene_fetch(args):
     url = fetch.problem_url(args.dataset, args.problem, args.base_url)
     cache = Path(args.cache)
     dest = cache / url.rsplit('/', 1)[1]
-    if dest.exists():
+    out = Path(args.out or Path('maps') / args.dataset)
+    outputs.check(out, 'scene', args.force)  # before the download, not after
+    params = effective_params(args, {'voxel_size': args.voxel_size})
+    fresh = not dest.exists()
+    if not fresh:
         print(f'{dest}: already downloaded')
     else:
         print(f'downloading {url}')
@@ -109,13 +188,13 @@ def cmd_scene_fetch(args):
         fetch.download(url, dest, progress=progress)
     try:
         recon = read_bal(dest)  # a corrupt download is caught here, before anything is written
-    except ViscoverError:
+    except ViscoverError as exc:
+        if not fresh:  # not ours to delete: a file that was there before
+            raise ViscoverError(f'{exc} (delete it to download it again)') from None
         dest.unlink()  # so that the next attempt downloads it again
         raise
-    out = Path(args.out or Path('maps') / args.dataset)
-    params = effective_params(args, {'voxel_size': args.voxel_size})
     scene = build_scene(recon, params, args.metres_per_unit)
-    scene.save(out)
+    scene.save(out, force=args.force)
     print(f'wrote {out}')
     _print_info(scene.info())
     return 0
@@ -136,7 +215,7 @@ def cmd_run(args):
     result = run_episode(scene, params)
     wall = time.perf_counter() - t
     result.metrics['scene'] = str(folder)
-    write_run(args.out, result)
+    write_run(args.out, result, force=args.force)
     for line in summary_lines(result.metrics):
         print(line)
     print(f'wrote {args.out}/metrics.json, observations.csv, trajectory.csv, '
@@ -158,7 +237,7 @@ def cmd_launch(args):
     launcher = Launcher(folder, params, run_dir, domain, record=bool(args.record),
                         duration=args.duration, startup_timeout=args.startup_timeout,
                         robots_per_process=args.robots_per_process,
-                        respawn=not args.no_respawn)
+                        respawn=not args.no_respawn, force=args.force)
     result = launcher.run()
     if result.metrics:
         for line in summary_lines(result.metrics):
@@ -195,9 +274,7 @@ def cmd_bag(args):
     from viscover_ros import bagtools
 
     if args.bag_command == 'recover':
-        report = bagtools.recover(args.bag)
-        print(f'{args.bag}: recovered {report["messages"]} messages in {report["chunks"]} '
-              f'complete chunks (the truncated file is kept as {report["kept"]})')
+        print(bagtools.recover(args.bag)['line'])
         return 0
     for topic, (msgtype, count) in bagtools.info(args.bag).items():
         print(f'{count:8d}  {topic}  [{msgtype}]')
@@ -209,13 +286,14 @@ def cmd_experiment(args):
 
     return experiment(args.file, args.out, workers=args.workers, scheduler=args.scheduler,
                       retry_failed=args.retry_failed, engine=args.engine, runs=args.runs,
-                      progress=not args.no_progress, domain_id=args.domain_id)
+                      progress=not args.no_progress, domain_id=args.domain_id,
+                      force=args.force)
 
 
 def cmd_plot(args):
     from viscover_ros.experiments.commands import plot
 
-    return plot(args.results, report=args.report)
+    return plot(args.results, report=args.report, force=args.force)
 
 
 def cmd_params(args):
@@ -228,10 +306,13 @@ def cmd_params(args):
 
 def build_parser():
     """Return the argparse parser of ``viscover`` and every subcommand."""
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog='viscover', description='Visual coverage of 3D scenes by a team of ground robots '
         '(SSRR 2013, reproduced and extended).')
     sub = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
+    count = number(int)  # read here, range-checked by the parameter schema
+    real = number(float)
+    positive = number(float, 0.0, lo_open=True)
 
     scene = sub.add_parser('scene', help='build, inspect, synthesise or fetch scene bundles',
                            description='Scene bundles: points, voxel grid, cameras, '
@@ -242,9 +323,10 @@ def build_parser():
                         'frame, remove outliers, voxelise, derive the occupancy grid, write '
                         'the bundle.')
     b.add_argument('input', help='BAL .txt/.txt.bz2, .ply, .pcd or COLMAP points3D.txt')
-    b.add_argument('--out', required=True, help='bundle folder to write (e.g. maps/NAME)')
-    b.add_argument('--metres-per-unit', type=float, help='scale (default: from camera height)')
-    b.add_argument('--voxel-size', type=float, help='voxel edge [m] (default: parameters)')
+    _add_output(b, '--out', 'scene', 'bundle folder to write (e.g. maps/NAME)', required=True)
+    b.add_argument('--metres-per-unit', type=positive,
+                   help='scale (default: from camera height)')
+    b.add_argument('--voxel-size', type=real, help='voxel edge [m] (default: parameters)')
     b.add_argument('--up', help='up axis x,y,z in the input frame (default: from the cameras)')
     _add_param_options(b)
     b.set_defaults(func=cmd_scene_build)
@@ -257,9 +339,10 @@ def build_parser():
     s = ssub.add_parser('synth', help='generate the synthetic piazza (the embedded default)',
                         description='Generate a synthetic city square, deterministic for a '
                         'seed.')
-    s.add_argument('--out', required=True, help='bundle folder to write')
-    s.add_argument('--seed', type=int, default=0, help='generator seed (default 0)')
-    s.add_argument('--voxel-size', type=float, help='voxel edge [m] (default: parameters)')
+    _add_output(s, '--out', 'scene', 'bundle folder to write', required=True)
+    s.add_argument('--seed', type=number(int, 0, 2**31 - 1), default=0,
+                   help='generator seed (default 0)')
+    s.add_argument('--voxel-size', type=real, help='voxel edge [m] (default: parameters)')
     _add_param_options(s)
     s.set_defaults(func=cmd_scene_synth)
 
@@ -270,12 +353,13 @@ def build_parser():
     f.add_argument('dataset', choices=sorted(DEFAULT_PROBLEMS))
     f.add_argument('--problem', help='problem name, e.g. problem-21-11315-pre (default: the '
                    'smallest of the dataset)')
-    f.add_argument('--out', help='bundle folder (default maps/DATASET)')
+    _add_output(f, '--out', 'scene', 'bundle folder (default maps/DATASET)')
     f.add_argument('--cache', default=os.path.join('maps', 'downloads'),
                    help='where downloads are kept (default maps/downloads)')
     f.add_argument('--base-url', default=BAL_BASE_URL, help=f'default {BAL_BASE_URL}')
-    f.add_argument('--metres-per-unit', type=float, help='scale (default: from camera height)')
-    f.add_argument('--voxel-size', type=float, help='voxel edge [m] (default: parameters)')
+    f.add_argument('--metres-per-unit', type=positive,
+                   help='scale (default: from camera height)')
+    f.add_argument('--voxel-size', type=real, help='voxel edge [m] (default: parameters)')
     _add_param_options(f)
     f.set_defaults(func=cmd_scene_fetch)
 
@@ -283,10 +367,10 @@ def build_parser():
                        description='Run one headless multi-robot episode and write its run '
                        'folder (metrics.json, observations.csv, trajectory.csv, ...).')
     r.add_argument('--scene', help='bundle folder or name (default: parameter scene)')
-    r.add_argument('--robots', type=int, help='team size (default: parameter robots)')
+    r.add_argument('--robots', type=count, help='team size (default: parameter robots)')
     r.add_argument('--strategy', choices=P.STRATEGIES, help='default: parameter strategy')
-    r.add_argument('--seed', type=int, help='default: parameter seed')
-    r.add_argument('--out', required=True, help='run folder to write')
+    r.add_argument('--seed', type=count, help='default: parameter seed')
+    _add_output(r, '--out', 'run', 'run folder to write', required=True)
     _add_param_options(r)
     r.set_defaults(func=cmd_run)
 
@@ -295,19 +379,20 @@ def build_parser():
                         'ROS_DOMAIN_ID, discovery on localhost), wait for the graph, run until '
                         'every battery is spent or --duration passes, stop cleanly.')
     la.add_argument('--scene', help='bundle folder or name (default: parameter scene)')
-    la.add_argument('--robots', type=int, help='team size (default: parameter robots)')
+    la.add_argument('--robots', type=count, help='team size (default: parameter robots)')
     la.add_argument('--strategy', choices=P.STRATEGIES, help='default: parameter strategy')
-    la.add_argument('--seed', type=int, help='default: parameter seed')
-    la.add_argument('--record', metavar='DIR', help='record a rosbag2 (MCAP) folder DIR/bag; '
-                    'DIR is the run folder (metrics.json beside the bag)')
-    la.add_argument('--out', metavar='DIR', help='run folder when not recording')
-    la.add_argument('--rate', type=float, help='simulation speed factor (default: parameter '
+    la.add_argument('--seed', type=count, help='default: parameter seed')
+    _add_output(la, '--record', 'launch', 'record a rosbag2 (MCAP) folder DIR/bag; DIR is the '
+                'run folder (metrics.json beside the bag)', metavar='DIR')
+    _add_output(la, '--out', 'launch', 'run folder when not recording', metavar='DIR')
+    la.add_argument('--rate', type=real, help='simulation speed factor (default: parameter '
                     'sim_rate)')
-    la.add_argument('--duration', type=float, help='stop after this many wall seconds')
-    la.add_argument('--domain-id', type=int, help='ROS_DOMAIN_ID (default: 1 + pid mod 100)')
-    la.add_argument('--startup-timeout', type=float, default=60.0,
+    la.add_argument('--duration', type=positive, help='stop after this many wall seconds')
+    la.add_argument('--domain-id', type=number(int, 0, MAX_DOMAIN_ID),
+                    help=f'ROS_DOMAIN_ID, 0 to {MAX_DOMAIN_ID} (default: 1 + pid mod 100)')
+    la.add_argument('--startup-timeout', type=positive, default=60.0,
                     help='seconds to wait for the graph to come up (default 60)')
-    la.add_argument('--robots-per-process', type=int, default=1, metavar='K',
+    la.add_argument('--robots-per-process', type=number(int, 1), default=1, metavar='K',
                     help='host K robots (simulator and explorer nodes) per process, as a '
                     'component container does (default 1: one process per node)')
     la.add_argument('--no-respawn', action='store_true',
@@ -325,16 +410,16 @@ def build_parser():
                    help='bundle folder or name, trafalgar, dubrovnik (built from the BAL '
                    'problems), a BAL file, or synthetic:POINTS[,VOXELS]; repeatable (default: '
                    'maps/piazza, trafalgar, dubrovnik, synthetic:1e6)')
-    b.add_argument('--json', metavar='OUT', help='write every figure and check as JSON')
-    b.add_argument('--repeat', type=int, help='timed runs per figure, median (default 5; 2 '
-                   'with --quick)')
+    _add_output(b, '--json', 'bench', 'write every figure and check as JSON', metavar='OUT')
+    b.add_argument('--repeat', type=number(int, 1, 10**6),
+                   help='timed runs per figure, median (default 5; 2 with --quick)')
     b.add_argument('--quick', action='store_true',
                    help='a short configuration for CI (piazza, small samples, a 1e5 memory '
                    'scene)')
     b.add_argument('--series', action='store_true',
                    help='add the synthetic scale series (1e4 .. 4e6 points and voxels)')
-    b.add_argument('--plot', metavar='OUT.png',
-                   help='plot the series log-log to OUT.png and OUT.svg (implies --series)')
+    _add_output(b, '--plot', 'bench-plot', 'plot the series log-log to OUT.png and OUT.svg '
+                '(implies --series)', metavar='OUT.png')
     b.add_argument('--paper-grid', action='store_true',
                    help='also time the paper grid: 3 scenes x 4 robot counts x 3 strategies '
                    'x 10 repetitions, headless')
@@ -346,9 +431,10 @@ def build_parser():
                         'killed (no metadata.yaml, a truncated MCAP).')
     bsub = bg.add_subparsers(dest='bag_command', required=True, metavar='SUBCOMMAND')
     for name, text in (('info', 'print the topics, types and message counts'),
-                       ('recover', 'rewrite a truncated bag from its complete chunks')):
+                       ('recover', 'rewrite a truncated bag from its complete chunks, keeping '
+                        'the original as BAG.mcap.truncated (then .truncated.1, ...)')):
         bp = bsub.add_parser(name, help=text, description=text)
-        bp.add_argument('bag', help='rosbag2 folder')
+        bp.add_argument('bag', help='rosbag2 folder (or its .mcap file)')
         bp.set_defaults(func=cmd_bag)
 
     ex = sub.add_parser('experiment', help='run a sweep of headless episodes (resumable)',
@@ -356,11 +442,13 @@ def build_parser():
                         'robot counts x strategies x seeds) as headless episodes on a process '
                         'pool (or a Dask cluster), appending one row per run to OUT/runs.csv '
                         'as each finishes; then write OUT/summary.csv and summary.md. The same '
-                        'command resumes a sweep, skipping finished runs. A scene file that '
-                        'does not exist is an error before any run starts.')
+                        'command resumes a sweep, skipping finished runs (--force starts '
+                        'afresh). A scene file that does not exist is an error before any run '
+                        'starts.')
     ex.add_argument('file', help='experiment file, e.g. config/experiments/paper.yaml')
-    ex.add_argument('--out', required=True, help='results folder, e.g. results/paper')
-    ex.add_argument('--workers', type=int, help='processes of the pool (default: every core)')
+    _add_output(ex, '--out', 'results', 'results folder, e.g. results/paper', required=True)
+    ex.add_argument('--workers', type=number(int, 1, max(64, 4 * (os.cpu_count() or 1))),
+                    help='processes of the pool (default: every core)')
     ex.add_argument('--scheduler', metavar='tcp://HOST:PORT',
                     help='run on this Dask distributed scheduler instead of a local pool')
     ex.add_argument('--retry-failed', action='store_true',
@@ -368,8 +456,9 @@ def build_parser():
     ex.add_argument('--engine', choices=('headless', 'ros'), default='headless',
                     help='ros: repeat --runs runs through the real ROS 2 graph and compare '
                     'them with the headless runs of the same seeds (default headless)')
-    ex.add_argument('--runs', type=int, metavar='K', help='with --engine ros: how many runs')
-    ex.add_argument('--domain-id', type=int,
+    ex.add_argument('--runs', type=number(int, 1), metavar='K',
+                    help='with --engine ros: how many runs')
+    ex.add_argument('--domain-id', type=number(int, 0, MAX_DOMAIN_ID),
                     help='with --engine ros: first ROS_DOMAIN_ID (default: from the pid)')
     ex.add_argument('--no-progress', action='store_true', help='no progress bar')
     ex.set_defaults(func=cmd_experiment)
@@ -380,8 +469,8 @@ def build_parser():
                         'sweep) and the reproduction report.')
     pl.add_argument('results', nargs='+', help='results folders, e.g. results/paper '
                     'results/alpha')
-    pl.add_argument('--report', metavar='FILE',
-                    help='report to write (default: REPORT.md beside the first folder)')
+    _add_output(pl, '--report', 'report', 'report to write (default: REPORT.md beside the '
+                'first folder)', metavar='FILE')
     pl.set_defaults(func=cmd_plot)
 
     pp = sub.add_parser('params', help='print every parameter with its default, unit, range',
@@ -391,20 +480,48 @@ def build_parser():
     return parser
 
 
+def _message(exc):
+    """Return the one line an exception is reported as (``path: what``)."""
+    if isinstance(exc, OSError) and not isinstance(exc, ViscoverError):
+        where = ' -> '.join(_readable(f) for f in (exc.filename, exc.filename2)
+                            if f is not None)
+        what = exc.strerror or type(exc).__name__
+        text = f'{where}: {what}' if where else str(exc) or what
+    elif isinstance(exc, MemoryError):
+        text = ('out of memory: the input or the parameters ask for more than this machine '
+                'has')
+    elif isinstance(exc, RecursionError):
+        text = 'an input is nested too deeply to be read'
+    else:
+        text = str(exc)
+    text = ' '.join(text.split())
+    return text if len(text) <= MAX_MESSAGE else text[:MAX_MESSAGE] + ' ...'
+
+
+def _readable(name):
+    """Return a path with viscover's temporary names (.NAME.PID-HOST-XXXX.tmp) shown as NAME."""
+    parts = [atomic.TEMP_RE.match(part) for part in Path(os.fsdecode(name)).parts]
+    return str(Path(*[m['name'] if m else part for m, part in
+                      zip(parts, Path(os.fsdecode(name)).parts)]))
+
+
 def main(argv=None):
     """Run the ``viscover`` command; return its exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        check_outputs(args)
         return args.func(args)
-    except ViscoverError as exc:
-        print(f'viscover: error: {exc}', file=sys.stderr)
-        return EXIT_USAGE
     except KeyboardInterrupt:
         return 130
     except BrokenPipeError:  # the reader of our output went away (`viscover ... | head`)
         sys.stderr.close()
         return 0
+    except (ViscoverError, OSError, MemoryError, RecursionError) as exc:
+        if os.environ.get('VISCOVER_TRACEBACK') and not isinstance(exc, ViscoverError):
+            raise
+        print(f'viscover: error: {_message(exc)}', file=sys.stderr)
+        return EXIT_USAGE
 
 
 if __name__ == '__main__':

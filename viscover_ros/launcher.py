@@ -20,7 +20,8 @@ import time
 
 import yaml
 
-from viscover_ros.core import atomic, params as P
+from viscover_ros import procs
+from viscover_ros.core import atomic, outputs, params as P
 from viscover_ros.core.episode import start_poses
 from viscover_ros.core.errors import ViscoverError
 from viscover_ros.core.scene import Scene
@@ -37,6 +38,7 @@ SIGTERM_TIMEOUT = 5.0  # [s] before SIGKILL
 FUSE_TIMEOUT = 15.0  # [s] wait for the last observations to be fused before stopping
 MAX_RESPAWNS = 3  # restarts of a respawning node (the controller) before the run is aborted
 PR_SET_PDEATHSIG = 1
+MAX_DOMAIN_ID = 232  # Fast DDS computes its ports from the domain: above 232 they overflow
 
 
 def die_with_parent():
@@ -132,11 +134,14 @@ class Launcher:
 
     def __init__(self, scene_dir, params, run_dir, domain_id, record=False, duration=None,
                  startup_timeout=60.0, echo=print, robots_per_process=1, respawn=True,
-                 env=None):
+                 env=None, force=False):
         self.scene_dir = Path(scene_dir).resolve()
         self.params = dict(params)
         self.run_dir = Path(run_dir).resolve()
         self.domain_id = int(domain_id)
+        if not 0 <= self.domain_id <= MAX_DOMAIN_ID:  # Fast DDS maps 0..232 to ports
+            raise ViscoverError(f'ROS_DOMAIN_ID {domain_id}: expected 0 to {MAX_DOMAIN_ID}')
+        self.force = force
         self.record = record
         self.duration = duration
         self.startup_timeout = startup_timeout
@@ -151,15 +156,18 @@ class Launcher:
     # ---------------------------------------------------------------- set-up
 
     def prepare(self):
-        """Write the run's params files; return the list of Child (not started)."""
-        if self.run_dir.exists() and any(self.run_dir.iterdir()):
-            raise ViscoverError(f'{self.run_dir}: run folder exists and is not empty')
-        self.run_dir.mkdir(parents=True, exist_ok=True)
-        logs = self.run_dir / 'logs'
-        logs.mkdir(exist_ok=True)
+        """Write the run's params files; return the list of Child (not started).
+
+        Everything is checked before the run folder is touched; a previous launch run folder
+        there is replaced (any folder with force; core.outputs), so a launch that failed never
+        blocks the next one.
+        """
         scene = Scene.load(self.scene_dir)
         starts = start_poses(scene, self.n, self.params['start_area_radius'],
                              self.params['seed'])
+        outputs.claim(self.run_dir, 'launch', self.force)
+        logs = self.run_dir / 'logs'
+        logs.mkdir(exist_ok=True)
         values = {**self.params, 'scene': str(self.scene_dir), 'run_dir': str(self.run_dir),
                   'checkpoint': str(self.run_dir / 'checkpoint.npz')}
         if self.record:
@@ -220,9 +228,10 @@ class Launcher:
 
     def _spawn(self, c):
         log = open(c.log, 'ab')
-        c.proc = subprocess.Popen(c.argv, env=self.env, stdout=log, stderr=subprocess.STDOUT,
+        # the lifeline (procs) ends a node whose launcher died, whatever thread started it
+        c.proc = subprocess.Popen(c.argv, stdout=log, stderr=subprocess.STDOUT,
                                   stdin=subprocess.DEVNULL, start_new_session=True,
-                                  preexec_fn=die_with_parent)
+                                  preexec_fn=die_with_parent, **procs.popen_kwargs(self.env))
         log.close()
 
     def print_commands(self):

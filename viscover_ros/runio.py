@@ -7,7 +7,7 @@ from pathlib import Path
 
 import yaml
 
-from viscover_ros.core import atomic, params as P
+from viscover_ros.core import atomic, outputs, params as P
 
 OBSERVATIONS_HEADER = ('robot', 'step', 'x', 'y', 'yaw', 'distance_m')
 TRAJECTORY_HEADER = ('robot', 'step', 't_s', 'x', 'y', 'yaw', 'distance_m')
@@ -26,10 +26,14 @@ def csv_text(header, rows):
     return buf.getvalue()
 
 
-def write_run(out, result):
-    """Write an EpisodeResult as a run folder, atomically (all files or none)."""
+def write_run(out, result, force=False):
+    """Write an EpisodeResult as a run folder, atomically (all files or none).
+
+    An existing ``out`` is replaced only when it is a previous run folder, or with ``force``
+    (core.outputs).
+    """
     out = Path(out)
-    with atomic.folder(out) as tmp:
+    with atomic.folder(out, 'run', outputs.replace_check('run', force)) as tmp:
         write_metrics_files(tmp, result.metrics, result.observations)
         (tmp / 'trajectory.csv').write_text(csv_text(TRAJECTORY_HEADER, result.trajectory))
         (tmp / 'coverage_curve.csv').write_text(csv_text(CURVE_HEADER, result.curve))

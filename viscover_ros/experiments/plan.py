@@ -26,12 +26,11 @@ from dataclasses import dataclass, field
 import hashlib
 import itertools
 import json
+import math
 from pathlib import Path
 import re
 
-import yaml
-
-from viscover_ros.core import params as P
+from viscover_ros.core import params as P, yamlio
 from viscover_ros.core.errors import ConfigError, ViscoverError
 
 NAME_RE = re.compile(r'^[A-Za-z0-9][A-Za-z0-9_.-]*$')
@@ -41,6 +40,7 @@ SCENE_KEYS = {'name', 'bundle', 'bal', 'metres_per_unit', 'build', 'note'}
 STRATEGY_KEYS = {'name', 'strategy', 'params', 'note'}
 ROS_DEFAULTS = {'scene': None, 'robots': 2, 'strategy': 'coordinated', 'sim_rate': 25.0}
 HASH_EXCLUDED = ('scene', 'run_dir', 'checkpoint', 'bag_path', 'record_topics')  # paths only
+MAX_RUNS = 100_000  # runs of one sweep (scenes x robots x strategies x variants x seeds)
 
 
 @dataclass(frozen=True)
@@ -188,16 +188,19 @@ def _check_overrides(path, where, values):
         raise _err(path, f'{where}: {exc}') from None
 
 
-def _int_list(path, where, value, lo, allow_empty=False):
+def _int_list(path, where, value, lo, allow_empty=False, hi=None):
+    """Return a list of integers in [lo, hi]; for seeds, a count n means 0..n-1."""
+    hi = MAX_RUNS if hi is None else hi
     if isinstance(value, int) and not isinstance(value, bool) and where == 'seeds':
-        if value < 1:
-            raise _err(path, 'seeds: expected a positive count or a list of seeds')
+        if not 1 <= value <= MAX_RUNS:  # checked before range() allocates anything
+            raise _err(path, f'seeds: expected a count from 1 to {MAX_RUNS} or a list of '
+                       f'seeds, found {value}')
         return list(range(value))
     if value == [] and allow_empty:
         return []
-    if not isinstance(value, list) or not value or not all(
-            isinstance(v, int) and not isinstance(v, bool) and v >= lo for v in value):
-        raise _err(path, f'{where}: expected a non-empty list of integers >= {lo}')
+    if not isinstance(value, list) or not value or len(value) > MAX_RUNS or not all(
+            isinstance(v, int) and not isinstance(v, bool) and lo <= v <= hi for v in value):
+        raise _err(path, f'{where}: expected a non-empty list of integers from {lo} to {hi}')
     if len(set(value)) != len(value):
         raise _err(path, f'{where}: repeated values')
     return list(value)
@@ -210,12 +213,7 @@ def load_experiment(path):
     that does not exist, so that nothing runs before every input is known to be there.
     """
     path = Path(path)
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise _err(path, f'cannot read the experiment file ({exc.strerror})') from None
-    except yaml.YAMLError as exc:
-        raise _err(path, f'not valid YAML ({" ".join(str(exc).split())})') from None
+    doc = yamlio.load(path, 'experiment file')
     if not isinstance(doc, dict):
         raise _err(path, 'expected a mapping (name, scenes, robots, seeds, strategies, ...)')
     unknown = set(doc) - TOP_KEYS
@@ -225,13 +223,12 @@ def load_experiment(path):
     for key in ('scenes', 'robots', 'seeds', 'strategies'):
         if key not in doc:
             raise _err(path, f'missing key {key!r}')
-    scenes = [_scene(path, i, s) for i, s in enumerate(doc['scenes'] or [])]
-    if not scenes:
-        raise _err(path, 'scenes: expected a non-empty list')
+    for key in ('scenes', 'strategies'):
+        if not isinstance(doc[key], list) or not doc[key]:
+            raise _err(path, f'{key}: expected a non-empty list')
+    scenes = [_scene(path, i, s) for i, s in enumerate(doc['scenes'])]
     _unique(path, 'scenes', [s.name for s in scenes])
-    strategies = [_strategy(path, i, s) for i, s in enumerate(doc['strategies'] or [])]
-    if not strategies:
-        raise _err(path, 'strategies: expected a non-empty list')
+    strategies = [_strategy(path, i, s) for i, s in enumerate(doc['strategies'])]
     _unique(path, 'strategies', [s.name for s in strategies])
     sweep = doc.get('sweep') or {}
     if not isinstance(sweep, dict):
@@ -254,11 +251,27 @@ def load_experiment(path):
         raise _err(path, f'ros: scene {ros["scene"]!r} is not one of the scenes')
     if ros['strategy'] not in [s.name for s in strategies]:
         raise _err(path, f'ros: strategy {ros["strategy"]!r} is not one of the strategies')
+    rate = ros['sim_rate']
+    if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not 0 < rate < math.inf:
+        raise _err(path, f'ros: sim_rate: expected a positive number, found {rate!r}'[:300])
+    if isinstance(ros['robots'], bool) or not isinstance(ros['robots'], int):
+        raise _err(path, f'ros: robots: expected one of the team sizes, found '
+                   f'{ros["robots"]!r}'[:300])
     name = str(doc.get('name') or path.stem)
+    robots = _int_list(path, 'robots', doc['robots'], 1, hi=P.BY_NAME['robots'].hi)
+    seeds = _int_list(path, 'seeds', doc['seeds'], 0, hi=P.BY_NAME['seed'].hi)
+    variants = 1
+    for values in sweep.values():
+        variants *= len(values)
+    total = len(scenes) * len(robots) * len(strategies) * variants * len(seeds)
+    if total > MAX_RUNS:  # before any run, key or parameter set is made
+        raise _err(path, f'{total} runs ({len(scenes)} scenes x {len(robots)} team sizes x '
+                   f'{len(strategies)} strategies x {variants} variants x {len(seeds)} seeds), '
+                   f'more than {MAX_RUNS}')
     exp = Experiment(
         name=name, path=path, scenes=scenes,
-        robots=_int_list(path, 'robots', doc['robots'], 1),
-        seeds=_int_list(path, 'seeds', doc['seeds'], 0),
+        robots=robots,
+        seeds=seeds,
         strategies=strategies,
         params=_check_overrides(path, 'params', doc.get('params')),
         scene_build=_check_overrides(path, 'scene_build', doc.get('scene_build')),

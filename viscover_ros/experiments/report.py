@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 from scipy import stats as sps
 
-from viscover_ros.core import atomic, params as P
+from viscover_ros.core import atomic, outputs, params as P
 from viscover_ros.experiments import results as R
 from viscover_ros.experiments.stats import bootstrap_ratio, fmt_p, mean_se, paired, welch
 from viscover_ros.experiments.summary import (groups, metric_table, ok_values, PAPER_TABLE_I,
@@ -375,7 +375,7 @@ def decision_scale(folder, strategy='coordinated'):
     runs = Path(folder) / RUNS_DIR
     if not runs.is_dir():
         return None
-    for run in sorted(runs.iterdir()):
+    for run in sorted(r for r in runs.iterdir() if not r.name.startswith('.')):  # no .tmp
         path = run / 'decisions.csv'
         metrics = run / 'metrics.json'
         if not path.is_file() or not metrics.is_file():
@@ -655,5 +655,7 @@ def write_report(folders, out):
     head = ['## Verdicts', '', '| claim | verdict | in numbers |', '|---|---|---|']
     head += [f'| {t} | **{v}** | {s} |' for t, v, s in verdicts]
     lines[4:4] = head + ['']
+    # the mark that lets a later `viscover plot` replace this file (core.outputs)
+    lines += ['', f'<!-- {outputs.file_mark("report")} -->']
     atomic.write_text(out, '\n'.join(lines) + '\n')
     return out

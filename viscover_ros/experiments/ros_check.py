@@ -85,12 +85,13 @@ def compare(headless, ros):
     return out
 
 
-def run_ros_check(experiment_file, out, k, domain_id=None, progress=True, log=print):
+def run_ros_check(experiment_file, out, k, domain_id=None, progress=True, log=print,
+                  force=False):
     """Run K runs of the sweep through the ROS 2 graph; write the comparison; return a report."""
     from viscover_ros.experiments.runner import prepare, run_task
     from viscover_ros.launcher import Launcher
 
-    exp, scenes, runs, _ = prepare(experiment_file, out, log)
+    exp, scenes, runs, _ = prepare(experiment_file, out, log, force)
     out = Path(out)
     chosen = choose_runs(exp, runs, k)
     rate = float(exp.ros['sim_rate'])
@@ -122,7 +123,8 @@ def run_ros_check(experiment_file, out, k, domain_id=None, progress=True, log=pr
         with open(logfile, 'w') as f:
             launcher = Launcher(scenes[run.scene][0], {**run.params, 'sim_rate': rate},
                                 run_dir, domain, duration=RUN_TIMEOUT,
-                                echo=lambda text: print(text, file=f, flush=True))
+                                echo=lambda text: print(text, file=f, flush=True),
+                                force=True)  # OUT/ros is ours (a results folder)
             result = launcher.run()
         wall = time.perf_counter() - t
         ok = result.status == 0 and bool(result.metrics) and not result.timed_out

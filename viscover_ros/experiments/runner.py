@@ -25,7 +25,8 @@ import platform
 import time
 from types import SimpleNamespace
 
-from viscover_ros.core import atomic
+from viscover_ros import procs
+from viscover_ros.core import atomic, outputs
 from viscover_ros.core.errors import ViscoverError
 from viscover_ros.experiments import results as R
 from viscover_ros.experiments.plan import code_digest, load_experiment
@@ -41,7 +42,11 @@ _CODE = {}  # per worker process: the engine's code digest, computed on first us
 
 
 def _worker_init():
-    """Make a pool worker die with its parent (no orphaned workers after a kill)."""
+    """Make a pool worker die with its parent (no orphaned workers after a kill).
+
+    The pool's initializer is procs.worker_init, which watches the lifeline (the workers are
+    the forkserver's children, so only that reaches them); this is its second step.
+    """
     from viscover_ros.launcher import die_with_parent
 
     die_with_parent()
@@ -185,14 +190,15 @@ def load_plan(out):
     return json.loads(path.read_text())
 
 
-def prepare(experiment_file, out, log=print):
+def prepare(experiment_file, out, log=print, force=False):
     """Check the experiment and its scenes, build the scenes; return (exp, scenes, runs, code).
 
-    Everything that can be wrong with the inputs is found here, before any run starts.
+    Everything that can be wrong with the inputs is found here, before any run starts. ``out``
+    must be a results folder to resume, an empty or new one, or (with ``force``) anything to
+    replace (core.outputs).
     """
     exp = load_experiment(experiment_file)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = outputs.claim(out, 'results', force)
     scenes = prepare_scenes(exp, out, log)
     code = code_digest()
     runs = exp.runs({k: v[0] for k, v in scenes.items()}, {k: v[1] for k, v in scenes.items()},
@@ -235,7 +241,9 @@ def _pool_results(tasks, workers):
     """Yield (task, result) as runs finish on a local process pool."""
     # forkserver: workers start from a clean process, not a fork of one holding threads (tqdm)
     ctx = multiprocessing.get_context('forkserver')
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init)
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                               initializer=procs.worker_init,
+                               initargs=procs.pool_initargs() + (_worker_init,))
     try:
         futures = {pool.submit(run_task, t): t for t in tasks}
         for fut in as_completed(futures):
@@ -294,19 +302,22 @@ def _write_kept(out, name, artefacts):
     from viscover_ros.runio import write_run
 
     result = SimpleNamespace(**artefacts)
-    write_run(Path(out) / RUNS_DIR / name, result)
+    write_run(Path(out) / RUNS_DIR / name, result, force=True)  # inside our results folder
 
 
 def run_sweep(experiment_file, out, workers=None, scheduler=None, retry_failed=False,
-              progress=True, log=print):
-    """Run (or resume) the sweep of an experiment file into ``out``; return a SweepResult."""
+              progress=True, log=print, force=False):
+    """Run (or resume) the sweep of an experiment file into ``out``; return a SweepResult.
+
+    force: start afresh in ``out`` whatever it holds (see prepare).
+    """
     from tqdm import tqdm
 
     from viscover_ros.experiments.summary import write_summary
 
     t0 = time.perf_counter()
     started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds')
-    exp, scenes, runs, code = prepare(experiment_file, out, log)
+    exp, scenes, runs, code = prepare(experiment_file, out, log, force)
     out = Path(out)
     runs_file, curves_file, done = recover(out, runs, retry_failed)
     todo = [r for r in runs if r.key not in done]

@@ -80,7 +80,7 @@ def prepare_scenes(exp, out, log=print):
                 scene.meta['build_key'] = key
                 scene.meta['scale_rule'] = ('given metres_per_unit' if spec.metres_per_unit
                                             else 'median camera at camera_height (SPEC.md)')
-                scene.save(folder)
+                scene.save(folder, force=True)  # OUT/scenes is ours (a results folder)
         scene = Scene.load(folder)
         result[spec.name] = (Path(folder), bundle_fingerprint(folder), scene)
     return result

@@ -9,10 +9,12 @@ from rclpy.executors import (ExternalShutdownException, MultiThreadedExecutor,
                              SingleThreadedExecutor)
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 
+from viscover_ros import procs
 from viscover_ros.core import params as P
 from viscover_ros.core.errors import ViscoverError
 
 EXIT_CONFIG = 2  # a node refused its parameters
+LIFELINE_GRACE = 5.0  # [s] a node whose launcher died has to close its files (SIGTERM first)
 
 LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                      reliability=ReliabilityPolicy.RELIABLE,
@@ -79,6 +81,7 @@ def spin_node(factory, args=None, threads=None):
 def spin_nodes(factories, args=None, threads=None):
     """Like spin_node for several nodes in one process (a container); ends when every node
     with a ``done`` future has completed, or at shutdown."""
+    procs.watch_from_env(grace=LIFELINE_GRACE)  # a node never outlives its launcher
     rclpy.init(args=args)
     nodes = []
     status = 0

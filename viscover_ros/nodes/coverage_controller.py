@@ -35,7 +35,7 @@ from viscover_interfaces.srv import NextGoal
 
 from viscover_ros import checkpoint, convert
 from viscover_ros.resources import resolve_scene
-from viscover_ros.core import atomic
+from viscover_ros.core import atomic, plausibility
 from viscover_ros.core.controller import CoverageController, UnknownRobot
 from viscover_ros.core.metrics import team_metrics
 from viscover_ros.core.motion import wrap
@@ -113,6 +113,10 @@ class CoverageControllerNode(Node):
         self.dropped = {}
         self.warned = {}
         self.points_dropped = 0
+        # implausible observations (core.plausibility): the run's start, the map, odometers
+        self.run_started = self.get_clock().now().nanoseconds * 1e-9
+        self.bounds = plausibility.map_bounds(self.scene.grid)
+        self.odometers = plausibility.Odometers()
         self.rejected = 0
         self.requests = 0
         self.dirty = True
@@ -177,6 +181,9 @@ class CoverageControllerNode(Node):
         self.dropped = extra['dropped']
         self.points_dropped = extra['points_dropped']
         self.restored = len(self.rows)
+        self.run_started = extra.get('run_started', self.run_started)
+        for robot, step, *_, distance in self.rows:
+            self.odometers.add(robot, step, distance)
 
     def _save_checkpoint(self):
         """Write the checkpoint (call with the lock held)."""
@@ -186,7 +193,7 @@ class CoverageControllerNode(Node):
                  'processed': {str(r): v for r, v in self.processed.items()},
                  'steps': {str(r): sorted(v) for r, v in self.steps.items()},
                  'rows': self.rows, 'decisions': self.decisions, 'dropped': self.dropped,
-                 'points_dropped': self.points_dropped}
+                 'points_dropped': self.points_dropped, 'run_started': self.run_started}
         checkpoint.save(self.params['checkpoint'], self.ctrl, self.identity(), extra)
         self.since_checkpoint = 0
 
@@ -247,7 +254,15 @@ class CoverageControllerNode(Node):
             points, n_bad = self._scene_points(xyz, index)
             if len(points) == 0:
                 return self._drop('outside_scene', f'robot {robot}: no point lies in the scene')
+        problem = plausibility.observation_problem(
+            msg.header.frame_id, msg.points.header.frame_id, self.frame, pose[:2], stamp,
+            self.run_started, float(msg.distance_m), float(msg.turning_rad),
+            *self.odometers.neighbours(robot, int(msg.step)), self.bounds,
+            self.params['max_travel'])
+        if problem is not None:
+            return self._drop(problem[0], f'robot {robot}: {problem[1]}')
         with self.lock:
+            self.odometers.add(robot, int(msg.step), float(msg.distance_m))
             self.points_dropped += n_bad
             self.ctrl.observe(robot, pose, points, time.monotonic())
             t = self.tally[robot]
@@ -385,6 +400,9 @@ class CoverageControllerNode(Node):
             robot = int(request.robot_id)
             self.ctrl.record(robot)
             pose = convert.planar_pose(request.pose.pose)
+            problem = plausibility.goal_request_problem(request.pose.header.frame_id, self.frame)
+            if problem is not None:
+                raise convert.MessageError(f'robot {robot}: {problem}')
         except (UnknownRobot, convert.MessageError) as exc:
             self.rejected += 1
             response.success = False
