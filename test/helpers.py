@@ -68,6 +68,23 @@ def tiny_bal(rng, n_points=6, n_cameras=2, n_obs=4):
     return bal_text(points, centres, ups, forwards, n_obs), (points, centres, ups, forwards)
 
 
+def crowded_bal():
+    """Return a BAL text that builds a small scene in well under a second.
+
+    A 12 m x 12 m square with a ground point and one point 1 m up in every 1 m cell, and
+    cameras at 1.5 m: free with the default occupied_threshold (a cell needs more than one
+    point in its obstacle band), fully occupied with occupied_threshold=0."""
+    g = np.arange(-6.0, 6.0) + 0.5
+    gx, gy = np.meshgrid(g, g)
+    ground = np.column_stack([gx.ravel() + 0.1, gy.ravel() - 0.1, np.zeros(gx.size)])
+    posts = np.column_stack([gx.ravel() - 0.2, gy.ravel() + 0.2, np.ones(gx.size)])
+    points = np.vstack([ground, posts])
+    centres = np.array([[0.0, 0.0, 1.5], [2.0, 1.0, 1.5], [-1.0, 2.0, 1.5], [1.0, -2.0, 1.5]])
+    forwards = np.array([[1.0, 0, 0], [0, 1.0, 0], [-1.0, 0, 0], [0, -1.0, 0]])
+    ups = np.tile([0.0, 0, 1.0], (4, 1))
+    return bal_text(points, centres, ups, forwards)
+
+
 def run_cli(argv):
     """Run ``viscover`` in-process; return (exit status, stdout, stderr)."""
     out, err = io.StringIO(), io.StringIO()

@@ -6,6 +6,7 @@ reliable) and /coverage/stats (viscover_interfaces/msg/CoverageStats).
 """
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -102,19 +103,23 @@ def test_unknown_robot_is_refused_and_service_goes_on(controller, scene):
     assert proc.poll() is None
 
 
-def _observation(robot, step, pose, xyz, index, stamp=None):
+def _observation(robot, step, pose, xyz, index, stamp=None, distance=0.0, frame='map'):
+    from builtin_interfaces.msg import Time
+
     from viscover_interfaces.msg import Observation
 
     from viscover_ros import convert
 
     msg = Observation()
-    msg.header.frame_id = 'map'
-    if stamp is not None:
-        msg.header.stamp = stamp
+    msg.header.frame_id = frame
+    now = time.time()
+    msg.header.stamp = stamp if stamp is not None else Time(sec=int(now),
+                                                            nanosec=int(now % 1 * 1e9))
+    msg.distance_m = float(distance)
     msg.robot_id = robot
     msg.step = step
     msg.camera_pose = convert.pose_msg(*pose)
-    msg.points = convert.points_cloud(xyz, index, 'map', msg.header.stamp)
+    msg.points = convert.points_cloud(xyz, index, frame, msg.header.stamp)
     return msg
 
 
@@ -189,6 +194,66 @@ def test_bad_observations_are_dropped_counted_and_service_goes_on(controller, sc
     log = proc.log_path.read_text()
     for reason in ('malformed', 'empty', 'outside_scene', 'unknown_robot', 'duplicate'):
         assert f'observation dropped ({reason})' in log
+
+
+def test_implausible_observations_are_dropped_by_reason(controller, scene):
+    """Well formed but wrong (core/plausibility.py): dropped and counted like the malformed
+    ones, each reason warned about; a plausible one between them is fused."""
+    from builtin_interfaces.msg import Time
+
+    from viscover_interfaces.msg import CoverageStats, Observation
+
+    from viscover_ros.core.visibility import Camera, PointVisibility
+    from viscover_ros.nodes.common import OBSERVATIONS
+
+    domain, proc = controller
+    pose = start_pose(scene, 0)
+    idx = PointVisibility(scene.points, Camera()).visible(pose)
+    pts = scene.points[idx]
+    good = _observation(0, 20, pose, pts, idx, distance=5.0)
+    far = _observation(0, 21, (1e30, pose[1], pose[2]), pts, idx, distance=6.0)
+    negative = _observation(0, 22, pose, pts, idx, distance=-1000.0)
+    absurd = _observation(0, 23, pose, pts, idx, distance=1e300)
+    backwards = _observation(0, 24, pose, pts, idx, distance=4.0)  # step 20 had 5 m
+    old = _observation(0, 25, pose, pts, idx, Time(sec=1), distance=6.0)  # 1970
+    odom = _observation(0, 26, pose, pts, idx, distance=6.0, frame='odom')
+    cloud = _observation(0, 27, pose, pts, idx, distance=6.0)
+    cloud.points.header.frame_id = 'base_link'
+    bad = [far, negative, absurd, backwards, old, odom, cloud]
+    stats = []
+    with ros_context(domain) as (_, node, ex):
+        pub = node.create_publisher(Observation, '/observations', OBSERVATIONS)
+        node.create_subscription(CoverageStats, '/coverage/stats', stats.append, 10)
+        assert spin_until(ex, lambda: pub.get_subscription_count() > 0 and stats, 20.0)
+        before = stats[-1]
+        for msg in [good] + bad:
+            pub.publish(msg)
+        want = before.observations_dropped + len(bad)
+        assert spin_until(ex, lambda: stats[-1].observations_dropped >= want
+                          and stats[-1].observations_fused > before.observations_fused, 20.0)
+        last = stats[-1]
+    assert last.observations_dropped == want
+    assert last.observations_fused == before.observations_fused + 1
+    assert proc.poll() is None
+    log = proc.log_path.read_text()
+    for reason in ('pose_outside_map', 'odometer', 'stamp', 'frame'):
+        assert f'observation dropped ({reason})' in log, reason
+
+
+def test_next_goal_in_another_frame_is_refused(controller, scene):
+    from viscover_interfaces.srv import NextGoal
+
+    domain, proc = controller
+    x, y, yaw = start_pose(scene)
+    with ros_context(domain) as (_, node, ex):
+        client = node.create_client(NextGoal, '/coverage/next_goal')
+        odom = call(ex, client, request(0, x, y, yaw, frame='odom'))
+        empty = call(ex, client, request(0, x, y, yaw, frame=''))
+        good = call(ex, client, request(0, x, y, yaw))
+    assert not odom.success and "frame_id is 'odom', expected 'map'" in odom.message
+    assert not empty.success and 'frame_id is empty' in empty.message
+    assert good.success, good.message
+    assert proc.poll() is None
 
 
 @pytest.mark.parametrize('override, word', [('alpha: -1.0', 'alpha'),

@@ -10,10 +10,9 @@ import re
 import subprocess
 import sys
 
-import numpy as np
 import pytest
 
-from helpers import bal_text, REPO, run_cli, tiny_bal
+from helpers import crowded_bal, REPO, run_cli, tiny_bal
 
 # tiny_bal's layout: line 1 header; lines 2-5 the 4 observations; lines 6-23 the 2 cameras'
 # 9 values; lines 24-41 the 6 points' coordinates, one per line
@@ -27,21 +26,6 @@ def good(rng):
 
 def _lines(text):
     return text.rstrip('\n').split('\n')
-
-
-def _crowded_bal():
-    """A 12 m x 12 m square with a ground point and one point 1 m up in every 1 m cell, and
-    cameras at 1.5 m: free with the default occupied_threshold (a cell needs more than one
-    point in its obstacle band), fully occupied with occupied_threshold=0."""
-    g = np.arange(-6.0, 6.0) + 0.5
-    gx, gy = np.meshgrid(g, g)
-    ground = np.column_stack([gx.ravel() + 0.1, gy.ravel() - 0.1, np.zeros(gx.size)])
-    posts = np.column_stack([gx.ravel() - 0.2, gy.ravel() + 0.2, np.ones(gx.size)])
-    points = np.vstack([ground, posts])
-    centres = np.array([[0.0, 0.0, 1.5], [2.0, 1.0, 1.5], [-1.0, 2.0, 1.5], [1.0, -2.0, 1.5]])
-    forwards = np.array([[1.0, 0, 0], [0, 1.0, 0], [-1.0, 0, 0], [0, -1.0, 0]])
-    ups = np.tile([0.0, 0, 1.0], (4, 1))
-    return bal_text(points, centres, ups, forwards)
 
 
 CASES = {
@@ -103,7 +87,7 @@ def test_bad_input_gives_one_line(case, good, tmp_path):
 def test_the_unmutated_input_builds(good, tmp_path):
     """The mutations above start from a file that works (so each error is the mutation's)."""
     path = tmp_path / 'problem.txt'
-    path.write_text(_crowded_bal())
+    path.write_text(crowded_bal())
     rc, stdout, stderr = run_cli(['scene', 'build', path, '--out', tmp_path / 'scene'])
     assert rc == 0, stderr
     assert (tmp_path / 'scene' / 'points.npy').is_file()
@@ -116,7 +100,7 @@ def test_the_unmutated_input_builds(good, tmp_path):
 
 def test_no_free_cell(tmp_path):
     path = tmp_path / 'crowded.txt'
-    path.write_text(_crowded_bal())
+    path.write_text(crowded_bal())
     out = tmp_path / 'scene'
     rc, _, stderr = run_cli(['scene', 'build', path, '--out', out,
                              '--set', 'occupied_threshold=0', '--set', 'outlier_neighbors=0'])
@@ -142,7 +126,7 @@ def test_tiny_cloud_without_cameras(tmp_path):
 
 def test_an_existing_bundle_survives_a_failed_build(good, tmp_path):
     path = tmp_path / 'crowded.txt'
-    path.write_text(_crowded_bal())
+    path.write_text(crowded_bal())
     out = tmp_path / 'scene'
     assert run_cli(['scene', 'build', path, '--out', out])[0] == 0
     before = {p.name: p.read_bytes() for p in out.iterdir()}
@@ -169,7 +153,7 @@ def test_bad_parameter(tmp_path, good):
 ])
 def test_exit_status_and_stderr_of_the_command(tmp_path, good, content, expected):
     path = tmp_path / 'problem.txt'
-    path.write_text(good[:len(good) // 2] if content == 'truncated' else _crowded_bal())
+    path.write_text(good[:len(good) // 2] if content == 'truncated' else crowded_bal())
     out = tmp_path / 'scene'
     proc = subprocess.run([sys.executable, '-m', 'viscover_ros.cli', 'scene', 'build', str(path),
                            '--out', str(out), '--set', 'occupied_threshold=0'],

@@ -243,10 +243,15 @@ def check_scene_spec(spec):
             raise ViscoverError(f'{path}: no such BAL problem (set VISCOVER_BAL_DIR)')
     elif spec.startswith('synthetic:'):
         synthetic_sizes(spec)
-    elif not (spec.endswith(('.txt', '.txt.bz2')) and Path(spec).is_file()):
+    elif spec.endswith(('.txt', '.txt.bz2')) and Path(spec).is_file():
+        from viscover_ros.core.scene_io import read_bal
+
+        read_bal(spec)  # the reader's checks, before any measurement
+    else:
+        from viscover_ros.core.scene import Scene
         from viscover_ros.resources import resolve_scene
 
-        resolve_scene(spec)
+        Scene.load(resolve_scene(spec))  # the bundle's checks, before any measurement
 
 
 def synthetic_sizes(spec):

@@ -71,6 +71,8 @@ def _add_output(p, flag, kind, help, required=False, metavar=None, force=True):
 
 
 def _output_paths(kind, value):
+    if not str(value):
+        raise outputs.OutputError('the output path is empty')
     if kind == 'bench-plot':
         return [Path(value).with_suffix('.png'), Path(value).with_suffix('.svg')]
     return [Path(value)]

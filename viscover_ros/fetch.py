@@ -48,7 +48,6 @@ def download(url, dest, timeout=60.0, progress=None):
     """
     dest = Path(dest)
     part = dest.with_name(dest.name + '.part')
-    dest.parent.mkdir(parents=True, exist_ok=True)
     have = part.stat().st_size if part.exists() else 0
     req = urllib.request.Request(url, headers={'User-Agent': 'viscover'})
     if have:
@@ -81,6 +80,7 @@ def download(url, dest, timeout=60.0, progress=None):
         else:
             raise FetchError(f'{url}: unexpected HTTP status {status}')
         done = have
+        dest.parent.mkdir(parents=True, exist_ok=True)  # only once the server answers
         try:
             with open(part, mode) as f:
                 while True:

@@ -167,12 +167,47 @@ def _fsync_dir(path):
         os.close(fd)
 
 
+def make_parents(path):
+    """Create the missing folders above ``path``; return them, deepest first (to undo)."""
+    made = []
+    parent = Path(os.path.abspath(path)).parent
+    while not os.path.lexists(parent):
+        made.append(parent)
+        parent = parent.parent
+    for folder in reversed(made):
+        try:
+            folder.mkdir()
+        except FileExistsError:
+            pass
+        except BaseException:
+            remove_parents(made)
+            raise
+    return made
+
+
+def remove_parents(made):
+    """Remove the folders make_parents created, if they are still empty."""
+    for folder in made:
+        try:
+            folder.rmdir()
+        except OSError:
+            break
+
+
 def write_bytes(path, data):
-    """Write ``data`` to ``path`` atomically (temporary file, fsync, rename)."""
+    """Write ``data`` to ``path`` atomically (temporary file, fsync, rename).
+
+    On failure (a full or read-only disk, ...) nothing is left: no temporary, and none of the
+    folders it had to create.
+    """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    clean(path)
-    fd, tmp = tempfile.mkstemp(prefix=temp_prefix(path), suffix='.tmp', dir=path.parent)
+    made = make_parents(path)
+    try:
+        clean(path)
+        fd, tmp = tempfile.mkstemp(prefix=temp_prefix(path), suffix='.tmp', dir=path.parent)
+    except BaseException:
+        remove_parents(made)
+        raise
     try:
         os.fchmod(fd, FILE_MODE)
         with os.fdopen(fd, 'wb') as f:
@@ -183,6 +218,7 @@ def write_bytes(path, data):
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
+        remove_parents(made)
         raise
     _fsync_dir(path.parent)
 
@@ -244,6 +280,19 @@ def exchange(a, b):
     raise OSError(err, os.strerror(err), str(b))
 
 
+def exchange_supported(folder):
+    """Return True when the file system holding ``folder`` swaps two entries atomically."""
+    a = tempfile.mkdtemp(prefix=temp_prefix(Path(folder) / 'x'), suffix='.tmp', dir=folder)
+    b = tempfile.mkdtemp(prefix=temp_prefix(Path(folder) / 'x'), suffix='.tmp', dir=folder)
+    try:
+        return exchange(a, b)
+    except OSError:
+        return False
+    finally:
+        os.rmdir(a)
+        os.rmdir(b)
+
+
 def _fsync_tree(folder):
     for root, _, files in os.walk(folder):
         for name in files:
@@ -294,14 +343,18 @@ def folder(path, kind=None, check=None):
 
     kind: when given, the folder gets viscover's marker for outputs of that kind (core.outputs);
     check: callable(path), called under the parent's lock just before the swap, that raises to
-    refuse replacing what is at ``path`` then (core.outputs.check_replace). On an exception the
-    temporary folder is removed and ``path`` is left as it was. The replaced folder is removed
-    only after the new one is in place.
+    refuse replacing what is at ``path`` then (core.outputs.replace_check). On an exception the
+    temporary folder, and any parent folder it had to create, is removed and ``path`` is left
+    as it was. The replaced folder is removed only after the new one is in place.
     """
     path = Path(os.path.abspath(path))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    clean(path)
-    tmp = Path(tempfile.mkdtemp(prefix=temp_prefix(path), suffix='.tmp', dir=path.parent))
+    made = make_parents(path)
+    try:
+        clean(path)
+        tmp = Path(tempfile.mkdtemp(prefix=temp_prefix(path), suffix='.tmp', dir=path.parent))
+    except BaseException:
+        remove_parents(made)
+        raise
     try:
         os.chmod(tmp, FOLDER_MODE)
         if kind is not None:
@@ -311,6 +364,7 @@ def folder(path, kind=None, check=None):
         old = swap_into_place(tmp, path, check)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
+        remove_parents(made)
         raise
     if old is not None:
         shutil.rmtree(old, ignore_errors=True)

@@ -63,6 +63,7 @@ FOLDER_KINDS = {k.name: k for k in (
 )}
 FILE_KINDS = {'bench': 'benchmark JSON', 'bench-plot': 'benchmark figure',
               'report': 'reproduction report'}
+TEMP_OVERHEAD = 40  # [bytes] a temporary's name adds to its target's (core.atomic)
 MARK_PREFIX = 'viscover-output: '
 MARK_WINDOW = 65536  # [bytes] where in a file the mark is looked for
 
@@ -108,6 +109,40 @@ def foreign_entries(path, kind):
     return out
 
 
+def check_writable(path):
+    """Raise OutputError when nothing could be written at ``path``: the nearest existing
+    folder above it is a file, read-only, not writable by this user, or on a full device."""
+    p = Path(os.path.abspath(path))
+    base = p if os.path.isdir(p) else p.parent
+    while not os.path.lexists(base):
+        base = base.parent
+    if not base.is_dir():
+        raise OutputError(f'{path}: {base} is a file, not a folder')
+    try:
+        longest = os.pathconf(base, 'PC_NAME_MAX')
+    except (OSError, ValueError):
+        longest = 255
+    for part in p.relative_to(base).parts or (p.name,):
+        # a temporary beside it is named .NAME.PID-HOST-XXXXXXXX.tmp
+        if len(os.fsencode(part)) + TEMP_OVERHEAD > longest:
+            raise OutputError(f'{path}: the name {part[:40]}... is too long ({longest} bytes '
+                              f'at most, less {TEMP_OVERHEAD} for viscover\'s temporaries)')
+    if not os.access(base, os.W_OK | os.X_OK):
+        try:
+            st = os.statvfs(base)
+            readonly = bool(st.f_flag & os.ST_RDONLY)
+        except OSError:
+            readonly = False
+        raise OutputError(f'{path}: cannot write in {base} (' +
+                          ('read-only file system)' if readonly else 'permission denied)'))
+    try:
+        st = os.statvfs(base)
+    except OSError:
+        return
+    if st.f_bavail == 0 and st.f_blocks > 0:
+        raise OutputError(f'{path}: no space left on the device holding {base}')
+
+
 def _refuse(path, what, hint='use another path, or --force to replace it'):
     raise OutputError(f'{path}: {what}; {hint}')
 
@@ -124,13 +159,15 @@ def check(path, kind, force=False, in_place=False):
         raise OutputError('the output path is empty')
     p = Path(os.path.abspath(path))
     if not os.path.lexists(p):
+        check_writable(p)
         return CREATE
     if p.is_symlink():
         raise OutputError(f'{path}: is a symbolic link; give the folder itself (viscover does '
                           f'not replace links)')
     if not p.is_dir():
-        raise OutputError(f'{path}: is a file, not a folder; viscover never replaces a file '
-                          f'with a folder')
+        what = 'a file' if p.is_file() else 'not a folder (a device, a pipe, ...)'
+        raise OutputError(f'{path}: is {what}; viscover never replaces it with a folder')
+    check_writable(p.parent if not in_place else p)
     try:
         empty = not any(os.scandir(p))
     except OSError as exc:
@@ -138,6 +175,9 @@ def check(path, kind, force=False, in_place=False):
     found = atomic.read_marker(p)
     if empty and in_place:
         return CREATE
+    if os.path.ismount(p):
+        raise OutputError(f'{path}: is a mount point, which cannot be replaced; give a folder '
+                          f'inside it')
     action = RESUME if spec.resume and found == kind and not force else REPLACE
     if action == REPLACE and _holds_cwd(p):
         raise OutputError(f'{path}: is the current folder (or holds it); viscover does not '
@@ -172,17 +212,27 @@ def claim(path, kind, force=False):
     """
     p = Path(os.path.abspath(path))
     action = check(path, kind, force, in_place=True)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    atomic.clean(p)
-    if action == REPLACE and os.path.lexists(p):
-        with atomic.parent_lock(p.parent):
-            check(path, kind, force, in_place=True)
-            old = atomic.old_name(p)
-            os.rename(p, old)
-        shutil.rmtree(old, ignore_errors=True)
-    p.mkdir(exist_ok=True)
-    if atomic.read_marker(p) != kind:
-        atomic.write_bytes(p / atomic.MARKER, atomic.marker_text(kind).encode())
+    made = atomic.make_parents(p)
+    try:
+        atomic.clean(p)
+        if action == REPLACE and os.path.lexists(p):
+            with atomic.parent_lock(p.parent):
+                check(path, kind, force, in_place=True)
+                old = atomic.old_name(p)
+                os.rename(p, old)
+            shutil.rmtree(old, ignore_errors=True)
+        created = not os.path.lexists(p)
+        p.mkdir(exist_ok=True)
+        try:
+            if atomic.read_marker(p) != kind:
+                atomic.write_bytes(p / atomic.MARKER, atomic.marker_text(kind).encode())
+        except BaseException:
+            if created:
+                p.rmdir()  # nothing half-made is left (a full or read-only device)
+            raise
+    except BaseException:
+        atomic.remove_parents(made)
+        raise
     return p
 
 
@@ -198,7 +248,9 @@ def check_file(path, kind, force=False):
     p = Path(path)
     if p.is_dir():
         raise OutputError(f'{path}: is a folder; give the name of the {title} file to write')
-    if os.path.lexists(p) and not force and not (p.is_file() and not p.is_symlink()
-                                                 and _has_mark(p, kind)):
+    if os.path.lexists(p) and not p.is_file():
+        raise OutputError(f'{path}: is not a regular file (a device, a pipe, ...)')
+    if os.path.lexists(p) and not force and not (not p.is_symlink() and _has_mark(p, kind)):
         _refuse(path, f'exists and is not a {title} viscover wrote')
+    check_writable(p)
     return p

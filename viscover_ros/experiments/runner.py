@@ -181,13 +181,25 @@ def _plan_doc(exp, scenes, runs, code):
     }
 
 
+PLAN_KEYS = ('name', 'file', 'scenes', 'robots', 'seeds', 'strategies', 'variants', 'sweep',
+             'params', 'keys')
+
+
 def load_plan(out):
-    """Return the experiment.json document of a results folder."""
+    """Return the experiment.json document of a results folder (checked: one line if not)."""
     path = Path(out) / PLAN_FILE
     if not path.is_file():
         raise ViscoverError(f'{out}: not a results folder (no {PLAN_FILE}; run `viscover '
                             f'experiment FILE --out {out}` first)')
-    return json.loads(path.read_text())
+    try:
+        doc = json.loads(path.read_bytes())
+    except (OSError, ValueError) as exc:
+        raise ViscoverError(f'{path}: not a plan viscover wrote ({" ".join(str(exc).split())})'
+                            ) from None
+    missing = [k for k in PLAN_KEYS if not isinstance(doc, dict) or k not in doc]
+    if missing:
+        raise ViscoverError(f'{path}: not a plan viscover wrote (no {missing[0]!r})')
+    return doc
 
 
 def prepare(experiment_file, out, log=print, force=False):
