@@ -375,8 +375,9 @@ def commands(b):
         return ['run', '--scene', v.get('scene', PIAZZA), *CHEAP_RUN, *v.get('extra', ()),
                 '--out', v.get('out', b['root'] / f'run_{v["case"]}')]
 
-    def build(v):
-        return ['scene', 'build', v.get('input', b['bal']), *v.get('extra', ()),
+    def build(v):  # no outlier removal: no open3d, a build of a few hundredths of a second
+        return ['scene', 'build', v.get('input', b['bal']), '--set', 'outlier_neighbors=0',
+                *v.get('extra', ()),
                 '--out', v.get('out', b['root'] / f'build_{v["case"]}')]
 
     def synth(v):

@@ -150,5 +150,5 @@ def test_launch_refuses_an_existing_run_folder(tmp_path):
     (run / 'something').write_text('x')
     done = launch(run, '--robots', '1', '--out', str(run), timeout=60)
     assert done.returncode == 2
-    assert 'not empty' in done.stderr and 'Traceback' not in done.stderr
+    assert 'not written by viscover' in done.stderr and 'Traceback' not in done.stderr
     assert not Path(run / 'logs').exists()

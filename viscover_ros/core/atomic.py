@@ -377,7 +377,7 @@ def scratch_folder(name, base=None):
     """
     base = Path(base or tempfile.gettempdir())
     target = base / name
-    clean(target)
+    clean(target, force=True)  # rare enough to look every time
     tmp = Path(tempfile.mkdtemp(prefix=temp_prefix(target), suffix='.tmp', dir=base))
     try:
         write_marker(tmp, 'scratch')

@@ -144,10 +144,50 @@ def check_size(doc, where):
             stack.extend((v, depth + 1) for v in obj)
 
 
+QUOTED_RE = re.compile(r"'(?:[^']|'')*'|\"(?:[^\"\\]|\\.)*\"|#[^\n]*")
+FLOW_LIMIT = 10 * MAX_DEPTH  # nesting (or indentation) refused before PyYAML reads it
+
+
+def _rough_depth(text):
+    """Return a rough bound of the nesting in ``text``: the widest indentation (a block level
+    takes a column at least), or how deep ``[`` and ``{`` nest outside quotes and comments."""
+    indent = max((len(m) for m in re.findall(r'(?m)^[ \t-]*', text)), default=0)
+    if indent > FLOW_LIMIT:
+        return indent
+    depth = deepest = 0
+    for c in re.findall(r'[\[\]{}]', QUOTED_RE.sub('', text)):
+        depth += 1 if c in '[{' else -1
+        deepest = max(deepest, depth)
+    return max(deepest, indent)
+
+
+def _check_depth(text, where):
+    """Refuse nesting beyond MAX_DEPTH before anything recurses.
+
+    PyYAML's scanner reads a run of flow brackets or indents ahead in quadratic time, and its
+    composer recurses: a 10,000-deep document would take seconds to fail with a RecursionError.
+    So a rough count comes first, then the event stream (one event at a time, no recursion) is
+    read up to the first level too deep.
+    """
+    if _rough_depth(text) > FLOW_LIMIT:
+        raise YamlError(f'{where}: nested more than {MAX_DEPTH} levels deep')
+    depth = 0
+    for event in yaml.parse(text, Loader=Loader):
+        if isinstance(event, (yaml.SequenceStartEvent, yaml.MappingStartEvent)):
+            depth += 1
+            if depth > MAX_DEPTH:
+                raise YamlError(f'{where}: nested more than {MAX_DEPTH} levels deep')
+        elif isinstance(event, (yaml.SequenceEndEvent, yaml.MappingEndEvent)):
+            depth -= 1
+
+
 def loads(text, where):
     """Parse YAML text (YAML 1.2 numbers); raise YamlError naming ``where`` if it is not."""
     try:
+        _check_depth(text, where)
         doc = yaml.load(text, Loader=Loader)  # noqa: S506 (a SafeLoader)
+    except YamlError:
+        raise
     except yaml.YAMLError as exc:
         raise YamlError(f'{where}: not valid YAML ({problem(exc)})') from None
     except RecursionError:
