@@ -81,9 +81,8 @@ def kill_and_check(proc, ready, timeout=120.0):
         recorded = tree(proc.pid)
         proc.send_signal(signal.SIGKILL)
         proc.wait(30)
-        left = []
-        gone = wait_for(lambda: not (left := alive(recorded)), GONE_WITHIN, 0.1)
-        assert gone, f'left behind: {[(p, _cmdline(p)[:100]) for p in left]}'
+        gone = wait_for(lambda: not alive(recorded), GONE_WITHIN, 0.1)
+        assert gone, f'left behind: {[(p, _cmdline(p)[:100]) for p in alive(recorded)]}'
         return recorded
     finally:
         for pid in alive(recorded):  # never leave one to the next test

@@ -70,7 +70,7 @@ def test_a_previous_run_folder_is_replaced_and_marked(tmp_path):
     (('scene', 'build', 'square.txt', '--out'), 'scene'),
 ])
 def test_a_users_folder_is_refused_untouched_and_force_replaces_it(tmp_path, argv, kind,
-                                                                    monkeypatch):
+                                                                   monkeypatch):
     monkeypatch.chdir(tmp_path)
     (tmp_path / 'square.txt').write_text(crowded_bal())
     out = user_folder(tmp_path / 'mine')

@@ -47,17 +47,17 @@ def test_booleans_and_nulls():
 
 
 @pytest.mark.parametrize('text, value', [('alpha=1e6', 1e6), ('alpha=1e-9', 1e-9),
-                                          ('robots=1e0', 1), ('robots=010', 10),
-                                          ('max_travel=0x20', 32.0), ('scene=1e6', '1e6'),
-                                          ('map_frame=010', '010')])
+                                         ('robots=1e0', 1), ('robots=010', 10),
+                                         ('max_travel=0x20', 32.0), ('scene=1e6', '1e6'),
+                                         ('map_frame=010', '010')])
 def test_set_reads_every_notation_by_the_rule(text, value):
     name, got = P.parse_override(text)
     assert got == value and type(got) is type(value)
 
 
 @pytest.mark.parametrize('text, word', [('alpha=1_000', "'1_000'"), ('alpha=1:30', "'1:30'"),
-                                         ('occlusion=yes', "'yes'"), ('robots=2.5', '2.5'),
-                                         ('alpha=.nan', 'finite'), ('alpha=1e400', 'finite')])
+                                        ('occlusion=yes', "'yes'"), ('robots=2.5', '2.5'),
+                                        ('alpha=.nan', 'finite'), ('alpha=1e400', 'finite')])
 def test_set_refuses_what_the_rule_does_not_read_as_a_number(text, word):
     with pytest.raises(ConfigError) as info:
         P.parse_override(text)
@@ -94,8 +94,8 @@ def test_bounds_and_syntax_errors_are_one_line(tmp_path, text, words):
 
 
 @pytest.mark.parametrize('data, word', [(b'a: caf\xe9\n', 'offset 6: not UTF-8'),
-                                         (b'a: 1\x00\n', 'offset 4: binary data'),
-                                         (b'\xef\xbb\xbfa: 1\n', None)])
+                                        (b'a: 1\x00\n', 'offset 4: binary data'),
+                                        (b'\xef\xbb\xbfa: 1\n', None)])
 def test_encodings(tmp_path, data, word):
     path = tmp_path / 'x.yaml'
     path.write_bytes(data)

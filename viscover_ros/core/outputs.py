@@ -48,7 +48,7 @@ class Kind:
 
 FOLDER_KINDS = {k.name: k for k in (
     Kind('scene', 'scene bundle', ('points.npy', 'cameras.npy', 'scene.yaml', 'map.pgm',
-                                    'map.yaml')),
+                                   'map.yaml')),
     Kind('run', 'run folder', ('metrics.json', 'observations.csv', 'trajectory.csv',
                                'coverage_curve.csv', 'decisions.csv', 'params.yaml')),
     Kind('launch', 'launch run folder', ('params.yaml', 'robot_*.yaml', 'robots_*.yaml', 'logs',

@@ -121,4 +121,3 @@ class Odometers:
 
     def __len__(self):
         return sum(len(v) for v in self._values.values())
-
