@@ -3,20 +3,30 @@
 
 1. Teams of N robots (default 16 and 32; 8 robots per process) run coordinated_plus episodes
    through the launcher: next_goal latency percentiles from every explorer's request log,
-   calls whose response was lost (retried), observations fused against those the cameras sent.
-   The 1-robot team is measured in the same run as the baseline.
+   calls whose response was lost (retried), observations fused against those the cameras sent,
+   and where the time of a next_goal goes (the controller's next_goal_timing.csv joined with
+   the explorers' logs: transport and executor queueing, wait for the observation, its fusion,
+   the lock, the decision). The 1-robot team is always measured in the same run, as the
+   baseline.
 2. A flood of large observations (default 100,000 points at 10 Hz from each of 4 robots) is
    published into a controller for --flood-seconds: offered against fused rate, the fusion lag
    (receive time - stamp), and the controller's resident memory over time.
 
+``--profile DIR`` also samples the controller and the first robots' process of every team with
+py-spy (``pip install py-spy``) and prints where their CPU time went.
+
     .venv/bin/python benchmarks/load.py [--robots 1 16 32] [--flood-seconds 20] [--json out]
+        [--max-travel 100] [--domain-id D] [--profile DIR]
 """
 
 import argparse
+import collections
 import csv
 import json
 import os
 from pathlib import Path
+import re
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -29,16 +39,40 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from viscover_ros.launcher import ros_env  # noqa: E402
+from viscover_ros.nodes.request_timing import TIMING_FILE  # noqa: E402
 
 PIAZZA = ROOT / 'maps' / 'piazza'
+PHASES = ('transport_s', 'wait_arrival_s', 'fusion_s', 'wake_s', 'lock_s', 'decision_s')
+PHASE_NAMES = {'transport_s': 'transport + executor queue', 'wait_arrival_s':
+               'wait for the observation', 'fusion_s': 'its fusion', 'wake_s': 'wake-up',
+               'lock_s': 'lock (other work)', 'decision_s': 'decision'}
+# py-spy frames that say what a sample was doing, checked in order on each stack (innermost
+# match of the first bucket that matches wins); the rest is the executor or other Python
+PROFILE_BUCKETS = (
+    ('decision: reward fields (FFT)', ('fields (viscover_ros/core/reward.py',)),
+    ('decision: gain and reservations', ('gain_for (viscover_ros/core/controller.py',
+                                         'voxels_in_view (',)),
+    ('decision: candidates, costs, argmax', ('decide (viscover_ros/core/planner.py',
+                                             'next_goal (viscover_ros/core/controller.py')),
+    ('fusion: descriptor and map (core)', ('observe (viscover_ros/core/controller.py',)),
+    ('observation: conversion and checks', ('_fuse (viscover_ros/nodes/coverage_controller',
+                                            'observation_callback (')),
+    ('stats, files, checkpoint', ('stats_callback (', '_write_run (', '_save_checkpoint (')),
+    ('next_goal callback (other)', ('next_goal_callback (',)),
+    ('liveness, graph queries', ('liveness_callback (',)),
+    ('simulator: motion and publishing', ('diffdrive_sim.py',)),
+    ('explorer loop', ('explorer.py',)),
+    ('camera: visibility', ('camera_sim.py',)),
+    ('rclpy executor (waiting set, dispatch, tasks)', ('rclpy/executors.py',)),
+)
 
 
 def percentile(values, q):
     return float(np.percentile(values, q)) if len(values) else float('nan')
 
 
-def team(robots, domain, rate, max_travel, workdir):
-    """Run one team; return its figures."""
+def team(robots, domain, rate, max_travel, workdir, profile=None):
+    """Run one team; return its figures (profile: a folder for py-spy samples, or None)."""
     run = Path(workdir) / f'team_{robots}'
     argv = [sys.executable, '-m', 'viscover_ros.cli', 'launch', '--scene', str(PIAZZA),
             '--robots', str(robots), '--strategy', 'coordinated_plus', '--seed', '0',
@@ -46,28 +80,174 @@ def team(robots, domain, rate, max_travel, workdir):
             '--robots-per-process', str(min(8, robots)), '--set', f'max_travel={max_travel}',
             '--startup-timeout', '180']
     t0 = time.perf_counter()
-    done = subprocess.run(argv, capture_output=True, text=True, timeout=1800)
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    spies = start_profilers(proc, robots, profile) if profile else []
+    try:
+        proc.communicate(timeout=1800)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
     wall = time.perf_counter() - t0
-    latencies, lost, calls = [], 0, 0
+    for spy in spies:
+        spy['proc'].wait(timeout=120)
+    calls = []  # (robot, end wall time [s], latency [s], answered)
     for r in range(robots):
         path = run / 'logs' / f'robot_{r}_requests.csv'
         if not path.exists():
             continue
         with open(path, newline='') as f:
             for row in csv.DictReader(f):
-                calls += 1
-                if row['answered'] == 'True':
-                    latencies.append(1e3 * float(row['latency_s']))
-                else:
-                    lost += 1
+                calls.append((r, float(row['wall_time_s']), float(row['latency_s']),
+                              row['answered'] == 'True'))
+    latencies = [1e3 * c[2] for c in calls if c[3]]
+    lost = sum(1 for c in calls if not c[3])
     metrics = json.loads((run / 'metrics.json').read_text()) if (run / 'metrics.json').exists() \
         else {}
-    return {'robots': robots, 'exit': done.returncode, 'wall_s': wall, 'calls': calls,
-            'responses_lost': lost, 'p50_ms': percentile(latencies, 50),
-            'p95_ms': percentile(latencies, 95), 'p99_ms': percentile(latencies, 99),
-            'max_ms': max(latencies) if latencies else float('nan'),
-            'observations_fused': metrics.get('observations'),
-            'observations_dropped': sum((metrics.get('observations_dropped') or {}).values())}
+    out = {'robots': robots, 'exit': proc.returncode, 'wall_s': wall, 'calls': len(calls),
+           'responses_lost': lost, 'p50_ms': percentile(latencies, 50),
+           'p95_ms': percentile(latencies, 95), 'p99_ms': percentile(latencies, 99),
+           'max_ms': max(latencies) if latencies else float('nan'),
+           'observations_sent': observations_sent(run),
+           'observations_fused': metrics.get('observations'),
+           'observations_dropped': sum((metrics.get('observations_dropped') or {}).values()),
+           'observations_missed': metrics.get('observations_missed'),
+           'breakdown': breakdown(calls, run / TIMING_FILE)}
+    if spies:
+        out['profile'] = {s['what']: summarise_profile(s['path']) for s in spies}
+    return out
+
+
+def observations_sent(run):
+    """Return how many observations the explorers say the cameras sent (their last state)."""
+    sent = 0
+    for log in (run / 'logs').glob('*.log'):
+        sent += sum(int(n) for n in re.findall(r'stopped: [^;]*; observations (\d+)',
+                                               log.read_text(errors='replace')))
+    return sent
+
+
+def breakdown(calls, timing_csv):
+    """Return where the time of the answered next_goal calls went: per phase, ms percentiles.
+
+    Each explorer call (robot, end, latency) is matched with the controller's timing row of the
+    same robot received within the call; transport_s is the latency minus the controller's
+    server time (the request and response in DDS, and the wait for an executor thread).
+    """
+    if not timing_csv.exists():
+        return None
+    rows = collections.defaultdict(list)
+    with open(timing_csv, newline='') as f:
+        for row in csv.DictReader(f):
+            rows[int(row['robot'])].append({k: float(v) for k, v in row.items()})
+    joined = []
+    for robot, end, latency, answered in calls:
+        if not answered:
+            continue
+        start = end - latency
+        inside = [t for t in rows[robot] if start - 0.01 <= t['received_wall_s'] <= end + 0.01]
+        if not inside:
+            continue
+        t = inside[-1]  # the last one the call saw (a retried request re-sends it)
+        joined.append(dict(t, latency_s=latency,
+                           transport_s=max(0.0, latency - t['server_s'])))
+    if not joined:
+        return None
+    out = {'matched': len(joined),
+           'waited_share': sum(j['waited'] for j in joined) / len(joined)}
+    total = sum(j['latency_s'] for j in joined)
+    for key in PHASES + ('server_s', 'latency_s'):
+        v = np.array([j[key] for j in joined]) * 1e3
+        out[key] = {'mean_ms': float(v.mean()), 'p50_ms': float(np.percentile(v, 50)),
+                    'p95_ms': float(np.percentile(v, 95)),
+                    'share': float(v.sum() / 1e3 / total) if total > 0 else float('nan')}
+    return out
+
+
+def print_breakdown(n, b):
+    if not b:
+        print(f'  {n} robots: no timing rows matched (controller without {TIMING_FILE}?)')
+        return
+    print(f'  {n} robots: where the time of a next_goal goes ({b["matched"]} calls, '
+          f'{100 * b["waited_share"]:.0f} % waited for an observation)')
+    print(f'    {"phase":<30} {"mean ms":>8} {"p50 ms":>8} {"p95 ms":>8} {"share":>6}')
+    for key in PHASES + ('latency_s',):
+        name = PHASE_NAMES.get(key, 'latency (explorer)')
+        v = b[key]
+        print(f'    {name:<30} {v["mean_ms"]:8.1f} {v["p50_ms"]:8.1f} {v["p95_ms"]:8.1f} '
+              f'{100 * v["share"]:5.1f}%')
+
+
+def start_profilers(launch, robots, folder):
+    """Attach py-spy to the controller and the first robots' process of a launch; return them.
+
+    Waits (up to 120 s) for the launcher to start them. Samples are written as py-spy's raw
+    (collapsed) stacks, ``folder/team_<N>_<what>.txt``.
+    """
+    import psutil
+
+    spy = shutil.which('py-spy') or str(Path(sys.executable).with_name('py-spy'))
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    wanted = {'controller': 'viscover_ros.nodes.coverage_controller',
+              'robots': 'viscover_ros.nodes.container' if robots > 1
+              else 'viscover_ros.nodes.explorer'}
+    found = {}
+    deadline = time.monotonic() + 120
+    parent = psutil.Process(launch.pid)
+    while len(found) < len(wanted) and time.monotonic() < deadline and launch.poll() is None:
+        try:
+            kids = parent.children(recursive=True)
+        except psutil.NoSuchProcess:
+            break
+        for k in kids:
+            try:
+                cmd = ' '.join(k.cmdline())
+            except psutil.Error:
+                continue
+            for what, module in wanted.items():
+                if what not in found and module in cmd:
+                    found[what] = k.pid
+        time.sleep(0.2)
+    spies = []
+    for what, pid in found.items():
+        path = folder / f'team_{robots}_{what}.txt'
+        p = subprocess.Popen([spy, 'record', '--pid', str(pid), '--rate', '50', '--nonblocking',
+                              '--format', 'raw', '--output', str(path)],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        spies.append({'what': what, 'pid': pid, 'path': path, 'proc': p})
+    return spies
+
+
+def summarise_profile(path):
+    """Return {bucket: share of samples} of a py-spy raw profile (see PROFILE_BUCKETS)."""
+    counts = collections.Counter()
+    if not Path(path).exists():
+        return {}
+    for line in Path(path).read_text(errors='replace').splitlines():
+        stack, _, n = line.rpartition(' ')
+        if not n.isdigit():
+            continue
+        bucket = 'other Python'
+        for name, needles in PROFILE_BUCKETS:
+            if any(x in stack for x in needles):
+                bucket = name
+                break
+        counts[bucket] += int(n)
+    total = sum(counts.values())
+    return {'samples': total, **{k: v / total for k, v in counts.most_common()}} if total \
+        else {}
+
+
+def print_profile(n, prof):
+    for what, shares in prof.items():
+        if not shares:
+            continue
+        print(f'  {n} robots, {what} process: {shares["samples"]} samples at 50 Hz '
+              f'(CPU time only)')
+        for k, v in shares.items():
+            if k != 'samples':
+                print(f'    {100 * v:5.1f}%  {k}')
 
 
 def flood(domain, seconds, robots, points, hz, workdir):
@@ -166,7 +346,8 @@ def flood(domain, seconds, robots, points, hz, workdir):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    ap.add_argument('--robots', type=int, nargs='+', default=[1, 16, 32])
+    ap.add_argument('--robots', type=int, nargs='+', default=[1, 16, 32],
+                    help='team sizes (the 1-robot baseline is always run first)')
     ap.add_argument('--rate', type=float, default=20.0, help='sim_rate of the teams')
     ap.add_argument('--max-travel', type=float, default=25.0)
     ap.add_argument('--flood-seconds', type=float, default=20.0, help='0 skips the flood')
@@ -174,18 +355,30 @@ def main(argv=None):
     ap.add_argument('--flood-hz', type=float, default=10.0)
     ap.add_argument('--flood-robots', type=int, default=4)
     ap.add_argument('--domain-id', type=int, default=90)
+    ap.add_argument('--profile', metavar='DIR', help='py-spy the controller and a robots '
+                    'process of each team; raw stacks in DIR')
     ap.add_argument('--json', help='write the figures here')
     args = ap.parse_args(argv)
-    out = {'teams': [], 'flood': None}
+    sizes = [1] + [n for n in args.robots if n != 1]
+    out = {'teams': [], 'flood': None, 'max_travel': args.max_travel, 'sim_rate': args.rate,
+           'cpus': os.cpu_count(), 'load_average_start': os.getloadavg()}
     with tempfile.TemporaryDirectory(prefix='viscover_load_') as work:
-        print(f'{"robots":>6} {"wall s":>7} {"calls":>6} {"lost":>5} {"p50 ms":>7} '
-              f'{"p95 ms":>7} {"p99 ms":>7} {"max ms":>7} {"fused":>6} {"dropped":>7} exit')
-        for k, n in enumerate(args.robots):
-            t = team(n, args.domain_id + k, args.rate, args.max_travel, work)
+        head = (f'{"robots":>6} {"wall s":>7} {"calls":>6} {"lost":>5} {"p50 ms":>7} '
+                f'{"p95 ms":>7} {"p99 ms":>7} {"max ms":>7} {"sent":>6} {"fused":>6} '
+                f'{"dropped":>7} exit')
+        print(head)
+        for k, n in enumerate(sizes):
+            t = team(n, args.domain_id + k, args.rate, args.max_travel, work, args.profile)
             out['teams'].append(t)
             print(f'{n:>6} {t["wall_s"]:7.1f} {t["calls"]:6d} {t["responses_lost"]:5d} '
                   f'{t["p50_ms"]:7.1f} {t["p95_ms"]:7.1f} {t["p99_ms"]:7.1f} {t["max_ms"]:7.1f} '
-                  f'{t["observations_fused"]!s:>6} {t["observations_dropped"]:7d} {t["exit"]}')
+                  f'{t["observations_sent"]:>6} {t["observations_fused"]!s:>6} '
+                  f'{t["observations_dropped"]:7d} {t["exit"]}' + ('  (baseline)' if n == 1
+                                                                    else ''), flush=True)
+        for t in out['teams']:
+            print_breakdown(t['robots'], t['breakdown'])
+            if t.get('profile'):
+                print_profile(t['robots'], t['profile'])
         if args.flood_seconds > 0:
             f = flood(args.domain_id + 50, args.flood_seconds, args.flood_robots,
                       args.flood_points, args.flood_hz, work)
@@ -198,6 +391,7 @@ def main(argv=None):
                   f'{f["lag_max_s"]:.2f} s; drained {f["drain_after_publishing_s"]:.1f} s after '
                   f'publishing stopped; controller RSS max {f["rss_mb_first_half_max"]:.0f} MB '
                   f'(first half) / {f["rss_mb_second_half_max"]:.0f} MB (second half)')
+    out['load_average_end'] = os.getloadavg()
     if args.json:
         Path(args.json).write_text(json.dumps(out, indent=2))
     return 0

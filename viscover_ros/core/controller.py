@@ -4,6 +4,13 @@ It fuses every robot's observations into the team's map (and, for the uncoordina
 into each robot's own map), answers next-goal requests with the configured strategy, and keeps
 what coordinated_plus needs: the views reserved by goals already handed out, discounted for the
 other robots until the observation from that goal arrives.
+
+Requests can be answered in batches (``next_goals``): the same answers as one by one in order
+(each answer's reservation counts for the next), with the reward fields shared. In coordinated
+every robot plans on the same gain, so one whole-map field serves every request of a batch; in
+coordinated_plus consecutive robots' gains differ only on reserved views, so the whole-map field
+is updated there (core.fields). Whether a whole-map field pays is decided per request from the
+estimated costs and the number of requests still waiting.
 """
 
 from dataclasses import dataclass, field
@@ -18,6 +25,9 @@ from viscover_ros.core.visibility import Camera, Occluder, voxels_in_view
 STREAM_STARTS = 0  # seed-sequence spawn keys: one independent stream per purpose and robot
 STREAM_NOISE = 1
 STREAM_RANDOM = 2
+# coordinated_plus: recompute a whole-map field for a batch while it costs less than this share
+# of the remaining requests' own windows (each later one still pays an update)
+WHOLE_SHARE_PLUS = 0.5
 
 
 def generator(seed, stream, robot=0):
@@ -30,6 +40,15 @@ class UnknownRobot(KeyError):
 
 
 @dataclass
+class GoalRequest:
+    """One next-goal request: ``robot``, its pose (x, y, yaw) [m, rad], ``now`` [s]."""
+
+    robot: int
+    pose: tuple
+    now: float = 0.0
+
+
+@dataclass(eq=False)
 class Reservation:
     """A goal handed to a robot: its cell, the voxels in view from it, and when it was given."""
 
@@ -70,6 +89,7 @@ class CoverageController:
         self.reservations = {}
         self.positions = {}  # robot -> its cell when last heard of (coordinated_plus)
         self.rngs = {r: generator(params['seed'], STREAM_RANDOM, r) for r in self.robot_ids}
+        self._field_basis = None  # (team version, reservations) of the planner's whole-map field
         self.occluder = None
         if params['occlusion']:
             self.occluder = Occluder(self.grid, scene.point_voxels(),
@@ -108,29 +128,88 @@ class CoverageController:
 
     def gain_for(self, robot, now=0.0):
         """Return the per-voxel gain (V,) the strategy plans with for ``robot``."""
+        return self._planning_gain(robot, now)[0]
+
+    def _reserved_for(self, robot, now):
+        """Return the reservations discounted for ``robot`` (others', not timed out)."""
+        return tuple(res for r, res in self.reservations.items() if r != robot
+                     and now - res.stamp <= self.params['reservation_timeout'])
+
+    def _planning_gain(self, robot, now):
+        """Return (gain (V,) float64, basis): the gain for ``robot`` and what it derives from
+        (the team map's version and the reservations discounted; None when not the team's)."""
         if self.strategy == 'uncoordinated':
-            return self.own[robot].gain(self.lim_cov)
+            return self.own[robot].gain(self.lim_cov), None
         gain = self.team.gain(self.lim_cov)
         if self.strategy != 'coordinated_plus':
-            return gain
-        others = [res for r, res in self.reservations.items() if r != robot
-                  and now - res.stamp <= self.params['reservation_timeout']]
+            return gain, (self.team.version, ())
+        others = self._reserved_for(robot, now)
+        basis = (self.team.version, others)
         if not others:
-            return gain
-        k = np.zeros(self.grid.n_voxels, dtype=np.float64)
-        for res in others:
-            k[res.voxels] += 1.0
+            return gain, basis
+        ids, k = np.unique(np.concatenate([res.voxels for res in others]), return_counts=True)
         # the gain once the reserved views arrive, each expected to give psi_hat (eq. 10-13
         # with k more observations): |psi_hat - psi| * n / (n + k) / (n + k + 1)
-        n = self.team.n.astype(np.float64)
-        hit = k > 0
+        n = self.team.n[ids].astype(np.float64)
+        k = k.astype(np.float64)
         out = gain.copy()
-        out[hit] = gain[hit] * (n[hit] + 1.0) * n[hit] / ((n[hit] + k[hit])
-                                                         * (n[hit] + k[hit] + 1.0))
-        return out
+        out[ids] = gain[ids] * (n + 1.0) * n / ((n + k) * (n + k + 1.0))
+        return out, basis
+
+    def _changes_from(self, basis):
+        """Return the voxel ids where the gain of ``basis`` may differ from the gain of the
+        planner's whole-map field, or None when that is not known."""
+        old = self._field_basis
+        if old is None or basis is None:
+            return None
+        fused = self.team.changed_since(old[0])
+        if fused is None:
+            return None
+        was = {id(res): res for res in old[1]}
+        now = {id(res): res for res in basis[1]}
+        moved = [res.voxels for key, res in was.items() if key not in now]
+        moved += [res.voxels for key, res in now.items() if key not in was]
+        return np.concatenate([fused] + moved) if moved else fused
+
+    def _whole_map_pays(self, gain, basis, pose, remaining):
+        """Return True when the whole-map field is the cheaper way to this request's rewards.
+
+        remaining: requests of the batch still to answer, this one included. A field computed
+        or updated now serves, in coordinated, every one of them (they plan on the same gain);
+        in coordinated_plus each next one needs an update of its own.
+        """
+        fields = self.planner.fields
+        if basis is None or self.strategy == 'random':
+            return False
+        if self.planner.whole_map or fields.holds(gain):
+            return True
+        local = fields.window_cost(self.planner.window(np.asarray(pose, dtype=np.float64)))
+        update = fields.update_cost(self._changes_from(basis))
+        if self.strategy == 'coordinated':
+            return min(update, fields.whole_cost()) < local * remaining
+        if update < local:
+            return True
+        return fields.whole_cost() < local * remaining * WHOLE_SHARE_PLUS
 
     def next_goal(self, robot, pose, now=0.0):
         """Return the Decision for ``robot`` at pose (x, y, yaw), or None when none is left."""
+        return self.next_goals([GoalRequest(robot, pose, now)])[0]
+
+    def next_goals(self, requests, whole_map=None):
+        """Answer requests [GoalRequest or (robot, pose, now)] in order; return their Decisions.
+
+        The answers are those of ``next_goal`` called on each in turn (a Decision, or None when
+        no candidate is left): a later request sees the reservations of the earlier ones.
+        whole_map: True or False forces how the reward fields are had (a whole-map field
+        cropped, or each window's own), None lets the cost estimates decide per request.
+        """
+        reqs = [r if isinstance(r, GoalRequest) else GoalRequest(*r) for r in requests]
+        for req in reqs:
+            self.record(req.robot)  # an unknown robot fails the batch before any answer
+        return [self._answer(req, whole_map, len(reqs) - k) for k, req in enumerate(reqs)]
+
+    def _answer(self, req, whole_map, remaining):
+        robot, pose, now = int(req.robot), req.pose, req.now
         rec = self.record(robot)
         rec.requests += 1
         rec.last_seen = now
@@ -142,7 +221,13 @@ class CoverageController:
             excluded |= {res.cell for r, res in self.reservations.items() if r != robot}
             excluded |= {cell for r, cell in self.positions.items() if r != robot}
         rng = self.rngs[robot] if self.strategy == 'random' else None
-        decision = self.planner.decide(self.gain_for(robot, now), pose, tuple(excluded), rng)
+        gain, basis = self._planning_gain(robot, now)
+        use = whole_map if whole_map is not None else self._whole_map_pays(gain, basis, pose,
+                                                                           remaining)
+        if use and basis is not None and rng is None:
+            self.planner.fields.prepare(gain, self._changes_from(basis))
+            self._field_basis = basis
+        decision = self.planner.decide(gain, pose, tuple(excluded), rng)
         if decision is not None and self.strategy == 'coordinated_plus':
             c = self.camera.centre(decision.goal)
             self.reservations[robot] = Reservation(

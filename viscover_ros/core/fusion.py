@@ -9,10 +9,13 @@ order-independent (integer addition is associative; float addition is not). psi 
 at most 2^-33 ~ 1.2e-10 per observation, far below anything the metrics report.
 """
 
+from collections import deque
+
 import numpy as np
 
 FIXED_ONE = 2**32  # fixed-point unit of the psi sums
 INCREMENTAL_SHARE = 0.25  # update the cached gain in place while fewer voxels than this changed
+CHANGE_LOG = 64  # fusions remembered by changed_since (derived fields update from them)
 
 
 def to_fixed(psi):
@@ -34,6 +37,7 @@ class CoverageMap:
         self._touched = []  # voxel ids fused since then ...
         self._touched_count = 0
         self._touched_version = -1  # ... a complete account up to this version
+        self._changes = deque(maxlen=CHANGE_LOG)  # (version after, voxel ids) of recent fusions
 
     def fuse(self, obs):
         """Fuse one Observation (eq. 9). Its ``full`` ids must be unique (they are, sorted)."""
@@ -47,6 +51,31 @@ class CoverageMap:
             self._touched += [obs.full, obs.empty]
             self._touched_count += len(obs.full) + len(obs.empty)
             self._touched_version = self.version
+        self._changes.append((self.version, obs.full, obs.empty))
+
+    def changed_since(self, version):
+        """Return the voxel ids (K,) int64 whose n, psi or emptiness may differ from ``version``.
+
+        Only fusions are remembered (the last CHANGE_LOG of them); None when the change from
+        ``version`` is not known (too old, a merge, a restore): the caller recomputes all.
+        The ids may repeat.
+        """
+        if version == self.version:
+            return np.zeros(0, dtype=np.int64)
+        if version > self.version or not self._changes or self._changes[0][0] > version + 1:
+            return None
+        parts = []
+        expect = version + 1
+        for v, full, empty in self._changes:
+            if v <= version:
+                continue
+            if v != expect:
+                return None  # a change that was not a fusion happened in between
+            parts += [full, empty]
+            expect += 1
+        if expect != self.version + 1:
+            return None
+        return np.concatenate(parts).astype(np.int64, copy=False)
 
     def merge(self, other):
         """Fuse every observation of another map into this one (the union of two teams' maps)."""

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from viscover_ros.core.fields import RewardFields
 from viscover_ros.core.motion import wrap
 from viscover_ros.core.navigation import Navigator
 from viscover_ros.core.reward import RewardEngine
@@ -68,6 +69,7 @@ class Planner:
         self.camera = Camera.from_params(params)
         self.nav = nav if nav is not None else Navigator(scene.occupancy)
         self.engine = RewardEngine(self.grid, self.camera)
+        self.fields = RewardFields(self.engine)  # per window, or cropped from a whole-map field
         self.alpha = float(params['alpha'])
         self.local_cells = int(params['local_grid_cells'])
         self.whole_map = params['candidates'] == 'map'
@@ -148,7 +150,7 @@ class Planner:
             h, a, b = (int(v[pick]) for v in np.nonzero(valid))
             reward = self.engine.reward_at(gain, (a + i0, b + j0), h)
         else:
-            rewards = self.engine.fields(gain, window)
+            rewards = self.fields(gain, window)
             util = np.where(valid, self.alpha * rewards - cost, -np.inf)
             h, a, b = np.unravel_index(argmax_ties(util), util.shape)
             reward = float(rewards[h, a, b])

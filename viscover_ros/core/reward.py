@@ -91,12 +91,14 @@ class RewardEngine:
         """Return the memory held by cached mask spectra [bytes]."""
         return sum(re.nbytes + im.nbytes for re, im, _ in self._spectra.values())
 
-    def fields(self, gain, window=None):
+    def fields(self, gain, window=None, support=None):
         """Return rewards (8, wx, wy) float64 for the cells of ``window`` = (i0, j0, wx, wy).
 
         gain: (V,) float64, the per-voxel delta_k of eq. 13 (flat, C-order over the grid dims).
         window None means the whole grid. Cells of the window outside the grid get rewards too
-        (of a camera placed there); callers only read free cells.
+        (of a camera placed there); callers only read free cells. support: cells
+        (a0, a1, b0, b1) outside whose columns [a0, a1) x [b0, b1) the gain is zero (a sparse
+        change of gain, core.fields), or None; only that block is transformed.
 
         Only the gains inside the grid are transformed, and the transform is circular: it
         needs no zero padding beyond what keeps wrapped-around terms on zeros, which is one
@@ -112,8 +114,7 @@ class RewardEngine:
         if len(layers) == 0:
             return out
         # the grid cells whose gains reach the window: [a0, a1) x [b0, b1)
-        a0, a1 = max(i0 - r, 0), min(i0 + wx + r, nx)
-        b0, b1 = max(j0 - r, 0), min(j0 + wy + r, ny)
+        a0, a1, b0, b1 = self._data_block(window, support)
         if a1 <= a0 or b1 <= b0:
             return out
         shape = (_circular_size(i0, wx, r, a0, a1), _circular_size(j0, wy, r, b0, b1))
@@ -149,6 +150,33 @@ class RewardEngine:
         xs, ys = (ci + r - a0) % shape[0], (cj + r - b0) % shape[1]
         out[4:] = rv[:, xs[:, None], ys[None, :]]
         return out
+
+    def _data_block(self, window, support=None):
+        """Return (a0, a1, b0, b1): the grid columns whose gains reach ``window``."""
+        nx, ny = self.grid.dims[:2]
+        i0, j0, wx, wy = (int(v) for v in window)
+        r = self.stencils.radius
+        a0, a1 = max(i0 - r, 0), min(i0 + wx + r, nx)
+        b0, b1 = max(j0 - r, 0), min(j0 + wy + r, ny)
+        if support is not None:
+            a0, a1 = max(a0, int(support[0])), min(a1, int(support[1]))
+            b0, b1 = max(b0, int(support[2])), min(b1, int(support[3]))
+        return a0, a1, b0, b1
+
+    def cost(self, window, support=None):
+        """Return the relative cost of ``fields(gain, window, support)`` (no unit).
+
+        The FFT size times the layers times its log: the transforms and the products over
+        layers, which dominate, both scale with it. Used to choose between ways of getting the
+        same field (core.fields), never reported as a time.
+        """
+        i0, j0, wx, wy = (int(v) for v in window)
+        a0, a1, b0, b1 = self._data_block(window, support)
+        if a1 <= a0 or b1 <= b0 or wx <= 0 or wy <= 0:
+            return 0.0
+        r = self.stencils.radius
+        size = (_circular_size(i0, wx, r, a0, a1) * _circular_size(j0, wy, r, b0, b1))
+        return float(size * max(1, len(self.stencils.layers)) * math.log2(max(size, 2)))
 
     def reward_at(self, gain, cell, h):
         """Return rew of one candidate (cell (i, j), heading index h) by summing its stencil."""

@@ -43,6 +43,7 @@ from viscover_ros.core.planner import nearest_heading
 from viscover_ros.core.scene import Scene
 from viscover_ros.nodes.common import (declare_parameters, LATCHED, OBSERVATIONS, RELIABLE,
                                        spin_node, STATUS)
+from viscover_ros.nodes.request_timing import RequestTimer, TIMING_FILE, TIMING_HEADER
 from viscover_ros.runio import csv_text, DECISIONS_HEADER, OBSERVATIONS_HEADER
 
 POINT_MATCH_TOLERANCE = 1e-3  # [m] an indexed point must match the scene point (float32 cloud)
@@ -110,6 +111,7 @@ class CoverageControllerNode(Node):
         self.waiting = []  # (robot, observations wanted, Future) of requests waiting
         self.rows = []  # observations.csv, in fusion order
         self.decisions = []  # decisions.csv
+        self.timing = RequestTimer()  # where each next_goal's time goes (next_goal_timing.csv)
         self.dropped = {}
         self.warned = {}
         self.points_dropped = 0
@@ -209,6 +211,7 @@ class CoverageControllerNode(Node):
         A cloud that declares nothing is dropped as empty. Once an observation is fused or
         dropped it counts as processed for the robot's waiting next_goal request.
         """
+        start = time.monotonic()
         try:
             robot = int(msg.robot_id)
             self.ctrl.record(robot)
@@ -222,6 +225,7 @@ class CoverageControllerNode(Node):
         try:
             self._fuse(robot, msg)
         finally:
+            self.timing.observation(robot, start, time.monotonic())
             with self.lock:
                 self.processed[robot] += 1
                 self._wake(robot)
@@ -392,10 +396,14 @@ class CoverageControllerNode(Node):
             return response
         self.heard_from(robot)
         want = int(request.observations_sent)
+        phases = self.timing.request(robot)
+        waited = self.processed[robot] < want
         ok = await self._processed_at_least(robot, want, self.params['observation_wait'])
+        phases.ready(waited)
         note = '' if ok else (f' (answered without waiting further for observation {want}: '
                               f'{self.processed[robot]} processed)')
         with self.lock:
+            phases.locked()
             if request.previous_goal_failed:
                 g = request.failed_goal.pose.position
                 cell = self.scene.grid.cell_of(np.array([g.x, g.y]))
@@ -408,11 +416,14 @@ class CoverageControllerNode(Node):
                 response.success = False
                 response.message = f'robot {robot}: pose ({pose[0]:.2f}, {pose[1]:.2f}) is not ' \
                                    f'on a free cell of the map'
+                phases.done(False)
                 return response
             decision = self.ctrl.next_goal(robot, pose, time.monotonic())
+            phases.decided()
             if decision is None:
                 response.success = False
                 response.message = f'robot {robot}: no reachable candidate left'
+                phases.done(False)
                 return response
             turned = nearest_heading(pose[2]) != decision.heading
             in_place = turned and tuple(self.ctrl.planner.nav.cell_of(pose[:2])) == decision.cell
@@ -432,6 +443,7 @@ class CoverageControllerNode(Node):
         response.move_cost = decision.move_cost
         response.travel_m = decision.travel
         response.candidates = decision.candidates
+        phases.done(True)
         return response
 
     # ------------------------------------------------------------------ publishing
@@ -463,6 +475,8 @@ class CoverageControllerNode(Node):
                           csv_text(OBSERVATIONS_HEADER, self.rows))
         atomic.write_text(f'{self.run_dir}/decisions.csv', csv_text(DECISIONS_HEADER,
                                                                     self.decisions))
+        atomic.write_text(f'{self.run_dir}/{TIMING_FILE}', csv_text(TIMING_HEADER,
+                                                                    list(self.timing.rows)))
         self.files_dirty = False
 
     def stats_callback(self):
