@@ -1,7 +1,7 @@
 """Run the benchmark from the source tree: ``python benchmarks/bench.py [viscover bench options]``.
 
-The same as ``viscover bench`` (viscover_ros/bench.py holds the measurements; baseline.py
-beside this file is the plain SPEC.md implementation they are compared with).
+The same as ``viscover bench`` (the package viscover_ros/bench/ holds the measurements;
+baseline.py beside this file is the plain SPEC.md implementation they are compared with).
 """
 
 from pathlib import Path
@@ -9,7 +9,7 @@ import sys
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from viscover_ros.bench import main  # noqa: E402  (after the path is set)
+from viscover_ros import cli  # noqa: E402  (after the path is set)
 
 if __name__ == '__main__':
-    sys.exit(main())
+    sys.exit(cli.main(['bench'] + sys.argv[1:]))

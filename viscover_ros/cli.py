@@ -186,9 +186,17 @@ def _run_figure(scene_dir, run_dir, metrics):
 
 
 def cmd_bench(args):
-    from viscover_ros.bench import cmd_bench as run_bench
+    from viscover_ros import bench
 
-    return run_bench(args)
+    cfg = bench.Config.quick() if args.quick else bench.Config()
+    if args.repeat is not None:
+        if args.repeat < 1:
+            raise ViscoverError('--repeat must be at least 1')
+        cfg.repeat = args.repeat
+    specs = args.scene or bench.default_scenes(args.quick)
+    doc = bench.run(specs, effective_params(args), cfg, args.json,
+                    args.series or bool(args.plot), args.plot, args.paper_grid)
+    return 0 if doc['all_agree'] else 1
 
 
 def cmd_bag(args):

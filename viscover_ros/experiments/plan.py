@@ -34,6 +34,7 @@ import yaml
 from viscover_ros.core import params as P
 from viscover_ros.core.errors import ConfigError, ViscoverError
 
+PLAN_FILE = 'experiment.json'  # a results folder's plan: what the sweep runs (runner.prepare)
 NAME_RE = re.compile(r'^[A-Za-z0-9][A-Za-z0-9_.-]*$')
 TOP_KEYS = {'name', 'description', 'scenes', 'robots', 'seeds', 'strategies', 'params',
             'scene_build', 'sweep', 'keep_runs', 'ros'}
@@ -337,3 +338,12 @@ def _strategy(path, i, s):
     return StrategySpec(name, strategy, _check_overrides(path, f'strategy {name}: params',
                                                          s.get('params')),
                         str(s.get('note') or '').strip())
+
+
+def load_plan(out):
+    """Return the experiment.json document of a results folder."""
+    path = Path(out) / PLAN_FILE
+    if not path.is_file():
+        raise ViscoverError(f'{out}: not a results folder (no {PLAN_FILE}; run `viscover '
+                            f'experiment FILE --out {out}` first)')
+    return json.loads(path.read_text())

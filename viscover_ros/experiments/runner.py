@@ -28,10 +28,9 @@ from types import SimpleNamespace
 from viscover_ros.core import atomic
 from viscover_ros.core.errors import ViscoverError
 from viscover_ros.experiments import results as R
-from viscover_ros.experiments.plan import code_digest, load_experiment
+from viscover_ros.experiments.plan import code_digest, load_experiment, PLAN_FILE
 from viscover_ros.experiments.scenes import prepare_scenes
 
-PLAN_FILE = 'experiment.json'
 SWEEPS_FILE = 'sweeps.jsonl'
 RUNS_DIR = 'runs'
 ENGINE_HEADLESS = 'headless'
@@ -174,15 +173,6 @@ def _plan_doc(exp, scenes, runs, code):
         'params': exp.params, 'scene_build': exp.scene_build, 'ros': exp.ros,
         'keys': [list(r.key) for r in runs],
     }
-
-
-def load_plan(out):
-    """Return the experiment.json document of a results folder."""
-    path = Path(out) / PLAN_FILE
-    if not path.is_file():
-        raise ViscoverError(f'{out}: not a results folder (no {PLAN_FILE}; run `viscover '
-                            f'experiment FILE --out {out}` first)')
-    return json.loads(path.read_text())
 
 
 def prepare(experiment_file, out, log=print):

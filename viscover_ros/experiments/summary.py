@@ -11,6 +11,7 @@ from pathlib import Path
 
 from viscover_ros.core import atomic
 from viscover_ros.experiments import results as R
+from viscover_ros.experiments.plan import load_plan
 from viscover_ros.experiments.stats import mean_se
 
 SUMMARY_METRICS = ('voxels_per_metre', 'full_voxels_per_metre', 'voxels_observed',
@@ -35,8 +36,6 @@ SUMMARY_MD = 'summary.md'
 
 def plan_rows(out, plan=None):
     """Return (plan, rows of runs.csv that belong to the plan, count of other rows)."""
-    from viscover_ros.experiments.runner import load_plan
-
     plan = plan or load_plan(out)
     keys = {tuple(k) for k in plan['keys']}
     rows = R.read_rows(Path(out) / R.RUNS_FILE)
