@@ -11,19 +11,24 @@ BAL_PROBLEMS = {'trafalgar': 'trafalgar/problem-21-11315-pre.txt.bz2',
                 'dubrovnik': 'dubrovnik/problem-16-22106-pre.txt.bz2'}
 DEFAULT_SCENES = ('piazza', 'trafalgar', 'dubrovnik', 'synthetic:1e6')
 QUICK_SCENES = ('piazza',)
-SERIES = ((10_000, 10_000), (100_000, 100_000), (1_000_000, 1_000_000), (4_000_000, 4_000_000))
-QUICK_SERIES = ((10_000, 10_000), (100_000, 100_000))
+# (points, voxels, layers) of the scale series; the last is a city district: about 1 km x 1 km
+# of 1 m voxels, 10 layers
+SERIES = ((10_000, 10_000, 20), (100_000, 100_000, 20), (1_000_000, 1_000_000, 20),
+          (4_000_000, 4_000_000, 20), (10_000_000, 10_000_000, 10))
+QUICK_SERIES = ((10_000, 10_000, 20), (100_000, 100_000, 20))
 MEMORY_SCENE = (1_000_000, 1_000_000)  # (points, voxels) of the memory figure
 QUICK_MEMORY_SCENE = (100_000, 100_000)
 PAPER_GRID_STRATEGIES = ('coordinated', 'uncoordinated', 'random')
 PAPER_GRID_ROBOTS = (1, 2, 3, 4)  # as config/experiments/paper.yaml
 PAPER_GRID_REPETITIONS = 10
-SYNTH_LAYERS = 20  # voxel layers of the synthetic scale scenes (z from -1 m to 19 m)
+SYNTH_LAYERS = 20  # voxel layers of the synthetic scale scenes by default (z from -1 m to 19 m)
 SYNTH_BUILDING_COVER = 0.2  # share of the ground under buildings
 MB = 2**20
 
 TARGET_MAP_MS_TRAFALGAR = 20.0  # whole-map decision on Trafalgar [ms]
 TARGET_MAP_MS_1E6 = 300.0  # whole-map decision on a 1e6-voxel scene [ms]
+TARGET_MAP_MS_1E7 = 500.0  # whole-map decision on a 1e7-voxel scene (a city district) [ms]
+TARGET_MEMORY_MB_1E7 = 1536.0  # peak resident memory of the 1e7-voxel series scene [MB]
 TARGET_LOCAL_SPEEDUP = 100.0  # local-grid decision, times faster than the baseline
 TARGET_INTEGRATION = 5e6  # visible points per second
 TARGET_MEMORY_MB = 300.0  # peak resident memory of the 1e6-voxel, 1e6-point scene [MB]

@@ -44,11 +44,20 @@ def bench_decision(scene, params, kind, views, cfg, base, rng):
     t0 = time.perf_counter()
     decide(None)
     cold = time.perf_counter() - t0
+
+    def fuse_and_forget():
+        fuse(next(step))
+        ctrl.planner.fields.forget()
+
+    # a decision whose reward field is computed whole (none kept from the last decision) ...
+    t_full, _ = median_time(decide, cfg.repeat, cfg.timing_budget, setup=fuse_and_forget)
+    # ... and as a controller decides: the field of the last decision updated where the new
+    # observation changed the gain, when that is cheaper (core.fields)
     t_fast, runs = median_time(decide, cfg.repeat, cfg.timing_budget,
                                setup=lambda: fuse(next(step)))
     if decision is None:
         raise ViscoverError(f'{scene.source}: no candidate from the decision pose')
-    fast = {'ms': 1e3 * t_fast, 'runs': runs, 'cold_ms': 1e3 * cold,
+    fast = {'ms': 1e3 * t_fast, 'runs': runs, 'cold_ms': 1e3 * cold, 'full_ms': 1e3 * t_full,
             'candidates': decision.candidates,
             'candidates_per_s': decision.candidates / t_fast,
             'goal': [decision.cell[0], decision.cell[1], decision.heading]}

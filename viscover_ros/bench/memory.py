@@ -7,12 +7,12 @@ import subprocess
 import sys
 import tempfile
 
-from viscover_ros.bench.config import Figure, TARGET_MEMORY_MB
+from viscover_ros.bench.config import Figure, SYNTH_LAYERS, TARGET_MEMORY_MB
 from viscover_ros.bench.scenes import scale_scene
 from viscover_ros.core.errors import ViscoverError
 
 
-def memory_probe(mode, n_points, n_voxels, observations, seed=0):
+def memory_probe(mode, n_points, n_voxels, observations, seed=0, layers=SYNTH_LAYERS):
     """Run one memory measurement in a fresh interpreter; return its report (dict).
 
     mode 'fast': load a scale scene bundle, build a CoverageController, fuse ``observations``
@@ -22,7 +22,7 @@ def memory_probe(mode, n_points, n_voxels, observations, seed=0):
     """
     with tempfile.TemporaryDirectory(prefix='viscover-bench-') as tmp:
         if mode != 'floor':
-            scale_scene(n_points, n_voxels, seed).save(Path(tmp) / 'scene')
+            scale_scene(n_points, n_voxels, seed, layers=layers).save(Path(tmp) / 'scene')
         cmd = [sys.executable, '-m', 'viscover_ros.bench.probe', mode, str(Path(tmp) / 'scene'),
                str(observations), str(seed)]
         # the child imports exactly what this process imports (not whatever the cwd holds)

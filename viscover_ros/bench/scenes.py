@@ -7,7 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from viscover_ros.bench.config import BAL_PROBLEMS, DEFAULT_SCENES, QUICK_SCENES, SYNTH_BUILDING_COVER, SYNTH_LAYERS
+from viscover_ros.bench.config import (BAL_PROBLEMS, DEFAULT_SCENES, QUICK_SCENES,
+                                       SYNTH_BUILDING_COVER, SYNTH_LAYERS)
 from viscover_ros.core.errors import ViscoverError
 from viscover_ros.core.grid import FREE, OCCUPIED, OccupancyGrid, VoxelGrid
 
@@ -38,25 +39,27 @@ def bal_dir():
     return package_root().parent / 'shared' / 'data' / 'bal'
 
 
-def scale_scene(n_points, n_voxels, seed=0, voxel_size=1.0):
+def scale_scene(n_points, n_voxels, seed=0, voxel_size=1.0, layers=SYNTH_LAYERS):
     """Return a synthetic Scene of about ``n_voxels`` voxels and exactly ``n_points`` points.
 
-    A square town: SYNTH_LAYERS voxel layers over a square of side sqrt(n_voxels / layers)
-    cells, box buildings (4 m to 14 m wide, 4 m to 17 m high) covering about a fifth of the
-    ground with their points on the walls, and a tenth of the points scattered on the ground.
+    A square town: ``layers`` voxel layers (z from -1 m) over a square of side
+    sqrt(n_voxels / layers) cells, box buildings (4 m to 14 m wide, 4 m to 17 m high, or at
+    most layers - 3 m) covering about a fifth of the ground with their points on the walls, and
+    a tenth of the points scattered on the ground.
     The occupancy grid is derived as SPEC.md says (more than one point in the 0.3 m to 2 m band
     of a column is an obstacle); every other cell is free. Built without open3d, in seconds.
     """
     rng = np.random.default_rng(seed)
-    side = max(8, int(round(math.sqrt(n_voxels / SYNTH_LAYERS))))
+    side = max(8, int(round(math.sqrt(n_voxels / layers))))
     ext = side * voxel_size
     origin = (-ext / 2.0, -ext / 2.0, -1.0)
-    grid = VoxelGrid(origin, voxel_size, (side, side, SYNTH_LAYERS))
+    grid = VoxelGrid(origin, voxel_size, (side, side, layers))
     n_ground = n_points // 10
     n_walls = n_points - n_ground
     n_build = max(1, int(SYNTH_BUILDING_COVER * ext * ext / 81.0))
     size = rng.uniform(4.0, 14.0, (n_build, 2))
-    height = rng.uniform(4.0, 17.0, n_build)
+    top = min(17.0, layers - 3.0)  # [m] the tallest building stays inside the grid
+    height = rng.uniform(min(4.0, top / 2), top, n_build)
     corner = rng.uniform(origin[0], origin[0] + max(ext - 14.0, 1.0), (n_build, 2))
     perimeter = 2.0 * size.sum(axis=1)
     counts = rng.multinomial(n_walls, perimeter * height / (perimeter * height).sum())

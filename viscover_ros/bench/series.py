@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-from viscover_ros.bench.config import Config, TARGET_MAP_MS_1E6, TARGET_MEMORY_MB
+from viscover_ros.bench.config import Config, SYNTH_LAYERS, TARGET_MAP_MS_1E6, TARGET_MEMORY_MB
 from viscover_ros.bench.decisions import bench_decision
 from viscover_ros.bench.integration import bench_integration
 from viscover_ros.bench.memory import memory_probe
@@ -18,9 +18,11 @@ def bench_series(params, cfg, base, log):
     scfg = Config(repeat=max(2, min(cfg.repeat, 3)), observations=min(cfg.observations, 10),
                   local_sample=min(cfg.local_sample, 30), map_sample=min(cfg.map_sample, 30),
                   baseline_budget=0.0, timing_budget=cfg.timing_budget, seed=cfg.seed)
-    for n_points, n_voxels in cfg.series:
+    for entry in cfg.series:
+        n_points, n_voxels = entry[:2]
+        layers = entry[2] if len(entry) > 2 else SYNTH_LAYERS
         t = time.perf_counter()
-        scene = scale_scene(n_points, n_voxels, cfg.seed)
+        scene = scale_scene(n_points, n_voxels, cfg.seed, layers=layers)
         build = time.perf_counter() - t
         rng = np.random.default_rng(cfg.seed)
         from viscover_ros.core.visibility import Camera, PointVisibility
@@ -31,7 +33,7 @@ def bench_series(params, cfg, base, log):
         views = [(pose, scene.points[vis.visible(pose)]) for pose in poses]
         visibility = time.perf_counter() - t
         fast_i, plain_i, agree_i, _, _ = bench_integration(scene, params, views, scfg, base)
-        row = {'points': n_points, 'voxels': scene.grid.n_voxels,
+        row = {'points': n_points, 'voxels': scene.grid.n_voxels, 'dims': list(scene.grid.dims),
                'free_cells': int(scene.occupancy.free.sum()), 'build_s': build,
                'visibility_s_per_obs': visibility / len(views),
                'integration_fast_pts_per_s': fast_i['points_per_s'],
@@ -46,16 +48,18 @@ def bench_series(params, cfg, base, log):
                         f'{kind}_candidates': fast['candidates'],
                         f'{kind}_fast_cand_per_s': fast['candidates_per_s'],
                         f'{kind}_baseline_cand_per_s': plain['candidates_per_s'],
-                        f'{kind}_agree': agree['rewards_agree'] and agree['goal_agrees']})
-        mem = {m: memory_probe(m, n_points, n_voxels, scfg.observations, cfg.seed)['peak_mb']
-               for m in ('fast', 'plain')}
+                        f'{kind}_agree': agree['rewards_agree'] and agree['goal_agrees'],
+                        f'{kind}_cold_ms': fast['cold_ms'], f'{kind}_full_ms': fast['full_ms']})
+        mem = {m: memory_probe(m, n_points, n_voxels, scfg.observations, cfg.seed,
+                               layers)['peak_mb'] for m in ('fast', 'plain')}
         row.update(memory_fast_mb=mem['fast'], memory_baseline_mb=mem['plain'])
         rows.append(row)
         log(f'[series {n_points:.0e} pts, {row["voxels"]:.1e} vox] integration '
             f'{row["integration_fast_pts_per_s"] / 1e6:.1f} Mpts/s (baseline '
             f'{row["integration_baseline_pts_per_s"] / 1e6:.2f}), local '
             f'{row["local_fast_ms"]:.1f} ms (baseline {row["local_baseline_ms"]:.0f}), map '
-            f'{row["map_fast_ms"]:.1f} ms (baseline {row["map_baseline_ms"] / 1e3:.0f} s), '
+            f'{row["map_fast_ms"]:.1f} ms (field recomputed {row["map_full_ms"]:.0f} ms, first '
+            f'{row["map_cold_ms"]:.0f} ms; baseline {row["map_baseline_ms"] / 1e3:.0f} s), '
             f'memory {mem["fast"]:.0f} MB (baseline {mem["plain"]:.0f})')
     return rows
 

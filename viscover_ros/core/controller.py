@@ -25,9 +25,7 @@ from viscover_ros.core.visibility import Camera, Occluder, voxels_in_view
 STREAM_STARTS = 0  # seed-sequence spawn keys: one independent stream per purpose and robot
 STREAM_NOISE = 1
 STREAM_RANDOM = 2
-# coordinated_plus: recompute a whole-map field for a batch while it costs less than this share
-# of the remaining requests' own windows (each later one still pays an update)
-WHOLE_SHARE_PLUS = 0.5
+CHANGED_VIEWS = 3  # coordinated_plus: views whose reservations change between two robots
 
 
 def generator(seed, stream, robot=0):
@@ -171,12 +169,14 @@ class CoverageController:
         moved += [res.voxels for key, res in now.items() if key not in was]
         return np.concatenate([fused] + moved) if moved else fused
 
-    def _whole_map_pays(self, gain, basis, pose, remaining):
+    def _whole_map_pays(self, robot, gain, basis, pose, remaining):
         """Return True when the whole-map field is the cheaper way to this request's rewards.
 
         remaining: requests of the batch still to answer, this one included. A field computed
-        or updated now serves, in coordinated, every one of them (they plan on the same gain);
-        in coordinated_plus each next one needs an update of its own.
+        or updated now serves, in coordinated, every one of them (they plan on the same gain).
+        In coordinated_plus each later request needs an update of its own (the reservations of
+        about CHANGED_VIEWS views change between two robots), or its own window if that is
+        cheaper; the estimate for it is taken from this robot's reserved view.
         """
         fields = self.planner.fields
         if basis is None or self.strategy == 'random':
@@ -184,12 +184,13 @@ class CoverageController:
         if self.planner.whole_map or fields.holds(gain):
             return True
         local = fields.window_cost(self.planner.window(np.asarray(pose, dtype=np.float64)))
-        update = fields.update_cost(self._changes_from(basis))
+        now = min(fields.update_cost(self._changes_from(basis)), fields.whole_cost())
         if self.strategy == 'coordinated':
-            return min(update, fields.whole_cost()) < local * remaining
-        if update < local:
-            return True
-        return fields.whole_cost() < local * remaining * WHOLE_SHARE_PLUS
+            return now < local * remaining
+        own = self.reservations.get(robot)
+        later = local if own is None else min(local, CHANGED_VIEWS
+                                              * fields.change_cost(own.voxels))
+        return now + (remaining - 1) * later < remaining * local
 
     def next_goal(self, robot, pose, now=0.0):
         """Return the Decision for ``robot`` at pose (x, y, yaw), or None when none is left."""
@@ -222,8 +223,8 @@ class CoverageController:
             excluded |= {cell for r, cell in self.positions.items() if r != robot}
         rng = self.rngs[robot] if self.strategy == 'random' else None
         gain, basis = self._planning_gain(robot, now)
-        use = whole_map if whole_map is not None else self._whole_map_pays(gain, basis, pose,
-                                                                           remaining)
+        use = whole_map if whole_map is not None else self._whole_map_pays(robot, gain, basis,
+                                                                           pose, remaining)
         if use and basis is not None and rng is None:
             self.planner.fields.prepare(gain, self._changes_from(basis))
             self._field_basis = basis

@@ -87,6 +87,10 @@ class RewardFields:
         (flat voxel ids), or inf when there is no field to update or the change is unknown."""
         if self._field is None or changed is None:
             return float('inf')
+        return self.change_cost(changed)
+
+    def change_cost(self, changed):
+        """Return the relative cost of the fields of a gain change at ``changed`` voxel ids."""
         return sum(self.engine.cost(w, s) for w, s, _ in self._clusters(changed))
 
     def prepare_cost(self, changed):

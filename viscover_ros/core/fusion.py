@@ -192,10 +192,11 @@ def _gain_of(n, sum_fixed, seen_empty, lim_cov):
         np.divide(sum_fixed, out, out=out)  # psi^P, NaN where n = 0
     unseen = n == 0
     out[unseen] = 0.0
-    psi_hat = np.full(len(out), float(lim_cov))
-    psi_hat[unseen & seen_empty] = 0.0
-    np.subtract(psi_hat, out, out=out)
+    # |psi_hat - psi| with psi_hat = lim_cov, then 0 on E (where psi is 0): no (V,) psi_hat
+    np.subtract(float(lim_cov), out, out=out)
     np.abs(out, out=out)
+    np.logical_and(unseen, seen_empty, out=unseen)
+    out[unseen] = 0.0
     nf += 1.0
     out /= nf
     return out

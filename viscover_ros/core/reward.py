@@ -117,7 +117,7 @@ class RewardEngine:
         a0, a1, b0, b1 = self._data_block(window, support)
         if a1 <= a0 or b1 <= b0:
             return out
-        shape = (_circular_size(i0, wx, r, a0, a1), _circular_size(j0, wy, r, b0, b1))
+        shape = self._fft_shape(window, support)
         g3 = np.asarray(gain, dtype=np.float64).reshape(nx, ny, nz)
         l0, l1 = int(layers[0]), int(layers[-1]) + 1
         if l1 - l0 == len(layers):  # the visible layers are a contiguous range (they are)
@@ -163,6 +163,21 @@ class RewardEngine:
             b0, b1 = max(b0, int(support[2])), min(b1, int(support[3]))
         return a0, a1, b0, b1
 
+    def _fft_shape(self, window, support=None):
+        """Return the (2,) circular FFT shape of ``fields(gain, window, support)``.
+
+        Sparse changes (a support given) come in every size; their transforms are rounded up
+        to a square power of two, so that a handful of cached mask spectra serve them all.
+        """
+        i0, j0, wx, wy = (int(v) for v in window)
+        a0, a1, b0, b1 = self._data_block(window, support)
+        r = self.stencils.radius
+        shape = (_circular_size(i0, wx, r, a0, a1), _circular_size(j0, wy, r, b0, b1))
+        if support is not None:
+            side = 1 << (max(shape) - 1).bit_length()
+            shape = (side, side)
+        return shape
+
     def cost(self, window, support=None):
         """Return the relative cost of ``fields(gain, window, support)`` (no unit).
 
@@ -174,8 +189,8 @@ class RewardEngine:
         a0, a1, b0, b1 = self._data_block(window, support)
         if a1 <= a0 or b1 <= b0 or wx <= 0 or wy <= 0:
             return 0.0
-        r = self.stencils.radius
-        size = (_circular_size(i0, wx, r, a0, a1) * _circular_size(j0, wy, r, b0, b1))
+        s0, s1 = self._fft_shape(window, support)
+        size = s0 * s1
         return float(size * max(1, len(self.stencils.layers)) * math.log2(max(size, 2)))
 
     def reward_at(self, gain, cell, h):
