@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import ndimage
-from scipy.spatial import Delaunay, QhullError
+from scipy.spatial import ConvexHull, QhullError
 
 from viscover_ros.core.errors import SceneError
 
@@ -162,17 +162,28 @@ class OccupancyGrid:
         return out
 
 
+HULL_TOLERANCE = 1e-9  # [m per m of coordinate] a cell centre this close outside the hull is in
+
+
 def footprint_mask(points_xy, grid):
-    """Return (nx, ny) bool: cells whose centre lies in the convex hull of points_xy (N, 2) [m]."""
+    """Return (nx, ny) bool: cells whose centre lies in the convex hull of points_xy (N, 2) [m].
+
+    The hull's edges (Qhull, O(N log N)) are half-planes n . x + c <= 0, tested on every cell
+    centre one edge at a time: a hull has tens of edges, where a triangulation of millions of
+    points (a point location per cell) took minutes. A centre on an edge, up to rounding, is in.
+    """
     nx, ny = grid.dims[0], grid.dims[1]
     cx, cy = grid.cell_centre(np.arange(nx), np.arange(ny))
-    gx, gy = np.meshgrid(cx, cy, indexing='ij')
-    query = np.stack([gx.ravel(), gy.ravel()], axis=1)
+    pts = np.asarray(points_xy, dtype=np.float64)
     try:
-        hull = Delaunay(np.unique(np.asarray(points_xy, dtype=np.float64), axis=0))
+        hull = ConvexHull(pts)
     except (QhullError, ValueError):
         return np.zeros((nx, ny), dtype=bool)
-    return (hull.find_simplex(query) >= 0).reshape(nx, ny)
+    tol = HULL_TOLERANCE * max(1.0, float(np.abs(pts).max()))
+    inside = np.ones((nx, ny), dtype=bool)
+    for a, b, c in hull.equations:
+        inside &= (a * cx)[:, None] + (b * cy + c)[None, :] <= tol
+    return inside
 
 
 def build_occupancy(points, grid, obstacle_min_z, obstacle_max_z, occupied_threshold,
