@@ -130,3 +130,22 @@ def test_cell_of_and_centre(xy, cell):
     assert tuple(occ.cell_of(xy)) == cell
     assert np.allclose(occ.cell_centre(cell), np.array([-1.0, -0.5]) + (np.array(cell) + 0.5)
                        * 0.5)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(3, 60))
+def test_the_footprint_is_the_cells_whose_centre_a_triangulation_of_the_points_holds(seed, n):
+    # reference: point location in a Delaunay triangulation (the hull's interior and edges)
+    from scipy.spatial import Delaunay
+
+    from viscover_ros.core.grid import footprint_mask
+
+    rng = np.random.default_rng(seed)
+    grid = VoxelGrid((-6.3, -5.1, 0.0), 0.7, (19, 16, 1))
+    pts = rng.uniform(-6.0, 6.0, (n, 2)) * rng.uniform(0.2, 1.0, 2)
+    got = footprint_mask(pts, grid)
+    cx, cy = grid.cell_centre(np.arange(19), np.arange(16))
+    query = np.stack(np.meshgrid(cx, cy, indexing='ij'), axis=-1).reshape(-1, 2)
+    expect = (Delaunay(pts).find_simplex(query) >= 0).reshape(19, 16)
+    assert np.array_equal(got, expect)
+    assert not footprint_mask(np.array([[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]]), grid).any()
