@@ -132,20 +132,25 @@ def test_cell_of_and_centre(xy, cell):
                        * 0.5)
 
 
-@settings(max_examples=60, deadline=None)
-@given(st.integers(0, 2**31 - 1), st.integers(3, 60))
-def test_the_footprint_is_the_cells_whose_centre_a_triangulation_of_the_points_holds(seed, n):
+def test_the_footprint_is_the_cells_whose_centre_a_triangulation_of_the_points_holds():
     # reference: point location in a Delaunay triangulation (the hull's interior and edges)
     from scipy.spatial import Delaunay
 
     from viscover_ros.core.grid import footprint_mask
 
-    rng = np.random.default_rng(seed)
     grid = VoxelGrid((-6.3, -5.1, 0.0), 0.7, (19, 16, 1))
-    pts = rng.uniform(-6.0, 6.0, (n, 2)) * rng.uniform(0.2, 1.0, 2)
-    got = footprint_mask(pts, grid)
     cx, cy = grid.cell_centre(np.arange(19), np.arange(16))
     query = np.stack(np.meshgrid(cx, cy, indexing='ij'), axis=-1).reshape(-1, 2)
-    expect = (Delaunay(pts).find_simplex(query) >= 0).reshape(19, 16)
-    assert np.array_equal(got, expect)
+    rng = np.random.default_rng(9)
+    for _ in range(40):
+        n = int(rng.integers(3, 60))
+        pts = rng.uniform(-6.0, 6.0, (n, 2)) * rng.uniform(0.2, 1.0, 2)
+        got = footprint_mask(pts, grid)
+        expect = (Delaunay(pts).find_simplex(query) >= 0).reshape(19, 16)
+        assert np.array_equal(got, expect)
+        assert 0 < got.sum() < got.size
+    # points on cell centres: the centres on the hull's edges are in
+    lattice = np.array([grid.cell_centre(i, j) for i, j in ((2, 3), (12, 3), (2, 11), (12, 11))])
+    inside = footprint_mask(lattice, grid)
+    assert inside.sum() == 11 * 9 and inside[2:13, 3:12].all()
     assert not footprint_mask(np.array([[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]]), grid).any()

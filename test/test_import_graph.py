@@ -8,6 +8,7 @@ sits on top: it may import everything, nothing imports it.
 """
 
 import ast
+import functools
 
 from helpers import REPO
 
@@ -52,7 +53,9 @@ def dependencies(name, path, modules):
     return deps
 
 
+@functools.lru_cache(maxsize=1)
 def graph():
+    """Return {module: the package modules it imports} (parsed once per session)."""
     modules = module_names()
     return {name: dependencies(name, path, modules) for name, path in modules.items()}
 
