@@ -14,7 +14,7 @@ answered by CoverageController.next_goals three ways, side by side on identical 
 Each timed batch follows one new fusion per robot (a new map version, as after a round of
 observations). All three give the same goals (checked). Milliseconds per batch, medians.
 
-    .venv/bin/python benchmarks/batch.py [--scene piazza --scene synthetic:1e6] [--robots 1 4 16 64]
+    .venv/bin/python benchmarks/batch.py [--scene piazza --scene synthetic:1e6] [--robots 1 16]
 """
 
 import argparse

@@ -65,6 +65,18 @@ def test_sixteen_robots_on_one_controller(tmp_path):
     assert metrics['observations'] == sent
     assert sum(r['observations'] for r in metrics['per_robot']) == sent
     assert not metrics['observations_dropped']
+    # the controller timed every request it answered: one row per decision, phases that fit in
+    # the time the request spent in the controller
+    with open(run / 'next_goal_timing.csv', newline='') as f:
+        timing = list(csv.DictReader(f))
+    with open(run / 'decisions.csv', newline='') as f:
+        assert len(timing) >= len(list(csv.DictReader(f)))
+    for row in timing:
+        phases = sum(float(row[k]) for k in ('wait_arrival_s', 'fusion_s', 'wake_s', 'lock_s',
+                                              'decision_s'))
+        assert phases <= float(row['server_s']) + 1e-6, row
+        assert float(row['decision_s']) > 0 or row['success'] == '0', row
+        assert min(float(row[k]) for k in row if k.endswith('_s')) >= 0, row
     # never two robots holding the same goal cell at the same time
     with open(run / 'decisions.csv', newline='') as f:
         decisions = list(csv.DictReader(f))

@@ -340,7 +340,8 @@ def build_parser():
                    help='a short configuration for CI (piazza, small samples, a 1e5 memory '
                    'scene)')
     b.add_argument('--series', action='store_true',
-                   help='add the synthetic scale series (1e4 .. 4e6 points and voxels)')
+                   help='add the synthetic scale series (1e4 .. 1e7 voxels; 1e7 is a city '
+                   'district, 1000 x 1000 x 10)')
     b.add_argument('--plot', metavar='OUT.png',
                    help='plot the series log-log to OUT.png and OUT.svg (implies --series)')
     b.add_argument('--paper-grid', action='store_true',

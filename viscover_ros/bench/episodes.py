@@ -2,8 +2,9 @@
 
 import time
 
-from viscover_ros.bench.config import (Figure, median_time, PAPER_GRID_REPETITIONS, PAPER_GRID_ROBOTS,
-                                       PAPER_GRID_STRATEGIES, TARGET_PAPER_GRID_S)
+from viscover_ros.bench.config import (Figure, median_time, PAPER_GRID_REPETITIONS,
+                                       PAPER_GRID_ROBOTS, PAPER_GRID_STRATEGIES,
+                                       TARGET_PAPER_GRID_S)
 
 
 def bench_episode(scene, params, cfg):

@@ -10,8 +10,9 @@ import time
 
 import numpy as np
 
-from viscover_ros.bench.config import (AGREEMENT_TOL, Figure, TARGET_INTEGRATION, TARGET_LOCAL_SPEEDUP,
-                                       TARGET_MAP_MS_1E6, TARGET_MAP_MS_TRAFALGAR)
+from viscover_ros.bench.config import (AGREEMENT_TOL, Figure, TARGET_INTEGRATION,
+                                       TARGET_LOCAL_SPEEDUP, TARGET_MAP_MS_1E6,
+                                       TARGET_MAP_MS_TRAFALGAR)
 from viscover_ros.bench.decisions import bench_decision
 from viscover_ros.bench.episodes import bench_episode, bench_paper_grid, episode_baseline_estimate
 from viscover_ros.bench.integration import bench_integration

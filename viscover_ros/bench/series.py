@@ -5,7 +5,8 @@ from pathlib import Path
 
 import numpy as np
 
-from viscover_ros.bench.config import Config, SYNTH_LAYERS, TARGET_MAP_MS_1E6, TARGET_MEMORY_MB
+from viscover_ros.bench.config import (Config, SYNTH_LAYERS, TARGET_MAP_MS_1E6, TARGET_MAP_MS_1E7,
+                                       TARGET_MEMORY_MB, TARGET_MEMORY_MB_1E7)
 from viscover_ros.bench.decisions import bench_decision
 from viscover_ros.bench.integration import bench_integration
 from viscover_ros.bench.memory import memory_probe
@@ -53,6 +54,11 @@ def bench_series(params, cfg, base, log):
         mem = {m: memory_probe(m, n_points, n_voxels, scfg.observations, cfg.seed,
                                layers)['peak_mb'] for m in ('fast', 'plain')}
         row.update(memory_fast_mb=mem['fast'], memory_baseline_mb=mem['plain'])
+        if row['voxels'] >= 9_000_000:  # the city district of issue 9
+            row['targets'] = {f'map <= {TARGET_MAP_MS_1E7:.0f} ms':
+                              row['map_fast_ms'] <= TARGET_MAP_MS_1E7,
+                              f'memory <= {TARGET_MEMORY_MB_1E7:.0f} MB':
+                              mem['fast'] <= TARGET_MEMORY_MB_1E7}
         rows.append(row)
         log(f'[series {n_points:.0e} pts, {row["voxels"]:.1e} vox] integration '
             f'{row["integration_fast_pts_per_s"] / 1e6:.1f} Mpts/s (baseline '
@@ -60,7 +66,9 @@ def bench_series(params, cfg, base, log):
             f'{row["local_fast_ms"]:.1f} ms (baseline {row["local_baseline_ms"]:.0f}), map '
             f'{row["map_fast_ms"]:.1f} ms (field recomputed {row["map_full_ms"]:.0f} ms, first '
             f'{row["map_cold_ms"]:.0f} ms; baseline {row["map_baseline_ms"] / 1e3:.0f} s), '
-            f'memory {mem["fast"]:.0f} MB (baseline {mem["plain"]:.0f})')
+            f'memory {mem["fast"]:.0f} MB (baseline {mem["plain"]:.0f})'
+            + (''.join(f'; {k}: {"met" if v else "NOT met"}' for k, v in row['targets'].items())
+               if 'targets' in row else ''))
     return rows
 
 
