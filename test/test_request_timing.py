@@ -1,0 +1,85 @@
+"""The controller's account of where a next_goal's time goes (nodes/request_timing.py).
+
+A fake steady clock plays timelines: a request that waits for its robot's observation, which
+arrives, is fused, then wakes the request; one that needs no wait; one whose wait times out.
+The phases must add up to the request's own time and be attributed to the right stage.
+"""
+
+import pytest
+
+from viscover_ros.nodes import request_timing as T
+
+
+@pytest.fixture
+def clock(monkeypatch):
+    now = {'t': 100.0}
+    monkeypatch.setattr(T.time, 'monotonic', lambda: now['t'])
+    monkeypatch.setattr(T.time, 'time', lambda: 1e9 + now['t'])
+    return now
+
+
+def row_of(timer):
+    return dict(zip(T.TIMING_HEADER, timer.rows[-1]))
+
+
+def test_a_request_that_waits_for_its_observation(clock):
+    timer = T.RequestTimer()
+    phases = timer.request(3)  # t = 100: the request arrives, its view is not fused yet
+    clock['t'] = 100.5
+    timer.observation(3, 100.5, 100.52)  # the view arrives at 100.5, fused by 100.52
+    timer.observation(4, 100.52, 100.6)  # another robot's view does not count
+    clock['t'] = 100.53
+    phases.ready(waited=True)
+    clock['t'] = 100.54
+    phases.locked()
+    clock['t'] = 100.55
+    phases.decided()
+    clock['t'] = 100.56
+    phases.done(True)
+    r = row_of(timer)
+    assert r['robot'] == 3 and r['received_wall_s'] == pytest.approx(1e9 + 100.0)
+    assert r['wait_arrival_s'] == pytest.approx(0.5)
+    assert r['fusion_s'] == pytest.approx(0.02)
+    assert r['wake_s'] == pytest.approx(0.01)
+    assert r['lock_s'] == pytest.approx(0.01)
+    assert r['decision_s'] == pytest.approx(0.01)
+    assert r['server_s'] == pytest.approx(0.56)
+    assert (r['waited'], r['success']) == (1, 1)
+
+
+def test_a_fusion_under_way_when_the_request_arrives_counts_from_its_arrival(clock):
+    timer = T.RequestTimer()
+    timer.observation(1, 99.9, 99.95)  # an older view, before the request
+    phases = timer.request(1)
+    clock['t'] = 100.2
+    timer.observation(1, 99.98, 100.2)  # its fusion started before the request arrived
+    phases.ready(waited=True)
+    phases.locked()
+    phases.decided()
+    phases.done(False)
+    r = row_of(timer)
+    assert r['wait_arrival_s'] == 0.0
+    assert r['fusion_s'] == pytest.approx(0.2)
+    assert r['success'] == 0
+
+
+def test_no_wait_and_a_timed_out_wait(clock):
+    timer = T.RequestTimer()
+    timer.observation(2, 99.0, 99.1)
+    phases = timer.request(2)
+    phases.ready(waited=False)  # its view was fused before it came
+    clock['t'] = 100.004
+    phases.locked()
+    phases.decided()
+    phases.done(True)
+    r = row_of(timer)
+    assert r['wait_arrival_s'] == r['fusion_s'] == 0.0 and r['waited'] == 0
+    assert r['lock_s'] == pytest.approx(0.004)
+    phases = timer.request(2)
+    clock['t'] = 103.004  # observation_wait ran out: nothing was fused for it
+    phases.ready(waited=True)
+    phases.done(True)
+    r = row_of(timer)
+    assert r['wait_arrival_s'] == pytest.approx(3.0) and r['fusion_s'] == 0.0
+    assert r['server_s'] == pytest.approx(3.0)
+    assert len(timer.rows) == 2
