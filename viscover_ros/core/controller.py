@@ -87,7 +87,7 @@ class CoverageController:
         self.reservations = {}
         self.positions = {}  # robot -> its cell when last heard of (coordinated_plus)
         self.rngs = {r: generator(params['seed'], STREAM_RANDOM, r) for r in self.robot_ids}
-        self._field_basis = None  # (team version, reservations) of the planner's whole-map field
+        self._field_basis = None  # (map, version, reservations) of the planner's whole-map field
         self.occluder = None
         if params['occlusion']:
             self.occluder = Occluder(self.grid, scene.point_voxels(),
@@ -135,14 +135,14 @@ class CoverageController:
 
     def _planning_gain(self, robot, now):
         """Return (gain (V,) float64, basis): the gain for ``robot`` and what it derives from
-        (the team map's version and the reservations discounted; None when not the team's)."""
+        (the team map, its version and the reservations discounted; None when not the team's)."""
         if self.strategy == 'uncoordinated':
             return self.own[robot].gain(self.lim_cov), None
         gain = self.team.gain(self.lim_cov)
         if self.strategy != 'coordinated_plus':
-            return gain, (self.team.version, ())
+            return gain, (self.team, self.team.version, ())
         others = self._reserved_for(robot, now)
-        basis = (self.team.version, others)
+        basis = (self.team, self.team.version, others)
         if not others:
             return gain, basis
         ids, k = np.unique(np.concatenate([res.voxels for res in others]), return_counts=True)
@@ -158,13 +158,13 @@ class CoverageController:
         """Return the voxel ids where the gain of ``basis`` may differ from the gain of the
         planner's whole-map field, or None when that is not known."""
         old = self._field_basis
-        if old is None or basis is None:
+        if old is None or basis is None or old[0] is not basis[0]:
             return None
-        fused = self.team.changed_since(old[0])
+        fused = basis[0].changed_since(old[1])
         if fused is None:
             return None
-        was = {id(res): res for res in old[1]}
-        now = {id(res): res for res in basis[1]}
+        was = {id(res): res for res in old[2]}
+        now = {id(res): res for res in basis[2]}
         moved = [res.voxels for key, res in was.items() if key not in now]
         moved += [res.voxels for key, res in now.items() if key not in was]
         return np.concatenate([fused] + moved) if moved else fused
