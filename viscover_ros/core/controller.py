@@ -48,11 +48,13 @@ class GoalRequest:
 
 @dataclass(eq=False)
 class Reservation:
-    """A goal handed to a robot: its cell, the voxels in view from it, and when it was given."""
+    """A goal handed to a robot: its cell, the voxels in view from it, and when it was given;
+    cost: the relative cost of a reward-field change over its view, once estimated."""
 
     cell: tuple
     voxels: np.ndarray
     stamp: float
+    cost: float | None = None
 
 
 @dataclass
@@ -188,8 +190,9 @@ class CoverageController:
         if self.strategy == 'coordinated':
             return now < local * remaining
         own = self.reservations.get(robot)
-        later = local if own is None else min(local, CHANGED_VIEWS
-                                              * fields.change_cost(own.voxels))
+        if own is not None and own.cost is None:
+            own.cost = fields.change_cost(own.voxels)
+        later = local if own is None else min(local, CHANGED_VIEWS * own.cost)
         return now + (remaining - 1) * later < remaining * local
 
     def next_goal(self, robot, pose, now=0.0):
