@@ -49,21 +49,26 @@ PHASE_NAMES = {'transport_s': 'transport + executor queue', 'wait_arrival_s':
 # py-spy frames that say what a sample was doing, checked in order on each stack (innermost
 # match of the first bucket that matches wins); the rest is the executor or other Python
 PROFILE_BUCKETS = (
-    ('decision: reward fields (FFT)', ('fields (viscover_ros/core/reward.py',)),
+    ('decision: whole-map field or windows', ('_whole_map_pays (',)),
+    ('decision: reward fields (FFT)', ('fields (viscover_ros/core/reward.py',
+                                       'viscover_ros/core/fields.py')),
     ('decision: gain and reservations', ('gain_for (viscover_ros/core/controller.py',
-                                         'voxels_in_view (',)),
+                                         '_planning_gain (viscover_ros/core/controller.py',
+                                         'voxels_in_view (')),
     ('decision: candidates, costs, argmax', ('decide (viscover_ros/core/planner.py',
                                              'next_goal (viscover_ros/core/controller.py')),
     ('fusion: descriptor and map (core)', ('observe (viscover_ros/core/controller.py',)),
+    ('checkpoint', ('_save_checkpoint (',)),
     ('observation: conversion and checks', ('_fuse (viscover_ros/nodes/coverage_controller',
                                             'observation_callback (')),
-    ('stats, files, checkpoint', ('stats_callback (', '_write_run (', '_save_checkpoint (')),
+    ('stats and run files', ('stats_callback (', '_write_run (')),
     ('next_goal callback (other)', ('next_goal_callback (',)),
     ('liveness, graph queries', ('liveness_callback (',)),
     ('simulator: motion and publishing', ('diffdrive_sim.py',)),
     ('explorer loop', ('explorer.py',)),
     ('camera: visibility', ('camera_sim.py',)),
-    ('rclpy executor (waiting set, dispatch, tasks)', ('rclpy/executors.py',)),
+    ('rclpy executor (waiting set, dispatch, tasks)', ('rclpy/executors.py',
+                                                       '_worker (concurrent/futures/thread.py')),
 )
 
 
@@ -228,7 +233,7 @@ def summarise_profile(path):
         stack, _, n = line.rpartition(' ')
         if not n.isdigit():
             continue
-        bucket = 'other Python'
+        bucket = 'other Python' if stack.strip() else 'threads with no Python frame (native)'
         for name, needles in PROFILE_BUCKETS:
             if any(x in stack for x in needles):
                 bucket = name
