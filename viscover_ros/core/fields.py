@@ -45,6 +45,7 @@ class RewardFields:
         self._field = None  # (8, nx, ny) float64
         self._updates = 0
         self._scratch = None  # (V,) float64 zeros, for sparse gain changes
+        self._least = None  # cost of the smallest update (least_update_cost)
         self.stats = {'window': 0, 'crop': 0, 'whole': 0, 'update': 0}
 
     def __call__(self, gain, window):
@@ -87,7 +88,19 @@ class RewardFields:
         (flat voxel ids), or inf when there is no field to update or the change is unknown."""
         if self._field is None or changed is None:
             return float('inf')
+        if self.least_update_cost() >= UPDATE_SHARE * self.whole_cost():
+            return float('inf')  # even one column's change would not pay: skip the clusters
         return self.change_cost(changed)
+
+    def least_update_cost(self):
+        """Return the relative cost of the smallest update (one column changed)."""
+        if self._least is None:
+            r = self.engine.stencils.radius
+            nx, ny = self.whole[2:]
+            i, j = nx // 2, ny // 2
+            w0, w1, v0, v1 = max(i - r, 0), min(i + 1 + r, nx), max(j - r, 0), min(j + 1 + r, ny)
+            self._least = self.engine.cost((w0, v0, w1 - w0, v1 - v0), (i, i + 1, j, j + 1))
+        return self._least
 
     def change_cost(self, changed):
         """Return the relative cost of the fields of a gain change at ``changed`` voxel ids."""
@@ -106,7 +119,7 @@ class RewardFields:
         if self.holds(gain):
             return self._field
         gain = np.asarray(gain, dtype=np.float64)
-        if (changed is not None and self._field is not None and self._updates < FULL_EVERY
+        if (changed is not None and self._updates < FULL_EVERY
                 and self.update_cost(changed) < UPDATE_SHARE * self.whole_cost()):
             self._update(gain, np.asarray(changed, dtype=np.int64))
         else:
