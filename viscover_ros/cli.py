@@ -186,9 +186,17 @@ def _run_figure(scene_dir, run_dir, metrics):
 
 
 def cmd_bench(args):
-    from viscover_ros.bench import cmd_bench as run_bench
+    from viscover_ros import bench
 
-    return run_bench(args)
+    cfg = bench.Config.quick() if args.quick else bench.Config()
+    if args.repeat is not None:
+        if args.repeat < 1:
+            raise ViscoverError('--repeat must be at least 1')
+        cfg.repeat = args.repeat
+    specs = args.scene or bench.default_scenes(args.quick)
+    doc = bench.run(specs, effective_params(args), cfg, args.json,
+                    args.series or bool(args.plot), args.plot, args.paper_grid)
+    return 0 if doc['all_agree'] else 1
 
 
 def cmd_bag(args):
@@ -332,7 +340,8 @@ def build_parser():
                    help='a short configuration for CI (piazza, small samples, a 1e5 memory '
                    'scene)')
     b.add_argument('--series', action='store_true',
-                   help='add the synthetic scale series (1e4 .. 4e6 points and voxels)')
+                   help='add the synthetic scale series (1e4 .. 1e7 voxels; 1e7 is a city '
+                   'district, 1000 x 1000 x 10)')
     b.add_argument('--plot', metavar='OUT.png',
                    help='plot the series log-log to OUT.png and OUT.svg (implies --series)')
     b.add_argument('--paper-grid', action='store_true',
