@@ -566,7 +566,8 @@ CASE_IDS = _ids()
 def guards(monkeypatch):
     """Fail loudly (instead of starting a graph, a benchmark or a sweep) if a refused value
     got through."""
-    from viscover_ros import bench, launcher
+    from viscover_ros import launcher
+    from viscover_ros.bench import report
     from viscover_ros.experiments import runner
 
     def stop(what):
@@ -575,7 +576,7 @@ def guards(monkeypatch):
         return fail
 
     monkeypatch.setattr(launcher.Launcher, 'start', stop('the ROS graph'))
-    monkeypatch.setattr(bench, 'load_baseline', stop('the benchmark'))
+    monkeypatch.setattr(report, 'load_baseline', stop('the benchmark'))
     monkeypatch.setattr(runner, '_pool_results', stop('the sweep'))
 
 

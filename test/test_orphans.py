@@ -134,7 +134,7 @@ def test_a_killed_sweep_leaves_no_worker_forkserver_or_tracker(tmp_path):
 def test_a_killed_benchmark_leaves_no_probe(tmp_path):
     proc = _popen([sys.executable, '-m', 'viscover_ros.cli', 'bench', '--quick', '--scene',
                    str(PIAZZA)], tmp_path)
-    kill_and_check(proc, lambda t: any('--probe' in _cmdline(p) for p in t), timeout=300)
+    kill_and_check(proc, lambda t: any('bench.probe' in _cmdline(p) for p in t), timeout=300)
     scratch = [p for p in Path(os.environ.get('TMPDIR', '/tmp')).iterdir()
                if p.name.startswith(f'.viscover-bench.{proc.pid}-')]
     # the killed benchmark's scratch folder is the next one's to remove (core.atomic)

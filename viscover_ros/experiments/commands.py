@@ -56,7 +56,7 @@ def plot(folders, report=None, echo=print, force=False):
     from viscover_ros.core import outputs
     from viscover_ros.experiments.plots import write_figures
     from viscover_ros.experiments.report import write_report
-    from viscover_ros.experiments.runner import load_plan
+    from viscover_ros.experiments.plan import load_plan
     from viscover_ros.experiments.summary import write_summary
 
     folders = [Path(f) for f in folders]

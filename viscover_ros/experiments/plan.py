@@ -33,6 +33,7 @@ import re
 from viscover_ros.core import params as P, yamlio
 from viscover_ros.core.errors import ConfigError, ViscoverError
 
+PLAN_FILE = 'experiment.json'  # a results folder's plan: what the sweep runs (runner.prepare)
 NAME_RE = re.compile(r'^[A-Za-z0-9][A-Za-z0-9_.-]*$')
 TOP_KEYS = {'name', 'description', 'scenes', 'robots', 'seeds', 'strategies', 'params',
             'scene_build', 'sweep', 'keep_runs', 'ros'}
@@ -350,3 +351,24 @@ def _strategy(path, i, s):
     return StrategySpec(name, strategy, _check_overrides(path, f'strategy {name}: params',
                                                          s.get('params')),
                         str(s.get('note') or '').strip())
+
+
+PLAN_KEYS = ('name', 'file', 'scenes', 'robots', 'seeds', 'strategies', 'variants', 'sweep',
+             'params', 'keys')
+
+
+def load_plan(out):
+    """Return the experiment.json document of a results folder (checked: one line if not)."""
+    path = Path(out) / PLAN_FILE
+    if not path.is_file():
+        raise ViscoverError(f'{out}: not a results folder (no {PLAN_FILE}; run `viscover '
+                            f'experiment FILE --out {out}` first)')
+    try:
+        doc = json.loads(path.read_bytes())
+    except (OSError, ValueError) as exc:
+        raise ViscoverError(f'{path}: not a plan viscover wrote ({" ".join(str(exc).split())})'
+                            ) from None
+    missing = [k for k in PLAN_KEYS if not isinstance(doc, dict) or k not in doc]
+    if missing:
+        raise ViscoverError(f'{path}: not a plan viscover wrote (no {missing[0]!r})')
+    return doc

@@ -29,10 +29,9 @@ from viscover_ros import procs
 from viscover_ros.core import atomic, outputs
 from viscover_ros.core.errors import ViscoverError
 from viscover_ros.experiments import results as R
-from viscover_ros.experiments.plan import code_digest, load_experiment
+from viscover_ros.experiments.plan import code_digest, load_experiment, PLAN_FILE
 from viscover_ros.experiments.scenes import prepare_scenes
 
-PLAN_FILE = 'experiment.json'
 SWEEPS_FILE = 'sweeps.jsonl'
 RUNS_DIR = 'runs'
 ENGINE_HEADLESS = 'headless'
@@ -179,27 +178,6 @@ def _plan_doc(exp, scenes, runs, code):
         'params': exp.params, 'scene_build': exp.scene_build, 'ros': exp.ros,
         'keys': [list(r.key) for r in runs],
     }
-
-
-PLAN_KEYS = ('name', 'file', 'scenes', 'robots', 'seeds', 'strategies', 'variants', 'sweep',
-             'params', 'keys')
-
-
-def load_plan(out):
-    """Return the experiment.json document of a results folder (checked: one line if not)."""
-    path = Path(out) / PLAN_FILE
-    if not path.is_file():
-        raise ViscoverError(f'{out}: not a results folder (no {PLAN_FILE}; run `viscover '
-                            f'experiment FILE --out {out}` first)')
-    try:
-        doc = json.loads(path.read_bytes())
-    except (OSError, ValueError) as exc:
-        raise ViscoverError(f'{path}: not a plan viscover wrote ({" ".join(str(exc).split())})'
-                            ) from None
-    missing = [k for k in PLAN_KEYS if not isinstance(doc, dict) or k not in doc]
-    if missing:
-        raise ViscoverError(f'{path}: not a plan viscover wrote (no {missing[0]!r})')
-    return doc
 
 
 def prepare(experiment_file, out, log=print, force=False):
