@@ -60,14 +60,26 @@ def replay(scene, params, poses):
 
     This is SPEC.md's check of observations.csv: visibility and eq. 8-9 from the poses alone.
     """
+    cmap = CoverageMap(scene.grid.n_voxels)
+    for _ in replay_steps(scene, params, poses, cmap):
+        pass
+    return cmap
+
+
+def replay_steps(scene, params, poses, cmap):
+    """Fuse the observations at poses (K, 3) (x, y, yaw) into ``cmap`` one at a time.
+
+    Yield each core.descriptor.Observation right after it was fused, so that a caller can read
+    the map after every step (the viewer's timeline does).
+    """
     camera = Camera.from_params(params)
     occluder = None
     if params['occlusion']:
         occluder = Occluder(scene.grid, scene.point_voxels(), int(params['occlusion_min_points']))
     vis = PointVisibility(scene.points, camera, occluder)
-    cmap = CoverageMap(scene.grid.n_voxels)
     for pose in np.asarray(poses, dtype=np.float64).reshape(-1, 3):
         idx = vis.visible(pose)
-        cmap.fuse(describe(camera.centre(pose), camera.axis(pose[2]), scene.points[idx],
-                           scene.grid, camera, occluder))
-    return cmap
+        obs = describe(camera.centre(pose), camera.axis(pose[2]), scene.points[idx],
+                       scene.grid, camera, occluder)
+        cmap.fuse(obs)
+        yield obs
