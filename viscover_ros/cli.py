@@ -147,6 +147,7 @@ def cmd_run(args):
 def cmd_launch(args):
     from viscover_ros.launcher import Launcher
     from viscover_ros.runio import summary_lines
+    from viscover_ros.status import status_from_stats, StatusLine
 
     params = effective_params(args, {'robots': args.robots, 'strategy': args.strategy,
                                      'seed': args.seed, 'scene': args.scene,
@@ -155,11 +156,18 @@ def cmd_launch(args):
     run_dir = Path(args.record or args.out or
                    f'runs/launch_{params["strategy"]}_{params["robots"]}_{params["seed"]}')
     domain = args.domain_id if args.domain_id is not None else 1 + os.getpid() % 100
+    status = StatusLine(sys.stdout)
     launcher = Launcher(folder, params, run_dir, domain, record=bool(args.record),
                         duration=args.duration, startup_timeout=args.startup_timeout,
                         robots_per_process=args.robots_per_process,
-                        respawn=not args.no_respawn)
-    result = launcher.run()
+                        respawn=not args.no_respawn, echo=status.echo,
+                        progress=lambda stats, elapsed: status.update(status_from_stats(
+                            stats, params['robots'], params['max_travel'], elapsed)),
+                        foxglove_port=args.foxglove)
+    try:
+        result = launcher.run()
+    finally:
+        status.close()
     if result.metrics:
         for line in summary_lines(result.metrics):
             print(line)
@@ -183,6 +191,30 @@ def _run_figure(scene_dir, run_dir, metrics):
     except ImportError:
         return None
     return run_figure(scene_dir, run_dir, metrics)
+
+
+def cmd_view(args):
+    from viscover_ros.view.page import build_page, write_page
+
+    runs = [Path(r) for r in args.runs]
+    if len(runs) > 2:
+        raise ViscoverError(f'viscover view: one run folder, or two to compare (got {len(runs)})')
+    out = Path(args.out) if args.out else runs[0] / (
+        'view.html' if len(runs) == 1 else f'view_vs_{runs[1].resolve().name}.html')
+    t = time.perf_counter()
+    page, payloads = build_page(runs, args.scene)
+    write_page(page, out)
+    for run in payloads:
+        tl, sc = run['timeline'], run['scene']
+        print(f'{run["label"]}: {tl["steps"]} views, {tl["voxels"]} voxels ever full'
+              + (f' (merged {tl["level"]}^3)' if tl['level'] > 1 else '')
+              + f', {sc["points_shown"]} of {sc["points_total"]} points, trajectories from '
+              f'{run["trajectory_source"]}')
+        for note in run['notes']:
+            print(f'note: {note}')
+    print(f'wrote {out} ({len(page.encode()) / 1e6:.1f} MB, {time.perf_counter() - t:.1f} s): '
+          f'open it in a browser (it needs no network)')
+    return 0
 
 
 def cmd_bench(args):
@@ -312,8 +344,27 @@ def build_parser():
                     'component container does (default 1: one process per node)')
     la.add_argument('--no-respawn', action='store_true',
                     help='do not restart the controller when it dies')
+    la.add_argument('--foxglove', nargs='?', type=int, const=8765, metavar='PORT',
+                    help='serve the live topics to the Foxglove app at ws://localhost:PORT '
+                    '(default port 8765; binds 127.0.0.1 unless --set foxglove_host=...); '
+                    'layout: config/foxglove-layout.json')
     _add_param_options(la)
     la.set_defaults(func=cmd_launch)
+
+    v = sub.add_parser('view', help='write a self-contained 3D page of a run (or compare two)',
+                       description='Write one HTML page (every script and datum inline: it '
+                       'works offline and from file://) of a run folder of viscover run or '
+                       'viscover launch: the scene in 3D, the voxels coloured by coverage, the '
+                       "robots' trajectories and views, a replay of the observations in fusion "
+                       'order, the coverage curve and the metrics. Two run folders are shown '
+                       'side by side on a shared distance axis.')
+    v.add_argument('runs', nargs='+', metavar='RUN', help='run folder (metrics.json, '
+                   'observations.csv); a second one to compare')
+    v.add_argument('--out', metavar='FILE', help='page to write (default RUN/view.html); an '
+                   'existing file is replaced only if viscover view wrote it')
+    v.add_argument('--scene', help="scene bundle folder or name (default: the run's, as "
+                   'metrics.json names it)')
+    v.set_defaults(func=cmd_view)
 
     b = sub.add_parser('bench', help='measure the fast path beside a plain baseline',
                        description='Benchmark observation integration, next-goal decisions '

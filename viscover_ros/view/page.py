@@ -1,0 +1,498 @@
+"""Build the self-contained HTML page of one run, or of two runs side by side.
+
+What a page holds, per run (see assets/viewer.js for how it is drawn):
+- the scene points, at most ``max_points`` of them (a seeded uniform subsample: the eye sees
+  density, not individual points), quantised to uint16 over their bounding box (< 2 mm on a
+  100 m scene);
+- the occupancy grid (where robots can drive) as one byte per cell;
+- the timeline of core.timeline: the voxels ever full with the step at which each appears, the
+  changes of their coverage psi, and per step |F u E|, |F|, mean psi and the team distance;
+- every observation's pose and robot (the camera frustums), each robot's trajectory with, per
+  vertex, the step by which it was driven: trajectory.csv (headless runs), the ground truth of the
+  bag (ROS runs recorded with --record), or straight lines between the views (neither);
+- metrics.json as it is (every key, so metrics added later show up too).
+
+The arrays are packed into one blob (gzip, base64) that the page inflates with the browser's
+DecompressionStream; three.js and the viewer are inlined the same way and loaded as ES modules
+from blob: URLs through an import map, so the page works from file:// with no network, and its
+Content-Security-Policy forbids any request.
+"""
+
+import base64
+import csv
+from dataclasses import dataclass
+import gzip
+import html
+import json
+import math
+from pathlib import Path
+import re
+
+import numpy as np
+
+from viscover_ros.core import atomic, params as P
+from viscover_ros.core.errors import ViscoverError
+from viscover_ros.core.scene import Scene
+from viscover_ros.core.timeline import build_timeline, MAX_CHANGES, MAX_VOXELS
+from viscover_ros.resources import resolve_scene
+
+HERE = Path(__file__).resolve().parent
+VENDOR = HERE / 'vendor' / 'three'
+ASSETS = HERE / 'assets'
+GENERATOR = 'viscover view'  # the page's <meta name="generator">: marks pages viscover wrote
+MAX_POINTS = 200_000  # scene points drawn at most
+MAX_TRAJECTORY_GAP = 0.05  # [m] ground-truth samples closer than this to the last kept are dropped
+MAX_TURN_GAP = 0.1  # [rad] ... unless the robot turned more than this
+MODULES = {  # import-map name -> file; three.module.js imports its core by a relative name
+    'three/core': VENDOR / 'three.core.js',
+    'three': VENDOR / 'three.module.js',
+    'three/addons/controls/OrbitControls.js': VENDOR / 'OrbitControls.js',
+    'viscover/viewer': ASSETS / 'viewer.js',
+}
+CORE_IMPORT = "from './three.core.js'"  # rewritten to the import-map name 'three/core'
+
+
+class ViewError(ViscoverError):
+    """A run folder cannot be shown (missing or unreadable files, no scene)."""
+
+
+# ------------------------------------------------------------------------------- reading
+
+def read_metrics(folder):
+    """Return metrics.json of a run folder as a dict (ViewError naming the file if bad)."""
+    path = Path(folder) / 'metrics.json'
+    if not Path(folder).is_dir():
+        raise ViewError(f'{folder}: no such run folder')
+    try:
+        doc = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ViewError(f'{path}: missing (not a run folder?)') from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ViewError(f'{path}: not valid JSON ({exc})') from None
+    if not isinstance(doc, dict) or not isinstance(doc.get('params'), dict):
+        raise ViewError(f'{path}: expected a metrics document with "params"')
+    return doc
+
+
+def read_observations(folder, robots):
+    """Return (rows (K, 6) float64: robot, step, x, y, yaw, distance_m) of observations.csv."""
+    from viscover_ros.runio import OBSERVATIONS_HEADER
+
+    path = Path(folder) / 'observations.csv'
+    try:
+        with open(path, newline='') as f:
+            reader = csv.reader(f)
+            header = next(reader, None)
+            if header is None or tuple(header) != OBSERVATIONS_HEADER:
+                raise ViewError(f'{path}: expected the header {",".join(OBSERVATIONS_HEADER)}')
+            rows = []
+            for line, row in enumerate(reader, start=2):
+                try:
+                    values = [float(v) for v in row]
+                except ValueError:
+                    values = []
+                if len(values) != 6 or not all(map(math.isfinite, values)) \
+                        or not 0 <= values[0] < robots:
+                    raise ViewError(f'{path}, line {line}: expected robot,step,x,y,yaw,'
+                                    f'distance_m with finite numbers and a robot below {robots}')
+                rows.append(values)
+    except FileNotFoundError:
+        raise ViewError(f'{path}: missing (not a run folder?)') from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ViewError(f'{path}: cannot read ({exc})') from None
+    return np.asarray(rows, dtype=np.float64).reshape(-1, 6)
+
+
+def find_scene(folder, metrics, scene=None):
+    """Return the scene bundle folder of a run: ``scene`` if given, else the one metrics.json
+    names (as written, then beside the run folder, then under maps/)."""
+    if scene is not None:
+        return resolve_scene(scene)
+    names = [n for n in (metrics.get('scene'), metrics['params'].get('scene')) if n]
+    tried = []
+    for name in names:
+        candidates = [Path(name), Path(folder).resolve().parent / name]
+        for c in candidates:
+            if (c / 'scene.yaml').is_file():
+                return c
+        try:
+            return resolve_scene(name)
+        except ViscoverError:
+            tried.append(str(name))
+    raise ViewError(f'{Path(folder) / "metrics.json"}: its scene '
+                    f'{" or ".join(tried) or "(none named)"} is not found; give --scene')
+
+
+def effective_params(metrics):
+    """Return the run's parameters: the schema's defaults overridden by metrics.json's."""
+    return {**P.defaults(), **{k: v for k, v in metrics['params'].items() if k in P.BY_NAME}}
+
+
+def trajectories_from_csv(path, fusion_step):
+    """Return ({robot: (xy (T, 2) float64, step (T,) int64)}, source) from trajectory.csv.
+
+    A row (robot, step s) lies on the way to the robot's observation s, so it is shown once that
+    observation is fused: fusion_step[(robot, s)] (the last step when s was never observed).
+    """
+    out = {}
+    last = max(fusion_step.values(), default=0)
+    with open(path, newline='') as f:
+        for row in csv.DictReader(f):
+            r, s = int(row['robot']), int(row['step'])
+            out.setdefault(r, []).append((float(row['x']), float(row['y']),
+                                          fusion_step.get((r, s), last)))
+    return {r: (np.array([v[:2] for v in rows]), np.array([v[2] for v in rows], dtype=np.int64))
+            for r, rows in out.items()}
+
+
+def trajectories_from_bag(bag, robots, fusion_step):
+    """Return {robot: (xy (T, 2), step (T,))} from a bag's /robot_<i>/ground_truth.
+
+    A sample at time t is shown with the robot's first observation stamped at or after t (the
+    bag's /observations give the stamps). Samples closer than MAX_TRAJECTORY_GAP (and turned
+    less than MAX_TURN_GAP) to the last kept one are dropped. Raises ViewError if unreadable.
+    """
+    from rosbags.highlevel import AnyReader
+
+    try:
+        from viscover_ros.nodes.recorder import typestore
+        store = typestore()
+    except Exception as exc:  # noqa: BLE001 (no ROS message packages: fall back, say why)
+        raise ViewError(f'cannot read the bag ({exc})') from None
+    samples = {r: [] for r in range(robots)}
+    stamps = {r: [] for r in range(robots)}
+    try:
+        with AnyReader([Path(bag)], default_typestore=store) as reader:
+            want = {f'/robot_{r}/ground_truth': r for r in range(robots)}
+            conns = [c for c in reader.connections
+                     if c.topic in want or c.topic == '/observations']
+            for conn, _, raw in reader.messages(connections=conns):
+                msg = reader.deserialize(raw, conn.msgtype)
+                stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+                if conn.topic == '/observations':
+                    if msg.robot_id < robots:
+                        stamps[msg.robot_id].append((stamp, msg.step))
+                    continue
+                p, q = msg.pose.pose.position, msg.pose.pose.orientation
+                yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+                samples[want[conn.topic]].append((stamp, p.x, p.y, yaw))
+    except Exception as exc:  # noqa: BLE001 (rosbags raises many kinds on a damaged bag)
+        raise ViewError(f'{bag}: cannot read ({exc})') from None
+    last = max(fusion_step.values(), default=0)
+    out = {}
+    for r in range(robots):
+        rows = sorted(samples[r])
+        if not rows:
+            continue
+        obs = sorted(stamps[r])
+        obs_t = np.array([t for t, _ in obs], dtype=np.int64)
+        obs_k = np.array([fusion_step.get((r, s), last) for _, s in obs] + [last],
+                         dtype=np.int64)
+        kept = [rows[0]]
+        for row in rows[1:]:
+            d = math.hypot(row[1] - kept[-1][1], row[2] - kept[-1][2])
+            turn = abs(math.remainder(row[3] - kept[-1][3], 2 * math.pi))
+            if d > MAX_TRAJECTORY_GAP or turn > MAX_TURN_GAP:
+                kept.append(row)
+        if kept[-1] is not rows[-1]:
+            kept.append(rows[-1])
+        t = np.array([k[0] for k in kept], dtype=np.int64)
+        step = obs_k[np.searchsorted(obs_t, t, side='left')]
+        out[r] = (np.array([k[1:3] for k in kept]), np.maximum.accumulate(step))
+    return out
+
+
+def trajectories_from_views(obs, fusion_step):
+    """Return {robot: (xy (T, 2), step (T,))}: straight lines between the robot's views."""
+    out = {}
+    for k, row in enumerate(obs, start=1):
+        out.setdefault(int(row[0]), []).append((row[2], row[3], k))
+    return {r: (np.array([v[:2] for v in rows]), np.array([v[2] for v in rows], dtype=np.int64))
+            for r, rows in out.items()}
+
+
+# ------------------------------------------------------------------------------- packing
+
+class Blob:
+    """Numeric arrays packed one after the other (8-byte aligned), described for the page.
+
+    Multi-byte arrays can be stored byte-shuffled (all first bytes, then all second bytes, ...,
+    as blosc does): the high bytes of small integers are then long runs of zeros, which gzip
+    squeezes to nothing.
+    """
+
+    TYPES = {'u1': np.uint8, 'u2': np.uint16, 'u4': np.uint32, 'i1': np.int8,
+             'f4': np.float32}
+
+    def __init__(self):
+        self.parts = []
+        self.size = 0
+
+    def add(self, array, kind, shuffle=False):
+        """Append ``array`` as ``kind`` (u1, u2, u4, i1, f4; little endian); return its
+        descriptor {o: byte offset, n: length, t: kind, s: byte-shuffled}."""
+        src = np.asarray(array).ravel()
+        if kind.startswith('u') and src.size and (
+                src.min() < 0 or src.max() > np.iinfo(self.TYPES[kind]).max):
+            raise ValueError(f'array of {src.min()}..{src.max()} does not fit {kind}')
+        data = np.ascontiguousarray(src, dtype=np.dtype(self.TYPES[kind]).newbyteorder('<'))
+        raw = data.view(np.uint8).reshape(-1, data.itemsize)
+        raw = (raw.T if shuffle else raw).tobytes()
+        desc = {'o': self.size, 'n': int(data.size), 't': kind, 's': bool(shuffle)}
+        pad = (-len(raw)) % 8
+        self.parts.append(raw + b'\0' * pad)
+        self.size += len(raw) + pad
+        return desc
+
+    def packed(self):
+        """Return the gzip-compressed bytes (deterministic: no timestamp)."""
+        return gzip.compress(b''.join(self.parts), compresslevel=6, mtime=0)
+
+
+def _uint(values):
+    """Return the smallest unsigned kind that holds ``values`` (>= 0)."""
+    top = int(np.max(values)) if len(values) else 0
+    return 'u1' if top < 2**8 else 'u2' if top < 2**16 else 'u4'
+
+
+def group_deltas(values, starts):
+    """Return values (M,) as differences from the previous value, restarting (the value
+    itself) where ``starts`` (M,) bool is set: ascending runs become small numbers."""
+    values = np.asarray(values, dtype=np.int64)
+    out = values.copy()
+    out[1:] -= values[:-1]
+    out[np.asarray(starts, dtype=bool)] = values[np.asarray(starts, dtype=bool)]
+    return out
+
+
+def _lut():
+    """Return the coverage colour map as 256 x (r, g, b) bytes: the topics' own colours."""
+    from viscover_ros.convert import coverage_rgb
+
+    rgb = coverage_rgb(np.linspace(0.0, 1.0, 256))
+    return np.stack([(rgb >> 16) & 255, (rgb >> 8) & 255, rgb & 255], axis=1).ravel().tolist()
+
+
+def _json_safe(value):
+    """Return metrics values with non-finite floats as None (JSON has no NaN)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {str(k): _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    return value
+
+
+@dataclass
+class Run:
+    """A run folder as the page shows it.
+
+    obs: (K, 6) float64 rows of observations.csv; trajectories: {robot: (xy (T, 2), step (T,))};
+    timeline: core.timeline.Timeline of the replay on ``scene``.
+    """
+
+    label: str
+    metrics: dict
+    params: dict
+    robots: int
+    obs: np.ndarray
+    scene_dir: Path
+    scene: Scene
+    timeline: object
+    trajectories: dict
+    trajectory_source: str
+    notes: list
+
+
+def read_run(folder, scene_dir=None, max_voxels=MAX_VOXELS, max_changes=MAX_CHANGES):
+    """Read a run folder, replay its observations on its scene; return a Run."""
+    folder = Path(folder)
+    metrics = read_metrics(folder)
+    params = effective_params(metrics)
+    robots = int(metrics.get('robots') or params['robots'])
+    obs = read_observations(folder, robots)
+    scene_dir = find_scene(folder, metrics, scene_dir)
+    scene = Scene.load(scene_dir)
+    notes = []
+    timeline = build_timeline(scene, params, obs[:, 2:5], max_voxels, max_changes)
+    observed, full = int(timeline.observed[-1]), int(timeline.full[-1])
+    if (observed, full) != (metrics.get('voxels_observed'), metrics.get('voxels_full')):
+        notes.append(f'replaying observations.csv on {scene_dir} gives {observed} voxels '
+                     f'observed and {full} full, metrics.json says '
+                     f'{metrics.get("voxels_observed")} and {metrics.get("voxels_full")}: is '
+                     f'this the run\'s scene?')
+    fusion_step = {(int(r), int(s)): k for k, (r, s) in enumerate(obs[:, :2], start=1)}
+    source = 'straight lines between the views'
+    traj = None
+    if (folder / 'trajectory.csv').is_file():
+        traj, source = trajectories_from_csv(folder / 'trajectory.csv', fusion_step), \
+            'trajectory.csv'
+    elif (folder / 'bag' / 'metadata.yaml').is_file():
+        try:
+            traj = trajectories_from_bag(folder / 'bag', robots, fusion_step)
+            source = 'the bag\'s /robot_<i>/ground_truth'
+        except ViewError as exc:
+            notes.append(f'trajectories: {exc}; drawn as straight lines between the views')
+    if traj is None:
+        traj = trajectories_from_views(obs, fusion_step)
+    return Run(str(folder), metrics, params, robots, obs, Path(scene_dir), scene, timeline,
+               traj, source, notes)
+
+
+def pack_run(run, blob, max_points=MAX_POINTS):
+    """Pack a Run's arrays into ``blob``; return the run's JSON part (dict)."""
+    obs, timeline, scene, metrics, params = run.obs, run.timeline, run.scene, run.metrics, \
+        run.params
+    # team distance after each step: the sum of each robot's odometer at its latest view
+    latest = np.zeros(run.robots)
+    team = np.zeros(len(obs) + 1)
+    for k, row in enumerate(obs, start=1):
+        latest[int(row[0])] = row[5]
+        team[k] = latest.sum()
+    points = scene.points
+    if len(points) > max_points:
+        keep = np.sort(np.random.default_rng(0).choice(len(points), max_points, replace=False))
+        points = points[keep]
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    span = np.maximum(hi - lo, 1e-9)
+    quantised = np.rint((points - lo) / span * 65535.0)
+    occ = scene.occupancy
+    g = scene.grid
+    # the drawn voxels are sorted by first step, then id; the changes of a frame by slot: both
+    # are stored as differences within their runs (restarting at each new step / frame)
+    first = timeline.first
+    voxel_delta = group_deltas(timeline.voxel, np.r_[True, first[1:] != first[:-1]])
+    frame_start = np.zeros(len(timeline.change_slot), dtype=bool)
+    starts = timeline.change_offsets[:-1]
+    frame_start[starts[starts < len(frame_start)]] = True
+    slot_delta = group_deltas(timeline.change_slot, frame_start)
+    arrays = {
+        'points': blob.add(quantised, 'u2', shuffle=True),
+        'occupancy': blob.add(occ.cells, 'i1'),
+        'obs_pose': blob.add(obs[:, 2:5], 'f4', shuffle=True),
+        'obs_robot': blob.add(obs[:, 0], _uint(obs[:, 0])),
+        'obs_step': blob.add(obs[:, 1], _uint(obs[:, 1])),
+        'team_distance': blob.add(team, 'f4', shuffle=True),
+        'observed': blob.add(timeline.observed, 'u4', shuffle=True),
+        'full': blob.add(timeline.full, 'u4', shuffle=True),
+        'mean_coverage': blob.add(timeline.mean_coverage, 'f4', shuffle=True),
+        'voxel_delta': blob.add(voxel_delta, 'u4', shuffle=True),
+        'first': blob.add(first, _uint(first), shuffle=True),
+        'first_psi': blob.add(timeline.first_psi, 'u1'),
+        'frame_end': blob.add(timeline.frame_end, 'u4', shuffle=True),
+        'change_offsets': blob.add(timeline.change_offsets, 'u4', shuffle=True),
+        'change_slot_delta': blob.add(slot_delta, _uint(slot_delta), shuffle=True),
+        'change_psi': blob.add(timeline.change_psi, 'u1'),
+    }
+    trajectories = [{'robot': int(r), 'xy': blob.add(xy, 'f4', shuffle=True),
+                     'step': blob.add(step, 'u4', shuffle=True)}
+                    for r, (xy, step) in sorted(run.trajectories.items())]
+    return {
+        'label': run.label,
+        'kind': 'ros' if metrics.get('engine') == 'ros' else 'headless',
+        'metrics': _json_safe({k: v for k, v in metrics.items()
+                               if k not in ('per_robot', 'params')}),
+        'per_robot': _json_safe(metrics.get('per_robot') or []),
+        'params': _json_safe(metrics['params']),
+        'robots': run.robots,
+        'camera': {'fov_deg': params['fov_deg'], 'delta_min': params['delta_min'],
+                   'delta_max': params['delta_max'], 'height': params['camera_height']},
+        'lim_cov': params['lim_cov'],
+        'scene': {'folder': str(run.scene_dir), 'id': str(run.scene_dir.resolve()),
+                  'source': scene.source, 'points_total': int(len(scene.points)),
+                  'points_shown': int(len(points)), 'voxel_size': g.size,
+                  'origin': list(map(float, g.origin)), 'dims': list(map(int, g.dims)),
+                  'points_lo': lo.tolist(), 'points_span': span.tolist(),
+                  'occupancy': {'origin': list(map(float, occ.origin)),
+                                'resolution': float(occ.resolution),
+                                'shape': list(map(int, occ.cells.shape))}},
+        'timeline': {'steps': timeline.steps, 'level': timeline.level, 'size': timeline.size,
+                     'origin': timeline.origin.tolist(), 'dims': list(timeline.dims),
+                     'voxels': int(len(timeline.voxel)),
+                     'frames': int(len(timeline.frame_end)),
+                     'changes': int(len(timeline.change_slot))},
+        'trajectory_source': run.trajectory_source,
+        'notes': run.notes,
+        'arrays': arrays,
+        'trajectories': trajectories,
+    }
+
+
+# ----------------------------------------------------------------------------- the page
+
+def _b64gz(data):
+    return base64.b64encode(gzip.compress(data, compresslevel=9, mtime=0)).decode('ascii')
+
+
+def _script_json(obj):
+    """Return JSON that is safe inside a <script> element ('<', '>' and '&' escaped)."""
+    text = json.dumps(obj, separators=(',', ':'), allow_nan=False)
+    return text.replace('<', '\\u003c').replace('>', '\\u003e').replace('&', '\\u0026')
+
+
+def modules():
+    """Return {import-map name: JavaScript text} of three.js and the viewer."""
+    out = {}
+    for name, path in MODULES.items():
+        text = path.read_text(encoding='utf-8')
+        if name == 'three':
+            if CORE_IMPORT not in text:
+                raise ViewError(f'{path}: does not import {CORE_IMPORT} (a new three.js layout?)')
+            text = text.replace(CORE_IMPORT, "from 'three/core'")
+        out[name] = text
+    return out
+
+
+def build_page(folders, scene=None, max_points=MAX_POINTS, max_voxels=MAX_VOXELS,
+               max_changes=MAX_CHANGES):
+    """Return (html text, list of run payloads) of the page of one or two run folders.
+
+    scene: a scene bundle for every run (default: the one each metrics.json names).
+    """
+    return page_of([read_run(f, scene, max_voxels, max_changes) for f in folders], max_points)
+
+
+def page_of(runs, max_points=MAX_POINTS):
+    """Return (html text, list of run payloads) of the page of Runs."""
+    blob = Blob()
+    folders = [r.label for r in runs]
+    runs = [pack_run(r, blob, max_points) for r in runs]
+    version = json.loads((VENDOR / 'MANIFEST.json').read_text())['version']
+    data = {'version': 1, 'generator': GENERATOR, 'three': version, 'lut': _lut(),
+            'runs': runs}
+    payload = {'modules': {name: _b64gz(text.encode('utf-8'))
+                           for name, text in modules().items()},
+               'blob': base64.b64encode(blob.packed()).decode('ascii')}
+    title = ' vs '.join(Path(f).name or str(f) for f in folders)
+    fields = {'TITLE': html.escape(f'viscover: {title}'), 'GENERATOR': GENERATOR,
+              'CSS': (ASSETS / 'viewer.css').read_text(encoding='utf-8'),
+              'DATA': _script_json(data), 'PAYLOAD': _script_json(payload)}
+    template = (ASSETS / 'page.html').read_text(encoding='utf-8')
+    # one pass, so that a value holding '{{...}}' (a folder name, say) is left as it is
+    page = re.sub(r'\{\{([A-Z]+)\}\}', lambda m: fields[m.group(1)], template)
+    return page, runs
+
+
+def written_by_viscover(path):
+    """Return True when ``path`` is a page `viscover view` wrote (its generator mark)."""
+    try:
+        with open(path, 'rb') as f:
+            head = f.read(4096)
+    except OSError:
+        return False
+    return f'<meta name="generator" content="{GENERATOR}">'.encode() in head
+
+
+def write_page(text, out):
+    """Write the page to ``out`` atomically; refuse to replace a file viscover did not write."""
+    out = Path(out)
+    if out.is_dir():
+        raise ViewError(f'{out}: is a folder (give a file name, e.g. {out / "view.html"})')
+    if out.exists() and not written_by_viscover(out):
+        raise ViewError(f'{out}: exists and is not a page viscover view wrote; not replacing it '
+                        f'(choose another --out)')
+    if not out.parent.is_dir():
+        raise ViewError(f'{out.parent}: no such folder')
+    atomic.write_text(out, text)
+    return out
