@@ -11,10 +11,11 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/config', glob('config/*.yaml') + glob('config/*.json')),
         ('share/' + package_name + '/config/experiments', glob('config/experiments/*.yaml')),
         ('share/' + package_name + '/maps/piazza', glob('maps/piazza/*')),
     ],
+    package_data={package_name: ['view/assets/*', 'view/vendor/three/*']},
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='viscover developers',
@@ -29,6 +30,7 @@ setup(
             'diffdrive_sim = viscover_ros.nodes.diffdrive_sim:main',
             'explorer = viscover_ros.nodes.explorer:main',
             'recorder = viscover_ros.nodes.recorder:main',
+            'foxglove_bridge = viscover_ros.nodes.foxglove_bridge:main',
         ],
     },
 )

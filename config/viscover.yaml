@@ -64,6 +64,10 @@
   ros__parameters:
     bag_path: ''  # rosbag2 folder to write (must not exist); any
     record_topics: ''  # comma-separated topics to record (absolute names); any
+/**/foxglove_bridge:
+  ros__parameters:
+    foxglove_host: 127.0.0.1  # address the Foxglove WebSocket server binds (0.0.0.0: every interface); any
+    foxglove_port: 8765  # port of the Foxglove WebSocket server; [1, 65535]
 launcher:
   ros__parameters:
     start_area_radius: 10.0  # robots start at random free cells within this distance of the map origin [m]; (0, inf)

@@ -18,7 +18,7 @@ from ros_helpers import requires_ros, ROOT
 pytestmark = [pytest.mark.slow, requires_ros]
 
 NODES = ('coverage_controller', 'camera_sim', 'diffdrive_sim', 'explorer', 'recorder',
-         'viscover')
+         'foxglove_bridge', 'viscover')
 
 
 def test_colcon_build_installs_every_node(tmp_path):
@@ -47,6 +47,7 @@ def test_colcon_build_installs_every_node(tmp_path):
     share = ws / 'install' / 'viscover_ros' / 'share' / 'viscover_ros'
     assert (share / 'package.xml').exists()
     assert (share / 'config' / 'viscover.yaml').exists()
+    assert (share / 'config' / 'foxglove-layout.json').exists()
     assert (share / 'maps' / 'piazza' / 'points.npy').exists()
     index = ws / 'install' / 'viscover_ros' / 'share' / 'ament_index' / 'resource_index'
     assert (index / 'packages' / 'viscover_ros').exists()

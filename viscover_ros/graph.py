@@ -49,16 +49,17 @@ class GraphWatcher(Node):
         have_t = {name for name, _ in self.get_topic_names_and_types()}
         return [s for s in services if s not in have_s] + [t for t in topics if t not in have_t]
 
-    def recorder_missing(self, topics):
-        """Return the recorded topics on which the recorder's subscription is not visible."""
+    def recorder_missing(self, topics, node='recorder'):
+        """Return the recorded topics on which ``node``'s subscription is not visible."""
         return [t for t in topics if not any(
-            i.node_name == 'recorder' for i in self.get_subscriptions_info_by_topic(t))]
+            i.node_name == node for i in self.get_subscriptions_info_by_topic(t))]
 
-    def wait_recorder(self, topics, timeout, abort):
-        """Wait until the recorder subscribes to every topic; return those still missing."""
+    def wait_recorder(self, topics, timeout, abort, node='recorder'):
+        """Wait until ``node`` (the recorder, the Foxglove bridge) subscribes to every topic;
+        return those still missing."""
         deadline = time.monotonic() + timeout
         while True:
-            missing = self.recorder_missing(topics)
+            missing = self.recorder_missing(topics, node)
             if not missing or abort() or time.monotonic() > deadline:
                 return missing
             self.spin(0.1)

@@ -31,6 +31,7 @@ NODE_MODULES = {
     'diffdrive_sim': 'viscover_ros.nodes.diffdrive_sim',
     'explorer': 'viscover_ros.nodes.explorer',
     'recorder': 'viscover_ros.nodes.recorder',
+    'foxglove_bridge': 'viscover_ros.nodes.foxglove_bridge',
 }
 SIGINT_TIMEOUT = 10.0  # [s] before SIGTERM
 SIGTERM_TIMEOUT = 5.0  # [s] before SIGKILL
@@ -78,6 +79,18 @@ def recorded_topics(robots):
                    (f'{ns}/nav_status', 'viscover_interfaces/msg/NavStatus'),
                    (f'{ns}/explorer_state', 'std_msgs/msg/String')]
     return topics
+
+
+def check_port_free(host, port):
+    """Raise ViscoverError unless a TCP server could listen on host:port (--foxglove)."""
+    import socket
+
+    with socket.socket() as sock:
+        try:
+            sock.bind((host, int(port)))
+        except OSError as exc:
+            raise ViscoverError(f'--foxglove {port}: cannot listen on {host}:{port} '
+                                f'({exc.strerror or exc})') from None
 
 
 @dataclass
@@ -132,7 +145,7 @@ class Launcher:
 
     def __init__(self, scene_dir, params, run_dir, domain_id, record=False, duration=None,
                  startup_timeout=60.0, echo=print, robots_per_process=1, respawn=True,
-                 env=None):
+                 env=None, progress=None, foxglove_port=None):
         self.scene_dir = Path(scene_dir).resolve()
         self.params = dict(params)
         self.run_dir = Path(run_dir).resolve()
@@ -147,6 +160,8 @@ class Launcher:
         self.respawn = respawn
         self.env = ros_env(self.domain_id, env)
         self.bag = self.run_dir / 'bag' if record else None
+        self.progress = progress  # called as progress(latest CoverageStats or None, elapsed s)
+        self.foxglove_port = foxglove_port  # serve the topics to Foxglove on this port
 
     # ---------------------------------------------------------------- set-up
 
@@ -154,6 +169,8 @@ class Launcher:
         """Write the run's params files; return the list of Child (not started)."""
         if self.run_dir.exists() and any(self.run_dir.iterdir()):
             raise ViscoverError(f'{self.run_dir}: run folder exists and is not empty')
+        if self.foxglove_port is not None:
+            check_port_free(self.params['foxglove_host'], self.foxglove_port)
         self.run_dir.mkdir(parents=True, exist_ok=True)
         logs = self.run_dir / 'logs'
         logs.mkdir(exist_ok=True)
@@ -162,6 +179,8 @@ class Launcher:
                              self.params['seed'])
         values = {**self.params, 'scene': str(self.scene_dir), 'run_dir': str(self.run_dir),
                   'checkpoint': str(self.run_dir / 'checkpoint.npz')}
+        if self.foxglove_port is not None:
+            values['foxglove_port'] = int(self.foxglove_port)
         if self.record:
             values['bag_path'] = str(self.bag)
             values['record_topics'] = ','.join(f'{t}={ty}' for t, ty in
@@ -177,6 +196,9 @@ class Launcher:
                     Child('camera_sim', node('camera_sim'), logs / 'camera_sim.log')]
         if self.record:
             children.insert(0, Child('recorder', node('recorder'), logs / 'recorder.log'))
+        if self.foxglove_port is not None:
+            children.append(Child('foxglove_bridge', node('foxglove_bridge'),
+                                  logs / 'foxglove_bridge.log'))
         robot_args = {}
         for r in range(self.n):
             robot = self.run_dir / f'robot_{r}.yaml'
@@ -262,7 +284,7 @@ class Launcher:
                           f'({c.restarts} of {MAX_RESPAWNS})')
                 result.notes.append(f'{c.name} died (exit {c.returncode}) and was restarted')
                 self._spawn(c)
-            elif c.name == 'recorder' or c.robots:
+            elif c.name in ('recorder', 'foxglove_bridge') or c.robots:
                 if not c.failures:  # a lost robot or recorder: the run goes on without it
                     c.failures.append(c.returncode)
                     self.echo(f'{c.name} died (exit {c.returncode})'
@@ -305,6 +327,10 @@ class Launcher:
             if not missing and self.record:
                 missing = watcher.wait_recorder([t for t, _ in recorded_topics(self.n)],
                                                 self.startup_timeout, abort)
+            if not missing and self.foxglove_port is not None:
+                # the bridge subscribes once its server listens: then the app can connect
+                missing = watcher.wait_recorder([t for t, _ in recorded_topics(self.n)],
+                                                self.startup_timeout, abort, 'foxglove_bridge')
             if missing:
                 result.status = 1
                 result.message = ('graph not up after '
@@ -314,6 +340,9 @@ class Launcher:
                 self.start()
                 self.echo(f'graph up in {time.monotonic() - t0:.1f} s: controller, camera, '
                           f'{self.n} robots{", recorder" if self.record else ""}')
+                if self.foxglove_port is not None:
+                    self.echo(f'Foxglove: connect the app to ws://localhost:{self.foxglove_port}'
+                              f' (layout: config/foxglove-layout.json)')
                 while self.finishers_running():
                     if not self._watch(result):
                         break
@@ -322,6 +351,8 @@ class Launcher:
                         self.echo(f'duration of {self.duration:.0f} s reached')
                         break
                     watcher.spin(0.2)
+                    if self.progress is not None:
+                        self.progress(watcher.stats, time.monotonic() - t0)
                 self._watch(result)
                 for c in self.finishers_running():
                     self._stop(c)

@@ -20,10 +20,12 @@ CAMERA = 'camera_sim'
 DIFFDRIVE = 'diffdrive_sim'
 EXPLORER = 'explorer'
 RECORDER = 'recorder'
+FOXGLOVE = 'foxglove_bridge'
 LAUNCHER = 'launcher'
 SCENE_BUILD = 'scene_build'
-SECTIONS = (SHARED, CONTROLLER, CAMERA, DIFFDRIVE, EXPLORER, RECORDER, LAUNCHER, SCENE_BUILD)
-NODE_SECTIONS = (CONTROLLER, CAMERA, DIFFDRIVE, EXPLORER, RECORDER)  # the ROS nodes
+SECTIONS = (SHARED, CONTROLLER, CAMERA, DIFFDRIVE, EXPLORER, RECORDER, FOXGLOVE, LAUNCHER,
+            SCENE_BUILD)
+NODE_SECTIONS = (CONTROLLER, CAMERA, DIFFDRIVE, EXPLORER, RECORDER, FOXGLOVE)  # the ROS nodes
 
 
 def section_key(section):
@@ -224,6 +226,11 @@ PARAMS = (
     # --- the recorder (rosbag2 folder, MCAP storage) ---
     Param('bag_path', RECORDER, '', 'rosbag2 folder to write (must not exist)'),
     Param('record_topics', RECORDER, '', 'comma-separated topics to record (absolute names)'),
+    # --- the Foxglove bridge (viscover launch --foxglove) ---
+    Param('foxglove_host', FOXGLOVE, '127.0.0.1',
+          'address the Foxglove WebSocket server binds (0.0.0.0: every interface)'),
+    Param('foxglove_port', FOXGLOVE, 8765, 'port of the Foxglove WebSocket server', '', 1,
+          65535),
     # --- the launcher and the headless runner: the episode ---
     Param('start_area_radius', LAUNCHER, 10.0,
           'robots start at random free cells within this distance of the map origin', 'm', 0.0,
