@@ -17,7 +17,8 @@ apart:
 - frames: when the changes of all steps exceed ``max_changes``, consecutive steps are grouped G
   at a time (G = 2, 4, 8, ...) and a voxel's change is kept once per frame, at its value at the
   frame's end. A voxel still appears at its exact step, with the psi it had then (``first_psi``);
-  only re-colourings wait for the end of their frame.
+  only re-colourings wait for the end of their frame. One frame for the whole run keeps at most
+  one change per drawn voxel, so the changes never exceed max(max_changes, max_voxels).
 
 With the defaults nothing is merged or grouped on the piazza; the 1e6-voxel scene of the
 benchmark needs neither either for runs of a few hundred views.

@@ -158,7 +158,9 @@ class Browser:
         r = self.call('Runtime.evaluate', expression=expression, returnByValue=True,
                       awaitPromise=await_promise)
         if 'exceptionDetails' in r:
-            raise BrowserError(f'{expression[:60]}: {r["exceptionDetails"].get("text")}')
+            d = r['exceptionDetails']
+            raise BrowserError(f'{expression[:60]}: '
+                               f'{d.get("exception", {}).get("description") or d.get("text")}')
         return r['result'].get('value')
 
     def open(self, path, ready='window.viscover && (window.viscover.ready || '

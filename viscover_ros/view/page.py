@@ -362,7 +362,7 @@ def pack_run(run, blob, max_points=MAX_POINTS):
     # the drawn voxels are sorted by first step, then id; the changes of a frame by slot: both
     # are stored as differences within their runs (restarting at each new step / frame)
     first = timeline.first
-    voxel_delta = group_deltas(timeline.voxel, np.r_[True, first[1:] != first[:-1]])
+    voxel_delta = group_deltas(timeline.voxel, np.r_[True, first[1:] != first[:-1]][:len(first)])
     frame_start = np.zeros(len(timeline.change_slot), dtype=bool)
     starts = timeline.change_offsets[:-1]
     frame_start[starts[starts < len(frame_start)]] = True
@@ -417,6 +417,40 @@ def pack_run(run, blob, max_points=MAX_POINTS):
         'arrays': arrays,
         'trajectories': trajectories,
     }
+
+
+def budget_run(scene, metrics, params, steps=2000, robots=16, seed=0):
+    """Return a Run that fills every budget: MAX_VOXELS voxels, MAX_CHANGES changes over
+    ``steps`` views, 20,000 trajectory vertices per robot (random values, seeded).
+
+    No replay gives such a run on today's scenes; it bounds the page viscover view can write
+    for ``scene`` (the size test and benchmarks/view.py use it).
+    """
+    from viscover_ros.core.fusion import CoverageMap
+    from viscover_ros.core.timeline import Timeline
+
+    rng = np.random.default_rng(seed)
+    n = min(MAX_VOXELS, scene.grid.n_voxels)
+    voxel = np.sort(rng.choice(scene.grid.n_voxels, n, replace=False))
+    first = np.sort(rng.integers(1, steps + 1, n)).astype(np.int32)
+    voxel = voxel[np.lexsort((voxel, first))]
+    per = np.diff(np.r_[0, np.sort(rng.integers(0, MAX_CHANGES, steps - 1)), MAX_CHANGES])
+    slots = np.concatenate([np.sort(rng.choice(n, k, replace=False)) for k in per])
+    timeline = Timeline(
+        steps, 1, np.asarray(scene.grid.origin, dtype=np.float64), scene.grid.size,
+        scene.grid.dims, np.sort(rng.integers(0, scene.grid.n_voxels, steps + 1)),
+        np.sort(rng.integers(0, n, steps + 1)), rng.uniform(0.0, 1.0, steps + 1), voxel, first,
+        rng.integers(0, 256, n).astype(np.uint8), np.arange(1, steps + 1, dtype=np.int32),
+        np.r_[0, np.cumsum(per)], slots.astype(np.int32),
+        rng.integers(0, 256, MAX_CHANGES).astype(np.uint8), CoverageMap(1))
+    lo, hi = scene.points.min(axis=0), scene.points.max(axis=0)
+    obs = np.column_stack([rng.integers(0, robots, steps), np.arange(steps),
+                           rng.uniform(lo[0], hi[0], steps), rng.uniform(lo[1], hi[1], steps),
+                           rng.uniform(-np.pi, np.pi, steps), np.arange(steps, dtype=np.float64)])
+    traj = {r: (rng.uniform(lo[:2], hi[:2], (20000, 2)),
+                np.sort(rng.integers(0, steps + 1, 20000))) for r in range(robots)}
+    return Run('budget', metrics, params, robots, obs, Path(metrics.get('scene', '.')), scene,
+               timeline, traj, 'synthetic', [])
 
 
 # ----------------------------------------------------------------------------- the page
@@ -494,5 +528,8 @@ def write_page(text, out):
                         f'(choose another --out)')
     if not out.parent.is_dir():
         raise ViewError(f'{out.parent}: no such folder')
-    atomic.write_text(out, text)
+    try:
+        atomic.write_text(out, text)
+    except OSError as exc:
+        raise ViewError(f'{out}: cannot write ({exc.strerror or exc})') from None
     return out

@@ -11,6 +11,7 @@ const ROBOT_COLOURS = ['#d62728', '#2ca02c', '#1f77b4', '#ff7f0e', '#9467bd', '#
   '#e377c2', '#bcbd22', '#17becf', '#7f7f7f'];
 const RUN_COLOURS = ['#1f77b4', '#d62728'];
 const VIEW_LENGTH = 1.5; // [m] depth of the small frustum drawn at each past view
+const PATH_WIDTH = 0.35; // [m] width of the drawn trajectories
 const VOXEL_FILL = 0.92; // drawn box edge / voxel edge (a gap shows the grid)
 const MAX_CUBES = 100000; // voxels drawn as cubes at most (more: as square sprites)
 const REPLAY_SECONDS = 20; // a full replay at speed 1
@@ -251,7 +252,9 @@ class RunView {
     const ring = 48, cone = new Float32Array((2 * ring + 8) * 2 * 3);
     const cg = new THREE.BufferGeometry();
     cg.setAttribute('position', new THREE.BufferAttribute(cone, 3));
-    this.current = new THREE.LineSegments(cg, new THREE.LineBasicMaterial({ color: 0xffffff }));
+    this.current = new THREE.LineSegments(cg, new THREE.LineBasicMaterial({ color: 0xffffff,
+      depthTest: false, transparent: true }));
+    this.current.renderOrder = 3; // the view of this step is never hidden
     this.current.frustumCulled = false;
     this.current.visible = false;
     this.scene.add(this.current);
@@ -284,21 +287,29 @@ class RunView {
   }
 
   buildTrajectories() {
+    // each path a flat ribbon PATH_WIDTH wide on the ground (WebGL draws lines 1 px wide),
+    // drawn over everything: a path hidden under the voxels it explains would be lost
     this.paths = [];
     for (const t of this.run.trajectories) {
       const xy = view(window.VISCOVER_BLOB, t.xy), n = xy.length / 2;
-      const pos = new Float32Array(n * 3);
-      for (let i = 0; i < n; i++) { pos[3 * i] = xy[2 * i]; pos[3 * i + 1] = xy[2 * i + 1]; pos[3 * i + 2] = 0.08; }
+      const pos = new Float32Array(Math.max(n - 1, 1) * 6 * 3);
+      const h = PATH_WIDTH / 2;
+      for (let i = 0; i + 1 < n; i++) {
+        const x0 = xy[2 * i], y0 = xy[2 * i + 1], x1 = xy[2 * i + 2], y1 = xy[2 * i + 3];
+        const len = Math.hypot(x1 - x0, y1 - y0) || 1, nx = -(y1 - y0) / len * h, ny = (x1 - x0) / len * h;
+        const quad = [[x0 + nx, y0 + ny], [x0 - nx, y0 - ny], [x1 + nx, y1 + ny],
+          [x1 + nx, y1 + ny], [x0 - nx, y0 - ny], [x1 - nx, y1 - ny]];
+        quad.forEach(([x, y], j) => pos.set([x, y, 0.06], (6 * i + j) * 3));
+      }
       const g = new THREE.BufferGeometry();
       g.setAttribute('position', new THREE.BufferAttribute(pos, 3));
-      // drawn over everything: a path under the voxels it explains would be lost
-      const line = new THREE.Line(g, new THREE.LineBasicMaterial({
+      const ribbon = new THREE.Mesh(g, new THREE.MeshBasicMaterial({
         color: ROBOT_COLOURS[t.robot % ROBOT_COLOURS.length], depthTest: false,
-        transparent: true, opacity: 0.9 }));
-      line.renderOrder = 2;
-      line.frustumCulled = false;
-      this.scene.add(line);
-      this.paths.push({ line, step: view(window.VISCOVER_BLOB, t.step) });
+        transparent: true, opacity: 0.85, side: THREE.DoubleSide }));
+      ribbon.renderOrder = 2;
+      ribbon.frustumCulled = false;
+      this.scene.add(ribbon);
+      this.paths.push({ line: ribbon, step: view(window.VISCOVER_BLOB, t.step) });
     }
     this.layers.paths = this.paths.map(p => p.line);
   }
@@ -317,12 +328,13 @@ class RunView {
     this.layers.robots = this.robots;
   }
 
-  home() {
+  home(top = false) {
     const s = this.run.scene, lo = s.points_lo, span = s.points_span;
     const cx = lo[0] + span[0] / 2, cy = lo[1] + span[1] / 2;
     const ext = Math.max(span[0], span[1], 10);
     this.controls.target.set(cx, cy, 0);
-    this.camera.position.set(cx - 0.4 * ext, cy - 0.95 * ext, 0.75 * ext);
+    if (top) this.camera.position.set(cx, cy - 0.001 * ext, 1.25 * ext); // a map, north up
+    else this.camera.position.set(cx - 0.4 * ext, cy - 0.95 * ext, 0.75 * ext);
     this.camera.far = 20 * ext;
     this.camera.updateProjectionMatrix();
     this.controls.update();
@@ -348,7 +360,7 @@ class RunView {
     this.voxelCount = upperBound(this.a.first, step);
     this.showVoxels(this.voxelCount);
     this.frusta.geometry.setDrawRange(0, step * 16);
-    for (const p of this.paths) p.line.geometry.setDrawRange(0, upperBound(p.step, step));
+    for (const p of this.paths) p.line.geometry.setDrawRange(0, 6 * Math.max(0, upperBound(p.step, step) - 1));
     const last = new Array(this.run.robots).fill(-1);
     for (let i = 0; i < step; i++) last[this.a.obs_robot[i]] = i;
     const pose = this.a.obs_pose;
@@ -605,7 +617,13 @@ export function start(data, buffer) {
     box.addEventListener('change', () => { on[k] = box.checked; views.forEach(v => v.setLayers(on)); render(); });
     const l = el('label'); l.append(box, ' ' + text); layers.append(l);
   }
-  aside.append(el('h2', { text: 'layers' }), layers);
+  const cameraButtons = el('div', { class: 'layers' });
+  for (const [text, top] of [['oblique view', false], ['top view', true]]) {
+    const b = el('button', { type: 'button', text });
+    b.addEventListener('click', () => { views.forEach(v => v.home(top)); render(); });
+    cameraButtons.append(b, ' ');
+  }
+  aside.append(el('h2', { text: 'layers' }), layers, cameraButtons);
   const chart = new Chart(views, d => {
     seek(two ? Math.round(d / maxDistance * DISTANCE_POSITIONS) : views[0].stepAtDistance(d));
   });

@@ -1,0 +1,263 @@
+"""viscover launch --foxglove: the live Foxglove WebSocket server, tested with a client that
+speaks the Foxglove protocol (v1: serverInfo, advertise, subscribe, binary message data; the
+subprotocol foxglove.sdk.v1, which is foxglove-sdk's name for foxglove.websocket.v1), and the
+Foxglove layout it ships. The same recorded run is then shown by viscover view, its
+trajectories read from the bag, in headless Chromium.
+"""
+
+import json
+import socket
+import struct
+import subprocess
+import sys
+import time
+
+import psutil
+import pytest
+
+from helpers import REPO, run_cli
+from ros_helpers import domain_id, PIAZZA, requires_ros
+
+SUBPROTOCOL = 'foxglove.sdk.v1'
+MESSAGE_DATA = 0x01  # opcode of a binary message from the server
+WANTED = ('/map', '/scene/points', '/coverage/stats', '/coverage/voxels', '/observations',
+          '/robot_0/ground_truth', '/robot_1/nav_status')
+
+
+def free_port():
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
+class FoxgloveClient:
+    """A minimal Foxglove WebSocket protocol client (text ops as JSON, binary message data)."""
+
+    def __init__(self, port, timeout=60.0):
+        import websocket
+
+        deadline = time.monotonic() + timeout
+        while True:
+            try:
+                self.ws = websocket.create_connection(f'ws://127.0.0.1:{port}',
+                                                      subprotocols=[SUBPROTOCOL], timeout=30)
+                break
+            except (OSError, websocket.WebSocketException):
+                if time.monotonic() > deadline:
+                    raise
+                time.sleep(0.2)
+        assert self.ws.getsubprotocol() == SUBPROTOCOL
+        self.info = json.loads(self.ws.recv())
+        self.channels = {}
+        self.subscriptions = {}
+
+    def advertised(self, topics, timeout=60.0):
+        """Read advertise messages until every topic is advertised; return {topic: channel}."""
+        deadline = time.monotonic() + timeout
+        while not set(topics) <= set(self.channels) and time.monotonic() < deadline:
+            msg = self.ws.recv()
+            if isinstance(msg, str):
+                doc = json.loads(msg)
+                if doc['op'] == 'advertise':
+                    self.channels.update({c['topic']: c for c in doc['channels']})
+        return self.channels
+
+    def subscribe(self, topics):
+        subs = []
+        for topic in topics:
+            sid = len(self.subscriptions) + 1
+            self.subscriptions[sid] = self.channels[topic]
+            subs.append({'id': sid, 'channelId': self.channels[topic]['id']})
+        self.ws.send(json.dumps({'op': 'subscribe', 'subscriptions': subs}))
+
+    def messages(self, want, timeout=90.0):
+        """Return {topic: [payload bytes]} once every topic of ``want`` has delivered one."""
+        got = {}
+        deadline = time.monotonic() + timeout
+        while not set(want) <= set(got) and time.monotonic() < deadline:
+            msg = self.ws.recv()
+            if isinstance(msg, bytes) and msg[0] == MESSAGE_DATA:
+                _, sid, _stamp = struct.unpack_from('<BIQ', msg)
+                got.setdefault(self.subscriptions[sid]['topic'], []).append(msg[13:])
+        return got
+
+    def close(self):
+        self.ws.close()
+
+
+@pytest.fixture(scope='module')
+def live(tmp_path_factory):
+    """A 2-robot launch with --foxglove and --record; a client connects while it runs.
+
+    Yields (run folder, port, completed stdout, return code, what the clients saw).
+    """
+    run = tmp_path_factory.mktemp('foxglove') / 'run'
+    port = free_port()
+    argv = [sys.executable, '-m', 'viscover_ros.cli', 'launch', '--scene', str(PIAZZA),
+            '--robots', '2', '--seed', '1', '--rate', '25', '--domain-id', str(domain_id()),
+            '--set', 'max_travel=40.0', '--record', str(run), '--foxglove', str(port),
+            '--duration', '150']
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    seen = {}
+    try:
+        first = FoxgloveClient(port)
+        seen['info'] = first.info
+        seen['channels'] = dict(first.advertised(WANTED))
+        first.subscribe(WANTED)
+        seen['messages'] = first.messages(WANTED)
+        # a second app connecting later still gets the map, published once long before
+        second = FoxgloveClient(port)
+        second.advertised(['/map'])
+        second.subscribe(['/map'])
+        seen['late'] = second.messages(['/map'], timeout=30)
+        first.close()
+        second.close()
+    finally:
+        try:
+            out, _ = proc.communicate(timeout=240)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            out, _ = proc.communicate()
+    leftovers = [p for p in psutil.process_iter(['cmdline'])
+                 if str(run) in ' '.join(p.info['cmdline'] or [])]
+    assert not leftovers, f'processes left behind: {[p.info["cmdline"] for p in leftovers]}'
+    return run, port, out, proc.returncode, seen
+
+
+@requires_ros
+@pytest.mark.ros
+@pytest.mark.slow
+def test_channels_are_advertised_with_ros2msg_schemas(live):
+    from viscover_ros.launcher import recorded_topics
+    from viscover_ros.nodes.recorder import typestore
+
+    run, port, out, rc, seen = live
+    assert rc == 0, out[-3000:]
+    assert f'Foxglove: connect the app to ws://localhost:{port}' in out
+    assert seen['info']['op'] == 'serverInfo' and seen['info']['name'] == 'viscover'
+    store = typestore()
+    channels = seen['channels']
+    for topic, type_name in recorded_topics(2):
+        if topic not in WANTED:
+            continue
+        c = channels[topic]
+        assert c['encoding'] == 'cdr' and c['schemaEncoding'] == 'ros2msg'
+        assert c['schemaName'] == type_name
+        assert c['schema'] == store.generate_msgdef(type_name, ros_version=2)[0]
+    assert 'MSG: viscover_interfaces/RobotStats' in channels['/coverage/stats']['schema']
+
+
+@requires_ros
+@pytest.mark.ros
+@pytest.mark.slow
+def test_a_subscription_delivers_messages_that_decode(live, piazza):
+    from viscover_ros.nodes.recorder import typestore
+
+    run, _, out, rc, seen = live
+    store = typestore()
+    got = seen['messages']
+    assert set(WANTED) <= set(got), f'no message on {set(WANTED) - set(got)}'
+
+    def decode(topic, k=0):
+        return store.deserialize_cdr(got[topic][k], seen['channels'][topic]['schemaName'])
+
+    grid = decode('/map')
+    assert (grid.info.width, grid.info.height) == piazza.occupancy.cells.shape
+    assert grid.header.frame_id == 'map'
+    assert decode('/scene/points').width == len(piazza.points)
+    stats = [decode('/coverage/stats', k) for k in range(len(got['/coverage/stats']))]
+    assert [s.strategy for s in stats][-1] == 'coordinated' and len(stats[-1].robots) == 2
+    assert [s.voxels_observed for s in stats] == sorted(s.voxels_observed for s in stats)
+    odom = decode('/robot_0/ground_truth')
+    assert odom.header.frame_id == 'map' and abs(odom.pose.pose.orientation.w) <= 1.0
+    assert decode('/observations').robot_id in (0, 1)
+    assert decode('/robot_1/nav_status').goal_seq >= 0
+    late = seen['late']['/map']
+    assert store.deserialize_cdr(late[0], 'nav_msgs/msg/OccupancyGrid').info.width == \
+        grid.info.width
+    # the run itself was not disturbed: the metrics are the replay of its views, as always
+    metrics = json.loads((run / 'metrics.json').read_text())
+    assert metrics['observations'] >= 4 and (run / 'logs' / 'foxglove_bridge.log').exists()
+    # and the status line was shown while it ran (stdout is a pipe: plain lines)
+    assert 'battery spent' in out and 'voxels observed' in out and '\r' not in out
+
+
+@requires_ros
+@pytest.mark.ros
+@pytest.mark.slow
+def test_viscover_view_of_the_ros_run_draws_the_bag_trajectories(live, tmp_path):
+    from browser_helpers import chromium_or_skip
+    from viscover_ros.view.chromium import Browser
+
+    run, _, out, rc, _ = live
+    assert rc == 0
+    page = tmp_path / 'ros.html'
+    code, stdout, err = run_cli(['view', run, '--out', page])
+    assert code == 0, err
+    assert "trajectories from the bag's /robot_<i>/ground_truth" in stdout
+    assert 'note:' not in stdout  # the replay gives back metrics.json
+    with Browser(chromium_or_skip()) as browser:
+        browser.open(page)
+        assert browser.evaluate('window.viscover.error || null') is None
+        assert browser.errors() == []
+        assert 'ROS 2 graph' in browser.evaluate('document.querySelector("header").textContent')
+        vertices = browser.evaluate('window.viscover.views[0].paths.map(p => p.step.length)')
+        assert len(vertices) == 2 and min(vertices) > 5  # dense ground truth, not the views
+
+
+@requires_ros
+def test_the_layout_names_only_topics_and_fields_the_graph_has():
+    from viscover_ros import foxglove_layout as L
+    from viscover_ros.launcher import recorded_topics
+    from viscover_ros.nodes.recorder import typestore
+
+    text = (REPO / 'config' / 'foxglove-layout.json').read_text()
+    assert text == L.render(), 'regenerate: python -m viscover_ros.foxglove_layout > ' \
+        'config/foxglove-layout.json'
+    doc = json.loads(text)
+    types = dict(recorded_topics(L.LAYOUT_ROBOTS))
+    store = typestore()
+    config = doc['configById']
+    kinds = {k.split('!')[0] for k in config}
+    assert {'3D', 'Plot', 'Table', 'StateTransitions'} <= kinds
+    panels = set()
+
+    def walk(node):
+        if isinstance(node, str):
+            panels.add(node)
+        else:
+            walk(node['first'])
+            walk(node['second'])
+    walk(doc['layout'])
+    assert panels == set(config), 'every panel is placed, and only those'
+    for topic in config['3D!viscover']['topics']:
+        assert topic in types, topic
+
+    def field_exists(path):
+        topic, _, fields = path.partition('.')
+        msgtype = types[topic]
+        for name in fields.split('.'):
+            defs = {f[0]: f[1] for f in store.get_msgdef(msgtype).fields}
+            assert name in defs, f'{path}: {msgtype} has no field {name}'
+            kind = defs[name]
+            # nested messages: (NODETYPE, name) or a sequence of them
+            msgtype = kind[1] if kind[0] == 2 else (kind[1][0][1] if kind[0] == 4 else None)
+        return True
+
+    paths = [p['value'] for k, c in config.items() if 'paths' in c for p in c['paths']]
+    paths.append(config['Table!robots']['topicPath'])
+    assert '/coverage/stats.voxels_observed' in paths and '/coverage/stats.mean_coverage' in paths
+    for path in paths:
+        assert field_exists(path)
+
+
+def test_a_port_in_use_is_refused_before_anything_starts(tmp_path):
+    with socket.socket() as busy:
+        busy.bind(('127.0.0.1', 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        run = tmp_path / 'run'
+        rc, _, err = run_cli(['launch', '--scene', PIAZZA, '--out', run, '--foxglove', port,
+                              '--domain-id', domain_id()])
+    assert rc == 2 and f'--foxglove {port}: cannot listen on 127.0.0.1:{port}' in err
+    assert 'Traceback' not in err and not run.exists()

@@ -1,0 +1,83 @@
+"""The live status line of viscover launch (status.py): its text, the terminal and plain modes."""
+
+import io
+from types import SimpleNamespace
+
+from viscover_ros.status import (CLEAR, format_status, PLAIN_PERIOD, Status, status_from_stats,
+                                 StatusLine, TTY_PERIOD)
+
+
+class Clock:
+    """A clock the test moves by hand [s]."""
+
+    def __init__(self):
+        self.t = 100.0
+
+    def __call__(self):
+        return self.t
+
+
+def stats(distance, voxels, fused, lost):
+    """A stand-in for viscover_interfaces/CoverageStats with the fields the status reads."""
+    return SimpleNamespace(distance_m=distance, voxels_observed=voxels, observations_fused=fused,
+                           robots=[SimpleNamespace(lost=x) for x in lost])
+
+
+def test_status_from_stats_sums_the_team():
+    s = status_from_stats(stats(45.25, 12345, 31, [False, True, True]), 3, 100.0, 12.4)
+    assert s == Status(12.4, 45.25, 300.0, 12345, 31, 2, 3)
+    assert status_from_stats(None, 3, 100.0, 1.0) is None
+    text = format_status(s)
+    for part in ('12 s', 'battery spent 45.2 of 300 m (15%)', 'voxels observed 12,345',
+                 'observations fused 31', 'robots lost 2 of 3'):
+        assert part in text, part
+    assert '\n' not in text and '\r' not in text
+
+
+def test_on_a_terminal_one_line_is_rewritten_about_once_a_second():
+    out, clock = io.StringIO(), Clock()
+    line = StatusLine(out, tty=True, clock=clock)
+    line.update(None)  # no stats yet: nothing shown
+    assert out.getvalue() == ''
+    line.update(Status(1.0, 1.0, 200.0, 10, 1, 0, 2))
+    clock.t += TTY_PERIOD / 3
+    line.update(Status(1.3, 2.0, 200.0, 20, 2, 0, 2))  # too soon: not drawn
+    clock.t += TTY_PERIOD
+    line.update(Status(2.3, 3.0, 200.0, 30, 3, 1, 2))
+    text = out.getvalue()
+    assert '\n' not in text
+    assert text.count(CLEAR) == 2
+    assert 'voxels observed 10 ' in text and 'voxels observed 30 ' in text
+    assert 'voxels observed 20 ' not in text
+    # another line clears the status, prints, and puts the status back after it
+    line.echo('robot_1 died (exit -9)')
+    assert out.getvalue().endswith(CLEAR + 'robot_1 died (exit -9)\n'
+                                   + format_status(Status(2.3, 3.0, 200.0, 30, 3, 1, 2)))
+    line.close()
+    assert out.getvalue().endswith('robots lost 1 of 2\n')
+
+
+def test_off_a_terminal_plain_lines_every_period_and_no_control_characters():
+    out, clock = io.StringIO(), Clock()
+    line = StatusLine(out, tty=False, clock=clock)
+    for k in range(60):  # a minute of updates 5 times a second, as the launcher's loop makes
+        line.update(Status(k / 5, k / 5, 100.0, k, k // 5, 0, 1))
+        clock.t += 0.2
+    line.echo('graph up')
+    line.close()
+    lines = out.getvalue().splitlines()
+    assert '\r' not in out.getvalue() and '\x1b' not in out.getvalue()
+    status_lines = [ln for ln in lines if 'battery spent' in ln]
+    # the first update, one PLAIN_PERIOD (10 s) later, and the last one at close
+    assert len(status_lines) == 3
+    assert status_lines[1].split()[0] in (f'{PLAIN_PERIOD:.0f}', f'{PLAIN_PERIOD + 0.2:.0f}')
+    assert 'graph up' in lines
+    assert status_lines[-1] == format_status(Status(59 / 5, 59 / 5, 100.0, 59, 11, 0, 1))
+
+
+def test_the_mode_follows_the_stream():
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    assert StatusLine(Tty()).tty and not StatusLine(io.StringIO()).tty
