@@ -251,6 +251,7 @@ def test_the_layout_names_only_topics_and_fields_the_graph_has():
         assert field_exists(path)
 
 
+@requires_ros
 def test_a_port_in_use_is_refused_before_anything_starts(tmp_path):
     with socket.socket() as busy:
         busy.bind(('127.0.0.1', 0))

@@ -155,6 +155,7 @@ def trajectories_from_bag(bag, robots, fusion_step):
     from rosbags.highlevel import AnyReader
 
     try:
+        from viscover_ros.convert import MessageError, planar_pose
         from viscover_ros.nodes.recorder import typestore
         store = typestore()
     except Exception as exc:  # noqa: BLE001 (no ROS message packages: fall back, say why)
@@ -173,9 +174,10 @@ def trajectories_from_bag(bag, robots, fusion_step):
                     if msg.robot_id < robots:
                         stamps[msg.robot_id].append((stamp, msg.step))
                     continue
-                p, q = msg.pose.pose.position, msg.pose.pose.orientation
-                yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
-                samples[want[conn.topic]].append((stamp, p.x, p.y, yaw))
+                try:
+                    samples[want[conn.topic]].append((stamp, *planar_pose(msg.pose.pose)))
+                except MessageError:
+                    continue  # a bad sample is not drawn; the others are
     except Exception as exc:  # noqa: BLE001 (rosbags raises many kinds on a damaged bag)
         raise ViewError(f'{bag}: cannot read ({exc})') from None
     last = max(fusion_step.values(), default=0)

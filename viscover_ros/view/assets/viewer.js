@@ -671,7 +671,8 @@ export function start(data, buffer) {
   }
   play.addEventListener('click', () => setPlaying(!playing));
   document.addEventListener('keydown', e => {
-    if (e.target instanceof HTMLInputElement && e.target.type !== 'range') return;
+    if ((e.target instanceof HTMLInputElement && e.target.type !== 'range')
+      || e.target instanceof HTMLSelectElement || e.target instanceof HTMLButtonElement) return;
     if (e.key === ' ') { e.preventDefault(); setPlaying(!playing); }
     else if (e.key === 'ArrowRight') seek(Number(slider.value) + 1);
     else if (e.key === 'ArrowLeft') seek(Number(slider.value) - 1);
