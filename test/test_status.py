@@ -36,7 +36,7 @@ def test_status_from_stats_sums_the_team():
 
 def test_on_a_terminal_one_line_is_rewritten_about_once_a_second():
     out, clock = io.StringIO(), Clock()
-    line = StatusLine(out, tty=True, clock=clock)
+    line = StatusLine(out, tty=True, clock=clock, columns=200)
     line.update(None)  # no stats yet: nothing shown
     assert out.getvalue() == ''
     line.update(Status(1.0, 1.0, 200.0, 10, 1, 0, 2))
@@ -73,6 +73,15 @@ def test_off_a_terminal_plain_lines_every_period_and_no_control_characters():
     assert status_lines[1].split()[0] in (f'{PLAIN_PERIOD:.0f}', f'{PLAIN_PERIOD + 0.2:.0f}')
     assert 'graph up' in lines
     assert status_lines[-1] == format_status(Status(59 / 5, 59 / 5, 100.0, 59, 11, 0, 1))
+
+
+def test_a_terminal_line_is_cut_to_the_width_so_it_never_wraps():
+    out = io.StringIO()
+    line = StatusLine(out, tty=True, clock=Clock(), columns=60)
+    line.update(Status(1.0, 10.0, 200.0, 123456, 7, 0, 2))
+    shown = out.getvalue()[len(CLEAR):]
+    assert len(shown) == 59 and shown.endswith('\u2026')
+    assert format_status(Status(1.0, 10.0, 200.0, 123456, 7, 0, 2)).startswith(shown[:-1])
 
 
 def test_the_mode_follows_the_stream():

@@ -7,6 +7,7 @@ PLAIN_PERIOD instead, so a log grows by a few lines a minute, not by control cha
 """
 
 from dataclasses import dataclass
+import shutil
 import sys
 import time
 
@@ -53,10 +54,11 @@ class StatusLine:
     """Shows Status updates on ``stream``: in place on a terminal, else every PLAIN_PERIOD.
 
     tty: force terminal or plain behaviour (default: stream.isatty()); clock: a monotonic clock
-    [s] (injected by the tests).
+    [s] (injected by the tests); columns: the terminal's width (default: asked at every
+    update). On a terminal the line is cut to fit: a wrapped line could not be erased in place.
     """
 
-    def __init__(self, stream=None, tty=None, clock=time.monotonic):
+    def __init__(self, stream=None, tty=None, clock=time.monotonic, columns=None):
         self.stream = stream if stream is not None else sys.stdout
         isatty = getattr(self.stream, 'isatty', None)
         self.tty = bool(isatty and isatty()) if tty is None else bool(tty)
@@ -66,6 +68,7 @@ class StatusLine:
         self.text = ''  # what the terminal line shows now ('' when it is not shown)
         self.latest = None
         self.printed = None  # the text of the last plain line
+        self.columns = columns
 
     def update(self, status):
         """Show ``status`` (a Status, or None before the first stats) if it is time to."""
@@ -78,12 +81,17 @@ class StatusLine:
         self.last_time = now
         text = format_status(status)
         if self.tty:
+            text = self._fit(text)
             self.stream.write(CLEAR + text)
             self.text = text
         else:
             self.stream.write(text + '\n')
             self.printed = text
         self.stream.flush()
+
+    def _fit(self, text):
+        width = self.columns or shutil.get_terminal_size(fallback=(120, 24)).columns
+        return text if len(text) < width else text[:max(width - 2, 1)] + '\u2026'
 
     def echo(self, line):
         """Print an ordinary line without mangling the status line (the launcher's echo)."""
@@ -97,7 +105,7 @@ class StatusLine:
     def close(self):
         """Leave the last status on its own line (a terminal's line is ended with a newline)."""
         if self.tty and self.text:
-            self.stream.write(CLEAR + format_status(self.latest) + '\n')
+            self.stream.write(CLEAR + self._fit(format_status(self.latest)) + '\n')
             self.text = ''
         elif not self.tty and self.latest is not None \
                 and format_status(self.latest) != self.printed:
