@@ -48,6 +48,10 @@ def test_colcon_build_installs_every_node(tmp_path):
     assert (share / 'package.xml').exists()
     assert (share / 'config' / 'viscover.yaml').exists()
     assert (share / 'config' / 'foxglove-layout.json').exists()
+    # viscover view's page assets travel with the Python package
+    for name in ('view/assets/viewer.js', 'view/assets/page.html', 'view/vendor/three/LICENSE',
+                 'view/vendor/three/three.core.js', 'view/vendor/three/MANIFEST.json'):
+        assert list((ws / 'install' / 'viscover_ros').rglob(f'viscover_ros/{name}')), name
     assert (share / 'maps' / 'piazza' / 'points.npy').exists()
     index = ws / 'install' / 'viscover_ros' / 'share' / 'ament_index' / 'resource_index'
     assert (index / 'packages' / 'viscover_ros').exists()
