@@ -262,3 +262,6 @@ def test_a_port_in_use_is_refused_before_anything_starts(tmp_path):
                               '--domain-id', domain_id()])
     assert rc == 2 and f'--foxglove {port}: cannot listen on 127.0.0.1:{port}' in err
     assert 'Traceback' not in err and not run.exists()
+    # a port outside 1..65535 is refused by the parameter schema, naming it
+    rc, _, err = run_cli(['launch', '--scene', PIAZZA, '--out', run, '--foxglove', '70000'])
+    assert rc == 2 and 'foxglove_port' in err and not run.exists()

@@ -14,6 +14,7 @@ from viscover_ros.core.errors import ViscoverError
 from viscover_ros.resources import resolve_scene
 
 EXIT_USAGE = 2
+FOXGLOVE_FROM_PARAMS = -1  # --foxglove with no PORT: the parameter foxglove_port's
 
 
 def effective_params(args, extra=None):
@@ -149,9 +150,10 @@ def cmd_launch(args):
     from viscover_ros.runio import summary_lines
     from viscover_ros.status import status_from_stats, StatusLine
 
+    foxglove = args.foxglove if args.foxglove != FOXGLOVE_FROM_PARAMS else None
     params = effective_params(args, {'robots': args.robots, 'strategy': args.strategy,
                                      'seed': args.seed, 'scene': args.scene,
-                                     'sim_rate': args.rate})
+                                     'sim_rate': args.rate, 'foxglove_port': foxglove})
     folder = resolve_scene(params['scene'])
     run_dir = Path(args.record or args.out or
                    f'runs/launch_{params["strategy"]}_{params["robots"]}_{params["seed"]}')
@@ -163,7 +165,8 @@ def cmd_launch(args):
                         respawn=not args.no_respawn, echo=status.echo,
                         progress=lambda stats, elapsed: status.update(status_from_stats(
                             stats, params['robots'], params['max_travel'], elapsed)),
-                        foxglove_port=args.foxglove)
+                        foxglove_port=None if args.foxglove is None
+                        else params['foxglove_port'])
     try:
         result = launcher.run()
     finally:
@@ -344,10 +347,11 @@ def build_parser():
                     'component container does (default 1: one process per node)')
     la.add_argument('--no-respawn', action='store_true',
                     help='do not restart the controller when it dies')
-    la.add_argument('--foxglove', nargs='?', type=int, const=8765, metavar='PORT',
-                    help='serve the live topics to the Foxglove app at ws://localhost:PORT '
-                    '(default port 8765; binds 127.0.0.1 unless --set foxglove_host=...); '
-                    'layout: config/foxglove-layout.json')
+    la.add_argument('--foxglove', nargs='?', type=int, const=FOXGLOVE_FROM_PARAMS,
+                    metavar='PORT', help='serve the live topics to the Foxglove app at '
+                    'ws://localhost:PORT (default: parameter foxglove_port, 8765; binds '
+                    '127.0.0.1 unless --set foxglove_host=...); layout: '
+                    'config/foxglove-layout.json')
     _add_param_options(la)
     la.set_defaults(func=cmd_launch)
 
