@@ -139,7 +139,7 @@ def main(argv=None):
         browser = None
         if not args.no_browser:
             from viscover_ros.view.chromium import Browser
-            browser = Browser().__enter__()
+            browser = Browser(command_timeout=900.0).__enter__()
         try:
             for name, run, page, build in cases:
                 path = work / f'{len(rows)}.html'

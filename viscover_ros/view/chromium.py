@@ -50,15 +50,17 @@ class Browser:
     """One headless Chromium with one page; use as a context manager.
 
     console: [(level, text)] of console messages, exceptions and log entries; requests: every
-    URL the page asked for.
+    URL the page asked for; command_timeout [s]: the longest wait for one command's answer (a
+    page busy drawing on a loaded machine answers late).
     """
 
-    def __init__(self, executable=None, width=1400, height=860):
+    def __init__(self, executable=None, width=1400, height=860, command_timeout=60.0):
         self.executable = executable or find_chromium()
         if not self.executable:
             raise BrowserError('no Chromium found (apt-get install chromium, or set '
                                'VISCOVER_CHROMIUM)')
         self.width, self.height = width, height
+        self.command_timeout = command_timeout  # [s] for one DevTools command's answer
         self.profile = tempfile.mkdtemp(prefix='viscover-chromium-')
         self.proc = None
         self.ws = None
@@ -97,8 +99,8 @@ class Browser:
         with urllib.request.urlopen(f'http://127.0.0.1:{port}/json/list', timeout=10) as r:
             targets = json.loads(r.read())
         page = next(t for t in targets if t['type'] == 'page')
-        self.ws = websocket.create_connection(page['webSocketDebuggerUrl'], timeout=60,
-                                              suppress_origin=True)
+        self.ws = websocket.create_connection(page['webSocketDebuggerUrl'],
+                                              timeout=self.command_timeout, suppress_origin=True)
         for domain in ('Runtime', 'Log', 'Network', 'Page'):
             self.call(f'{domain}.enable')
         self.call('Emulation.setDeviceMetricsOverride', width=self.width, height=self.height,
