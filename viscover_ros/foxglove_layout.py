@@ -3,7 +3,8 @@
 `python -m viscover_ros.foxglove_layout > config/foxglove-layout.json` writes it; a test keeps
 the file equal to this module's output and checks that every topic and message field it names
 exists in the graph. It is in the format the Foxglove app exports and imports (Layouts, Import
-from file): panel configurations by id and a mosaic tree of splits.
+from file): panel configurations by id (a panel's title in its foxglovePanelTitle) and a mosaic
+tree of splits.
 
 - a 3D panel (fixed frame map): the occupancy grid, the scene points, the covered voxels as cubes
   coloured by their rgb field (blue psi 0, green 0.5, red 1), and per robot its true pose
@@ -76,16 +77,17 @@ def layout(robots=LAYOUT_ROBOTS):
             'xAxisVal': 'timestamp', 'sidebarDimension': 240}
     config = {
         '3D!viscover': three_d(robots),
-        'Plot!voxels': {**plot, 'title': 'voxels observed', 'paths': [
+        'Plot!voxels': {**plot, 'foxglovePanelTitle': 'voxels observed', 'paths': [
             _series(f'{STATS}.voxels_observed', 'voxels observed |F u E|', '#1f77b4'),
             _series(f'{STATS}.voxels_full', 'voxels full |F|', '#ff7f0e')]},
-        'Plot!coverage': {**plot, 'title': 'coverage', 'paths': [
+        'Plot!coverage': {**plot, 'foxglovePanelTitle': 'coverage', 'paths': [
             _series(f'{STATS}.mean_coverage', 'mean coverage (psi over F)', '#2ca02c'),
             _series(f'{STATS}.coverage_deviation', 'deviation from LimCov', '#d62728')]},
-        'Table!robots': {'topicPath': f'{STATS}.robots'},
-        'StateTransitions!robots': {'isSynced': True, 'paths': [
-            _series(f'/robot_{r}/nav_status.status', f'robot {r} navigation')
-            for r in range(min(robots, 4))]},
+        'Table!robots': {'topicPath': f'{STATS}.robots', 'foxglovePanelTitle': 'robots'},
+        'StateTransitions!robots': {
+            'foxglovePanelTitle': 'navigation', 'isSynced': True,
+            'paths': [_series(f'/robot_{r}/nav_status.status', f'robot {r} navigation')
+                      for r in range(min(robots, 4))]},
     }
     mosaic = {'direction': 'row', 'splitPercentage': 62, 'first': '3D!viscover',
               'second': {'direction': 'column', 'splitPercentage': 50,
