@@ -216,6 +216,21 @@ def test_a_run_with_no_views_still_gives_a_page(run_dir, tmp_path):
     assert 'gives 0 voxels observed' in stdout  # it says the replay differs from the metrics
 
 
+def test_a_damaged_trajectory_falls_back_to_the_views_and_says_where(run_dir, tmp_path):
+    damaged = tmp_path / 'damaged'
+    damaged.mkdir()
+    for name in ('metrics.json', 'observations.csv', 'trajectory.csv'):
+        (damaged / name).write_bytes((run_dir / name).read_bytes())
+    lines = (damaged / 'trajectory.csv').read_text().splitlines()
+    lines[4] = '0,1,0.5,not-a-number,2.0,0.0,0.0'
+    (damaged / 'trajectory.csv').write_text('\n'.join(lines) + '\n')
+    rc, stdout, err = run_cli(['view', damaged])
+    assert rc == 0, err
+    assert 'trajectory.csv, line 5' in stdout and 'straight lines between the views' in stdout
+    data, _, _ = decode((damaged / 'view.html').read_text())
+    assert data['runs'][0]['trajectory_source'] == 'straight lines between the views'
+
+
 @pytest.mark.slow
 def test_the_page_of_a_million_voxel_scene_stays_under_the_limit(tmp_path):
     """A real run on the benchmark's synthetic 1e6-voxel town, and the worst case the

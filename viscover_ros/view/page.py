@@ -129,18 +129,23 @@ def effective_params(metrics):
 
 
 def trajectories_from_csv(path, fusion_step):
-    """Return ({robot: (xy (T, 2) float64, step (T,) int64)}, source) from trajectory.csv.
+    """Return {robot: (xy (T, 2) float64, step (T,) int64)} from trajectory.csv.
 
     A row (robot, step s) lies on the way to the robot's observation s, so it is shown once that
     observation is fused: fusion_step[(robot, s)] (the last step when s was never observed).
+    Raises ViewError naming the line of a row it cannot read.
     """
     out = {}
     last = max(fusion_step.values(), default=0)
     with open(path, newline='') as f:
-        for row in csv.DictReader(f):
-            r, s = int(row['robot']), int(row['step'])
-            out.setdefault(r, []).append((float(row['x']), float(row['y']),
-                                          fusion_step.get((r, s), last)))
+        for line, row in enumerate(csv.DictReader(f), start=2):
+            try:
+                r, s = int(row['robot']), int(row['step'])
+                x, y = float(row['x']), float(row['y'])
+            except (KeyError, TypeError, ValueError):
+                raise ViewError(f'{path}, line {line}: expected robot,step,t_s,x,y,...') \
+                    from None
+            out.setdefault(r, []).append((x, y, fusion_step.get((r, s), last)))
     return {r: (np.array([v[:2] for v in rows]), np.array([v[2] for v in rows], dtype=np.int64))
             for r, rows in out.items()}
 
@@ -328,8 +333,11 @@ def read_run(folder, scene_dir=None, max_voxels=MAX_VOXELS, max_changes=MAX_CHAN
     source = 'straight lines between the views'
     traj = None
     if (folder / 'trajectory.csv').is_file():
-        traj, source = trajectories_from_csv(folder / 'trajectory.csv', fusion_step), \
-            'trajectory.csv'
+        try:
+            traj = trajectories_from_csv(folder / 'trajectory.csv', fusion_step)
+            source = 'trajectory.csv'
+        except (ViewError, OSError, UnicodeDecodeError) as exc:
+            notes.append(f'trajectories: {exc}; drawn as straight lines between the views')
     elif (folder / 'bag' / 'metadata.yaml').is_file():
         try:
             traj = trajectories_from_bag(folder / 'bag', robots, fusion_step)
