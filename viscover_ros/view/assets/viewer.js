@@ -331,7 +331,8 @@ class RunView {
   home(top = false) {
     const s = this.run.scene, lo = s.points_lo, span = s.points_span;
     const cx = lo[0] + span[0] / 2, cy = lo[1] + span[1] / 2;
-    const ext = Math.max(span[0], span[1], 10);
+    // farther away in a narrow view (two runs side by side), so the whole scene fits
+    const ext = Math.max(span[0], span[1], 10) * Math.max(1, 1.1 / this.camera.aspect);
     this.controls.target.set(cx, cy, 0);
     if (top) this.camera.position.set(cx, cy - 0.001 * ext, 1.25 * ext); // a map, north up
     else this.camera.position.set(cx - 0.4 * ext, cy - 0.95 * ext, 0.75 * ext);
@@ -684,7 +685,7 @@ export function start(data, buffer) {
     ready: false, slider, views, seek, steps: views.map(v => v.steps),
     shown: () => views.map(v => ({ step: v.step, voxels: v.voxelCount })),
   });
-  views.forEach(v => v.resize());
+  views.forEach(v => { v.resize(); v.home(); });
   seek(Number(slider.max)); // open at the end of the run: the whole coverage
   const times = window.viscoverTimes || {};
   times.built = performance.now();
