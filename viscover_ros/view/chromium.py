@@ -16,6 +16,7 @@ import json
 import os
 from pathlib import Path
 import shutil
+import signal
 import subprocess
 import tempfile
 import time
@@ -83,7 +84,8 @@ class Browser:
         self.proc = subprocess.Popen(
             [self.executable, *FLAGS, f'--user-data-dir={self.profile}',
              '--remote-debugging-port=0', f'--window-size={self.width},{self.height}',
-             'about:blank'], stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+             'about:blank'], stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+            start_new_session=True)  # its own process group: close() ends its helpers too
         log.close()
         port_file = Path(self.profile) / 'DevToolsActivePort'
         deadline = time.monotonic() + START_TIMEOUT
@@ -116,13 +118,21 @@ class Browser:
             except OSError:
                 pass
             self.ws = None
-        if self.proc is not None and self.proc.poll() is None:
-            self.proc.terminate()
+        if self.proc is not None:
+            if self.proc.poll() is None:
+                self.proc.terminate()
+                try:
+                    self.proc.wait(10)
+                except subprocess.TimeoutExpired:
+                    self.proc.kill()
+                    self.proc.wait()
+            # Chromium's helper processes (GPU, network, renderers) may outlive the browser for
+            # a moment and write into the profile: end the group, then remove the profile
             try:
-                self.proc.wait(10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
+                os.killpg(self.proc.pid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
+            self.proc = None
         shutil.rmtree(self.profile, ignore_errors=True)
 
     def call(self, method, **params):
