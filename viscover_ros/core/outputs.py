@@ -46,15 +46,16 @@ class Kind:
     resume: bool = False
 
 
+VIEWS = ('view.html', 'view_vs_*.html')  # the pages `viscover view RUN` writes into a run
 FOLDER_KINDS = {k.name: k for k in (
     Kind('scene', 'scene bundle', ('points.npy', 'cameras.npy', 'scene.yaml', 'map.pgm',
                                    'map.yaml')),
     Kind('run', 'run folder', ('metrics.json', 'observations.csv', 'trajectory.csv',
-                               'coverage_curve.csv', 'decisions.csv', 'params.yaml')),
+                               'coverage_curve.csv', 'decisions.csv', 'params.yaml') + VIEWS),
     Kind('launch', 'launch run folder', ('params.yaml', 'robot_*.yaml', 'robots_*.yaml', 'logs',
                                          'bag', 'metrics.json', 'observations.csv',
                                          'decisions.csv', 'checkpoint.npz', 'trajectories.png',
-                                         'trajectories.svg')),
+                                         'trajectories.svg') + VIEWS),
     Kind('results', 'results folder', ('runs.csv', 'curves.csv', 'experiment.json',
                                        'sweeps.jsonl', 'runs', 'scenes', 'summary.csv',
                                        'summary.md', 'figures', 'ros', 'ros_runs.csv',
