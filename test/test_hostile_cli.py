@@ -135,6 +135,8 @@ def _fill_box(b, root, mounted):
         for p in rng.uniform(-1e12, 1e12, (50, 3)):
             f.write(f'{p[0]:g} {p[1]:g} {p[2]:g}\n')
     b['bundle'] = shutil.copytree(PIAZZA, root / 'bundle')
+    b['run'] = root / 'a_run'  # a real run folder, for `viscover view`
+    assert run_cli(['run', '--scene', PIAZZA, *CHEAP_RUN, '--out', b['run']])[0] == 0
     b['runfolder'] = root / 'runfolder'
     b['runfolder'].mkdir()
     atomic.write_marker(b['runfolder'], 'run')
@@ -282,6 +284,8 @@ def out_folders(b, case, kind):
 
 
 def out_files(b, kind):
+    if kind == 'view':  # an empty --out means the default page (RUN/view.html), not an error
+        return [case for case in out_files(b, 'bench') if case[0] != 'empty_name']
     if kind == 'bench-plot':  # OUT.png writes OUT.png and OUT.svg
         return [('user_png', b['user_png'], ERR), ('user_svg', b['user_svg'], ERR),
                 ('folder_png', b['folder_png'], ERR), ('empty_name', '', ERR),
@@ -412,6 +416,10 @@ def commands(b):
         return ['experiment', v.get('input', b['files']['exp_missing_scene']),
                 *v.get('extra', ()), '--out', v.get('out', b['root'] / f'exp_{v["case"]}')]
 
+    def view(v):
+        return ['view', v.get('input', b['run']), '--out',
+                v.get('out_file', b['root'] / f'view_{v["case"]}.html')]
+
     def plot(v):
         return ['plot', v.get('input', b['results']), '--report',
                 v.get('out_file', b['root'] / f'report_{v["case"]}.md')]
@@ -429,6 +437,7 @@ def commands(b):
         'bench --plot': (plot_series, ('out_file',), 'bench-plot', False),
         'experiment': (experiment, ('out', 'numbers', 'input'), 'results', False),
         'plot': (plot, ('out_file', 'input'), 'report', False),
+        'view': (view, ('out_file', 'input'), 'view', False),
     }
 
 
@@ -492,6 +501,11 @@ def cases(b):
             if key == 'plot':
                 inputs = [('missing', b['root'] / 'nope', ERR), ('file', b['userfile'], ERR),
                           ('user_folder', b['user'], ERR), ('empty_results', b['results'], ERR)]
+            if key == 'view':
+                inputs = [('missing', b['root'] / 'nope', ERR), ('file', b['userfile'], ERR),
+                          ('user_folder', b['user'], ERR), ('bundle', b['bundle'], ERR),
+                          ('results', b['results'], ERR), ('device', '/dev/null', ERR),
+                          ('fifo', b['fifo'], ERR)]
             for label, path, expected in inputs:
                 yield case('input', label, {'input': path}, expected, ['*'])
     # commands whose only argument is a path to read
@@ -547,7 +561,8 @@ def _ids():
             'results': Path('/s/r'), 'bag': Path('/s/bag'), 'bag_cut': Path('/s/bc'),
             'garbage_bag': Path('/s/g'), 'robag': Path('/s/rb'),
             'runfolder': Path('/s/rf'), 'user_png': Path('/s/u.png'),
-            'user_svg': Path('/s/d.png'), 'folder_png': Path('/s/p.png')}
+            'user_svg': Path('/s/d.png'), 'folder_png': Path('/s/p.png'),
+            'run': Path('/s/run')}
     return [c[0] for c in cases(fake)]
 
 

@@ -246,8 +246,11 @@ def write_marker(folder, kind):
 
 def read_marker(folder):
     """Return the kind recorded in ``folder``'s marker, or None (no marker, or not ours)."""
+    path = Path(folder) / MARKER
+    if not path.is_file() or path.is_symlink():  # a pipe would block the read
+        return None
     try:
-        with open(Path(folder) / MARKER, 'rb') as f:
+        with open(path, 'rb') as f:
             doc = json.loads(f.read(4096))
     except (OSError, ValueError):
         return None

@@ -533,6 +533,8 @@ def write_page(text, out):
     out = Path(out)
     if out.is_dir():
         raise ViewError(f'{out}: is a folder (give a file name, e.g. {out / "view.html"})')
+    if out.exists() and not out.is_file():  # a device or a pipe: reading it could block
+        raise ViewError(f'{out}: is not a regular file; not replacing it (choose another --out)')
     if out.exists() and not written_by_viscover(out):
         raise ViewError(f'{out}: exists and is not a page viscover view wrote; not replacing it '
                         f'(choose another --out)')
