@@ -5,10 +5,11 @@ import os
 from pathlib import Path
 import subprocess
 import sys
-import tempfile
 
+from viscover_ros import procs
 from viscover_ros.bench.config import Figure, SYNTH_LAYERS, TARGET_MEMORY_MB
 from viscover_ros.bench.scenes import scale_scene
+from viscover_ros.core import atomic
 from viscover_ros.core.errors import ViscoverError
 
 
@@ -20,14 +21,17 @@ def memory_probe(mode, n_points, n_voxels, observations, seed=0, layers=SYNTH_LA
     fusion; plain rewards of a few candidates: its peak is per candidate). 'floor': the
     interpreter with numpy and scipy imported, nothing else.
     """
-    with tempfile.TemporaryDirectory(prefix='viscover-bench-') as tmp:
+    # a scratch folder (not tempfile's): a bench killed midway leaves one the next removes
+    with atomic.scratch_folder('viscover-bench') as tmp:
         if mode != 'floor':
             scale_scene(n_points, n_voxels, seed, layers=layers).save(Path(tmp) / 'scene')
         cmd = [sys.executable, '-m', 'viscover_ros.bench.probe', mode, str(Path(tmp) / 'scene'),
                str(observations), str(seed)]
         # the child imports exactly what this process imports (not whatever the cwd holds)
         env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
-        out = subprocess.run(cmd, capture_output=True, text=True, check=False, cwd=tmp, env=env)
+        # the lifeline ends the probe if this process is killed (procs)
+        out = subprocess.run(cmd, capture_output=True, text=True, check=False, cwd=tmp,
+                             **procs.popen_kwargs(env))
     if out.returncode != 0:
         raise ViscoverError(f'memory probe {mode} failed: {out.stderr.strip()[-400:]}')
     return json.loads(out.stdout.strip().splitlines()[-1])

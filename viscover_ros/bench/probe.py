@@ -73,4 +73,7 @@ def probe_main(mode, folder, observations, seed):
 
 
 if __name__ == '__main__':
+    from viscover_ros import procs
+
+    procs.watch_from_env()  # exit if the benchmark that started this probe dies
     probe_main(sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4]))

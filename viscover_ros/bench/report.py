@@ -17,8 +17,10 @@ from viscover_ros.bench.decisions import bench_decision
 from viscover_ros.bench.episodes import bench_episode, bench_paper_grid, episode_baseline_estimate
 from viscover_ros.bench.integration import bench_integration
 from viscover_ros.bench.memory import bench_memory
-from viscover_ros.bench.scenes import load_baseline, load_scene, observation_poses
+from viscover_ros.bench.scenes import (check_scene_spec, load_baseline, load_scene,
+                                       observation_poses)
 from viscover_ros.bench.series import bench_series, plot_series
+from viscover_ros.core import atomic, outputs
 
 
 def bench_scene(name, scene, params, cfg, base, log):
@@ -128,8 +130,19 @@ def machine_info():
 
 
 def run(scene_specs, params, cfg, json_out=None, series=False, plot=None, paper_grid=False,
-        memory=True, log=print):
-    """Run the benchmark; print the table; return the JSON document (dict)."""
+        memory=True, log=print, force=False):
+    """Run the benchmark; print the table; return the JSON document (dict).
+
+    json_out, plot: output files, replaced only when a previous benchmark wrote them, or with
+    ``force`` (core.outputs); both, and every scene, are checked before anything is measured.
+    """
+    if json_out:
+        outputs.check_file(json_out, 'bench', force)
+    for path in ([Path(plot).with_suffix('.png'), Path(plot).with_suffix('.svg')]
+                 if plot else []):
+        outputs.check_file(path, 'bench-plot', force)
+    for spec in scene_specs:
+        check_scene_spec(spec)
     base = load_baseline()
     figures, records, loaded = [], {}, []
     t_all = time.perf_counter()
@@ -139,7 +152,8 @@ def run(scene_specs, params, cfg, json_out=None, series=False, plot=None, paper_
         figs, rec = bench_scene(name, scene, params, cfg, base, log)
         figures += figs
         records[name] = rec
-    doc = {'machine': machine_info(), 'config': asdict(cfg), 'scenes': records}
+    doc = {'written_by': outputs.file_mark('bench'), 'machine': machine_info(),
+           'config': asdict(cfg), 'scenes': records}
     if memory:
         figs, rec = bench_memory(cfg, log)
         figures += figs
@@ -170,8 +184,8 @@ def run(scene_specs, params, cfg, json_out=None, series=False, plot=None, paper_
         f'(maps; every evaluated candidate\'s reward within {AGREEMENT_TOL:g} of the largest; '
         f'the chosen goal)')
     if json_out:
-        Path(json_out).parent.mkdir(parents=True, exist_ok=True)
-        Path(json_out).write_text(json.dumps(doc, indent=1, default=_json_default))
+        outputs.check_file(json_out, 'bench', force)  # again: it may have appeared meanwhile
+        atomic.write_text(json_out, json.dumps(doc, indent=1, default=_json_default))
         log(f'wrote {json_out}')
     return doc
 

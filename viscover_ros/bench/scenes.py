@@ -91,8 +91,56 @@ def scale_scene(n_points, n_voxels, seed=0, voxel_size=1.0, layers=SYNTH_LAYERS)
                             f' seed {seed}', 'metres_per_unit': 1.0})
 
 
-def _parse_count(text):
-    return int(float(text))
+MAX_SYNTH_POINTS = 10**8  # a synthetic scale scene's points (24 bytes each)
+
+
+def _parse_count(text, lo, hi):
+    value = float(text)  # ValueError for text that is not a number
+    if not (math.isfinite(value) and lo <= value <= hi):
+        raise ValueError(text)
+    return int(value)
+
+
+def synthetic_sizes(spec):
+    """Return (points, voxels) of ``synthetic:POINTS[,VOXELS]``, within what fits in memory."""
+    from viscover_ros.core.grid import MAX_VOXELS
+
+    sizes = spec.split(':', 1)[1].split(',')
+    try:
+        if len(sizes) > 2:
+            raise ValueError(spec)
+        n_points = _parse_count(sizes[0], 10, MAX_SYNTH_POINTS)
+        n_voxels = _parse_count(sizes[1], 64, MAX_VOXELS) if len(sizes) > 1 else n_points
+        if n_voxels < 64:
+            raise ValueError(spec)
+    except ValueError:
+        raise ViscoverError(f'--scene {spec[:80]!r}: expected synthetic:POINTS[,VOXELS] with '
+                            f'10 to {MAX_SYNTH_POINTS:.0e} points and 64 to {MAX_VOXELS} '
+                            f'voxels') from None
+    return n_points, n_voxels
+
+
+def check_scene_spec(spec):
+    """Raise ViscoverError (one line) for a --scene value that load_scene could not load.
+
+    Done for every value before the benchmark starts, so that a mistyped last scene does not
+    cost the time of measuring the first ones.
+    """
+    if spec in BAL_PROBLEMS:
+        path = bal_dir() / BAL_PROBLEMS[spec]
+        if not path.is_file():
+            raise ViscoverError(f'{path}: no such BAL problem (set VISCOVER_BAL_DIR)')
+    elif spec.startswith('synthetic:'):
+        synthetic_sizes(spec)
+    elif spec.endswith(('.txt', '.txt.bz2')) and Path(spec).is_file():
+        from viscover_ros.core.scene_io import read_bal
+
+        read_bal(spec)  # the reader's checks, before any measurement
+    else:
+        from viscover_ros.core.scene import Scene
+        from viscover_ros.resources import resolve_scene
+
+        Scene.load(resolve_scene(spec))  # the bundle's checks, before any measurement
 
 
 def load_scene(spec, params):
@@ -110,12 +158,7 @@ def load_scene(spec, params):
             raise ViscoverError(f'{path}: no such BAL problem (set VISCOVER_BAL_DIR)')
         return spec, build_scene(read_bal(path), params)
     if spec.startswith('synthetic:'):
-        sizes = spec.split(':', 1)[1].split(',')
-        try:
-            n_points = _parse_count(sizes[0])
-            n_voxels = _parse_count(sizes[1]) if len(sizes) > 1 else n_points
-        except ValueError:
-            raise ViscoverError(f'--scene {spec!r}: expected synthetic:POINTS[,VOXELS]') from None
+        n_points, n_voxels = synthetic_sizes(spec)
         return f'synthetic {n_points:.0e} pts {n_voxels:.0e} vox'.replace('+0', ''), \
             scale_scene(n_points, n_voxels)
     if spec.endswith(('.txt', '.txt.bz2')) and Path(spec).is_file():

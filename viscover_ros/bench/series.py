@@ -11,6 +11,7 @@ from viscover_ros.bench.decisions import bench_decision
 from viscover_ros.bench.integration import bench_integration
 from viscover_ros.bench.memory import memory_probe
 from viscover_ros.bench.scenes import observation_poses, scale_scene
+from viscover_ros.core import outputs
 
 
 def bench_series(params, cfg, base, log):
@@ -113,7 +114,8 @@ def plot_series(rows, out):
     out.parent.mkdir(parents=True, exist_ok=True)
     png = out.with_suffix('.png')
     svg = out.with_suffix('.svg')
-    fig.savefig(png, dpi=120)
-    fig.savefig(svg)
+    mark = outputs.file_mark('bench-plot')  # a later bench may replace these files
+    fig.savefig(png, dpi=120, metadata={'Software': mark})
+    fig.savefig(svg, metadata={'Creator': mark})
     plt.close(fig)
     return png, svg
