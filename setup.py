@@ -11,13 +11,14 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        # the default params file, the RViz config (and a Foxglove layout when there is one):
-        # a scene given by name and the default params work from any folder after install
+        # the default params file, the RViz config and the Foxglove layout: a scene given by
+        # name and the default params work from any folder after install
         ('share/' + package_name + '/config',
          sorted(glob('config/*.yaml') + glob('config/*.rviz') + glob('config/*.json'))),
         ('share/' + package_name + '/config/experiments', glob('config/experiments/*.yaml')),
         ('share/' + package_name + '/maps/piazza', glob('maps/piazza/*')),
     ],
+    package_data={package_name: ['view/assets/*', 'view/vendor/three/*']},
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='viscover developers',
@@ -33,6 +34,7 @@ setup(
             'explorer = viscover_ros.nodes.explorer:main',
             'recorder = viscover_ros.nodes.recorder:main',
             'observation_adapter = viscover_ros.nodes.observation_adapter:main',
+            'foxglove_bridge = viscover_ros.nodes.foxglove_bridge:main',
         ],
     },
 )

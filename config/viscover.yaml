@@ -71,6 +71,9 @@
     record_topics: ''  # comma-separated topic names to record (absolute, e.g. /map,/tf); a name may carry its type as /map=nav_msgs/msg/OccupancyGrid, else the type is discovered; any
     # --- observation_adapter ---
     observe_timeout: 2.0  # observe waits this long for a features cloud taken after the request, and its transform [s]; (0, inf); live
+    # --- foxglove_bridge ---
+    foxglove_host: 127.0.0.1  # address the Foxglove WebSocket server binds (0.0.0.0: every interface); any
+    foxglove_port: 8765  # port of the Foxglove WebSocket server; [1, 65535]
     # --- the launcher and the headless runner ---
     start_area_radius: 10.0  # robots start at random free cells within this distance of the map origin [m]; (0, inf)
     stuck_moves: 3  # headless episode: a robot whose goal this many moves in a row failed to get it closer is stuck, and the goal is blacklisted (0 disables) [moves]; [0, inf)

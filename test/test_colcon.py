@@ -25,7 +25,7 @@ from ros_helpers import domain_id, requires_ros, ROOT, ros_context, spin_until, 
 pytestmark = [pytest.mark.slow, requires_ros]
 
 NODES = ('coverage_controller', 'camera_sim', 'diffdrive_sim', 'explorer', 'recorder',
-         'observation_adapter', 'viscover')
+         'observation_adapter', 'foxglove_bridge', 'viscover')
 
 
 @pytest.fixture(scope='module')
@@ -64,6 +64,11 @@ def test_colcon_build_installs_every_node(workspace):
     assert (share / 'config' / 'viscover.yaml').read_text() == \
         (ROOT / 'config' / 'viscover.yaml').read_text()
     assert (share / 'config' / 'viscover.rviz').exists()
+    assert (share / 'config' / 'foxglove-layout.json').exists()
+    # viscover view's page assets travel with the Python package
+    for name in ('view/assets/viewer.js', 'view/assets/page.html', 'view/vendor/three/LICENSE',
+                 'view/vendor/three/three.core.js', 'view/vendor/three/MANIFEST.json'):
+        assert list((ws / 'install' / 'viscover_ros').rglob(f'viscover_ros/{name}')), name
     assert (share / 'maps' / 'piazza' / 'points.npy').exists()
     index = ws / 'install' / 'viscover_ros' / 'share' / 'ament_index' / 'resource_index'
     assert (index / 'packages' / 'viscover_ros').exists()

@@ -56,17 +56,19 @@ class GraphWatcher(Node):
         have_t = {name for name, _ in self.get_topic_names_and_types()}
         return [s for s in services if s not in have_s] + [t for t in topics if t not in have_t]
 
-    def recorder_missing(self, topics):
-        """Return the recorded topics that have publishers but no recorder subscription yet
-        (the recorder subscribes to a topic once it has a publisher, as ros2 bag does)."""
+    def recorder_missing(self, topics, node='recorder'):
+        """Return the recorded topics that have publishers but no subscription of ``node``
+        (the recorder, the Foxglove bridge) yet: the recorder subscribes to a topic once it
+        has a publisher, as ros2 bag does."""
         return [t for t in topics if self.get_publishers_info_by_topic(t) and not any(
-            i.node_name == 'recorder' for i in self.get_subscriptions_info_by_topic(t))]
+            i.node_name == node for i in self.get_subscriptions_info_by_topic(t))]
 
-    def wait_recorder(self, topics, timeout, abort):
-        """Wait until the recorder subscribes to every topic; return those still missing."""
+    def wait_recorder(self, topics, timeout, abort, node='recorder'):
+        """Wait until ``node`` (the recorder, the Foxglove bridge) subscribes to every topic
+        that has a publisher; return those still missing."""
         deadline = time.monotonic() + timeout
         while True:
-            missing = self.recorder_missing(topics)
+            missing = self.recorder_missing(topics, node)
             if not missing or abort() or time.monotonic() > deadline:
                 return missing
             self.spin(0.1)

@@ -2,15 +2,17 @@
 
 Every node runs as its own process with the run's params file (one flat /** section), its
 namespace and per-robot ``-p`` values, a private ROS_DOMAIN_ID, discovery limited to localhost.
-The launcher waits until the graph is up (services and topics discovered, the recorder
-subscribed), starts the explorers, runs until every explorer has stopped (batteries spent) or
-``duration`` passes from then, asks the explorers still running to stop (their stop service,
-with the reason), waits for the controller to have every last view and state, then stops the
-rest in order: simulators and camera, then the controller (its final metrics.json and stats),
-then the recorder (which takes in what arrived, then closes the bag); each with SIGINT, then
-SIGTERM, then SIGKILL after timeouts. Children die with the launcher (PR_SET_PDEATHSIG), so
-none is left orphaned even if the launcher itself is killed. The exit status is non-zero when
-a node crashed. ``ros2_run_lines`` gives the same graph as ``ros2 run`` commands.
+The launcher waits until the graph is up (services and topics discovered, the recorder and,
+with ``foxglove_port``, the Foxglove bridge subscribed), starts the explorers, runs until every
+explorer has stopped (batteries spent) or ``duration`` passes from then, asks the explorers
+still running to stop (their stop service, with the reason), waits for the controller to have
+every last view and state, then stops the rest in order: simulators and camera, then the
+controller (its final metrics.json and stats), then the recorder (which takes in what arrived,
+then closes the bag) and the bridge; each with SIGINT, then SIGTERM, then SIGKILL after
+timeouts. Children die with the launcher (their lifeline pipe, procs.py, and
+PR_SET_PDEATHSIG), so none is left orphaned even if the launcher itself is killed. The exit
+status is non-zero when a node crashed. ``ros2_run_lines`` gives the same graph as ``ros2 run``
+commands.
 """
 
 import ctypes
@@ -26,7 +28,8 @@ import time
 
 import yaml
 
-from viscover_ros.core import atomic, params as P
+from viscover_ros import procs
+from viscover_ros.core import atomic, outputs, params as P
 from viscover_ros.core.episode import start_poses
 from viscover_ros.core.errors import ViscoverError
 from viscover_ros.core.scene import Scene
@@ -38,6 +41,7 @@ NODE_MODULES = {
     'explorer': 'viscover_ros.nodes.explorer',
     'recorder': 'viscover_ros.nodes.recorder',
     'observation_adapter': 'viscover_ros.nodes.observation_adapter',
+    'foxglove_bridge': 'viscover_ros.nodes.foxglove_bridge',
 }
 SIGINT_TIMEOUT = 10.0  # [s] before SIGTERM
 SIGTERM_TIMEOUT = 5.0  # [s] before SIGKILL
@@ -47,6 +51,7 @@ PACKAGE = 'viscover_ros'
 
 MAX_RESPAWNS = 3  # restarts of a respawning node (the controller) before the run is aborted
 PR_SET_PDEATHSIG = 1
+MAX_DOMAIN_ID = 232  # Fast DDS computes its ports from the domain: above 232 they overflow
 
 
 def die_with_parent():
@@ -94,12 +99,25 @@ def recorded_topics(robots):
     return topics
 
 
+def check_port_free(host, port):
+    """Raise ViscoverError unless a TCP server could listen on host:port (--foxglove)."""
+    import socket
+
+    with socket.socket() as sock:
+        try:
+            sock.bind((host, int(port)))
+        except OSError as exc:
+            raise ViscoverError(f'--foxglove {port}: cannot listen on {host}:{port} '
+                                f'({exc.strerror or exc})') from None
+
+
 @dataclass
 class Child:
     """One node process. finishes: it ends by itself when its robots stop (explorers);
     respawn: restarted when it dies (the controller, which resumes from its checkpoint);
     stage: the order in which the launcher stops children (explorers 0, then simulators,
-    camera and controller 1, the recorder 2 last); ros2_run: the same as a `ros2 run` line."""
+    camera and controller 1, the recorder and the Foxglove bridge 2 last); ros2_run: the same
+    as a `ros2 run` line."""
 
     name: str
     argv: list
@@ -154,11 +172,14 @@ class Launcher:
 
     def __init__(self, scene_dir, params, run_dir, domain_id, record=False, duration=None,
                  startup_timeout=60.0, echo=print, robots_per_process=1, respawn=True,
-                 env=None, on_final=None):
+                 env=None, on_final=None, progress=None, foxglove_port=None, force=False):
         self.scene_dir = Path(scene_dir).resolve()
         self.params = dict(params)
         self.run_dir = Path(run_dir).resolve()
         self.domain_id = int(domain_id)
+        if not 0 <= self.domain_id <= MAX_DOMAIN_ID:  # Fast DDS maps 0..232 to ports
+            raise ViscoverError(f'ROS_DOMAIN_ID {domain_id}: expected 0 to {MAX_DOMAIN_ID}')
+        self.force = force
         self.record = record
         self.duration = duration
         self.startup_timeout = startup_timeout
@@ -174,21 +195,30 @@ class Launcher:
         self.final_output = None
         self.starts = None  # (robots, 3) start poses, from prepare()
         self.params_file = self.run_dir / 'params.yaml'
+        self.progress = progress  # called as progress(latest CoverageStats or None, elapsed s)
+        self.foxglove_port = foxglove_port  # serve the topics to Foxglove on this port
 
     # ---------------------------------------------------------------- set-up
 
     def prepare(self):
         """Write the run's params file and rviz config; return the list of Child (not
-        started)."""
-        if self.run_dir.exists() and any(self.run_dir.iterdir()):
-            raise ViscoverError(f'{self.run_dir}: run folder exists and is not empty')
+        started).
+
+        Everything is checked before the run folder is touched; a previous launch run folder
+        there is replaced (any folder with force; core.outputs), so a launch that failed never
+        blocks the next one.
+        """
+        if self.foxglove_port is not None:
+            check_port_free(self.params['foxglove_host'], self.foxglove_port)
         scene = Scene.load(self.scene_dir)
         self.starts = start_poses(scene, self.n, self.params['start_area_radius'],
                                   self.params['seed'])
-        self.run_dir.mkdir(parents=True, exist_ok=True)
+        outputs.claim(self.run_dir, 'launch', self.force)
         (self.run_dir / 'logs').mkdir(exist_ok=True)
         values = {**self.params, 'scene': str(self.scene_dir), 'run_dir': str(self.run_dir),
                   'checkpoint': str(self.run_dir / 'checkpoint.npz')}
+        if self.foxglove_port is not None:
+            values['foxglove_port'] = int(self.foxglove_port)
         if self.record:
             values['bag_path'] = str(self.bag)
             values['record_topics'] = ','.join(f'{t}={ty}' for t, ty in
@@ -230,6 +260,9 @@ class Launcher:
                     self._child('camera_sim')]
         if self.record:
             children.insert(0, self._child('recorder', stage=2))
+        if self.foxglove_port is not None:
+            # stopped with the recorder, after the controller's final stats (it serves them)
+            children.append(self._child('foxglove_bridge', stage=2))
         if self.per_process == 1:
             for r in range(self.n):
                 children.append(self._child('diffdrive_sim', r, robots=(r,)))
@@ -258,6 +291,7 @@ class Launcher:
                  '# all with the same ROS_DOMAIN_ID; the explorers last, once the others are up']
         kinds = [('recorder', None)] if self.record else []
         kinds += [('coverage_controller', None), ('camera_sim', None)]
+        kinds += [('foxglove_bridge', None)] if self.foxglove_port is not None else []
         kinds += [('diffdrive_sim', r) for r in range(self.n)]
         kinds += [('explorer', r) for r in range(self.n)]
         for node, robot in kinds:
@@ -274,9 +308,10 @@ class Launcher:
         c.started_at = time.monotonic()
         c.interrupted = False
         log = open(c.log, 'ab')
-        c.proc = subprocess.Popen(c.argv, env=self.env, stdout=log, stderr=subprocess.STDOUT,
+        # the lifeline (procs) ends a node whose launcher died, whatever thread started it
+        c.proc = subprocess.Popen(c.argv, stdout=log, stderr=subprocess.STDOUT,
                                   stdin=subprocess.DEVNULL, start_new_session=True,
-                                  preexec_fn=die_with_parent)
+                                  preexec_fn=die_with_parent, **procs.popen_kwargs(self.env))
         log.close()
 
     def print_commands(self):
@@ -316,7 +351,7 @@ class Launcher:
                           f'({c.restarts} of {MAX_RESPAWNS})')
                 result.notes.append(f'{c.name} died (exit {c.returncode}) and was restarted')
                 self._spawn(c)
-            elif c.name == 'recorder' or c.robots:
+            elif c.name in ('recorder', 'foxglove_bridge') or c.robots:
                 if not c.failures:  # a lost robot or recorder: the run goes on without it
                     c.failures.append(c.returncode)
                     self.echo(f'{c.name} died (exit {c.returncode})'
@@ -380,6 +415,10 @@ class Launcher:
         if not missing and self.record:
             missing = watcher.wait_recorder([t for t, _ in recorded_topics(self.n)],
                                             self.startup_timeout, abort)
+        if not missing and self.foxglove_port is not None:
+            # the bridge subscribes once its server listens: then the app can connect
+            missing = watcher.wait_recorder([t for t, _ in recorded_topics(self.n)],
+                                            self.startup_timeout, abort, 'foxglove_bridge')
         if missing:
             result.status = 1
             result.message = ('graph not up after '
@@ -390,6 +429,9 @@ class Launcher:
         self.t0 = time.monotonic()  # --duration counts from here: the graph is up
         self.echo(f'graph up in {self.t0 - t0:.1f} s: controller, camera, {self.n} robots'
                   f'{", recorder" if self.record else ""}')
+        if self.foxglove_port is not None:
+            self.echo(f'Foxglove: connect the app to ws://localhost:{self.foxglove_port}'
+                      f' (layout: config/foxglove-layout.json)')
         return True
 
     def _active(self, watcher):
@@ -409,6 +451,8 @@ class Launcher:
                 self.echo(f'duration of {self.duration:g} s reached')
                 return f'duration {self.duration:g} s reached'
             watcher.spin(0.1)
+            if self.progress is not None:
+                self.progress(watcher.stats, time.monotonic() - self.t0)
         return None
 
     def _wind_down(self, watcher, result, reason):
@@ -431,7 +475,8 @@ class Launcher:
         self._stop_final(watcher)
 
     def _stop_final(self, watcher):
-        """Stop the simulators, the camera and the controller, then the recorder.
+        """Stop the simulators, the camera and the controller, then the recorder (and the
+        Foxglove bridge, which forwards the final stats too).
 
         The recorder is asked to stop as soon as the controller's last stats (marked final,
         published after its final metrics.json when it is asked to stop) arrive here; it keeps

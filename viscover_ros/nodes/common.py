@@ -15,7 +15,9 @@ for the nodes that must finish something (an explorer cancels its goal and says 
 stopped), lets the nodes that take in what others publish drain (``activity()`` settles, and
 ``holding()`` says whether to wait longer: the recorder waits for the controller to leave),
 lets every node close (the controller writes its final metrics and publishes its final stats,
-the recorder closes its bag), then shuts down. A second signal stops at once.
+the recorder closes its bag), then shuts down. A second signal stops at once. A launcher that
+dies without stopping its children closes their lifeline pipe (procs.py): the node then sends
+itself SIGTERM, a stop request like any other, and exits LIFELINE_GRACE seconds later at most.
 """
 
 import math
@@ -33,6 +35,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 from rclpy.signals import SignalHandlerOptions
 
+from viscover_ros import procs
 from viscover_ros.core import params as P
 from viscover_ros.core.errors import ConfigError, ViscoverError
 
@@ -42,6 +45,7 @@ SETTLE = 0.1  # [s] of spinning after a stop request, for what it set off (a goa
 DRAIN_QUIET = 0.15  # [s] a draining node (the recorder) with nothing new for this long is done
 DRAIN_MAX = 5.0  # [s] at most this long draining (a recorder waits for the controller to go)
 INT64_MIN, INT64_MAX = -2**63, 2**63 - 1
+LIFELINE_GRACE = 5.0  # [s] a node whose launcher died has to close its files (SIGTERM first)
 
 LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                      reliability=ReliabilityPolicy.RELIABLE,
@@ -234,6 +238,8 @@ class StopSignal:
 def spin_nodes(factories, args=None, threads=None):
     """Like spin_node for several nodes in one process (a container); ends when every node
     with a ``done`` future has completed, or at a stop signal (see the module docstring)."""
+    # a node never outlives its launcher: the lifeline's end is a SIGTERM, a stop request
+    procs.watch_from_env(grace=LIFELINE_GRACE)
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = StopSignal()
     if threading.current_thread() is threading.main_thread():

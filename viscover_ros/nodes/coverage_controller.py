@@ -23,8 +23,13 @@ robot_timeout (no heartbeat, no request) or leaves the graph without having said
 stopped; it is back when its explorer talks again. A robot that stops is released from its
 coordinated_plus reservation (it keeps its cell: it stands there); one that is lost from its
 reservation and its cell. Observations are checked (robot id,
-pose, cloud layout, finite values, points inside the scene, duplicates by (robot, step)) and a
-bad one is dropped with a counted warning; no callback raises. The fusion, the decisions and
+pose, cloud layout, finite values, points inside the scene, duplicates by (robot, step)) and
+for plausibility (core.plausibility: both frames map_frame, the camera on the map, an odometer
+that never runs backwards, a stamp from this run), and a bad one is dropped with a counted
+warning; no callback raises. A next_goal request whose pose is not in map_frame is refused
+(success false, the reason): the controller does not transform poses. Where each next_goal's
+time goes (waiting for its view, the lock, the decision) is written to next_goal_timing.csv
+(nodes/request_timing.py) with the run's other files. The fusion, the decisions and
 the metrics are those of viscover_ros.core.controller, exactly as in the headless runner. With
 a checkpoint file the whole state (the lost and stopped robots too) is saved after every
 checkpoint_every fusions and at every change of a robot's state, and restored at start, so a
@@ -50,7 +55,7 @@ from viscover_interfaces.srv import NextGoal
 
 from viscover_ros import checkpoint, convert
 from viscover_ros.resources import resolve_scene
-from viscover_ros.core import atomic
+from viscover_ros.core import atomic, plausibility
 from viscover_ros.core.controller import CoverageController, TeamFull, UnknownRobot
 from viscover_ros.core.errors import ConfigError
 from viscover_ros.core.metrics import team_metrics
@@ -59,6 +64,7 @@ from viscover_ros.core.planner import nearest_heading
 from viscover_ros.core.scene import Scene
 from viscover_ros.nodes.common import (declare_parameters, LATCHED, OBSERVATIONS, RELIABLE,
                                        spin_node)
+from viscover_ros.nodes.request_timing import RequestTimer, TIMING_FILE, TIMING_HEADER
 from viscover_ros.runio import csv_text, DECISIONS_HEADER, OBSERVATIONS_HEADER
 
 POINT_MATCH_TOLERANCE = 1e-3  # [m] an indexed point must match the scene point (float32 cloud)
@@ -129,9 +135,14 @@ class CoverageControllerNode(Node):
         self.waiting = []  # (robot, observations wanted, Future) of requests waiting
         self.rows = []  # observations.csv, in fusion order
         self.decisions = []  # decisions.csv
+        self.timing = RequestTimer()  # where each next_goal's time goes (next_goal_timing.csv)
         self.dropped = {}
         self.warned = {}
         self.points_dropped = 0
+        # implausible observations (core.plausibility): the run's start, the map, odometers
+        self.run_started = self.get_clock().now().nanoseconds * 1e-9
+        self.bounds = plausibility.map_bounds(self.scene.grid)
+        self.odometers = plausibility.Odometers()
         self.rejected = 0
         self.requests = 0
         self.dirty = True
@@ -248,6 +259,9 @@ class CoverageControllerNode(Node):
         self.restored = len(self.rows)
         for robot, *pose, _ in self.rows:
             self.last_pose[robot] = tuple(pose[1:4])
+        self.run_started = extra.get('run_started', self.run_started)
+        for robot, step, *_, distance in self.rows:
+            self.odometers.add(robot, step, distance)
 
     def _save_checkpoint(self):
         """Write the checkpoint (call with the lock held)."""
@@ -257,7 +271,7 @@ class CoverageControllerNode(Node):
                  'processed': {str(r): v for r, v in self.processed.items()},
                  'steps': {str(r): sorted(v) for r, v in self.steps.items()},
                  'rows': self.rows, 'decisions': self.decisions, 'dropped': self.dropped,
-                 'points_dropped': self.points_dropped}
+                 'points_dropped': self.points_dropped, 'run_started': self.run_started}
         checkpoint.save(self.params['checkpoint'], self.ctrl, self.identity(), extra)
         self.since_checkpoint = 0
 
@@ -282,6 +296,7 @@ class CoverageControllerNode(Node):
         in the team joins with its first view.
         """
         self.events += 1
+        start = time.monotonic()
         try:
             robot = self.join(msg.robot_id)
         except UnknownRobot as exc:
@@ -296,6 +311,7 @@ class CoverageControllerNode(Node):
         try:
             self._fuse(robot, msg)
         finally:
+            self.timing.observation(robot, start, time.monotonic())
             with self.lock:
                 self.processed[robot] += 1
                 self._wake(robot)
@@ -320,7 +336,15 @@ class CoverageControllerNode(Node):
             points, n_bad = self._scene_points(xyz, index)
             if len(points) == 0:
                 return self._drop('outside_scene', f'robot {robot}: no point lies in the scene')
+        problem = plausibility.observation_problem(
+            msg.header.frame_id, msg.points.header.frame_id, self.frame, pose[:2], stamp,
+            self.run_started, float(msg.distance_m), float(msg.turning_rad),
+            *self.odometers.neighbours(robot, int(msg.step)), self.bounds,
+            self.params['max_travel'])
+        if problem is not None:
+            return self._drop(problem[0], f'robot {robot}: {problem[1]}')
         with self.lock:
+            self.odometers.add(robot, int(msg.step), float(msg.distance_m))
             self.points_dropped += n_bad
             rec = self.ctrl.records[robot]
             lost = rec.lost
@@ -494,6 +518,9 @@ class CoverageControllerNode(Node):
         try:
             robot = self.join(request.robot_id)
             pose = convert.planar_pose(request.pose.pose)
+            problem = plausibility.goal_request_problem(request.pose.header.frame_id, self.frame)
+            if problem is not None:
+                raise convert.MessageError(f'robot {robot}: {problem}')
         except (UnknownRobot, TeamFull, convert.MessageError) as exc:
             self.rejected += 1
             response.success = False
@@ -503,10 +530,14 @@ class CoverageControllerNode(Node):
             return self._robot_stopped(robot, request, response)
         self.heard_from(robot)
         want = int(request.observations_sent)
+        phases = self.timing.request(robot)
+        waited = self.processed[robot] < want
         ok = await self._processed_at_least(robot, want, self.params['observation_wait'])
+        phases.ready(waited)
         note = '' if ok else (f' (answered without waiting further for observation {want}: '
                               f'{self.processed[robot]} processed)')
         with self.lock:
+            phases.locked()
             if request.previous_goal_failed:
                 g = request.failed_goal.pose.position
                 cell = self.scene.grid.cell_of(np.array([g.x, g.y]))
@@ -519,12 +550,15 @@ class CoverageControllerNode(Node):
                 response.success = False
                 response.message = f'robot {robot}: pose ({pose[0]:.2f}, {pose[1]:.2f}) is not ' \
                                    f'on a free cell of the map'
+                phases.done(False)
                 return response
             now = time.monotonic()
             decision = self.ctrl.next_goal(robot, pose, now)
+            phases.decided()
             if decision is None:
                 response.success = False
                 response.message = f'robot {robot}: no reachable candidate left'
+                phases.done(False)
                 return response
             if self.markers_pub.get_subscription_count():
                 self.heat = self.ctrl.heat_map(robot, pose, now)
@@ -549,6 +583,7 @@ class CoverageControllerNode(Node):
         response.move_cost = decision.move_cost
         response.travel_m = decision.travel
         response.candidates = decision.candidates
+        phases.done(True)
         return response
 
     # ------------------------------------------------------------------ publishing
@@ -580,6 +615,8 @@ class CoverageControllerNode(Node):
                           csv_text(OBSERVATIONS_HEADER, self.rows))
         atomic.write_text(f'{self.run_dir}/decisions.csv', csv_text(DECISIONS_HEADER,
                                                                     self.decisions))
+        atomic.write_text(f'{self.run_dir}/{TIMING_FILE}', csv_text(TIMING_HEADER,
+                                                                    list(self.timing.rows)))
         self.files_dirty = False
 
     def stats_callback(self, final=False):
