@@ -142,3 +142,60 @@ def test_any_path_form(tmp_path, bag, monkeypatch, form):
     assert rc == 0, err
     assert f'recovered {_messages_before(bag, ends[1][0] + 3)} messages' in out
     assert (copy / 'bag.mcap.truncated').exists()
+
+
+def test_a_channel_added_mid_file_is_recovered_with_its_offered_qos(tmp_path):
+    """The recorder adds a topic once its publisher appears (issue 6), so a channel record can
+    come after chunks of other topics; the recovered bag has both topics, every message of
+    the complete chunks, and each topic's offered QoS profiles (a replay serves /map latched)."""
+    import yaml
+    from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
+                                    QosReliability, QosTime)
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import get_typestore, Stores
+
+    from viscover_ros.bagtools import info
+
+    def qos(durability):
+        never = QosTime(0, 0)
+        return Qos(QosHistory.KEEP_LAST, 1, QosReliability.RELIABLE, durability, never, never,
+                   QosLiveliness.AUTOMATIC, never, False)
+
+    store = get_typestore(Stores.ROS2_KILTED)
+    String = store.types['std_msgs/msg/String']
+
+    def text(t):
+        return store.serialize_cdr(String(data=t), String.__msgtype__)
+
+    folder = tmp_path / 'bag'
+    with Writer(folder, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        first = w.add_connection('/chatter', String.__msgtype__, typestore=store,
+                                 offered_qos_profiles=[qos(QosDurability.VOLATILE)])
+        for i in range(50):
+            w.write(first, 10**9 + i, text(f'a{i}'))
+        w.storage.close_chunk()
+        late = w.add_connection('/map_like', String.__msgtype__, typestore=store,
+                                offered_qos_profiles=[qos(QosDurability.TRANSIENT_LOCAL)])
+        for i in range(50, 100):
+            conn = late if i % 2 else first
+            w.write(conn, 10**9 + i, text(f'b{i}'))
+        w.storage.close_chunk()
+        w.write(first, 10**9 + 200, text('lost'))
+    mcap = folder / 'bag.mcap'
+    ends = _chunk_ends(mcap)
+    assert len(ends) == 3
+    cut = ends[1][0] + 5  # the third chunk (1 message) is cut: 100 messages are whole
+    data = mcap.read_bytes()
+    mcap.write_bytes(data[:cut])
+    (folder / 'metadata.yaml').unlink()
+    rc, out, err = run_cli(['bag', 'recover', folder])
+    assert rc == 0, err
+    assert 'recovered 100 messages on 2 topics' in out
+    assert info(folder) == {'/chatter': ('std_msgs/msg/String', 75),
+                            '/map_like': ('std_msgs/msg/String', 25)}
+    doc = yaml.safe_load((folder / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    topics = {t['topic_metadata']['name']: t['topic_metadata']
+              for t in doc['topics_with_message_count']}
+    durability = {name: [q['durability'] for q in meta['offered_qos_profiles']]
+                  for name, meta in topics.items()}
+    assert durability == {'/chatter': ['volatile'], '/map_like': ['transient_local']}

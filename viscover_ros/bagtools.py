@@ -4,8 +4,10 @@ A recorder killed with SIGKILL leaves an MCAP file without its summary and foote
 metadata.yaml; a copy cut short loses its last bytes. Its complete chunks are still valid MCAP:
 ``recover`` reads them in stream order (mcap's StreamReader, chunk CRCs checked) up to the first
 incomplete or damaged record, whatever the cut, and writes a proper rosbag2 folder of those
-messages with rosbags. The original file is never changed: it is kept as
-``<name>.mcap.truncated`` (``.truncated.1``, ``.2``, ... when that name is taken), and the
+messages with rosbags (each topic with the QoS profiles its publishers offered, which the
+recorder put in its channel's metadata; a channel added mid-file, as the recorder adds a topic
+once its publisher appears, is read where it comes). The original file is never changed: it is
+kept as ``<name>.mcap.truncated`` (``.truncated.1``, ``.2``, ... when that name is taken), and the
 repaired file takes its place in one rename, so running ``recover`` again loses nothing. A bag
 whose MCAP file is complete is left as it is (only a missing metadata.yaml is written).
 """
@@ -44,8 +46,9 @@ def bag_paths(bag):
 def read_stream(path):
     """Read an MCAP file that may be cut or damaged anywhere.
 
-    Returns (channels {id: (topic, type)}, messages [(channel id, log time, data)], complete
-    chunks, bytes up to the last complete record, complete: the whole file read to its end).
+    Returns (channels {id: (topic, type, offered QoS profiles as YAML text or '')}, messages
+    [(channel id, log time, data)], complete chunks, bytes up to the last complete record,
+    complete: the whole file read to its end).
     """
     from mcap.records import Channel, Chunk, Message, Schema
     from mcap.stream_reader import breakup_chunk, StreamReader
@@ -64,7 +67,8 @@ def read_stream(path):
                     if isinstance(sub, Schema):
                         schemas[sub.id] = sub.name
                     elif isinstance(sub, Channel):
-                        channels[sub.id] = (sub.topic, schemas.get(sub.schema_id, ''))
+                        channels[sub.id] = (sub.topic, schemas.get(sub.schema_id, ''),
+                                            sub.metadata.get('offered_qos_profiles', ''))
                     elif isinstance(sub, Message):
                         messages.append((sub.channel_id, sub.log_time, sub.data))
                 chunks += isinstance(record, Chunk)
@@ -73,6 +77,16 @@ def read_stream(path):
         except Exception:  # noqa: BLE001 (the cut may fall anywhere: struct, EOF, CRC, ...)
             pass  # the first incomplete or damaged record: the end of what can be read
     return channels, messages, chunks, good, complete
+
+
+def _qos(text):
+    """Return the offered QoS profiles of a channel's metadata text ([] when unreadable)."""
+    from rosbags.rosbag2.metadata import parse_qos
+
+    try:
+        return parse_qos(text) if text else []
+    except Exception:  # noqa: BLE001 (a damaged profile must not stop the recovery)
+        return []
 
 
 def _kept_name(src):
@@ -117,7 +131,7 @@ def recover(bag):
     folder, src = bag_paths(bag)
     size = src.stat().st_size
     channels, messages, chunks, good, complete = read_stream(src)
-    topics = len({topic for topic, _ in channels.values()})
+    topics = len({topic for topic, _, _ in channels.values()})
     meta = folder / 'metadata.yaml'
     report = {'messages': len(messages), 'topics': topics, 'chunks': chunks,
               'truncated_at': good, 'size': size, 'kept': None}
@@ -132,8 +146,9 @@ def recover(bag):
     with atomic.scratch_folder(f'{src.name}.recover', base=folder) as work:
         out = work / 'bag'
         with Writer(out, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
-            conns = {cid: writer.add_connection(topic, msgtype, typestore=store)
-                     for cid, (topic, msgtype) in sorted(channels.items())}
+            conns = {cid: writer.add_connection(topic, msgtype, typestore=store,
+                                                offered_qos_profiles=_qos(qos))
+                     for cid, (topic, msgtype, qos) in sorted(channels.items())}
             for cid, stamp, data in sorted(messages, key=lambda m: m[1]):
                 if cid in conns:
                     writer.write(conns[cid], stamp, data)
