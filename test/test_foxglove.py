@@ -21,7 +21,8 @@ from ros_helpers import domain_id, PIAZZA, requires_ros
 SUBPROTOCOL = 'foxglove.sdk.v1'
 MESSAGE_DATA = 0x01  # opcode of a binary message from the server
 WANTED = ('/map', '/scene/points', '/coverage/stats', '/coverage/voxels', '/observations',
-          '/robot_0/ground_truth', '/robot_1/nav_status')
+          '/robot_0/ground_truth', '/robot_1/nav_status', '/tf', '/tf_static',
+          '/coverage/markers')
 
 
 def free_port():
@@ -71,10 +72,13 @@ class FoxgloveClient:
         self.ws.send(json.dumps({'op': 'subscribe', 'subscriptions': subs}))
 
     def messages(self, want, timeout=90.0):
-        """Return {topic: [payload bytes]} once every topic of ``want`` has delivered one."""
+        """Return {topic: [payload bytes]} once every topic of ``want`` has delivered one
+        (``want`` a dict: {topic: how many})."""
+        want = want if isinstance(want, dict) else dict.fromkeys(want, 1)
         got = {}
         deadline = time.monotonic() + timeout
-        while not set(want) <= set(got) and time.monotonic() < deadline:
+        while any(len(got.get(t, ())) < n for t, n in want.items()) \
+                and time.monotonic() < deadline:
             msg = self.ws.recv()
             if isinstance(msg, bytes) and msg[0] == MESSAGE_DATA:
                 _, sid, _stamp = struct.unpack_from('<BIQ', msg)
@@ -105,11 +109,12 @@ def live(tmp_path_factory):
         seen['channels'] = dict(first.advertised(WANTED))
         first.subscribe(WANTED)
         seen['messages'] = first.messages(WANTED)
-        # a second app connecting later still gets the map, published once long before
+        # a second app connecting later still gets the map, published once long before, and
+        # the camera mount of each robot (/tf_static: one latched message per publisher)
         second = FoxgloveClient(port)
-        second.advertised(['/map'])
-        second.subscribe(['/map'])
-        seen['late'] = second.messages(['/map'], timeout=30)
+        second.advertised(['/map', '/tf_static'])
+        second.subscribe(['/map', '/tf_static'])
+        seen['late'] = second.messages({'/map': 1, '/tf_static': 2}, timeout=30)
         first.close()
         second.close()
     finally:
@@ -175,6 +180,15 @@ def test_a_subscription_delivers_messages_that_decode(live, piazza):
     late = seen['late']['/map']
     assert store.deserialize_cdr(late[0], 'nav_msgs/msg/OccupancyGrid').info.width == \
         grid.info.width
+    # TF and the markers are served too (launcher.recorded_topics): every robot's frames
+    frames = {t.child_frame_id for k in range(len(got['/tf']))
+              for t in decode('/tf', k).transforms}
+    assert {'robot_0/base_link', 'robot_1/base_link'} <= frames, frames
+    mounts = {t.child_frame_id for m in seen['late']['/tf_static']
+              for t in store.deserialize_cdr(m, 'tf2_msgs/msg/TFMessage').transforms}
+    assert {'robot_0/camera_link', 'robot_1/camera_link'} <= mounts, mounts
+    markers = decode('/coverage/markers').markers
+    assert markers and markers[0].action == 3, 'the markers start with DELETEALL (3)'
     # the run itself was not disturbed: the metrics are the replay of its views, as always
     metrics = json.loads((run / 'metrics.json').read_text())
     assert metrics['observations'] >= 4 and (run / 'logs' / 'foxglove_bridge.log').exists()
@@ -265,3 +279,24 @@ def test_a_port_in_use_is_refused_before_anything_starts(tmp_path):
     # a port outside 1..65535 is refused by the parameter schema, naming it
     rc, _, err = run_cli(['launch', '--scene', PIAZZA, '--out', run, '--foxglove', '70000'])
     assert rc == 2 and 'foxglove_port' in err and not run.exists()
+
+
+@requires_ros
+def test_the_printed_graph_has_the_bridge_and_its_port(tmp_path):
+    """launch --print-ros2-run with --foxglove: the bridge is one more `ros2 run` line, after
+    the camera (stopped with the recorder, last), and its port is in the params file."""
+    import shlex
+
+    from viscover_ros.core import params as P
+
+    run = tmp_path / 'run'
+    port = free_port()
+    rc, out, err = run_cli(['launch', '--scene', PIAZZA, '--robots', '2', '--record', run,
+                            '--foxglove', port, '--print-ros2-run'])
+    assert rc == 0, err
+    lines = [ln for ln in out.splitlines() if ln.startswith('ros2 run ')]
+    assert [shlex.split(ln)[3] for ln in lines] == [
+        'recorder', 'coverage_controller', 'camera_sim', 'foxglove_bridge', 'diffdrive_sim',
+        'diffdrive_sim', 'explorer', 'explorer']
+    assert P.load_yaml(run / 'params.yaml')['foxglove_port'] == port
+    assert not (run / 'logs' / 'foxglove_bridge.log').exists(), 'nothing was started'

@@ -191,7 +191,9 @@ def _fill_box(b, root, mounted):
         'section_extra': b'/**:\n  ros__parameters: {}\n  other: 1\n',
         'unknown_section': b'/**/nosuchnode:\n  ros__parameters: {}\n',
         'unknown_param': b'/**:\n  ros__parameters:\n    alhpa: 1\n',
-        'wrong_section': b'/**:\n  ros__parameters:\n    alpha: 1\n',
+        # the old per-node layout: a node's section holds only that node's parameters
+        'wrong_section': b'/**/explorer:\n  ros__parameters:\n    alpha: 1\n',
+        'flat_any': b'/**:\n  ros__parameters:\n    alpha: 1.5\n',  # one /** holds any
         'value_list': b'/**/coverage_controller:\n  ros__parameters:\n    alpha: [1]\n',
         'value_map': b'/**/coverage_controller:\n  ros__parameters:\n    alpha: {a: 1}\n',
         'value_string': b'/**/coverage_controller:\n  ros__parameters:\n    alpha: "ten"\n',
@@ -314,7 +316,7 @@ def in_files(b):
 
 
 def params_files(b):
-    valid = {'null_params', 'valid', 'valid_1e6', 'empty'}
+    valid = {'null_params', 'valid', 'valid_1e6', 'empty', 'flat_any'}
     names = ['params_list', 'params_string', 'params_int', 'section_list', 'section_extra',
              'unknown_section', 'unknown_param', 'wrong_section', 'value_list', 'value_map',
              'value_string', 'value_huge_int', 'value_octal_like', 'key_int'] + sorted(valid)
@@ -364,6 +366,7 @@ def number_options(command):
         'scene synth': {'--seed': [('2.5', ERR), ('1e12', ERR)],
                         '--voxel-size': err['positive']},
         'bench': {'--repeat': err['count']},
+        'rviz': {'--robots': err['count'] + [('3', OK), ('1e0', OK)]},
         'experiment': {'--workers': err['count'], '--runs': [('0', ERR), ('2.5', ERR)],
                        '--domain-id': err['domain']},
     }.get(command, {})
@@ -403,6 +406,15 @@ def commands(b):
                 *v.get('extra', ()),
                 '--record', v.get('out', b['root'] / f'record_{v["case"]}')]
 
+    def print_run(v):  # writes the run folder's params file, starts nothing
+        return ['launch', '--scene', v.get('scene', PIAZZA), '--robots', '1',
+                '--domain-id', '60', '--print-ros2-run', *v.get('extra', ()),
+                '--out', v.get('out', b['root'] / f'print_{v["case"]}')]
+
+    def rviz(v):
+        return ['rviz', *v.get('extra', ()), '--out',
+                v.get('out_file', b['root'] / f'rviz_{v["case"]}.rviz')]
+
     def bench(v):
         args = ['bench', '--quick', '--scene', v.get('scene', PIAZZA), *v.get('extra', ())]
         if 'out_file' in v:
@@ -432,6 +444,9 @@ def commands(b):
         'launch --out': (launch, ('out', 'params', 'set', 'numbers', 'scene'), 'launch',
                          False),
         'launch --record': (record, ('out',), 'launch', False),
+        # the options are launch's (checked above): the slots where printing differs
+        'launch --print-ros2-run': (print_run, ('out', 'params', 'scene'), 'launch', True),
+        'rviz': (rviz, ('out_file', 'numbers'), 'rviz', True),
         'bench --json': (bench, ('out_file', 'params', 'set', 'numbers', 'scene'), 'bench',
                          False),
         'bench --plot': (plot_series, ('out_file',), 'bench-plot', False),
@@ -570,7 +585,7 @@ FILE_NAMES = (
     'empty', 'binary', 'non_utf8', 'deep', 'deep_block', 'bomb', 'recursive', 'bad_syntax',
     'tabs', 'top_list', 'top_scalar', 'top_string', 'params_list', 'params_string',
     'params_int', 'section_list', 'section_extra', 'unknown_section', 'unknown_param',
-    'wrong_section', 'value_list', 'value_map', 'value_string', 'value_huge_int',
+    'wrong_section', 'flat_any', 'value_list', 'value_map', 'value_string', 'value_huge_int',
     'value_octal_like', 'key_int', 'null_params', 'valid_1e6', 'valid', 'exp_seeds_huge',
     'exp_seeds_float', 'exp_robots_huge', 'exp_product', 'exp_scenes_string', 'exp_scenes_map',
     'exp_strategies_int', 'exp_ros_rate', 'exp_missing_scene', 'exp_params_list', 'huge')

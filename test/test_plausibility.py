@@ -66,7 +66,7 @@ def test_goal_requests_in_another_frame_are_refused():
     assert PL.goal_request_problem('map', 'map') is None
     for frame in ('odom', '', 'robot_0/odom', ' map'):
         text = PL.goal_request_problem(frame, 'map')
-        assert text is not None and "expected 'map'" in text and 'no TF' in text
+        assert text is not None and "expected 'map'" in text and 'not transform' in text
 
 
 def test_odometers_give_the_neighbouring_steps():

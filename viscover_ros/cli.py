@@ -227,6 +227,9 @@ def cmd_run(args):
 
 
 def cmd_launch(args):
+    import json
+    import threading
+
     from viscover_ros.launcher import Launcher
     from viscover_ros.runio import summary_lines
     from viscover_ros.status import status_from_stats, StatusLine
@@ -244,10 +247,18 @@ def cmd_launch(args):
                         duration=args.duration, startup_timeout=args.startup_timeout,
                         robots_per_process=args.robots_per_process,
                         respawn=not args.no_respawn, echo=status.echo,
+                        on_final=lambda d: _run_figure(
+                            folder, d, json.loads((d / 'metrics.json').read_text())),
                         progress=lambda stats, elapsed: status.update(status_from_stats(
                             stats, params['robots'], params['max_travel'], elapsed)),
                         foxglove_port=None if args.foxglove is None
                         else params['foxglove_port'], force=args.force)
+    if args.print_ros2_run:
+        launcher.prepare()
+        print('\n'.join(launcher.ros2_run_lines()))
+        return 0
+    # matplotlib takes seconds to import: do it while the graph runs, not after it
+    threading.Thread(target=_import_figures, daemon=True).start()
     try:
         result = launcher.run()
     finally:
@@ -255,7 +266,7 @@ def cmd_launch(args):
     if result.metrics:
         for line in summary_lines(result.metrics):
             print(line)
-        figure = _run_figure(folder, run_dir, result.metrics)
+        figure = launcher.final_output
         print(f'metrics: {run_dir / "metrics.json"}, observations: '
               f'{run_dir / "observations.csv"}' + (f', figure: {figure}' if figure else ''))
     if result.bag is not None:
@@ -266,6 +277,13 @@ def cmd_launch(args):
     if result.message:
         print(f'viscover launch: {result.message}', file=sys.stderr)
     return result.status
+
+
+def _import_figures():
+    try:
+        import viscover_ros.experiments.figures  # noqa: F401
+    except ImportError:
+        pass
 
 
 def _run_figure(scene_dir, run_dir, metrics):
@@ -340,6 +358,22 @@ def cmd_plot(args):
     from viscover_ros.experiments.commands import plot
 
     return plot(args.results, report=args.report, force=args.force)
+
+
+def cmd_rviz(args):
+    from viscover_ros.rviz import rviz_config
+
+    robots = P.BY_NAME['robots'].check(args.robots)
+    frame = P.BY_NAME['map_frame'].check(args.map_frame)
+    if not frame.strip():
+        raise ViscoverError('--map-frame: the frame id is empty')
+    text = rviz_config(robots, frame)
+    if args.out:
+        atomic.write_text(args.out, text)
+        print(f'wrote {args.out}: rviz2 -d {args.out}')
+    else:
+        sys.stdout.write(text)
+    return 0
 
 
 def cmd_params(args):
@@ -443,6 +477,10 @@ def build_parser():
                     'component container does (default 1: one process per node)')
     la.add_argument('--no-respawn', action='store_true',
                     help='do not restart the controller when it dies')
+    la.add_argument('--print-ros2-run', action='store_true',
+                    help='start nothing: write the run folder\'s params file and print the '
+                    'graph as `ros2 run viscover_ros <node> --ros-args ...` lines, one per '
+                    'process, to start by hand on a ROS 2 machine')
     # the range is the parameter foxglove_port's; negatives are refused here (-1 is the const)
     la.add_argument('--foxglove', nargs='?', type=number(int, 0), const=FOXGLOVE_FROM_PARAMS,
                     metavar='PORT', help='serve the live topics to the Foxglove app at '
@@ -540,6 +578,17 @@ def build_parser():
     _add_output(pl, '--report', 'report', 'report to write (default: REPORT.md beside the '
                 'first folder)', metavar='FILE')
     pl.set_defaults(func=cmd_plot)
+
+    rv = sub.add_parser('rviz', help='write the RViz 2 config for a team of N robots',
+                        description='Write the RViz 2 display config (map, scene, voxels, TF, '
+                        'markers, each robot\'s pose and plan) for robots 0..N-1.')
+    rv.add_argument('--robots', type=count, default=P.BY_NAME['robots'].default,
+                    help='team size (default: parameter robots)')
+    rv.add_argument('--map-frame', default=P.BY_NAME['map_frame'].default,
+                    help='fixed frame (default: parameter map_frame)')
+    _add_output(rv, '--out', 'rviz', 'file to write (default: print it); an existing file is '
+                'replaced only if viscover rviz wrote it, or with --force', metavar='FILE')
+    rv.set_defaults(func=cmd_rviz)
 
     pp = sub.add_parser('params', help='print every parameter with its default, unit, range',
                         description='Print the parameter schema.')

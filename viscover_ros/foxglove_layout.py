@@ -7,8 +7,10 @@ from file): panel configurations by id (a panel's title in its foxglovePanelTitl
 tree of splits.
 
 - a 3D panel (fixed frame map): the occupancy grid, the scene points, the covered voxels as cubes
-  coloured by their rgb field (blue psi 0, green 0.5, red 1), and per robot its true pose
-  (ground_truth), its goal and its plan, in the robot colours of `viscover view`;
+  coloured by their rgb field (blue psi 0, green 0.5, red 1), the TF frames (each robot's odom,
+  base_link, camera and optical frames), the controller's markers (each robot's goal, camera
+  frustum and name, the last decision's heat map), and per robot its true pose (ground_truth)
+  and its plan, in the robot colours of `viscover view`;
 - plots of /coverage/stats: voxels observed and full; mean coverage and its deviation from LimCov;
 - the robots' states: a table of /coverage/stats.robots (lost, finished, state, distance,
   observations, ...) and the navigation state of each robot over time.
@@ -38,14 +40,13 @@ def three_d(robots):
                           'colorMode': 'flat', 'flatColor': '#b7bcc2ff'},
         '/coverage/voxels': {'visible': True, 'pointShape': 'cube', 'cubeSize': VOXEL_CUBE,
                              'colorMode': 'rgb', 'colorField': 'rgb'},
+        '/coverage/markers': {'visible': True},  # goals, frustums, names, the heat map
     }
     for r in range(robots):
         c = ROBOT_COLOURS[r % len(ROBOT_COLOURS)]
         ns = f'/robot_{r}'
         topics[f'{ns}/ground_truth'] = {'visible': True, 'type': 'arrow',
                                         'arrowScale': [1.6, 0.35, 0.35], 'color': c}
-        topics[f'{ns}/goal_pose'] = {'visible': True, 'type': 'arrow',
-                                     'arrowScale': [1.0, 0.2, 0.2], 'color': c + '99'}
         topics[f'{ns}/plan'] = {'visible': True, 'type': 'line', 'lineWidth': 0.12,
                                 'gradient': [c, c]}
     return {
@@ -55,7 +56,8 @@ def three_d(robots):
                         'far': 5000},
         'followMode': 'follow-none',
         'followTf': 'map',
-        'scene': {'backgroundColor': '#20252b', 'transforms': {'showLabel': False}},
+        'scene': {'backgroundColor': '#20252b', 'transforms': {'showLabel': True,
+                                                                'axisScale': 1.5}},
         'transforms': {},
         'topics': topics,
         'layers': {'grid': {'visible': True, 'layerId': 'foxglove.Grid', 'instanceId': 'grid',

@@ -1,4 +1,5 @@
-"""The launcher's window on the ROS graph: what is up, the latest stats, the explorers' states."""
+"""The launcher's window on the ROS graph: what is up, the latest stats, the explorers' states,
+and the explorers' stop services."""
 
 import re
 import time
@@ -8,6 +9,7 @@ from rclpy.node import Node
 from std_msgs.msg import String
 
 from viscover_interfaces.msg import CoverageStats
+from viscover_interfaces.srv import Stop
 
 from viscover_ros.nodes.common import LATCHED, RELIABLE
 
@@ -21,6 +23,8 @@ class GraphWatcher(Node):
         super().__init__('viscover_launcher')
         self.robots = robots
         self.stats = None
+        self.stats_time = 0.0  # [s, steady clock] when the last stats arrived
+        self.final_time = 0.0  # ... and the last one marked final (a controller's last)
         self.states = {}
         self.create_subscription(CoverageStats, '/coverage/stats', self._stats, RELIABLE)
         for r in range(robots):
@@ -30,6 +34,9 @@ class GraphWatcher(Node):
 
     def _stats(self, msg):
         self.stats = msg
+        self.stats_time = time.monotonic()
+        if msg.final:
+            self.final_time = self.stats_time
 
     def spin(self, seconds):
         """Process callbacks for up to ``seconds``."""
@@ -50,13 +57,15 @@ class GraphWatcher(Node):
         return [s for s in services if s not in have_s] + [t for t in topics if t not in have_t]
 
     def recorder_missing(self, topics, node='recorder'):
-        """Return the recorded topics on which ``node``'s subscription is not visible."""
-        return [t for t in topics if not any(
+        """Return the recorded topics that have publishers but no subscription of ``node``
+        (the recorder, the Foxglove bridge) yet: the recorder subscribes to a topic once it
+        has a publisher, as ros2 bag does."""
+        return [t for t in topics if self.get_publishers_info_by_topic(t) and not any(
             i.node_name == node for i in self.get_subscriptions_info_by_topic(t))]
 
     def wait_recorder(self, topics, timeout, abort, node='recorder'):
-        """Wait until ``node`` (the recorder, the Foxglove bridge) subscribes to every topic;
-        return those still missing."""
+        """Wait until ``node`` (the recorder, the Foxglove bridge) subscribes to every topic
+        that has a publisher; return those still missing."""
         deadline = time.monotonic() + timeout
         while True:
             missing = self.recorder_missing(topics, node)
@@ -73,6 +82,10 @@ class GraphWatcher(Node):
                 return missing
             self.spin(0.2)
 
+    def stopped(self, robot):
+        """Return True once robot's explorer has said that it stopped."""
+        return self.states.get(robot, '').startswith('stopped')
+
     def expected_observations(self, robots):
         """Return the observations the explorers of ``robots`` say they sent (None if unknown)."""
         total = 0
@@ -83,14 +96,39 @@ class GraphWatcher(Node):
             total += int(m.group(1))
         return total
 
-    def wait_fused(self, timeout, robots):
-        """Wait until the controller has fused every observation the stopped explorers of
-        ``robots`` say they sent (robots that died are not waited for)."""
+    def settled(self, robots, since=0.0):
+        """Return True when the controller's stats (received after ``since``, steady clock)
+        have every observation the stopped explorers of ``robots`` say they sent, and show
+        each of them stopped or lost."""
+        want = self.expected_observations(robots)
+        if want is None or self.stats is None or self.stats_time <= since \
+                or self.stats.observations_fused < want:
+            return False
+        seen = {r.robot_id: r for r in self.stats.robots}
+        return all(r in seen and (seen[r].finished or seen[r].lost) for r in robots)
+
+    def wait_settled(self, timeout, robots, since=0.0):
+        """Wait until settled(robots, since) (robots that died are not waited for)."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            want = self.expected_observations(robots)
-            if want is not None and self.stats is not None \
-                    and self.stats.observations_fused >= want:
+            if self.settled(robots, since):
                 return True
-            self.spin(0.2)
+            self.spin(0.1)
         return False
+
+    def stop_explorers(self, robots, reason, timeout, ended):
+        """Ask the explorers of ``robots`` to stop for ``reason`` (their stop service); wait
+        until ended() or ``timeout``; return the robots whose explorer did not answer."""
+        clients = {r: self.create_client(Stop, f'/robot_{r}/stop') for r in robots}
+        futures = {}
+        deadline = time.monotonic() + timeout
+        try:
+            while time.monotonic() < deadline and not ended():
+                for r, client in clients.items():
+                    if r not in futures and client.service_is_ready():
+                        futures[r] = client.call_async(Stop.Request(reason=reason))
+                self.spin(0.05)
+        finally:
+            for client in clients.values():
+                self.destroy_client(client)
+        return [r for r in robots if r not in futures or not futures[r].done()]

@@ -13,7 +13,7 @@ or when ``force`` is given, which replaces a folder of any content. Anything els
 with one line naming the folder. A file is never replaced by a folder, and a folder never by a
 file, not even with ``force``; nor is the current folder (or one holding it) replaced.
 
-Output files (``bench --json``, ``bench --plot``, ``plot --report``) carry the mark
+Output files (``bench --json``, ``bench --plot``, ``plot --report``, ``rviz --out``) carry the mark
 ``viscover-output: KIND`` within their first or last 64 KiB (a JSON key, a closing comment,
 image metadata): such a file is replaced, any other only with ``force``.
 """
@@ -52,9 +52,11 @@ FOLDER_KINDS = {k.name: k for k in (
                                    'map.yaml')),
     Kind('run', 'run folder', ('metrics.json', 'observations.csv', 'trajectory.csv',
                                'coverage_curve.csv', 'decisions.csv', 'params.yaml') + VIEWS),
+    # robot_*.yaml: the per-robot params files of launches before the flat params file
     Kind('launch', 'launch run folder', ('params.yaml', 'robot_*.yaml', 'robots_*.yaml', 'logs',
                                          'bag', 'metrics.json', 'observations.csv',
-                                         'decisions.csv', 'checkpoint.npz', 'trajectories.png',
+                                         'decisions.csv', 'next_goal_timing.csv',
+                                         'checkpoint.npz', 'viscover.rviz', 'trajectories.png',
                                          'trajectories.svg') + VIEWS),
     Kind('results', 'results folder', ('runs.csv', 'curves.csv', 'experiment.json',
                                        'sweeps.jsonl', 'runs', 'scenes', 'summary.csv',
@@ -63,7 +65,7 @@ FOLDER_KINDS = {k.name: k for k in (
                                        'ros_comparison.json'), resume=True),
 )}
 FILE_KINDS = {'bench': 'benchmark JSON', 'bench-plot': 'benchmark figure',
-              'report': 'reproduction report'}
+              'report': 'reproduction report', 'rviz': 'RViz config'}
 TEMP_OVERHEAD = 40  # [bytes] a temporary's name adds to its target's (core.atomic)
 MARK_PREFIX = 'viscover-output: '
 MARK_WINDOW = 65536  # [bytes] where in a file the mark is looked for

@@ -159,3 +159,27 @@ class Planner:
         mc = float(cost[h, a, b])
         return Decision((float(x), float(y), float(wrap(HEADINGS[h]))), (ci, cj), int(h),
                         self.alpha * reward - mc, reward, mc, float(travel[a, b]), n_valid)
+
+    def utility_field(self, gain, pose, excluded=()):
+        """Return (cells (K, 2) int, utility (K,)) of the candidate cells for a robot at pose.
+
+        Each cell's utility is the best over the 8 headings (the heat map of a decision); the
+        candidates are those decide() weighs (free, reachable, not excluded, not the robot's
+        own view), the cells in C order.
+        """
+        pose = np.asarray(pose, dtype=np.float64)
+        window = self.window(pose)
+        i0, j0, wx, wy = window
+        if wx == 0 or wy == 0:
+            return np.zeros((0, 2), dtype=np.int64), np.zeros(0)
+        valid = np.broadcast_to(self.valid_cells(pose, window, excluded),
+                                (N_HEADINGS, wx, wy)).copy()
+        own = self.nav.cell_of(pose[:2]) - (i0, j0)
+        if 0 <= own[0] < wx and 0 <= own[1] < wy:
+            valid[nearest_heading(pose[2]), own[0], own[1]] = False  # as decide() does
+        travel, rot = self.costs(pose, window)
+        rewards = self.fields(gain, window)
+        util = np.where(valid, self.alpha * rewards - (travel[None] + rot[:, None, None]),
+                        -np.inf).max(axis=0)
+        a, b = np.nonzero(np.isfinite(util))
+        return np.column_stack([a + i0, b + j0]).astype(np.int64), util[a, b]

@@ -92,7 +92,7 @@ def observation_problem(frame, cloud_frame, map_frame, xy, stamp, run_started, d
 def goal_request_problem(frame, map_frame):
     """Return None when a next-goal request's pose frame is the map frame, else why not."""
     text = frame_problem(frame, map_frame, 'pose')
-    return None if text is None else f'{text} (poses are not transformed: no TF)'
+    return None if text is None else f'{text} (the controller does not transform request poses)'
 
 
 class Odometers:
