@@ -4,6 +4,13 @@ It fuses every robot's observations into the team's map (and, for the uncoordina
 into each robot's own map), answers next-goal requests with the configured strategy, and keeps
 what coordinated_plus needs: the views reserved by goals already handed out, discounted for the
 other robots until the observation from that goal arrives.
+
+Requests can be answered in batches (``next_goals``): the same answers as one by one in order
+(each answer's reservation counts for the next), with the reward fields shared. In coordinated
+every robot plans on the same gain, so one whole-map field serves every request of a batch; in
+coordinated_plus consecutive robots' gains differ only on reserved views, so the whole-map field
+is updated there (core.fields). Whether a whole-map field pays is decided per request from the
+estimated costs and the number of requests still waiting.
 """
 
 from dataclasses import dataclass, field
@@ -22,6 +29,7 @@ STREAM_STARTS = 0  # seed-sequence spawn keys: one independent stream per purpos
 STREAM_NOISE = 1
 STREAM_RANDOM = 2
 STREAM_LOCALISATION = 3
+CHANGED_VIEWS = 3  # coordinated_plus: views whose reservations change between two robots
 
 
 def generator(seed, stream, robot=0):
@@ -33,13 +41,34 @@ class UnknownRobot(KeyError):
     """A request or observation names a robot the controller does not know."""
 
 
+class TeamFull(ValueError):
+    """A robot cannot join: the team already has max_robots robots."""
+
+
+# what reconfigure() may change in a running controller (the planner's weights and candidates,
+# the strategy, timeouts); the rest (scene, camera, seed, team layout) is fixed at start
+PLANNER_PARAMS = ('alpha', 'reward_scale', 'local_grid_cells', 'candidates', 'move_cost',
+                  'rotation_cost', 'strategy')  # strategy: random or random_heading
+
+
 @dataclass
+class GoalRequest:
+    """One next-goal request: ``robot``, its pose (x, y, yaw) [m, rad], ``now`` [s]."""
+
+    robot: int
+    pose: tuple
+    now: float = 0.0
+
+
+@dataclass(eq=False)
 class Reservation:
-    """A goal handed to a robot: its cell, the voxels in view from it, and when it was given."""
+    """A goal handed to a robot: its cell, the voxels in view from it, and when it was given;
+    cost: the relative cost of a reward-field change over its view, once estimated."""
 
     cell: tuple
     voxels: np.ndarray
     stamp: float
+    cost: float | None = None
 
 
 @dataclass
@@ -69,27 +98,68 @@ class CoverageController:
         self.planner = Planner(scene, params)
         self.grid = scene.grid
         n = int(params['robots'] if robots is None else robots)
-        self.robot_ids = list(range(n))
+        self.robot_ids = []  # in the order they joined: 0..n-1, then any that join later
         self.team = CoverageMap(self.grid.n_voxels)
-        self.own = ({r: CoverageMap(self.grid.n_voxels) for r in self.robot_ids}
-                    if self.strategy == 'uncoordinated' else {})
-        self.records = {r: RobotRecord() for r in self.robot_ids}
+        # each robot's own map exists only when the run starts uncoordinated (it must hold
+        # every view of its robot from the first one on)
+        self.own_maps = self.strategy == 'uncoordinated'
+        self.own = {}
+        self.records = {}
         self.reservations = {}
         self.positions = {}  # robot -> its cell when last heard of (coordinated_plus)
-        self.rngs = {r: generator(params['seed'], STREAM_RANDOM, r) for r in self.robot_ids}
+        self.rngs = {}
         self.terrain = above_terrain(scene)  # (V,) voxels a camera on the ground could see
+        self._field_basis = None  # (map, version, reservations) of the planner's whole-map field
+        for r in range(n):
+            self.add_robot(r)
         self.occluder = None
         if params['occlusion']:
             self.occluder = Occluder(self.grid, scene.point_voxels(),
                                      int(params['occlusion_min_points']))
+
+    def add_robot(self, robot, limit=None):
+        """Add ``robot`` (an id >= 0) to the team; return its RobotRecord.
+
+        limit: the most robots allowed (None: no limit); TeamFull when the team has that many.
+        A robot's random stream depends on its id only, so the team's order of arrival does not
+        change any robot's draws.
+        """
+        robot = int(robot)
+        if robot in self.records:
+            return self.records[robot]
+        if robot < 0:
+            raise UnknownRobot(f'robot id {robot} is negative')
+        if limit is not None and len(self.robot_ids) >= limit:
+            raise TeamFull(f'robot {robot} cannot join: the team has its {limit} robots '
+                           f'(max_robots)')
+        self.robot_ids.append(robot)
+        self.records[robot] = RobotRecord()
+        self.rngs[robot] = generator(self.params['seed'], STREAM_RANDOM, robot)
+        if self.own_maps:
+            self.own[robot] = CoverageMap(self.grid.n_voxels)
+        return self.records[robot]
 
     def record(self, robot):
         """Return the RobotRecord of ``robot``; raise UnknownRobot for an id not in the team."""
         try:
             return self.records[int(robot)]
         except (KeyError, ValueError, TypeError):
-            raise UnknownRobot(f'unknown robot id {robot!r} (the team is '
-                               f'{self.robot_ids[0]}..{self.robot_ids[-1]})') from None
+            team = ', '.join(map(str, sorted(self.robot_ids))) or 'empty'
+            raise UnknownRobot(f'unknown robot id {robot!r} (the team is {team})') from None
+
+    def reconfigure(self, changes):
+        """Apply parameter changes in a running controller (PLANNER_PARAMS, strategy, lim_cov,
+        reservation_timeout); raise ValueError for one it cannot apply now."""
+        strategy = changes.get('strategy', self.strategy)
+        if strategy == 'uncoordinated' and not self.own_maps:
+            raise ValueError('strategy uncoordinated needs each robot\'s own map from the first '
+                             'view: start the controller with it')
+        self.params.update(changes)
+        self.strategy = strategy
+        self.lim_cov = float(self.params['lim_cov'])
+        if any(k in changes for k in PLANNER_PARAMS):
+            self.planner = Planner(self.scene, self.params, nav=self.planner.nav)
+            self._field_basis = None  # the new planner's reward fields start empty
 
     def observe(self, robot, pose, points, now=0.0, distance_m=None, turning_rad=None):
         """Fuse the view of ``robot`` from pose (x, y, yaw): points (M, 3) [m]; return it.
@@ -122,26 +192,72 @@ class CoverageController:
 
     def gain_for(self, robot, now=0.0):
         """Return the per-voxel gain (V,) the strategy plans with for ``robot``."""
+        return self._planning_gain(robot, now)[0]
+
+    def _reserved_for(self, robot, now):
+        """Return the reservations discounted for ``robot`` (others', not timed out)."""
+        return tuple(res for r, res in self.reservations.items() if r != robot
+                     and now - res.stamp <= self.params['reservation_timeout'])
+
+    def _planning_gain(self, robot, now):
+        """Return (gain (V,) float64, basis): the gain for ``robot`` and what it derives from
+        (the team map, its version and the reservations discounted; None when not the team's)."""
         if self.strategy == 'uncoordinated':
-            return self.own[robot].gain(self.lim_cov)
+            return self.own[robot].gain(self.lim_cov), None
         gain = self.team.gain(self.lim_cov)
         if self.strategy != 'coordinated_plus':
-            return gain
-        others = [res for r, res in self.reservations.items() if r != robot
-                  and now - res.stamp <= self.params['reservation_timeout']]
+            return gain, (self.team, self.team.version, ())
+        others = self._reserved_for(robot, now)
+        basis = (self.team, self.team.version, others)
         if not others:
-            return gain
-        k = np.zeros(self.grid.n_voxels, dtype=np.float64)
-        for res in others:
-            k[res.voxels] += 1.0
+            return gain, basis
+        ids, k = np.unique(np.concatenate([res.voxels for res in others]), return_counts=True)
         # the gain once the reserved views arrive, each expected to give psi_hat (eq. 10-13
         # with k more observations): |psi_hat - psi| * n / (n + k) / (n + k + 1)
-        n = self.team.n.astype(np.float64)
-        hit = k > 0
+        n = self.team.n[ids].astype(np.float64)
+        k = k.astype(np.float64)
         out = gain.copy()
-        out[hit] = gain[hit] * (n[hit] + 1.0) * n[hit] / ((n[hit] + k[hit])
-                                                         * (n[hit] + k[hit] + 1.0))
-        return out
+        out[ids] = gain[ids] * (n + 1.0) * n / ((n + k) * (n + k + 1.0))
+        return out, basis
+
+    def _changes_from(self, basis):
+        """Return the voxel ids where the gain of ``basis`` may differ from the gain of the
+        planner's whole-map field, or None when that is not known."""
+        old = self._field_basis
+        if old is None or basis is None or old[0] is not basis[0]:
+            return None
+        fused = basis[0].changed_since(old[1])
+        if fused is None:
+            return None
+        was = {id(res): res for res in old[2]}
+        now = {id(res): res for res in basis[2]}
+        moved = [res.voxels for key, res in was.items() if key not in now]
+        moved += [res.voxels for key, res in now.items() if key not in was]
+        return np.concatenate([fused] + moved) if moved else fused
+
+    def _whole_map_pays(self, robot, gain, basis, pose, remaining):
+        """Return True when the whole-map field is the cheaper way to this request's rewards.
+
+        remaining: requests of the batch still to answer, this one included. A field computed
+        or updated now serves, in coordinated, every one of them (they plan on the same gain).
+        In coordinated_plus each later request needs an update of its own (the reservations of
+        about CHANGED_VIEWS views change between two robots), or its own window if that is
+        cheaper; the estimate for it is taken from this robot's reserved view.
+        """
+        fields = self.planner.fields
+        if basis is None or self.strategy in ('random', 'random_heading'):
+            return False
+        if self.planner.whole_map or fields.holds(gain):
+            return True
+        local = fields.window_cost(self.planner.window(np.asarray(pose, dtype=np.float64)))
+        now = min(fields.update_cost(self._changes_from(basis)), fields.whole_cost())
+        if self.strategy == 'coordinated':
+            return now < local * remaining
+        own = self.reservations.get(robot)
+        if own is not None and own.cost is None:
+            own.cost = fields.change_cost(own.voxels)
+        later = local if own is None else min(local, CHANGED_VIEWS * own.cost)
+        return now + (remaining - 1) * later < remaining * local
 
     def battery(self, robot):
         """Return the battery [m] ``robot`` has left after its last observation."""
@@ -170,6 +286,23 @@ class CoverageController:
         Only goals the robot can afford with what is left of its battery are weighed; when
         it gets None, ``record(robot).refusal`` says why (core.planner.NoGoal).
         """
+        return self.next_goals([GoalRequest(robot, pose, now)])[0]
+
+    def next_goals(self, requests, whole_map=None):
+        """Answer requests [GoalRequest or (robot, pose, now)] in order; return their Decisions.
+
+        The answers are those of ``next_goal`` called on each in turn (a Decision, or None when
+        no candidate is left): a later request sees the reservations of the earlier ones.
+        whole_map: True or False forces how the reward fields are had (a whole-map field
+        cropped, or each window's own), None lets the cost estimates decide per request.
+        """
+        reqs = [r if isinstance(r, GoalRequest) else GoalRequest(*r) for r in requests]
+        for req in reqs:
+            self.record(req.robot)  # an unknown robot fails the batch before any answer
+        return [self._answer(req, whole_map, len(reqs) - k) for k, req in enumerate(reqs)]
+
+    def _answer(self, req, whole_map, remaining):
+        robot, pose, now = int(req.robot), req.pose, req.now
         rec = self.record(robot)
         rec.requests += 1
         rec.last_seen = now
@@ -178,15 +311,17 @@ class CoverageController:
         if pose is None:
             rec.refusal = NoGoal(NO_CANDIDATE)
             return None
-        excluded = set(rec.blacklist)
         if self.strategy == 'coordinated_plus':
-            # never send two robots to one cell: not where another is going, nor where it is
             self.positions[robot] = tuple(int(v) for v in self.grid.cell_of(np.asarray(pose[:2])))
-            excluded |= {res.cell for r, res in self.reservations.items() if r != robot}
-            excluded |= {cell for r, cell in self.positions.items() if r != robot}
+        excluded = self._excluded(robot)
         rng = self.rngs[robot] if self.strategy in ('random', 'random_heading') else None
-        decision = self.planner.decide(self.gain_for(robot, now), pose, tuple(excluded), rng,
-                                       self.battery(robot))
+        gain, basis = self._planning_gain(robot, now)
+        use = whole_map if whole_map is not None else self._whole_map_pays(robot, gain, basis,
+                                                                           pose, remaining)
+        if use and basis is not None and rng is None:
+            self.planner.fields.prepare(gain, self._changes_from(basis))
+            self._field_basis = basis
+        decision = self.planner.decide(gain, pose, tuple(excluded), rng, self.battery(robot))
         rec.refusal = decision if isinstance(decision, NoGoal) else None
         if rec.refusal is not None:
             return None
@@ -197,9 +332,34 @@ class CoverageController:
                                               self.camera.axis(decision.goal[2])), now)
         return decision
 
+    def _excluded(self, robot):
+        """Return the cells never to send ``robot`` to: its blacklist and, coordinated_plus,
+        where another robot is going or stands (never two robots to one cell)."""
+        excluded = set(self.record(robot).blacklist)
+        if self.strategy == 'coordinated_plus':
+            excluded |= {res.cell for r, res in self.reservations.items() if r != robot}
+            excluded |= {cell for r, cell in self.positions.items() if r != robot}
+        return excluded
+
+    def heat_map(self, robot, pose, now=0.0):
+        """Return (cells (K, 2), utility (K,)): each candidate cell's best utility for ``robot``
+        at pose (x, y, yaw), as its decision weighs them (the heat map of a decision: from the
+        planning pose, affordable candidates only)."""
+        pose = self.planning_pose(pose)
+        if pose is None:
+            return np.zeros((0, 2), dtype=np.int64), np.zeros(0)
+        return self.planner.utility_field(self.gain_for(robot, now), pose,
+                                          tuple(self._excluded(robot)), self.battery(robot))
+
     def blacklist(self, robot, cell):
         """Never send ``robot`` to ``cell`` again (its goal there was unreachable or stuck)."""
         self.record(robot).blacklist.add((int(cell[0]), int(cell[1])))
+        self.reservations.pop(robot, None)
+
+    def retire(self, robot):
+        """``robot`` stopped: drop its reservation (it will not take that view); it keeps its
+        cell (it stands there, so coordinated_plus sends no other robot onto it)."""
+        self.record(robot)
         self.reservations.pop(robot, None)
 
     def release(self, robot):

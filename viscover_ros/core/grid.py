@@ -6,10 +6,11 @@ Index conventions: a voxel is ``(ix, iy, iz)``; flat voxel ids are C-order over 
 """
 
 from dataclasses import dataclass
+import math
 
 import numpy as np
 from scipy import ndimage
-from scipy.spatial import Delaunay, QhullError
+from scipy.spatial import ConvexHull, QhullError
 
 from viscover_ros.core.errors import SceneError
 
@@ -36,7 +37,7 @@ class VoxelGrid:
         object.__setattr__(self, 'origin', tuple(float(v) for v in self.origin))
         object.__setattr__(self, 'size', float(self.size))
         object.__setattr__(self, 'dims', tuple(int(v) for v in self.dims))
-        if not self.size > 0:
+        if not (self.size > 0 and math.isfinite(self.size)):
             raise SceneError(f'voxel size must be positive, got {self.size}')
         if len(self.dims) != 3 or min(self.dims) < 1:
             raise SceneError(f'voxel grid dims must be 3 positive integers, got {self.dims}')
@@ -60,13 +61,19 @@ class VoxelGrid:
         # leave that point in voxel -1: step one voxel down there
         lo = np.where((k + off) * size > mn, (k - 1 + off) * size, (k + off) * size)
         hi = points.max(axis=0)
-        dims = np.floor((hi - lo) / size).astype(np.int64) + 1
-        return cls(tuple(lo), size, tuple(dims))
+        with np.errstate(over='ignore', invalid='ignore'):
+            span = np.floor((hi - lo) / size) + 1  # float: 1e12 m / 1 m must not wrap in int64
+        if not np.all(np.isfinite(span)) or math.prod(float(v) for v in span) > MAX_VOXELS:
+            raise SceneError(
+                f'the points span {" x ".join(f"{v:.3g}" for v in hi - lo)} m, which needs '
+                f'{" x ".join(f"{v:.3g}" for v in span)} voxels of {size:g} m, more than '
+                f'{MAX_VOXELS}; use a larger voxel size (or crop the cloud)')
+        return cls(tuple(lo), size, tuple(int(v) for v in span))
 
     @property
     def n_voxels(self):
-        """Return nx * ny * nz."""
-        return int(np.prod(np.asarray(self.dims, dtype=np.int64)))
+        """Return nx * ny * nz (Python integers: no int64 wrap-around for absurd dims)."""
+        return math.prod(self.dims)
 
     @property
     def origin_array(self):
@@ -164,17 +171,28 @@ class OccupancyGrid:
         return out
 
 
+HULL_TOLERANCE = 1e-9  # [m per m of coordinate] a cell centre this close outside the hull is in
+
+
 def footprint_mask(points_xy, grid):
-    """Return (nx, ny) bool: cells whose centre lies in the convex hull of points_xy (N, 2) [m]."""
+    """Return (nx, ny) bool: cells whose centre lies in the convex hull of points_xy (N, 2) [m].
+
+    The hull's edges (Qhull, O(N log N)) are half-planes n . x + c <= 0, tested on every cell
+    centre one edge at a time: a hull has tens of edges, where a triangulation of millions of
+    points (a point location per cell) took minutes. A centre on an edge, up to rounding, is in.
+    """
     nx, ny = grid.dims[0], grid.dims[1]
     cx, cy = grid.cell_centre(np.arange(nx), np.arange(ny))
-    gx, gy = np.meshgrid(cx, cy, indexing='ij')
-    query = np.stack([gx.ravel(), gy.ravel()], axis=1)
+    pts = np.asarray(points_xy, dtype=np.float64)
     try:
-        hull = Delaunay(np.unique(np.asarray(points_xy, dtype=np.float64), axis=0))
+        hull = ConvexHull(pts)
     except (QhullError, ValueError):
         return np.zeros((nx, ny), dtype=bool)
-    return (hull.find_simplex(query) >= 0).reshape(nx, ny)
+    tol = HULL_TOLERANCE * max(1.0, float(np.abs(pts).max()))
+    inside = np.ones((nx, ny), dtype=bool)
+    for a, b, c in hull.equations:
+        inside &= (a * cx)[:, None] + (b * cy + c)[None, :] <= tol
+    return inside
 
 
 def build_occupancy(points, grid, obstacle_min_z, obstacle_max_z, occupied_threshold,

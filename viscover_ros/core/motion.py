@@ -462,6 +462,17 @@ class Body:
         self.initial_sd = (float(params['initial_pose_sd_xy']),
                            float(params['initial_pose_sd_yaw']))
 
+    def configure(self, params):
+        """Take live parameter changes, from the next move on: the odometry noise (also the
+        filter's motion model), the speed limits and the goal tolerances. The localisation's
+        mode, particles and laser stay as built (a robot whose noise was off at the start keeps
+        the exact estimate)."""
+        self.noise = OdometryNoise.from_params(params)
+        self.kin = Kinematics.from_params(params)
+        self.follower = Follower.from_params(params)
+        if self.localiser.filter is not None:
+            self.localiser.filter.noise = self.noise
+
     @property
     def estimate(self):
         """Return what the robot believes its pose is (3,)."""

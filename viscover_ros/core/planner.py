@@ -24,6 +24,7 @@ import math
 
 import numpy as np
 
+from viscover_ros.core.fields import RewardFields
 from viscover_ros.core.motion import wrap
 from viscover_ros.core.navigation import Navigator
 from viscover_ros.core.reward import RewardEngine
@@ -101,6 +102,7 @@ class Planner:
                             if params['reward_scale'] == 'view' else 1.0)
         if not self.reward_unit > 0:
             self.reward_unit = 1.0  # a camera that sees no voxel at all: nothing to scale
+        self.fields = RewardFields(self.engine)  # per window, or cropped from a whole-map field
         self.alpha = float(params['alpha'])
         self.turn_energy = float(params['turn_energy'])
         self.strategy = params['strategy']
@@ -163,8 +165,13 @@ class Planner:
         return travel, rot
 
     def rewards(self, gain, window):
-        """Return rew (8, wx, wy) of the window's candidates, in the unit of reward_scale."""
-        return self.engine.fields(gain, window) / self.reward_unit
+        """Return rew (8, wx, wy) of the window's candidates, in the unit of reward_scale.
+
+        The plain fields come from ``self.fields`` (per window, or a crop of the whole-map
+        field a batch prepared): the unit divides them here, in one place for every path.
+        """
+        fields = self.fields(gain, window)
+        return fields if self.reward_unit == 1.0 else fields / self.reward_unit
 
     def reward_at(self, gain, cell, h):
         """Return rew of one candidate (cell, heading index h), in the unit of reward_scale."""
@@ -245,6 +252,33 @@ class Planner:
         return Decision((float(x), float(y), float(wrap(HEADINGS[h]))), (ci, cj), int(h),
                         self.alpha * reward - mc, reward, mc, float(travel[a, b]), n_valid,
                         spent)
+
+    def utility_field(self, gain, pose, excluded=(), battery=None):
+        """Return (cells (K, 2) int, utility (K,)) of the candidate cells for a robot at pose.
+
+        Each cell's utility is the best over the 8 headings (the heat map of a decision); the
+        candidates are those decide() weighs (free, reachable, not excluded, not the robot's
+        own view, affordable with ``battery`` [m] when given), the cells in C order.
+        """
+        pose = np.asarray(pose, dtype=np.float64)
+        window = self.window(pose)
+        i0, j0, wx, wy = window
+        if wx == 0 or wy == 0:
+            return np.zeros((0, 2), dtype=np.int64), np.zeros(0)
+        valid = np.broadcast_to(self.valid_cells(pose, window, excluded),
+                                (N_HEADINGS, wx, wy)).copy()
+        own = self.nav.cell_of(pose[:2]) - (i0, j0)
+        if 0 <= own[0] < wx and 0 <= own[1] < wy:
+            valid[nearest_heading(pose[2]), own[0], own[1]] = False  # as decide() does
+        if battery is not None:
+            valid &= self.energy(pose, window, float(battery) + ENERGY_SLACK + 1.0) <= (
+                float(battery) + ENERGY_SLACK)
+        travel, rot = self.costs(pose, window)
+        rewards = self.rewards(gain, window)
+        util = np.where(valid, self.alpha * rewards - (travel[None] + rot[:, None, None]),
+                        -np.inf).max(axis=0)
+        a, b = np.nonzero(np.isfinite(util))
+        return np.column_stack([a + i0, b + j0]).astype(np.int64), util[a, b]
 
     def _random_cells(self, pose, window, valid):
         """Return (8, wx, wy) bool: for the random strategy, each cell other than the robot's

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 from scipy import stats as sps
 
-from viscover_ros.core import atomic, params as P
+from viscover_ros.core import atomic, outputs, params as P
 from viscover_ros.experiments import results as R
 from viscover_ros.experiments.stats import bootstrap_ratio, fmt_p, mean_se, paired, welch
 from viscover_ros.experiments.summary import (groups, metric_table, ok_values, PAPER_TABLE_I,
@@ -427,6 +427,33 @@ def robustness_lines(plan, rows):
 ALPHA_METRICS = (('voxels_observed', 'voxels observed at a fixed battery', 0),
                  ('voxels_per_metre', 'voxels observed per metre (the paper\'s metric)', 1),
                  ('voxels_per_energy', 'voxels observed per metre of battery', 1))
+
+
+def decision_scale(folder, strategy='coordinated'):
+    """Return (median reward, median move cost [m], decisions) over the kept runs' decisions.csv
+    of ``strategy`` in a results folder, or None without any."""
+    import csv
+
+    from viscover_ros.experiments.runner import RUNS_DIR
+
+    rewards, costs = [], []
+    runs = Path(folder) / RUNS_DIR
+    if not runs.is_dir():
+        return None
+    for run in sorted(r for r in runs.iterdir() if not r.name.startswith('.')):  # no .tmp
+        path = run / 'decisions.csv'
+        metrics = run / 'metrics.json'
+        if not path.is_file() or not metrics.is_file():
+            continue
+        if json.loads(metrics.read_text())['strategy'] != strategy:
+            continue
+        with open(path, newline='') as f:
+            for row in csv.DictReader(f):
+                rewards.append(float(row['reward']))
+                costs.append(float(row['move_cost']))
+    if not rewards:
+        return None
+    return float(np.median(rewards)), float(np.median(costs)), len(rewards)
 
 
 def _alpha_table(plan, rows, metric, digits):
@@ -868,5 +895,7 @@ def write_report(folders, out):
     head = ['## Verdicts', '', '| claim | verdict | in numbers |', '|---|---|---|']
     head += [f'| {t} | **{v}** | {s} |' for t, v, s in verdicts]
     lines[4:4] = head + ['']
+    # the mark that lets a later `viscover plot` replace this file (core.outputs)
+    lines += ['', f'<!-- {outputs.file_mark("report")} -->']
     atomic.write_text(out, '\n'.join(lines) + '\n')
     return out
