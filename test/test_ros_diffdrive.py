@@ -1,5 +1,6 @@
-"""diffdrive_sim as a real process: its battery is spent by turning as turn_energy says, and its
-status carries the localisation estimate beside the true pose (issue 8)."""
+"""diffdrive_sim as a real process: its battery is spent by turning as turn_energy says (on
+goal_pose and through NavigateToPose), and its status carries the localisation estimate beside
+the true pose (issue 8)."""
 
 import math
 
@@ -38,7 +39,10 @@ def sim(tmp_path):
 
 
 def test_a_turn_in_place_spends_the_battery_turn_energy_says(sim):
+    from action_msgs.msg import GoalStatus
     from geometry_msgs.msg import PoseStamped
+    from nav2_msgs.action import NavigateToPose
+    from rclpy.action import ActionClient
     from viscover_interfaces.msg import NavStatus
 
     from viscover_ros import convert
@@ -70,3 +74,14 @@ def test_a_turn_in_place_spends_the_battery_turn_energy_says(sim):
         assert second.turning_rad == pytest.approx(BATTERY / TURN_ENERGY, abs=1e-9)
         third = goal(3, 0.0)
         assert third.status == NavStatus.REJECTED and third.message.startswith('battery')
+        # the action the explorer drives with says so too: aborted, naming the battery
+        client = ActionClient(node, NavigateToPose, '/robot_0/navigate_to_pose')
+        assert spin_until(executor, client.server_is_ready, 30.0)
+        request = NavigateToPose.Goal()
+        request.pose = convert.pose_stamped(x, y, math.pi, 'map', node.get_clock().now().to_msg())
+        sent = client.send_goal_async(request)
+        assert spin_until(executor, sent.done, 30.0) and sent.result().accepted
+        done = sent.result().get_result_async()
+        assert spin_until(executor, done.done, 30.0)
+        assert done.result().status == GoalStatus.STATUS_ABORTED
+        assert done.result().result.error_msg.startswith('battery')

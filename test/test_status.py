@@ -17,15 +17,19 @@ class Clock:
         return self.t
 
 
-def stats(distance, voxels, fused, lost):
+def stats(energy, voxels, fused, lost, distance=None):
     """A stand-in for viscover_interfaces/CoverageStats with the fields the status reads."""
-    return SimpleNamespace(distance_m=distance, voxels_observed=voxels, observations_fused=fused,
+    return SimpleNamespace(energy_m=energy, distance_m=energy if distance is None else distance,
+                           voxels_observed=voxels, observations_fused=fused,
                            robots=[SimpleNamespace(lost=x) for x in lost])
 
 
 def test_status_from_stats_sums_the_team():
     s = status_from_stats(stats(45.25, 12345, 31, [False, True, True]), 3, 100.0, 12.4)
     assert s == Status(12.4, 45.25, 300.0, 12345, 31, 2, 3)
+    # the battery spent is the energy (driving and turning), not the distance alone
+    turned = status_from_stats(stats(45.25, 12345, 31, [False], distance=30.0), 1, 100.0, 1.0)
+    assert turned.battery_spent_m == 45.25
     assert status_from_stats(None, 3, 100.0, 1.0) is None
     text = format_status(s)
     for part in ('12 s', 'battery spent 45.2 of 300 m (15%)', 'voxels observed 12,345',

@@ -131,6 +131,34 @@ def test_reconfigure_changes_the_next_decision(piazza, defaults):
         ctrl.reconfigure({'strategy': 'uncoordinated'})
 
 
+def test_reconfigure_takes_the_reward_unit_and_the_random_strategy_live(piazza, defaults):
+    """reward_scale and a switch between the random strategies reach the running planner."""
+    from viscover_ros.core.controller import CoverageController
+    from viscover_ros.core.episode import start_poses
+    pose = start_poses(piazza, 1, 10.0, 0)[0]
+    ctrl = CoverageController(piazza, dict(defaults, robots=1))
+    unit = ctrl.planner.reward_unit
+    assert unit > 100.0  # a new view is worth hundreds of voxel rewards before the division
+    view = ctrl.next_goal(0, pose)
+    ctrl.reconfigure({'reward_scale': 'voxels'})
+    assert ctrl.planner.reward_unit == 1.0
+    plain = ctrl.next_goal(0, pose)
+    assert plain.utility == pytest.approx(15.0 * plain.reward - plain.move_cost)
+    # nothing seen yet: the best view is all unseen voxels, worth 1 in the view's unit
+    assert view.reward == pytest.approx(1.0, rel=0.02)
+    assert plain.reward == pytest.approx(unit, rel=0.02)
+    ctrl.reconfigure({'strategy': 'random', 'reward_scale': 'view'})
+    for _ in range(5):  # the paper's random arrives facing its travel: a principal heading
+        d = ctrl.next_goal(0, pose)
+        assert ctrl.planner.strategy == 'random' and d.cell != tuple(ctrl.grid.cell_of(pose[:2]))
+        route = ctrl.planner.nav.route(pose[:2], d.goal[:2])
+        last = np.subtract(route[-1], route[-2])  # the route's last segment
+        off = np.angle(np.exp(1j * (d.goal[2] - math.atan2(last[1], last[0]))))
+        assert abs(off) <= math.pi / 8 + 1e-9  # the nearest of the 8 principal headings
+    ctrl.reconfigure({'strategy': 'random_heading'})
+    assert ctrl.planner.strategy == 'random_heading'
+
+
 def test_descriptors_carry_ranges_and_read_only_from_the_schema():
     from viscover_ros.nodes.common import descriptor
 

@@ -32,12 +32,13 @@ class Status:
 def status_from_stats(stats, robots, max_travel, elapsed_s):
     """Return a Status from a viscover_interfaces/CoverageStats message (None: no stats yet).
 
-    The team's battery is robots x max_travel metres; what is spent is the team distance the
-    controller has been told (each robot's odometer with its latest observation).
+    The team's battery is robots x max_travel metres; what is spent is the team's energy the
+    controller has been told (each robot's odometer with its latest observation: its distance
+    plus turn_energy x its turning).
     """
     if stats is None:
         return None
-    return Status(float(elapsed_s), float(stats.distance_m), float(robots * max_travel),
+    return Status(float(elapsed_s), float(stats.energy_m), float(robots * max_travel),
                   int(stats.voxels_observed), int(stats.observations_fused),
                   sum(1 for r in stats.robots if r.lost), int(robots))
 
