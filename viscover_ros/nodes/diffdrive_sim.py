@@ -261,6 +261,17 @@ class DiffDriveSimNode(Node):
         self.publish_status(NavStatus.ABORTED, why, nav.seq, arrived=False)
         nav.settle(ABORTED, why)
 
+    def _stop_here(self, nav):
+        """End ``nav`` where the robot is now: the body stays there, believing the estimate it
+        had at that point of the move (lock held)."""
+        if nav.play is not None:
+            if not self.stalled:
+                self.advance(nav, self.sim_time())
+            self.body.stop_at(self.pose, self.estimate)
+            self.estimate = self.body.estimate
+        self.active = None
+        self.last_v = (0.0, 0.0)
+
     async def execute_callback(self, handle):
         """Drive to the goal; the timer settles the outcome (reached, bumped, cancelled)."""
         future = Future()
