@@ -106,8 +106,11 @@ def test_bag_holds_every_topic_and_reads_back(recorded):
             connections=[c for c in reader.connections if c.topic == '/coverage/markers'])]
     kinds = {(m.ns, m.id) for msg in markers for m in msg.markers if m.ns}
     assert {('goal', 0), ('goal', 1), ('frustum', 0), ('name', 1), ('heat', 0)} <= kinds
-    heat = [m for msg in markers for m in msg.markers if m.ns == 'heat'][-1]
-    assert len(heat.points) == len(heat.colors) > 10
+    heats = [m for msg in markers for m in msg.markers if m.ns == 'heat']
+    assert all(len(m.points) == len(m.colors) for m in heats)
+    # the heat map shows the candidates the robot can afford: many while the battery is full,
+    # few once it is nearly spent (issue 8), so the last map may be small
+    assert max(len(m.points) for m in heats) > 10
     names = [m.text for m in markers[-1].markers if m.ns == 'name']
     assert sorted(names) == ['robot_0 (stopped)', 'robot_1 (stopped)']
 
