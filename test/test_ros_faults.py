@@ -86,10 +86,11 @@ def last_stats(bag):
 
 def test_killed_explorer_is_lost_stays_lost_and_the_others_finish(tmp_path):
     """Robot 1's explorer is SIGKILLed (its simulator lives on, still publishing its status):
-    lost, and still lost after the controller is killed and restarted; the others finish."""
+    lost, and still lost after the controller is killed and restarted; the others go on and
+    stop as asked (their batteries outlast every step: nothing here races their battery)."""
     run = tmp_path / 'kill_robot'
     launch = Launch(run, '--robots', '3', '--strategy', 'coordinated_plus', '--seed', '1',
-                    '--record', str(run), '--set', 'max_travel=50.0',
+                    '--record', str(run), '--set', 'max_travel=5000.0',
                     '--set', 'robot_timeout=3.0')
     assert wait_for(lambda: sum(r['robot'] == '1' for r in launch.rows()) >= 2, 120), \
         'robot 1 never observed'
@@ -98,15 +99,21 @@ def test_killed_explorer_is_lost_stays_lost_and_the_others_finish(tmp_path):
     assert wait_for(lambda: json.loads(np.load(run / 'checkpoint.npz')['meta'].tobytes())[
         'records']['1']['lost'], 30), 'the lost robot is in the checkpoint'
     launch.kill('viscover_ros.nodes.coverage_controller')
+    assert wait_for(lambda: 'restored' in launch.log('coverage_controller'), 60), \
+        'the controller was not restarted from its checkpoint'
+    # the restarted controller answers the healthy robots again
+    fused = len(launch.rows())
+    assert wait_for(lambda: {'0', '2'} <= {r['robot'] for r in launch.rows()[fused:]}, 60)
+    launch.proc.send_signal(signal.SIGINT)
     status, out = launch.finish()
-    assert status == 1, out  # a node crashed: the launcher says so
+    assert status == 130, out
     assert 'robot_1/explorer died' in out
     assert 'coverage_controller died (exit -9); restarting it' in out
     metrics = launch.metrics()
     assert metrics['robots_lost'] == [1]
     per = {r['robot']: r for r in metrics['per_robot']}
     assert per[1]['lost'] and not per[0]['lost'] and not per[2]['lost']
-    assert per[0]['stopped'] == 'battery' and per[2]['stopped'] == 'battery'
+    assert per[0]['stopped'] == per[2]['stopped'] == 'interrupted (Ctrl-C)'
     log = launch.log('coverage_controller')
     assert 'robot 1 lost' in log and 'reservation are released' in log
     assert 'robot 1 is back' not in log, 'its simulator\'s status is not its explorer\'s life'

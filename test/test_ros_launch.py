@@ -309,7 +309,9 @@ def test_sigint_stops_the_robots_as_interrupted_not_lost(tmp_path):
     run = tmp_path / 'sigint'
     launch = Launch(run, '--robots', '2', '--seed', '2', '--record', str(run),
                     '--set', 'max_travel=1000.0')
-    assert wait_for(lambda: len(launch.rows()) >= 4, 120), 'the robots did not observe'
+    # both robots have joined (a robot still in discovery has nothing to be interrupted in)
+    assert wait_for(lambda: {'0', '1'} <= {r['robot'] for r in launch.rows()}, 120), \
+        'the robots did not observe'
     launch.proc.send_signal(signal.SIGINT)
     status, out = launch.finish(60)
     assert status == 130, out

@@ -49,6 +49,7 @@ BACKOFF_MAX = 8.0  # [s] longest wait between retries of a request
 POLL = 0.5  # [s] how often blocking waits re-check for a stop
 FIRST_CALL_TIMEOUT = 5.0  # [s] the first call to a service (see call_with_retry)
 FINAL_ACK_TIMEOUT = 10.0  # [s] at most this long for the controller to take the last state
+DISCOVERY_GRACE = 3.0  # [s] a robot stopped before it met the controller waits this for it
 CANCEL_TIMEOUT = 3.0  # [s] for a cancelled goal's result
 MOVED = 1e-6  # [m, rad] feedback poses this far from the start: the robot moved
 EPS = 1e-9  # [m]
@@ -288,11 +289,14 @@ class ExplorerNode(Node):
 
         The last next_goal request carries ``stopped``: its answer confirms that the controller
         has the reason (and has checkpointed it), so a controller restarting meanwhile learns
-        that the robot stopped rather than finding its explorer gone. A controller that never
-        answered this robot (it never joined) is not waited for.
+        that the robot stopped rather than finding its explorer gone. A robot stopped before
+        it has met the controller (still in discovery: a run interrupted at its start) tells it
+        too if the controller's service appears within DISCOVERY_GRACE; a controller that is
+        not there at all (an explorer started alone) is not waited for longer.
         """
         self.publish_state(f'stopped: {reason}; observations {self.sent}')
-        if self.goal_client not in self.answered_once and not self.controller_seen:
+        if self.goal_client not in self.answered_once and not self.controller_seen \
+                and not self.goal_client.wait_for_service(timeout_sec=DISCOVERY_GRACE):
             return
         req = NextGoal.Request(robot_id=self.robot, observations_sent=self.sent,
                                stopped=reason)
