@@ -134,7 +134,8 @@ def test_killed_controller_restarts_from_its_checkpoint(tmp_path):
 
     run = tmp_path / 'kill_controller'
     launch = Launch(run, '--robots', '2', '--strategy', 'coordinated', '--seed', '2',
-                    '--out', str(run), '--set', 'max_travel=60.0')
+                    '--out', str(run), '--set', 'max_travel=120.0')
+    # killed early in a long battery: the run is still going (not winding down) at the kill
     assert wait_for(lambda: len(launch.rows()) >= 6, 120)
     launch.kill('viscover_ros.nodes.coverage_controller')
     # the checkpoint of the controller that was killed: the state to come back to
