@@ -134,8 +134,10 @@ def test_killed_controller_restarts_from_its_checkpoint(tmp_path):
 
     run = tmp_path / 'kill_controller'
     launch = Launch(run, '--robots', '2', '--strategy', 'coordinated', '--seed', '2',
-                    '--out', str(run), '--set', 'max_travel=120.0')
-    # killed early in a long battery: the run is still going (not winding down) at the kill
+                    '--out', str(run), '--set', 'max_travel=25.0')
+    # killed early in a long run: the run is still going (not winding down) at the kill. With
+    # turning paid from the battery (issue 8) coordinated robots turn in place a lot, so 25 m
+    # make dozens of goals each; 120 m would make hundreds, beyond the launch's time limit
     assert wait_for(lambda: len(launch.rows()) >= 6, 120)
     launch.kill('viscover_ros.nodes.coverage_controller')
     # the checkpoint of the controller that was killed: the state to come back to
