@@ -157,3 +157,59 @@ def test_a_killed_launch_leaves_no_node(tmp_path):
     assert len(recorded) >= 8  # launcher, recorder, controller, camera, 2 x (sim, explorer)
     # the recorder closed its bag on the way out (SIGTERM from the lifeline or PDEATHSIG)
     assert (tmp_path / 'run' / 'bag' / 'metadata.yaml').exists()
+
+
+NODE = textwrap.dedent('''
+    import sys, time
+    from pathlib import Path
+    from rclpy.node import Node
+    from viscover_ros.nodes import common
+
+    out = Path(sys.argv[1])
+
+    class Closer(Node):
+        def __init__(self):
+            super().__init__('closer')
+            (out / 'ready').touch()
+
+        def close(self):  # a slow close, as a big bag's or the final metrics'
+            (out / 'closing').touch()
+            time.sleep(1.5)
+            (out / 'closed').touch()
+
+    raise SystemExit(common.spin_nodes([Closer]))
+''')
+
+
+@pytest.mark.ros
+def test_an_orphaned_node_closes_its_files_whatever_signals_come(tmp_path):
+    """A node whose launcher is SIGKILLed gets PR_SET_PDEATHSIG's SIGTERM and its lifeline's
+    end at the same moment: one stop, not two (a second cut the recorder's close short, and
+    the bag had no metadata.yaml); a signal during the close does not cut it short either."""
+    from ros_helpers import domain_id
+
+    parent = textwrap.dedent(f'''
+        import signal, subprocess, sys
+        from viscover_ros import launcher, procs
+        env = launcher.ros_env({domain_id()})
+        child = subprocess.Popen([sys.executable, '-c', {NODE!r}, {str(tmp_path)!r}],
+                                 preexec_fn=launcher.die_with_parent,
+                                 **procs.popen_kwargs(env))
+        signal.pause()
+    ''')
+    proc = _popen([sys.executable, '-c', parent], tmp_path)
+    recorded = {}
+    try:
+        assert wait_for(lambda: (tmp_path / 'ready').exists() or proc.poll() is not None, 60)
+        assert proc.poll() is None, proc.stderr.read().decode()[-1000:]
+        recorded = tree(proc.pid)
+        child = next(p for p in recorded if p != proc.pid)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(30)
+        assert wait_for(lambda: (tmp_path / 'closing').exists(), 30), 'the node never closed'
+        os.kill(child, signal.SIGTERM)  # someone's kill while it closes
+        assert wait_for(lambda: not alive(recorded), GONE_WITHIN, 0.1)
+        assert (tmp_path / 'closed').exists(), 'the close was cut short'
+    finally:
+        for pid in alive(recorded):
+            os.kill(pid, signal.SIGKILL)

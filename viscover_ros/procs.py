@@ -62,22 +62,25 @@ def pool_initargs():
     return (conn,)
 
 
-def watch(fd, grace=0.0, keep=None):
+def watch(fd, grace=0.0, keep=None, stop=None):
     """In a child: exit once the lifeline read end ``fd`` reaches end of file.
 
-    grace: seconds to wait after sending this process SIGTERM (so that a node can close its
-    files) before exiting anyway; 0 exits at once. keep: an object owning ``fd`` to keep
+    grace: seconds to wait after asking this process to stop (so that a node can close its
+    files) before exiting anyway; 0 exits at once. stop: called (from the watching thread) to
+    ask for that stop; without it the process sends itself SIGTERM. A process that already
+    got a SIGTERM of its own (PR_SET_PDEATHSIG fires at the same moment) must not get a
+    second one, which would cut its orderly stop short. keep: an object owning ``fd`` to keep
     alive.
     """
     if keep is not None:
         _keep.append(keep)
-    thread = threading.Thread(target=_watch, args=(fd, grace), name='viscover-lifeline',
+    thread = threading.Thread(target=_watch, args=(fd, grace, stop), name='viscover-lifeline',
                               daemon=True)
     thread.start()
     return thread
 
 
-def _watch(fd, grace):
+def _watch(fd, grace, stop=None):
     while True:
         try:
             data = os.read(fd, 1)
@@ -88,13 +91,17 @@ def _watch(fd, grace):
         if not data:
             break
     if grace > 0:
-        os.kill(os.getpid(), signal.SIGTERM)
+        if stop is not None:
+            stop()
+        else:
+            os.kill(os.getpid(), signal.SIGTERM)
         time.sleep(grace)
     os._exit(EXIT_ORPHANED)
 
 
-def watch_from_env(grace=0.0):
-    """In a child started with ``popen_kwargs``: watch the lifeline it was given (if any)."""
+def watch_from_env(grace=0.0, stop=None):
+    """In a child started with ``popen_kwargs``: watch the lifeline it was given (if any);
+    see ``watch`` for grace and stop."""
     text = os.environ.pop(ENV, None)  # not for this process's own children
     if not text:
         return None
@@ -103,7 +110,7 @@ def watch_from_env(grace=0.0):
         os.fstat(fd)
     except (ValueError, OSError):
         return None
-    return watch(fd, grace)
+    return watch(fd, grace, stop=stop)
 
 
 def worker_init(conn, then=None):

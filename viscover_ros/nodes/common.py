@@ -219,7 +219,15 @@ class StopSignal:
 
     def __init__(self):
         self.reason = None
+        self.closing = False  # the nodes are closing their files: nothing cuts that short
         self._old = {}
+        self._lock = threading.Lock()
+
+    def request(self, reason):
+        """Ask for a stop (from any thread); a stop already asked for is left as it is."""
+        with self._lock:
+            if self.reason is None:
+                self.reason = reason
 
     def install(self):
         for sig in (signal.SIGINT, signal.SIGTERM):
@@ -230,18 +238,22 @@ class StopSignal:
             signal.signal(sig, old)
 
     def _handler(self, signum, frame):
+        if self.closing:
+            return  # closing a bag or writing the final metrics takes moments: let it finish
         if self.reason is not None:
             raise KeyboardInterrupt
-        self.reason = f'interrupted ({signal.Signals(signum).name})'
+        self.request(f'interrupted ({signal.Signals(signum).name})')
 
 
 def spin_nodes(factories, args=None, threads=None):
     """Like spin_node for several nodes in one process (a container); ends when every node
     with a ``done`` future has completed, or at a stop signal (see the module docstring)."""
-    # a node never outlives its launcher: the lifeline's end is a SIGTERM, a stop request
-    procs.watch_from_env(grace=LIFELINE_GRACE)
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = StopSignal()
+    # a node never outlives its launcher: the lifeline's end is a stop request (not a second
+    # SIGTERM beside PR_SET_PDEATHSIG's, which would cut the stop short)
+    procs.watch_from_env(grace=LIFELINE_GRACE,
+                         stop=lambda: stop.request('interrupted (launcher gone)'))
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     if threading.current_thread() is threading.main_thread():
         stop.install()
     nodes = []
@@ -270,6 +282,7 @@ def spin_nodes(factories, args=None, threads=None):
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        stop.closing = True
         for node in nodes:
             close = getattr(node, 'close', None)
             if close is not None:
