@@ -124,9 +124,12 @@ def team(robots, domain, rate, max_travel, workdir, profile=None):
 
 
 def observations_sent(run):
-    """Return how many observations the explorers say the cameras sent (their last state)."""
+    """Return how many observations the explorers say the cameras sent (their last state):
+    from the explorers' logs only (the controller's log repeats each stop)."""
     sent = 0
-    for log in (run / 'logs').glob('*.log'):
+    logs = list((run / 'logs').glob('robots_*.log')) + list(
+        (run / 'logs').glob('robot_*_explorer.log'))
+    for log in logs:
         sent += sum(int(n) for n in re.findall(r'stopped: [^;]*; observations (\d+)',
                                                log.read_text(errors='replace')))
     return sent
@@ -255,8 +258,9 @@ def print_profile(n, prof):
                 print(f'    {100 * v:5.1f}%  {k}')
 
 
-def flood(domain, seconds, robots, points, hz, workdir):
-    """Publish large observations into a controller; return offered/fused rates and memory."""
+def flood(domain, seconds, robots, points, hz, workdir, window=None):
+    """Publish large observations into a controller through an ObservationSender (window:
+    its observation_window, None for the default); return offered/fused rates and memory."""
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
@@ -266,13 +270,14 @@ def flood(domain, seconds, robots, points, hz, workdir):
     from viscover_ros import convert
     from viscover_ros.core import params as P
     from viscover_ros.core.scene import Scene
-    from viscover_ros.nodes.common import observations_qos
+    from viscover_ros.nodes.observation_sender import ObservationSender
 
     run = Path(workdir) / 'flood'
     run.mkdir()
     values = P.resolve(overrides={'scene': str(PIAZZA), 'robots': robots, 'run_dir': str(run),
                                   'checkpoint': str(run / 'checkpoint.npz'),
-                                  'checkpoint_every': 10, 'stats_period': 0.5})
+                                  'checkpoint_every': 10, 'stats_period': 0.5,
+                                  **({'observation_window': window} if window else {})})
     (run / 'params.yaml').write_text(P.render_yaml(values))
     env = ros_env(domain)
     log = open(run / 'controller.log', 'wb')
@@ -293,37 +298,46 @@ def flood(domain, seconds, robots, points, hz, workdir):
     ex.add_node(node)
     stats = []
     node.create_subscription(CoverageStats, '/coverage/stats', stats.append, 50)
-    pub = node.create_publisher(Observation, '/observations', observations_qos(10))
+    sender = ObservationSender(node, '/observations', values['observation_window'],
+                               values['observation_resend'], values['observation_history'])
+    pub = sender.pub
     template = convert.points_cloud(xyz, np.full(points, -1), 'map',
                                     node.get_clock().now().to_msg())
     deadline = time.monotonic() + 60
     while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
         ex.spin_once(timeout_sec=0.1)
-    rss, sent = [], 0
+    rss, sent, offered, held_back, pending_max = [], 0, 0, 0, 0
+    steps = [0] * robots
     period = 1.0 / hz
     t0 = time.monotonic()
     nxt = t0
     while time.monotonic() - t0 < seconds:
         for r in range(robots):
+            offered += 1
+            if not sender.has_room(r):  # back-pressure: this view waits for the next period
+                held_back += 1
+                continue
             msg = Observation()
             msg.header.stamp = node.get_clock().now().to_msg()
             msg.header.frame_id = 'map'
             msg.robot_id = r
-            msg.step = sent // robots
+            msg.step = steps[r]
+            steps[r] += 1
             yaw = float(rng.uniform(-np.pi, np.pi))
             msg.camera_pose = convert.pose_msg(0.0, 0.0, yaw)
             template.header.stamp = msg.header.stamp
             msg.points = template
-            pub.publish(msg)
+            sender.send(msg)
             sent += 1
+        pending_max = max(pending_max, sender.pending())
         nxt += period
         while time.monotonic() < nxt:
             ex.spin_once(timeout_sec=max(0.0, nxt - time.monotonic()))
         rss.append((time.monotonic() - t0, proc.memory_info().rss / 2**20))
     end = time.monotonic() + 60
-    while time.monotonic() < end and not (stats and stats[-1].observations_fused
-                                          + stats[-1].observations_dropped
-                                          + stats[-1].observations_missed >= sent):
+    while time.monotonic() < end and (sender.pending() or not (
+            stats and stats[-1].observations_fused + stats[-1].observations_dropped
+            + stats[-1].observations_missed >= sent)):
         ex.spin_once(timeout_sec=0.2)
         rss.append((time.monotonic() - t0, proc.memory_info().rss / 2**20))
     drain = time.monotonic() - t0 - seconds
@@ -336,7 +350,10 @@ def flood(domain, seconds, robots, points, hz, workdir):
     mem = np.array([m for _, m in rss])
     half = len(mem) // 2
     return {'offered_obs_per_s': robots * hz, 'points_per_obs': points,
-            'offered_points_per_s': robots * hz * points, 'published': sent,
+            'offered_points_per_s': robots * hz * points, 'offered': offered,
+            'held_back': held_back, 'published': sent, 'resent': sender.resent(),
+            'unacknowledged_max': pending_max, 'unacknowledged_end': sender.pending(),
+            'window': values['observation_window'],
             'fused': last.observations_fused if last else 0,
             'dropped': last.observations_dropped if last else 0,
             'missed_reported': last.observations_missed if last else 0,
@@ -389,8 +406,11 @@ def main(argv=None):
                       args.flood_points, args.flood_hz, work)
             out['flood'] = f
             print(f'flood: offered {f["offered_obs_per_s"]:.0f} obs/s x {f["points_per_obs"]} '
-                  f'points = {f["offered_points_per_s"] / 1e6:.1f} M points/s; published '
-                  f'{f["published"]}, fused {f["fused"]}, dropped {f["dropped"]}, reported '
+                  f'points = {f["offered_points_per_s"] / 1e6:.1f} M points/s ({f["offered"]} '
+                  f'views, {f["held_back"]} held back by the window of {f["window"]} per '
+                  f'robot); published {f["published"]} (resent {f["resent"]}, at most '
+                  f'{f["unacknowledged_max"]} unacknowledged, {f["unacknowledged_end"]} at the '
+                  f'end), fused {f["fused"]}, dropped {f["dropped"]}, reported '
                   f'missed (never received) {f["missed_reported"]}; fused '
                   f'{f["fused_points_per_s_median"] / 1e6:.2f} M points/s (median); max lag '
                   f'{f["lag_max_s"]:.2f} s; drained {f["drain_after_publishing_s"]:.1f} s after '

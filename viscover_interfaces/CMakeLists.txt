@@ -9,6 +9,7 @@ find_package(sensor_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Observation.msg"
+  "msg/ObservationAck.msg"
   "msg/RobotStats.msg"
   "msg/CoverageStats.msg"
   "msg/NavStatus.msg"

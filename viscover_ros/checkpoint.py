@@ -48,6 +48,12 @@ def save(path, ctrl, identity, extra):
     identity: dict that a later load must match (scene, strategy, robots, voxels);
     extra: JSON-serialisable node state (tallies, rows, steps seen, ...).
     """
+    write(path, snapshot(ctrl, identity, extra))
+
+
+def snapshot(ctrl, identity, extra):
+    """Return a copy of the state ``save`` writes, for ``write`` to write later (another
+    thread may write it while ``ctrl`` goes on; ``extra`` must not change meanwhile)."""
     arrays = _map_arrays('team_', ctrl.team)
     for r, cmap in ctrl.own.items():
         arrays.update(_map_arrays(f'own{r}_', cmap))
@@ -58,7 +64,13 @@ def save(path, ctrl, identity, extra):
     rngs = {str(r): g.bit_generator.state for r, g in ctrl.rngs.items()}
     meta = {'format': FORMAT, 'identity': identity, 'records': records, 'rngs': rngs,
             'robot_ids': list(ctrl.robot_ids), 'extra': extra}
-    arrays['meta'] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+    return arrays, meta
+
+
+def write(path, snap):
+    """Write a ``snapshot`` atomically."""
+    arrays, meta = snap
+    arrays = dict(arrays, meta=np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8))
     buf = io.BytesIO()
     np.savez(buf, **arrays)
     atomic.write_bytes(path, buf.getvalue())

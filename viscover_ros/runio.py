@@ -17,10 +17,12 @@ DECISIONS_HEADER = ('robot', 'step', 't_s', 'goal_x', 'goal_y', 'goal_yaw', 'uti
 
 
 def csv_text(header, rows):
-    """Return CSV text (floats in repr, so that values round-trip exactly)."""
+    """Return CSV text (floats in repr, so that values round-trip exactly); header None: the
+    rows only (to append to a file)."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator='\n')
-    w.writerow(header)
+    if header is not None:
+        w.writerow(header)
     for row in rows:
         w.writerow([repr(float(v)) if isinstance(v, float) else v for v in row])
     return buf.getvalue()

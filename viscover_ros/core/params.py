@@ -197,12 +197,26 @@ PARAMS = (
     Param('checkpoint_every', CONTROLLER, 1,
           'write the checkpoint after this many fused observations (and at shutdown)',
           'observations', 1, live=True),
+    Param('checkpoint_period', CONTROLLER, 0.5,
+          'a checkpoint due after fusions is written at most this often, in a background '
+          'thread; a robot that stops, is lost or comes back is written at once. Observations '
+          'are acknowledged to their senders once in a written checkpoint', 's', 0.0,
+          live=True),
     Param('run_dir', CONTROLLER, '',
-          'folder for metrics.json and observations.csv, rewritten after every fusion '
+          'folder for metrics.json, observations.csv and decisions.csv, brought up to date every '
+          'stats_period (rows appended) '
           '(empty: none)'),
     Param('observation_wait', CONTROLLER, 3.0,
           'a next_goal request waits this long for the robot\'s latest observation to be fused',
           's', 0.0, live=True),
+    Param('observation_window', SHARED, 16,
+          'observation senders (camera_sim, observation_adapter): unacknowledged observations '
+          'kept per robot for resending; a view waits (back-pressure) while this many are '
+          'unacknowledged', 'messages', 1, 1000),
+    Param('observation_resend', SHARED, 2.0,
+          'observation senders: an observation the controller has not acknowledged for this '
+          'long is sent again (one it reports missing is resent at once)', 's', 0.0,
+          lo_open=True, live=True),
     # --- the camera simulator ---
     Param('observe_on_arrival', CAMERA, False,
           'also observe when a robot reports an arrival on nav_status (for goals not sent by '

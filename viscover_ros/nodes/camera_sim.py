@@ -13,7 +13,9 @@ and, with camera_output observations (the default),
   publishes   observations           viscover_interfaces/Observation (reliable, transient local,
                                      depth observation_history): header (stamp, map_frame),
                                      robot_id, step, camera_pose, distance_m, turning_rad, points
-                                     (x, y, z float32 in map_frame, index int32 into the scene)
+                                     (x, y, z float32 in map_frame, index int32 into the scene),
+                                     each kept until acknowledged on observations/ack and resent
+                                     when missing (nodes/observation_sender.py)
               robot_<i>/observations_sent std_msgs/UInt32 (transient local): how many so far
 or, with camera_output features, what a real camera and feature tracker would give an
 observation_adapter instead:
@@ -46,11 +48,12 @@ from viscover_ros.resources import resolve_scene
 from viscover_ros.core import transforms as T
 from viscover_ros.core.scene import Scene
 from viscover_ros.core.visibility import Camera, Occluder, PointVisibility
-from viscover_ros.nodes.common import (declare_parameters, LATCHED, matched_all,
-                                       observations_qos, RELIABLE, spin_node, STATUS,
-                                       TfListener, Waiter)
+from viscover_ros.nodes.common import (declare_parameters, LATCHED, matched_all, RELIABLE,
+                                       spin_node, STATUS, TfListener, Waiter)
+from viscover_ros.nodes.observation_sender import ObservationSender
 
 REST_TIMEOUT = 3.0  # [s] observe waits this long for a driving robot to come to rest
+ROOM_TIMEOUT = 1.0  # [s] observe waits this long for the controller to acknowledge views
 DISCOVERY_PERIOD = 1.0  # [s] between two looks for robots that joined
 _STATUS_TOPIC = re.compile(r'robot_(\d+)/nav_status$')
 
@@ -88,9 +91,13 @@ class CameraSimNode(Node):
         self.count_pubs = {}
         self.feature_pubs = {}
         self.pub = None
+        self.sender = None
         if not self.features:
-            self.pub = self.create_publisher(Observation, 'observations',
-                                             observations_qos(p['observation_history']))
+            # kept until the controller acknowledges them, resent when missing
+            self.sender = ObservationSender(
+                self, 'observations', p['observation_window'], p['observation_resend'],
+                p['observation_history'], callback_group=MutuallyExclusiveCallbackGroup())
+            self.pub = self.sender.pub
         self.status_group = ReentrantCallbackGroup()
         self.view_group = MutuallyExclusiveCallbackGroup()  # one view at a time, in order
         if self.features:
@@ -186,7 +193,13 @@ class CameraSimNode(Node):
         # (sent before the result) may still be on its way: wait for the robot at rest
         if not self.waiter.wait_for(lambda: view.status != NavStatus.ACTIVE, REST_TIMEOUT):
             self.get_logger().warning(f'robot {robot}: observed while still driving')
-        step, n, pose, distance, turning, stamp = self.observe(robot)
+        taken = self.observe(robot)
+        if taken is None:
+            response.success = False
+            response.message = (f'robot {robot}: {self.sender.pending(robot)} observations not '
+                                f'acknowledged by the controller yet (observation_window)')
+            return response
+        step, n, pose, distance, turning, stamp = taken
         response.success = True
         response.message = f'step {step}: {n} points'
         response.step = step
@@ -205,8 +218,12 @@ class CameraSimNode(Node):
     def observe(self, robot):
         """Publish the Observation of ``robot`` from its latest true pose.
 
-        Returns (step, points, pose (x, y, yaw), distance [m], turning [rad], stamp).
+        Returns (step, points, pose (x, y, yaw), distance [m], turning [rad], stamp), or None
+        when observation_window views of the robot are still unacknowledged (back-pressure:
+        none is taken).
         """
+        if not self.sender.wait_for_room(robot, ROOM_TIMEOUT):
+            return None
         with self.lock:
             view = self.robots[robot]
             pose = view.pose
@@ -223,7 +240,7 @@ class CameraSimNode(Node):
         msg.distance_m = float(distance)
         msg.turning_rad = float(turning)
         msg.points = convert.points_cloud(self.points[idx], idx, self.frame, msg.header.stamp)
-        self.pub.publish(msg)
+        self.sender.send(msg)
         self.count_pubs[robot].publish(UInt32(data=step + 1))
         return step, len(idx), pose, distance, turning, msg.header.stamp
 

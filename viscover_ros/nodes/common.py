@@ -29,6 +29,7 @@ import time
 import rclpy
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
+from rclpy.exceptions import InvalidHandle
 from rclpy.executors import (ExternalShutdownException, MultiThreadedExecutor,
                              SingleThreadedExecutor)
 from rclpy.parameter import Parameter
@@ -203,6 +204,41 @@ def frame_prefix(node, configured):
     return f'{ns}/' if ns else ''
 
 
+class _Deferring:
+    """An executor whose services marked ``deferred`` are answered later.
+
+    rclpy answers a service with what its callback returns, so a callback that must wait (a
+    next_goal request for an observation still on its way) has to be a coroutine; but rclpy's
+    executor resumes every waiting coroutine at every turn of its loop, never sleeping while one
+    waits: a busy loop that took 57 % of the controller's CPU with 64 robots waiting. The
+    callback of a service whose ``deferred`` attribute is True is called with (request, header)
+    instead, returns nothing, and answers when it can with ``service.send_response(response,
+    header)``; nothing is left in the executor meanwhile.
+    """
+
+    def _take_service(self, srv):
+        if not getattr(srv, 'deferred', False):
+            return super()._take_service(srv)
+        try:
+            with srv.handle:
+                request, header = srv.handle.service_take_request(srv.srv_type.Request)
+        except InvalidHandle:  # destroyed meanwhile: nothing to answer
+            return None
+
+        async def _execute():
+            if header is not None:
+                srv.callback(request, header)
+        return _execute
+
+
+class DeferringExecutor(_Deferring, SingleThreadedExecutor):
+    """SingleThreadedExecutor with deferred services (see _Deferring)."""
+
+
+class DeferringMultiThreadedExecutor(_Deferring, MultiThreadedExecutor):
+    """MultiThreadedExecutor with deferred services (see _Deferring)."""
+
+
 def spin_node(factory, args=None, threads=None):
     """Init rclpy, build the node, spin until shutdown; return the exit status.
 
@@ -249,8 +285,8 @@ def spin_nodes(factories, args=None, threads=None):
     try:
         for factory in factories:
             nodes.append(factory())
-        executor = (MultiThreadedExecutor(num_threads=threads) if threads
-                    else SingleThreadedExecutor())
+        executor = (DeferringMultiThreadedExecutor(num_threads=threads) if threads
+                    else DeferringExecutor())
         for node in nodes:
             executor.add_node(node)
         finishing = [n.done for n in nodes if getattr(n, 'done', None) is not None]
@@ -296,6 +332,9 @@ def _shutdown(executor):
         for node in executor.get_nodes():
             for timer in list(node.timers):
                 timer.cancel()
+            unblock = getattr(node, 'unblock', None)  # a callback waiting in a thread
+            if unblock is not None:
+                unblock()
         pool.shutdown(wait=True)
     executor.shutdown()
 

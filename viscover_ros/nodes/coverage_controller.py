@@ -4,7 +4,8 @@ Subscribes  observations             viscover_interfaces/Observation (reliable, 
             robot_<i>/explorer_state std_msgs/String (transient local): each explorer's state,
                                      repeated as its heartbeat
 Serves      coverage/next_goal       viscover_interfaces/NextGoal
-Publishes   map                      nav_msgs/OccupancyGrid (reliable, transient local)
+Publishes   observations/ack         viscover_interfaces/ObservationAck (reliable): what is held
+            map                      nav_msgs/OccupancyGrid (reliable, transient local)
             scene/points             sensor_msgs/PointCloud2, the scene (transient local)
             coverage/voxels          sensor_msgs/PointCloud2, full voxels coloured by coverage
                                      (x, y, z, rgb, coverage, observations; transient local)
@@ -31,12 +32,19 @@ warning; no callback raises. A next_goal request whose pose is not in map_frame 
 time goes (waiting for its view, the lock, the decision) is written to next_goal_timing.csv
 (nodes/request_timing.py) with the run's other files. The fusion, the decisions and
 the metrics are those of viscover_ros.core.controller, exactly as in the headless runner. With
-a checkpoint file the whole state (the lost and stopped robots too) is saved after every
-checkpoint_every fusions and at every change of a robot's state, and restored at start, so a
-killed controller comes back where it was. Live parameter changes (alpha, strategy, timeouts,
+a checkpoint file the whole state (the lost and stopped robots too) is saved after
+checkpoint_every fusions (at most every checkpoint_period, in a background thread) and at once
+at every change of a robot's state, and restored at start, so a killed controller comes back
+where it was. Acknowledges on observations/ack (viscover_interfaces/ObservationAck, reliable)
+the observations it holds for good (in a written checkpoint when it keeps one): the senders
+(nodes/observation_sender.py) resend the rest. Requests are answered without a coroutine
+waiting in the executor (common.DeferringExecutor): a request waits in a queue until its robot's
+observation is processed, and the requests that are ready together are answered in one
+CoverageController.next_goals call (the same answers as one after the other). Live parameter changes (alpha, strategy, timeouts,
 ...) take effect at the next decision.
 """
 
+from concurrent.futures import ThreadPoolExecutor
 import math
 from pathlib import Path
 import threading
@@ -46,11 +54,11 @@ import numpy as np
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.duration import Duration
 from rclpy.node import Node
-from rclpy.task import Future
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
-from viscover_interfaces.msg import CoverageStats, Observation, RobotStats
+from viscover_interfaces.msg import CoverageStats, Observation, ObservationAck, RobotStats
 from viscover_interfaces.srv import NextGoal
 
 from viscover_ros import checkpoint, convert
@@ -64,6 +72,7 @@ from viscover_ros.core.planner import nearest_heading
 from viscover_ros.core.scene import Scene
 from viscover_ros.nodes.common import (declare_parameters, LATCHED, OBSERVATIONS, RELIABLE,
                                        spin_node)
+from viscover_ros.nodes.observation_sender import ACK_QOS, ack_topic
 from viscover_ros.nodes.request_timing import RequestTimer, TIMING_FILE, TIMING_HEADER
 from viscover_ros.runio import csv_text, DECISIONS_HEADER, OBSERVATIONS_HEADER
 
@@ -72,6 +81,26 @@ FUTURE_STAMP_TOLERANCE = 60.0  # [s] observations stamped further ahead are refu
 WARN_PERIOD = 1.0  # [s] between two warnings of the same kind
 LIVENESS_PERIOD = 1.0  # [s] between two checks for lost robots
 FINAL_ACK_TIMEOUT = 3.0  # [s] the last stats wait this long for every subscriber to have them
+# the requests DDS keeps until the one thread takes them: the default (10) loses requests when
+# a team of more than 10 robots asks while a fusion or a decision runs
+REQUESTS = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST,
+                      reliability=ReliabilityPolicy.RELIABLE)
+HOUSEKEEPING_PERIOD = 0.05  # [s] between two looks at expired waits and a checkpoint due
+
+
+class Pending:
+    """A next_goal request not answered yet: waiting for its robot's observation, or ready."""
+
+    def __init__(self, robot, request, header, pose, want, phases, deadline):
+        self.robot = robot
+        self.request = request
+        self.header = header
+        self.pose = pose
+        self.want = want
+        self.phases = phases
+        self.deadline = deadline  # [s, steady clock] answered without waiting further then
+        self.waited = False
+        self.note = ''
 
 
 class RobotTally:
@@ -132,7 +161,8 @@ class CoverageControllerNode(Node):
         self.last_pose = {}  # robot -> (x, y, yaw) of its last view
         self.last_goal = {}  # robot -> (x, y, yaw) of its last goal
         self.heat = None  # (cells (K, 2), utility (K,)) of the last decision
-        self.waiting = []  # (robot, observations wanted, Future) of requests waiting
+        self.waiting = []  # Pending requests waiting for their robot's observation
+        self.ready = []  # Pending requests to answer, in the order they became ready
         self.rows = []  # observations.csv, in fusion order
         self.decisions = []  # decisions.csv
         self.timing = RequestTimer()  # where each next_goal's time goes (next_goal_timing.csv)
@@ -149,6 +179,13 @@ class CoverageControllerNode(Node):
         self.files_dirty = False
         self.markers_dirty = True
         self.since_checkpoint = 0
+        self.checkpoint_time = -math.inf  # [s, steady clock] of the last checkpoint taken
+        self.unacked = set()  # robots whose senders have not been told what is held
+        self.ack_lock = threading.Lock()  # unacked (the writer thread takes only this one)
+        # the checkpoint is written in this thread, from a copy taken under the lock: the
+        # fusions and decisions go on meanwhile; one thread keeps the writes in order
+        self.writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix='checkpoint')
+        self.written = {}  # run file -> rows already in it (the rest is appended)
         self.lag_max = 0.0
         self.points_window = (time.monotonic(), 0)
         self.run_dir = p['run_dir']
@@ -170,8 +207,19 @@ class CoverageControllerNode(Node):
             self._restore()
         self.create_subscription(Observation, 'observations', self.observation_callback,
                                  OBSERVATIONS, callback_group=self.obs_group)
-        self.create_service(NextGoal, 'coverage/next_goal', self.next_goal_callback,
-                            callback_group=self.srv_group)
+        self.ack_pub = self.create_publisher(ObservationAck, ack_topic(
+            self.resolve_topic_name('observations')), ACK_QOS)
+        # answered when ready (common.DeferringExecutor): no coroutine waits in the executor
+        self.next_goal_srv = self.create_service(NextGoal, 'coverage/next_goal',
+                                                 self.next_goal_callback, qos_profile=REQUESTS,
+                                                 callback_group=self.srv_group)
+        self.next_goal_srv.deferred = True
+        # the requests that became ready are answered together (one next_goals call) once the
+        # executor has taken what was ready with them
+        self.answer_gc = self.create_guard_condition(self.answer_ready,
+                                                     callback_group=self.srv_group)
+        self.create_timer(HOUSEKEEPING_PERIOD, self.housekeeping_callback,
+                          callback_group=self.misc)
         self.stats_timer = self.create_timer(p['stats_period'], self.stats_callback,
                                              callback_group=self.misc)
         self.create_timer(LIVENESS_PERIOD, self.liveness_callback, callback_group=self.misc)
@@ -263,17 +311,69 @@ class CoverageControllerNode(Node):
         for robot, step, *_, distance in self.rows:
             self.odometers.add(robot, step, distance)
 
-    def _save_checkpoint(self):
-        """Write the checkpoint (call with the lock held)."""
+    def _save_checkpoint(self, wait=True):
+        """Take the checkpoint (call with the lock held) and write it in the writer thread.
+
+        wait: return once it is written (a robot that stops, is lost or is back: that record
+        is never lost); else return at once (after fusions, at most every checkpoint_period).
+        Once written, the senders are told which observations it holds (acknowledged).
+        """
         if not self.params['checkpoint']:
             return
+        steps = {str(r): sorted(v) for r, v in self.steps.items()}
         extra = {'tally': {str(r): t.to_dict() for r, t in self.tally.items()},
-                 'processed': {str(r): v for r, v in self.processed.items()},
-                 'steps': {str(r): sorted(v) for r, v in self.steps.items()},
-                 'rows': self.rows, 'decisions': self.decisions, 'dropped': self.dropped,
-                 'points_dropped': self.points_dropped, 'run_started': self.run_started}
-        checkpoint.save(self.params['checkpoint'], self.ctrl, self.identity(), extra)
+                 'processed': dict((str(r), v) for r, v in self.processed.items()),
+                 'steps': steps, 'rows': list(self.rows), 'decisions': list(self.decisions),
+                 'dropped': dict(self.dropped), 'points_dropped': self.points_dropped,
+                 'run_started': self.run_started}
+        snap = checkpoint.snapshot(self.ctrl, self.identity(), extra)
+        with self.ack_lock:
+            acks = {r: self.steps[r].copy() for r in self.unacked}
+            self.unacked = set()
         self.since_checkpoint = 0
+        self.checkpoint_time = time.monotonic()
+        job = self.writer.submit(self._write_checkpoint, snap, acks)
+        if wait:
+            job.result()
+
+    def _write_checkpoint(self, snap, acks):
+        """The writer thread: write a snapshot, then acknowledge what it holds."""
+        try:
+            checkpoint.write(self.params['checkpoint'], snap)
+        except OSError as exc:
+            # not acknowledged: the senders keep those observations and send them again
+            self.get_logger().error(f'checkpoint {self.params["checkpoint"]} not written: '
+                                    f'{exc}', throttle_duration_sec=10.0)
+            with self.ack_lock:
+                self.unacked.update(acks)
+            return
+        for robot, steps in acks.items():
+            self._acknowledge(robot, steps)
+
+    def _acknowledge(self, robot, steps):
+        """Tell the senders which observations of ``robot`` are held: ``steps`` (set)."""
+        msg = ObservationAck()
+        msg.header.frame_id = self.frame
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.robot_id = int(robot)
+        n = 0
+        while n in steps:
+            n += 1
+        top = max(steps) + 1 if steps else 0
+        msg.next_step = n
+        msg.received_until = top
+        if top > n:
+            msg.missing = [s for s in range(n, top) if s not in steps]
+        self.ack_pub.publish(msg)
+
+    def _held(self, robot):
+        """``robot``'s observations are processed: acknowledge them now, or with the next
+        checkpoint when there is one (lock held)."""
+        if self.params['checkpoint']:
+            with self.ack_lock:
+                self.unacked.add(robot)
+        else:
+            self._acknowledge(robot, self.steps[robot])
 
     # ------------------------------------------------------------------ observations
 
@@ -306,6 +406,8 @@ class CoverageControllerNode(Node):
         step = int(msg.step)
         with self.lock:
             if step in self.steps[robot]:
+                # a sender resends what it was not told is held: tell it (again)
+                self._held(robot)
                 return self._drop('duplicate', f'robot {robot} step {step} again')
             self.steps[robot].add(step)
         try:
@@ -314,6 +416,7 @@ class CoverageControllerNode(Node):
             self.timing.observation(robot, start, time.monotonic())
             with self.lock:
                 self.processed[robot] += 1
+                self._held(robot)
                 self._wake(robot)
 
     def _fuse(self, robot, msg):
@@ -368,8 +471,16 @@ class CoverageControllerNode(Node):
             self.points_window = (start, n + len(points))
             self.dirty = self.files_dirty = True
             self.since_checkpoint += 1
-            if self.since_checkpoint >= self.params['checkpoint_every']:
-                self._save_checkpoint()
+            self._checkpoint_if_due()
+
+    def _checkpoint_if_due(self):
+        """Take a checkpoint in the background when fusions made one due (lock held)."""
+        p = self.params
+        # due after checkpoint_every fusions, or when a sender waits for its acknowledgement
+        due = self.since_checkpoint >= p['checkpoint_every'] or self.unacked
+        if (due and p['checkpoint']
+                and time.monotonic() - self.checkpoint_time >= p['checkpoint_period']):
+            self._save_checkpoint(wait=False)
 
     def _scene_points(self, xyz, index):
         """Return (points (K, 3) [m] to fuse, count dropped): scene points by index when given.
@@ -478,43 +589,57 @@ class CoverageControllerNode(Node):
 
     # ---------------------------------------------------------------------- requests
 
-    async def _processed_at_least(self, robot, want, timeout):
-        """Return True once ``want`` observations of ``robot`` are processed, False after
-        ``timeout``. A coroutine: waiting blocks no executor thread, so 16 or 32 robots waiting
-        at once cannot starve the observation callback that would wake them."""
-        with self.lock:
-            if self.processed[robot] >= want:
-                return True
-            fut = Future()
-            self.waiting.append((robot, want, fut))
-        timer = self.create_timer(timeout, lambda: self._settle(fut, False),
-                                  callback_group=self.srv_group)
-        try:
-            return await fut
-        finally:
-            timer.cancel()
-            self.destroy_timer(timer)
-
-    def _settle(self, fut, value):
-        with self.lock:
-            if not fut.done():
-                fut.set_result(value)
-
     def _wake(self, robot):
-        """Settle the requests of ``robot`` waiting for what is processed now (lock held)."""
-        keep = []
-        for r, want, fut in self.waiting:
-            if r == robot and self.processed[r] >= want:
-                if not fut.done():
-                    fut.set_result(True)
+        """Move the requests of ``robot`` waiting for what is processed now to the ready ones
+        (lock held)."""
+        keep, woke = [], False
+        for item in self.waiting:
+            if item.robot == robot and self.processed[robot] >= item.want:
+                self._make_ready(item)
+                woke = True
             else:
-                keep.append((r, want, fut))
-        self.waiting = keep
+                keep.append(item)
+        if woke:
+            self.waiting = keep
 
-    async def next_goal_callback(self, request, response):
-        """Answer NextGoal: wait for the robot's latest observation, then decide."""
+    def _make_ready(self, item):
+        """Queue ``item`` for the next batch of answers (lock held)."""
+        item.phases.ready(item.waited)
+        if not self.ready:
+            self.answer_gc.trigger()
+        self.ready.append(item)
+
+    def housekeeping_callback(self):
+        """Answer the requests that waited observation_wait in vain; take a checkpoint due."""
+        now = time.monotonic()
+        with self.lock:
+            if self.waiting:
+                keep = []
+                for item in self.waiting:
+                    if now >= item.deadline:
+                        item.note = (f' (answered without waiting further for observation '
+                                     f'{item.want}: {self.processed[item.robot]} processed)')
+                        self._make_ready(item)
+                    else:
+                        keep.append(item)
+                self.waiting = keep
+            self._checkpoint_if_due()
+
+    def _respond(self, item_or_header, response):
+        header = getattr(item_or_header, 'header', item_or_header)
+        try:
+            self.next_goal_srv.send_response(response, header)
+        except Exception as exc:  # noqa: BLE001 the node goes on: the client retries
+            self.get_logger().warning(f'next_goal answer not sent: {exc!r}',
+                                      throttle_duration_sec=5.0)
+
+    def next_goal_callback(self, request, header):
+        """Take a NextGoal request: answer at once a refusal or a stop; otherwise wait for the
+        robot's latest observation (without holding the executor), then answer it with the
+        others that are ready (answer_ready)."""
         self.requests += 1
         self.events += 1
+        response = NextGoal.Response()
         try:
             robot = self.join(request.robot_id)
             pose = convert.planar_pose(request.pose.pose)
@@ -525,65 +650,90 @@ class CoverageControllerNode(Node):
             self.rejected += 1
             response.success = False
             response.message = exc.args[0] if isinstance(exc, UnknownRobot) else str(exc)
-            return response
+            return self._respond(header, response)
         if request.stopped:
-            return self._robot_stopped(robot, request, response)
+            return self._respond(header, self._robot_stopped(robot, request, response))
         self.heard_from(robot)
         want = int(request.observations_sent)
-        phases = self.timing.request(robot)
-        waited = self.processed[robot] < want
-        ok = await self._processed_at_least(robot, want, self.params['observation_wait'])
-        phases.ready(waited)
-        note = '' if ok else (f' (answered without waiting further for observation {want}: '
-                              f'{self.processed[robot]} processed)')
+        item = Pending(robot, request, header, pose, want, self.timing.request(robot),
+                       time.monotonic() + self.params['observation_wait'])
         with self.lock:
-            phases.locked()
-            if request.previous_goal_failed:
-                g = request.failed_goal.pose.position
-                cell = self.scene.grid.cell_of(np.array([g.x, g.y]))
-                self.ctrl.blacklist(robot, tuple(int(v) for v in cell))
-                self.get_logger().info(f'robot {robot}: goal ({g.x:.1f}, {g.y:.1f}) blacklisted'
-                                       f' ({request.previous_goal_failure})')
-            if not self.scene.occupancy.is_free(self.scene.grid.cell_of(
-                    np.array(pose[:2]))[None])[0]:
-                self.rejected += 1
-                response.success = False
-                response.message = f'robot {robot}: pose ({pose[0]:.2f}, {pose[1]:.2f}) is not ' \
-                                   f'on a free cell of the map'
-                phases.done(False)
-                return response
+            if self.processed[robot] >= want:
+                self._make_ready(item)
+            else:
+                item.waited = True
+                self.waiting.append(item)
+
+    def answer_ready(self):
+        """Answer every ready request in one CoverageController.next_goals call (the answers
+        are those of answering them one after the other, in the order they became ready)."""
+        with self.lock:
+            batch, self.ready = self.ready, []
+            asked, answers = [], []
             now = time.monotonic()
-            decision = self.ctrl.next_goal(robot, pose, now)
-            phases.decided()
-            if decision is None:
-                response.success = False
-                response.message = f'robot {robot}: no reachable candidate left'
-                phases.done(False)
-                return response
-            if self.markers_pub.get_subscription_count():
-                self.heat = self.ctrl.heat_map(robot, pose, now)
-            turned = nearest_heading(pose[2]) != decision.heading
-            in_place = turned and tuple(self.ctrl.planner.nav.cell_of(pose[:2])) == decision.cell
-            self.tally[robot].pending = (turned, in_place,
-                                         abs(float(wrap(decision.goal[2] - pose[2]))))
-            self.last_pose.setdefault(robot, pose)
-            self.last_goal[robot] = decision.goal
-            self.markers_dirty = True
-            self.decisions.append((robot, self.tally[robot].observations,
-                                   self.get_clock().now().nanoseconds * 1e-9, *decision.goal,
-                                   decision.utility, decision.reward, decision.move_cost,
-                                   decision.candidates))
-            self.files_dirty = True
-        stamp = self.get_clock().now().to_msg()
+            for item in batch:
+                item.phases.locked()
+                request, robot, pose = item.request, item.robot, item.pose
+                if request.previous_goal_failed:
+                    g = request.failed_goal.pose.position
+                    cell = self.scene.grid.cell_of(np.array([g.x, g.y]))
+                    self.ctrl.blacklist(robot, tuple(int(v) for v in cell))
+                    self.get_logger().info(f'robot {robot}: goal ({g.x:.1f}, {g.y:.1f}) '
+                                           f'blacklisted ({request.previous_goal_failure})')
+                if not self.scene.occupancy.is_free(self.scene.grid.cell_of(
+                        np.array(pose[:2]))[None])[0]:
+                    self.rejected += 1
+                    response = NextGoal.Response()
+                    response.success = False
+                    response.message = (f'robot {robot}: pose ({pose[0]:.2f}, {pose[1]:.2f}) '
+                                        f'is not on a free cell of the map')
+                    item.phases.done(False)
+                    answers.append((item, response))
+                    continue
+                asked.append(item)
+            decisions = self.ctrl.next_goals([(i.robot, i.pose, now) for i in asked]) \
+                if asked else []
+            for item in asked:
+                item.phases.decided()
+            stamp = self.get_clock().now().to_msg()
+            wall = self.get_clock().now().nanoseconds * 1e-9
+            for item, decision in zip(asked, decisions):
+                answers.append((item, self._decided(item, decision, stamp, wall)))
+            if asked and decisions[-1] is not None \
+                    and self.markers_pub.get_subscription_count():
+                self.heat = self.ctrl.heat_map(asked[-1].robot, asked[-1].pose, now)
+        for item, response in answers:
+            self._respond(item, response)
+
+    def _decided(self, item, decision, stamp, wall):
+        """Return the NextGoal response of ``decision`` for ``item`` and note it (lock held)."""
+        robot, pose = item.robot, item.pose
+        response = NextGoal.Response()
+        if decision is None:
+            response.success = False
+            response.message = f'robot {robot}: no reachable candidate left'
+            item.phases.done(False)
+            return response
+        turned = nearest_heading(pose[2]) != decision.heading
+        in_place = turned and tuple(self.ctrl.planner.nav.cell_of(pose[:2])) == decision.cell
+        self.tally[robot].pending = (turned, in_place,
+                                     abs(float(wrap(decision.goal[2] - pose[2]))))
+        self.last_pose.setdefault(robot, pose)
+        self.last_goal[robot] = decision.goal
+        self.markers_dirty = True
+        self.decisions.append((robot, self.tally[robot].observations, wall, *decision.goal,
+                               decision.utility, decision.reward, decision.move_cost,
+                               decision.candidates))
+        self.files_dirty = True
         response.success = True
-        response.message = 'ok' + note
+        response.message = 'ok' + item.note
         response.goal = convert.pose_stamped(*decision.goal, self.frame, stamp)
         response.utility = decision.utility
         response.reward = decision.reward
         response.move_cost = decision.move_cost
         response.travel_m = decision.travel
         response.candidates = decision.candidates
-        phases.done(True)
+        item.phases.done(True)
         return response
 
     # ------------------------------------------------------------------ publishing
@@ -607,16 +757,25 @@ class CoverageControllerNode(Node):
         return sum(max(steps) + 1 - len(steps) for steps in self.steps.values() if steps)
 
     def _write_run(self):
-        """Rewrite metrics.json, observations.csv and decisions.csv (lock held)."""
+        """Bring metrics.json, observations.csv, decisions.csv and the timing file up to date
+        (lock held): metrics.json is rewritten, the CSV files get their new rows appended
+        (each is written whole, atomically, the first time in this process: after a restart
+        from the checkpoint, a row a kill cut short is gone)."""
         if not self.run_dir or not self.files_dirty:
             return
         atomic.write_json(f'{self.run_dir}/metrics.json', self.metrics())
-        atomic.write_text(f'{self.run_dir}/observations.csv',
-                          csv_text(OBSERVATIONS_HEADER, self.rows))
-        atomic.write_text(f'{self.run_dir}/decisions.csv', csv_text(DECISIONS_HEADER,
-                                                                    self.decisions))
-        atomic.write_text(f'{self.run_dir}/{TIMING_FILE}', csv_text(TIMING_HEADER,
-                                                                    list(self.timing.rows)))
+        for name, header, rows in (('observations.csv', OBSERVATIONS_HEADER, self.rows),
+                                   ('decisions.csv', DECISIONS_HEADER, self.decisions),
+                                   (TIMING_FILE, TIMING_HEADER, self.timing.rows)):
+            path = Path(self.run_dir) / name
+            done = self.written.get(name)
+            n = len(rows)
+            if done is None or not path.exists():
+                atomic.write_text(path, csv_text(header, rows[:n]))
+            elif n > done:
+                with open(path, 'a') as f:
+                    f.write(csv_text(None, rows[done:n]))
+            self.written[name] = n
         self.files_dirty = False
 
     def stats_callback(self, final=False):
@@ -723,12 +882,15 @@ class CoverageControllerNode(Node):
                 self._save_checkpoint()
             self.dirty = self.markers_dirty = True
             self.stats_callback(final=True)
+        self.writer.shutdown(wait=True)
         self.stats_pub.wait_for_all_acked(Duration(seconds=FINAL_ACK_TIMEOUT))
 
 
 def main(args=None):
     """Run the coverage_controller node."""
-    return spin_node(CoverageControllerNode, args, threads=6)
+    # one thread (common.DeferringExecutor): rclpy's MultiThreadedExecutor dispatched 5-20
+    # callbacks a second where this one does hundreds (benchmarks/executors.py)
+    return spin_node(CoverageControllerNode, args)
 
 
 if __name__ == '__main__':

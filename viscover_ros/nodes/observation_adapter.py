@@ -17,7 +17,9 @@ Serves      observe           viscover_interfaces/srv/Observe: the first cloud s
                               transforms at its stamp
 Publishes   observations      viscover_interfaces/Observation (remap to /observations; reliable,
                               transient local): camera_pose is the robot's base pose in
-                              map_frame at the cloud's stamp, points in map_frame, index -1
+                              map_frame at the cloud's stamp, points in map_frame, index -1;
+                              each kept until acknowledged on <observations>/ack and resent
+                              when missing (nodes/observation_sender.py)
             observations_sent std_msgs/UInt32 (transient local): views published so far
 
 The controller models the camera as SPEC.md does: at camera_height above the base, looking
@@ -40,8 +42,10 @@ from viscover_interfaces.srv import Observe
 from viscover_ros import convert
 from viscover_ros.core import transforms as T
 from viscover_ros.nodes.common import (declare_parameters, frame_prefix, LATCHED,
-                                       observations_qos, OBSERVATIONS, RELIABLE, spin_node,
-                                       TfListener, Waiter)
+                                       OBSERVATIONS, RELIABLE, spin_node, TfListener, Waiter)
+from viscover_ros.nodes.observation_sender import ObservationSender
+
+ROOM_TIMEOUT = 1.0  # [s] observe waits this long for the controller to acknowledge views
 
 
 class ObservationAdapterNode(Node):
@@ -58,8 +62,10 @@ class ObservationAdapterNode(Node):
         self.waiter = Waiter()
         self.cloud = None  # the latest features cloud
         self.step = 0
-        self.pub = self.create_publisher(Observation, 'observations',
-                                         observations_qos(OBSERVATIONS.depth))
+        # kept until the controller acknowledges them, resent when missing
+        self.sender = ObservationSender(self, 'observations', p['observation_window'],
+                                        p['observation_resend'], OBSERVATIONS.depth,
+                                        callback_group=MutuallyExclusiveCallbackGroup())
         self.count_pub = self.create_publisher(UInt32, 'observations_sent', LATCHED)
         inputs = ReentrantCallbackGroup()
         self.create_subscription(PointCloud2, 'features', self.features_callback, RELIABLE,
@@ -121,6 +127,11 @@ class ObservationAdapterNode(Node):
                 f'{self.frame!r} at the cloud\'s stamp')
             return response
         cloud, t_map_cloud, pose = found[-1]
+        if not self.sender.wait_for_room(self.robot, ROOM_TIMEOUT):
+            response.success = False
+            response.message = (f'{self.sender.pending(self.robot)} observations not '
+                                f'acknowledged by the controller yet (observation_window)')
+            return response
         try:
             f = convert.cloud_fields(cloud, ('x', 'y', 'z'))
         except convert.MessageError as exc:
@@ -144,7 +155,7 @@ class ObservationAdapterNode(Node):
         msg.turning_rad = float(turning)
         msg.points = convert.points_cloud(points, np.full(len(points), -1), self.frame,
                                           cloud.header.stamp)
-        self.pub.publish(msg)
+        self.sender.send(msg)
         self.count_pub.publish(UInt32(data=step + 1))
         response.success = True
         response.message = f'step {step}: {len(points)} points'
