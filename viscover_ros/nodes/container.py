@@ -6,7 +6,10 @@ SPEC.yaml lists the nodes: ``- {kind: diffdrive_sim, args: [--ros-args, -r, __ns
 --params-file, robot_3.yaml]}``; each node gets its own arguments (namespace, parameters,
 remappings). The launcher uses it to host many robots in few processes (--robots-per-process):
 one Python interpreter per node costs ~100 MB and a second of start-up, which 16 or 32 robots
-multiply. The process ends when every explorer in it has stopped, or at SIGINT.
+multiply. The simulators of a container form a fleet (diffdrive_sim.Fleet): one timer ticks
+every robot's motion and one /tf message carries every robot's transforms, while each robot
+keeps its own topics, frames and navigate_to_pose server. The process ends when every explorer
+in it has stopped, or at SIGINT.
 """
 
 import functools
@@ -17,7 +20,7 @@ import yaml
 from viscover_ros.nodes.camera_sim import CameraSimNode
 from viscover_ros.nodes.common import spin_nodes
 from viscover_ros.nodes.coverage_controller import CoverageControllerNode
-from viscover_ros.nodes.diffdrive_sim import DiffDriveSimNode
+from viscover_ros.nodes.diffdrive_sim import DiffDriveSimNode, Fleet
 from viscover_ros.nodes.explorer import ExplorerNode
 from viscover_ros.nodes.observation_adapter import ObservationAdapterNode
 
@@ -36,9 +39,11 @@ def main(argv=None):
     with open(argv[0]) as f:
         spec = yaml.safe_load(f)
     factories = []
+    fleet = Fleet()  # the simulators share one timer and one /tf message
     for entry in spec:
         cls = KINDS[entry['kind']]
-        factory = functools.partial(cls, cli_args=[str(a) for a in entry['args']])
+        extra = {'fleet': fleet} if entry['kind'] == 'diffdrive_sim' else {}
+        factory = functools.partial(cls, cli_args=[str(a) for a in entry['args']], **extra)
         factory.__name__ = entry['kind']
         factories.append(factory)
     return spin_nodes(factories, None, threads=THREADS_PER_NODE * len(factories))

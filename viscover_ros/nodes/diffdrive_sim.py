@@ -127,11 +127,52 @@ class Navigation:
             self.future.set_result((outcome, message))
 
 
-class DiffDriveSimNode(Node):
-    """Kinematics, odometry, TF and navigation of one robot."""
+class Fleet:
+    """The simulators of one process (a fleet): one timer ticks them all, one /tf message
+    carries all their transforms.
 
-    def __init__(self, **kwargs):
+    K robots in a process each with its own update_rate timer cost the executor K wake-ups
+    (and K rebuilds of its wait set over every entity of the process) per period, and K /tf
+    messages: the fleet costs one of each. Every robot keeps its own topics, frames and
+    navigate_to_pose action server; what each publishes is what it would publish alone.
+    """
+
+    def __init__(self):
+        self.sims = []
+        self.timer = None
+        self.tf_pub = None
+
+    def add(self, sim):
+        """Tick ``sim`` with the others (the first one's update_rate sets the period)."""
+        self.sims.append(sim)
+        if self.timer is None:
+            self.tf_pub = sim.tf_pub
+            self.timer = sim.create_timer(1.0 / sim.params['update_rate'], self.tick)
+        return self.timer
+
+    def set_rate(self, rate):
+        """A live update_rate change of any member changes the fleet's period."""
+        owner = self.sims[0]
+        self.timer.cancel()
+        owner.destroy_timer(self.timer)
+        self.timer = owner.create_timer(1.0 / rate, self.tick)
+        for sim in self.sims:
+            sim.timer = self.timer
+
+    def tick(self):
+        transforms = []
+        for sim in self.sims:
+            transforms.extend(sim.step())
+        if transforms:
+            self.tf_pub.publish(TFMessage(transforms=transforms))
+
+
+class DiffDriveSimNode(Node):
+    """Kinematics, odometry, TF and navigation of one robot (alone, or in a Fleet)."""
+
+    def __init__(self, fleet=None, **kwargs):
         super().__init__('diffdrive_sim', **kwargs)
+        self.fleet = fleet
         self.params = p = declare_parameters(self, 'diffdrive_sim', apply=self.apply_parameters)
         prefix = frame_prefix(self, p['frame_prefix'])
         self.map_frame = p['map_frame']
@@ -174,7 +215,8 @@ class DiffDriveSimNode(Node):
                                    self.execute_callback, goal_callback=self.goal_callback,
                                    handle_accepted_callback=self.accepted_callback,
                                    cancel_callback=self.cancel_callback, callback_group=group)
-        self.timer = self.create_timer(1.0 / p['update_rate'], self.timer_callback)
+        self.timer = (fleet.add(self) if fleet is not None
+                      else self.create_timer(1.0 / p['update_rate'], self.timer_callback))
         self.publish_static()
         self.publish_status(NavStatus.IDLE, 'waiting for a goal')
         self.publish_state()
@@ -195,7 +237,9 @@ class DiffDriveSimNode(Node):
             if 'sim_rate' in changed:
                 self.clock_base = (self.wall(), self.sim_time())
                 self.rate = changed['sim_rate']
-            if 'update_rate' in changed:
+            if 'update_rate' in changed and self.fleet is not None:
+                self.fleet.set_rate(changed['update_rate'])
+            elif 'update_rate' in changed:
                 self.timer.cancel()
                 self.destroy_timer(self.timer)
                 self.timer = self.create_timer(1.0 / changed['update_rate'], self.timer_callback)
@@ -326,6 +370,12 @@ class DiffDriveSimNode(Node):
 
     def timer_callback(self):
         """Advance the motion, settle goals, publish odometry, ground truth, TF, feedback."""
+        transforms = self.step()
+        self.tf_pub.publish(TFMessage(transforms=transforms))
+
+    def step(self):
+        """Advance the motion, settle goals, publish odometry, ground truth and feedback;
+        return this robot's /tf transforms of now (its caller publishes them)."""
         with self.lock:
             nav = self.active
             if nav is not None and nav.handle is not None and nav.handle.is_cancel_requested:
@@ -339,12 +389,13 @@ class DiffDriveSimNode(Node):
                 nav.start = self.sim_time()  # frozen: the motion never progresses
             elif nav is not None and self.advance(nav, self.sim_time()):
                 self.finish(nav)
-            self.publish_state()
+            transforms = self.publish_state(tf=False)
             if self.active is not None and self.active.handle is not None:
                 self.publish_feedback(self.active)
             if self.status is not None and self.wall() - self.status_time >= HEARTBEAT:
                 self.publish_status(self.status.status, self.status.message,
                                     self.status.goal_seq, self.status.arrived)
+        return transforms
 
     def finish(self, nav):
         """The playback of ``nav`` is over: the robot reached the goal or stopped short."""
@@ -390,16 +441,20 @@ class DiffDriveSimNode(Node):
         msg.twist.twist.angular.z = float(self.last_v[1])
         return msg
 
-    def publish_state(self):
-        """Publish odom (dead reckoning), ground_truth (true pose) and /tf."""
+    def publish_state(self, tf=True):
+        """Publish odom (dead reckoning), ground_truth (true pose) and, with ``tf``, /tf;
+        return the /tf transforms."""
         stamp = self.get_clock().now().to_msg()
         self.odom_pub.publish(self.odometry(self.odom_frame, self.odom_pose, stamp))
         self.truth_pub.publish(self.odometry(self.map_frame, self.pose, stamp))
-        self.tf_pub.publish(TFMessage(transforms=[
+        transforms = [
             convert.transform_msg(T.map_to_odom(self.pose, self.odom_pose), self.map_frame,
                                   self.odom_frame, stamp),
             convert.transform_msg(T.planar(*self.odom_pose), self.odom_frame, self.base_frame,
-                                  stamp)]))
+                                  stamp)]
+        if tf:
+            self.tf_pub.publish(TFMessage(transforms=transforms))
+        return transforms
 
     def publish_static(self):
         """Publish the camera's mounting on /tf_static (latched, as tf2's static broadcaster)."""
