@@ -116,6 +116,7 @@ def team(robots, domain, rate, max_travel, workdir, profile=None):
            'observations_sent': observations_sent(run),
            'observations_fused': metrics.get('observations'),
            'observations_dropped': sum((metrics.get('observations_dropped') or {}).values()),
+           'observations_dropped_by_reason': metrics.get('observations_dropped') or {},
            'observations_missed': metrics.get('observations_missed'),
            'breakdown': breakdown(calls, run / TIMING_FILE)}
     if spies:
@@ -334,12 +335,15 @@ def flood(domain, seconds, robots, points, hz, workdir, window=None):
         while time.monotonic() < nxt:
             ex.spin_once(timeout_sec=max(0.0, nxt - time.monotonic()))
         rss.append((time.monotonic() - t0, proc.memory_info().rss / 2**20))
+    # every view acknowledged (held: fused, or dropped for a reason), then the next stats after
+    # that (the acknowledgements follow the checkpoint, which follows the fusions)
     end = time.monotonic() + 60
-    while time.monotonic() < end and (sender.pending() or not (
-            stats and stats[-1].observations_fused + stats[-1].observations_dropped
-            + stats[-1].observations_missed >= sent)):
+    while time.monotonic() < end and sender.pending():
         ex.spin_once(timeout_sec=0.2)
         rss.append((time.monotonic() - t0, proc.memory_info().rss / 2**20))
+    seen = len(stats)
+    while time.monotonic() < end and len(stats) < seen + 2:
+        ex.spin_once(timeout_sec=0.2)
     drain = time.monotonic() - t0 - seconds
     last = stats[-1] if stats else None
     ex.shutdown()

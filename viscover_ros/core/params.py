@@ -213,9 +213,10 @@ PARAMS = (
           'observation senders (camera_sim, observation_adapter): unacknowledged observations '
           'kept per robot for resending; a view waits (back-pressure) while this many are '
           'unacknowledged', 'messages', 1, 1000),
-    Param('observation_resend', SHARED, 2.0,
+    Param('observation_resend', SHARED, 5.0,
           'observation senders: an observation the controller has not acknowledged for this '
-          'long is sent again (one it reports missing is resent at once)', 's', 0.0,
+          'long is sent again, the wait doubling with each send up to 8 times this (one it '
+          'reports missing is resent at once)', 's', 0.0,
           lo_open=True, live=True),
     # --- the camera simulator ---
     Param('observe_on_arrival', CAMERA, False,

@@ -797,8 +797,12 @@ class CoverageControllerNode(Node):
             robots = [(r, self.tally[r], self.ctrl.records[r]) for r in self.ctrl.robot_ids]
             summary = [(r, t.finished, t.state, len(rec.blacklist), rec.requests)
                        for r, t, rec in robots]
-            markers = self._markers() if self.markers_dirty else None
-            self.markers_dirty = False
+            # built only for a subscriber (64 robots' frusta cost 20 % of the controller's CPU):
+            # they stay due until one comes (the topic is latched)
+            markers = None
+            if self.markers_dirty and self.markers_pub.get_subscription_count():
+                markers = self._markers()
+                self.markers_dirty = False
         msg = CoverageStats()
         msg.header.frame_id = self.frame
         msg.header.stamp = self.get_clock().now().to_msg()

@@ -5,8 +5,9 @@ The coverage controller acknowledges on ``<observations topic>/ack``
 every step below next_step, and the steps below received_until that are not listed as missing.
 An ObservationSender keeps every Observation it published until it is acknowledged, resends at
 once the ones the controller reports missing (a later step arrived, this one did not) and,
-after observation_resend seconds, any still unacknowledged (the last one lost, the ack lost, a
-restarted controller). It keeps at most observation_window unacknowledged observations per
+after observation_resend seconds (the wait doubling with each send, up to 8 x
+observation_resend), any still unacknowledged (the last one lost, the ack lost, a restarted
+controller). It keeps at most observation_window unacknowledged observations per
 robot: ``send`` waits (back-pressure) for room, so memory stays bounded when the controller
 falls behind. A resent copy of a step the controller already holds is dropped there as a
 duplicate, and acknowledged again: nothing is fused twice.
@@ -26,6 +27,7 @@ from viscover_ros.nodes.common import observations_qos
 ACK_QOS = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,
                      reliability=ReliabilityPolicy.RELIABLE)
 RESEND_CHECK = 0.25  # [s] between two looks for observations to resend
+BACKOFF_MAX = 8  # the wait before a resend doubles with each send, up to this many times
 
 
 def ack_topic(observations_topic):
@@ -34,7 +36,8 @@ def ack_topic(observations_topic):
 
 
 class Unacknowledged:
-    """One robot's observations sent and not yet acknowledged: step -> [msg, last send [s]]."""
+    """One robot's observations sent and not yet acknowledged:
+    step -> [msg, last send [s, steady clock], sends]."""
 
     def __init__(self):
         self.sent = {}
@@ -51,7 +54,7 @@ class ObservationSender:
     group other than the one of a callback that blocks in ``send``).
     """
 
-    def __init__(self, node, topic='observations', window=16, resend_after=2.0, history=10,
+    def __init__(self, node, topic='observations', window=16, resend_after=5.0, history=10,
                  callback_group=None):
         self.node = node
         self.window = int(window)
@@ -93,7 +96,7 @@ class ObservationSender:
         if timeout is not None and not self.wait_for_room(robot, timeout):
             return False
         with self.cond:
-            self._robot(robot).sent[int(msg.step)] = [msg, time.monotonic()]
+            self._robot(robot).sent[int(msg.step)] = [msg, time.monotonic(), 1]
         self.pub.publish(msg)
         return True
 
@@ -130,6 +133,7 @@ class ObservationSender:
                 # a step just (re)sent may still be on its way: not again within a moment
                 if entry is not None and now - entry[1] >= min(self.resend_after, 0.2):
                     entry[1] = now
+                    entry[2] += 1
                     u.resent += 1
                     again.append(entry[0])
             if held:
@@ -138,14 +142,17 @@ class ObservationSender:
             self.pub.publish(msg)
 
     def resend_callback(self):
-        """Send again what has been unacknowledged for resend_after seconds."""
+        """Send again what has been unacknowledged for resend_after seconds, doubling the wait
+        with each send (a controller that falls behind is not flooded with copies)."""
         now = time.monotonic()
         again = []
         with self.cond:
             for u in self.robots.values():
                 for entry in u.sent.values():
-                    if now - entry[1] >= self.resend_after:
+                    if now - entry[1] >= self.resend_after * min(2 ** (entry[2] - 1),
+                                                                 BACKOFF_MAX):
                         entry[1] = now
+                        entry[2] += 1
                         u.resent += 1
                         again.append(entry[0])
         for msg in again:
