@@ -24,6 +24,8 @@
     optical_frame: camera_optical_frame  # frame id of the camera optical frame, z forward, x right, y down (after the prefix); any
     max_travel: 100.0  # battery: distance each robot may travel [m]; (0, inf)
     max_robots: 64  # most robots the controller and the camera serve at once: robots beyond the initial team join on their first request or view up to this many [robots]; [1, 256]; live
+    observation_window: 16  # observation senders (camera_sim, observation_adapter): unacknowledged observations kept per robot for resending; a view waits (back-pressure) while this many are unacknowledged [messages]; [1, 1000]
+    observation_resend: 5.0  # observation senders: an observation the controller has not acknowledged for this long is sent again, the wait doubling with each send up to 8 times this (one it reports missing is resent at once) [s]; (0, inf); live
     # --- coverage_controller ---
     strategy: coordinated  # goal selection strategy (a running controller switches to uncoordinated only if it started so); one of coordinated, uncoordinated, random, coordinated_plus; live
     alpha: 15.0  # reward weight of the utility alpha * rew - moveCost (eq. 14) [1/m]; [0, inf); live
@@ -37,7 +39,8 @@
     stats_period: 1.0  # period of /coverage/stats and /coverage/voxels [s]; (0, inf); live
     checkpoint: ''  # fused-map checkpoint file, loaded at start when it exists (empty: none); any
     checkpoint_every: 1  # write the checkpoint after this many fused observations (and at shutdown) [observations]; [1, inf); live
-    run_dir: ''  # folder for metrics.json and observations.csv, rewritten after every fusion (empty: none); any
+    checkpoint_period: 0.5  # a checkpoint due after fusions is written at most this often, in a background thread; a robot that stops, is lost or comes back is written at once. Observations are acknowledged to their senders once in a written checkpoint [s]; [0, inf); live
+    run_dir: ''  # folder for metrics.json, observations.csv and decisions.csv, brought up to date every stats_period (rows appended) (empty: none); any
     observation_wait: 3.0  # a next_goal request waits this long for the robot's latest observation to be fused [s]; [0, inf); live
     # --- camera_sim ---
     observe_on_arrival: false  # also observe when a robot reports an arrival on nav_status (for goals not sent by an explorer, which asks for its views itself); true or false; live

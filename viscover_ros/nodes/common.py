@@ -332,9 +332,6 @@ def _shutdown(executor):
         for node in executor.get_nodes():
             for timer in list(node.timers):
                 timer.cancel()
-            unblock = getattr(node, 'unblock', None)  # a callback waiting in a thread
-            if unblock is not None:
-                unblock()
         pool.shutdown(wait=True)
     executor.shutdown()
 

@@ -27,7 +27,6 @@ from viscover_ros.nodes.observation_adapter import ObservationAdapterNode
 KINDS = {'diffdrive_sim': DiffDriveSimNode, 'explorer': ExplorerNode,
          'camera_sim': CameraSimNode, 'coverage_controller': CoverageControllerNode,
          'observation_adapter': ObservationAdapterNode}
-THREADS_PER_NODE = 2
 
 
 def main(argv=None):
@@ -46,7 +45,10 @@ def main(argv=None):
         factory = functools.partial(cls, cli_args=[str(a) for a in entry['args']], **extra)
         factory.__name__ = entry['kind']
         factories.append(factory)
-    return spin_nodes(factories, None, threads=THREADS_PER_NODE * len(factories))
+    # one thread: rclpy's MultiThreadedExecutor spent most of a process of 8 robots' CPU
+    # rebuilding its wait set and handing work to its pool (benchmarks/load.py --profile); the
+    # explorers' loops run in their own threads
+    return spin_nodes(factories, None)
 
 
 if __name__ == '__main__':

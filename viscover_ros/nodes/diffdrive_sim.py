@@ -32,7 +32,6 @@ goal is then aborted where the robot stopped) and played back in time with trape
 profiles within the speed and acceleration limits, sim_rate times faster than real time.
 """
 
-from concurrent.futures import Future
 import math
 import threading
 
@@ -41,6 +40,7 @@ from nav_msgs.msg import Odometry
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
+from rclpy.task import Future
 
 from geometry_msgs.msg import PoseStamped
 from nav2_msgs.action import NavigateToPose
@@ -290,13 +290,12 @@ class DiffDriveSimNode(Node):
         self.publish_status(NavStatus.ABORTED, why, nav.seq, arrived=False)
         nav.settle(ABORTED, why)
 
-    def execute_callback(self, handle):
+    async def execute_callback(self, handle):
         """Drive to the goal; the timer settles the outcome (reached, bumped, cancelled).
 
-        It blocks its executor thread until then rather than awaiting: rclpy's executors
-        resume every waiting coroutine at every turn of their loop, which made a process of 8
-        driving robots spin its CPU on goals in progress.
-        """
+        The simulator spins on one thread (main): rclpy's MultiThreadedExecutor hands every
+        waiting coroutine to its pool at every turn, which made a process of 8 driving robots
+        spin its CPU; one thread resumes each once per wake-up."""
         future = Future()
         with self.lock:
             nav = Navigation(self.goal_seq, handle, future)
@@ -305,7 +304,7 @@ class DiffDriveSimNode(Node):
         if error is not None:
             outcome, message = ABORTED, error
         else:
-            outcome, message = future.result()  # settled by the timer, a preemption or unblock
+            outcome, message = await future
         if outcome == SUCCEEDED:
             handle.succeed()
         elif outcome == CANCELED:
@@ -492,12 +491,6 @@ class DiffDriveSimNode(Node):
         with self.lock:
             self._preempt(f'the simulator is stopping: {reason}')
 
-    def unblock(self):
-        """End the goal being driven before the executor's threads are joined (a blocked
-        execute_callback would hold one forever once the timer is cancelled)."""
-        with self.lock:
-            self._preempt('the simulator is shutting down')
-
     def close(self):
         """End the goal being driven and the action server, before the node goes."""
         with self.lock:
@@ -507,7 +500,7 @@ class DiffDriveSimNode(Node):
 
 def main(args=None):
     """Run the diffdrive_sim node."""
-    return spin_node(DiffDriveSimNode, args, threads=3)  # one may wait in execute_callback
+    return spin_node(DiffDriveSimNode, args)  # one thread (see execute_callback)
 
 
 if __name__ == '__main__':
