@@ -22,13 +22,15 @@
     base_frame: base_link  # frame id of a robot's body (after the prefix); any
     camera_frame: camera_link  # frame id of the camera body, x forward (REP 103; after the prefix); any
     optical_frame: camera_optical_frame  # frame id of the camera optical frame, z forward, x right, y down (after the prefix); any
-    max_travel: 100.0  # battery: distance each robot may travel [m]; (0, inf)
+    max_travel: 100.0  # battery of each robot, in metres of straight driving (turning spends it too: turn_energy) [m]; (0, inf)
+    turn_energy: 0.25  # battery spent per radian turned (differential drive: each wheel of a robot of track b rolls b/2 per radian turned in place; 0.25 = a 0.5 m track) [m/rad]; [0, inf)
     max_robots: 64  # most robots the controller and the camera serve at once: robots beyond the initial team join on their first request or view up to this many [robots]; [1, 256]; live
     observation_window: 16  # observation senders (camera_sim, observation_adapter): unacknowledged observations kept per robot for resending; a view waits (back-pressure) while this many are unacknowledged [messages]; [1, 1000]
     observation_resend: 5.0  # observation senders: an observation the controller has not acknowledged for this long is sent again, the wait doubling with each send up to 8 times this (one it reports missing is resent at once) [s]; (0, inf); live
     # --- coverage_controller ---
-    strategy: coordinated  # goal selection strategy (a running controller switches to uncoordinated only if it started so); one of coordinated, uncoordinated, random, coordinated_plus; live
-    alpha: 15.0  # reward weight of the utility alpha * rew - moveCost (eq. 14) [1/m]; [0, inf); live
+    strategy: coordinated  # goal selection strategy (a running controller switches to uncoordinated only if it started so); one of coordinated, uncoordinated, random, random_heading, coordinated_plus; live
+    alpha: 15.0  # reward weight of the utility alpha * rew - moveCost (eq. 14); with reward_scale view, what a view of only unseen voxels is worth in metres of travel [m]; [0, inf); live
+    reward_scale: view  # unit of rew in the utility: view (rew / (lim_cov x voxels in a view), so a view of only unseen voxels is worth 1 whatever the voxel size) or voxels (the plain sum of eq. 12, SPEC.md); one of view, voxels; live
     lim_cov: 0.5  # expected coverage of a new observation, LimCov (eq. 11); (0, 1]; live
     local_grid_cells: 21  # side of the square local grid of candidate cells (odd) [cells]; [1, 100001]; live
     candidates: local  # candidate cells: the paper's local grid, or every free cell of the map; one of local, map; live
@@ -38,7 +40,7 @@
     robot_timeout: 30.0  # a robot whose explorer is silent (no heartbeat, no request) for this long is marked lost [s]; (0, inf); live
     stats_period: 1.0  # period of /coverage/stats and /coverage/voxels [s]; (0, inf); live
     checkpoint: ''  # fused-map checkpoint file, loaded at start when it exists (empty: none); any
-    checkpoint_every: 1  # write the checkpoint after this many fused observations (and at shutdown) [observations]; [1, inf); live
+    checkpoint_every: 1  # a checkpoint is due after this many fused observations (and whenever a sender waits for an acknowledgement, and at shutdown); see checkpoint_period [observations]; [1, inf); live
     checkpoint_period: 0.5  # a checkpoint due after fusions is written at most this often, in a background thread; a robot that stops, is lost or comes back is written at once. Observations are acknowledged to their senders once in a written checkpoint [s]; [0, inf); live
     run_dir: ''  # folder for metrics.json, observations.csv and decisions.csv, brought up to date every stats_period (rows appended) (empty: none); any
     observation_wait: 3.0  # a next_goal request waits this long for the robot's latest observation to be fused [s]; [0, inf); live
@@ -55,16 +57,26 @@
     max_angular_speed: 1.0  # angular velocity limit (from the next goal on) [rad/s]; (0, inf); live
     max_linear_accel: 1.0  # linear acceleration limit (from the next goal on) [m/s^2]; (0, inf); live
     max_angular_accel: 2.0  # angular acceleration limit (from the next goal on) [rad/s^2]; (0, inf); live
-    odom_alpha1: 0.05  # odometry noise: rotation std per unit of rotation (Stage/amcl alpha1) [rad/rad]; [0, inf); live
-    odom_alpha2: 0.01  # odometry noise: rotation std per metre of translation (alpha2) [rad/m]; [0, inf); live
-    odom_alpha3: 0.05  # odometry noise: translation std per metre of translation (alpha3) [m/m]; [0, inf); live
-    odom_alpha4: 0.01  # odometry noise: translation std per radian of rotation (alpha4) [m/rad]; [0, inf); live
+    odom_alpha1: 0.2  # odometry noise: rotation std per unit of rotation, drawn per control step (Stage/amcl alpha1; the paper: 0.2) [rad/rad]; [0, inf); live
+    odom_alpha2: 0.2  # odometry noise: rotation std per metre of translation (alpha2) [rad/m]; [0, inf); live
+    odom_alpha3: 0.2  # odometry noise: translation std per metre of translation (alpha3) [m/m]; [0, inf); live
+    odom_alpha4: 0.2  # odometry noise: translation std per radian of rotation (alpha4) [m/rad]; [0, inf); live
     sim_rate: 1.0  # simulation speed factor (2 = twice real time) [x]; (0, inf); live
     update_rate: 20.0  # kinematics, odometry and /tf publishing rate (wall clock) [Hz]; (0, inf); live
     fault_stall_goal: 0  # fault injection: the robot freezes (stays ACTIVE) on this goal number (0: never) [goal]; [0, inf); live
     fault_reject_goal: 0  # fault injection: this goal number is rejected (navigate_to_pose answers not accepted; 0: never) [goal]; [0, inf); live
+    localisation: amcl  # what the robot navigates on: amcl (a particle filter on the odometry and a simulated laser on the map, closed loop), exact (closed loop on the true pose) or open_loop (turn, drive, turn per route leg, no correction within a leg); one of amcl, exact, open_loop
+    xy_goal_tolerance: 0.25  # a goal is reached when the estimate is this close to it (nav2 default; from the next goal on) [m]; (0, inf); live
+    yaw_goal_tolerance: 0.25  # and its heading within this of the goal heading (nav2 default; from the next goal on) [rad]; (0, inf); live
+    control_step: 0.5  # closed loop: the follower re-aims, and the odometry noise and the localisation update are applied, after each straight step of at most this length (from the next goal on) [m]; (0, inf); live
+    particles: 300  # amcl: particles of the localisation filter [particles]; [10, 100000]
+    laser_beams: 60  # amcl: laser beams used per update (nav2 amcl max_beams) [beams]; [1, 10000]
+    laser_max_range: 30.0  # amcl: laser range; farther obstacles give no return [m]; (0, inf)
+    laser_sigma_hit: 0.2  # amcl: std of a beam end point around the nearest obstacle, likelihood field model [m]; (0, inf)
+    initial_pose_sd_xy: 0.1  # amcl: std of the initial position estimate around the start pose [m]; [0, inf)
+    initial_pose_sd_yaw: 0.05  # amcl: std of the initial heading estimate around the start heading [rad]; [0, inf)
     # --- explorer ---
-    max_steps: 200  # safety limit on goals per robot [goals]; [1, inf); live
+    max_steps: 1000  # safety limit on goals per robot (with turn_energy > 0 a 100 m battery allows at most about 510 goals, so it does not bind) [goals]; [1, inf); live
     stuck_timeout: 60.0  # a goal with no motion for this long (wall clock) is cancelled and blacklisted [s]; (0, inf); live
     request_log: ''  # CSV of every next_goal call (time, latency, success), written at exit (empty: none); any
     request_timeout: 15.0  # wait for one service answer before retrying (above observation_wait) [s]; (0, inf); live
@@ -78,12 +90,14 @@
     foxglove_host: 127.0.0.1  # address the Foxglove WebSocket server binds (0.0.0.0: every interface); any
     foxglove_port: 8765  # port of the Foxglove WebSocket server; [1, 65535]
     # --- the launcher and the headless runner ---
-    start_area_radius: 10.0  # robots start at random free cells within this distance of the map origin [m]; (0, inf)
+    start_area: centroid  # centre of the start area: centroid (of the free cells, the paper's centre of the map) or origin (the map origin: the centroid of the photographers' cameras); one of centroid, origin
+    start_area_radius: 10.0  # robots start at random free cells within this distance of the start area's centre [m]; (0, inf)
     stuck_moves: 3  # headless episode: a robot whose goal this many moves in a row failed to get it closer is stuck, and the goal is blacklisted (0 disables) [moves]; [0, inf)
     progress_timeout: 60.0  # headless episode: a robot with no progress to its goal for this long (simulated time) is stuck, and the goal is blacklisted (0 disables) [s]; [0, inf)
     stuck_blacklist_radius: 2.0  # headless episode: a stuck robot's goal is blacklisted with the cells within this distance of it [m]; [0, inf)
     # --- viscover scene build / synth / fetch ---
     voxel_size: 1.0  # voxel edge s [m]; (0, inf)
+    grid_offset: 0.0  # shift of the voxel lattice (and the occupancy cells) along x, y and z, in voxels: checks that a result does not hinge on where the lattice falls [voxels]; [0, 1)
     obstacle_min_z: 0.3  # lowest height that counts as an obstacle [m]; any
     obstacle_max_z: 2.0  # highest height that counts as an obstacle [m]; any
     occupied_threshold: 1  # a cell is occupied when its obstacle band holds more than this many points (footnote 6) [points]; [0, inf)

@@ -132,6 +132,19 @@ def test_cell_of_and_centre(xy, cell):
                        * 0.5)
 
 
+@pytest.mark.parametrize('offset', [0.25, 0.5])
+def test_covering_grid_with_a_lattice_offset(offset, rng):
+    points = rng.uniform(-7.3, 9.1, (200, 3))
+    plain = VoxelGrid.covering(points, 1.5)
+    grid = VoxelGrid.covering(points, 1.5, offset)
+    frac = np.mod(np.asarray(grid.origin) / 1.5, 1.0)
+    assert np.allclose(frac, offset, atol=1e-9)  # the lattice moved by offset voxels
+    k = np.asarray(plain.origin) / 1.5
+    assert np.allclose(k, np.round(k), atol=1e-9)  # without an offset: multiples of the edge
+    idx = grid.voxel_index(points)
+    assert grid.inside(idx).all()
+
+
 def test_the_footprint_is_the_cells_whose_centre_a_triangulation_of_the_points_holds():
     # reference: point location in a Delaunay triangulation (the hull's interior and edges)
     from scipy.spatial import Delaunay

@@ -91,6 +91,13 @@ def test_bag_holds_every_topic_and_reads_back(recorded):
         observed = [s.voxels_observed for s in stats]
         assert observed == sorted(observed), 'observed voxels never decrease'
         assert observed[-1] == metrics['voxels_observed'] > observed[0]
+        # the search-and-rescue figures travel with the paper's (issue 8)
+        last = stats[-1]
+        assert last.voxels_above_terrain == metrics['voxels_above_terrain']
+        assert metrics['voxels_full'] <= last.voxels_above_terrain < last.voxels_observed
+        assert last.energy_m == pytest.approx(metrics['energy_m'], abs=1e-9)
+        assert last.energy_m > last.distance_m  # turning spent battery too
+        assert last.voxels_per_energy == pytest.approx(metrics['voxels_per_energy'])
         obs = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(
             connections=[c for c in reader.connections if c.topic == '/observations'])]
         assert {o.robot_id for o in obs} == {0, 1}
@@ -99,8 +106,11 @@ def test_bag_holds_every_topic_and_reads_back(recorded):
             connections=[c for c in reader.connections if c.topic == '/coverage/markers'])]
     kinds = {(m.ns, m.id) for msg in markers for m in msg.markers if m.ns}
     assert {('goal', 0), ('goal', 1), ('frustum', 0), ('name', 1), ('heat', 0)} <= kinds
-    heat = [m for msg in markers for m in msg.markers if m.ns == 'heat'][-1]
-    assert len(heat.points) == len(heat.colors) > 10
+    heats = [m for msg in markers for m in msg.markers if m.ns == 'heat']
+    assert all(len(m.points) == len(m.colors) for m in heats)
+    # the heat map shows the candidates the robot can afford: many while the battery is full,
+    # few once it is nearly spent (issue 8), so the last map may be small
+    assert max(len(m.points) for m in heats) > 10
     names = [m.text for m in markers[-1].markers if m.ns == 'name']
     assert sorted(names) == ['robot_0 (stopped)', 'robot_1 (stopped)']
 

@@ -212,7 +212,7 @@ class Launcher:
             check_port_free(self.params['foxglove_host'], self.foxglove_port)
         scene = Scene.load(self.scene_dir)
         self.starts = start_poses(scene, self.n, self.params['start_area_radius'],
-                                  self.params['seed'])
+                                  self.params['seed'], self.params['start_area'])
         outputs.claim(self.run_dir, 'launch', self.force)
         (self.run_dir / 'logs').mkdir(exist_ok=True)
         values = {**self.params, 'scene': str(self.scene_dir), 'run_dir': str(self.run_dir),

@@ -13,7 +13,8 @@ def bench_decision(scene, params, kind, views, cfg, base, rng):
     """Return the fast and baseline figures of one decision (kind 'local' or 'map')."""
     from viscover_ros.core.controller import CoverageController
 
-    q = dict(params, candidates=kind, local_grid_cells=PAPER_LOCAL_CELLS)
+    # every candidate is weighed, as by the baseline: no battery limit cuts the far ones off
+    q = dict(params, candidates=kind, local_grid_cells=PAPER_LOCAL_CELLS, max_travel=1e12)
     ctrl = CoverageController(scene, q)
     origin, size, dims = plain_grid(scene)
     cam = base.PlainCamera.from_params(q)
@@ -112,10 +113,9 @@ def decision_agreement(ctrl, q, pose, decision, planner, gain, rewards, best, be
                        n_cands):
     """Compare every baseline-evaluated candidate's reward with the fast path's, and the goal."""
     fast_gain = ctrl.gain_for(0)
-    engine = ctrl.planner.engine
     window = ctrl.planner.window(np.asarray(pose))
     i0, j0 = window[0], window[1]
-    fields = engine.fields(fast_gain, window)
+    fields = ctrl.planner.rewards(fast_gain, window)  # in the unit of reward_scale
     valid = ctrl.planner.valid_cells(np.asarray(pose), window)
     largest = float(np.max(np.abs(fields[:, valid]), initial=0.0)) if valid.any() else 0.0
     worst = 0.0

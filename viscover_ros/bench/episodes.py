@@ -57,7 +57,7 @@ def bench_paper_grid(scenes, params, cfg, records, log, robots=PAPER_GRID_ROBOTS
                     episodes += 1
                     if rec is not None:
                         cands = sum(row[-1] for row in result.decisions)
-                        if strategy == 'random':
+                        if strategy in ('random', 'random_heading'):
                             cands = len(result.decisions)
                         est += episode_baseline_estimate(
                             {'seconds': dt, 'candidates': cands,

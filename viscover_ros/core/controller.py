@@ -19,12 +19,16 @@ import numpy as np
 
 from viscover_ros.core.descriptor import describe
 from viscover_ros.core.fusion import CoverageMap
-from viscover_ros.core.planner import Planner
+from viscover_ros.core.metrics import above_terrain
+from viscover_ros.core.motion import energy_used
+from viscover_ros.core.navigation import SNAP_CELLS
+from viscover_ros.core.planner import NO_CANDIDATE, NoGoal, Planner
 from viscover_ros.core.visibility import Camera, Occluder, voxels_in_view
 
 STREAM_STARTS = 0  # seed-sequence spawn keys: one independent stream per purpose and robot
 STREAM_NOISE = 1
 STREAM_RANDOM = 2
+STREAM_LOCALISATION = 3
 CHANGED_VIEWS = 3  # coordinated_plus: views whose reservations change between two robots
 
 
@@ -43,7 +47,8 @@ class TeamFull(ValueError):
 
 # what reconfigure() may change in a running controller (the planner's weights and candidates,
 # the strategy, timeouts); the rest (scene, camera, seed, team layout) is fixed at start
-PLANNER_PARAMS = ('alpha', 'local_grid_cells', 'candidates', 'move_cost', 'rotation_cost')
+PLANNER_PARAMS = ('alpha', 'reward_scale', 'local_grid_cells', 'candidates', 'move_cost',
+                  'rotation_cost', 'strategy')  # strategy: random or random_heading
 
 
 @dataclass
@@ -76,6 +81,9 @@ class RobotRecord:
     last_seen: float = 0.0
     lost: bool = False
     blacklist: set = field(default_factory=set)
+    distance: float = 0.0  # odometer [m] and turning [rad] at its last observation
+    turning: float = 0.0
+    refusal: NoGoal | None = None  # why its last request got no goal
 
 
 class CoverageController:
@@ -100,6 +108,7 @@ class CoverageController:
         self.reservations = {}
         self.positions = {}  # robot -> its cell when last heard of (coordinated_plus)
         self.rngs = {}
+        self.terrain = above_terrain(scene)  # (V,) voxels a camera on the ground could see
         self._field_basis = None  # (map, version, reservations) of the planner's whole-map field
         for r in range(n):
             self.add_robot(r)
@@ -152,10 +161,12 @@ class CoverageController:
             self.planner = Planner(self.scene, self.params, nav=self.planner.nav)
             self._field_basis = None  # the new planner's reward fields start empty
 
-    def observe(self, robot, pose, points, now=0.0):
+    def observe(self, robot, pose, points, now=0.0, distance_m=None, turning_rad=None):
         """Fuse the view of ``robot`` from pose (x, y, yaw): points (M, 3) [m]; return it.
 
-        The return value is the Observation (eq. 8) that was fused.
+        The return value is the Observation (eq. 8) that was fused. distance_m [m] and
+        turning_rad [rad], the robot's odometer when it took the view, tell what is left of its
+        battery for its next request (both engines pass them, so both decide alike).
 
         The descriptor uses the camera centre of the pose; the robot's reservation, if any, is
         released because the view it stood for has now arrived.
@@ -171,6 +182,10 @@ class CoverageController:
         rec.points += obs.points
         rec.last_seen = now
         rec.lost = False
+        if distance_m is not None:
+            rec.distance = max(rec.distance, float(distance_m))
+        if turning_rad is not None:
+            rec.turning = max(rec.turning, float(turning_rad))
         self.reservations.pop(robot, None)
         self.positions[robot] = tuple(int(v) for v in self.grid.cell_of(np.asarray(pose[:2])))
         return obs
@@ -230,7 +245,7 @@ class CoverageController:
         cheaper; the estimate for it is taken from this robot's reserved view.
         """
         fields = self.planner.fields
-        if basis is None or self.strategy == 'random':
+        if basis is None or self.strategy in ('random', 'random_heading'):
             return False
         if self.planner.whole_map or fields.holds(gain):
             return True
@@ -244,8 +259,33 @@ class CoverageController:
         later = local if own is None else min(local, CHANGED_VIEWS * own.cost)
         return now + (remaining - 1) * later < remaining * local
 
+    def battery(self, robot):
+        """Return the battery [m] ``robot`` has left after its last observation."""
+        rec = self.record(robot)
+        return float(self.params['max_travel']) - energy_used(
+            rec.distance, rec.turning, self.params['turn_energy'])
+
+    def planning_pose(self, pose):
+        """Return the pose (3,) to plan from for a robot that believes it is at ``pose``.
+
+        A localisation estimate may stray a little off the free map (next to a wall): it is
+        planned from the centre of the nearest free cell, within SNAP_CELLS cells (the true
+        robot is on free space; its planner would clear the costmap around it). None when
+        the estimate is farther than that from any free cell.
+        """
+        pose = np.asarray(pose, dtype=np.float64)
+        nav = self.planner.nav
+        if nav.is_free_xy(pose[:2]):
+            return pose
+        xy = nav.snap(pose[:2], SNAP_CELLS)
+        return None if xy is None else np.array([xy[0], xy[1], pose[2]])
+
     def next_goal(self, robot, pose, now=0.0):
-        """Return the Decision for ``robot`` at pose (x, y, yaw), or None when none is left."""
+        """Return the Decision for ``robot`` at pose (x, y, yaw), or None when none is left.
+
+        Only goals the robot can afford with what is left of its battery are weighed; when
+        it gets None, ``record(robot).refusal`` says why (core.planner.NoGoal).
+        """
         return self.next_goals([GoalRequest(robot, pose, now)])[0]
 
     def next_goals(self, requests, whole_map=None):
@@ -267,18 +307,25 @@ class CoverageController:
         rec.requests += 1
         rec.last_seen = now
         rec.lost = False
+        pose = self.planning_pose(pose)
+        if pose is None:
+            rec.refusal = NoGoal(NO_CANDIDATE)
+            return None
         if self.strategy == 'coordinated_plus':
             self.positions[robot] = tuple(int(v) for v in self.grid.cell_of(np.asarray(pose[:2])))
         excluded = self._excluded(robot)
-        rng = self.rngs[robot] if self.strategy == 'random' else None
+        rng = self.rngs[robot] if self.strategy in ('random', 'random_heading') else None
         gain, basis = self._planning_gain(robot, now)
         use = whole_map if whole_map is not None else self._whole_map_pays(robot, gain, basis,
                                                                            pose, remaining)
         if use and basis is not None and rng is None:
             self.planner.fields.prepare(gain, self._changes_from(basis))
             self._field_basis = basis
-        decision = self.planner.decide(gain, pose, tuple(excluded), rng)
-        if decision is not None and self.strategy == 'coordinated_plus':
+        decision = self.planner.decide(gain, pose, tuple(excluded), rng, self.battery(robot))
+        rec.refusal = decision if isinstance(decision, NoGoal) else None
+        if rec.refusal is not None:
+            return None
+        if self.strategy == 'coordinated_plus':
             c = self.camera.centre(decision.goal)
             self.reservations[robot] = Reservation(
                 decision.cell, voxels_in_view(self.camera, self.grid, c,
@@ -296,9 +343,13 @@ class CoverageController:
 
     def heat_map(self, robot, pose, now=0.0):
         """Return (cells (K, 2), utility (K,)): each candidate cell's best utility for ``robot``
-        at pose (x, y, yaw), as its decision weighs them (the heat map of a decision)."""
+        at pose (x, y, yaw), as its decision weighs them (the heat map of a decision: from the
+        planning pose, affordable candidates only)."""
+        pose = self.planning_pose(pose)
+        if pose is None:
+            return np.zeros((0, 2), dtype=np.int64), np.zeros(0)
         return self.planner.utility_field(self.gain_for(robot, now), pose,
-                                          tuple(self._excluded(robot)))
+                                          tuple(self._excluded(robot)), self.battery(robot))
 
     def blacklist(self, robot, cell):
         """Never send ``robot`` to ``cell`` again (its goal there was unreachable or stuck)."""

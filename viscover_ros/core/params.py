@@ -46,7 +46,10 @@ def key_section(key):
     name = key[4:] if key.startswith('/**/') else key.lstrip('/') if key != SHARED else key
     return name if name in SECTIONS else None
 
-STRATEGIES = ('coordinated', 'uncoordinated', 'random', 'coordinated_plus')
+STRATEGIES = ('coordinated', 'uncoordinated', 'random', 'random_heading', 'coordinated_plus')
+REWARD_SCALES = ('view', 'voxels')
+START_AREAS = ('centroid', 'origin')
+LOCALISATIONS = ('amcl', 'exact', 'open_loop')
 
 
 @dataclass(frozen=True)
@@ -158,8 +161,12 @@ PARAMS = (
           'frame id of the camera body, x forward (REP 103; after the prefix)'),
     Param('optical_frame', SHARED, 'camera_optical_frame',
           'frame id of the camera optical frame, z forward, x right, y down (after the prefix)'),
-    Param('max_travel', SHARED, 100.0, 'battery: distance each robot may travel', 'm', 0.0,
-          lo_open=True),
+    Param('max_travel', SHARED, 100.0,
+          'battery of each robot, in metres of straight driving (turning spends it too: '
+          'turn_energy)', 'm', 0.0, lo_open=True),
+    Param('turn_energy', SHARED, 0.25,
+          'battery spent per radian turned (differential drive: each wheel of a robot of track '
+          'b rolls b/2 per radian turned in place; 0.25 = a 0.5 m track)', 'm/rad', 0.0),
     Param('max_robots', SHARED, 64,
           'most robots the controller and the camera serve at once: robots beyond the initial '
           'team join on their first request or view up to this many', 'robots', 1, 256,
@@ -168,8 +175,12 @@ PARAMS = (
     Param('strategy', CONTROLLER, 'coordinated', 'goal selection strategy (a running controller '
           'switches to uncoordinated only if it started so)', '', choices=STRATEGIES, live=True),
     Param('alpha', CONTROLLER, 15.0,
-          'reward weight of the utility alpha * rew - moveCost (eq. 14)',
-          '1/m', 0.0, live=True),
+          'reward weight of the utility alpha * rew - moveCost (eq. 14); with reward_scale view, '
+          'what a view of only unseen voxels is worth in metres of travel', 'm', 0.0, live=True),
+    Param('reward_scale', CONTROLLER, 'view',
+          'unit of rew in the utility: view (rew / (lim_cov x voxels in a view), so a view of '
+          'only unseen voxels is worth 1 whatever the voxel size) or voxels (the plain sum of '
+          'eq. 12, SPEC.md)', '', choices=REWARD_SCALES, live=True),
     Param('lim_cov', CONTROLLER, 0.5, 'expected coverage of a new observation, LimCov (eq. 11)',
           '', 0.0, 1.0, lo_open=True, live=True),
     Param('local_grid_cells', CONTROLLER, 21,
@@ -195,7 +206,8 @@ PARAMS = (
     Param('checkpoint', CONTROLLER, '',
           'fused-map checkpoint file, loaded at start when it exists (empty: none)'),
     Param('checkpoint_every', CONTROLLER, 1,
-          'write the checkpoint after this many fused observations (and at shutdown)',
+          'a checkpoint is due after this many fused observations (and whenever a sender '
+          'waits for an acknowledgement, and at shutdown); see checkpoint_period',
           'observations', 1, live=True),
     Param('checkpoint_period', CONTROLLER, 0.5,
           'a checkpoint due after fusions is written at most this often, in a background '
@@ -245,16 +257,16 @@ PARAMS = (
     Param('max_angular_accel', DIFFDRIVE, 2.0,
           'angular acceleration limit (from the next goal on)', 'rad/s^2', 0.0, lo_open=True,
           live=True),
-    Param('odom_alpha1', DIFFDRIVE, 0.05,
-          'odometry noise: rotation std per unit of rotation (Stage/amcl alpha1)', 'rad/rad', 0.0,
-          live=True),
-    Param('odom_alpha2', DIFFDRIVE, 0.01,
+    Param('odom_alpha1', DIFFDRIVE, 0.2,
+          'odometry noise: rotation std per unit of rotation, drawn per control step '
+          '(Stage/amcl alpha1; the paper: 0.2)', 'rad/rad', 0.0, live=True),
+    Param('odom_alpha2', DIFFDRIVE, 0.2,
           'odometry noise: rotation std per metre of translation (alpha2)', 'rad/m', 0.0,
           live=True),
-    Param('odom_alpha3', DIFFDRIVE, 0.05,
+    Param('odom_alpha3', DIFFDRIVE, 0.2,
           'odometry noise: translation std per metre of translation (alpha3)', 'm/m', 0.0,
           live=True),
-    Param('odom_alpha4', DIFFDRIVE, 0.01,
+    Param('odom_alpha4', DIFFDRIVE, 0.2,
           'odometry noise: translation std per radian of rotation (alpha4)', 'm/rad', 0.0,
           live=True),
     Param('sim_rate', DIFFDRIVE, 1.0, 'simulation speed factor (2 = twice real time)', 'x', 0.0,
@@ -268,8 +280,38 @@ PARAMS = (
     Param('fault_reject_goal', DIFFDRIVE, 0,
           'fault injection: this goal number is rejected (navigate_to_pose answers not '
           'accepted; 0: never)', 'goal', 0, live=True),
+    Param('localisation', DIFFDRIVE, 'amcl',
+          'what the robot navigates on: amcl (a particle filter on the odometry and a simulated '
+          'laser on the map, closed loop), exact (closed loop on the true pose) or open_loop '
+          '(turn, drive, turn per route leg, no correction within a leg)', '',
+          choices=LOCALISATIONS),
+    Param('xy_goal_tolerance', DIFFDRIVE, 0.25,
+          'a goal is reached when the estimate is this close to it (nav2 default; from the next '
+          'goal on)', 'm', 0.0, lo_open=True, live=True),
+    Param('yaw_goal_tolerance', DIFFDRIVE, 0.25,
+          'and its heading within this of the goal heading (nav2 default; from the next goal '
+          'on)', 'rad', 0.0, lo_open=True, live=True),
+    Param('control_step', DIFFDRIVE, 0.5,
+          'closed loop: the follower re-aims, and the odometry noise and the localisation '
+          'update are applied, after each straight step of at most this length (from the next '
+          'goal on)', 'm', 0.0, lo_open=True, live=True),
+    Param('particles', DIFFDRIVE, 300, 'amcl: particles of the localisation filter',
+          'particles', 10, 100000),
+    Param('laser_beams', DIFFDRIVE, 60, 'amcl: laser beams used per update (nav2 amcl max_beams)',
+          'beams', 1, 10000),
+    Param('laser_max_range', DIFFDRIVE, 30.0,
+          'amcl: laser range; farther obstacles give no return', 'm', 0.0, lo_open=True),
+    Param('laser_sigma_hit', DIFFDRIVE, 0.2,
+          'amcl: std of a beam end point around the nearest obstacle, likelihood field model',
+          'm', 0.0, lo_open=True),
+    Param('initial_pose_sd_xy', DIFFDRIVE, 0.1,
+          'amcl: std of the initial position estimate around the start pose', 'm', 0.0),
+    Param('initial_pose_sd_yaw', DIFFDRIVE, 0.05,
+          'amcl: std of the initial heading estimate around the start heading', 'rad', 0.0),
     # --- the explorer (one per robot): the paper's loop ---
-    Param('max_steps', EXPLORER, 200, 'safety limit on goals per robot', 'goals', 1, live=True),
+    Param('max_steps', EXPLORER, 1000,
+          'safety limit on goals per robot (with turn_energy > 0 a 100 m battery allows at '
+          'most about 510 goals, so it does not bind)', 'goals', 1, live=True),
     Param('stuck_timeout', EXPLORER, 60.0,
           'a goal with no motion for this long (wall clock) is cancelled and blacklisted', 's',
           0.0, lo_open=True, live=True),
@@ -296,9 +338,13 @@ PARAMS = (
     Param('foxglove_port', FOXGLOVE, 8765, 'port of the Foxglove WebSocket server', '', 1,
           65535),
     # --- the launcher and the headless runner: the episode ---
+    Param('start_area', LAUNCHER, 'centroid',
+          'centre of the start area: centroid (of the free cells, the paper\'s centre of the '
+          'map) or origin (the map origin: the centroid of the photographers\' cameras)', '',
+          choices=START_AREAS),
     Param('start_area_radius', LAUNCHER, 10.0,
-          'robots start at random free cells within this distance of the map origin', 'm', 0.0,
-          lo_open=True),
+          'robots start at random free cells within this distance of the start area\'s centre',
+          'm', 0.0, lo_open=True),
     Param('stuck_moves', LAUNCHER, 3,
           'headless episode: a robot whose goal this many moves in a row failed to get it '
           'closer is stuck, and the goal is blacklisted (0 disables)', 'moves', 0),
@@ -310,6 +356,10 @@ PARAMS = (
           'distance of it', 'm', 0.0),
     # --- building a scene bundle (viscover scene build / synth) ---
     Param('voxel_size', SCENE_BUILD, 1.0, 'voxel edge s', 'm', 0.0, lo_open=True),
+    Param('grid_offset', SCENE_BUILD, 0.0,
+          'shift of the voxel lattice (and the occupancy cells) along x, y and z, in voxels: '
+          'checks that a result does not hinge on where the lattice falls', 'voxels', 0.0, 1.0,
+          hi_open=True),
     Param('obstacle_min_z', SCENE_BUILD, 0.3, 'lowest height that counts as an obstacle', 'm'),
     Param('obstacle_max_z', SCENE_BUILD, 2.0, 'highest height that counts as an obstacle', 'm'),
     Param('occupied_threshold', SCENE_BUILD, 1,

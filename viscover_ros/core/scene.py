@@ -139,7 +139,7 @@ def finish_scene(points, cameras, params, meta):
         grid_points = np.vstack([points, cameras.centres * [1.0, 1.0, 0.0]])
         known = cameras.centres[:, :2]
     try:
-        grid = VoxelGrid.covering(grid_points, params['voxel_size'])
+        grid = VoxelGrid.covering(grid_points, params['voxel_size'], params['grid_offset'])
     except SceneError as exc:  # far too large for its voxel size: say which input
         raise SceneError(f'{meta.get("source", "scene")}: {exc}') from None
     occ = build_occupancy(points, grid, params['obstacle_min_z'], params['obstacle_max_z'],
@@ -149,7 +149,8 @@ def finish_scene(points, cameras, params, meta):
                          f'on (occupied_threshold {params["occupied_threshold"]}, voxel size '
                          f'{params["voxel_size"]} m)')
     meta = {**meta, 'camera_height': float(params['camera_height']), 'points_read': int(n_read),
-            'build': {k: params[k] for k in ('voxel_size', 'obstacle_min_z', 'obstacle_max_z',
+            'build': {k: params[k] for k in ('voxel_size', 'grid_offset', 'obstacle_min_z',
+                                             'obstacle_max_z',
                                              'occupied_threshold', 'inflate_radius',
                                              'outlier_neighbors', 'outlier_std_ratio',
                                              'crop_percentile', 'ground_percentile')}}

@@ -45,8 +45,15 @@ def _save(fig, path):
     return [path.with_suffix('.png'), path.with_suffix('.svg')]
 
 
-def fig4(plan, rows, out):
-    """Write Fig. 4 (voxels observed per metre); return the files."""
+FIG4_METRICS = (('voxels_per_metre', 'voxels observed per metre', 'fig4_voxels_per_metre'),
+                ('voxels_per_energy', 'voxels observed per metre of battery (driving and '
+                 'turning)', 'fig4_voxels_per_energy'))
+
+
+def fig4(plan, rows, out, metric='voxels_per_metre'):
+    """Write Fig. 4 (voxels observed per metre, or another metric of FIG4_METRICS); return the
+    files."""
+    _, what, name = next(m for m in FIG4_METRICS if m[0] == metric)
     cols = column_labels(plan)
     colours = _colours([c[2] for c in cols])
     by = groups(rows)
@@ -56,7 +63,7 @@ def fig4(plan, rows, out):
     width = 0.8 / len(cols)
     for ax, scene in zip(axes[0], scenes):
         for k, (st, v, label) in enumerate(cols):
-            stats_ = [mean_se(ok_values(by.get((scene, n, st, v), []), 'voxels_per_metre'))
+            stats_ = [mean_se(ok_values(by.get((scene, n, st, v), []), metric))
                       for n in robots]
             means = [s[1] for s in stats_]
             errs = [0.0 if s[2] != s[2] else s[2] for s in stats_]
@@ -67,12 +74,12 @@ def fig4(plan, rows, out):
         ax.set_xlabel('robots')
         ax.set_title(scene)
         ax.grid(axis='y', alpha=0.3)
-    axes[0][0].set_ylabel('voxels observed per metre')
+    axes[0][0].set_ylabel(what)
     axes[0][-1].legend(fontsize=8)
-    fig.suptitle('Voxels observed per metre (mean, whiskers: standard error, '
+    fig.suptitle(f'{what[0].upper() + what[1:]} (mean, whiskers: standard error, '
                  f'{len(plan["seeds"])} seeds)', fontsize=10)
     fig.tight_layout()
-    return _save(fig, out / 'fig4_voxels_per_metre')
+    return _save(fig, out / name)
 
 
 def read_curves(out):
@@ -266,8 +273,8 @@ def alpha_figure(plan, rows, out):
                     ax.plot(alphas[k], m[k], '*', ms=11, color=colour)
                     norm_lines.append(m / np.nanmax(m))
     for a in (ax, ax1):
-        a.set_xscale('log')
-        a.set_xlabel('alpha (reward per metre of move cost)')
+        a.set_xscale('symlog', linthresh=0.1)  # alpha = 0 is in the sweep
+        a.set_xlabel('alpha (metres of travel an all-new view is worth)')
         a.grid(alpha=0.3, which='both')
         a.axvline(15.0, color='tab:gray', ls='--', lw=0.8)
     ax.set_ylabel('voxels observed per metre')
@@ -282,7 +289,7 @@ def alpha_figure(plan, rows, out):
         ax2.plot(alphas[k], avg[k], '*', ms=14, color='tab:red',
                  label=f'best on average: alpha = {alphas[k]:g}')
         ax2.axvline(15.0, color='tab:gray', ls='--', lw=0.8, label='the paper: alpha = 15')
-        ax2.set_xscale('log')
+        ax2.set_xscale('symlog', linthresh=0.1)
         ax2.set_xlabel('alpha')
         ax2.set_ylabel('voxels per metre / best of its scene and team')
         ax2.set_title('averaged over scenes and team sizes', fontsize=9)
@@ -302,10 +309,13 @@ def write_figures(results):
         files += alpha_figure(plan, rows, out)
     if len(plan['variants']) == 1:
         files += fig4(plan, rows, out)
+        if any(r.get('voxels_per_energy') is not None for r in rows):
+            files += fig4(plan, rows, out, 'voxels_per_energy')
         names = [s['name'] for s in plan['strategies']]
         if BASELINE in names:
             for name in names:
-                if name != BASELINE and name not in ('uncoordinated', 'random'):
+                if name != BASELINE and name not in ('uncoordinated', 'random',
+                                                     'random_heading'):
                     files += gain_figure(plan, rows, out, name)
         files += trajectory_figures(plan, out)
     if (results / R.CURVES_FILE).is_file():

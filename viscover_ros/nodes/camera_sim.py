@@ -9,7 +9,8 @@ the graph later, up to max_robots) it
 and, with camera_output observations (the default),
   serves      robot_<i>/observe      viscover_interfaces/srv/Observe: take a view now, once the
                                      robot is at rest, from its true pose; the answer gives the
-                                     step, the pose and the odometer of the view
+                                     step, the pose and the odometer of the view, and the
+                                     robot's localisation estimate (nav_status)
   publishes   observations           viscover_interfaces/Observation (reliable, transient local,
                                      depth observation_history): header (stamp, map_frame),
                                      robot_id, step, camera_pose, distance_m, turning_rad, points
@@ -63,6 +64,7 @@ class RobotView:
 
     def __init__(self):
         self.pose = None  # latest true pose (x, y, yaw)
+        self.estimate = None  # latest localisation estimate (x, y, yaw), what it plans from
         self.status = None  # latest NavStatus.status
         self.distance = 0.0
         self.turning = 0.0
@@ -164,9 +166,14 @@ class CameraSimNode(Node):
         except convert.MessageError as exc:
             self.get_logger().warning(f'robot {robot}: status ignored: {exc}')
             return
+        try:  # what the robot believes (a status without an estimate: its true pose)
+            estimate = convert.planar_pose(msg.estimate)
+        except convert.MessageError:
+            estimate = pose
         view = self.robots[robot]
         with self.lock:
             view.pose = pose
+            view.estimate = estimate
             view.status = msg.status
             view.distance = msg.distance_m
             view.turning = msg.turning_rad
@@ -200,11 +207,14 @@ class CameraSimNode(Node):
                                 f'acknowledged by the controller yet (observation_window)')
             return response
         step, n, pose, distance, turning, stamp = taken
+        with self.lock:
+            estimate = view.estimate
         response.success = True
         response.message = f'step {step}: {n} points'
         response.step = step
         response.observations_sent = step + 1
         response.camera_pose = convert.pose_stamped(*pose, self.frame, stamp)
+        response.estimate = convert.pose_stamped(*estimate, self.frame, stamp)
         response.distance_m = float(distance)
         response.turning_rad = float(turning)
         response.points = n

@@ -67,7 +67,7 @@ from viscover_ros.core import atomic, plausibility
 from viscover_ros.core.controller import CoverageController, TeamFull, UnknownRobot
 from viscover_ros.core.errors import ConfigError
 from viscover_ros.core.metrics import team_metrics
-from viscover_ros.core.motion import wrap
+from viscover_ros.core.motion import energy_used, wrap
 from viscover_ros.core.planner import nearest_heading
 from viscover_ros.core.scene import Scene
 from viscover_ros.nodes.common import (declare_parameters, LATCHED, OBSERVATIONS, RELIABLE,
@@ -451,7 +451,8 @@ class CoverageControllerNode(Node):
             self.points_dropped += n_bad
             rec = self.ctrl.records[robot]
             lost = rec.lost
-            self.ctrl.observe(robot, pose, points, time.monotonic())
+            self.ctrl.observe(robot, pose, points, time.monotonic(), float(msg.distance_m),
+                             float(msg.turning_rad))
             rec.lost = lost  # a view is the camera's doing: only the explorer says it lives
             self.last_pose[robot] = pose
             t = self.tally[robot]
@@ -680,13 +681,12 @@ class CoverageControllerNode(Node):
                     self.ctrl.blacklist(robot, tuple(int(v) for v in cell))
                     self.get_logger().info(f'robot {robot}: goal ({g.x:.1f}, {g.y:.1f}) '
                                            f'blacklisted ({request.previous_goal_failure})')
-                if not self.scene.occupancy.is_free(self.scene.grid.cell_of(
-                        np.array(pose[:2]))[None])[0]:
+                if self.ctrl.planning_pose(pose) is None:
                     self.rejected += 1
                     response = NextGoal.Response()
                     response.success = False
                     response.message = (f'robot {robot}: pose ({pose[0]:.2f}, {pose[1]:.2f}) '
-                                        f'is not on a free cell of the map')
+                                        f'is not on (or next to) a free cell of the map')
                     item.phases.done(False)
                     answers.append((item, response))
                     continue
@@ -710,8 +710,13 @@ class CoverageControllerNode(Node):
         robot, pose = item.robot, item.pose
         response = NextGoal.Response()
         if decision is None:
+            why = self.ctrl.record(robot).refusal
             response.success = False
-            response.message = f'robot {robot}: no reachable candidate left'
+            response.message = (
+                f'robot {robot}: battery: no affordable candidate ({why.battery:.2f} m '
+                f'left, the cheapest costs {why.cheapest:.2f} m)'
+                if why is not None and why.reason == 'battery'
+                else f'robot {robot}: no reachable candidate left')
             item.phases.done(False)
             return response
         turned = nearest_heading(pose[2]) != decision.heading
@@ -742,6 +747,10 @@ class CoverageControllerNode(Node):
         """Return the metrics.json document of the fused map (call with the lock held)."""
         per_robot = [self.tally[r].summary(r, self.ctrl.records[r].lost)
                      for r in self.ctrl.robot_ids]
+        for entry in per_robot:  # the battery as the controller knows it (core: energy_used)
+            entry['energy_m'] = energy_used(entry['distance_m'], entry['turning_rad'],
+                                            self.params['turn_energy'])
+            entry['battery_left_m'] = max(0.0, self.params['max_travel'] - entry['energy_m'])
         return team_metrics(self.ctrl.team, per_robot, self.params,
                             {'scene': str(self.scene_dir), 'engine': 'ros',
                              'observations_dropped': dict(sorted(self.dropped.items())),
@@ -749,7 +758,8 @@ class CoverageControllerNode(Node):
                              'observations_missed': self.missed(),
                              'robots_lost': [r for r in self.ctrl.robot_ids
                                              if self.ctrl.records[r].lost],
-                             'restored_observations': self.restored})
+                             'restored_observations': self.restored},
+                            terrain=self.ctrl.terrain)
 
     def missed(self):
         """Return how many observations never arrived: gaps in each robot's step counter
@@ -817,6 +827,10 @@ class CoverageControllerNode(Node):
         msg.coverage_deviation = (nan if m['coverage_deviation'] is None
                                   else m['coverage_deviation'])
         msg.rotations = m['rotations']
+        msg.voxels_above_terrain = m['voxels_above_terrain']
+        msg.energy_m = m['energy_m']
+        msg.voxels_per_energy = nan if m['voxels_per_energy'] is None else m['voxels_per_energy']
+        msg.turning_rad = m['turning_rad']
         msg.observations_fused = m['observations']
         msg.observations_dropped = sum(m['observations_dropped'].values())
         msg.observations_missed = m['observations_missed']

@@ -6,6 +6,7 @@ Serves      navigate_to_pose  nav2_msgs/action/NavigateToPose, as nav2's bt_navi
                               navigation_time, estimated_time_remaining, distance_remaining) at
                               update_rate; the result NONE when reached, UNKNOWN with error_msg
                               ("unreachable: ...", "battery: ...", "bumped: ...") when aborted;
+                              current_pose is the localisation estimate (as nav2's, from amcl);
                               a cancel stops the robot where it is; a new goal preempts (aborts)
                               the current one. A goal in another frame, or not a pose, is
                               rejected (not accepted).
@@ -16,7 +17,9 @@ Publishes   odom              nav_msgs/Odometry, dead reckoning (<prefix>odom ->
             ground_truth      nav_msgs/Odometry, the true pose (map_frame -> <prefix>base_link)
             plan              nav_msgs/Path, the route of the current goal (transient local)
             nav_status        viscover_interfaces/NavStatus (reliable, transient local, depth 10;
-                              repeated every second): the true pose and odometer, for camera_sim
+                              repeated every second): the true pose and the odometer (what
+                              camera_sim observes from), the localisation estimate (what the
+                              explorer asks the controller from, through Observe)
             /tf               map -> <prefix>odom (the localisation correction, which makes
                               map -> base_link the true pose: amcl taken as exact) and
                               <prefix>odom -> <prefix>base_link, at update_rate
@@ -24,12 +27,16 @@ Publishes   odom              nav_msgs/Odometry, dead reckoning (<prefix>odom ->
                               <prefix>camera_optical_frame (REP 103), transient local
 The prefix is frame_prefix, by default the namespace (robot_0/).
 
-A goal is planned on the occupancy grid (straight when the segment is free, else the shortened
-8-connected grid path); one that is unreachable, or whose route is longer than the battery left,
-is aborted at once with the reason. The route is driven turn-and-go by core.motion.drive
-(odometry noise proportional to the motion, bumping instead of entering a non-free cell: the
-goal is then aborted where the robot stopped) and played back in time with trapezoidal velocity
-profiles within the speed and acceleration limits, sim_rate times faster than real time.
+A goal is planned on the occupancy grid from the robot's estimate (straight when the segment is
+free, else the shortened 8-connected grid path); one that is unreachable, or any goal once the
+battery is spent, is aborted at once with the reason. The route is driven by core.motion.Body.move,
+the code the headless episode runs: closed loop on the localisation estimate (core.localisation,
+amcl-like) to within the goal tolerances, odometry noise per control step, bumping instead of
+entering a non-free cell (the goal is then aborted where the robot stopped), the battery spent
+by driving and by turning (turn_energy; a move stops where the battery runs out). The result is
+played back in time with trapezoidal velocity profiles within the speed and acceleration limits,
+sim_rate times faster than real time. A preempted or cancelled goal leaves the robot where it is,
+its localisation restarted around the estimate it had there.
 """
 
 import math
@@ -50,8 +57,8 @@ from viscover_interfaces.msg import NavStatus
 from viscover_ros import convert
 from viscover_ros.resources import resolve_scene
 from viscover_ros.core import transforms as T
-from viscover_ros.core.controller import generator, STREAM_NOISE
-from viscover_ros.core.motion import (drive, Kinematics, OdometryNoise, profile_position, wrap)
+from viscover_ros.core.controller import generator, STREAM_LOCALISATION, STREAM_NOISE
+from viscover_ros.core.motion import Body, energy_used, profile_position, wrap
 from viscover_ros.core.navigation import Navigator, route_length
 from viscover_ros.core.scene import Scene
 from viscover_ros.nodes.common import (declare_parameters, frame_prefix, LATCHED, RELIABLE,
@@ -74,6 +81,12 @@ class Playback:
             th = th + turn
             self.odom.append(np.array([x + forward * math.cos(th), y + forward * math.sin(th),
                                        th]))
+
+    def estimate_at(self, t):
+        """Return the localisation estimate (3,) after the keyframes reached by t [s]."""
+        r = self.result
+        k = int(np.searchsorted(r.times, t, side='right')) - 1
+        return r.estimates[min(max(k, 0), len(r.times) - 1)]
 
     @property
     def duration(self):
@@ -182,12 +195,17 @@ class DiffDriveSimNode(Node):
         self.optical_frame = prefix + p['optical_frame']
         scene = Scene.load(resolve_scene(p['scene']))
         self.nav = Navigator(scene.occupancy)
-        self.rng = generator(p['seed'], STREAM_NOISE, p['robot_id'])
         self.lock = threading.RLock()  # the timer, the action callbacks and goal_pose share state
         self.rate = p['sim_rate']
         now = self.wall()
         self.clock_base = (now, now * self.rate)  # (wall, sim) at the last sim_rate change
         self.pose = np.array([p['start_x'], p['start_y'], float(wrap(p['start_yaw']))])
+        # the robot's body: the same core code and the same seeded streams as the headless
+        # episode, so that the same seed gives the same motion and localisation
+        self.body = Body(self.nav, scene.occupancy, p,
+                         generator(p['seed'], STREAM_NOISE, p['robot_id']),
+                         generator(p['seed'], STREAM_LOCALISATION, p['robot_id']), self.pose)
+        self.estimate = self.body.estimate
         if not self.nav.is_free_xy(self.pose[:2]):
             self.get_logger().warning(f'start ({p["start_x"]}, {p["start_y"]}) is not on a free '
                                       f'cell: every goal will be aborted')
@@ -283,12 +301,20 @@ class DiffDriveSimNode(Node):
         nav = self.active
         if nav is None:
             return
-        if nav.play is not None and not self.stalled:
-            self.advance(nav, self.sim_time())
-        self.active = None
-        self.last_v = (0.0, 0.0)
+        self._stop_here(nav)
         self.publish_status(NavStatus.ABORTED, why, nav.seq, arrived=False)
         nav.settle(ABORTED, why)
+
+    def _stop_here(self, nav):
+        """End ``nav`` where the robot is now: the body stays there, believing the estimate it
+        had at that point of the move (lock held)."""
+        if nav.play is not None:
+            if not self.stalled:
+                self.advance(nav, self.sim_time())
+            self.body.stop_at(self.pose, self.estimate)
+            self.estimate = self.body.estimate
+        self.active = None
+        self.last_v = (0.0, 0.0)
 
     async def execute_callback(self, handle):
         """Drive to the goal; the timer settles the outcome (reached, bumped, cancelled).
@@ -329,21 +355,21 @@ class DiffDriveSimNode(Node):
         """Plan and start ``nav`` to PoseStamped msg; return an error text or None (lock held)."""
         self.goal = msg
         gx, gy, gyaw = convert.planar_pose(msg.pose)
-        route = self.nav.route(self.pose[:2], (gx, gy))
+        route = self.body.route_to(self.nav, (gx, gy))
         if route is None:
             message = f'unreachable: no free path to ({gx:.2f}, {gy:.2f})'
             self.publish_status(NavStatus.REJECTED, message, nav.seq)
             return message
-        left = self.params['max_travel'] - self.distance
+        left = self.params['max_travel'] - energy_used(self.distance, self.turning,
+                                                       self.params['turn_energy'])
         length = route_length(route)
-        if left <= EMPTY_BATTERY or length > left + EMPTY_BATTERY:
+        if left <= EMPTY_BATTERY:  # a move the battery cannot finish stops where it runs out
             message = f'battery: route {length:.2f} m, {max(left, 0.0):.2f} m left'
             self.publish_status(NavStatus.REJECTED, message, nav.seq)
             return message
-        kin = Kinematics.from_params(self.params)
-        result = drive(self.nav, route, self.pose, gyaw, OdometryNoise.from_params(self.params),
-                       kin, self.rng, left)
-        nav.play = Playback(result, kin, self.odom_pose)
+        self.body.configure(self.params)  # live noise, limits and tolerances: from this goal on
+        result = self.body.move(route, gyaw, left)
+        nav.play = Playback(result, self.body.kin, self.odom_pose)
         nav.route_m = length
         nav.start = self.sim_time()
         nav.wall_start = self.wall()
@@ -362,6 +388,7 @@ class DiffDriveSimNode(Node):
         self.pose = np.array(true, dtype=np.float64)
         self.pose[2] = float(wrap(self.pose[2]))
         self.odom_pose = np.array(odo, dtype=np.float64)
+        self.estimate = nav.play.estimate_at(t)
         self.distance = nav.base[0] + travelled
         self.turning = nav.base[1] + turned
         self.last_v = (v * self.rate, w * self.rate)
@@ -378,10 +405,7 @@ class DiffDriveSimNode(Node):
         with self.lock:
             nav = self.active
             if nav is not None and nav.handle is not None and nav.handle.is_cancel_requested:
-                if not self.stalled:
-                    self.advance(nav, self.sim_time())
-                self.active = None
-                self.last_v = (0.0, 0.0)
+                self._stop_here(nav)
                 self.publish_status(NavStatus.ABORTED, 'cancelled', nav.seq, arrived=True)
                 nav.settle(CANCELED, 'cancelled: stopped where it was')
             elif nav is not None and self.stalled:
@@ -400,6 +424,7 @@ class DiffDriveSimNode(Node):
         """The playback of ``nav`` is over: the robot reached the goal or stopped short."""
         result = nav.play.result
         self.pose = result.final.copy()
+        self.estimate = result.final_estimate.copy()
         self.distance = nav.base[0] + result.distance
         self.turning = nav.base[1] + result.turning
         self.active = None
@@ -422,7 +447,8 @@ class DiffDriveSimNode(Node):
     def publish_feedback(self, nav):
         fb = NavigateToPose.Feedback()
         now = self.get_clock().now()
-        fb.current_pose = convert.pose_stamped(*self.pose, self.map_frame, now.to_msg())
+        # what the robot believes (nav2's current_pose is amcl's), as the explorer plans from it
+        fb.current_pose = convert.pose_stamped(*self.estimate, self.map_frame, now.to_msg())
         elapsed = self.wall() - nav.wall_start
         fb.navigation_time = convert.duration_msg(elapsed)
         left = max(nav.play.duration - (self.sim_time() - nav.start), 0.0) / self.rate
@@ -465,7 +491,8 @@ class DiffDriveSimNode(Node):
                                   stamp)]))
 
     def publish_status(self, status, message, seq=None, arrived=False):
-        """Publish nav_status with the true pose and the odometer (repeated as a heartbeat)."""
+        """Publish nav_status with the true pose, the estimate and the odometer (repeated as a
+        heartbeat)."""
         repeat = self.status is not None and (status, message, seq) == (
             self.status.status, self.status.message, self.status.goal_seq)
         msg = NavStatus()
@@ -478,6 +505,7 @@ class DiffDriveSimNode(Node):
         if self.goal is not None:
             msg.goal = self.goal
         msg.pose = convert.pose_msg(*self.pose)
+        msg.estimate = convert.pose_msg(*self.estimate)
         msg.distance_m = float(self.distance)
         msg.turning_rad = float(self.turning)
         self.status_pub.publish(msg)

@@ -4,7 +4,8 @@
 
 Calls       observe           viscover_interfaces/srv/Observe (camera_sim, or the robot's
                               observation_adapter): a view now; the answer gives the pose it was
-                              taken from, the odometer and how many views were sent
+                              taken from, the robot's localisation estimate then (what it asks
+                              its next goal from), the odometer and how many views were sent
             next_goal         viscover_interfaces/srv/NextGoal (remap to /coverage/next_goal)
             navigate_to_pose  nav2_msgs/action/NavigateToPose (diffdrive_sim, or a real robot's
                               nav2 bt_navigator), as nav2_simple_commander drives it: a goal,
@@ -20,7 +21,7 @@ controller answers with the robot's own latest view fused. A goal that navigate_
 or aborts, or on which the robot makes no progress for stuck_timeout (it is then cancelled), is
 reported as failed in the next request, which blacklists it. A request that times out (the
 controller is away) is retried with exponential backoff. The node ends (status 0) when the robot
-stops: battery spent or too short for the next route, no candidate left, max_steps goals, too
+stops: battery spent (driving and turning, turn_energy) or too short for any goal, no candidate left, max_steps goals, too
 many failed goals in a row, or a stop request (the stop service, SIGINT, SIGTERM); its last
 explorer_state says why, once the coverage controller has it (bounded wait).
 """
@@ -41,6 +42,7 @@ from viscover_interfaces.srv import NextGoal, Observe, Stop
 
 from viscover_ros import convert
 from viscover_ros.core import atomic
+from viscover_ros.core.motion import energy_used
 from viscover_ros.runio import csv_text
 from viscover_ros.nodes.common import declare_parameters, LATCHED, matched_all, spin_node
 
@@ -329,13 +331,15 @@ class ExplorerNode(Node):
         moves = failures = 0
         failed = None
         while view is not None and self.alive():
-            if view.distance_m >= self.params['max_travel'] - EPS:
+            spent = energy_used(view.distance_m, view.turning_rad, self.params['turn_energy'])
+            if spent >= self.params['max_travel'] - EPS:
                 return 'battery'
             if moves >= self.params['max_steps']:
                 return 'max_steps'
-            pose = convert.planar_pose(view.camera_pose.pose)
+            pose = convert.planar_pose(view.estimate.pose)
             req = NextGoal.Request()
             req.robot_id = self.robot
+            # the robot asks from where it believes it is (its localisation estimate)
             req.pose = convert.pose_stamped(*pose, self.frame, self.get_clock().now().to_msg())
             req.observations_sent = self.sent
             if failed is not None:
@@ -346,6 +350,10 @@ class ExplorerNode(Node):
             if resp is None:
                 return None
             if not resp.success:
+                # the controller refuses a robot whose battery affords no goal (core.planner
+                # NO_BATTERY) with a message naming the battery: it stopped by battery
+                if 'battery:' in resp.message:
+                    return 'battery'
                 return f'no goal: {resp.message}'
             g = resp.goal.pose.position
             self.get_logger().info(f'robot {self.robot}: goal ({g.x:.1f}, {g.y:.1f}), '

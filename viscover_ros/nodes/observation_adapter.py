@@ -162,6 +162,7 @@ class ObservationAdapterNode(Node):
         response.step = step
         response.observations_sent = step + 1
         response.camera_pose = convert.pose_stamped(*pose, self.frame, cloud.header.stamp)
+        response.estimate = response.camera_pose  # from /tf: the robot's localisation
         response.distance_m = float(distance)
         response.turning_rad = float(turning)
         response.points = len(points)
