@@ -16,8 +16,10 @@ stopped), lets the nodes that take in what others publish drain (``activity()`` 
 ``holding()`` says whether to wait longer: the recorder waits for the controller to leave),
 lets every node close (the controller writes its final metrics and publishes its final stats,
 the recorder closes its bag), then shuts down. A second signal stops at once. A launcher that
-dies without stopping its children closes their lifeline pipe (procs.py): the node then sends
-itself SIGTERM, a stop request like any other, and exits LIFELINE_GRACE seconds later at most.
+dies without stopping its children closes their lifeline pipe (procs.py): the node then asks
+itself to stop (as a first signal would; PR_SET_PDEATHSIG's SIGTERM comes at the same moment and
+counts as the same request), and exits LIFELINE_GRACE seconds later at most. Signals during the
+final close are ignored: they would cut a bag's or the final metrics' writing short.
 """
 
 import math
