@@ -156,3 +156,23 @@ def test_two_runs_side_by_side_share_one_slider(browser, runs, tmp_path):
     seek_by_slider(browser, 500)
     half = json.loads(browser.evaluate('JSON.stringify(window.viscover.shown())'))
     assert all(0 < s['step'] for s in half)
+
+
+def test_a_browser_session_leaves_nothing_in_the_temporary_folder():
+    """Chromium's singleton socket folder (org.chromium.Chromium.XXXXXX) goes into the profile,
+    and the profile is removed at close: nothing left in the temporary folder."""
+    import tempfile
+    from pathlib import Path
+
+    from viscover_ros.view.chromium import Browser
+
+    tmp = Path(tempfile.gettempdir())
+    before = set(tmp.iterdir())
+    with Browser(chromium_or_skip()) as b:
+        b.call('Runtime.evaluate', expression='1 + 1')
+        profile = Path(b.profile)
+        assert profile.exists()
+    assert not profile.exists()
+    left = {p.name for p in set(tmp.iterdir()) - before
+            if p.name.startswith(('org.chromium.', 'viscover-chromium-'))}
+    assert not left, f'left in {tmp}: {sorted(left)}'

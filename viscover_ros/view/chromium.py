@@ -85,6 +85,9 @@ class Browser:
             [self.executable, *FLAGS, f'--user-data-dir={self.profile}',
              '--remote-debugging-port=0', f'--window-size={self.width},{self.height}',
              'about:blank'], stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+            # its singleton socket folder (org.chromium.Chromium.XXXXXX, which a terminated
+            # browser leaves behind) goes into the profile, removed with it
+            env=dict(os.environ, TMPDIR=self.profile),
             start_new_session=True)  # its own process group: close() ends its helpers too
         log.close()
         port_file = Path(self.profile) / 'DevToolsActivePort'
