@@ -16,7 +16,7 @@ import psutil
 import pytest
 
 from helpers import REPO, run_cli
-from ros_helpers import domain_id, PIAZZA, requires_ros
+from ros_helpers import domain_id, PIAZZA, requires_ros, wait_for
 
 SUBPROTOCOL = 'foxglove.sdk.v1'
 MESSAGE_DATA = 0x01  # opcode of a binary message from the server
@@ -37,16 +37,17 @@ class FoxgloveClient:
     def __init__(self, port, timeout=60.0):
         import websocket
 
-        deadline = time.monotonic() + timeout
-        while True:
+        self.ws = None
+
+        def connected():  # the server listens once the bridge is up
             try:
                 self.ws = websocket.create_connection(f'ws://127.0.0.1:{port}',
                                                       subprotocols=[SUBPROTOCOL], timeout=30)
-                break
             except (OSError, websocket.WebSocketException):
-                if time.monotonic() > deadline:
-                    raise
-                time.sleep(0.2)
+                return False
+            return True
+
+        assert wait_for(connected, timeout, 0.2), f'no Foxglove server on port {port}'
         assert self.ws.getsubprotocol() == SUBPROTOCOL
         self.info = json.loads(self.ws.recv())
         self.channels = {}

@@ -160,7 +160,7 @@ def test_a_killed_launch_leaves_no_node(tmp_path):
 
 
 NODE = textwrap.dedent('''
-    import sys, time
+    import os, sys
     from pathlib import Path
     from rclpy.node import Node
     from viscover_ros.nodes import common
@@ -172,9 +172,11 @@ NODE = textwrap.dedent('''
             super().__init__('closer')
             (out / 'ready').touch()
 
-        def close(self):  # a slow close, as a big bag's or the final metrics'
+        def close(self):  # a long close (a big bag's, the final metrics'): until told
+            os.mkfifo(out / 'go')
             (out / 'closing').touch()
-            time.sleep(1.5)
+            with open(out / 'go', 'rb'):  # blocks until the test opens it (or the grace ends)
+                pass
             (out / 'closed').touch()
 
     raise SystemExit(common.spin_nodes([Closer]))
@@ -208,6 +210,15 @@ def test_an_orphaned_node_closes_its_files_whatever_signals_come(tmp_path):
         proc.wait(30)
         assert wait_for(lambda: (tmp_path / 'closing').exists(), 30), 'the node never closed'
         os.kill(child, signal.SIGTERM)  # someone's kill while it closes
+
+        def release():  # then the close may end: open the fifo it waits on
+            try:
+                os.close(os.open(tmp_path / 'go', os.O_WRONLY | os.O_NONBLOCK))
+            except OSError:  # no reader yet (ENXIO)
+                return False
+            return True
+
+        assert wait_for(release, 30), 'the node was not waiting in its close'
         assert wait_for(lambda: not alive(recorded), GONE_WITHIN, 0.1)
         assert (tmp_path / 'closed').exists(), 'the close was cut short'
     finally:
