@@ -443,3 +443,23 @@ class Waiter:
         """Return True once predicate() holds, False after ``timeout`` seconds."""
         with self._cond:
             return self._cond.wait_for(predicate, timeout)
+
+
+def publishers_to_follow(node, topic, want, refused, verb):
+    """Return (type name, publishers' infos) of ``topic`` when it can be subscribed to now.
+
+    None while it has no publisher, or when its publishers' type is not ``want`` (any single
+    type when ``want`` is empty) or they disagree: then ``topic`` is added to ``refused`` and
+    one error line says why (``verb``: what the node would have done, "recorded", "served").
+    """
+    infos = node.get_publishers_info_by_topic(topic)
+    if not infos:
+        return None
+    types = {i.topic_type for i in infos}
+    type_name = want or sorted(types)[0]
+    if types != {type_name}:
+        refused.add(topic)
+        node.get_logger().error(f'{topic}: not {verb}: published as '
+                                f'{", ".join(sorted(types))}, expected {type_name}')
+        return None
+    return type_name, infos

@@ -26,7 +26,7 @@ from rclpy.qos import DurabilityPolicy
 
 from viscover_ros.core.errors import ConfigError
 from viscover_ros.launcher import recorded_topics
-from viscover_ros.nodes.common import declare_parameters, spin_node
+from viscover_ros.nodes.common import declare_parameters, publishers_to_follow, spin_node
 from viscover_ros.nodes.recorder import message_class, subscription_qos, typestore
 
 SERVER_NAME = 'viscover'
@@ -104,15 +104,10 @@ class FoxgloveBridgeNode(Node):
         for topic, type_name in self.types.items():
             if topic in self.counts or topic in self.refused:
                 continue
-            infos = self.get_publishers_info_by_topic(topic)
-            if not infos:
+            found = publishers_to_follow(self, topic, type_name, self.refused, 'served')
+            if found is None:
                 continue
-            types = {i.topic_type for i in infos}
-            if types != {type_name}:
-                self.refused.add(topic)
-                self.get_logger().error(f'{topic}: not served: published as '
-                                        f'{", ".join(sorted(types))}, expected {type_name}')
-                continue
+            infos = found[1]
             qos = subscription_qos([i.qos_profile for i in infos])
             latched = qos.durability == DurabilityPolicy.TRANSIENT_LOCAL
             channel = self.by_topic[topic]

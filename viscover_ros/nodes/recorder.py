@@ -25,7 +25,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import get_typestore, get_types_from_msg, Stores
 
 from viscover_ros.core.errors import ConfigError
-from viscover_ros.nodes.common import declare_parameters, spin_node
+from viscover_ros.nodes.common import declare_parameters, publishers_to_follow, spin_node
 
 INTERFACES = Path(__file__).resolve().parents[2] / 'viscover_interfaces'
 
@@ -125,16 +125,10 @@ class RecorderNode(Node):
         for topic, want in self.wanted.items():
             if topic in self.counts or topic in self.refused:
                 continue
-            infos = self.get_publishers_info_by_topic(topic)
-            if not infos:
+            found = publishers_to_follow(self, topic, want, self.refused, 'recorded')
+            if found is None:
                 continue
-            types = {i.topic_type for i in infos}
-            type_name = want or sorted(types)[0]
-            if len(types) > 1 or type_name not in types:
-                self.refused.add(topic)
-                self.get_logger().error(f'{topic}: not recorded: published as '
-                                        f'{", ".join(sorted(types))}, expected {type_name}')
-                continue
+            type_name, infos = found
             offered = [i.qos_profile for i in infos]
             try:
                 cls = message_class(type_name)
