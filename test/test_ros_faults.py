@@ -127,6 +127,17 @@ def test_killed_explorer_is_lost_stays_lost_and_the_others_finish(tmp_path):
     assert all(lost[first:]), 'once lost, robot 1 stays lost (also across the restart)'
 
 
+def checkpoint_rows(run):
+    """The observation rows in the run's checkpoint (none before the first one is written;
+    it is replaced atomically, so a file there is whole)."""
+    try:
+        with np.load(run / 'checkpoint.npz') as z:
+            meta = json.loads(z['meta'].tobytes().decode())
+    except FileNotFoundError:
+        return []
+    return meta['extra']['rows']
+
+
 def test_killed_controller_restarts_from_its_checkpoint(tmp_path):
     from viscover_ros.core import params as P
     from viscover_ros.core.metrics import replay
@@ -138,11 +149,13 @@ def test_killed_controller_restarts_from_its_checkpoint(tmp_path):
     # killed early in a long run: the run is still going (not winding down) at the kill. With
     # turning paid from the battery (issue 8) coordinated robots turn in place a lot, so 25 m
     # make dozens of goals each; 120 m would make hundreds, beyond the launch's time limit
-    assert wait_for(lambda: len(launch.rows()) >= 6, 120)
+    # the checkpoint is written in the background at most every checkpoint_period, so it can
+    # lag the run files: wait for a checkpoint that holds 6 observations, then kill
+    assert wait_for(lambda: len(checkpoint_rows(run)) >= 6, 120)
     launch.kill('viscover_ros.nodes.coverage_controller')
-    # the checkpoint of the controller that was killed: the state to come back to
-    before = np.load(run / 'checkpoint.npz')
-    saved = json.loads(before['meta'].tobytes().decode())['extra']['rows']
+    # the checkpoint of the controller that was killed: the state to come back to (fused
+    # observations it did not hold yet were not acknowledged, so their senders send them again)
+    saved = checkpoint_rows(run)
     status, out = launch.finish()
     assert 'coverage_controller died (exit -9); restarting it' in out
     assert status == 1, 'a crash, even one recovered from, is reported'
