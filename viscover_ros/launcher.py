@@ -45,6 +45,7 @@ NODE_MODULES = {
 }
 SIGINT_TIMEOUT = 10.0  # [s] before SIGTERM
 SIGTERM_TIMEOUT = 5.0  # [s] before SIGKILL
+STACKS_TIMEOUT = 1.0  # [s] for a hung node to write its stacks (SIGUSR1) before SIGKILL
 FUSE_TIMEOUT = 15.0  # [s] wait for the last observations to be fused before stopping
 EXPLORER_STOP_TIMEOUT = 15.0  # [s] for explorers asked to stop to end by themselves
 PACKAGE = 'viscover_ros'
@@ -593,9 +594,23 @@ class Launcher:
             if not live:
                 return
         for c in live:
+            self._dump_stacks(c)
+        for c in live:
             c.killed = True
             c.proc.kill()
             c.proc.wait()
+
+    def _dump_stacks(self, child):
+        """Ask a node that ignored SIGINT and SIGTERM for its threads' stacks (SIGUSR1, see
+        common.spin_nodes) so that its log shows where it hung, before it is killed."""
+        try:
+            child.proc.send_signal(signal.SIGUSR1)
+            child.proc.wait(STACKS_TIMEOUT)
+        except ProcessLookupError:
+            return
+        except subprocess.TimeoutExpired:
+            pass
+        self.echo(f'{child.name}: its stacks when it hung are in {child.log}')
 
     def _stop(self, child):
         """Stop one child (see _stop_group)."""

@@ -22,6 +22,7 @@ counts as the same request), and exits LIFELINE_GRACE seconds later at most. Sig
 final close are ignored: they would cut a bag's or the final metrics' writing short.
 """
 
+import faulthandler
 import math
 import signal
 import sys
@@ -287,6 +288,10 @@ def spin_nodes(factories, args=None, threads=None):
     """Like spin_node for several nodes in one process (a container); ends when every node
     with a ``done`` future has completed, or at a stop signal (see the module docstring)."""
     stop = StopSignal()
+    # SIGUSR1 writes every thread's Python stack to stderr (the node's log), even from inside a
+    # C call that never returns: the launcher asks for it before it SIGKILLs a node that
+    # ignored SIGINT and SIGTERM, so the log says where it hung
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     # a node never outlives its launcher: the lifeline's end is a stop request (not a second
     # SIGTERM beside PR_SET_PDEATHSIG's, which would cut the stop short)
     procs.watch_from_env(grace=LIFELINE_GRACE,
