@@ -250,6 +250,20 @@ def transform_msg(t, parent, child, stamp):
     return msg
 
 
+def planar_transform_msg(x, y, yaw, parent, child, stamp):
+    """Return a geometry_msgs/TransformStamped of a planar T_parent_child (x, y [m], yaw
+    [rad]): what transform_msg gives for T.planar(x, y, yaw), without a rotation matrix (the
+    simulators publish two per robot at update_rate)."""
+    msg = TransformStamped()
+    msg.header.frame_id = parent
+    msg.header.stamp = stamp
+    msg.child_frame_id = child
+    tr, rot = msg.transform.translation, msg.transform.rotation
+    tr.x, tr.y = float(x), float(y)
+    rot.z, rot.w = math.sin(yaw / 2.0), math.cos(yaw / 2.0)
+    return msg
+
+
 def transform_edges(msg):
     """Return [(parent, child, stamp [ns], T (4, 4))] of a tf2_msgs/TFMessage; raise
     MessageError for a non-finite transform or a non-unit quaternion."""

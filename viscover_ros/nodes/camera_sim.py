@@ -38,7 +38,6 @@ import threading
 
 import numpy as np
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.node import Node
 from std_msgs.msg import UInt32
 
 from viscover_interfaces.msg import NavStatus, Observation
@@ -50,7 +49,7 @@ from viscover_ros.core import transforms as T
 from viscover_ros.core.scene import Scene
 from viscover_ros.core.visibility import Camera, Occluder, PointVisibility
 from viscover_ros.nodes.common import (declare_parameters, LATCHED, matched_all, RELIABLE,
-                                       spin_node, STATUS, TfListener, Waiter)
+                                       spin_node, STATUS, TfListener, ViscoverNode, Waiter)
 from viscover_ros.nodes.observation_sender import ObservationSender
 
 REST_TIMEOUT = 3.0  # [s] observe waits this long for a driving robot to come to rest
@@ -72,7 +71,7 @@ class RobotView:
         self.last_goal = -1
 
 
-class CameraSimNode(Node):
+class CameraSimNode(ViscoverNode):
     """Publishes what each robot's camera sees."""
 
     def __init__(self, **kwargs):

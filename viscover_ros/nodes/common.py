@@ -32,9 +32,11 @@ import time
 import rclpy
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.exceptions import InvalidHandle
 from rclpy.executors import (ExternalShutdownException, MultiThreadedExecutor,
                              SingleThreadedExecutor)
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 from rclpy.signals import SignalHandlerOptions
@@ -205,6 +207,28 @@ def frame_prefix(node, configured):
         return configured
     ns = node.get_namespace().strip('/')
     return f'{ns}/' if ns else ''
+
+
+class ViscoverNode(Node):
+    """rclpy's Node without the default QoS event handlers on publishers and subscriptions.
+
+    rclpy gives every publisher and subscription two event handlers by default (a warning on
+    an incompatible QoS or type), and each is a Python waitable that the executor walks at
+    every wake-up, twice, one of the walks a list search (quadratic in their number): 16 of the
+    22 waitables of a simulated robot, the executor's largest cost in a process of 8 robots
+    (benchmarks/load.py --profile). Handlers a caller asks for (``event_callbacks``) are kept;
+    the other end of an incompatible connection (RViz, ros2 topic echo) still warns.
+    """
+
+    def create_publisher(self, *args, event_callbacks=None, **kwargs):
+        return super().create_publisher(
+            *args, event_callbacks=event_callbacks or PublisherEventCallbacks(
+                use_default_callbacks=False), **kwargs)
+
+    def create_subscription(self, *args, event_callbacks=None, **kwargs):
+        return super().create_subscription(
+            *args, event_callbacks=event_callbacks or SubscriptionEventCallbacks(
+                use_default_callbacks=False), **kwargs)
 
 
 class _Deferring:

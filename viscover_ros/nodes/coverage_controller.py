@@ -53,7 +53,6 @@ import time
 import numpy as np
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.duration import Duration
-from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
@@ -71,7 +70,7 @@ from viscover_ros.core.motion import energy_used, wrap
 from viscover_ros.core.planner import nearest_heading
 from viscover_ros.core.scene import Scene
 from viscover_ros.nodes.common import (declare_parameters, LATCHED, OBSERVATIONS, RELIABLE,
-                                       spin_node)
+                                       spin_node, ViscoverNode)
 from viscover_ros.nodes.observation_sender import ACK_QOS, ack_topic
 from viscover_ros.nodes.request_timing import RequestTimer, TIMING_FILE, TIMING_HEADER
 from viscover_ros.runio import csv_text, DECISIONS_HEADER, OBSERVATIONS_HEADER
@@ -144,7 +143,7 @@ class RobotTally:
             setattr(self, k, tuple(v) if k == 'pending' and v is not None else v)
 
 
-class CoverageControllerNode(Node):
+class CoverageControllerNode(ViscoverNode):
     """Wiring of core.controller.CoverageController to topics and the next_goal service."""
 
     def __init__(self, **kwargs):

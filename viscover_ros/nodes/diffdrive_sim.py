@@ -46,7 +46,6 @@ import numpy as np
 from nav_msgs.msg import Odometry
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.node import Node
 from rclpy.task import Future
 
 from geometry_msgs.msg import PoseStamped
@@ -62,7 +61,7 @@ from viscover_ros.core.motion import Body, energy_used, profile_position, wrap
 from viscover_ros.core.navigation import Navigator, route_length
 from viscover_ros.core.scene import Scene
 from viscover_ros.nodes.common import (declare_parameters, frame_prefix, LATCHED, RELIABLE,
-                                       spin_node, STATUS, TF, TF_STATIC)
+                                       spin_node, STATUS, TF, TF_STATIC, ViscoverNode)
 
 EMPTY_BATTERY = 1e-9  # [m]
 HEARTBEAT = 1.0  # [s] nav_status is repeated this often (liveness, the camera's pose)
@@ -180,7 +179,7 @@ class Fleet:
             self.tf_pub.publish(TFMessage(transforms=transforms))
 
 
-class DiffDriveSimNode(Node):
+class DiffDriveSimNode(ViscoverNode):
     """Kinematics, odometry, TF and navigation of one robot (alone, or in a Fleet)."""
 
     def __init__(self, fleet=None, **kwargs):
@@ -470,13 +469,19 @@ class DiffDriveSimNode(Node):
         """Publish odom (dead reckoning), ground_truth (true pose) and, with ``tf``, /tf;
         return the /tf transforms."""
         stamp = self.get_clock().now().to_msg()
-        self.odom_pub.publish(self.odometry(self.odom_frame, self.odom_pose, stamp))
-        self.truth_pub.publish(self.odometry(self.map_frame, self.pose, stamp))
+        # streams (volatile): a message nobody follows is not built (a robot of a fleet ticks
+        # at update_rate, and building it was the tick's largest cost)
+        if self.odom_pub.get_subscription_count():
+            self.odom_pub.publish(self.odometry(self.odom_frame, self.odom_pose, stamp))
+        if self.truth_pub.get_subscription_count():
+            self.truth_pub.publish(self.odometry(self.map_frame, self.pose, stamp))
+        if not self.tf_pub.get_subscription_count():
+            return []
         transforms = [
-            convert.transform_msg(T.map_to_odom(self.pose, self.odom_pose), self.map_frame,
-                                  self.odom_frame, stamp),
-            convert.transform_msg(T.planar(*self.odom_pose), self.odom_frame, self.base_frame,
-                                  stamp)]
+            convert.planar_transform_msg(*T.planar_pose(T.map_to_odom(self.pose, self.odom_pose)),
+                                         self.map_frame, self.odom_frame, stamp),
+            convert.planar_transform_msg(*self.odom_pose, self.odom_frame, self.base_frame,
+                                         stamp)]
         if tf:
             self.tf_pub.publish(TFMessage(transforms=transforms))
         return transforms

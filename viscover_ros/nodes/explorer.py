@@ -33,7 +33,6 @@ import time
 from action_msgs.msg import GoalStatus
 from rclpy.action import ActionClient
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.node import Node
 from rclpy.task import Future
 from std_msgs.msg import String
 
@@ -44,7 +43,8 @@ from viscover_ros import convert
 from viscover_ros.core import atomic
 from viscover_ros.core.motion import energy_used
 from viscover_ros.runio import csv_text
-from viscover_ros.nodes.common import declare_parameters, LATCHED, matched_all, spin_node
+from viscover_ros.nodes.common import (declare_parameters, LATCHED, matched_all, spin_node,
+                                       ViscoverNode)
 
 MAX_FAILED = 5  # failed goals in a row before the robot gives up
 BACKOFF_MAX = 8.0  # [s] longest wait between retries of a request
@@ -58,7 +58,7 @@ EPS = 1e-9  # [m]
 SUCCEEDED, FAILED, STOPPING = 'succeeded', 'failed', 'stopping'
 
 
-class ExplorerNode(Node):
+class ExplorerNode(ViscoverNode):
     """Drives one robot through the coverage loop (in its own thread)."""
 
     def __init__(self, **kwargs):

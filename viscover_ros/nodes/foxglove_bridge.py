@@ -21,12 +21,12 @@ can connect.
 
 import threading
 
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy
 
 from viscover_ros.core.errors import ConfigError
 from viscover_ros.launcher import recorded_topics
-from viscover_ros.nodes.common import declare_parameters, publishers_to_follow, spin_node
+from viscover_ros.nodes.common import (declare_parameters, publishers_to_follow, spin_node,
+                                       ViscoverNode)
 from viscover_ros.nodes.recorder import message_class, subscription_qos, typestore
 
 SERVER_NAME = 'viscover'
@@ -63,7 +63,7 @@ class Listener:
         """A client unsubscribed (nothing to do: the channel stays advertised)."""
 
 
-class FoxgloveBridgeNode(Node):
+class FoxgloveBridgeNode(ViscoverNode):
     """Raw subscriptions forwarded to foxglove-sdk channels of a WebSocket server."""
 
     def __init__(self, **kwargs):

@@ -32,7 +32,6 @@ import threading
 import numpy as np
 from nav_msgs.msg import Odometry
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import UInt32
 
@@ -41,14 +40,14 @@ from viscover_interfaces.srv import Observe
 
 from viscover_ros import convert
 from viscover_ros.core import transforms as T
-from viscover_ros.nodes.common import (declare_parameters, frame_prefix, LATCHED,
-                                       OBSERVATIONS, RELIABLE, spin_node, TfListener, Waiter)
+from viscover_ros.nodes.common import (declare_parameters, frame_prefix, LATCHED, OBSERVATIONS,
+                                       RELIABLE, spin_node, TfListener, ViscoverNode, Waiter)
 from viscover_ros.nodes.observation_sender import ObservationSender
 
 ROOM_TIMEOUT = 1.0  # [s] observe waits this long for the controller to acknowledge views
 
 
-class ObservationAdapterNode(Node):
+class ObservationAdapterNode(ViscoverNode):
     """Features cloud + TF + odometry -> Observation, on request."""
 
     def __init__(self, **kwargs):

@@ -17,7 +17,6 @@ import importlib
 import os
 from pathlib import Path
 
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
                                 QosTime)
@@ -25,7 +24,8 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import get_typestore, get_types_from_msg, Stores
 
 from viscover_ros.core.errors import ConfigError
-from viscover_ros.nodes.common import declare_parameters, publishers_to_follow, spin_node
+from viscover_ros.nodes.common import (declare_parameters, publishers_to_follow, spin_node,
+                                       ViscoverNode)
 
 INTERFACES = Path(__file__).resolve().parents[2] / 'viscover_interfaces'
 
@@ -101,7 +101,7 @@ FLUSH_PERIOD = 1.0  # [s] at most this much of the recording is lost if the reco
 DISCOVERY_PERIOD = 0.1  # [s] between two looks for publishers of the topics not recorded yet
 
 
-class RecorderNode(Node):
+class RecorderNode(ViscoverNode):
     """Raw subscriptions feeding a rosbags MCAP writer."""
 
     def __init__(self, **kwargs):
