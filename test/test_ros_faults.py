@@ -132,10 +132,9 @@ def checkpoint_rows(run):
     it is replaced atomically, so a file there is whole)."""
     try:
         with np.load(run / 'checkpoint.npz') as z:
-            meta = json.loads(z['meta'].tobytes().decode())
+            return z['table_rows'].tolist()
     except FileNotFoundError:
         return []
-    return meta['extra']['rows']
 
 
 def test_killed_controller_restarts_from_its_checkpoint(tmp_path):

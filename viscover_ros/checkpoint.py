@@ -51,10 +51,49 @@ def save(path, ctrl, identity, extra):
     write(path, snapshot(ctrl, identity, extra))
 
 
-def snapshot(ctrl, identity, extra):
+class Table:
+    """An append-only list of numeric rows (tuples of one width) as one float64 array for a
+    checkpoint: only the rows appended since the last call are converted.
+
+    The observation and decision rows grow with the run; encoding them all as JSON at every
+    checkpoint made a checkpoint's cost grow with the run (16 % of a 16-robot controller's
+    CPU at the end of a 100 m run, benchmarks/load.py --profile). Integer columns (robot,
+    step, ...) are exact in float64 (below 2**53) and come back as int (``rows``).
+    """
+
+    def __init__(self, width, ints=()):
+        self.width = width
+        self.ints = tuple(ints)  # columns that hold integers
+        self.packed = np.zeros((0, width))
+
+    def array(self, rows):
+        """Return ``rows`` (a list only ever appended to) as an (N, width) float64 array."""
+        n = len(self.packed)
+        if len(rows) < n:  # not the list it was: start again
+            self.packed, n = np.zeros((0, self.width)), 0
+        if len(rows) > n:
+            new = np.array(rows[n:], dtype=np.float64).reshape(-1, self.width)
+            self.packed = np.concatenate([self.packed, new])
+        return self.packed
+
+    def rows(self, array):
+        """Return the rows (tuples) of a saved ``array``, integer columns as int."""
+        array = np.asarray(array, dtype=np.float64).reshape(-1, self.width)
+        cols = [array[:, k].astype(np.int64).tolist() if k in self.ints else array[:, k].tolist()
+                for k in range(self.width)]
+        return list(zip(*cols))
+
+
+def snapshot(ctrl, identity, extra, tables=None):
     """Return a copy of the state ``save`` writes, for ``write`` to write later (another
-    thread may write it while ``ctrl`` goes on; ``extra`` must not change meanwhile)."""
+    thread may write it while ``ctrl`` goes on; ``extra`` must not change meanwhile).
+
+    tables: {name: (N, k) array} saved beside the maps (see Table); ``load`` returns them in
+    its extra dict under their names.
+    """
     arrays = _map_arrays('team_', ctrl.team)
+    for name, table in (tables or {}).items():
+        arrays[f'table_{name}'] = table
     for r, cmap in ctrl.own.items():
         arrays.update(_map_arrays(f'own{r}_', cmap))
     records = {str(r): {'observations': rec.observations, 'requests': rec.requests,
@@ -105,4 +144,8 @@ def load(path, ctrl, identity):
         rec.blacklist = {tuple(c) for c in saved['blacklist']}
     for r, g in ctrl.rngs.items():
         g.bit_generator.state = meta['rngs'][str(r)]
-    return meta['extra']
+    extra = meta['extra']
+    for key, value in arrays.items():
+        if key.startswith('table_'):
+            extra[key[len('table_'):]] = value
+    return extra

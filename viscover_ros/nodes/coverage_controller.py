@@ -164,6 +164,10 @@ class CoverageControllerNode(ViscoverNode):
         self.ready = []  # Pending requests to answer, in the order they became ready
         self.rows = []  # observations.csv, in fusion order
         self.decisions = []  # decisions.csv
+        # the same, packed for the checkpoint (robot, step and candidates are integers)
+        self.row_table = checkpoint.Table(len(OBSERVATIONS_HEADER), ints=(0, 1))
+        self.decision_table = checkpoint.Table(len(DECISIONS_HEADER),
+                                               ints=(0, 1, len(DECISIONS_HEADER) - 1))
         self.timing = RequestTimer()  # where each next_goal's time goes (next_goal_timing.csv)
         self.dropped = {}
         self.warned = {}
@@ -299,8 +303,8 @@ class CoverageControllerNode(ViscoverNode):
             self.tally[int(r)].load(d)
         self.processed = {int(r): v for r, v in extra['processed'].items()}
         self.steps = {int(r): set(v) for r, v in extra['steps'].items()}
-        self.rows = [tuple(row) for row in extra['rows']]
-        self.decisions = [tuple(row) for row in extra['decisions']]
+        self.rows = self.row_table.rows(extra['rows'])
+        self.decisions = self.decision_table.rows(extra['decisions'])
         self.dropped = extra['dropped']
         self.points_dropped = extra['points_dropped']
         self.restored = len(self.rows)
@@ -322,10 +326,11 @@ class CoverageControllerNode(ViscoverNode):
         steps = {str(r): sorted(v) for r, v in self.steps.items()}
         extra = {'tally': {str(r): t.to_dict() for r, t in self.tally.items()},
                  'processed': dict((str(r), v) for r, v in self.processed.items()),
-                 'steps': steps, 'rows': list(self.rows), 'decisions': list(self.decisions),
-                 'dropped': dict(self.dropped), 'points_dropped': self.points_dropped,
-                 'run_started': self.run_started}
-        snap = checkpoint.snapshot(self.ctrl, self.identity(), extra)
+                 'steps': steps, 'dropped': dict(self.dropped),
+                 'points_dropped': self.points_dropped, 'run_started': self.run_started}
+        snap = checkpoint.snapshot(self.ctrl, self.identity(), extra, {
+            'rows': self.row_table.array(self.rows),
+            'decisions': self.decision_table.array(self.decisions)})
         with self.ack_lock:
             acks = {r: self.steps[r].copy() for r in self.unacked}
             self.unacked = set()

@@ -1,0 +1,74 @@
+"""The controller's checkpoint: its run tables packed incrementally and back exactly.
+
+The observation and decision rows are saved as float64 arrays beside the maps (not as JSON in
+the metadata, whose encoding at every checkpoint grew with the run). What comes back must be
+the rows that went in: the same numbers, integer columns as int, whatever was appended
+between two checkpoints.
+"""
+
+import numpy as np
+import pytest
+
+from viscover_ros import checkpoint
+from viscover_ros.core import params as P
+from viscover_ros.core.controller import CoverageController
+from viscover_ros.core.scene import Scene
+from viscover_ros.core.visibility import Camera, PointVisibility
+
+from helpers import REPO
+
+
+def random_rows(rng, n, start=0):
+    """Rows like observations.csv: (robot, step, x, y, yaw, distance_m)."""
+    return [(int(rng.integers(0, 64)), start + k, *map(float, rng.normal(0, 100, 3)),
+             float(rng.uniform(0, 1e4))) for k in range(n)]
+
+
+def test_table_packs_only_what_was_appended_and_gives_the_rows_back():
+    rng = np.random.default_rng(0)
+    table = checkpoint.Table(6, ints=(0, 1))
+    rows = []
+    assert table.array(rows).shape == (0, 6)
+    for n in (1, 0, 17, 300):  # appended between checkpoints, sometimes nothing
+        before = table.packed
+        rows.extend(random_rows(rng, n, len(rows)))
+        packed = table.array(rows)
+        assert packed.shape == (len(rows), 6)
+        assert np.array_equal(packed[:len(before)], before), 'old rows are not converted again'
+        back = table.rows(packed)
+        assert back == rows
+        assert all(type(r[0]) is int and type(r[1]) is int and type(r[2]) is float
+                   for r in back)
+    # a list that is not the one packed (shorter): packed again from the start
+    other = random_rows(rng, 5)
+    assert table.rows(table.array(other)) == other
+
+
+def test_float_columns_keep_every_bit():
+    table = checkpoint.Table(3, ints=(0,))
+    rows = [(1, 0.1 + 0.2, -1e-300), (2, np.nextafter(1.0, 2.0), 1e300)]
+    assert table.rows(table.array(rows)) == rows
+
+
+@pytest.fixture(scope='module')
+def piazza():
+    return Scene.load(REPO / 'maps' / 'piazza')
+
+
+def test_tables_come_back_from_a_written_checkpoint(piazza, tmp_path):
+    params = dict(P.resolve(), robots=2)
+    ctrl = CoverageController(piazza, params)
+    vis = PointVisibility(piazza.points, Camera.from_params(params))
+    pose = np.array([0.5, 0.5, 0.3])
+    ctrl.observe(0, pose, piazza.points[vis.visible(pose)])
+    rows = random_rows(np.random.default_rng(1), 40)
+    identity = {'scene': 'piazza', 'strategy': params['strategy'], 'robots': 2}
+    table = checkpoint.Table(6, ints=(0, 1))
+    path = tmp_path / 'checkpoint.npz'
+    checkpoint.write(path, checkpoint.snapshot(ctrl, identity, {'note': 'x'},
+                                               {'rows': table.array(rows)}))
+    fresh = CoverageController(piazza, params)
+    extra = checkpoint.load(path, fresh, identity)
+    assert extra['note'] == 'x'
+    assert table.rows(extra['rows']) == rows
+    assert fresh.team == ctrl.team
