@@ -209,3 +209,46 @@ def test_a_scene_by_name_resolves_in_the_package_from_any_folder(tmp_path, monke
         assert resolve_scene(name).resolve() == (REPO / 'maps' / 'piazza').resolve()
     (tmp_path / 'maps' / 'piazza').mkdir(parents=True)  # ./maps/ first
     assert resolve_scene('piazza').resolve() == (tmp_path / 'maps' / 'piazza').resolve()
+
+
+@given(coords, coords, angles)
+def test_a_planar_transform_message_is_the_general_one(x, y, yaw):
+    from builtin_interfaces.msg import Time
+
+    from viscover_ros import convert
+
+    fast = convert.planar_transform_msg(x, y, yaw, 'map', 'robot_0/odom', Time(sec=3))
+    full = convert.transform_msg(T.planar(x, y, yaw), 'map', 'robot_0/odom', Time(sec=3))
+    assert (fast.header, fast.child_frame_id) == (full.header, full.child_frame_id)
+    a, b = fast.transform, full.transform
+    assert (a.translation.x, a.translation.y, a.translation.z) == pytest.approx(
+        (b.translation.x, b.translation.y, b.translation.z), abs=1e-12)
+    qa = np.array([a.rotation.x, a.rotation.y, a.rotation.z, a.rotation.w])
+    qb = np.array([b.rotation.x, b.rotation.y, b.rotation.z, b.rotation.w])
+    assert abs(qa @ qb) == pytest.approx(1.0, abs=1e-12), 'the same rotation (q or -q)'
+
+
+def test_viscover_nodes_add_no_default_qos_event_handlers():
+    """rclpy's default incompatible-QoS handlers are waitables walked at every wake-up; the
+    nodes' publishers and subscriptions have none unless one is asked for."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.event_handler import EventHandler, PublisherEventCallbacks
+    from std_msgs.msg import String
+
+    from ros_helpers import domain_id
+    from viscover_ros.nodes.common import ViscoverNode
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain_id())
+    try:
+        node = ViscoverNode('quiet', context=ctx, start_parameter_services=False)
+        node.create_publisher(String, 'a', 1)
+        node.create_subscription(String, 'b', lambda m: None, 1)
+        assert not [w for w in node.waitables if isinstance(w, EventHandler)]
+        node.create_publisher(String, 'c', 1, event_callbacks=PublisherEventCallbacks(
+            incompatible_qos=lambda e: None))
+        assert [w for w in node.waitables if isinstance(w, EventHandler)], 'asked for: kept'
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
