@@ -96,3 +96,23 @@ def test_corner_cutting_is_refused():
     route = nav.route((0.5, 0.5), (1.5, 1.5))
     assert route is not None and len(route) == 3  # around, through cell (0, 1)
     assert np.allclose(route[1], (0.5, 1.5))
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 10_000), st.lists(st.tuples(st.integers(0, 119), st.sampled_from(
+    [0.5, 2.0, 4.5, 9.0, np.inf])), min_size=1, max_size=25))
+def test_cached_distances_are_those_of_a_fresh_search(seed, asks):
+    """Whatever the order of sources and limits (a hit, a longer or shorter limit than the one
+    cached, an eviction), distances() gives what a fresh Navigator computes."""
+    occ = _grid(seed)
+    nav = Navigator(occ)
+    nav._cache_size = 3  # evictions too
+    free = np.argwhere(occ.free)
+    for k, limit in asks:
+        i, j = free[k % len(free)]
+        xy = np.array(occ.cell_centre((i, j))) + 0.1
+        got = nav.distances(xy, limit)
+        want = Navigator(occ).distances(xy, limit)
+        assert np.array_equal(got, want)
+        got[0, 0] = -1.0  # the caller's copy: the cache is not changed
+        assert np.array_equal(nav.distances(xy, limit), want)

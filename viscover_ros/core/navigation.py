@@ -6,6 +6,7 @@ shortest 8-connected grid path (no corner cutting, scipy's Dijkstra), shortened 
 the waypoints that a straight free segment cannot skip.
 """
 
+from collections import OrderedDict
 import math
 
 import numpy as np
@@ -13,6 +14,7 @@ from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
+DISTANCE_CACHE_BYTES = 32 * 2**20  # grid distance fields kept per Navigator (see distances)
 SNAP_CELLS = 2.0  # [cells] a pose estimate this close to the free map is planned from it
 _NEIGHBOURS = ((1, 0), (0, 1), (1, 1), (1, -1))  # half of the 8-neighbourhood; edges are symmetric
 
@@ -31,6 +33,11 @@ class Navigator:
         self._graph = None
         self._ids = np.arange(nx * ny).reshape(nx, ny)
         self._nearest = None
+        # grid distances from recent source cells: a robot asks again from the cell it turned
+        # in place in, and a decision needs them twice (battery, path move cost); at most
+        # DISTANCE_CACHE_BYTES of them, least recently used first out
+        self._distances = OrderedDict()  # source id -> (limit [m], (nx, ny) distances [m])
+        self._cache_size = max(1, DISTANCE_CACHE_BYTES // (8 * nx * ny))
 
     @property
     def graph(self):
@@ -176,8 +183,25 @@ class Navigator:
         if not self.is_free_xy(xy):
             return np.full((nx, ny), np.inf)
         src = int(self._ids[c[0], c[1]])
-        dist = dijkstra(self.graph, indices=src, limit=limit).reshape(nx, ny)
-        return dist + float(np.hypot(*(np.asarray(xy) - self.cell_centre(c))))
+        return self._grid_distances(src, limit) + float(
+            np.hypot(*(np.asarray(xy) - self.cell_centre(c))))
+
+    def _grid_distances(self, src, limit):
+        """Return (nx, ny) grid path lengths [m] between cell centres from cell id ``src``, inf
+        beyond ``limit``: from the cache when it holds a search at least that far (Dijkstra's
+        lengths within a limit are those of the unlimited search, exactly)."""
+        hit = self._distances.get(src)
+        if hit is not None and hit[0] >= limit:
+            self._distances.move_to_end(src)
+            dist = hit[1]
+            return dist if hit[0] == limit else np.where(dist <= limit, dist, np.inf)
+        dist = dijkstra(self.graph, indices=src, limit=limit).reshape(self.free.shape)
+        dist.flags.writeable = False  # shared by the callers of the cache
+        self._distances[src] = (limit, dist)
+        self._distances.move_to_end(src)
+        while len(self._distances) > self._cache_size:
+            self._distances.popitem(last=False)
+        return dist
 
     def route(self, a, b):
         """Return the waypoints (K, 2) [m] from a to b, or None when b cannot be reached.
