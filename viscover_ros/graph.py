@@ -5,18 +5,17 @@ import re
 import time
 
 import rclpy
-from rclpy.node import Node
 from std_msgs.msg import String
 
 from viscover_interfaces.msg import CoverageStats
 from viscover_interfaces.srv import Stop
 
-from viscover_ros.nodes.common import LATCHED, RELIABLE
+from viscover_ros.nodes.common import LATCHED, RELIABLE, ViscoverNode
 
 _OBSERVATIONS = re.compile(r'observations (\d+)')
 
 
-class GraphWatcher(Node):
+class GraphWatcher(ViscoverNode):
     """Discovers the graph and follows /coverage/stats and every /robot_<i>/explorer_state."""
 
     def __init__(self, robots):
