@@ -13,7 +13,9 @@
    (receive time - stamp), and the controller's resident memory over time.
 
 ``--profile DIR`` also samples the controller and the first robots' process of every team with
-py-spy (``pip install py-spy``) and prints where their CPU time went.
+py-spy (``pip install py-spy``, ``--gil``: the thread holding the GIL) and prints where their
+Python time went. Every team's CPU time (user + system, by kind of process) is measured too:
+how many of the machine's cores the whole team kept busy.
 
     .venv/bin/python benchmarks/load.py [--robots 1 16 32] [--flood-seconds 20] [--json out]
         [--max-travel 100] [--domain-id D] [--profile DIR]
@@ -76,16 +78,17 @@ def percentile(values, q):
     return float(np.percentile(values, q)) if len(values) else float('nan')
 
 
-def team(robots, domain, rate, max_travel, workdir, profile=None):
+def team(robots, domain, rate, max_travel, workdir, profile=None, per_process=8):
     """Run one team; return its figures (profile: a folder for py-spy samples, or None)."""
     run = Path(workdir) / f'team_{robots}'
     argv = [sys.executable, '-m', 'viscover_ros.cli', 'launch', '--scene', str(PIAZZA),
             '--robots', str(robots), '--strategy', 'coordinated_plus', '--seed', '0',
             '--domain-id', str(domain), '--rate', str(rate), '--out', str(run),
-            '--robots-per-process', str(min(8, robots)), '--set', f'max_travel={max_travel}',
-            '--startup-timeout', '180']
+            '--robots-per-process', str(min(per_process, robots)),
+            '--set', f'max_travel={max_travel}', '--startup-timeout', '180']
     t0 = time.perf_counter()
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    cpu = CpuMeter(proc.pid)
     spies = start_profilers(proc, robots, profile) if profile else []
     try:
         proc.communicate(timeout=1800)
@@ -94,6 +97,7 @@ def team(robots, domain, rate, max_travel, workdir, profile=None):
             proc.kill()
             proc.wait()
     wall = time.perf_counter() - t0
+    cpu_s = cpu.stop()
     for spy in spies:
         spy['proc'].wait(timeout=120)
     calls = []  # (robot, end wall time [s], latency [s], answered)
@@ -118,10 +122,60 @@ def team(robots, domain, rate, max_travel, workdir, profile=None):
            'observations_dropped': sum((metrics.get('observations_dropped') or {}).values()),
            'observations_dropped_by_reason': metrics.get('observations_dropped') or {},
            'observations_missed': metrics.get('observations_missed'),
-           'breakdown': breakdown(calls, run / TIMING_FILE)}
+           'breakdown': breakdown(calls, run / TIMING_FILE),
+           'cpu_s': cpu_s, 'cores_busy': sum(cpu_s.values()) / wall}
     if spies:
         out['profile'] = {s['what']: summarise_profile(s['path']) for s in spies}
     return out
+
+
+class CpuMeter:
+    """The CPU time (user + system) of a launcher and its descendants, by kind of process.
+
+    Polled every 0.5 s from a thread (a process's time is read while it lives: a process that
+    ends between two polls loses at most its last 0.5 s). Kinds: the node module's last name
+    (coverage_controller, camera_sim, container, explorer, diffdrive_sim, recorder, ...) or
+    'launcher'.
+    """
+
+    def __init__(self, pid):
+        import threading
+
+        self.root = psutil.Process(pid)
+        self.seen = {}  # pid -> (kind, CPU seconds)
+        self.quit = threading.Event()
+        self.thread = threading.Thread(target=self._poll, daemon=True)
+        self.thread.start()
+
+    def _read(self, p, kind=None):
+        try:
+            t = p.cpu_times()
+            if kind is None:
+                cmd = p.cmdline()
+                mod = next((a for a in cmd if a.startswith('viscover_ros.nodes.')), '')
+                kind = mod.rsplit('.', 1)[-1] or 'other'
+        except psutil.Error:
+            return
+        self.seen[p.pid] = (kind, t.user + t.system)
+
+    def _poll(self):
+        while not self.quit.wait(0.5):
+            self._read(self.root, 'launcher')
+            try:
+                kids = self.root.children(recursive=True)
+            except psutil.Error:
+                return
+            for k in kids:
+                self._read(k, self.seen.get(k.pid, (None,))[0])
+
+    def stop(self):
+        """Stop polling; return {kind: CPU seconds}."""
+        self.quit.set()
+        self.thread.join()
+        out = collections.Counter()
+        for kind, sec in self.seen.values():
+            out[kind] += sec
+        return dict(out.most_common())
 
 
 def observations_sent(run):
@@ -221,8 +275,10 @@ def start_profilers(launch, robots, folder):
     spies = []
     for what, pid in found.items():
         path = folder / f'team_{robots}_{what}.txt'
+        # --gil: the thread holding the GIL (Python's CPU); without it py-spy counted threads
+        # blocked in Condition.wait (the explorers' loops) as busy
         p = subprocess.Popen([spy, 'record', '--pid', str(pid), '--rate', '50', '--nonblocking',
-                              '--format', 'raw', '--output', str(path)],
+                              '--gil', '--format', 'raw', '--output', str(path)],
                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         spies.append({'what': what, 'pid': pid, 'path': path, 'proc': p})
     return spies
@@ -381,12 +437,15 @@ def main(argv=None):
     ap.add_argument('--flood-hz', type=float, default=10.0)
     ap.add_argument('--flood-robots', type=int, default=4)
     ap.add_argument('--domain-id', type=int, default=90)
+    ap.add_argument('--robots-per-process', type=int, default=8,
+                    help="robots (simulator and explorer) in one process (the launcher's option)")
     ap.add_argument('--profile', metavar='DIR', help='py-spy the controller and a robots '
                     'process of each team; raw stacks in DIR')
     ap.add_argument('--json', help='write the figures here')
     args = ap.parse_args(argv)
     sizes = [1] + [n for n in args.robots if n != 1]
     out = {'teams': [], 'flood': None, 'max_travel': args.max_travel, 'sim_rate': args.rate,
+           'robots_per_process': args.robots_per_process,
            'cpus': os.cpu_count(), 'load_average_start': os.getloadavg()}
     with tempfile.TemporaryDirectory(prefix='viscover_load_') as work:
         head = (f'{"robots":>6} {"wall s":>7} {"calls":>6} {"lost":>5} {"p50 ms":>7} '
@@ -394,7 +453,8 @@ def main(argv=None):
                 f'{"dropped":>7} exit')
         print(head)
         for k, n in enumerate(sizes):
-            t = team(n, args.domain_id + k, args.rate, args.max_travel, work, args.profile)
+            t = team(n, args.domain_id + k, args.rate, args.max_travel, work, args.profile,
+                     args.robots_per_process)
             out['teams'].append(t)
             print(f'{n:>6} {t["wall_s"]:7.1f} {t["calls"]:6d} {t["responses_lost"]:5d} '
                   f'{t["p50_ms"]:7.1f} {t["p95_ms"]:7.1f} {t["p99_ms"]:7.1f} {t["max_ms"]:7.1f} '
@@ -402,6 +462,9 @@ def main(argv=None):
                   f'{t["observations_dropped"]:7d} {t["exit"]}' + ('  (baseline)' if n == 1
                                                                     else ''), flush=True)
         for t in out['teams']:
+            print(f'  {t["robots"]} robots: CPU {sum(t["cpu_s"].values()):.0f} s in '
+                  f'{t["wall_s"]:.0f} s = {t["cores_busy"]:.2f} of {os.cpu_count()} cores busy ('
+                  + ', '.join(f'{k} {v:.0f} s' for k, v in t['cpu_s'].items()) + ')')
             print_breakdown(t['robots'], t['breakdown'])
             if t.get('profile'):
                 print_profile(t['robots'], t['profile'])
