@@ -224,3 +224,49 @@ def test_an_orphaned_node_closes_its_files_whatever_signals_come(tmp_path):
     finally:
         for pid in alive(recorded):
             os.kill(pid, signal.SIGKILL)
+
+
+HUNG = textwrap.dedent('''
+    import sys, time
+    from pathlib import Path
+    from rclpy.task import Future
+    from viscover_ros.nodes import common
+
+    out = Path(sys.argv[1])
+
+    class Hangs(common.ViscoverNode):
+        """Done at once; its files close, then its ROS teardown never ends."""
+        def __init__(self):
+            super().__init__('hangs')
+            self.done = Future()
+            self.done.set_result(True)
+        def close(self):
+            (out / 'closed').touch()
+        def destroy_node(self):
+            (out / 'teardown').touch()
+            time.sleep(3600)
+
+    sys.exit(common.spin_nodes([Hangs]))
+''')
+
+
+def test_a_node_whose_ros_teardown_hangs_exits_once_its_files_are_closed(tmp_path):
+    """A teardown that never ends (rclpy or DDS; seen once in CI: a simulator that ignored
+    SIGINT and SIGTERM until it was killed, and the finished run was reported as crashed)
+    ends with the node's own status once its files are closed, its stacks in its log."""
+    from ros_helpers import domain_id
+    from viscover_ros.nodes.common import TEARDOWN_TIMEOUT
+
+    proc = _popen([sys.executable, '-c', HUNG, str(tmp_path)], tmp_path,
+                  env={'ROS_DOMAIN_ID': str(domain_id())})
+    try:
+        status = proc.wait(TEARDOWN_TIMEOUT + 60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    err = proc.stderr.read().decode()
+    assert (tmp_path / 'closed').exists() and (tmp_path / 'teardown').exists()
+    assert status == 0, err[-2000:]
+    assert 'the ROS teardown did not end within' in err
+    assert 'destroy_node' in err, 'the stacks say where it hung'

@@ -19,11 +19,15 @@ the recorder closes its bag), then shuts down. A second signal stops at once. A 
 dies without stopping its children closes their lifeline pipe (procs.py): the node then asks
 itself to stop (as a first signal would; PR_SET_PDEATHSIG's SIGTERM comes at the same moment and
 counts as the same request), and exits LIFELINE_GRACE seconds later at most. Signals during the
-final close are ignored: they would cut a bag's or the final metrics' writing short.
+final close are ignored: they would cut a bag's or the final metrics' writing short. Once every
+file is closed, a ROS teardown (destroying the nodes, rclpy's shutdown) that has not ended after
+TEARDOWN_TIMEOUT seconds writes every thread's stack to the log and exits with the node's status;
+SIGUSR1 writes the stacks at any time (the launcher sends it before it kills a hung node).
 """
 
 import faulthandler
 import math
+import os
 import signal
 import sys
 import threading
@@ -52,6 +56,7 @@ DRAIN_QUIET = 0.15  # [s] a draining node (the recorder) with nothing new for th
 DRAIN_MAX = 5.0  # [s] at most this long draining (a recorder waits for the controller to go)
 INT64_MIN, INT64_MAX = -2**63, 2**63 - 1
 LIFELINE_GRACE = 5.0  # [s] a node whose launcher died has to close its files (SIGTERM first)
+TEARDOWN_TIMEOUT = 4.0  # [s] for rclpy and DDS to tear down once the files are closed
 
 LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                      reliability=ReliabilityPolicy.RELIABLE,
@@ -357,10 +362,30 @@ def spin_nodes(factories, args=None, threads=None):
                     close()
                 except Exception as exc:  # close the others all the same
                     print(f'{node.get_name()}: error while closing: {exc!r}', file=sys.stderr)
-            node.destroy_node()
-        rclpy.try_shutdown()
+        # the files are closed: nothing is left to lose, and a DDS teardown that hangs (seen once
+        # in CI: a simulator that ignored SIGINT and SIGTERM until SIGKILLed) must not keep
+        # the process, or turn a finished run into a crashed one
+        watchdog = threading.Timer(TEARDOWN_TIMEOUT, _teardown_hung, args=(status,))
+        watchdog.daemon = True
+        watchdog.start()
+        try:
+            for node in nodes:
+                node.destroy_node()
+            rclpy.try_shutdown()
+        finally:
+            watchdog.cancel()
         stop.restore()
     return status
+
+
+def _teardown_hung(status):
+    """The watchdog of spin_nodes' teardown: say where it hung (every thread's stack), exit."""
+    print(f'the ROS teardown did not end within {TEARDOWN_TIMEOUT:g} s (every file was '
+          f'closed before it): exiting with status {status}; the stacks:', file=sys.stderr,
+          flush=True)
+    faulthandler.dump_traceback(all_threads=True)
+    sys.stderr.flush()
+    os._exit(status)
 
 
 def _shutdown(executor):
