@@ -60,7 +60,7 @@ PROFILE_BUCKETS = (
     ('decision: candidates, costs, argmax', ('decide (viscover_ros/core/planner.py',
                                              'next_goal (viscover_ros/core/controller.py')),
     ('fusion: descriptor and map (core)', ('observe (viscover_ros/core/controller.py',)),
-    ('checkpoint', ('_save_checkpoint (',)),
+    ('checkpoint', ('_save_checkpoint (', '_write_checkpoint (')),
     ('observation: conversion and checks', ('_fuse (viscover_ros/nodes/coverage_controller',
                                             'observation_callback (')),
     ('stats and run files', ('stats_callback (', '_write_run (')),

@@ -8,7 +8,8 @@ import time
 import numpy as np
 import pytest
 
-from ros_helpers import domain_id, PIAZZA, Processes, requires_ros, ros_context, spin_until
+from ros_helpers import (domain_id, PIAZZA, Processes, requires_ros, ros_context, spin_until,
+                         wait_for)
 
 pytestmark = [pytest.mark.ros, requires_ros]
 
@@ -114,3 +115,61 @@ def test_flood_loses_nothing_and_memory_stays_bounded(tmp_path):
     assert f['missed_reported'] == 0, f
     assert f['unacknowledged_end'] == 0, f
     assert f['unacknowledged_max'] <= 2 * window, f
+
+
+def _answered_while_busy(domain, clients, qos):
+    """``clients`` clients of one service in one process call it at once and take nothing
+    until the server (in its own context) has sent every answer, as a busy fleet process
+    does; return how many got their own answer.
+
+    Every client's reply reader receives the answers to all of them (the one reply topic):
+    a history shorter than the team keeps only the last ones.
+    """
+    import threading
+
+    from rclpy.qos import QoSProfile
+    from std_srvs.srv import Trigger
+
+    from viscover_ros.nodes.coverage_controller import REQUESTS
+
+    sent = []
+
+    def answer(request, response):
+        response.success = True
+        sent.append(1)
+        return response
+
+    with ros_context(domain) as (_, server, server_ex), ros_context(domain) as (_, node, ex):
+        server.create_service(Trigger, 'ask', answer, qos_profile=REQUESTS)
+        spinning = threading.Event()
+
+        def serve():
+            while not spinning.is_set():
+                server_ex.spin_once(timeout_sec=0.05)
+
+        thread = threading.Thread(target=serve, daemon=True)
+        thread.start()
+        try:
+            team = [node.create_client(Trigger, 'ask', qos_profile=qos or QoSProfile(depth=10))
+                    for _ in range(clients)]
+            assert spin_until(ex, lambda: all(c.service_is_ready() for c in team), 30)
+            futures = [c.call_async(Trigger.Request()) for c in team]
+            # not spinning meanwhile: the answers wait in the clients' reply histories
+            assert wait_for(lambda: len(sent) == clients, 30), 'the server answered them all'
+            spin_until(ex, lambda: all(f.done() for f in futures), 3.0)
+            return sum(f.done() for f in futures)
+        finally:
+            spinning.set()
+            thread.join()
+
+
+def test_every_explorer_gets_its_answer_through_the_shared_reply_topic():
+    """Issue 9: 1,799 of 20,624 next_goal answers to 64 robots were lost (each call retried
+    after request_timeout). The answers to the whole team pass through every explorer's reply
+    history; the default depth of 10 keeps only the last ten of a burst (the control), the
+    explorer's next_goal client keeps them all."""
+    from viscover_ros.nodes.explorer import RESPONSES
+
+    team = 40
+    assert _answered_while_busy(domain_id(), team, None) < team, 'the control: depth 10 loses'
+    assert _answered_while_busy(domain_id(), team, RESPONSES) == team
