@@ -242,7 +242,13 @@ HUNG = textwrap.dedent('''
             self.done.set_result(True)
         def close(self):
             (out / 'closed').touch()
+        def teardown(self):  # its action servers and clients
+            hang('teardown')
         def destroy_node(self):
+            hang('destroy_node')
+
+    def hang(where):
+        if where == sys.argv[2]:
             (out / 'teardown').touch()
             time.sleep(3600)
 
@@ -250,14 +256,15 @@ HUNG = textwrap.dedent('''
 ''')
 
 
-def test_a_node_whose_ros_teardown_hangs_exits_once_its_files_are_closed(tmp_path):
+@pytest.mark.parametrize('where', ['teardown', 'destroy_node'])
+def test_a_node_whose_ros_teardown_hangs_exits_once_its_files_are_closed(tmp_path, where):
     """A teardown that never ends (rclpy or DDS; seen once in CI: a simulator that ignored
     SIGINT and SIGTERM until it was killed, and the finished run was reported as crashed)
     ends with the node's own status once its files are closed, its stacks in its log."""
     from ros_helpers import domain_id
     from viscover_ros.nodes.common import TEARDOWN_TIMEOUT
 
-    proc = _popen([sys.executable, '-c', HUNG, str(tmp_path)], tmp_path,
+    proc = _popen([sys.executable, '-c', HUNG, str(tmp_path), where], tmp_path,
                   env={'ROS_DOMAIN_ID': str(domain_id())})
     try:
         status = proc.wait(TEARDOWN_TIMEOUT + 60)
@@ -269,4 +276,4 @@ def test_a_node_whose_ros_teardown_hangs_exits_once_its_files_are_closed(tmp_pat
     assert (tmp_path / 'closed').exists() and (tmp_path / 'teardown').exists()
     assert status == 0, err[-2000:]
     assert 'the ROS teardown did not end within' in err
-    assert 'destroy_node' in err, 'the stacks say where it hung'
+    assert f'in {where}' in err, 'the stacks say where it hung'

@@ -20,7 +20,8 @@ dies without stopping its children closes their lifeline pipe (procs.py): the no
 itself to stop (as a first signal would; PR_SET_PDEATHSIG's SIGTERM comes at the same moment and
 counts as the same request), and exits LIFELINE_GRACE seconds later at most. Signals during the
 final close are ignored: they would cut a bag's or the final metrics' writing short. Once every
-file is closed, a ROS teardown (destroying the nodes, rclpy's shutdown) that has not ended after
+file is closed, a ROS teardown (a node's ``teardown()`` of its action servers and clients,
+destroying the nodes, rclpy's shutdown) that has not ended after
 TEARDOWN_TIMEOUT seconds writes every thread's stack to the log and exits with the node's status;
 SIGUSR1 writes the stacks at any time (the launcher sends it before it kills a hung node).
 """
@@ -370,6 +371,9 @@ def spin_nodes(factories, args=None, threads=None):
         watchdog.start()
         try:
             for node in nodes:
+                teardown = getattr(node, 'teardown', None)  # its action servers and clients
+                if teardown is not None:
+                    teardown()
                 node.destroy_node()
             rclpy.try_shutdown()
         finally:

@@ -525,9 +525,12 @@ class DiffDriveSimNode(ViscoverNode):
             self._preempt(f'the simulator is stopping: {reason}')
 
     def close(self):
-        """End the goal being driven and the action server, before the node goes."""
+        """End the goal being driven, before the node goes."""
         with self.lock:
             self._preempt('the simulator is shutting down')
+
+    def teardown(self):
+        """Destroy the action server (spin_nodes, under its teardown watchdog)."""
         self.action.destroy()
 
 

@@ -390,6 +390,9 @@ class ExplorerNode(ViscoverNode):
         """Stop the loop thread and wait for it (before the context goes away)."""
         self.request_stop(self.stop_reason or 'shutdown')
         self.thread.join(timeout=FINAL_ACK_TIMEOUT)
+
+    def teardown(self):
+        """Destroy the action client (spin_nodes, under its teardown watchdog)."""
         self.nav.destroy()
 
 
