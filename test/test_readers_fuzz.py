@@ -301,3 +301,26 @@ def test_point_clouds_written_by_open3d_read_back(name, options, tmp_path, rng):
     recon = read_point_cloud(path)
     assert recon.cameras is None
     assert np.allclose(recon.points, xyz, atol=1e-4)
+
+
+TEXT_INPUTS = {'a.txt': VALID_BAL, 'points3D.txt': COLMAP_POINTS, 'ascii.ply': PLY_ASCII,
+               'ascii.pcd': PCD_ASCII}
+
+
+@pytest.mark.parametrize('name', sorted(TEXT_INPUTS))
+@pytest.mark.parametrize('byte', [0x01, 0x08, 0x0e, 0x1c, 0x1f, 0x7f])
+def test_a_control_byte_in_a_text_format_is_refused_not_read_as_space(tmp_path, name, byte):
+    """Python's str.split and float() take 0x1c-0x1f for whitespace: '\\x1c.25' read as 0.25
+    (the fuzzer found it) where the formats' own tools refuse the token. Every text reader
+    refuses any such byte with one line naming the file and the byte's offset."""
+    data = TEXT_INPUTS[name]
+    at = data.rindex(b'0.25') if b'0.25' in data else data.rindex(b' ') + 1
+    bad = data[:at] + bytes([byte]) + data[at:]
+    if name == 'points3D.txt':
+        _write(tmp_path, 'images.txt', COLMAP_IMAGES)
+    reader = {'a.txt': read_bal, 'points3D.txt': read_colmap}.get(name, read_point_cloud)
+    path = _write(tmp_path, name, bad)
+    with pytest.raises(SceneFormatError) as err:
+        reader(path)
+    msg = _one_line(err.value, path)
+    assert f'offset {at}' in msg and f'0x{byte:02x}' in msg, msg

@@ -9,6 +9,7 @@ import bz2
 from dataclasses import dataclass
 import math
 from pathlib import Path
+import re
 import stat
 import tokenize
 
@@ -137,12 +138,29 @@ def _read_bytes(path):
         raise SceneFormatError(f'{path}: not a valid bz2 file ({exc})') from None
 
 
+# ASCII control bytes a text format never holds (not tab, LF, VT, FF, CR): Python's str.split
+# and float() take 0x1c-0x1f for whitespace, so '\x1c.25' would be read as 0.25 where PCL, COLMAP
+# and the BAL tools refuse the token
+_CONTROL = re.compile(rb'[\x00-\x08\x0e-\x1f\x7f]')
+
+
+def _no_control_bytes(path, data, offset=0):
+    """Raise SceneFormatError at the first ASCII control byte of ``data`` (bytes) that a text
+    format never holds; ``offset``: where ``data`` starts in the file."""
+    bad = _CONTROL.search(data)
+    if bad is not None:
+        at = offset + bad.start()
+        raise SceneFormatError(f'{path}: offset {at}: control byte 0x{data[bad.start()]:02x} '
+                               f'in text')
+
+
 def _decode_text(path, data):
     if not data.strip():
         raise SceneFormatError(f'{path}: empty file')
     nul = data.find(b'\0')
     if nul >= 0:
         raise SceneFormatError(f'{path}: offset {nul}: binary data (NUL byte), expected text')
+    _no_control_bytes(path, data)
     try:
         return data.decode('ascii')
     except UnicodeDecodeError as exc:
@@ -406,6 +424,7 @@ def _ascii_rows(path, data, start, line, rows, width, what, exact):
     so ASCII bodies are read here. exact: no further (non-blank) row may follow.
     Returns (rows, width) float64.
     """
+    _no_control_bytes(path, data[start:], start)
     try:
         text = data[start:].decode('ascii')
     except UnicodeDecodeError as exc:
