@@ -128,8 +128,12 @@ def load_runs(exp_file, out):
 def test_dask_cluster_gives_the_rows_of_the_pool(tiny, tmp_path):
     distributed = pytest.importorskip('distributed')
     exp, out = tiny
-    with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
-                                  dashboard_address=None, host='127.0.0.1') as cluster:
+    import dask
+
+    # the workers' scratch in the test's folder: by default dask leaves $TMPDIR/dask-scratch-space
+    with dask.config.set({'temporary-directory': str(tmp_path / 'dask-scratch')}), \
+            distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
+                                     dashboard_address=None, host='127.0.0.1') as cluster:
         res = run_sweep(exp, tmp_path / 'dask', scheduler=cluster.scheduler_address,
                         progress=False, log=lambda *_: None)
     assert res.done == 8 and res.errors == 0
