@@ -18,6 +18,22 @@ settings.register_profile('explore', deadline=None, print_blob=True)
 settings.load_profile(__import__('os').environ.get('HYPOTHESIS_PROFILE', 'viscover'))
 
 
+@pytest.fixture(scope='session', autouse=True)
+def ros_log_dir(tmp_path_factory):
+    """rcl's log files of the ROS processes the tests start go to the session's temporary
+    folder, not into ~/.ros/log (one file per process, thousands per suite)."""
+    import os
+
+    if 'ROS_LOG_DIR' in os.environ:
+        yield os.environ['ROS_LOG_DIR']
+        return
+    os.environ['ROS_LOG_DIR'] = str(tmp_path_factory.mktemp('ros_log'))
+    try:
+        yield os.environ['ROS_LOG_DIR']
+    finally:
+        del os.environ['ROS_LOG_DIR']
+
+
 @pytest.fixture
 def rng(request):
     """Return a Generator seeded from the test's name (stable across runs and orderings)."""

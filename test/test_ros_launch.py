@@ -24,11 +24,11 @@ NOISE_OFF = ['--set', 'odom_alpha1=0', '--set', 'odom_alpha2=0', '--set', 'odom_
              '--set', 'odom_alpha4=0']
 
 
-def launch(run_dir, *args, timeout=240):
+def launch(run_dir, *args, timeout=240, env=None):
     """Run `viscover launch` in a subprocess; return the CompletedProcess."""
     argv = [sys.executable, '-m', 'viscover_ros.cli', 'launch', '--scene', str(PIAZZA),
             '--domain-id', str(domain_id()), '--rate', '25', *args]
-    done = subprocess.run(argv, capture_output=True, text=True, timeout=timeout)
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=timeout, env=env)
     leftovers = [p for p in psutil.process_iter(['cmdline'])
                  if str(run_dir) in ' '.join(p.info['cmdline'] or [])]
     assert not leftovers, f'processes left behind: {[p.info["cmdline"] for p in leftovers]}'
@@ -331,3 +331,21 @@ def test_sigint_stops_the_robots_as_interrupted_not_lost(tmp_path):
         assert not robot['lost'] and robot['stopped'] == 'interrupted (Ctrl-C)', robot
     assert len(launch.rows()) == metrics['observations']
     assert_metrics_match_last_stats(run, metrics)
+
+
+def test_the_ros_log_files_go_with_the_run_not_into_the_home_folder(tmp_path):
+    """rcl writes one log file per ROS process into ROS_LOG_DIR, by default ~/.ros/log, where
+    thousands piled up: a launch puts them (its own and its nodes') in the run's logs/ros."""
+    import os
+
+    home = tmp_path / 'home'
+    home.mkdir()
+    env = {k: v for k, v in os.environ.items() if k != 'ROS_LOG_DIR'}
+    env['HOME'] = str(home)
+    run = tmp_path / 'run'
+    done = launch(run, '--robots', '1', '--seed', '0', '--out', str(run),
+                  '--set', 'max_travel=5.0', env=env)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    files = list((run / 'logs' / 'ros').glob('*.log'))
+    assert len(files) >= 5, files  # the launcher, controller, camera, simulator, explorer
+    assert not list(home.rglob('*.log')), list(home.rglob('*'))

@@ -190,6 +190,10 @@ class Launcher:
         self.per_process = max(1, int(robots_per_process))
         self.respawn = respawn
         self.env = ros_env(self.domain_id, env)
+        # rcl's own log file of every node process goes with the run (logs/ros), not into
+        # ~/.ros/log, where one file per process piled up run after run (the user's
+        # ROS_LOG_DIR wins)
+        self.env.setdefault('ROS_LOG_DIR', str(self.run_dir / 'logs' / 'ros'))
         self.bag = self.run_dir / 'bag' if record else None
         self.t0 = None  # when the graph was up (the explorers started)
         self.on_final = on_final  # callable(run_dir) once the controller's files are final
