@@ -178,8 +178,13 @@ def test_tf_gives_every_robot_its_frames_and_its_true_pose(recorded):
             assert mount[:3, 2] == pytest.approx([1, 0, 0])
             assert mount[:3, 0] == pytest.approx([0, -1, 0])
             assert mount[:3, 1] == pytest.approx([0, 0, -1])
-            # map -> odom -> base_link is the true pose the simulator publishes at that stamp
-            stamp, x, y, yaw = truth[f'robot_{r}'][-1]
+            # map -> odom -> base_link is the true pose the simulator publishes at that stamp:
+            # the last one the bag holds both of (a simulator that ends right after publishing
+            # its ground truth and its /tf of one stamp may take the /tf with it: seen twice in
+            # full suites, the TF one tick (50 ms) older than the last ground truth)
+            newest = min(tree.edges[p + 'odom'].stamps[-1], tree.edges[p + 'base_link'].stamps[-1])
+            stamp, x, y, yaw = next(s for s in reversed(truth[f'robot_{r}']) if s[0] <= newest)
+            assert truth[f'robot_{r}'][-1][0] - stamp <= 0.2e9, 'at most the last ticks'
             got = T.planar_pose(tree.lookup('map', p + 'base_link', stamp))
             assert got[:2] == pytest.approx((x, y), abs=1e-6)
             assert np.cos(got[2] - yaw) == pytest.approx(1.0, abs=1e-9)
