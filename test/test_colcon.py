@@ -86,6 +86,8 @@ def sourced_env(ws, domain):
     env = dict(item.split('=', 1) for item in out.decode().split('\0') if '=' in item)
     env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
                PYTHONUNBUFFERED='1')
+    if 'ROS_LOG_DIR' in os.environ:  # the session's (conftest), not ~/.ros/log
+        env['ROS_LOG_DIR'] = os.environ['ROS_LOG_DIR']
     return env
 
 
