@@ -130,7 +130,7 @@ def _answered_while_busy(domain, clients, qos):
     from rclpy.qos import QoSProfile
     from std_srvs.srv import Trigger
 
-    from viscover_ros.nodes.coverage_controller import REQUESTS
+    from viscover_ros.nodes.common import NEXT_GOAL
 
     sent = []
 
@@ -140,7 +140,7 @@ def _answered_while_busy(domain, clients, qos):
         return response
 
     with ros_context(domain) as (_, server, server_ex), ros_context(domain) as (_, node, ex):
-        server.create_service(Trigger, 'ask', answer, qos_profile=REQUESTS)
+        server.create_service(Trigger, 'ask', answer, qos_profile=NEXT_GOAL)
         spinning = threading.Event()
 
         def serve():
@@ -168,8 +168,8 @@ def test_every_explorer_gets_its_answer_through_the_shared_reply_topic():
     after request_timeout). The answers to the whole team pass through every explorer's reply
     history; the default depth of 10 keeps only the last ten of a burst (the control), the
     explorer's next_goal client keeps them all."""
-    from viscover_ros.nodes.explorer import RESPONSES
+    from viscover_ros.nodes.common import NEXT_GOAL
 
     team = 40
     assert _answered_while_busy(domain_id(), team, None) < team, 'the control: depth 10 loses'
-    assert _answered_while_busy(domain_id(), team, RESPONSES) == team
+    assert _answered_while_busy(domain_id(), team, NEXT_GOAL) == team

@@ -72,6 +72,14 @@ STATUS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
 OBSERVATIONS = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,
                           reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# next_goal, both ends: what DDS keeps until the one executor thread takes it. The controller's
+# requests: the default (10) lost requests of teams above 10 robots while one fusion ran. The
+# explorers' responses: every explorer's client reads the controller's one reply topic, so the
+# answers to the whole team pass through it, and the default dropped a busy process's own
+# answer behind the others' (8.7 % of the calls of 64 robots lost, each retried after
+# request_timeout)
+NEXT_GOAL = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST,
+                       reliability=ReliabilityPolicy.RELIABLE)
 
 
 # tf2's QoS: /tf as the dynamic broadcaster (reliable, volatile, depth 100), /tf_static as the

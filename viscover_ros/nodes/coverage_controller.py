@@ -53,7 +53,6 @@ import time
 import numpy as np
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.duration import Duration
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
@@ -69,8 +68,8 @@ from viscover_ros.core.metrics import team_metrics
 from viscover_ros.core.motion import energy_used, wrap
 from viscover_ros.core.planner import nearest_heading
 from viscover_ros.core.scene import Scene
-from viscover_ros.nodes.common import (declare_parameters, LATCHED, OBSERVATIONS, RELIABLE,
-                                       spin_node, ViscoverNode)
+from viscover_ros.nodes.common import (declare_parameters, LATCHED, NEXT_GOAL, OBSERVATIONS,
+                                       RELIABLE, spin_node, ViscoverNode)
 from viscover_ros.nodes.observation_sender import ACK_QOS, ack_topic
 from viscover_ros.nodes.request_timing import RequestTimer, TIMING_FILE, TIMING_HEADER
 from viscover_ros.runio import csv_text, DECISIONS_HEADER, OBSERVATIONS_HEADER
@@ -80,10 +79,6 @@ FUTURE_STAMP_TOLERANCE = 60.0  # [s] observations stamped further ahead are refu
 WARN_PERIOD = 1.0  # [s] between two warnings of the same kind
 LIVENESS_PERIOD = 1.0  # [s] between two checks for lost robots
 FINAL_ACK_TIMEOUT = 3.0  # [s] the last stats wait this long for every subscriber to have them
-# the requests DDS keeps until the one thread takes them: the default (10) loses requests when
-# a team of more than 10 robots asks while a fusion or a decision runs
-REQUESTS = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST,
-                      reliability=ReliabilityPolicy.RELIABLE)
 HOUSEKEEPING_PERIOD = 0.05  # [s] between two looks at expired waits and a checkpoint due
 
 
@@ -214,7 +209,7 @@ class CoverageControllerNode(ViscoverNode):
             self.resolve_topic_name('observations')), ACK_QOS)
         # answered when ready (common.DeferringExecutor): no coroutine waits in the executor
         self.next_goal_srv = self.create_service(NextGoal, 'coverage/next_goal',
-                                                 self.next_goal_callback, qos_profile=REQUESTS,
+                                                 self.next_goal_callback, qos_profile=NEXT_GOAL,
                                                  callback_group=self.srv_group)
         self.next_goal_srv.deferred = True
         # the requests that became ready are answered together (one next_goals call) once the

@@ -33,7 +33,6 @@ import time
 from action_msgs.msg import GoalStatus
 from rclpy.action import ActionClient
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 from std_msgs.msg import String
 
@@ -44,16 +43,9 @@ from viscover_ros import convert
 from viscover_ros.core import atomic
 from viscover_ros.core.motion import energy_used
 from viscover_ros.runio import csv_text
-from viscover_ros.nodes.common import (declare_parameters, LATCHED, matched_all, spin_node,
-                                       ViscoverNode)
+from viscover_ros.nodes.common import (declare_parameters, LATCHED, matched_all, NEXT_GOAL,
+                                       spin_node, ViscoverNode)
 
-# the responses DDS keeps until this process's executor takes them: every explorer's
-# next_goal client reads the controller's one reply topic, so the answers to the whole team
-# pass through it, and the default (10) dropped this robot's own answer behind the others'
-# when its process was busy (8.7 % of the calls of 64 robots lost, each retried after
-# request_timeout)
-RESPONSES = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST,
-                       reliability=ReliabilityPolicy.RELIABLE)
 MAX_FAILED = 5  # failed goals in a row before the robot gives up
 BACKOFF_MAX = 8.0  # [s] longest wait between retries of a request
 POLL = 0.5  # [s] how often blocking waits re-check for a stop
@@ -78,7 +70,7 @@ class ExplorerNode(ViscoverNode):
         self.state = 'running; observations 0'
         self.state_pub = self.create_publisher(String, 'explorer_state', LATCHED)
         self.observe_client = self.create_client(Observe, 'observe', callback_group=self.group)
-        self.goal_client = self.create_client(NextGoal, 'next_goal', qos_profile=RESPONSES,
+        self.goal_client = self.create_client(NextGoal, 'next_goal', qos_profile=NEXT_GOAL,
                                               callback_group=self.group)
         self.nav = ActionClient(self, NavigateToPose, 'navigate_to_pose',
                                 callback_group=self.group)
