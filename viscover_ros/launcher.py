@@ -597,24 +597,30 @@ class Launcher:
             live = [c for c in live if c.proc.poll() is None]
             if not live:
                 return
-        for c in live:
-            self._dump_stacks(c)
+        self._dump_stacks(live)
         for c in live:
             c.killed = True
             c.proc.kill()
             c.proc.wait()
 
-    def _dump_stacks(self, child):
-        """Ask a node that ignored SIGINT and SIGTERM for its threads' stacks (SIGUSR1, see
-        common.spin_nodes) so that its log shows where it hung, before it is killed."""
-        try:
-            child.proc.send_signal(signal.SIGUSR1)
-            child.proc.wait(STACKS_TIMEOUT)
-        except ProcessLookupError:
-            return
-        except subprocess.TimeoutExpired:
-            pass
-        self.echo(f'{child.name}: its stacks when it hung are in {child.log}')
+    def _dump_stacks(self, children):
+        """Ask nodes that ignored SIGINT and SIGTERM for their threads' stacks (SIGUSR1, see
+        common.spin_nodes), all at once, so that their logs show where they hung, before they
+        are killed."""
+        asked = []
+        for c in children:
+            try:
+                c.proc.send_signal(signal.SIGUSR1)
+            except ProcessLookupError:
+                continue
+            asked.append(c)
+        deadline = time.monotonic() + STACKS_TIMEOUT
+        for c in asked:
+            try:
+                c.proc.wait(max(deadline - time.monotonic(), 0.0))
+            except subprocess.TimeoutExpired:
+                pass
+            self.echo(f'{c.name}: its stacks when it hung are in {c.log}')
 
     def _stop(self, child):
         """Stop one child (see _stop_group)."""
