@@ -227,7 +227,7 @@ def test_an_orphaned_node_closes_its_files_whatever_signals_come(tmp_path):
 
 
 HUNG = textwrap.dedent('''
-    import sys, time
+    import sys, threading
     from pathlib import Path
     from rclpy.task import Future
     from viscover_ros.nodes import common
@@ -250,7 +250,7 @@ HUNG = textwrap.dedent('''
     def hang(where):
         if where == sys.argv[2]:
             (out / 'teardown').touch()
-            time.sleep(3600)
+            threading.Event().wait()  # never set: a teardown that never ends
 
     sys.exit(common.spin_nodes([Hangs]))
 ''')
