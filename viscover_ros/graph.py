@@ -10,13 +10,19 @@ from std_msgs.msg import String
 from viscover_interfaces.msg import CoverageStats
 from viscover_interfaces.srv import Stop
 
+from viscover_ros.interrupts import GATE
 from viscover_ros.nodes.common import LATCHED, RELIABLE, ViscoverNode
 
 _OBSERVATIONS = re.compile(r'observations (\d+)')
 
 
 class GraphWatcher(ViscoverNode):
-    """Discovers the graph and follows /coverage/stats and every /robot_<i>/explorer_state."""
+    """Discovers the graph and follows /coverage/stats and every /robot_<i>/explorer_state.
+
+    Every rclpy call is made inside ``GATE.deferred()`` (see viscover_ros.interrupts): a
+    Ctrl-C reaches the launcher as KeyboardInterrupt once the call is over, never as
+    rclpy's RuntimeError from the middle of a message conversion.
+    """
 
     def __init__(self, robots):
         super().__init__('viscover_launcher')
@@ -39,7 +45,8 @@ class GraphWatcher(ViscoverNode):
 
     def spin(self, seconds):
         """Process callbacks for up to ``seconds``."""
-        rclpy.spin_once(self, timeout_sec=seconds)
+        with GATE.deferred():
+            rclpy.spin_once(self, timeout_sec=seconds)
 
     def required(self, record):
         """Return (services, topics) that must exist for the graph to be up."""
@@ -51,16 +58,18 @@ class GraphWatcher(ViscoverNode):
     def missing(self, record):
         """Return the names of required services and topics not discovered yet."""
         services, topics = self.required(record)
-        have_s = {name for name, _ in self.get_service_names_and_types()}
-        have_t = {name for name, _ in self.get_topic_names_and_types()}
+        with GATE.deferred():
+            have_s = {name for name, _ in self.get_service_names_and_types()}
+            have_t = {name for name, _ in self.get_topic_names_and_types()}
         return [s for s in services if s not in have_s] + [t for t in topics if t not in have_t]
 
     def recorder_missing(self, topics, node='recorder'):
         """Return the recorded topics that have publishers but no subscription of ``node``
         (the recorder, the Foxglove bridge) yet: the recorder subscribes to a topic once it
         has a publisher, as ros2 bag does."""
-        return [t for t in topics if self.get_publishers_info_by_topic(t) and not any(
-            i.node_name == node for i in self.get_subscriptions_info_by_topic(t))]
+        with GATE.deferred():
+            return [t for t in topics if self.get_publishers_info_by_topic(t) and not any(
+                i.node_name == node for i in self.get_subscriptions_info_by_topic(t))]
 
     def wait_recorder(self, topics, timeout, abort, node='recorder'):
         """Wait until ``node`` (the recorder, the Foxglove bridge) subscribes to every topic
@@ -118,16 +127,19 @@ class GraphWatcher(ViscoverNode):
     def stop_explorers(self, robots, reason, timeout, ended):
         """Ask the explorers of ``robots`` to stop for ``reason`` (their stop service); wait
         until ended() or ``timeout``; return the robots whose explorer did not answer."""
-        clients = {r: self.create_client(Stop, f'/robot_{r}/stop') for r in robots}
+        with GATE.deferred():
+            clients = {r: self.create_client(Stop, f'/robot_{r}/stop') for r in robots}
         futures = {}
         deadline = time.monotonic() + timeout
         try:
             while time.monotonic() < deadline and not ended():
-                for r, client in clients.items():
-                    if r not in futures and client.service_is_ready():
-                        futures[r] = client.call_async(Stop.Request(reason=reason))
+                with GATE.deferred():
+                    for r, client in clients.items():
+                        if r not in futures and client.service_is_ready():
+                            futures[r] = client.call_async(Stop.Request(reason=reason))
                 self.spin(0.05)
         finally:
-            for client in clients.values():
-                self.destroy_client(client)
+            with GATE.deferred():
+                for client in clients.values():
+                    self.destroy_client(client)
         return [r for r in robots if r not in futures or not futures[r].done()]

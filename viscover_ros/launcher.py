@@ -24,11 +24,13 @@ import shlex
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import yaml
 
 from viscover_ros import procs
+from viscover_ros.interrupts import GATE
 from viscover_ros.core import atomic, outputs, params as P
 from viscover_ros.core.episode import start_poses
 from viscover_ros.core.errors import ViscoverError
@@ -381,12 +383,17 @@ class Launcher:
 
         self.prepare()
         os.environ.update(self.env)
-        # no rclpy signal handlers: Ctrl-C must reach the stop sequence as KeyboardInterrupt
-        rclpy.init(domain_id=self.domain_id, signal_handler_options=SignalHandlerOptions.NO)
+        # no rclpy signal handlers: Ctrl-C must reach the stop sequence as KeyboardInterrupt,
+        # and never from inside an rclpy call (viscover_ros.interrupts)
+        previous = (signal.signal(signal.SIGINT, GATE.handler)
+                    if threading.current_thread() is threading.main_thread() else None)
+        with GATE.deferred():
+            rclpy.init(domain_id=self.domain_id, signal_handler_options=SignalHandlerOptions.NO)
         watcher = None
         result = LaunchResult(0, run_dir=self.run_dir, bag=self.bag)
         try:
-            watcher = GraphWatcher(self.n)
+            with GATE.deferred():
+                watcher = GraphWatcher(self.n)
             self.print_commands()
             if self._bring_up(watcher, result):
                 reason = self._run_loop(watcher, result)
@@ -399,10 +406,15 @@ class Launcher:
             except KeyboardInterrupt:
                 pass
         finally:
-            self.stop_all()
-            if watcher is not None:
-                watcher.destroy_node()
-            rclpy.try_shutdown()
+            try:
+                self.stop_all()
+            finally:
+                with GATE.deferred():
+                    if watcher is not None:
+                        watcher.destroy_node()
+                    rclpy.try_shutdown()
+                if previous is not None:
+                    signal.signal(signal.SIGINT, previous)
         self._conclude(result)
         return result
 
@@ -532,7 +544,6 @@ class Launcher:
         """Run on_final(run_dir) in a thread (None without one)."""
         if self.on_final is None or not (self.run_dir / 'metrics.json').exists():
             return None
-        import threading
 
         def work():
             try:

@@ -47,6 +47,7 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityP
 from rclpy.signals import SignalHandlerOptions
 
 from viscover_ros import procs
+from viscover_ros.interrupts import GATE
 from viscover_ros.core import params as P
 from viscover_ros.core.errors import ConfigError, ViscoverError
 
@@ -318,7 +319,8 @@ class StopSignal:
         if self.closing:
             return  # closing a bag or writing the final metrics takes moments: let it finish
         if self.reason is not None:
-            raise KeyboardInterrupt
+            GATE.interrupt()  # not from inside an rclpy call (viscover_ros.interrupts)
+            return
         self.request(f'interrupted ({signal.Signals(signum).name})')
 
 
@@ -350,7 +352,8 @@ def spin_nodes(factories, args=None, threads=None):
         try:
             while rclpy.ok() and stop.reason is None and not (
                     finishing and all(f.done() for f in finishing)):
-                executor.spin_once(timeout_sec=0.1)
+                with GATE.deferred():
+                    executor.spin_once(timeout_sec=0.1)
             if stop.reason is not None:
                 _stop_gracefully(executor, nodes, finishing, stop.reason)
         finally:
@@ -427,7 +430,8 @@ def _stop_gracefully(executor, nodes, finishing, reason):
     settle = time.monotonic() + SETTLE
     while rclpy.ok() and (time.monotonic() < settle or finishing and not all(
             f.done() for f in finishing) and time.monotonic() < deadline):
-        executor.spin_once(timeout_sec=0.05)
+        with GATE.deferred():
+            executor.spin_once(timeout_sec=0.05)
     # nodes that record what others publish take what has already arrived before closing
     drains = [n for n in nodes if getattr(n, 'activity', None) is not None]
     if not drains:
@@ -435,7 +439,8 @@ def _stop_gracefully(executor, nodes, finishing, reason):
     deadline = time.monotonic() + DRAIN_MAX
     last, since = None, time.monotonic()
     while time.monotonic() < deadline and rclpy.ok():
-        executor.spin_once(timeout_sec=0.05)
+        with GATE.deferred():
+            executor.spin_once(timeout_sec=0.05)
         now_activity = tuple(n.activity() for n in drains)
         if now_activity != last:
             last, since = now_activity, time.monotonic()

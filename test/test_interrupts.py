@@ -1,0 +1,140 @@
+"""Ctrl-C never reaches rclpy's C++ code as an exception (viscover_ros.interrupts).
+
+Seen in CI: a launcher Ctrl-C'd while rclpy converted a ``/coverage/stats`` message crashed
+with ``RuntimeError: Unable to convert call argument '0' to Python object`` and exit 1, not its
+orderly stop and exit 130. The ROS tests here make the signal arrive exactly there, every
+time: the nested message's ``__init__`` (which rclpy's C++ calls while it converts a taken
+message) sends it.
+"""
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import threading
+
+import pytest
+
+from ros_helpers import domain_id, node_env, requires_ros
+from viscover_ros.interrupts import Gate
+
+
+def test_an_interrupt_outside_a_deferred_block_is_raised_at_once():
+    with pytest.raises(KeyboardInterrupt):
+        Gate().interrupt()
+
+
+def test_an_interrupt_inside_is_held_until_the_outermost_block_ends():
+    gate = Gate()
+    reached = []
+    with pytest.raises(KeyboardInterrupt):
+        with gate.deferred():
+            with gate.deferred():
+                gate.interrupt()
+                reached.append('inner')
+            reached.append('outer')  # the inner block's end does not raise it
+    assert reached == ['inner', 'outer']
+    assert not gate.pending
+    with gate.deferred():  # one interrupt is raised once
+        pass
+
+
+def test_other_threads_do_not_defer():
+    """Signal handlers run in the main thread only: another thread's blocks do not count."""
+    gate = Gate()
+    seen = []
+
+    def work():
+        with gate.deferred():
+            seen.append(gate._depth)
+
+    t = threading.Thread(target=work)
+    t.start()
+    t.join()
+    assert seen == [0]
+
+
+SCRIPT = textwrap.dedent('''
+    import os, signal, sys, time
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+    from viscover_interfaces.msg import CoverageStats, RobotStats
+
+    MODE = sys.argv[1]
+    STATS = CoverageStats(robots=[RobotStats(robot_id=i) for i in range(3)])
+    _init = RobotStats.__init__
+
+    def init(self, *args, **kwargs):  # runs inside rclpy's C++ while it converts a taken message
+        _init(self, *args, **kwargs)
+        os.kill(os.getpid(), signal.SIGINT)
+
+    if MODE == 'node':
+        from viscover_ros.nodes import common
+
+        class Loop(common.ViscoverNode):
+            """Takes its own stats: every message taken carries a Ctrl-C."""
+            def __init__(self):
+                super().__init__('loop')
+                self.pub = self.create_publisher(CoverageStats, 'stats', 10)
+                self.create_subscription(CoverageStats, 'stats', lambda m: None, 10)
+                self.create_timer(0.01, lambda: self.pub.publish(STATS))
+                RobotStats.__init__ = init
+
+        status = common.spin_nodes([Loop])
+        print('exit', status, flush=True)
+        sys.exit(status)
+
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    if MODE == 'watcher':  # what the launcher runs
+        from viscover_ros.graph import GraphWatcher
+        from viscover_ros.interrupts import GATE
+        signal.signal(signal.SIGINT, GATE.handler)
+        node = GraphWatcher(1)
+        spin = node.spin
+    else:  # plain rclpy, Python's own SIGINT handler: the control
+        node = rclpy.create_node('plain')
+        node.create_subscription(CoverageStats, '/coverage/stats', lambda m: None, 10)
+        spin = lambda seconds: rclpy.spin_once(node, timeout_sec=seconds)
+    pub = node.create_publisher(CoverageStats, '/coverage/stats', 10)
+    RobotStats.__init__ = init
+    deadline = time.monotonic() + 30
+    try:
+        while time.monotonic() < deadline:
+            pub.publish(STATS)
+            spin(0.1)
+        print('no message taken', flush=True)
+    except KeyboardInterrupt:
+        print('KeyboardInterrupt', flush=True)
+    except Exception as exc:
+        print(type(exc).__name__, exc, flush=True)
+''')
+
+
+def _run(mode, tmp_path):
+    proc = subprocess.run([sys.executable, '-c', SCRIPT, mode], env=node_env(domain_id()),
+                          cwd=tmp_path, capture_output=True, text=True, timeout=90)
+    return proc.returncode, proc.stdout.strip().splitlines(), proc.stderr
+
+
+@requires_ros
+def test_the_control_plain_rclpy_turns_that_ctrl_c_into_a_runtime_error(tmp_path):
+    """The hazard is real: without the gate, this Ctrl-C comes out of rclpy as RuntimeError
+    (if rclpy ever stops doing that, the tests below no longer test anything)."""
+    status, out, err = _run('plain', tmp_path)
+    assert out and out[-1].startswith('RuntimeError'), (out, err[-2000:])
+
+
+@requires_ros
+def test_the_launchers_watcher_gets_that_ctrl_c_as_keyboard_interrupt(tmp_path):
+    status, out, err = _run('watcher', tmp_path)
+    assert out == ['KeyboardInterrupt'], (out, err[-2000:])
+
+
+@requires_ros
+def test_a_node_stopped_twice_inside_rclpy_ends_cleanly(tmp_path):
+    """A node's first stop signal asks for an orderly stop, the second stops it at once: both
+    arrive while rclpy converts a message, and the node ends with status 0, no traceback."""
+    status, out, err = _run('node', tmp_path)
+    assert status == 0 and out == ['exit 0'], (status, out, err[-2000:])
+    assert 'Traceback' not in err, err[-2000:]
