@@ -308,11 +308,18 @@ def test_duration_stops_the_robots_as_stopped_and_counts_from_the_graph_up(tmp_p
         assert not robot['lost'] and robot['stopped'] == 'duration 6 s reached', robot
     stops = [stopped for _, stopped in explorer_times(run).values()]
     assert min(stops) - up >= 6.0 - 0.25, 'the duration counts from the graph being up'
-    # 3 s on a machine that runs nothing else (CI); one whose load is more than twice its
-    # cores slows the seven processes' teardown down, and gets twice that
+    # the controller's last stats wait up to FINAL_ACK_TIMEOUT for every subscriber's
+    # acknowledgement (Fast DDS sends it at its writer's 3 s heartbeat: 1.6-2.9 s measured),
+    # then 3 s for the teardown (the controller, the recorder, the launcher: 2.2-3.6 s in all
+    # measured); a machine whose load is above twice its cores slows that down, and gets twice
+    # as long. The idle wait this guards against was 15 s.
     import os
 
-    limit = 3.0 if os.getloadavg()[0] <= 2 * os.cpu_count() else 6.0
+    from viscover_ros.nodes.coverage_controller import FINAL_ACK_TIMEOUT
+
+    limit = FINAL_ACK_TIMEOUT + 3.0
+    if os.getloadavg()[0] > 2 * os.cpu_count():
+        limit *= 2
     assert ended - max(stops) <= limit, f'the launcher took {ended - max(stops):.1f} s to exit'
     assert 'lost' not in launch.log('coverage_controller')
     assert_metrics_match_last_stats(run, metrics)
