@@ -167,6 +167,8 @@ class ExplorerNode(ViscoverNode):
                     timeout = min(timeout, FIRST_CALL_TIMEOUT)
                 t0 = time.monotonic()
                 resp = self.call(client, request, timeout)
+                if resp is None and not self.alive():
+                    return None  # cut short by a stop: neither timed out nor lost
                 if client is self.goal_client:
                     self.calls.append((time.time(), time.monotonic() - t0, resp is not None,
                                        attempt))
