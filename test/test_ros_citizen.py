@@ -9,6 +9,7 @@ what robot 1's camera sees (features, in its optical frame) and robot 1's observ
 plus an explorer and a recorder that only show their parameters.
 """
 
+import csv
 import math
 
 import numpy as np
@@ -362,8 +363,9 @@ def test_a_third_robot_started_by_hand_joins_a_running_two_robot_graph(tmp_path,
                   '-p', 'robot_id:=2', '-p', 'max_travel:=20.0']
         sim = procs.start('viscover_ros.nodes.diffdrive_sim', *common, '-p', f'start_x:={x!r}',
                           '-p', f'start_y:={y!r}', '-p', f'start_yaw:={yaw!r}', name='sim2')
-        explorer = procs.start('viscover_ros.nodes.explorer', *common,
-                               '-r', 'next_goal:=/coverage/next_goal', name='explorer2')
+        # no remapping: robot 2 asks /coverage/next_goal until the controller, which it joins
+        # with its first request or view, serves /robot_2/next_goal, and then that one
+        explorer = procs.start('viscover_ros.nodes.explorer', *common, name='explorer2')
         assert wait_for(lambda: explorer.poll() is not None, 120), \
             'robot 2 did not finish: ' + explorer.log_path.read_text()[-2000:]
         assert explorer.returncode == 0, explorer.log_path.read_text()[-2000:]
@@ -384,3 +386,13 @@ def test_a_third_robot_started_by_hand_joins_a_running_two_robot_graph(tmp_path,
     assert sum(r['robot'] == '2' for r in launch.rows()) == per[2]['observations']
     assert 'robot 2 joined' in launch.log('camera_sim')
     assert 'robot 2 joined the team' in launch.log('coverage_controller')
+    # every robot asks through its own service once it is there: the team's from the start
+    # (the first request at most may come before the explorer has discovered it)
+    with open(run / 'next_goal_timing.csv', newline='') as f:
+        services = [(r['robot'], r['service']) for r in csv.DictReader(f)]
+    for robot in ('0', '1'):
+        asked = [s for r, s in services if r == robot]
+        assert len(asked) >= 2 and set(asked[1:]) == {'own'}, (robot, asked)
+    robot2 = [s for r, s in services if r == '2']
+    assert robot2 and robot2[-1] == 'own', robot2
+    assert robot2 == sorted(robot2, reverse=True), 'team first, then its own'

@@ -104,6 +104,26 @@ def test_a_robot_beyond_max_robots_is_refused_and_service_goes_on(controller, sc
     assert proc.poll() is None
 
 
+def test_each_robot_of_the_team_has_its_own_next_goal_service(controller, scene):
+    """robot_<i>/next_goal answers robot i (its answers reach robot i's clients alone, where
+    those of /coverage/next_goal reach every client of it) and refuses another robot's id; a
+    robot that is not in the team has none."""
+    from viscover_interfaces.srv import NextGoal
+
+    domain, proc = controller
+    x, y, yaw = start_pose(scene, 1)
+    with ros_context(domain) as (_, node, ex):
+        own = node.create_client(NextGoal, '/robot_1/next_goal')
+        good = call(ex, own, request(1, x, y, yaw))
+        wrong = call(ex, own, request(0, x, y, yaw))
+        names = {name for name, _ in node.get_service_names_and_types()}
+    assert good.success, good.message
+    assert not wrong.success and "robot 1's own next_goal service" in wrong.message
+    assert {'/robot_0/next_goal', '/robot_1/next_goal'} <= names
+    assert not any(n.endswith('/next_goal') and n.startswith('/robot_7') for n in names)
+    assert proc.poll() is None
+
+
 def _observation(robot, step, pose, xyz, index, stamp=None, distance=0.0, frame='map'):
     from builtin_interfaces.msg import Time
 

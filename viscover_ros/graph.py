@@ -50,7 +50,8 @@ class GraphWatcher(ViscoverNode):
 
     def required(self, record):
         """Return (services, topics) that must exist for the graph to be up."""
-        services = ['/coverage/next_goal'] + [f'/robot_{r}/observe' for r in range(self.robots)]
+        services = ['/coverage/next_goal'] + [f'/robot_{r}/{name}' for r in range(self.robots)
+                                              for name in ('observe', 'next_goal')]
         topics = ['/map', '/coverage/stats', '/observations']
         topics += [f'/robot_{r}/nav_status' for r in range(self.robots)]
         return services, topics

@@ -251,7 +251,7 @@ class Launcher:
                      '-p', f'start_yaw:={yaw!r}']
         elif node == 'explorer':
             log = self.run_dir / 'logs' / f'robot_{robot}_requests.csv'
-            args += ['-p', f'request_log:={log}', '-r', 'next_goal:=/coverage/next_goal']
+            args += ['-p', f'request_log:={log}']
         return args
 
     def _child(self, node, robot=None, **kw):

@@ -3,7 +3,10 @@
 Subscribes  observations             viscover_interfaces/Observation (reliable, transient local)
             robot_<i>/explorer_state std_msgs/String (transient local): each explorer's state,
                                      repeated as its heartbeat
-Serves      coverage/next_goal       viscover_interfaces/NextGoal
+Serves      coverage/next_goal       viscover_interfaces/NextGoal, for any robot (one that joins)
+            robot_<i>/next_goal      viscover_interfaces/NextGoal, robot i's own (for every
+                                     robot of the team): its answers go to robot i alone, where
+                                     those of coverage/next_goal reach every client of it
 Publishes   observations/ack         viscover_interfaces/ObservationAck (reliable): what is held
             map                      nav_msgs/OccupancyGrid (reliable, transient local)
             scene/points             sensor_msgs/PointCloud2, the scene (transient local)
@@ -85,10 +88,11 @@ HOUSEKEEPING_PERIOD = 0.05  # [s] between two looks at expired waits and a check
 class Pending:
     """A next_goal request not answered yet: waiting for its robot's observation, or ready."""
 
-    def __init__(self, robot, request, header, pose, want, phases, deadline):
+    def __init__(self, robot, request, header, pose, want, phases, deadline, service):
         self.robot = robot
         self.request = request
         self.header = header
+        self.service = service  # answered through the service it came from
         self.pose = pose
         self.want = want
         self.phases = phases
@@ -152,6 +156,7 @@ class CoverageControllerNode(ViscoverNode):
         self.ctrl = CoverageController(self.scene, p)
         self.lock = threading.RLock()  # the core controller is not thread-safe
         self.tally, self.processed, self.steps = {}, {}, {}
+        self.own_services = {}  # robot -> its own next_goal service (robot_<i>/next_goal)
         self.last_pose = {}  # robot -> (x, y, yaw) of its last view
         self.last_goal = {}  # robot -> (x, y, yaw) of its last goal
         self.heat = None  # (cells (K, 2), utility (K,)) of the last decision
@@ -241,6 +246,15 @@ class CoverageControllerNode(ViscoverNode):
         self.create_subscription(String, f'robot_{robot}/explorer_state',
                                  lambda msg, r=robot: self.state_callback(r, msg), LATCHED,
                                  callback_group=self.misc)
+        # the robot's own next_goal: DDS delivers a service's answers to every client of it (the
+        # client drops those not its own), so with one service for the team each answer went to
+        # all 64 robots' clients (benchmarks/load.py)
+        own = self.create_service(NextGoal, f'robot_{robot}/next_goal',
+                                  lambda request, header, r=robot: self.next_goal_callback(
+                                      request, header, r),
+                                  qos_profile=NEXT_GOAL, callback_group=self.srv_group)
+        own.deferred = True
+        self.own_services[robot] = own
 
     def join(self, robot):
         """Make sure ``robot`` is in the team (it joins up to max_robots robots); raise
@@ -625,22 +639,28 @@ class CoverageControllerNode(ViscoverNode):
                 self.waiting = keep
             self._checkpoint_if_due()
 
-    def _respond(self, item_or_header, response):
+    def _respond(self, item_or_header, response, service=None):
         header = getattr(item_or_header, 'header', item_or_header)
+        service = getattr(item_or_header, 'service', service) or self.next_goal_srv
         try:
-            self.next_goal_srv.send_response(response, header)
+            service.send_response(response, header)
         except Exception as exc:  # noqa: BLE001 the node goes on: the client retries
             self.get_logger().warning(f'next_goal answer not sent: {exc!r}',
                                       throttle_duration_sec=5.0)
 
-    def next_goal_callback(self, request, header):
-        """Take a NextGoal request: answer at once a refusal or a stop; otherwise wait for the
-        robot's latest observation (without holding the executor), then answer it with the
-        others that are ready (answer_ready)."""
+    def next_goal_callback(self, request, header, own=None):
+        """Take a NextGoal request (on coverage/next_goal, or on robot ``own``'s own service):
+        answer at once a refusal or a stop; otherwise wait for the robot's latest observation
+        (without holding the executor), then answer it with the others that are ready
+        (answer_ready)."""
         self.requests += 1
         self.events += 1
         response = NextGoal.Response()
+        service = self.next_goal_srv if own is None else self.own_services[own]
         try:
+            if own is not None and int(request.robot_id) != own:
+                raise convert.MessageError(f'robot_id {request.robot_id} on robot {own}\'s '
+                                           f'own next_goal service')
             robot = self.join(request.robot_id)
             pose = convert.planar_pose(request.pose.pose)
             problem = plausibility.goal_request_problem(request.pose.header.frame_id, self.frame)
@@ -650,13 +670,14 @@ class CoverageControllerNode(ViscoverNode):
             self.rejected += 1
             response.success = False
             response.message = exc.args[0] if isinstance(exc, UnknownRobot) else str(exc)
-            return self._respond(header, response)
+            return self._respond(header, response, service)
         if request.stopped:
-            return self._respond(header, self._robot_stopped(robot, request, response))
+            return self._respond(header, self._robot_stopped(robot, request, response), service)
         self.heard_from(robot)
         want = int(request.observations_sent)
-        item = Pending(robot, request, header, pose, want, self.timing.request(robot),
-                       time.monotonic() + self.params['observation_wait'])
+        phases = self.timing.request(robot, 'team' if own is None else 'own')
+        item = Pending(robot, request, header, pose, want, phases,
+                       time.monotonic() + self.params['observation_wait'], service)
         with self.lock:
             if self.processed[robot] >= want:
                 self._make_ready(item)

@@ -6,7 +6,10 @@ Calls       observe           viscover_interfaces/srv/Observe (camera_sim, or th
                               observation_adapter): a view now; the answer gives the pose it was
                               taken from, the robot's localisation estimate then (what it asks
                               its next goal from), the odometer and how many views were sent
-            next_goal         viscover_interfaces/srv/NextGoal (remap to /coverage/next_goal)
+            next_goal         viscover_interfaces/srv/NextGoal: the robot's own at the
+                              controller (/robot_<i>/next_goal), whose answers reach this robot
+                              alone; /coverage/next_goal (the team's) while the own one is not
+                              there (a robot that joins: its first request makes it)
             navigate_to_pose  nav2_msgs/action/NavigateToPose (diffdrive_sim, or a real robot's
                               nav2 bt_navigator), as nav2_simple_commander drives it: a goal,
                               its feedback, its result; cancelled when the explorer stops
@@ -52,6 +55,7 @@ POLL = 0.5  # [s] how often blocking waits re-check for a stop
 FIRST_CALL_TIMEOUT = 5.0  # [s] the first call to a service (see call_with_retry)
 FINAL_ACK_TIMEOUT = 10.0  # [s] at most this long for the controller to take the last state
 DISCOVERY_GRACE = 3.0  # [s] a robot stopped before it met the controller waits this for it
+TEAM_NEXT_GOAL = '/coverage/next_goal'  # the team's next_goal service (any robot; see ready_client)
 CANCEL_TIMEOUT = 3.0  # [s] for a cancelled goal's result
 MOVED = 1e-6  # [m, rad] feedback poses this far from the start: the robot moved
 EPS = 1e-9  # [m]
@@ -72,6 +76,9 @@ class ExplorerNode(ViscoverNode):
         self.observe_client = self.create_client(Observe, 'observe', callback_group=self.group)
         self.goal_client = self.create_client(NextGoal, 'next_goal', qos_profile=NEXT_GOAL,
                                               callback_group=self.group)
+        self.team_client = self.create_client(NextGoal, TEAM_NEXT_GOAL, qos_profile=NEXT_GOAL,
+                                              callback_group=self.group)
+        self.goal_clients = (self.goal_client, self.team_client)  # the first one there
         self.nav = ActionClient(self, NavigateToPose, 'navigate_to_pose',
                                 callback_group=self.group)
         self.create_service(Stop, 'stop', self.stop_callback, callback_group=self.group)
@@ -149,27 +156,36 @@ class ExplorerNode(ViscoverNode):
         client.remove_pending_request(future)
         return None
 
-    def call_with_retry(self, client, request, what):
-        """Call until answered, backing off exponentially; None only at a stop.
+    def ready_client(self, clients, timeout=POLL):
+        """Return the first of ``clients`` if its service is there within ``timeout``, else the
+        first of the others whose service is (None if none is)."""
+        if clients[0].wait_for_service(timeout_sec=timeout):
+            return clients[0]
+        return next((c for c in clients[1:] if c.service_is_ready()), None)
+
+    def call_with_retry(self, clients, request, what):
+        """Call the first of ``clients`` (one, or a tuple in order of preference) whose service
+        is there until answered, backing off exponentially; None only at a stop.
 
         The first call to a service gets a short timeout: DDS may drop the response of a call
         made just after the service was discovered (its response writer not yet matched to this
         client), and that loss should cost seconds, not request_timeout.
         """
+        clients = clients if isinstance(clients, tuple) else (clients,)
         delay = 0.25
         attempt = 0
-        first = client not in self.answered_once
         while self.alive():
-            if client.wait_for_service(timeout_sec=POLL):
+            client = self.ready_client(clients)
+            if client is not None:
                 attempt += 1
                 timeout = self.params['request_timeout']
-                if first and attempt == 1:
+                if client not in self.answered_once and attempt == 1:
                     timeout = min(timeout, FIRST_CALL_TIMEOUT)
                 t0 = time.monotonic()
                 resp = self.call(client, request, timeout)
                 if resp is None and not self.alive():
                     return None  # cut short by a stop: neither timed out nor lost
-                if client is self.goal_client:
+                if clients is self.goal_clients:
                     self.calls.append((time.time(), time.monotonic() - t0, resp is not None,
                                        attempt))
                 if resp is not None:
@@ -300,8 +316,8 @@ class ExplorerNode(ViscoverNode):
         not there at all (an explorer started alone) is not waited for longer.
         """
         self.publish_state(f'stopped: {reason}; observations {self.sent}')
-        if self.goal_client not in self.answered_once and not self.controller_seen \
-                and not self.goal_client.wait_for_service(timeout_sec=DISCOVERY_GRACE):
+        if not self.answered_once.intersection(self.goal_clients) and not self.controller_seen \
+                and self.ready_client(self.goal_clients, DISCOVERY_GRACE) is None:
             return
         req = NextGoal.Request(robot_id=self.robot, observations_sent=self.sent,
                                stopped=reason)
@@ -310,13 +326,14 @@ class ExplorerNode(ViscoverNode):
         end = time.monotonic() + min(self.params['request_timeout'], FINAL_ACK_TIMEOUT)
         delay = 0.25
         while self.context.ok() and time.monotonic() < end:
-            if self.goal_client.wait_for_service(timeout_sec=POLL):
-                future = self.goal_client.call_async(req)
+            client = self.ready_client(self.goal_clients)
+            if client is not None:
+                future = client.call_async(req)
                 done = threading.Event()
                 future.add_done_callback(lambda _: done.set())
                 if done.wait(max(min(FIRST_CALL_TIMEOUT, end - time.monotonic()), 0.0)):
                     return
-                self.goal_client.remove_pending_request(future)
+                client.remove_pending_request(future)
             time.sleep(delay)
             delay = min(2 * delay, BACKOFF_MAX)
         self.get_logger().warning(f'robot {self.robot}: the controller did not confirm that '
@@ -349,7 +366,7 @@ class ExplorerNode(ViscoverNode):
                 req.previous_goal_failed = True
                 req.failed_goal = failed[0]
                 req.previous_goal_failure = failed[1]
-            resp = self.call_with_retry(self.goal_client, req, 'next_goal')
+            resp = self.call_with_retry(self.goal_clients, req, 'next_goal')
             if resp is None:
                 return None
             if not resp.success:

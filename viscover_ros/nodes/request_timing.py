@@ -12,6 +12,8 @@ starts and the moment it returns:
     lock_s          waiting for the controller's lock (held by a fusion or another decision)
     decision_s      the decision itself (core.controller.CoverageController.next_goal)
     server_s        everything, callback start to return
+    service         the service it came through: own (robot_<i>/next_goal) or team
+                    (coverage/next_goal)
 
 The explorer's latency minus server_s is the transport and the executor's queueing (the
 request waiting for a thread to take it). Rows are written to ``next_goal_timing.csv`` in the
@@ -24,7 +26,7 @@ import time
 
 TIMING_FILE = 'next_goal_timing.csv'
 TIMING_HEADER = ('robot', 'received_wall_s', 'wait_arrival_s', 'fusion_s', 'wake_s', 'lock_s',
-                 'decision_s', 'server_s', 'waited', 'success')
+                 'decision_s', 'server_s', 'waited', 'success', 'service')
 
 
 class RequestTimer:
@@ -40,9 +42,10 @@ class RequestTimer:
         with self._lock:
             self._fusion[robot] = (start, end)
 
-    def request(self, robot):
-        """Return a RequestPhases for a request of ``robot`` whose callback starts now."""
-        return RequestPhases(self, robot)
+    def request(self, robot, service='team'):
+        """Return a RequestPhases for a request of ``robot`` whose callback starts now, taken
+        on ``service``: 'team' (coverage/next_goal) or 'own' (robot_<i>/next_goal)."""
+        return RequestPhases(self, robot, service)
 
     def _add(self, row):
         with self._lock:
@@ -57,9 +60,10 @@ class RequestPhases:
     """The clock of one request: call ``ready()`` when its wait is over, ``locked()`` once it
     holds the lock, ``decided()`` after the decision, ``done(success)`` before it returns."""
 
-    def __init__(self, timer, robot):
+    def __init__(self, timer, robot, service='team'):
         self.timer = timer
         self.robot = int(robot)
+        self.service = service
         self.wall = time.time()
         self.t_in = time.monotonic()
         self.t_ready = self.t_locked = self.t_decided = None
@@ -95,4 +99,4 @@ class RequestPhases:
                 wake = t_ready - end
         self.timer._add((self.robot, self.wall, arrival, fusion, wake, t_locked - t_ready,
                          t_decided - t_locked, t_out - self.t_in, int(self.waited),
-                         int(bool(success))))
+                         int(bool(success)), self.service))
