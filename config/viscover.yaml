@@ -80,7 +80,7 @@
     stuck_timeout: 60.0  # a goal with no motion for this long (wall clock) is cancelled and blacklisted [s]; (0, inf); live
     request_log: ''  # CSV of every next_goal call (time, latency, success), written at exit (empty: none); any
     request_timeout: 15.0  # wait for one service answer before retrying (above observation_wait) [s]; (0, inf); live
-    heartbeat_period: 1.0  # explorer_state is repeated this often: the controller's sign that the explorer lives [s]; (0, inf); live
+    heartbeat_period: 1.0  # explorer_state is repeated this often, unless a next_goal request went out within it: the controller's sign that the explorer lives [s]; (0, inf); live
     # --- recorder ---
     bag_path: ''  # rosbag2 folder to write (must not exist); any
     record_topics: ''  # comma-separated topic names to record (absolute, e.g. /map,/tf); a name may carry its type as /map=nav_msgs/msg/OccupancyGrid, else the type is discovered; any

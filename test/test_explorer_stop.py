@@ -1,9 +1,10 @@
-"""An explorer stopped while it waits for a call's answer: the call was cut short by the stop,
-it did not time out and was not lost.
+"""The explorer while a call waits for its answer.
 
-Before this was fixed the explorer logged "next_goal timed out; retrying" when a stop ended its
-wait, and its request log counted the call unanswered: the load benchmark's "lost" answers
-included every call a stop cut short.
+Stopped then, the call was cut short by the stop: it did not time out and was not lost. Before
+this was fixed the explorer logged "next_goal timed out; retrying" when a stop ended its wait,
+and its request log counted the call unanswered: the load benchmark's "lost" answers included
+every call a stop cut short. And it goes on showing that it lives: its heartbeat pauses only
+while its next_goal requests (the controller's other sign of life) come often enough.
 """
 
 import csv
@@ -11,8 +12,12 @@ import signal
 import subprocess
 import sys
 import textwrap
+import time
 
-from ros_helpers import Processes, domain_id, node_env, requires_ros, wait_for
+import pytest
+
+from ros_helpers import (Processes, domain_id, node_env, requires_ros, ros_context,
+                         spin_until, wait_for)
 
 HOLDER = textwrap.dedent('''
     import sys, threading
@@ -81,6 +86,51 @@ def test_a_call_cut_short_by_a_stop_is_neither_timed_out_nor_lost(tmp_path):
         with open(requests) as f:
             rows = list(csv.DictReader(f))
         assert all(r['answered'] in ('1', 'True') for r in rows), rows
+    finally:
+        procs.close()
+        holder.send_signal(signal.SIGINT)
+        try:
+            holder.wait(20)
+        except subprocess.TimeoutExpired:
+            holder.kill()
+            holder.wait()
+
+
+@pytest.mark.parametrize('now, last, due', [(10.0, -float('inf'), True), (10.0, 9.5, False),
+                                            (10.0, 9.0, True), (10.0, 8.0, True)])
+def test_the_heartbeat_is_due_once_no_request_went_out_for_a_period(now, last, due):
+    from viscover_ros.nodes.explorer import heartbeat_due
+
+    assert heartbeat_due(now, last, 1.0) is due
+
+
+@requires_ros
+def test_an_explorer_waiting_for_its_answer_goes_on_beating(tmp_path):
+    """A request that waits long is no sign of life after the first heartbeat_period: the
+    heartbeat resumes (the controller would otherwise take the robot for lost)."""
+    from std_msgs.msg import String
+
+    from viscover_ros.nodes.common import LATCHED
+
+    domain = domain_id()
+    holder = subprocess.Popen([sys.executable, '-c', HOLDER, str(tmp_path)],
+                              env=node_env(domain), stdout=subprocess.DEVNULL,
+                              stderr=subprocess.PIPE, start_new_session=True)
+    procs = Processes(domain, tmp_path)
+    try:
+        with ros_context(domain) as (_, node, ex):
+            beats = []
+            node.create_subscription(String, '/robot_0/explorer_state',
+                                     lambda m: beats.append(time.monotonic()), LATCHED)
+            procs.start('viscover_ros.nodes.explorer', '-r', '__ns:=/robot_0',
+                        '-p', 'robot_id:=0', '-p', 'heartbeat_period:=0.25',
+                        '-r', 'next_goal:=/coverage/next_goal')
+            assert spin_until(ex, lambda: (tmp_path / 'held').exists(), 60), \
+                'the explorer never asked for a goal'
+            held = time.monotonic()
+            assert spin_until(ex, lambda: time.monotonic() - held > 2.0, 10)
+        after = [t for t in beats if t > held + 0.5]
+        assert len(after) >= 4, f'{len(after)} heartbeats in 1.5 s of a held request'
     finally:
         procs.close()
         holder.send_signal(signal.SIGINT)

@@ -321,8 +321,9 @@ PARAMS = (
           'wait for one service answer before retrying (above observation_wait)', 's',
           0.0, lo_open=True, live=True),
     Param('heartbeat_period', EXPLORER, 1.0,
-          'explorer_state is repeated this often: the controller\'s sign that the explorer '
-          'lives', 's', 0.0, lo_open=True, live=True),
+          'explorer_state is repeated this often, unless a next_goal request went out within '
+          'it: the controller\'s sign that the explorer lives', 's', 0.0, lo_open=True,
+          live=True),
     # --- the recorder (rosbag2 folder, MCAP storage) ---
     Param('bag_path', RECORDER, '', 'rosbag2 folder to write (must not exist)'),
     Param('record_topics', RECORDER, '',

@@ -559,6 +559,16 @@ class CoverageControllerNode(ViscoverNode):
             self.get_logger().info(f'robot {robot} {msg.data}')
             self.stats_callback()  # say so at once
 
+    def _running(self, robot, sent):
+        """A request's count of views sent: the explorer's state between its heartbeats (it
+        repeats explorer_state only when it has not asked for a goal within heartbeat_period)."""
+        with self.lock:
+            t = self.tally[robot]
+            text = f'running; observations {sent}'
+            if not t.finished and not t.state.startswith('stopped') and t.state != text:
+                t.state = text
+                self.files_dirty = True
+
     def _robot_stopped(self, robot, request, response):
         """A stopping explorer's last request: note why it stopped, checkpoint, answer."""
         state = String(data=f'stopped: {request.stopped}; observations '
@@ -675,6 +685,7 @@ class CoverageControllerNode(ViscoverNode):
             return self._respond(header, self._robot_stopped(robot, request, response), service)
         self.heard_from(robot)
         want = int(request.observations_sent)
+        self._running(robot, want)
         phases = self.timing.request(robot, 'team' if own is None else 'own')
         item = Pending(robot, request, header, pose, want, phases,
                        time.monotonic() + self.params['observation_wait'], service)

@@ -62,6 +62,18 @@ EPS = 1e-9  # [m]
 SUCCEEDED, FAILED, STOPPING = 'succeeded', 'failed', 'stopping'
 
 
+def heartbeat_due(now, last_request, period):
+    """Return whether explorer_state is to be repeated at ``now`` [s]: not when a next_goal
+    request went out within the last ``period`` [s] (``last_request``, -inf for none).
+
+    The controller takes a request as a sign of life too, and each carries the count of views
+    sent; at 64 robots the heartbeats of a team asking about every 0.7 s were 7 % of the
+    robots' processes' Python time (benchmarks/load.py --profile), each also taken by the
+    controller, the launcher and the recorder.
+    """
+    return now - last_request >= period
+
+
 class ExplorerNode(ViscoverNode):
     """Drives one robot through the coverage loop (in its own thread)."""
 
@@ -94,6 +106,7 @@ class ExplorerNode(ViscoverNode):
         self.feedback = None  # (time [s, steady clock], pose (x, y, yaw)) of the last change
         self.active_goal = None  # the ClientGoalHandle being driven
         self.controller_seen = False  # the controller has followed explorer_state
+        self.last_request = -math.inf  # [s, steady clock] the last next_goal request sent
         self.thread = threading.Thread(target=self.loop, name='explorer', daemon=True)
         self.thread.start()
 
@@ -108,7 +121,10 @@ class ExplorerNode(ViscoverNode):
                                                callback_group=self.group)
 
     def heartbeat_callback(self):
-        self.state_pub.publish(String(data=self.state))
+        """Repeat explorer_state, unless a next_goal request (the controller's other sign of
+        life, carrying the count of views) went out within the last heartbeat_period."""
+        if heartbeat_due(time.monotonic(), self.last_request, self.params['heartbeat_period']):
+            self.state_pub.publish(String(data=self.state))
         if not self.controller_seen and matched_all(self, self.state_pub, 'coverage_controller'):
             self.controller_seen = True
 
@@ -182,6 +198,8 @@ class ExplorerNode(ViscoverNode):
                 if client not in self.answered_once and attempt == 1:
                     timeout = min(timeout, FIRST_CALL_TIMEOUT)
                 t0 = time.monotonic()
+                if clients is self.goal_clients:
+                    self.last_request = t0
                 resp = self.call(client, request, timeout)
                 if resp is None and not self.alive():
                     return None  # cut short by a stop: neither timed out nor lost
