@@ -44,6 +44,7 @@ from viscover_ros.launcher import ros_env  # noqa: E402
 from viscover_ros.nodes.request_timing import TIMING_FILE  # noqa: E402
 
 PIAZZA = ROOT / 'maps' / 'piazza'
+TEXT_COLUMNS = ('service',)  # next_goal_timing.csv's columns that are not numbers
 PHASES = ('transport_s', 'wait_arrival_s', 'fusion_s', 'wake_s', 'lock_s', 'decision_s')
 PHASE_NAMES = {'transport_s': 'transport + executor queue', 'wait_arrival_s':
                'wait for the observation', 'fusion_s': 'its fusion', 'wake_s': 'wake-up',
@@ -202,7 +203,8 @@ def breakdown(calls, timing_csv):
     rows = collections.defaultdict(list)
     with open(timing_csv, newline='') as f:
         for row in csv.DictReader(f):
-            rows[int(row['robot'])].append({k: float(v) for k, v in row.items()})
+            rows[int(row['robot'])].append({k: v if k in TEXT_COLUMNS else float(v)
+                                            for k, v in row.items()})
     joined = []
     for robot, end, latency, answered in calls:
         if not answered:
@@ -217,7 +219,8 @@ def breakdown(calls, timing_csv):
     if not joined:
         return None
     out = {'matched': len(joined),
-           'waited_share': sum(j['waited'] for j in joined) / len(joined)}
+           'waited_share': sum(j['waited'] for j in joined) / len(joined),
+           'own_service_share': sum(j.get('service') == 'own' for j in joined) / len(joined)}
     total = sum(j['latency_s'] for j in joined)
     for key in PHASES + ('server_s', 'latency_s'):
         v = np.array([j[key] for j in joined]) * 1e3
@@ -232,7 +235,8 @@ def print_breakdown(n, b):
         print(f'  {n} robots: no timing rows matched (controller without {TIMING_FILE}?)')
         return
     print(f'  {n} robots: where the time of a next_goal goes ({b["matched"]} calls, '
-          f'{100 * b["waited_share"]:.0f} % waited for an observation)')
+          f'{100 * b["waited_share"]:.0f} % waited for an observation, '
+          f'{100 * b["own_service_share"]:.0f} % through the robot\'s own service)')
     print(f'    {"phase":<30} {"mean ms":>8} {"p50 ms":>8} {"p95 ms":>8} {"share":>6}')
     for key in PHASES + ('latency_s',):
         name = PHASE_NAMES.get(key, 'latency (explorer)')

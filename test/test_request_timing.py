@@ -83,3 +83,33 @@ def test_no_wait_and_a_timed_out_wait(clock):
     assert r['wait_arrival_s'] == pytest.approx(3.0) and r['fusion_s'] == 0.0
     assert r['server_s'] == pytest.approx(3.0)
     assert len(timer.rows) == 2
+
+
+def test_the_load_benchmark_reads_the_timing_file_the_controller_writes(clock, tmp_path):
+    """benchmarks/load.py joins the explorers' calls with next_goal_timing.csv as the controller
+    writes it (its text column too: a number-only reader failed on 'own')."""
+    import importlib.util
+    from pathlib import Path
+
+    from viscover_ros.runio import csv_text
+
+    root = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location('load_bench', root / 'benchmarks' / 'load.py')
+    load = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(load)
+    timer = T.RequestTimer()
+    for robot, service in ((2, 'own'), (3, 'team')):
+        phases = timer.request(robot, service)
+        clock['t'] += 0.01
+        phases.ready(waited=False)
+        phases.locked()
+        clock['t'] += 0.02
+        phases.decided()
+        phases.done(True)
+    path = tmp_path / T.TIMING_FILE
+    path.write_text(csv_text(T.TIMING_HEADER, timer.rows))
+    calls = [(2, 1e9 + 100.04, 0.04, True), (3, 1e9 + 100.07, 0.04, True)]
+    out = load.breakdown(calls, path)
+    assert out['matched'] == 2 and out['own_service_share'] == pytest.approx(0.5)
+    assert out['decision_s']['mean_ms'] == pytest.approx(20.0)
+    assert out['transport_s']['mean_ms'] == pytest.approx(10.0)
