@@ -62,30 +62,17 @@ HOLDER = textwrap.dedent('''
 ''')
 
 
-@requires_ros
-def test_a_call_cut_short_by_a_stop_is_neither_timed_out_nor_lost(tmp_path):
+@pytest.fixture
+def held(tmp_path):
+    """A controller stand-in (HOLDER) that holds every next_goal request; yields (tmp_path,
+    Processes of its domain) for the explorer under test, and stops them all afterwards."""
     domain = domain_id()
     holder = subprocess.Popen([sys.executable, '-c', HOLDER, str(tmp_path)],
                               env=node_env(domain), stdout=subprocess.DEVNULL,
-                              stderr=subprocess.PIPE, start_new_session=True)
+                              stderr=subprocess.DEVNULL, start_new_session=True)
     procs = Processes(domain, tmp_path)
-    requests = tmp_path / 'requests.csv'
     try:
-        explorer = procs.start('viscover_ros.nodes.explorer', '-r', '__ns:=/robot_0',
-                               '-p', 'robot_id:=0', '-p', f'request_log:={requests}',
-                               '-r', 'next_goal:=/coverage/next_goal')
-        assert wait_for(lambda: (tmp_path / 'held').exists(), 60), \
-            'the explorer never asked for a goal'
-        explorer.send_signal(signal.SIGINT)
-        explorer.wait(60)
-        log = explorer.log_path.read_text()
-        assert explorer.returncode == 0, log[-2000:]
-        assert 'timed out' not in log, log[-2000:]
-        assert (tmp_path / 'stopped').read_text().startswith('interrupted'), \
-            'the controller was told why it stopped'
-        with open(requests) as f:
-            rows = list(csv.DictReader(f))
-        assert all(r['answered'] in ('1', 'True') for r in rows), rows
+        yield tmp_path, procs
     finally:
         procs.close()
         holder.send_signal(signal.SIGINT)
@@ -94,6 +81,31 @@ def test_a_call_cut_short_by_a_stop_is_neither_timed_out_nor_lost(tmp_path):
         except subprocess.TimeoutExpired:
             holder.kill()
             holder.wait()
+
+
+def start_explorer(procs, *args):
+    """Start robot 0's explorer, asking the stand-in's /coverage/next_goal."""
+    return procs.start('viscover_ros.nodes.explorer', '-r', '__ns:=/robot_0',
+                       '-p', 'robot_id:=0', *args, '-r', 'next_goal:=/coverage/next_goal')
+
+
+@requires_ros
+def test_a_call_cut_short_by_a_stop_is_neither_timed_out_nor_lost(held):
+    tmp_path, procs = held
+    requests = tmp_path / 'requests.csv'
+    explorer = start_explorer(procs, '-p', f'request_log:={requests}')
+    assert wait_for(lambda: (tmp_path / 'held').exists(), 60), \
+        'the explorer never asked for a goal'
+    explorer.send_signal(signal.SIGINT)
+    explorer.wait(60)
+    log = explorer.log_path.read_text()
+    assert explorer.returncode == 0, log[-2000:]
+    assert 'timed out' not in log, log[-2000:]
+    assert (tmp_path / 'stopped').read_text().startswith('interrupted'), \
+        'the controller was told why it stopped'
+    with open(requests) as f:
+        rows = list(csv.DictReader(f))
+    assert all(r['answered'] in ('1', 'True') for r in rows), rows
 
 
 @pytest.mark.parametrize('now, last, due', [(10.0, -float('inf'), True), (10.0, 9.5, False),
@@ -105,37 +117,23 @@ def test_the_heartbeat_is_due_once_no_request_went_out_for_a_period(now, last, d
 
 
 @requires_ros
-def test_an_explorer_waiting_for_its_answer_goes_on_beating(tmp_path):
+def test_an_explorer_waiting_for_its_answer_goes_on_beating(held):
     """A request that waits long is no sign of life after the first heartbeat_period: the
     heartbeat resumes (the controller would otherwise take the robot for lost)."""
     from std_msgs.msg import String
 
     from viscover_ros.nodes.common import LATCHED
 
-    domain = domain_id()
-    holder = subprocess.Popen([sys.executable, '-c', HOLDER, str(tmp_path)],
-                              env=node_env(domain), stdout=subprocess.DEVNULL,
-                              stderr=subprocess.PIPE, start_new_session=True)
-    procs = Processes(domain, tmp_path)
-    try:
-        with ros_context(domain) as (_, node, ex):
-            beats = []
-            node.create_subscription(String, '/robot_0/explorer_state',
-                                     lambda m: beats.append(time.monotonic()), LATCHED)
-            procs.start('viscover_ros.nodes.explorer', '-r', '__ns:=/robot_0',
-                        '-p', 'robot_id:=0', '-p', 'heartbeat_period:=0.25',
-                        '-r', 'next_goal:=/coverage/next_goal')
-            assert spin_until(ex, lambda: (tmp_path / 'held').exists(), 60), \
-                'the explorer never asked for a goal'
-            held = time.monotonic()
-            assert spin_until(ex, lambda: time.monotonic() - held > 2.0, 10)
-        after = [t for t in beats if t > held + 0.5]
-        assert len(after) >= 4, f'{len(after)} heartbeats in 1.5 s of a held request'
-    finally:
-        procs.close()
-        holder.send_signal(signal.SIGINT)
-        try:
-            holder.wait(20)
-        except subprocess.TimeoutExpired:
-            holder.kill()
-            holder.wait()
+    tmp_path, procs = held
+    with ros_context(procs.domain) as (_, node, ex):
+        beats = []
+        node.create_subscription(String, '/robot_0/explorer_state',
+                                 lambda m: beats.append(time.monotonic()), LATCHED)
+        start_explorer(procs, '-p', 'heartbeat_period:=0.25')
+        assert spin_until(ex, lambda: (tmp_path / 'held').exists(), 60), \
+            'the explorer never asked for a goal'
+        since = time.monotonic()
+        # the heartbeats of 1.5 s, from one heartbeat_period after the held request on
+        assert spin_until(ex, lambda: time.monotonic() - since > 2.0, 10)
+    after = [t for t in beats if t > since + 0.5]
+    assert len(after) >= 4, f'{len(after)} heartbeats in 1.5 s of a held request'
