@@ -15,7 +15,8 @@ Calls       observe           viscover_interfaces/srv/Observe (camera_sim, or th
                               its feedback, its result; cancelled when the explorer stops
 Serves      stop              viscover_interfaces/srv/Stop: stop the robot, saying why
 Publishes   explorer_state    std_msgs/String (reliable, transient local), repeated every
-                              heartbeat_period (the controller's sign that this explorer lives):
+                              heartbeat_period unless a next_goal request went out within it
+                              (either is the controller's sign that this explorer lives):
                               "running; observations N", then "stopped: <why>; observations N"
 
 After a navigation that succeeded (or that was aborted after the robot moved, as a bump leaves
