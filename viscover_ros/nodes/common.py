@@ -39,8 +39,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 SetParametersResult)
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.exceptions import InvalidHandle
-from rclpy.executors import (ExternalShutdownException, MultiThreadedExecutor,
-                             SingleThreadedExecutor)
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
@@ -50,6 +49,7 @@ from viscover_ros import procs
 from viscover_ros.interrupts import GATE
 from viscover_ros.core import params as P
 from viscover_ros.core.errors import ConfigError, ViscoverError
+from viscover_ros.nodes.executor import LeanExecutor
 
 EXIT_CONFIG = 2  # a node refused its parameters
 STOP_GRACE = 8.0  # [s] after a stop request, for nodes with a ``done`` future to finish
@@ -273,8 +273,9 @@ class _Deferring:
         return _execute
 
 
-class DeferringExecutor(_Deferring, SingleThreadedExecutor):
-    """SingleThreadedExecutor with deferred services (see _Deferring)."""
+class DeferringExecutor(_Deferring, LeanExecutor):
+    """LeanExecutor (rclpy's SingleThreadedExecutor, cheaper per wake-up) with deferred
+    services (see _Deferring)."""
 
 
 class DeferringMultiThreadedExecutor(_Deferring, MultiThreadedExecutor):
