@@ -176,7 +176,9 @@ class ExplorerNode(ViscoverNode):
     def ready_client(self, clients, timeout=POLL):
         """Return the first of ``clients`` if its service is there within ``timeout``, else the
         first of the others whose service is (None if none is)."""
-        if clients[0].wait_for_service(timeout_sec=timeout):
+        # one graph query when the service is there (wait_for_service makes two, and these
+        # queries were 4 % of a process of 8 robots' Python time: benchmarks/load.py --profile)
+        if clients[0].service_is_ready() or clients[0].wait_for_service(timeout_sec=timeout):
             return clients[0]
         return next((c for c in clients[1:] if c.service_is_ready()), None)
 
@@ -249,7 +251,8 @@ class ExplorerNode(ViscoverNode):
         cancelled for no progress within stuck_timeout) or STOPPING (a stop request: the goal
         was cancelled); moved tells whether the robot left ``start``.
         """
-        while self.alive() and not self.nav.wait_for_server(timeout_sec=POLL):
+        while self.alive() and not (self.nav.server_is_ready() or
+                                    self.nav.wait_for_server(timeout_sec=POLL)):
             self.get_logger().info(f'robot {self.robot}: waiting for navigate_to_pose',
                                    throttle_duration_sec=10.0)
         if not self.alive():
