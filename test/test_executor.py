@@ -293,3 +293,46 @@ def test_a_coroutine_on_a_pending_future_is_parked_until_the_future_is_done(ros)
     assert not parked(task)
     assert spin_until(ex, task.done, 5)
     assert task.result() == 42 and len(resumed) == 3
+
+
+def test_a_drained_subscription_takes_what_is_queued_in_one_turn(ros):
+    """One message per subscription per wake-up (rclpy's take), unless the subscription asks
+    for a drain: then what is queued is handled in one turn, in order; a callback that raises
+    leaves the messages after it queued (taken by the next turn, none lost)."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import String
+
+    ctx, make = ros
+    node = ctx.node('lean_drain')
+    ex = make('lean')
+    ex.add_node(node)
+    qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+    plain, drained = [], []
+    node.create_subscription(String, 'plain', lambda m: plain.append(m.data), qos)
+
+    def take(msg):
+        drained.append(msg.data)
+        if msg.data == 'boom':
+            raise RuntimeError('a bad message')
+    sub = node.create_subscription(String, 'drained', take, qos)
+    sub.drain = 8
+    pubs = {name: node.create_publisher(String, name, qos) for name in ('plain', 'drained')}
+    assert spin_until(ex, lambda: all(p.get_subscription_count() == 1
+                                      for p in pubs.values()), 10)
+    for i in range(5):
+        pubs['plain'].publish(String(data=str(i)))
+    ex.spin_once(timeout_sec=2.0)
+    assert plain == ['0']  # the other four are still queued (delivered in this process at once)
+    assert spin_until(ex, lambda: len(plain) == 5, 5)
+
+    for i in range(5):
+        pubs['drained'].publish(String(data=str(i)))
+    ex.spin_once(timeout_sec=2.0)
+    assert drained == ['0', '1', '2', '3', '4']  # one turn
+
+    for data in ('a', 'boom', 'b', 'c'):
+        pubs['drained'].publish(String(data=data))
+    with pytest.raises(RuntimeError, match='a bad message'):
+        ex.spin_once(timeout_sec=2.0)
+    assert drained[5:] == ['a', 'boom']
+    assert spin_until(ex, lambda: drained[5:] == ['a', 'boom', 'b', 'c'], 5)

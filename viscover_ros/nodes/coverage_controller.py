@@ -83,6 +83,7 @@ WARN_PERIOD = 1.0  # [s] between two warnings of the same kind
 LIVENESS_PERIOD = 1.0  # [s] between two checks for lost robots
 FINAL_ACK_TIMEOUT = 3.0  # [s] the last stats wait this long for every subscriber to have them
 HOUSEKEEPING_PERIOD = 0.05  # [s] between two looks at expired waits and a checkpoint due
+OBSERVATION_DRAIN = 32  # views fused in one turn of the executor at most (see __init__)
 
 
 class Pending:
@@ -208,8 +209,13 @@ class CoverageControllerNode(ViscoverNode):
             self._track(r)
         if p['checkpoint']:
             self._restore()
-        self.create_subscription(Observation, 'observations', self.observation_callback,
-                                 OBSERVATIONS, callback_group=self.obs_group)
+        obs_sub = self.create_subscription(Observation, 'observations',
+                                           self.observation_callback, OBSERVATIONS,
+                                           callback_group=self.obs_group)
+        # the views queued together are fused in one turn of the executor (LeanExecutor's
+        # drain): a request taken with its robot's view queued behind others' waited one turn
+        # per view before it (38-42 % of the 16-robot team's requests, benchmarks/load.py)
+        obs_sub.drain = OBSERVATION_DRAIN
         self.ack_pub = self.create_publisher(ObservationAck, ack_topic(
             self.resolve_topic_name('observations')), ACK_QOS)
         # answered when ready (common.DeferringExecutor): no coroutine waits in the executor

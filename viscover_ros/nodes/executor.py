@@ -25,7 +25,11 @@ rclpy does at every wake-up, and what this executor does instead:
 - every coroutine awaiting a Future (a NavigateToPose goal being driven) is resumed at every
   wake-up to find it still pending. Here a task whose innermost await is a pending
   ``rclpy.task.Future`` is left alone until the future is done;
-- ``spin_once(timeout_sec)`` creates an rcl timer for the timeout; here the wait's own timeout.
+- ``spin_once(timeout_sec)`` creates an rcl timer for the timeout; here the wait's own timeout;
+- a subscription gives one message per wake-up. One whose ``drain`` attribute is N > 1 (the
+  controller's observations) gives up to N in a row: a next_goal request taken in the same
+  wake-up as its robot's observation no longer waits a turn of the loop per observation queued
+  before it.
 
 The order within one wake-up is rclpy's (tasks, waitables, timers, subscriptions, guard
 conditions, clients, services), the callback groups are honoured, and rclpy's public API is
@@ -40,10 +44,11 @@ from rcl_interfaces.srv import (DescribeParameters, GetParameters, GetParameterT
                                 ListParameters, SetParameters, SetParametersAtomically)
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.exceptions import InvalidHandle
-from rclpy.executors import (ConditionReachedException, ExternalShutdownException,
-                             ShutdownException, SingleThreadedExecutor, TimeoutException,
-                             TimeoutObject)
+from rclpy.executors import (await_or_execute, ConditionReachedException,
+                             ExternalShutdownException, ShutdownException,
+                             SingleThreadedExecutor, TimeoutException, TimeoutObject)
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.subscription import Subscription
 from rclpy.task import Future, Task
 from rclpy.utilities import timeout_sec_to_nsec
 from rclpy.waitable import NumberOfEntities
@@ -59,6 +64,7 @@ COLD_SERVICE_TYPES = frozenset((DescribeParameters, GetParameters, GetParameterT
                                + _TYPE_DESCRIPTION)
 COLD_PERIOD = 0.1  # [s] the cold services are in the wait set at least this often
 _AWAIT_CODE = Future.__await__.__code__
+MESSAGE_ONLY = Subscription.CallbackType.MessageOnly
 
 
 def awaited_future(task):
@@ -141,6 +147,36 @@ class LeanExecutor(SingleThreadedExecutor):
             except KeyError:  # the request was given up
                 return
             future.set_result(response)  # no executor: its done callbacks run now
+        return _execute
+
+    def _take_subscription(self, sub):
+        """rclpy's take of one message; a subscription with a ``drain`` attribute N > 1 has up
+        to N of its waiting messages handled in this turn, one after the other, each taken
+        once the callback of the one before has returned (nothing is taken that a failing
+        callback would lose)."""
+        drain = getattr(sub, 'drain', 1)
+        if drain <= 1:
+            return super()._take_subscription(sub)
+
+        def take():
+            try:
+                with sub.handle:
+                    info = sub.handle.take_message(sub.msg_type, sub.raw)
+            except InvalidHandle:  # destroyed meanwhile
+                return None
+            if info is None:
+                return None
+            return (info[0],) if sub._callback_type is MESSAGE_ONLY else info
+        first = take()
+        if first is None:
+            return None
+
+        async def _execute():
+            args, n = first, 0
+            while args is not None:
+                await await_or_execute(sub.callback, *args)
+                n += 1
+                args = take() if n < drain else None
         return _execute
 
     def _make_handler(self, entity, node, take_from_wait_list):
