@@ -336,3 +336,44 @@ def test_a_drained_subscription_takes_what_is_queued_in_one_turn(ros):
         ex.spin_once(timeout_sec=2.0)
     assert drained[5:] == ['a', 'boom']
     assert spin_until(ex, lambda: drained[5:] == ['a', 'boom', 'b', 'c'], 5)
+
+
+@pytest.mark.parametrize('kind', KINDS)
+def test_an_action_server_s_kept_futures_get_the_executor_once(ros, kind, monkeypatch):
+    """rclpy sets the executor again on every future an action keeps (each goal's result
+    future, for result_timeout) at every take: calls that grow with the goals done; none
+    here."""
+    from rclpy.action import ActionClient, ActionServer
+    from rclpy.task import Future
+    from nav2_msgs.action import NavigateToPose
+
+    ctx, make = ros
+    node = ctx.node('lean_futures')
+    ex = make(kind)
+    ex.add_node(node)
+    calls = []
+    original = Future._set_executor
+
+    def counted(self, executor):
+        if executor is not None and getattr(self, '_executor', None) is not None and \
+                self._executor() is executor:
+            calls.append(1)  # set again: it had this executor already
+        return original(self, executor)
+    monkeypatch.setattr(Future, '_set_executor', counted)
+
+    def execute(handle):
+        handle.succeed()
+        return NavigateToPose.Result()
+    ActionServer(node, NavigateToPose, 'nav', execute)
+    client = ActionClient(node, NavigateToPose, 'nav')
+    assert spin_until(ex, client.server_is_ready, 10)
+    goals = 12
+    for _ in range(goals):
+        sent = client.send_goal_async(NavigateToPose.Goal())
+        assert spin_until(ex, sent.done, 10) and sent.result().accepted
+        result = sent.result().get_result_async()
+        assert spin_until(ex, result.done, 10)
+    if kind == 'lean':
+        assert calls == []
+    else:  # the control: rclpy's repeated calls grow with the futures kept
+        assert len(calls) > goals * goals / 2, len(calls)

@@ -25,6 +25,8 @@ rclpy does at every wake-up, and what this executor does instead:
 - every coroutine awaiting a Future (a NavigateToPose goal being driven) is resumed at every
   wake-up to find it still pending. Here a task whose innermost await is a pending
   ``rclpy.task.Future`` is left alone until the future is done;
+- an action's every take sets the executor on every future the action keeps (each result
+  future for 15 minutes); here once per future;
 - ``spin_once(timeout_sec)`` creates an rcl timer for the timeout; here the wait's own timeout;
 - a subscription gives one message per wake-up. One whose ``drain`` attribute is N > 1 (the
   controller's observations) gives up to N in a row: a next_goal request taken in the same
@@ -147,6 +149,20 @@ class LeanExecutor(SingleThreadedExecutor):
             except KeyError:  # the request was given up
                 return
             future.set_result(response)  # no executor: its done callbacks run now
+        return _execute
+
+    def _take_waitable(self, waitable):
+        """rclpy's, but a future of the waitable gets the executor once, not at every take: an
+        action server keeps every goal's result future for result_timeout (15 min), and
+        rclpy sets each again whenever its action takes anything (3.6 % of a process of 8
+        robots' Python time, growing with the run)."""
+        data = waitable.take_data()
+
+        async def _execute():
+            for future in waitable._futures:
+                if future._executor() is not self:
+                    future._set_executor(self)
+            await waitable.execute(data)
         return _execute
 
     def _take_subscription(self, sub):
