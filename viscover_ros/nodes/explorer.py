@@ -398,7 +398,9 @@ class ExplorerNode(ViscoverNode):
                     return 'battery'
                 return f'no goal: {resp.message}'
             g = resp.goal.pose.position
-            self.get_logger().info(f'robot {self.robot}: goal ({g.x:.1f}, {g.y:.1f}), '
+            # debug: a line per goal was 2 % of a robots process (rclpy's logger walks the
+            # stack); every goal is in the run's decisions.csv
+            self.get_logger().debug(f'robot {self.robot}: goal ({g.x:.1f}, {g.y:.1f}), '
                                    f'utility {resp.utility:.2f}, reward {resp.reward:.2f}, '
                                    f'move cost {resp.move_cost:.2f}')
             outcome, message, moved = self.navigate(resp.goal, pose)
