@@ -80,6 +80,7 @@
     stuck_timeout: 60.0  # a goal with no motion for this long (wall clock) is cancelled and blacklisted [s]; (0, inf); live
     request_log: ''  # CSV of every next_goal call (time, latency, success), written at exit (empty: none); any
     request_timeout: 15.0  # wait for one service answer before retrying (above observation_wait) [s]; (0, inf); live
+    in_process_navigation: true  # drive a simulator hosted in the same process (--robots-per-process) by direct calls instead of its navigate_to_pose action, which it still serves to every other client; true or false
     heartbeat_period: 1.0  # explorer_state is repeated this often, unless a next_goal request went out within it: the controller's sign that the explorer lives [s]; (0, inf); live
     # --- recorder ---
     bag_path: ''  # rosbag2 folder to write (must not exist); any

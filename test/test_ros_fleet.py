@@ -1,7 +1,8 @@
 """A fleet process (--robots-per-process K: K simulators ticked by one timer, one /tf message,
 and their explorers) behaves as K single-robot processes: with the odometry noise off and the
 uncoordinated strategy (each robot's decisions depend on its own views only), every robot is
-sent to the same goals and observes from the same poses either way."""
+sent to the same goals and observes from the same poses either way (the fleet's explorers
+driving their simulators by direct calls, the others through navigate_to_pose)."""
 
 import csv
 import subprocess
@@ -37,9 +38,16 @@ def _run(run, per_process):
 
 
 def test_a_fleet_process_drives_its_robots_as_single_robot_processes(tmp_path):
+    """The fleet's explorers drive their simulators by direct calls (in_process_navigation),
+    the single-robot processes through navigate_to_pose: the same goals and views."""
+    from viscover_ros.nodes.explorer import IN_PROCESS
+
     alone = _run(tmp_path / 'alone', 1)
     fleet = _run(tmp_path / 'fleet', ROBOTS)
-    assert (tmp_path / 'fleet' / 'logs' / f'robots_0-{ROBOTS - 1}.log').exists()
+    log = (tmp_path / 'fleet' / 'logs' / f'robots_0-{ROBOTS - 1}.log').read_text()
+    assert log.count(IN_PROCESS) == ROBOTS
+    assert not any(IN_PROCESS in f.read_text() for f in (tmp_path / 'alone' / 'logs').glob('*')
+                   if f.is_file())
     for r in range(ROBOTS):
         assert len(alone['decisions.csv', r]) >= 2, f'robot {r} hardly moved'
         assert fleet['decisions.csv', r] == alone['decisions.csv', r], f'robot {r} goals'

@@ -320,6 +320,10 @@ PARAMS = (
     Param('request_timeout', EXPLORER, 15.0,
           'wait for one service answer before retrying (above observation_wait)', 's',
           0.0, lo_open=True, live=True),
+    Param('in_process_navigation', EXPLORER, True,
+          'drive a simulator hosted in the same process (--robots-per-process) by direct calls '
+          'instead of its navigate_to_pose action, which it still serves to every other '
+          'client'),
     Param('heartbeat_period', EXPLORER, 1.0,
           'explorer_state is repeated this often, unless a next_goal request went out within '
           'it: the controller\'s sign that the explorer lives', 's', 0.0, lo_open=True,

@@ -41,7 +41,8 @@ def main(argv=None):
     fleet = Fleet()  # the simulators share one timer and one /tf message
     for entry in spec:
         cls = KINDS[entry['kind']]
-        extra = {'fleet': fleet} if entry['kind'] == 'diffdrive_sim' else {}
+        # the explorers drive the fleet's simulators by direct calls (in_process_navigation)
+        extra = {'fleet': fleet} if entry['kind'] in ('diffdrive_sim', 'explorer') else {}
         factory = functools.partial(cls, cli_args=[str(a) for a in entry['args']], **extra)
         factory.__name__ = entry['kind']
         factories.append(factory)

@@ -43,6 +43,7 @@ import math
 import threading
 
 import numpy as np
+from action_msgs.msg import GoalStatus
 from nav_msgs.msg import Odometry
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
@@ -139,6 +140,74 @@ class Navigation:
             self.future.set_result((outcome, message))
 
 
+class LocalGoalHandle:
+    """One goal of InProcessNavigation: what the simulator's playback uses of an action's goal
+    handle (is_cancel_requested, publish_feedback) and what the explorer uses of a client's
+    (accepted, get_result_async, cancel_goal_async)."""
+
+    def __init__(self, feedback_callback):
+        self.accepted = False
+        self.is_cancel_requested = False
+        self._feedback = feedback_callback
+        self._result = Future()
+
+    def publish_feedback(self, feedback):
+        if self._feedback is not None:
+            self._feedback(NavigateToPose.Impl.FeedbackMessage(feedback=feedback))
+
+    def finish(self, outcome, message):
+        """The goal ended: its result as the action's get_result would give it."""
+        result = NavigateToPose.Result(error_msg=message)
+        if outcome not in (SUCCEEDED, CANCELED):
+            result.error_code = NavigateToPose.Result.UNKNOWN
+        status = {SUCCEEDED: GoalStatus.STATUS_SUCCEEDED,
+                  CANCELED: GoalStatus.STATUS_CANCELED}.get(outcome, GoalStatus.STATUS_ABORTED)
+        self._result.set_result(NavigateToPose.Impl.GetResultService.Response(
+            status=status, result=result))
+
+    def get_result_async(self):
+        return self._result
+
+    def cancel_goal_async(self):
+        """Ask for a cancel: the next tick stops the robot where it is (as the action's
+        cancel_callback accepts every cancel)."""
+        self.is_cancel_requested = True
+        done = Future()
+        done.set_result(None)
+        return done
+
+
+class InProcessNavigation:
+    """NavigateToPose for an explorer hosted in the simulator's own process (a fleet): the goal,
+    its feedback, its result and a cancel are calls into the simulator instead of DDS messages.
+
+    rclpy has no intra-process communication: the action's messages of every goal (the goal and
+    result requests and their answers, the status arrays, feedback at update_rate) were over a
+    quarter of a process of 8 robots' Python time (benchmarks/load.py --profile). The robot
+    drives exactly as through the action (DiffDriveSimNode.local_goal: the same acceptance,
+    preemption, playback, feedback and outcome; test/test_in_process_navigation.py,
+    test/test_ros_fleet.py), publishes the same topics, and keeps serving
+    navigate_to_pose to every other client. Duck-types what ExplorerNode uses of ActionClient.
+    """
+
+    def __init__(self, sim):
+        self.sim = sim
+
+    def server_is_ready(self):
+        return True
+
+    def wait_for_server(self, timeout_sec=None):
+        return True
+
+    def send_goal_async(self, goal, feedback_callback=None):
+        sent = Future()
+        sent.set_result(self.sim.local_goal(goal.pose, feedback_callback))
+        return sent
+
+    def destroy(self):
+        pass
+
+
 class Fleet:
     """The simulators of one process (a fleet): one timer ticks them all, one /tf message
     carries all their transforms.
@@ -153,6 +222,13 @@ class Fleet:
         self.sims = []
         self.timer = None
         self.tf_pub = None
+
+    def navigation(self, action):
+        """Return an InProcessNavigation to the fleet's simulator serving the fully qualified
+        action name ``action`` (remappings applied), or None."""
+        sim = next((s for s in self.sims
+                    if s.resolve_topic_name('navigate_to_pose') == action), None)
+        return None if sim is None else InProcessNavigation(sim)
 
     def add(self, sim):
         """Tick ``sim`` with the others (the first one's update_rate sets the period)."""
@@ -265,16 +341,38 @@ class DiffDriveSimNode(ViscoverNode):
 
     def goal_callback(self, request):
         """Accept a goal that is a pose in map_frame (fault injection may refuse one)."""
+        return GoalResponse.ACCEPT if self._acceptable(request.pose) else GoalResponse.REJECT
+
+    def _acceptable(self, msg):
+        """Count a new goal (PoseStamped ``msg``); return whether it is accepted (logged if
+        not)."""
         with self.lock:
             self.goal_seq += 1
             seq = self.goal_seq
-        reason = self._goal_problem(request.pose)
+        reason = self._goal_problem(msg)
         if reason is None and seq == self.params['fault_reject_goal']:
             reason = 'fault injection: fault_reject_goal'
         if reason is not None:
             self.get_logger().info(f'goal {seq} rejected: {reason}')
-            return GoalResponse.REJECT
-        return GoalResponse.ACCEPT
+        return reason is None
+
+    def local_goal(self, msg, feedback_callback=None):
+        """Take a goal (PoseStamped ``msg``) from an explorer in this process, as the action
+        would take it (the same acceptance, preemption, driving, feedback and outcome), and
+        return its LocalGoalHandle; see InProcessNavigation."""
+        handle = LocalGoalHandle(feedback_callback)
+        if not self._acceptable(msg):
+            return handle
+        handle.accepted = True
+        future = Future()
+        future.add_done_callback(lambda f: handle.finish(*f.result()))  # at once: no executor
+        with self.lock:
+            self._preempt()
+            nav = Navigation(self.goal_seq, handle, future)
+            error = self.start(nav, msg)
+        if error is not None:
+            future.set_result((ABORTED, error))
+        return handle
 
     def _goal_problem(self, msg):
         """Return why a PoseStamped cannot be a goal, or None."""

@@ -12,7 +12,10 @@ Calls       observe           viscover_interfaces/srv/Observe (camera_sim, or th
                               there (a robot that joins: its first request makes it)
             navigate_to_pose  nav2_msgs/action/NavigateToPose (diffdrive_sim, or a real robot's
                               nav2 bt_navigator), as nav2_simple_commander drives it: a goal,
-                              its feedback, its result; cancelled when the explorer stops
+                              its feedback, its result; cancelled when the explorer stops. A
+                              simulator hosted in the same process (a fleet container) is
+                              driven by direct calls instead, the same goal, feedback, result
+                              and cancel (in_process_navigation; diffdrive_sim.InProcessNavigation)
 Serves      stop              viscover_interfaces/srv/Stop: stop the robot, saying why
 Publishes   explorer_state    std_msgs/String (reliable, transient local), repeated every
                               heartbeat_period unless a next_goal request went out within it
@@ -61,6 +64,7 @@ CANCEL_TIMEOUT = 3.0  # [s] for a cancelled goal's result
 MOVED = 1e-6  # [m, rad] feedback poses this far from the start: the robot moved
 EPS = 1e-9  # [m]
 SUCCEEDED, FAILED, STOPPING = 'succeeded', 'failed', 'stopping'
+IN_PROCESS = 'drives the simulator in its process by direct calls (in_process_navigation)'
 
 
 def heartbeat_due(now, last_request, period):
@@ -78,8 +82,10 @@ def heartbeat_due(now, last_request, period):
 class ExplorerNode(ViscoverNode):
     """Drives one robot through the coverage loop (in its own thread)."""
 
-    def __init__(self, **kwargs):
+    def __init__(self, fleet=None, **kwargs):
         super().__init__('explorer', **kwargs)
+        self.fleet = fleet  # the simulators of this process (a container), if any
+        self.local_nav = None  # an InProcessNavigation to this robot's simulator
         self.params = p = declare_parameters(self, 'explorer', apply=self.apply_parameters)
         self.robot = p['robot_id']
         self.frame = p['map_frame']
@@ -244,6 +250,16 @@ class ExplorerNode(ViscoverNode):
         if last is None or _moved(last[1], pose):
             self.feedback = (time.monotonic(), pose)
 
+    def navigation(self):
+        """Return what drives the robot: the simulator hosted in this process (a fleet) through
+        direct calls when in_process_navigation allows, else the navigate_to_pose client."""
+        if self.local_nav is None and self.fleet is not None and \
+                self.params['in_process_navigation']:
+            self.local_nav = self.fleet.navigation(self.resolve_topic_name('navigate_to_pose'))
+            if self.local_nav is not None:
+                self.get_logger().info(f'robot {self.robot}: {IN_PROCESS}')
+        return self.local_nav or self.nav
+
     def navigate(self, goal, start):
         """Drive to PoseStamped ``goal`` through navigate_to_pose, from pose ``start``.
 
@@ -251,8 +267,9 @@ class ExplorerNode(ViscoverNode):
         cancelled for no progress within stuck_timeout) or STOPPING (a stop request: the goal
         was cancelled); moved tells whether the robot left ``start``.
         """
-        while self.alive() and not (self.nav.server_is_ready() or
-                                    self.nav.wait_for_server(timeout_sec=POLL)):
+        nav = self.navigation()
+        while self.alive() and not (nav.server_is_ready() or
+                                    nav.wait_for_server(timeout_sec=POLL)):
             self.get_logger().info(f'robot {self.robot}: waiting for navigate_to_pose',
                                    throttle_duration_sec=10.0)
         if not self.alive():
@@ -260,7 +277,7 @@ class ExplorerNode(ViscoverNode):
         request = NavigateToPose.Goal()
         request.pose = goal
         self.feedback = (time.monotonic(), start)
-        sent = self.nav.send_goal_async(request, feedback_callback=self.feedback_callback)
+        sent = nav.send_goal_async(request, feedback_callback=self.feedback_callback)
         if not self.wait_future(sent, self.params['request_timeout']):
             return (STOPPING, 'stopped', False) if not self.alive() else (
                 FAILED, 'navigate_to_pose did not answer the goal', False)
