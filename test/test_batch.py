@@ -103,6 +103,22 @@ def test_a_batch_with_an_unknown_robot_answers_nothing(piazza):
     with pytest.raises(KeyError):
         ctrl.next_goals([(0, poses[0], 0.0), (99, poses[1], 0.0)])
     assert ctrl.records[0].requests == 0 and not ctrl.reservations
+    with pytest.raises(KeyError):  # the streamed batch checks them all before the first too
+        ctrl.iter_next_goals([(0, poses[0], 0.0), (99, poses[1], 0.0)])
+    assert ctrl.records[0].requests == 0 and not ctrl.reservations
+
+
+def test_a_streamed_batch_gives_each_answer_before_the_next_is_decided(piazza):
+    """The node sends each answer of a batch as soon as it is decided (iter_next_goals): the
+    same answers as next_goals, the second robot not yet decided when the first is out."""
+    ctrl_a, poses, _ = controller(piazza, 'coordinated_plus', 'local')
+    ctrl_b, _, _ = controller(piazza, 'coordinated_plus', 'local')
+    reqs = [(r, poses[r], 0.0) for r in range(ROBOTS)]
+    stream = ctrl_a.iter_next_goals(reqs)
+    first = next(stream)
+    assert ctrl_a.records[0].requests == 1 and ctrl_a.records[1].requests == 0
+    streamed = [first, *stream]
+    same_decisions(streamed, ctrl_b.next_goals(reqs), 1.0)
 
 
 def _relative(field, reference):

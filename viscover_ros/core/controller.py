@@ -296,10 +296,16 @@ class CoverageController:
         whole_map: True or False forces how the reward fields are had (a whole-map field
         cropped, or each window's own), None lets the cost estimates decide per request.
         """
+        return list(self.iter_next_goals(requests, whole_map))
+
+    def iter_next_goals(self, requests, whole_map=None):
+        """next_goals, yielding each Decision (or None) as soon as it is made: a caller can
+        send the first answer while the later ones are decided. The requests are checked
+        before the first is answered (an unknown robot raises KeyError then)."""
         reqs = [r if isinstance(r, GoalRequest) else GoalRequest(*r) for r in requests]
         for req in reqs:
             self.record(req.robot)  # an unknown robot fails the batch before any answer
-        return [self._answer(req, whole_map, len(reqs) - k) for k, req in enumerate(reqs)]
+        return (self._answer(req, whole_map, len(reqs) - k) for k, req in enumerate(reqs))
 
     def _answer(self, req, whole_map, remaining):
         robot, pose, now = int(req.robot), req.pose, req.now

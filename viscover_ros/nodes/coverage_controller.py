@@ -703,11 +703,13 @@ class CoverageControllerNode(ViscoverNode):
                 self.waiting.append(item)
 
     def answer_ready(self):
-        """Answer every ready request in one CoverageController.next_goals call (the answers
-        are those of answering them one after the other, in the order they became ready)."""
+        """Answer every ready request in one CoverageController.next_goals pass (the answers
+        are those of answering them one after the other, in the order they became ready),
+        each sent as soon as it is decided: the first of a batch of 16 no longer waits for
+        the 15 decisions after it."""
         with self.lock:
             batch, self.ready = self.ready, []
-            asked, answers = [], []
+            asked = []
             now = time.monotonic()
             for item in batch:
                 item.phases.locked()
@@ -725,22 +727,19 @@ class CoverageControllerNode(ViscoverNode):
                     response.message = (f'robot {robot}: pose ({pose[0]:.2f}, {pose[1]:.2f}) '
                                         f'is not on (or next to) a free cell of the map')
                     item.phases.done(False)
-                    answers.append((item, response))
+                    self._respond(item, response)
                     continue
                 asked.append(item)
-            decisions = self.ctrl.next_goals([(i.robot, i.pose, now) for i in asked]) \
-                if asked else []
-            for item in asked:
-                item.phases.decided()
-            stamp = self.get_clock().now().to_msg()
-            wall = self.get_clock().now().nanoseconds * 1e-9
-            for item, decision in zip(asked, decisions):
-                answers.append((item, self._decided(item, decision, stamp, wall)))
-            if asked and decisions[-1] is not None \
-                    and self.markers_pub.get_subscription_count():
+            decision = None
+            if asked:
+                stamp = self.get_clock().now().to_msg()
+                wall = self.get_clock().now().nanoseconds * 1e-9
+                decisions = self.ctrl.iter_next_goals([(i.robot, i.pose, now) for i in asked])
+                for item, decision in zip(asked, decisions):
+                    item.phases.decided()
+                    self._respond(item, self._decided(item, decision, stamp, wall))
+            if decision is not None and self.markers_pub.get_subscription_count():
                 self.heat = self.ctrl.heat_map(asked[-1].robot, asked[-1].pose, now)
-        for item, response in answers:
-            self._respond(item, response)
 
     def _decided(self, item, decision, stamp, wall):
         """Return the NextGoal response of ``decision`` for ``item`` and note it (lock held)."""
