@@ -33,6 +33,7 @@ observations.csv does. observe_on_arrival also takes a view on every arrival nav
 (for goals that no explorer sent).
 """
 
+from concurrent.futures import ThreadPoolExecutor
 import re
 import threading
 
@@ -90,6 +91,7 @@ class CameraSimNode(ViscoverNode):
         self.waiter = Waiter()
         self.robots = {}
         self.count_pubs = {}
+        self.observe_srvs = {}
         self.feature_pubs = {}
         self.pub = None
         self.sender = None
@@ -101,6 +103,12 @@ class CameraSimNode(ViscoverNode):
             self.pub = self.sender.pub
         self.status_group = ReentrantCallbackGroup()
         self.view_group = MutuallyExclusiveCallbackGroup()  # one view at a time, in order
+        # the views asked for (observe, observe_on_arrival) are taken one at a time, in order,
+        # by this thread: taking one waits for the robot at rest and for room in the
+        # observation window, which the executor's thread (one, a LeanExecutor) keeps taking
+        # nav_status and acknowledgements for meanwhile. rclpy's MultiThreadedExecutor did
+        # the same with 3 threads at several times the cost per wake-up.
+        self.views = ThreadPoolExecutor(max_workers=1, thread_name_prefix='views')
         if self.features:
             self.tf = TfListener(self, self.status_group)
             self.feature_timer = self.create_timer(1.0 / p['features_rate'],
@@ -137,9 +145,11 @@ class CameraSimNode(ViscoverNode):
             return
         self.count_pubs[robot] = self.create_publisher(UInt32, f'{ns}/observations_sent',
                                                        LATCHED)
-        self.create_service(Observe, f'{ns}/observe',
-                            lambda req, resp, r=robot: self.observe_callback(r, req, resp),
-                            callback_group=self.view_group)
+        srv = self.create_service(Observe, f'{ns}/observe',
+                                  lambda req, header, r=robot: self.observe_later(r, req, header),
+                                  callback_group=self.view_group)
+        srv.deferred = True  # answered by the views thread (common.DeferringExecutor)
+        self.observe_srvs[robot] = srv
         if robot >= self.params['robots']:
             self.get_logger().info(f'robot {robot} joined')
 
@@ -182,7 +192,30 @@ class CameraSimNode(ViscoverNode):
         self.waiter.notify()
         if arrived and self.params['observe_on_arrival'] and not self.features \
                 and self.controller_listening():
-            self.observe(robot)
+            self.views.submit(self._guarded, self.observe, robot)
+
+    def observe_later(self, robot, request, header):
+        """An observe request: taken and answered by the views thread."""
+        self.views.submit(self._guarded, self._answer_observe, robot, request, header)
+
+    def _answer_observe(self, robot, request, header):
+        try:
+            response = self.observe_callback(robot, request, Observe.Response())
+        except Exception as exc:  # noqa: BLE001 answered all the same: no caller waits in vain
+            self.get_logger().error(f'robot {robot}: observe failed: {exc!r}')
+            response = Observe.Response(success=False, message=f'observe failed: {exc!r}')
+        self.observe_srvs[robot].send_response(response, header)
+
+    def _guarded(self, work, *args):
+        """Run ``work`` in the views thread: a failure is logged, the node goes on."""
+        try:
+            work(*args)
+        except Exception as exc:  # noqa: BLE001 a running node never dies on one view
+            self.get_logger().error(f'view failed: {exc!r}')
+
+    def close(self):
+        """Finish the view being taken; drop the ones asked for after it (the node goes)."""
+        self.views.shutdown(wait=True, cancel_futures=True)
 
     def observe_callback(self, robot, request, response):
         """Observe: a view from the robot's true pose once it is at rest."""
@@ -278,7 +311,7 @@ class CameraSimNode(ViscoverNode):
 
 def main(args=None):
     """Run the camera_sim node."""
-    return spin_node(CameraSimNode, args, threads=3)
+    return spin_node(CameraSimNode, args)
 
 
 if __name__ == '__main__':
