@@ -46,7 +46,11 @@ from viscover_ros.nodes.request_timing import TIMING_FILE  # noqa: E402
 PIAZZA = ROOT / 'maps' / 'piazza'
 TEXT_COLUMNS = ('service',)  # next_goal_timing.csv's columns that are not numbers
 PHASES = ('transport_s', 'wait_arrival_s', 'fusion_s', 'wake_s', 'lock_s', 'decision_s')
-PHASE_NAMES = {'transport_s': 'transport + executor queue', 'wait_arrival_s':
+# transport_s split at the controller's callback (the request's stamp is its send time)
+TRANSPORT_PARTS = ('inbound_s', 'outbound_s')
+PHASE_NAMES = {'transport_s': 'transport + executor queue',
+               'inbound_s': '  request to the callback',
+               'outbound_s': '  answer to the explorer', 'wait_arrival_s':
                'wait for the observation', 'fusion_s': 'its fusion', 'wake_s': 'wake-up',
                'lock_s': 'lock (other work)', 'decision_s': 'decision'}
 # py-spy frames that say what a sample was doing, checked in order on each stack (innermost
@@ -214,16 +218,21 @@ def breakdown(calls, timing_csv):
         if not inside:
             continue
         t = inside[-1]  # the last one the call saw (a retried request re-sends it)
-        joined.append(dict(t, latency_s=latency,
-                           transport_s=max(0.0, latency - t['server_s'])))
+        transport = max(0.0, latency - t['server_s'])
+        inbound = min(t.get('inbound_s', float('nan')), transport)  # nan: not known
+        joined.append(dict(t, latency_s=latency, transport_s=transport, inbound_s=inbound,
+                           outbound_s=transport - inbound))
     if not joined:
         return None
     out = {'matched': len(joined),
            'waited_share': sum(j['waited'] for j in joined) / len(joined),
            'own_service_share': sum(j.get('service') == 'own' for j in joined) / len(joined)}
     total = sum(j['latency_s'] for j in joined)
-    for key in PHASES + ('server_s', 'latency_s'):
+    for key in PHASES + TRANSPORT_PARTS + ('server_s', 'latency_s'):
         v = np.array([j[key] for j in joined]) * 1e3
+        v = v[np.isfinite(v)]  # the parts of transport: only where the send time is known
+        if not len(v):
+            continue
         out[key] = {'mean_ms': float(v.mean()), 'p50_ms': float(np.percentile(v, 50)),
                     'p95_ms': float(np.percentile(v, 95)),
                     'share': float(v.sum() / 1e3 / total) if total > 0 else float('nan')}
@@ -238,7 +247,9 @@ def print_breakdown(n, b):
           f'{100 * b["waited_share"]:.0f} % waited for an observation, '
           f'{100 * b["own_service_share"]:.0f} % through the robot\'s own service)')
     print(f'    {"phase":<30} {"mean ms":>8} {"p50 ms":>8} {"p95 ms":>8} {"share":>6}')
-    for key in PHASES + ('latency_s',):
+    for key in PHASES[:1] + TRANSPORT_PARTS + PHASES[1:] + ('latency_s',):
+        if key not in b:
+            continue
         name = PHASE_NAMES.get(key, 'latency (explorer)')
         v = b[key]
         print(f'    {name:<30} {v["mean_ms"]:8.1f} {v["p50_ms"]:8.1f} {v["p95_ms"]:8.1f} '

@@ -113,3 +113,38 @@ def test_the_load_benchmark_reads_the_timing_file_the_controller_writes(clock, t
     assert out['matched'] == 2 and out['own_service_share'] == pytest.approx(0.5)
     assert out['decision_s']['mean_ms'] == pytest.approx(20.0)
     assert out['transport_s']['mean_ms'] == pytest.approx(10.0)
+
+
+def test_the_request_s_stamp_splits_the_transport(clock, tmp_path):
+    """inbound_s: from the request's stamp (its send time) to the callback; the benchmark
+    splits the transport there (the answer's way back is the rest); an unusable stamp (none,
+    or after the callback) gives nan, and the split is left out for that row."""
+    import importlib.util
+    import math
+    from pathlib import Path
+
+    from viscover_ros.runio import csv_text
+
+    timer = T.RequestTimer()
+    phases = timer.request(1, 'own', sent=1e9 + 100.0 - 0.03)  # sent 30 ms before its callback
+    clock['t'] += 0.02
+    phases.ready(waited=False)
+    phases.locked()
+    phases.decided()
+    phases.done(True)
+    assert row_of(timer)['inbound_s'] == pytest.approx(0.03)
+    for sent in (None, 0.0, 1e9 + 100.02 + 5.0):
+        timer.request(1, 'own', sent=sent).done(True)
+        assert math.isnan(row_of(timer)['inbound_s'])
+
+    root = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location('load_bench', root / 'benchmarks' / 'load.py')
+    load = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(load)
+    path = tmp_path / T.TIMING_FILE
+    path.write_text(csv_text(T.TIMING_HEADER, timer.rows[:1]))
+    # the explorer saw 80 ms: 30 in, 20 in the controller, so 30 for the answer's way back
+    out = load.breakdown([(1, 1e9 + 100.05, 0.08, True)], path)
+    assert out['transport_s']['mean_ms'] == pytest.approx(60.0)
+    assert out['inbound_s']['mean_ms'] == pytest.approx(30.0)
+    assert out['outbound_s']['mean_ms'] == pytest.approx(30.0)

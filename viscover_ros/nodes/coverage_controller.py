@@ -692,7 +692,9 @@ class CoverageControllerNode(ViscoverNode):
         self.heard_from(robot)
         want = int(request.observations_sent)
         self._running(robot, want)
-        phases = self.timing.request(robot, 'team' if own is None else 'own')
+        stamp = request.pose.header.stamp
+        phases = self.timing.request(robot, 'team' if own is None else 'own',
+                                     stamp.sec + stamp.nanosec * 1e-9)
         item = Pending(robot, request, header, pose, want, phases,
                        time.monotonic() + self.params['observation_wait'], service)
         with self.lock:

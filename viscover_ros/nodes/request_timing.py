@@ -14,9 +14,14 @@ starts and the moment it returns:
     server_s        everything, callback start to return
     service         the service it came through: own (robot_<i>/next_goal) or team
                     (coverage/next_goal)
+    inbound_s       from the request's stamp (the explorer stamps its pose when it sends it,
+                    the same machine's clock) to its callback: the request in DDS and in the
+                    controller's queue (nan when the stamp is not the send time: zero, or
+                    after the callback)
 
 The explorer's latency minus server_s is the transport and the executor's queueing (the
-request waiting for a thread to take it). Rows are written to ``next_goal_timing.csv`` in the
+request waiting for a thread to take it); minus inbound_s too, what the answer takes to reach
+the explorer's thread. Rows are written to ``next_goal_timing.csv`` in the
 run folder (``TIMING_HEADER``); benchmarks/load.py joins them with the explorers' request logs
 by robot and wall time. Pure Python (no rclpy): the node calls it, a test can too.
 """
@@ -26,7 +31,7 @@ import time
 
 TIMING_FILE = 'next_goal_timing.csv'
 TIMING_HEADER = ('robot', 'received_wall_s', 'wait_arrival_s', 'fusion_s', 'wake_s', 'lock_s',
-                 'decision_s', 'server_s', 'waited', 'success', 'service')
+                 'decision_s', 'server_s', 'waited', 'success', 'service', 'inbound_s')
 
 
 class RequestTimer:
@@ -42,10 +47,11 @@ class RequestTimer:
         with self._lock:
             self._fusion[robot] = (start, end)
 
-    def request(self, robot, service='team'):
+    def request(self, robot, service='team', sent=None):
         """Return a RequestPhases for a request of ``robot`` whose callback starts now, taken
-        on ``service``: 'team' (coverage/next_goal) or 'own' (robot_<i>/next_goal)."""
-        return RequestPhases(self, robot, service)
+        on ``service``: 'team' (coverage/next_goal) or 'own' (robot_<i>/next_goal); ``sent``
+        [s, wall clock]: when the request was sent (its stamp), if known."""
+        return RequestPhases(self, robot, service, sent)
 
     def _add(self, row):
         with self._lock:
@@ -60,11 +66,13 @@ class RequestPhases:
     """The clock of one request: call ``ready()`` when its wait is over, ``locked()`` once it
     holds the lock, ``decided()`` after the decision, ``done(success)`` before it returns."""
 
-    def __init__(self, timer, robot, service='team'):
+    def __init__(self, timer, robot, service='team', sent=None):
         self.timer = timer
         self.robot = int(robot)
         self.service = service
         self.wall = time.time()
+        late = None if not sent else self.wall - sent
+        self.inbound = late if late is not None and late >= 0 else float('nan')
         self.t_in = time.monotonic()
         self.t_ready = self.t_locked = self.t_decided = None
         self.waited = False
@@ -99,4 +107,4 @@ class RequestPhases:
                 wake = t_ready - end
         self.timer._add((self.robot, self.wall, arrival, fusion, wake, t_locked - t_ready,
                          t_decided - t_locked, t_out - self.t_in, int(self.waited),
-                         int(bool(success)), self.service))
+                         int(bool(success)), self.service, self.inbound))
