@@ -44,6 +44,8 @@ from viscover_ros.launcher import ros_env  # noqa: E402
 from viscover_ros.nodes.request_timing import TIMING_FILE  # noqa: E402
 
 PIAZZA = ROOT / 'maps' / 'piazza'
+FLOOD_DOMAIN_OFFSET = 50  # the flood runs in --domain-id + this
+MAX_DOMAIN = 232  # the largest ROS_DOMAIN_ID Fast DDS takes
 TEXT_COLUMNS = ('service',)  # next_goal_timing.csv's columns that are not numbers
 PHASES = ('transport_s', 'wait_arrival_s', 'fusion_s', 'wake_s', 'lock_s', 'decision_s')
 # transport_s split at the controller's callback (the request's stamp is its send time)
@@ -459,6 +461,11 @@ def main(argv=None):
     ap.add_argument('--json', help='write the figures here')
     args = ap.parse_args(argv)
     sizes = [1] + [n for n in args.robots if n != 1]
+    # the teams use domains D, D+1, ..., the flood D+50; Fast DDS takes 0 to 232
+    top = args.domain_id + (FLOOD_DOMAIN_OFFSET if args.flood_seconds > 0 else len(sizes) - 1)
+    if args.domain_id < 0 or top > MAX_DOMAIN:
+        ap.error(f'--domain-id {args.domain_id}: the runs would use domains up to {top}, '
+                 f'above {MAX_DOMAIN} (Fast DDS computes its ports from it)')
     out = {'teams': [], 'flood': None, 'max_travel': args.max_travel, 'sim_rate': args.rate,
            'robots_per_process': args.robots_per_process,
            'cpus': os.cpu_count(), 'load_average_start': os.getloadavg()}
@@ -484,7 +491,7 @@ def main(argv=None):
             if t.get('profile'):
                 print_profile(t['robots'], t['profile'])
         if args.flood_seconds > 0:
-            f = flood(args.domain_id + 50, args.flood_seconds, args.flood_robots,
+            f = flood(args.domain_id + FLOOD_DOMAIN_OFFSET, args.flood_seconds, args.flood_robots,
                       args.flood_points, args.flood_hz, work)
             out['flood'] = f
             print(f'flood: offered {f["offered_obs_per_s"]:.0f} obs/s x {f["points_per_obs"]} '
