@@ -43,6 +43,23 @@ requires_ros = pytest.mark.skipif(not ros_available(),
                                   reason='rclpy or viscover_interfaces not installed')
 
 
+def sim_params(path, robots=1, **shared):
+    """Write to ``path`` a params file for diffdrive_sim on the piazza: a start at a free cell
+    (yaw 0), sim_rate 20, the odometry noise off, ``shared`` values (max_travel, ...) for every
+    node; return the start (x, y)."""
+    from viscover_ros.core.episode import start_poses
+    from viscover_ros.core.scene import Scene
+
+    x, y, _ = start_poses(Scene.load(PIAZZA), 1, 10.0, 0)[0]
+    extra = ''.join(f'    {k}: {v}\n' for k, v in shared.items())
+    path.write_text(
+        f'/**:\n  ros__parameters:\n    scene: {PIAZZA}\n    robots: {robots}\n{extra}'
+        f'/**/diffdrive_sim:\n  ros__parameters:\n    start_x: {x}\n    start_y: {y}\n'
+        f'    start_yaw: 0.0\n    sim_rate: 20.0\n    odom_alpha1: 0.0\n    odom_alpha2: 0.0\n'
+        f'    odom_alpha3: 0.0\n    odom_alpha4: 0.0\n')
+    return x, y
+
+
 def node_env(domain):
     """Return the environment of a node process in ``domain``."""
     from viscover_ros.launcher import ros_env

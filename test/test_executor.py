@@ -41,6 +41,13 @@ def ros(request):
         ex = (LeanExecutor if kind == 'lean' else SingleThreadedExecutor)(context=ctx)
         executors.append(ex)
         return ex
+
+    def spun(name, kind):
+        """Return (a new node, an executor of ``kind`` spinning it)."""
+        made_node, ex = node(name), executor(kind)
+        ex.add_node(made_node)
+        return made_node, ex
+    ctx.spun = spun
     try:
         yield ctx, executor
     finally:
@@ -57,9 +64,7 @@ def test_timers_subscriptions_services_and_guards_run_as_with_rclpy(ros, kind):
     from std_srvs.srv import Trigger
 
     ctx, make = ros
-    node = ctx.node('lean_a')
-    ex = make(kind)
-    ex.add_node(node)
+    node, ex = ctx.spun('lean_a', kind)
     got, ticks, guarded = [], [], []
     node.create_subscription(String, 'chatter', lambda m: got.append(m.data), 10)
     pub = node.create_publisher(String, 'chatter', 10)
@@ -97,9 +102,7 @@ def test_an_action_goal_awaited_by_a_coroutine_is_driven_to_its_result(ros, kind
     from nav2_msgs.action import NavigateToPose
 
     ctx, make = ros
-    node = ctx.node('lean_action')
-    ex = make(kind)
-    ex.add_node(node)
+    node, ex = ctx.spun('lean_action', kind)
     pending = []
     feedback = []
 
@@ -134,9 +137,7 @@ def test_a_mutually_exclusive_group_runs_one_callback_at_a_time(ros, kind):
     from std_msgs.msg import String
 
     ctx, make = ros
-    node = ctx.node('lean_group')
-    ex = make(kind)
-    ex.add_node(node)
+    node, ex = ctx.spun('lean_group', kind)
     group = MutuallyExclusiveCallbackGroup()
     log = []
     gate = Future()
@@ -191,9 +192,7 @@ def test_entities_made_and_destroyed_while_spinning(ros, kind):
     from std_msgs.msg import String
 
     ctx, make = ros
-    node = ctx.node('lean_change')
-    ex = make(kind)
-    ex.add_node(node)
+    node, ex = ctx.spun('lean_change', kind)
     ticks = []
     timer = node.create_timer(0.01, lambda: ticks.append(1))
     assert spin_until(ex, lambda: len(ticks) >= 3, 5)
@@ -229,9 +228,7 @@ def test_one_wait_per_event_and_done_callbacks_at_once(ros):
     from std_srvs.srv import Trigger
 
     ctx, make = ros
-    node = ctx.node('lean_waits')
-    ex = make('lean')
-    ex.add_node(node)
+    node, ex = ctx.spun('lean_waits', 'lean')
     got = []
     node.create_subscription(String, 'beat', lambda m: got.append(m.data), 10)
     pub = node.create_publisher(String, 'beat', 10)
@@ -262,9 +259,7 @@ def test_a_coroutine_on_a_pending_future_is_parked_until_the_future_is_done(ros)
     from viscover_ros.nodes.executor import awaited_future, parked
 
     ctx, make = ros
-    node = ctx.node('lean_parked')
-    ex = make('lean')
-    ex.add_node(node)
+    node, ex = ctx.spun('lean_parked', 'lean')
     future = Future()
     resumed = []
 
@@ -303,9 +298,7 @@ def test_a_drained_subscription_takes_what_is_queued_in_one_turn(ros):
     from std_msgs.msg import String
 
     ctx, make = ros
-    node = ctx.node('lean_drain')
-    ex = make('lean')
-    ex.add_node(node)
+    node, ex = ctx.spun('lean_drain', 'lean')
     qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
     plain, drained = [], []
     node.create_subscription(String, 'plain', lambda m: plain.append(m.data), qos)
@@ -348,9 +341,7 @@ def test_an_action_server_s_kept_futures_get_the_executor_once(ros, kind, monkey
     from nav2_msgs.action import NavigateToPose
 
     ctx, make = ros
-    node = ctx.node('lean_futures')
-    ex = make(kind)
-    ex.add_node(node)
+    node, ex = ctx.spun('lean_futures', kind)
     calls = []
     original = Future._set_executor
 

@@ -8,7 +8,7 @@ import os
 
 import pytest
 
-from ros_helpers import domain_id, PIAZZA, requires_ros, spin_until
+from ros_helpers import domain_id, requires_ros, sim_params, spin_until
 
 pytestmark = [pytest.mark.ros, requires_ros]
 
@@ -21,19 +21,12 @@ def fleet(tmp_path):
     from rclpy.context import Context
     from nav2_msgs.action import NavigateToPose
 
-    from viscover_ros.core.episode import start_poses
-    from viscover_ros.core.scene import Scene
     from viscover_ros.nodes.common import ViscoverNode
     from viscover_ros.nodes.diffdrive_sim import DiffDriveSimNode, Fleet
     from viscover_ros.nodes.executor import LeanExecutor
 
-    x, y, _ = start_poses(Scene.load(PIAZZA), 1, 10.0, 0)[0]
     params = tmp_path / 'params.yaml'
-    params.write_text(
-        f'/**:\n  ros__parameters:\n    scene: {PIAZZA}\n    robots: 2\n    max_travel: 40.0\n'
-        f'/**/diffdrive_sim:\n  ros__parameters:\n    start_x: {x}\n    start_y: {y}\n'
-        f'    start_yaw: 0.0\n    sim_rate: 20.0\n    odom_alpha1: 0.0\n    odom_alpha2: 0.0\n'
-        f'    odom_alpha3: 0.0\n    odom_alpha4: 0.0\n')
+    x, y = sim_params(params, robots=2, max_travel=40.0)
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain_id())

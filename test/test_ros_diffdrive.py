@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from ros_helpers import domain_id, PIAZZA, Processes, requires_ros, ros_context, spin_until
+from ros_helpers import domain_id, Processes, requires_ros, ros_context, sim_params, spin_until
 
 pytestmark = [pytest.mark.ros, requires_ros]
 
@@ -17,17 +17,8 @@ BATTERY = 2.0  # [m]
 @pytest.fixture
 def sim(tmp_path):
     """A diffdrive_sim process at a free cell of the piazza, noise off; yields its domain."""
-    from viscover_ros.core.episode import start_poses
-    from viscover_ros.core.scene import Scene
-
-    x, y, _ = start_poses(Scene.load(PIAZZA), 1, 10.0, 0)[0]
     params = tmp_path / 'params.yaml'
-    params.write_text(
-        f'/**:\n  ros__parameters:\n    scene: {PIAZZA}\n    robots: 1\n'
-        f'    turn_energy: {TURN_ENERGY}\n    max_travel: {BATTERY}\n'
-        f'/**/diffdrive_sim:\n  ros__parameters:\n    start_x: {x}\n    start_y: {y}\n'
-        f'    start_yaw: 0.0\n    sim_rate: 20.0\n    odom_alpha1: 0.0\n    odom_alpha2: 0.0\n'
-        f'    odom_alpha3: 0.0\n    odom_alpha4: 0.0\n')
+    x, y = sim_params(params, turn_energy=TURN_ENERGY, max_travel=BATTERY)
     domain = domain_id()
     procs = Processes(domain, tmp_path)
     proc = procs.start('viscover_ros.nodes.diffdrive_sim', '--params-file', str(params),

@@ -86,6 +86,12 @@ def awaited_future(task):
     return frame.f_locals.get('self')
 
 
+def _can_run(entity):
+    """Return whether ``entity``'s callback group lets its callback run now."""
+    group = entity.callback_group
+    return group is not None and group.can_execute(entity)
+
+
 def parked(task):
     """Return whether resuming ``task`` would only find its awaited Future still pending."""
     future = awaited_future(task)
@@ -366,35 +372,21 @@ class LeanExecutor(SingleThreadedExecutor):
                 for handle in reversed(entered):
                     handle.__exit__(None, None, None)
 
-            for wt, node in ready_waitables:
-                if wt.callback_group.can_execute(wt):
-                    yielded_work = True
-                    yield self._make_handler(wt, node, self._take_waitable), wt, node
-            for tmr, node in timers:
-                if tmr.handle.pointer in ready['timer'] and tmr.handle.is_timer_ready() \
-                        and tmr.callback_group and tmr.callback_group.can_execute(tmr):
-                    yielded_work = True
-                    yield self._make_handler(tmr, node, self._take_timer), tmr, node
-            for sub, node in subs:
-                if sub.handle.pointer in ready['subscription'] and \
-                        sub.callback_group.can_execute(sub):
-                    yielded_work = True
-                    yield self._make_handler(sub, node, self._take_subscription), sub, node
-            for gc, node in guards:
-                if gc._executor_triggered and gc.callback_group and \
-                        gc.callback_group.can_execute(gc):
-                    yielded_work = True
-                    yield self._make_handler(gc, node, self._take_guard_condition), gc, node
-            for cli, node in clients:
-                if cli.handle.pointer in ready['client'] and \
-                        cli.callback_group.can_execute(cli):
-                    yielded_work = True
-                    yield self._make_handler(cli, node, self._take_client), cli, node
-            for srv, node in services:
-                if srv.handle.pointer in ready['service'] and \
-                        srv.callback_group.can_execute(srv):
-                    yielded_work = True
-                    yield self._make_handler(srv, node, self._take_service), srv, node
+            order = (  # rclpy's: waitables, timers, subscriptions, guard conditions, clients,
+                # services
+                (ready_waitables, lambda w: True, self._take_waitable),
+                (timers, lambda t: t.handle.pointer in ready['timer'] and
+                 t.handle.is_timer_ready(), self._take_timer),
+                (subs, lambda s: s.handle.pointer in ready['subscription'],
+                 self._take_subscription),
+                (guards, lambda g: g._executor_triggered, self._take_guard_condition),
+                (clients, lambda c: c.handle.pointer in ready['client'], self._take_client),
+                (services, lambda v: v.handle.pointer in ready['service'], self._take_service))
+            for pairs, is_ready, take in order:
+                for entity, node in pairs:
+                    if is_ready(entity) and _can_run(entity):
+                        yielded_work = True
+                        yield self._make_handler(entity, node, take), entity, node
 
             if not yielded_work and (timeout_nsec == 0 or deadline is not None and
                                      time.monotonic() >= deadline):
