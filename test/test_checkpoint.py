@@ -72,3 +72,63 @@ def test_tables_come_back_from_a_written_checkpoint(piazza, tmp_path):
     assert extra['note'] == 'x'
     assert table.rows(extra['rows']) == rows
     assert fresh.team == ctrl.team
+
+
+def test_step_runs_give_the_steps_back_and_older_plain_lists_still_load():
+    rng = np.random.default_rng(2)
+    for values in (set(), {0}, set(range(290)), {0, 1, 2, 5, 7, 8, 100},
+                   set(rng.choice(1000, 300, replace=False).tolist())):
+        saved = checkpoint.runs(values)
+        assert checkpoint.from_runs(saved) == values
+        assert all(a < b for a, b in saved)
+        assert all(saved[k][1] < saved[k + 1][0] for k in range(len(saved) - 1))  # disjoint
+    assert checkpoint.runs(range(290)) == [[0, 290]]
+    assert checkpoint.from_runs([3, 1, 2]) == {1, 2, 3}  # a checkpoint of before the runs
+
+
+def test_tables_in_append_only_files_written_again_and_again(piazza, tmp_path):
+    """With TableFiles a checkpoint appends only the new rows to its tables' files; a load
+    gives back the rows its .npz counts (not the rows a cut-short write left after them), a
+    fresh TableFiles after a load goes on from there, and a file that is not a table is never
+    touched."""
+    params = dict(P.resolve(), robots=2)
+    ctrl = CoverageController(piazza, params)
+    identity = {'scene': 'piazza', 'strategy': params['strategy'], 'robots': 2}
+    rng = np.random.default_rng(3)
+    table = checkpoint.Table(6, ints=(0, 1))
+    rows = []
+    path = tmp_path / 'checkpoint.npz'
+    files = checkpoint.TableFiles(path)
+    sizes = []
+    for n in (5, 0, 40, 3):
+        rows.extend(random_rows(rng, n, len(rows)))
+        checkpoint.write(path, checkpoint.snapshot(ctrl, identity, {}, {
+            'rows': table.array(rows)}), files)
+        sizes.append(files.file('rows').stat().st_size)
+    assert sizes == [16 + 48 * k for k in (5, 5, 45, 48)]  # only the new rows each time
+    with np.load(path) as z:
+        assert not any(k.startswith('table_') for k in z.files)  # not in the .npz any more
+    # a write cut short after its table's append: the extra rows are not the checkpoint's
+    extra_rows = random_rows(rng, 7, len(rows))
+    checkpoint.TableFiles(path).append('rows', table.array(rows + extra_rows))
+    again = checkpoint.TableFiles(path)
+    back = checkpoint.load(path, CoverageController(piazza, params), identity, again)
+    assert table.rows(back['rows']) == rows
+    # the restarted controller goes on from the checkpoint's rows, over the cut-off ones
+    more = rows + random_rows(rng, 2, len(rows))
+    checkpoint.write(path, checkpoint.snapshot(ctrl, identity, {}, {
+        'rows': checkpoint.Table(6, ints=(0, 1)).array(more)}), again)
+    assert table.rows(checkpoint.load(path, CoverageController(piazza, params),
+                                      identity)['rows']) == more
+    # not ours: refused, left as it was
+    foreign = tmp_path / 'other.npz'
+    theirs = checkpoint.TableFiles(foreign).file('rows')
+    theirs.write_bytes(b'somebody else\'s file')
+    with pytest.raises(checkpoint.CheckpointError, match='not a viscover checkpoint table'):
+        checkpoint.write(foreign, checkpoint.snapshot(ctrl, identity, {}, {
+            'rows': table.array(rows)}), checkpoint.TableFiles(foreign))
+    assert theirs.read_bytes() == b'somebody else\'s file' and not foreign.exists()
+    # a table file shorter than its checkpoint counts: refused at load
+    files.file('rows').write_bytes(files.file('rows').read_bytes()[:16 + 48])
+    with pytest.raises(checkpoint.CheckpointError, match='rows, the checkpoint counts'):
+        checkpoint.load(path, CoverageController(piazza, params), identity)

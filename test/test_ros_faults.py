@@ -138,11 +138,15 @@ def test_killed_explorer_is_lost_stays_lost_and_the_others_finish(tmp_path):
 def checkpoint_rows(run):
     """The observation rows in the run's checkpoint (none before the first one is written;
     it is replaced atomically, so a file there is whole)."""
+    from viscover_ros import checkpoint
+
     try:
         with np.load(run / 'checkpoint.npz') as z:
-            return z['table_rows'].tolist()
+            meta = json.loads(z['meta'].tobytes())
     except FileNotFoundError:
         return []
+    rows, width = meta['tables']['rows']  # its rows are in the table file beside it
+    return checkpoint.TableFiles(run / 'checkpoint.npz').read('rows', rows, width).tolist()
 
 
 @RERUN_AFTER_SIGKILL

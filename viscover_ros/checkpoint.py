@@ -6,6 +6,7 @@ early in a run is small. A checkpoint written by a run of another scene or strat
 
 import io
 import json
+import os
 from pathlib import Path
 import zipfile
 
@@ -84,6 +85,31 @@ class Table:
         return list(zip(*cols))
 
 
+def runs(values):
+    """Return a set of ints as sorted [start, end) runs: [[0, 290]] for steps 0..289.
+
+    A robot's observation steps are nearly always one run; as a plain list they were most of a
+    64-robot checkpoint's JSON (123 kB, encoded twice a second)."""
+    out = []
+    for v in sorted(values):
+        if out and out[-1][1] == v:
+            out[-1][1] = v + 1
+        else:
+            out.append([v, v + 1])
+    return out
+
+
+def from_runs(saved):
+    """Return the set of ints of ``runs`` output, or of a plain list (older checkpoints)."""
+    out = set()
+    for item in saved:
+        if isinstance(item, list):
+            out.update(range(int(item[0]), int(item[1])))
+        else:
+            out.add(int(item))
+    return out
+
+
 def snapshot(ctrl, identity, extra, tables=None):
     """Return a copy of the state ``save`` writes, for ``write`` to write later (another
     thread may write it while ``ctrl`` goes on; ``extra`` must not change meanwhile).
@@ -106,17 +132,94 @@ def snapshot(ctrl, identity, extra, tables=None):
     return arrays, meta
 
 
-def write(path, snap):
-    """Write a ``snapshot`` atomically."""
+class TableFiles:
+    """A checkpoint's run tables as append-only files beside it (``<checkpoint>.<name>.table``:
+    a 16-byte header, the magic and the row width, then float64 rows), so that a checkpoint
+    writes only the rows appended since the one before.
+
+    The tables grow with the run: written whole into every .npz they were 2.4 of the 4 MB a
+    64-robot controller wrote twice a second at the end of a run, its checkpoint writer 15 % of
+    its time (benchmarks/load.py --profile), holding the GIL against the executor's thread.
+    The .npz records each table's row count; rows a file holds beyond it (a write cut short
+    before its .npz) are cut off by the next append, and ignored by ``load``. A file at that
+    place that is not such a table is never touched (CheckpointError).
+    """
+
+    MAGIC = b'VSCTBL01'
+    HEADER = 16  # bytes: MAGIC, then the width as a little-endian int64
+
+    def __init__(self, path):
+        self.path = Path(path)
+        self.kept = {}  # name -> rows of its file known to be this run's (a restore, a write)
+
+    def file(self, name):
+        return self.path.with_name(f'{self.path.name}.{name}.table')
+
+    def _rows_in(self, f, width, name):
+        """Return how many whole rows the open table file ``f`` holds (its header checked)."""
+        head = f.read(self.HEADER)
+        if len(head) < self.HEADER or head[:8] != self.MAGIC:
+            raise CheckpointError(f'{self.file(name)}: not a viscover checkpoint table')
+        if int.from_bytes(head[8:], 'little') != width:
+            got = int.from_bytes(head[8:], 'little')
+            raise CheckpointError(f'{self.file(name)}: rows of {got} values, expected {width}')
+        return (f.seek(0, 2) - self.HEADER) // (8 * width)
+
+    def append(self, name, packed):
+        """Make the file of ``name`` hold the rows of ``packed`` ((N, width) float64): append
+        those after what it holds of this run, then fsync."""
+        packed = np.ascontiguousarray(packed, dtype='<f8')
+        width = packed.shape[1]
+        path = self.file(name)
+        if not path.exists():
+            with open(path, 'xb') as f:
+                f.write(self.MAGIC + int(width).to_bytes(8, 'little'))
+        with open(path, 'r+b') as f:
+            have = min(self._rows_in(f, width, name), self.kept.get(name, 0))
+            f.truncate(self.HEADER + have * 8 * width)
+            f.seek(0, 2)
+            f.write(packed[have:].tobytes())
+            f.flush()
+            os.fsync(f.fileno())
+        self.kept[name] = len(packed)
+
+    def read(self, name, rows, width):
+        """Return the first ``rows`` rows of the file of ``name`` ((rows, width) float64)."""
+        path = self.file(name)
+        try:
+            with open(path, 'rb') as f:
+                held = self._rows_in(f, width, name)
+                if held < rows:
+                    raise CheckpointError(f'{path}: {held} rows, the checkpoint counts {rows}')
+                f.seek(self.HEADER)
+                data = f.read(rows * 8 * width)
+        except OSError as exc:
+            raise CheckpointError(f'{path}: not readable ({exc.strerror or exc})') from None
+        self.kept[name] = rows
+        return np.frombuffer(data, dtype='<f8').reshape(rows, width).astype(np.float64)
+
+
+def write(path, snap, files=None):
+    """Write a ``snapshot`` atomically; with ``files`` (TableFiles) its tables go to their
+    append-only files first, and the .npz records their row counts."""
     arrays, meta = snap
+    if files is not None:
+        tables = {k[len('table_'):]: v for k, v in arrays.items() if k.startswith('table_')}
+        arrays = {k: v for k, v in arrays.items() if not k.startswith('table_')}
+        for name, packed in tables.items():
+            files.append(name, packed)
+        meta = dict(meta, tables={name: [int(len(t)), int(t.shape[1])]
+                                  for name, t in tables.items()})
     arrays = dict(arrays, meta=np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8))
     buf = io.BytesIO()
     np.savez(buf, **arrays)
     atomic.write_bytes(path, buf.getvalue())
 
 
-def load(path, ctrl, identity):
-    """Restore ``ctrl`` from the checkpoint at ``path``; return the saved ``extra`` dict."""
+def load(path, ctrl, identity, files=None):
+    """Restore ``ctrl`` from the checkpoint at ``path``; return the saved ``extra`` dict, the
+    tables in it under their names (read from their files when it has them: ``files``, a
+    TableFiles of ``path``)."""
     path = Path(path)
     try:
         with np.load(path, allow_pickle=False) as z:
@@ -130,6 +233,9 @@ def load(path, ctrl, identity):
     if meta['identity'] != identity:
         raise CheckpointError(f'{path}: checkpoint of another run ({meta["identity"]}, this '
                               f'run is {identity})')
+    files = files or TableFiles(path)
+    tables = {name: files.read(name, rows, width)  # before anything of ctrl changes
+              for name, (rows, width) in meta.get('tables', {}).items()}
     for r in meta.get('robot_ids', []):
         ctrl.add_robot(r)  # robots that had joined the team
     _restore_map('team_', arrays, ctrl.team)
@@ -146,6 +252,7 @@ def load(path, ctrl, identity):
         g.bit_generator.state = meta['rngs'][str(r)]
     extra = meta['extra']
     for key, value in arrays.items():
-        if key.startswith('table_'):
+        if key.startswith('table_'):  # written inside the .npz (without TableFiles)
             extra[key[len('table_'):]] = value
+    extra.update(tables)
     return extra

@@ -165,6 +165,8 @@ class CoverageControllerNode(ViscoverNode):
         self.ready = []  # Pending requests to answer, in the order they became ready
         self.rows = []  # observations.csv, in fusion order
         self.decisions = []  # decisions.csv
+        # the run's tables go to append-only files beside the checkpoint (TableFiles)
+        self.table_files = checkpoint.TableFiles(p['checkpoint']) if p['checkpoint'] else None
         # the same, packed for the checkpoint (robot, step and candidates are integers)
         self.row_table = checkpoint.Table(len(OBSERVATIONS_HEADER), ints=(0, 1))
         self.decision_table = checkpoint.Table(len(DECISIONS_HEADER),
@@ -310,14 +312,14 @@ class CoverageControllerNode(ViscoverNode):
         path = Path(self.params['checkpoint'])
         if not path.exists():
             return
-        extra = checkpoint.load(path, self.ctrl, self.identity())
+        extra = checkpoint.load(path, self.ctrl, self.identity(), self.table_files)
         for r in self.ctrl.robot_ids:
             if r not in self.tally:
                 self._track(r)  # a robot that had joined before the restart
         for r, d in extra['tally'].items():
             self.tally[int(r)].load(d)
         self.processed = {int(r): v for r, v in extra['processed'].items()}
-        self.steps = {int(r): set(v) for r, v in extra['steps'].items()}
+        self.steps = {int(r): checkpoint.from_runs(v) for r, v in extra['steps'].items()}
         self.rows = self.row_table.rows(extra['rows'])
         self.decisions = self.decision_table.rows(extra['decisions'])
         self.dropped = extra['dropped']
@@ -338,7 +340,7 @@ class CoverageControllerNode(ViscoverNode):
         """
         if not self.params['checkpoint']:
             return
-        steps = {str(r): sorted(v) for r, v in self.steps.items()}
+        steps = {str(r): checkpoint.runs(v) for r, v in self.steps.items()}
         extra = {'tally': {str(r): t.to_dict() for r, t in self.tally.items()},
                  'processed': dict((str(r), v) for r, v in self.processed.items()),
                  'steps': steps, 'dropped': dict(self.dropped),
@@ -358,8 +360,8 @@ class CoverageControllerNode(ViscoverNode):
     def _write_checkpoint(self, snap, acks):
         """The writer thread: write a snapshot, then acknowledge what it holds."""
         try:
-            checkpoint.write(self.params['checkpoint'], snap)
-        except OSError as exc:
+            checkpoint.write(self.params['checkpoint'], snap, self.table_files)
+        except (OSError, checkpoint.CheckpointError) as exc:
             # not acknowledged: the senders keep those observations and send them again
             self.get_logger().error(f'checkpoint {self.params["checkpoint"]} not written: '
                                     f'{exc}', throttle_duration_sec=10.0)
