@@ -2,9 +2,10 @@
 fraction of its cost per wake-up.
 
 Where a process of 8 simulated robots spent its time (benchmarks/load.py --profile, 16 robots,
-2026-12-16): rclpy's executor took 51 % of the Python time. ``benchmarks/executors.py
---wakeups`` measures one wake-up (one ready guard condition) in a process shaped like it. What
-rclpy does at every wake-up, and what this executor does instead:
+2026-12-16): rclpy's executor took 51 % of the Python time. ``benchmarks/executors.py --fleet
+K`` measures one wake-up (one ready guard condition) in a process shaped like it (8 robots:
+451 us with rclpy's, 171 us with this one). What rclpy does at every wake-up, and what this
+executor does instead:
 
 - it walks every entity of every node in Python (a filter, a callback-group check with a lock,
   a context manager on an ExitStack, an add to the wait set, then a readiness test each); six
