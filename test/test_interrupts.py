@@ -97,6 +97,12 @@ SCRIPT = textwrap.dedent('''
         node.create_subscription(CoverageStats, '/coverage/stats', lambda m: None, 10)
         spin = lambda seconds: rclpy.spin_once(node, timeout_sec=seconds)
     pub = node.create_publisher(CoverageStats, '/coverage/stats', 10)
+    deadline = time.monotonic() + 30
+    while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+        spin(0.05)  # matched before any Ctrl-C is armed (a suite once saw 30 s without a match)
+    if pub.get_subscription_count() == 0:
+        print('DDS did not match the subscription', flush=True)
+        sys.exit(0)
     RobotStats.__init__ = init
     deadline = time.monotonic() + 30
     try:
@@ -117,6 +123,13 @@ def _run(mode, tmp_path):
     return proc.returncode, proc.stdout.strip().splitlines(), proc.stderr
 
 
+# a DDS that never matched a subscription to its own node's publisher in 30 s was seen once
+# in a full suite (the control below printed "no message taken"): that, and only that, is run
+# again
+RERUN_UNMATCHED = pytest.mark.flaky(reruns=1, only_rerun=['DDS did not match'])
+
+
+@RERUN_UNMATCHED
 @requires_ros
 def test_the_control_plain_rclpy_turns_that_ctrl_c_into_a_runtime_error(tmp_path):
     """The hazard is real: without the gate, this Ctrl-C comes out of rclpy as RuntimeError
@@ -125,6 +138,7 @@ def test_the_control_plain_rclpy_turns_that_ctrl_c_into_a_runtime_error(tmp_path
     assert out and out[-1].startswith('RuntimeError'), (out, err[-2000:])
 
 
+@RERUN_UNMATCHED
 @requires_ros
 def test_the_launchers_watcher_gets_that_ctrl_c_as_keyboard_interrupt(tmp_path):
     status, out, err = _run('watcher', tmp_path)
