@@ -65,8 +65,11 @@ SCRIPT = textwrap.dedent('''
     STATS = CoverageStats(robots=[RobotStats(robot_id=i) for i in range(3)])
     _init = RobotStats.__init__
 
+    calls = []
+
     def init(self, *args, **kwargs):  # runs inside rclpy's C++ while it converts a taken message
         _init(self, *args, **kwargs)
+        calls.append(1)
         os.kill(os.getpid(), signal.SIGINT)
 
     if MODE == 'node':
@@ -93,6 +96,10 @@ SCRIPT = textwrap.dedent('''
         node = GraphWatcher(1)
         spin = node.spin
     else:  # plain rclpy, Python's own SIGINT handler: the control
+        # set it: a job started in the background by a non-interactive shell (a suite run as
+        # `.ci/run &`) inherits SIGINT ignored, and Python then installs no handler of its own
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # nor blocked
         node = rclpy.create_node('plain')
         node.create_subscription(CoverageStats, '/coverage/stats', lambda m: None, 10)
         spin = lambda seconds: rclpy.spin_once(node, timeout_sec=seconds)
@@ -109,7 +116,10 @@ SCRIPT = textwrap.dedent('''
         while time.monotonic() < deadline:
             pub.publish(STATS)
             spin(0.1)
-        print('no message taken', flush=True)
+        # what a suite saw twice (never alone): say what happened, for the rerun's record
+        print(f'no message taken: {len(calls)} conversions, SIGINT pending '
+              f'{signal.SIGINT in signal.sigpending()}, handler {signal.getsignal(signal.SIGINT)}',
+              flush=True)
     except KeyboardInterrupt:
         print('KeyboardInterrupt', flush=True)
     except Exception as exc:
@@ -123,10 +133,12 @@ def _run(mode, tmp_path):
     return proc.returncode, proc.stdout.strip().splitlines(), proc.stderr
 
 
-# a DDS that never matched a subscription to its own node's publisher in 30 s was seen once
-# in a full suite (the control below printed "no message taken"): that, and only that, is run
-# again
-RERUN_UNMATCHED = pytest.mark.flaky(reruns=1, only_rerun=['DDS did not match'])
+# twice in a full suite (never alone, nor in a suite of the ROS tests) the control below
+# printed "no message taken": 30 s of its own messages without one Ctrl-C raised; the script
+# now waits for its subscription's match, sets Python's SIGINT handler and unblocks SIGINT,
+# and says what happened if it happens again; that case, and an unmatched DDS, run again once
+RERUN_UNMATCHED = pytest.mark.flaky(reruns=1, only_rerun=['DDS did not match',
+                                                          'no message taken'])
 
 
 @RERUN_UNMATCHED

@@ -49,7 +49,7 @@ from viscover_ros.resources import resolve_scene
 from viscover_ros.core import transforms as T
 from viscover_ros.core.scene import Scene
 from viscover_ros.core.visibility import Camera, Occluder, PointVisibility
-from viscover_ros.nodes.common import (declare_parameters, LATCHED, matched_all, RELIABLE,
+from viscover_ros.nodes.common import (Answers, declare_parameters, LATCHED, matched_all, RELIABLE,
                                        spin_node, STATUS, TfListener, ViscoverNode, Waiter)
 from viscover_ros.nodes.observation_sender import ObservationSender
 
@@ -92,6 +92,7 @@ class CameraSimNode(ViscoverNode):
         self.robots = {}
         self.count_pubs = {}
         self.observe_srvs = {}
+        self.answers = Answers(self)  # observe answers, sent again when DDS drops one
         self.feature_pubs = {}
         self.pub = None
         self.sender = None
@@ -204,7 +205,7 @@ class CameraSimNode(ViscoverNode):
         except Exception as exc:  # noqa: BLE001 answered all the same: no caller waits in vain
             self.get_logger().error(f'robot {robot}: observe failed: {exc!r}')
             response = Observe.Response(success=False, message=f'observe failed: {exc!r}')
-        self.observe_srvs[robot].send_response(response, header)
+        self.answers.send(self.observe_srvs[robot], response, header)  # again if DDS drops it
 
     def _guarded(self, work, *args):
         """Run ``work`` in the views thread: a failure is logged, the node goes on."""

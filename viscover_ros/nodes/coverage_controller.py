@@ -71,8 +71,8 @@ from viscover_ros.core.metrics import team_metrics
 from viscover_ros.core.motion import energy_used, wrap
 from viscover_ros.core.planner import nearest_heading
 from viscover_ros.core.scene import Scene
-from viscover_ros.nodes.common import (declare_parameters, LATCHED, NEXT_GOAL, OBSERVATIONS,
-                                       RELIABLE, spin_node, ViscoverNode)
+from viscover_ros.nodes.common import (Answers, declare_parameters, LATCHED, NEXT_GOAL,
+                                       OBSERVATIONS, RELIABLE, spin_node, ViscoverNode)
 from viscover_ros.nodes.observation_sender import ACK_QOS, ack_topic
 from viscover_ros.nodes.request_timing import RequestTimer, TIMING_FILE, TIMING_HEADER
 from viscover_ros.runio import csv_text, DECISIONS_HEADER, OBSERVATIONS_HEADER
@@ -172,6 +172,7 @@ class CoverageControllerNode(ViscoverNode):
         self.decision_table = checkpoint.Table(len(DECISIONS_HEADER),
                                                ints=(0, 1, len(DECISIONS_HEADER) - 1))
         self.timing = RequestTimer()  # where each next_goal's time goes (next_goal_timing.csv)
+        self.answers = Answers(self)  # next_goal answers, sent again when DDS drops one
         self.dropped = {}
         self.warned = {}
         self.points_dropped = 0
@@ -661,7 +662,7 @@ class CoverageControllerNode(ViscoverNode):
         header = getattr(item_or_header, 'header', item_or_header)
         service = getattr(item_or_header, 'service', service) or self.next_goal_srv
         try:
-            service.send_response(response, header)
+            self.answers.send(service, response, header)  # again if DDS drops it (Answers)
         except Exception as exc:  # noqa: BLE001 the node goes on: the client retries
             self.get_logger().warning(f'next_goal answer not sent: {exc!r}',
                                       throttle_duration_sec=5.0)
