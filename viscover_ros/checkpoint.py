@@ -160,8 +160,8 @@ class TableFiles:
         head = f.read(self.HEADER)
         if len(head) < self.HEADER or head[:8] != self.MAGIC:
             raise CheckpointError(f'{self.file(name)}: not a viscover checkpoint table')
-        if int.from_bytes(head[8:], 'little') != width:
-            got = int.from_bytes(head[8:], 'little')
+        got = int.from_bytes(head[8:], 'little')
+        if got != width:
             raise CheckpointError(f'{self.file(name)}: rows of {got} values, expected {width}')
         return (f.seek(0, 2) - self.HEADER) // (8 * width)
 
