@@ -116,6 +116,83 @@ def test_the_heartbeat_is_due_once_no_request_went_out_for_a_period(now, last, d
     assert heartbeat_due(now, last, 1.0) is due
 
 
+@pytest.mark.parametrize('now, answered, trusted', [(10.0, None, False), (10.0, 9.5, True),
+                                                   (10.0, 9.0, False), (10.0, 10.0, True)])
+def test_a_service_is_trusted_only_within_its_window_after_an_answer(now, answered, trusted):
+    from viscover_ros.nodes.explorer import trusted as is_trusted
+
+    assert is_trusted(now, answered, 1.0) is trusted
+
+
+class FakeClient:
+    """A service client: counts the graph queries; ``there`` says whether the service is;
+    ``answers`` whether a call to it is answered."""
+
+    def __init__(self, there=True, answers=True):
+        self.there, self.answers, self.queries, self.calls = there, answers, 0, 0
+
+    def service_is_ready(self):
+        self.queries += 1
+        return self.there
+
+    def wait_for_service(self, timeout_sec=None):
+        self.queries += 1
+        return self.there
+
+
+def fake_explorer(clients):
+    """What ExplorerNode.call_with_retry and ready_client use of the node, around ``clients``
+    (the robot's own service first, then the team's): calls return at once, answered or not."""
+    import threading
+    import types
+
+    from viscover_ros.nodes.explorer import ExplorerNode
+
+    def call(client, request, timeout):
+        client.calls += 1
+        return 'answer' if client.answers else None
+
+    me = types.SimpleNamespace(
+        answered_at={}, answered_once=set(), goal_clients=clients, calls=[],
+        params={'request_timeout': 15.0}, stop_requested=threading.Event(), robot=0,
+        last_request=0.0, call=call, alive=lambda: True,
+        get_logger=lambda: types.SimpleNamespace(warning=lambda *a, **k: None))
+    me.ready_client = types.MethodType(ExplorerNode.ready_client, me)
+    me.call_with_retry = types.MethodType(ExplorerNode.call_with_retry, me)
+    return me
+
+
+@requires_ros
+def test_a_service_answered_recently_is_called_without_asking_the_graph():
+    own, team = FakeClient(), FakeClient()
+    me = fake_explorer((own, team))
+    assert me.call_with_retry(me.goal_clients, None, 'next_goal') == 'answer'
+    assert own.queries == 1, 'the first call asks the graph'
+    for _ in range(5):
+        assert me.call_with_retry(me.goal_clients, None, 'next_goal') == 'answer'
+    assert (own.queries, own.calls, team.calls) == (1, 6, 0), \
+        'calls within READY_TRUST of an answer ask no more'
+    me.answered_at[own] -= 2.0  # the last answer is older than READY_TRUST
+    assert me.call_with_retry(me.goal_clients, None, 'next_goal') == 'answer'
+    assert own.queries == 2
+
+
+@requires_ros
+def test_a_trusted_service_that_went_away_is_found_by_its_timeout_and_the_graph():
+    """The robot's own service answered, then went away: the next call times out (it is
+    trusted), and the retry asks the graph, which sends it to the team's service."""
+    own, team = FakeClient(), FakeClient()
+    me = fake_explorer((own, team))
+    me.stop_requested.wait = lambda delay: False  # no back-off wait in this test
+    assert me.call_with_retry(me.goal_clients, None, 'next_goal') == 'answer'
+    own.there, own.answers = False, False
+    assert me.call_with_retry(me.goal_clients, None, 'next_goal') == 'answer'
+    assert own.calls == 2, 'the trusted service was called once more, and timed out'
+    assert team.calls == 1, 'then the graph was asked and the team service answered'
+    assert own.queries >= 2 and team.queries >= 1
+    assert [c[2] for c in me.calls] == [True, False, True], 'the lost call is in the log'
+
+
 @requires_ros
 def test_an_explorer_waiting_for_its_answer_goes_on_beating(held):
     """A request that waits long is no sign of life after the first heartbeat_period: the

@@ -60,6 +60,7 @@ FIRST_CALL_TIMEOUT = 5.0  # [s] the first call to a service (see call_with_retry
 FINAL_ACK_TIMEOUT = 10.0  # [s] at most this long for the controller to take the last state
 DISCOVERY_GRACE = 3.0  # [s] a robot stopped before it met the controller waits this for it
 TEAM_NEXT_GOAL = '/coverage/next_goal'  # the team's next_goal service (see ready_client)
+READY_TRUST = 1.0  # [s] a service that answered this recently is called without a graph query
 CANCEL_TIMEOUT = 3.0  # [s] for a cancelled goal's result
 MOVED = 1e-6  # [m, rad] feedback poses this far from the start: the robot moved
 EPS = 1e-9  # [m]
@@ -77,6 +78,13 @@ def heartbeat_due(now, last_request, period):
     controller, the launcher and the recorder.
     """
     return now - last_request >= period
+
+
+def trusted(now, answered, window=READY_TRUST):
+    """Return whether a service whose last answer came at ``answered`` [s, steady clock; None
+    for never] is called at ``now`` [s] without asking the graph whether it is there: within
+    ``window`` [s] of that answer."""
+    return answered is not None and now - answered < window
 
 
 class ExplorerNode(ViscoverNode):
@@ -110,6 +118,7 @@ class ExplorerNode(ViscoverNode):
         self.sent = 0  # views of this robot published so far (the observer says)
         self.calls = []  # (wall time [s], latency [s], answered, attempt) of next_goal calls
         self.answered_once = set()  # clients that got an answer at least once
+        self.answered_at = {}  # client: [s, steady clock] its last answer
         self.feedback = None  # (time [s, steady clock], pose (x, y, yaw)) of the last change
         self.active_goal = None  # the ClientGoalHandle being driven
         self.controller_seen = False  # the controller has followed explorer_state
@@ -181,9 +190,17 @@ class ExplorerNode(ViscoverNode):
 
     def ready_client(self, clients, timeout=POLL):
         """Return the first of ``clients`` if its service is there within ``timeout``, else the
-        first of the others whose service is (None if none is)."""
-        # one graph query when the service is there (wait_for_service makes two, and these
-        # queries were 4 % of a process of 8 robots' Python time: benchmarks/load.py --profile)
+        first of the others whose service is (None if none is).
+
+        A first client that answered within READY_TRUST is taken without asking the graph:
+        with 64 robots in the graph the two queries per goal (rmw's graph cache) were 12 % of
+        a process of 8 robots' Python time (benchmarks/load.py --profile).
+        A service gone since is found by the call's timeout: a call that went unanswered ends
+        its client's trust, and the graph is asked again.
+        """
+        if trusted(time.monotonic(), self.answered_at.get(clients[0])):
+            return clients[0]
+        # one graph query when the service is there (wait_for_service makes two)
         if clients[0].service_is_ready() or clients[0].wait_for_service(timeout_sec=timeout):
             return clients[0]
         return next((c for c in clients[1:] if c.service_is_ready()), None)
@@ -217,7 +234,9 @@ class ExplorerNode(ViscoverNode):
                                        attempt))
                 if resp is not None:
                     self.answered_once.add(client)
+                    self.answered_at[client] = time.monotonic()
                     return resp
+                self.answered_at.pop(client, None)
                 self.get_logger().warning(f'robot {self.robot}: {what} timed out; retrying in '
                                           f'{delay:.2f} s', throttle_duration_sec=5.0)
             self.stop_requested.wait(delay)
