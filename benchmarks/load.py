@@ -49,9 +49,11 @@ MAX_DOMAIN = 232  # the largest ROS_DOMAIN_ID Fast DDS takes
 TEXT_COLUMNS = ('service',)  # next_goal_timing.csv's columns that are not numbers
 PHASES = ('transport_s', 'wait_arrival_s', 'fusion_s', 'wake_s', 'lock_s', 'decision_s')
 # transport_s split at the controller's callback (the request's stamp is its send time)
-TRANSPORT_PARTS = ('inbound_s', 'outbound_s')
+TRANSPORT_PARTS = ('inbound_s', 'sender_s', 'delivery_s', 'queue_s', 'outbound_s')
 PHASE_NAMES = {'transport_s': 'transport + executor queue',
                'inbound_s': '  request to the callback',
+               'sender_s': "    in the explorer's process",
+               'delivery_s': '    DDS delivery', 'queue_s': "    in the controller's queue",
                'outbound_s': '  answer to the explorer', 'wait_arrival_s':
                'wait for the observation', 'fusion_s': 'its fusion', 'wake_s': 'wake-up',
                'lock_s': 'lock (other work)', 'decision_s': 'decision'}
@@ -222,8 +224,12 @@ def breakdown(calls, timing_csv):
         t = inside[-1]  # the last one the call saw (a retried request re-sends it)
         transport = max(0.0, latency - t['server_s'])
         inbound = min(t.get('inbound_s', float('nan')), transport)  # nan: not known
+        # inbound split at DDS's source and received timestamps (nan: rmw did not say)
+        sender, queue = t.get('sender_s', float('nan')), t.get('queue_s', float('nan'))
         joined.append(dict(t, latency_s=latency, transport_s=transport, inbound_s=inbound,
-                           outbound_s=transport - inbound))
+                           outbound_s=transport - inbound,
+                           delivery_s=max(0.0, inbound - sender - queue)
+                           if np.isfinite(inbound + sender + queue) else float('nan')))
     if not joined:
         return None
     out = {'matched': len(joined),

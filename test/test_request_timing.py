@@ -148,3 +148,48 @@ def test_the_request_s_stamp_splits_the_transport(clock, tmp_path):
     assert out['transport_s']['mean_ms'] == pytest.approx(60.0)
     assert out['inbound_s']['mean_ms'] == pytest.approx(30.0)
     assert out['outbound_s']['mean_ms'] == pytest.approx(30.0)
+
+
+def test_dds_timestamps_split_the_way_in(clock, tmp_path):
+    """sender_s: the stamp to DDS's write (the explorer's process); queue_s: DDS's receipt to
+    the callback (the controller's queue); the benchmark's DDS delivery is the rest of
+    inbound_s. Unknown timestamps (0) or ones out of order give nan, not a wrong split."""
+    import importlib.util
+    import math
+    from pathlib import Path
+
+    from viscover_ros.runio import csv_text
+
+    timer = T.RequestTimer()
+    callback = 1e9 + 100.0
+    # stamped 50 ms before its callback, written by DDS 20 ms after its stamp, received 5 ms
+    # after that: 25 ms in the controller's queue
+    phases = timer.request(1, 'own', sent=callback - 0.05, written=callback - 0.03,
+                           received=callback - 0.025)
+    phases.done(True)
+    row = row_of(timer)
+    assert row['inbound_s'] == pytest.approx(0.05)
+    assert row['sender_s'] == pytest.approx(0.02)
+    assert row['queue_s'] == pytest.approx(0.025)
+    for written, received in ((0, 0), (callback + 1.0, callback - 0.01),
+                              (callback - 0.03, callback - 0.04)):
+        timer.request(1, 'own', sent=callback - 0.05, written=written,
+                      received=received).done(True)
+        row = row_of(timer)
+        assert math.isnan(row['sender_s']) or written == callback - 0.03
+        assert math.isnan(row['queue_s']), (written, received)
+    timer.request(1, 'own', sent=None, written=callback - 0.03,
+                  received=callback - 0.025).done(True)
+    assert math.isnan(row_of(timer)['sender_s']) and math.isnan(row_of(timer)['queue_s'])
+
+    root = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location('load_bench', root / 'benchmarks' / 'load.py')
+    load = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(load)
+    path = tmp_path / T.TIMING_FILE
+    path.write_text(csv_text(T.TIMING_HEADER, timer.rows[:1]))
+    out = load.breakdown([(1, callback + 0.02, 0.08, True)], path)
+    assert out['inbound_s']['mean_ms'] == pytest.approx(50.0)
+    assert out['sender_s']['mean_ms'] == pytest.approx(20.0)
+    assert out['delivery_s']['mean_ms'] == pytest.approx(5.0)
+    assert out['queue_s']['mean_ms'] == pytest.approx(25.0)

@@ -3,6 +3,7 @@ answered, no two robots are sent to the same cell at the same time, no observati
 (32 robots and the request latencies: benchmarks/load.py.)"""
 
 import csv
+import math
 import json
 import re
 import subprocess
@@ -77,6 +78,12 @@ def test_sixteen_robots_on_one_controller(tmp_path):
         assert phases <= float(row['server_s']) + 1e-6, row
         assert float(row['decision_s']) > 0 or row['success'] == '0', row
         assert min(float(row[k]) for k in row if k.endswith('_s')) >= 0, row
+    # rmw's source and received timestamps split the request's way in (the same clock as the
+    # stamp: seconds since the epoch): both known, both within it
+    split = [(float(r['sender_s']), float(r['queue_s']), float(r['inbound_s'])) for r in timing]
+    known = [x for x in split if all(math.isfinite(v) for v in x)]
+    assert len(known) >= 0.9 * len(split), split[:5]
+    assert all(s + q <= i + 1e-6 for s, q, i in known), known[:5]
     # never two robots holding the same goal cell at the same time
     with open(run / 'decisions.csv', newline='') as f:
         decisions = list(csv.DictReader(f))

@@ -697,7 +697,9 @@ class CoverageControllerNode(ViscoverNode):
         self._running(robot, want)
         stamp = request.pose.header.stamp
         phases = self.timing.request(robot, 'team' if own is None else 'own',
-                                     stamp.sec + stamp.nanosec * 1e-9)
+                                     stamp.sec + stamp.nanosec * 1e-9,
+                                     getattr(header, 'source_timestamp', 0) * 1e-9,
+                                     getattr(header, 'received_timestamp', 0) * 1e-9)
         item = Pending(robot, request, header, pose, want, phases,
                        time.monotonic() + self.params['observation_wait'], service)
         with self.lock:

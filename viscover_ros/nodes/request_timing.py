@@ -18,6 +18,12 @@ starts and the moment it returns:
                     the same machine's clock) to its callback: the request in DDS and in the
                     controller's queue (nan when the stamp is not the send time: zero, or
                     after the callback)
+    sender_s        the first part of inbound_s: from the stamp to DDS's write of the
+                    request (its source timestamp): the explorer's own process (its GIL, its
+                    share of the CPU, the request's serialisation)
+    queue_s         the last part: from DDS's receipt of the request in the controller's
+                    process (its received timestamp) to the callback: the controller's queue
+                    (the rest of inbound_s is DDS's delivery); both nan when rmw does not say
 
 The explorer's latency minus server_s is the transport and the executor's queueing (the
 request waiting for a thread to take it); minus inbound_s too, what the answer takes to reach
@@ -26,12 +32,14 @@ run folder (``TIMING_HEADER``); benchmarks/load.py joins them with the explorers
 by robot and wall time. Pure Python (no rclpy): the node calls it, a test can too.
 """
 
+import math
 import threading
 import time
 
 TIMING_FILE = 'next_goal_timing.csv'
 TIMING_HEADER = ('robot', 'received_wall_s', 'wait_arrival_s', 'fusion_s', 'wake_s', 'lock_s',
-                 'decision_s', 'server_s', 'waited', 'success', 'service', 'inbound_s')
+                 'decision_s', 'server_s', 'waited', 'success', 'service', 'inbound_s',
+                 'sender_s', 'queue_s')
 
 
 class RequestTimer:
@@ -47,11 +55,12 @@ class RequestTimer:
         with self._lock:
             self._fusion[robot] = (start, end)
 
-    def request(self, robot, service='team', sent=None):
+    def request(self, robot, service='team', sent=None, written=None, received=None):
         """Return a RequestPhases for a request of ``robot`` whose callback starts now, taken
         on ``service``: 'team' (coverage/next_goal) or 'own' (robot_<i>/next_goal); ``sent``
-        [s, wall clock]: when the request was sent (its stamp), if known."""
-        return RequestPhases(self, robot, service, sent)
+        [s, wall clock]: when the request was sent (its stamp), if known; ``written`` and
+        ``received`` [s, wall clock]: DDS's source and received timestamps, if known."""
+        return RequestPhases(self, robot, service, sent, written, received)
 
     def _add(self, row):
         with self._lock:
@@ -66,13 +75,17 @@ class RequestPhases:
     """The clock of one request: call ``ready()`` when its wait is over, ``locked()`` once it
     holds the lock, ``decided()`` after the decision, ``done(success)`` before it returns."""
 
-    def __init__(self, timer, robot, service='team', sent=None):
+    def __init__(self, timer, robot, service='team', sent=None, written=None, received=None):
         self.timer = timer
         self.robot = int(robot)
         self.service = service
         self.wall = time.time()
-        late = None if not sent else self.wall - sent
-        self.inbound = late if late is not None and late >= 0 else float('nan')
+        self.inbound = _span(sent, self.wall)
+        known = not math.isnan(self.inbound)
+        self.sender = _span(sent, written) if known and written and written <= self.wall \
+            else float('nan')
+        self.queue = _span(received, self.wall) if known and received and received >= (
+            written or sent) else float('nan')
         self.t_in = time.monotonic()
         self.t_ready = self.t_locked = self.t_decided = None
         self.waited = False
@@ -107,4 +120,11 @@ class RequestPhases:
                 wake = t_ready - end
         self.timer._add((self.robot, self.wall, arrival, fusion, wake, t_locked - t_ready,
                          t_decided - t_locked, t_out - self.t_in, int(self.waited),
-                         int(bool(success)), self.service, self.inbound))
+                         int(bool(success)), self.service, self.inbound, self.sender,
+                         self.queue))
+
+
+def _span(start, end):
+    """Return end - start [s], nan when ``start`` is unknown (None or 0) or after ``end``."""
+    late = None if not start else end - start
+    return late if late is not None and late >= 0 else float('nan')
