@@ -209,6 +209,9 @@ def test_an_explorer_waiting_for_its_answer_goes_on_beating(held):
         start_explorer(procs, '-p', 'heartbeat_period:=0.25')
         assert spin_until(ex, lambda: (tmp_path / 'held').exists(), 60), \
             'the explorer never asked for a goal'
+        # discovery between this node and the explorer is its own: wait for the match (its
+        # latched state arrives then), or a late match reads as no heartbeat at all
+        assert spin_until(ex, lambda: beats, 30), 'explorer_state never reached this node'
         since = time.monotonic()
         # the heartbeats of 1.5 s, from one heartbeat_period after the held request on
         assert spin_until(ex, lambda: time.monotonic() - since > 2.0, 10)
