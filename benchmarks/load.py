@@ -15,10 +15,12 @@
 ``--profile DIR`` also samples the controller and the first robots' process of every team with
 py-spy (``pip install py-spy``, ``--gil``: the thread holding the GIL) and prints where their
 Python time went. Every team's CPU time (user + system, by kind of process) is measured too:
-how many of the machine's cores the whole team kept busy.
+how many of the machine's cores the whole team kept busy. ``--controller-cpus LIST`` runs every
+team with the launcher's option of that name (the controller on those CPUs, the rest of the
+graph on the others).
 
     .venv/bin/python benchmarks/load.py [--robots 1 16 32] [--flood-seconds 20] [--json out]
-        [--max-travel 100] [--domain-id D] [--profile DIR]
+        [--max-travel 100] [--domain-id D] [--profile DIR] [--controller-cpus LIST]
 """
 
 import argparse
@@ -87,7 +89,8 @@ def percentile(values, q):
     return float(np.percentile(values, q)) if len(values) else float('nan')
 
 
-def team(robots, domain, rate, max_travel, workdir, profile=None, per_process=8):
+def team(robots, domain, rate, max_travel, workdir, profile=None, per_process=8,
+         controller_cpus=None):
     """Run one team; return its figures (profile: a folder for py-spy samples, or None)."""
     run = Path(workdir) / f'team_{robots}'
     argv = [sys.executable, '-m', 'viscover_ros.cli', 'launch', '--scene', str(PIAZZA),
@@ -95,6 +98,8 @@ def team(robots, domain, rate, max_travel, workdir, profile=None, per_process=8)
             '--domain-id', str(domain), '--rate', str(rate), '--out', str(run),
             '--robots-per-process', str(min(per_process, robots)),
             '--set', f'max_travel={max_travel}', '--startup-timeout', '180']
+    if controller_cpus:
+        argv += ['--controller-cpus', controller_cpus]
     t0 = time.perf_counter()
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     cpu = CpuMeter(proc.pid)
@@ -462,6 +467,9 @@ def main(argv=None):
     ap.add_argument('--domain-id', type=int, default=90)
     ap.add_argument('--robots-per-process', type=int, default=8,
                     help="robots (simulator and explorer) in one process (the launcher's option)")
+    ap.add_argument('--controller-cpus', metavar='LIST',
+                    help="the launcher's option: the controller on these CPUs, the rest of "
+                         "each team's graph on the others")
     ap.add_argument('--profile', metavar='DIR', help='py-spy the controller and a robots '
                     'process of each team; raw stacks in DIR')
     ap.add_argument('--json', help='write the figures here')
@@ -474,6 +482,7 @@ def main(argv=None):
                  f'above {MAX_DOMAIN} (Fast DDS computes its ports from it)')
     out = {'teams': [], 'flood': None, 'max_travel': args.max_travel, 'sim_rate': args.rate,
            'robots_per_process': args.robots_per_process,
+           'controller_cpus': args.controller_cpus,
            'cpus': os.cpu_count(), 'load_average_start': os.getloadavg()}
     with tempfile.TemporaryDirectory(prefix='viscover_load_') as work:
         head = (f'{"robots":>6} {"wall s":>7} {"calls":>6} {"lost":>5} {"p50 ms":>7} '
@@ -482,7 +491,7 @@ def main(argv=None):
         print(head)
         for k, n in enumerate(sizes):
             t = team(n, args.domain_id + k, args.rate, args.max_travel, work, args.profile,
-                     args.robots_per_process)
+                     args.robots_per_process, args.controller_cpus)
             out['teams'].append(t)
             print(f'{n:>6} {t["wall_s"]:7.1f} {t["calls"]:6d} {t["responses_lost"]:5d} '
                   f'{t["p50_ms"]:7.1f} {t["p95_ms"]:7.1f} {t["p99_ms"]:7.1f} {t["max_ms"]:7.1f} '

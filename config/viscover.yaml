@@ -42,6 +42,7 @@
     checkpoint: ''  # fused-map checkpoint file, loaded at start when it exists (empty: none); any
     checkpoint_every: 1  # a checkpoint is due after this many fused observations (and whenever a sender waits for an acknowledgement, and at shutdown); see checkpoint_period [observations]; [1, inf); live
     checkpoint_period: 0.5  # a checkpoint due after fusions is written at most this often, in a background thread; a robot that stops, is lost or comes back is written at once. Observations are acknowledged to their senders once in a written checkpoint [s]; [0, inf); live
+    cpu_affinity: ''  # CPUs the controller's process runs on, as taskset -c writes them (1, 0,2-3; empty: wherever the system runs it); viscover launch then keeps the rest of the graph off them, so that the controller never waits for the simulated team's CPU; any
     run_dir: ''  # folder for metrics.json, observations.csv and decisions.csv, brought up to date every stats_period (rows appended) (empty: none); any
     observation_wait: 3.0  # a next_goal request waits this long for the robot's latest observation to be fused [s]; [0, inf); live
     # --- camera_sim ---

@@ -237,7 +237,8 @@ def cmd_launch(args):
     foxglove = args.foxglove if args.foxglove != FOXGLOVE_FROM_PARAMS else None
     params = effective_params(args, {'robots': args.robots, 'strategy': args.strategy,
                                      'seed': args.seed, 'scene': args.scene,
-                                     'sim_rate': args.rate, 'foxglove_port': foxglove})
+                                     'sim_rate': args.rate, 'foxglove_port': foxglove,
+                                     'cpu_affinity': args.controller_cpus})
     folder = resolve_scene(params['scene'])
     run_dir = Path(args.record or args.out or
                    f'runs/launch_{params["strategy"]}_{params["robots"]}_{params["seed"]}')
@@ -472,6 +473,10 @@ def build_parser():
                     help=f'ROS_DOMAIN_ID, 0 to {MAX_DOMAIN_ID} (default: 1 + pid mod 100)')
     la.add_argument('--startup-timeout', type=positive, default=60.0,
                     help='seconds to wait for the graph to come up (default 60)')
+    la.add_argument('--controller-cpus', metavar='LIST',
+                    help='run the coverage controller on these CPUs (as taskset -c: 1, 0,2-3) '
+                         'and every other process of the graph on the others (parameter '
+                         'cpu_affinity)')
     la.add_argument('--robots-per-process', type=number(int, 1), default=1, metavar='K',
                     help='host K robots (simulator and explorer nodes) per process, as a '
                     'component container does (default 1: one process per node)')

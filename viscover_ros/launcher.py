@@ -35,6 +35,7 @@ from viscover_ros.core import atomic, outputs, params as P
 from viscover_ros.core.episode import start_poses
 from viscover_ros.core.errors import ViscoverError
 from viscover_ros.core.scene import Scene
+from viscover_ros.cpus import available, parse_cpus, pin, rest_of
 
 NODE_MODULES = {
     'coverage_controller': 'viscover_ros.nodes.coverage_controller',
@@ -183,6 +184,9 @@ class Launcher:
         if not 0 <= self.domain_id <= MAX_DOMAIN_ID:  # Fast DDS maps 0..232 to ports
             raise ViscoverError(f'ROS_DOMAIN_ID {domain_id}: expected 0 to {MAX_DOMAIN_ID}')
         self.force = force
+        # the controller on CPUs of its own (cpu_affinity): the other children kept off them
+        self.controller_cpus = parse_cpus(self.params.get('cpu_affinity', ''))
+        self.other_cpus = rest_of(self.controller_cpus) if self.controller_cpus else None
         self.record = record
         self.duration = duration
         self.startup_timeout = startup_timeout
@@ -316,9 +320,16 @@ class Launcher:
         c.interrupted = False
         log = open(c.log, 'ab')
         # the lifeline (procs) ends a node whose launcher died, whatever thread started it
+        preexec = die_with_parent
+        if self.other_cpus:  # set in the child before it runs: every thread inherits it
+            cpus = self.controller_cpus if c.name == 'coverage_controller' else self.other_cpus
+
+            def preexec():
+                die_with_parent()
+                os.sched_setaffinity(0, cpus)
         c.proc = subprocess.Popen(c.argv, stdout=log, stderr=subprocess.STDOUT,
                                   stdin=subprocess.DEVNULL, start_new_session=True,
-                                  preexec_fn=die_with_parent, **procs.popen_kwargs(self.env))
+                                  preexec_fn=preexec, **procs.popen_kwargs(self.env))
         log.close()
 
     def print_commands(self):
@@ -383,6 +394,9 @@ class Launcher:
 
         self.prepare()
         os.environ.update(self.env)
+        cpus = available()
+        if self.other_cpus:  # the launcher too stays off the controller's CPUs meanwhile
+            pin(0, self.other_cpus)
         # no rclpy signal handlers: Ctrl-C must reach the stop sequence as KeyboardInterrupt,
         # and never from inside an rclpy call (viscover_ros.interrupts)
         previous = (signal.signal(signal.SIGINT, GATE.handler)
@@ -415,6 +429,8 @@ class Launcher:
                     rclpy.try_shutdown()
                 if previous is not None:
                     signal.signal(signal.SIGINT, previous)
+                if self.other_cpus:
+                    pin(0, cpus)
         self._conclude(result)
         return result
 

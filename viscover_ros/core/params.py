@@ -67,6 +67,7 @@ class Param:
     hi_open: bool = False
     choices: tuple | None = None
     live: bool = False  # may change in a running node (else read-only there)
+    numbers_as_text: bool = False  # a str parameter that takes an integer as its text (-p x:=1)
 
     @property
     def kind(self):
@@ -109,6 +110,8 @@ class Param:
             if not math.isfinite(value):
                 raise ConfigError(f'parameter {self.name}: must be finite, got {value!r}')
         elif kind is str:
+            if self.numbers_as_text and isinstance(value, int) and not isinstance(value, bool):
+                value = str(value)
             if not isinstance(value, str):
                 raise ConfigError(f'parameter {self.name}: expected a string, got {value!r}')
         if self.choices and value not in self.choices:
@@ -214,6 +217,11 @@ PARAMS = (
           'thread; a robot that stops, is lost or comes back is written at once. Observations '
           'are acknowledged to their senders once in a written checkpoint', 's', 0.0,
           live=True),
+    Param('cpu_affinity', CONTROLLER, '',
+          'CPUs the controller\'s process runs on, as taskset -c writes them (1, 0,2-3; empty: '
+          'wherever the system runs it); viscover launch then keeps the rest of the graph off '
+          'them, so that the controller never waits for the simulated team\'s CPU',
+          numbers_as_text=True),
     Param('run_dir', CONTROLLER, '',
           'folder for metrics.json, observations.csv and decisions.csv, brought up to date every '
           'stats_period (rows appended) '

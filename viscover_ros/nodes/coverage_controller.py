@@ -71,6 +71,7 @@ from viscover_ros.core.metrics import team_metrics
 from viscover_ros.core.motion import energy_used, wrap
 from viscover_ros.core.planner import nearest_heading
 from viscover_ros.core.scene import Scene
+from viscover_ros.cpus import format_cpus, parse_cpus, pin
 from viscover_ros.nodes.common import (Answers, declare_parameters, LATCHED, NEXT_GOAL,
                                        OBSERVATIONS, RELIABLE, spin_node, ViscoverNode)
 from viscover_ros.nodes.observation_sender import ACK_QOS, ack_topic
@@ -151,6 +152,10 @@ class CoverageControllerNode(ViscoverNode):
         self.params = declare_parameters(self, 'coverage_controller', check=self.check_parameters,
                                          apply=self.apply_parameters)
         p = self.params
+        cpus = parse_cpus(p['cpu_affinity'])
+        if cpus:  # every thread, DDS's too (they exist already: rclpy made them)
+            pin(0, cpus)
+            self.get_logger().info(f'runs on CPUs {format_cpus(cpus)} (cpu_affinity)')
         self.frame = p['map_frame']
         self.scene_dir = resolve_scene(p['scene'])
         self.scene = Scene.load(self.scene_dir)
