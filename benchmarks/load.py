@@ -137,7 +137,8 @@ def team(robots, domain, rate, max_travel, workdir, profile=None, per_process=8,
            'observations_dropped_by_reason': metrics.get('observations_dropped') or {},
            'observations_missed': metrics.get('observations_missed'),
            'breakdown': breakdown(calls, run / TIMING_FILE),
-           'cpu_s': cpu_s, 'cores_busy': sum(cpu_s.values()) / wall}
+           'cpu_s': cpu_s, 'cores_busy': sum(cpu_s.values()) / wall,
+           'main_threads': cpu.main_threads()}
     if spies:
         out['profile'] = {s['what']: summarise_profile(s['path']) for s in spies}
     return out
@@ -150,6 +151,11 @@ class CpuMeter:
     ends between two polls loses at most its last 0.5 s). Kinds: the node module's last name
     (coverage_controller, camera_sim, container, explorer, diffdrive_sim, recorder, ...) or
     'launcher'.
+
+    Also, from each process's main thread (the one that runs its executor, so its callbacks):
+    the time it ran and the time it waited for a CPU while runnable (Linux's
+    /proc/PID/task/PID/schedstat), by kind: a node on a busy machine whose requests queue
+    may be waiting for the CPU rather than working.
     """
 
     def __init__(self, pid):
@@ -157,6 +163,7 @@ class CpuMeter:
 
         self.root = psutil.Process(pid)
         self.seen = {}  # pid -> (kind, CPU seconds)
+        self.sched = {}  # pid -> (kind, main thread's run seconds, its run-queue wait seconds)
         self.quit = threading.Event()
         self.thread = threading.Thread(target=self._poll, daemon=True)
         self.thread.start()
@@ -171,6 +178,12 @@ class CpuMeter:
         except psutil.Error:
             return
         self.seen[p.pid] = (kind, t.user + t.system)
+        try:
+            with open(f'/proc/{p.pid}/task/{p.pid}/schedstat') as f:
+                ran, waited = (int(v) * 1e-9 for v in f.read().split()[:2])
+            self.sched[p.pid] = (kind, ran, waited)
+        except (OSError, ValueError):
+            pass
 
     def _poll(self):
         while not self.quit.wait(0.5):
@@ -190,6 +203,16 @@ class CpuMeter:
         for kind, sec in self.seen.values():
             out[kind] += sec
         return dict(out.most_common())
+
+    def main_threads(self):
+        """Return {kind: {'ran_s', 'waited_s'}}: the main threads' time on a CPU and waiting
+        for one (summed over the processes of a kind), once stopped."""
+        out = {}
+        for kind, ran, waited in self.sched.values():
+            o = out.setdefault(kind, {'ran_s': 0.0, 'waited_s': 0.0})
+            o['ran_s'] += ran
+            o['waited_s'] += waited
+        return out
 
 
 def observations_sent(run):
@@ -502,6 +525,11 @@ def main(argv=None):
             print(f'  {t["robots"]} robots: CPU {sum(t["cpu_s"].values()):.0f} s in '
                   f'{t["wall_s"]:.0f} s = {t["cores_busy"]:.2f} of {os.cpu_count()} cores busy ('
                   + ', '.join(f'{k} {v:.0f} s' for k, v in t['cpu_s'].items()) + ')')
+            main = t.get('main_threads') or {}
+            if main:
+                print(f'  {t["robots"]} robots: main threads on a CPU / waiting for one: '
+                      + ', '.join(f'{k} {v["ran_s"]:.0f} / {v["waited_s"]:.0f} s'
+                                  for k, v in sorted(main.items(), key=lambda kv: -kv[1]['ran_s'])))
             print_breakdown(t['robots'], t['breakdown'])
             if t.get('profile'):
                 print_profile(t['robots'], t['profile'])

@@ -193,3 +193,32 @@ def test_dds_timestamps_split_the_way_in(clock, tmp_path):
     assert out['sender_s']['mean_ms'] == pytest.approx(20.0)
     assert out['delivery_s']['mean_ms'] == pytest.approx(5.0)
     assert out['queue_s']['mean_ms'] == pytest.approx(25.0)
+
+
+def test_the_cpu_meter_reads_each_main_thread_s_time_on_and_waiting_for_a_cpu():
+    """benchmarks/load.py's CpuMeter: a child that spins for a second ran about a second (its
+    main thread's schedstat), a parent that sleeps did not; both by kind."""
+    import importlib.util
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    if not Path('/proc/self/task').exists():
+        pytest.skip('Linux /proc only')
+    root = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location('load_bench', root / 'benchmarks' / 'load.py')
+    load = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(load)
+    parent = subprocess.Popen([sys.executable, '-c', (
+        'import subprocess, sys; subprocess.run([sys.executable, "-c", '
+        '"import time\\nt = time.process_time()\\nwhile time.process_time() - t < 1.2: pass"])')])
+    meter = load.CpuMeter(parent.pid)
+    parent.wait(60)
+    time.sleep(0.1)
+    meter.stop()
+    main = meter.main_threads()
+    assert set(main) == {'launcher', 'other'}, main
+    assert 0.5 <= main['other']['ran_s'] <= 1.3, main
+    assert main['launcher']['ran_s'] < 0.5, main
+    assert all(v['waited_s'] >= 0 for v in main.values())
