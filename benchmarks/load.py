@@ -193,7 +193,10 @@ class CpuMeter:
             except psutil.Error:
                 return
             for k in kids:
-                self._read(k, self.seen.get(k.pid, (None,))[0])
+                # 'other' is read again: a child between fork and exec still shows the
+                # launcher's command line (its pre-exec CPU pinning widened that window)
+                kind = self.seen.get(k.pid, (None,))[0]
+                self._read(k, None if kind == 'other' else kind)
 
     def stop(self):
         """Stop polling; return {kind: CPU seconds}."""
