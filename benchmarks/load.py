@@ -514,6 +514,9 @@ def main(argv=None):
         head = (f'{"robots":>6} {"wall s":>7} {"calls":>6} {"lost":>5} {"p50 ms":>7} '
                 f'{"p95 ms":>7} {"p99 ms":>7} {"max ms":>7} {"sent":>6} {"fused":>6} '
                 f'{"dropped":>7} exit')
+        if args.controller_cpus:
+            print(f'the controller on CPUs {args.controller_cpus}, the rest of each team on the '
+                  f'others (--controller-cpus)')
         print(head)
         for k, n in enumerate(sizes):
             t = team(n, args.domain_id + k, args.rate, args.max_travel, work, args.profile,

@@ -22,6 +22,18 @@ def row_of(timer):
     return dict(zip(T.TIMING_HEADER, timer.rows[-1]))
 
 
+def load_bench():
+    """Return benchmarks/load.py as a module."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / 'benchmarks' / 'load.py'
+    spec = importlib.util.spec_from_file_location('load_bench', path)
+    load = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(load)
+    return load
+
+
 def test_a_request_that_waits_for_its_observation(clock):
     timer = T.RequestTimer()
     phases = timer.request(3)  # t = 100: the request arrives, its view is not fused yet
@@ -88,15 +100,10 @@ def test_no_wait_and_a_timed_out_wait(clock):
 def test_the_load_benchmark_reads_the_timing_file_the_controller_writes(clock, tmp_path):
     """benchmarks/load.py joins the explorers' calls with next_goal_timing.csv as the controller
     writes it (its text column too: a number-only reader failed on 'own')."""
-    import importlib.util
-    from pathlib import Path
 
     from viscover_ros.runio import csv_text
 
-    root = Path(__file__).resolve().parents[1]
-    spec = importlib.util.spec_from_file_location('load_bench', root / 'benchmarks' / 'load.py')
-    load = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(load)
+    load = load_bench()
     timer = T.RequestTimer()
     for robot, service in ((2, 'own'), (3, 'team')):
         phases = timer.request(robot, service)
@@ -119,9 +126,7 @@ def test_the_request_s_stamp_splits_the_transport(clock, tmp_path):
     """inbound_s: from the request's stamp (its send time) to the callback; the benchmark
     splits the transport there (the answer's way back is the rest); an unusable stamp (none,
     or after the callback) gives nan, and the split is left out for that row."""
-    import importlib.util
     import math
-    from pathlib import Path
 
     from viscover_ros.runio import csv_text
 
@@ -137,10 +142,7 @@ def test_the_request_s_stamp_splits_the_transport(clock, tmp_path):
         timer.request(1, 'own', sent=sent).done(True)
         assert math.isnan(row_of(timer)['inbound_s'])
 
-    root = Path(__file__).resolve().parents[1]
-    spec = importlib.util.spec_from_file_location('load_bench', root / 'benchmarks' / 'load.py')
-    load = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(load)
+    load = load_bench()
     path = tmp_path / T.TIMING_FILE
     path.write_text(csv_text(T.TIMING_HEADER, timer.rows[:1]))
     # the explorer saw 80 ms: 30 in, 20 in the controller, so 30 for the answer's way back
@@ -154,9 +156,7 @@ def test_dds_timestamps_split_the_way_in(clock, tmp_path):
     """sender_s: the stamp to DDS's write (the explorer's process); queue_s: DDS's receipt to
     the callback (the controller's queue); the benchmark's DDS delivery is the rest of
     inbound_s. Unknown timestamps (0) or ones out of order give nan, not a wrong split."""
-    import importlib.util
     import math
-    from pathlib import Path
 
     from viscover_ros.runio import csv_text
 
@@ -182,10 +182,7 @@ def test_dds_timestamps_split_the_way_in(clock, tmp_path):
                   received=callback - 0.025).done(True)
     assert math.isnan(row_of(timer)['sender_s']) and math.isnan(row_of(timer)['queue_s'])
 
-    root = Path(__file__).resolve().parents[1]
-    spec = importlib.util.spec_from_file_location('load_bench', root / 'benchmarks' / 'load.py')
-    load = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(load)
+    load = load_bench()
     path = tmp_path / T.TIMING_FILE
     path.write_text(csv_text(T.TIMING_HEADER, timer.rows[:1]))
     out = load.breakdown([(1, callback + 0.02, 0.08, True)], path)
@@ -198,7 +195,6 @@ def test_dds_timestamps_split_the_way_in(clock, tmp_path):
 def test_the_cpu_meter_reads_each_main_thread_s_time_on_and_waiting_for_a_cpu():
     """benchmarks/load.py's CpuMeter: a child that spins for a second ran about a second (its
     main thread's schedstat), a parent that sleeps did not; both by kind."""
-    import importlib.util
     import subprocess
     import sys
     import time
@@ -206,10 +202,7 @@ def test_the_cpu_meter_reads_each_main_thread_s_time_on_and_waiting_for_a_cpu():
 
     if not Path('/proc/self/task').exists():
         pytest.skip('Linux /proc only')
-    root = Path(__file__).resolve().parents[1]
-    spec = importlib.util.spec_from_file_location('load_bench', root / 'benchmarks' / 'load.py')
-    load = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(load)
+    load = load_bench()
     parent = subprocess.Popen([sys.executable, '-c', (
         'import subprocess, sys; subprocess.run([sys.executable, "-c", '
         '"import time\\nt = time.process_time()\\nwhile time.process_time() - t < 1.2: pass"])')])

@@ -320,12 +320,13 @@ class Launcher:
         c.interrupted = False
         log = open(c.log, 'ab')
         # the lifeline (procs) ends a node whose launcher died, whatever thread started it
-        preexec = die_with_parent
-        if self.other_cpus:  # set in the child before it runs: every thread inherits it
+        cpus = None  # set in the child before it runs: every thread inherits it
+        if self.other_cpus:
             cpus = self.controller_cpus if c.name == 'coverage_controller' else self.other_cpus
 
-            def preexec():
-                die_with_parent()
+        def preexec():
+            die_with_parent()
+            if cpus:
                 os.sched_setaffinity(0, cpus)
         c.proc = subprocess.Popen(c.argv, stdout=log, stderr=subprocess.STDOUT,
                                   stdin=subprocess.DEVNULL, start_new_session=True,
