@@ -68,12 +68,15 @@ def test_the_parameter_takes_an_integer_as_its_text():
         P.BY_NAME['cpu_affinity'].check(True)
 
 
+# a process of 4 threads that lives until its stdin closes
 THREADS = textwrap.dedent('''
-    import threading, time
+    import sys, threading
+    stop = threading.Event()
     for _ in range(3):
-        threading.Thread(target=time.sleep, args=(60,), daemon=True).start()
+        threading.Thread(target=stop.wait, daemon=True).start()
     print('up', flush=True)
-    time.sleep(60)
+    sys.stdin.read()
+    stop.set()
 ''')
 
 
@@ -85,7 +88,8 @@ def affinities(pid):
 @TWO_CPUS
 def test_pin_moves_every_thread_of_a_process():
     target = {min(available())}
-    proc = subprocess.Popen([sys.executable, '-c', THREADS], stdout=subprocess.PIPE, text=True)
+    proc = subprocess.Popen([sys.executable, '-c', THREADS], stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, text=True)
     try:
         assert proc.stdout.readline().strip() == 'up'
         before = affinities(proc.pid)
@@ -94,8 +98,8 @@ def test_pin_moves_every_thread_of_a_process():
         after = affinities(proc.pid)
         assert set(after) == set(before) and all(c == target for c in after.values()), after
     finally:
-        proc.kill()
-        proc.wait()
+        proc.stdin.close()
+        proc.wait(30)
 
 
 @pytest.mark.ros

@@ -197,7 +197,6 @@ def test_the_cpu_meter_reads_each_main_thread_s_time_on_and_waiting_for_a_cpu():
     main thread's schedstat), a parent that sleeps did not; both by kind."""
     import subprocess
     import sys
-    import time
     from pathlib import Path
 
     if not Path('/proc/self/task').exists():
@@ -208,7 +207,6 @@ def test_the_cpu_meter_reads_each_main_thread_s_time_on_and_waiting_for_a_cpu():
         '"import time\\nt = time.process_time()\\nwhile time.process_time() - t < 1.2: pass"])')])
     meter = load.CpuMeter(parent.pid)
     parent.wait(60)
-    time.sleep(0.1)
     meter.stop()
     main = meter.main_threads()
     assert set(main) == {'launcher', 'other'}, main

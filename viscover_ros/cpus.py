@@ -9,6 +9,7 @@ never waits for the simulated robots' CPU, as a controller on a base station doe
 the robots' computers. Linux only (sched_setaffinity); pure Python, no rclpy.
 """
 
+import itertools
 import os
 
 from viscover_ros.core.errors import ConfigError
@@ -50,17 +51,9 @@ def available():
 
 def format_cpus(cpus):
     """Return ``cpus`` (ids) as a list ``parse_cpus`` reads: '0,2-3'."""
-    out, run = [], []
-    for c in sorted(cpus):
-        if run and c == run[-1] + 1:
-            run.append(c)
-            continue
-        if run:
-            out.append(str(run[0]) if len(run) == 1 else f'{run[0]}-{run[-1]}')
-        run = [c]
-    if run:
-        out.append(str(run[0]) if len(run) == 1 else f'{run[0]}-{run[-1]}')
-    return ','.join(out)
+    runs = [[c for _, c in run] for _, run in
+            itertools.groupby(enumerate(sorted(set(cpus))), lambda ic: ic[1] - ic[0])]
+    return ','.join(str(r[0]) if len(r) == 1 else f'{r[0]}-{r[-1]}' for r in runs)
 
 
 def rest_of(cpus):

@@ -395,8 +395,8 @@ class Launcher:
 
         self.prepare()
         os.environ.update(self.env)
-        cpus = available()
-        if self.other_cpus:  # the launcher too stays off the controller's CPUs meanwhile
+        restore = available() if self.other_cpus else None
+        if restore:  # the launcher too stays off the controller's CPUs meanwhile
             pin(0, self.other_cpus)
         # no rclpy signal handlers: Ctrl-C must reach the stop sequence as KeyboardInterrupt,
         # and never from inside an rclpy call (viscover_ros.interrupts)
@@ -430,8 +430,8 @@ class Launcher:
                     rclpy.try_shutdown()
                 if previous is not None:
                     signal.signal(signal.SIGINT, previous)
-                if self.other_cpus:
-                    pin(0, cpus)
+                if restore:
+                    pin(0, restore)
         self._conclude(result)
         return result
 
