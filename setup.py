@@ -28,13 +28,13 @@ setup(
     entry_points={
         'console_scripts': [
             'viscover = viscover_ros.cli:main',
-            'coverage_controller = viscover_ros.nodes.coverage_controller:main',
-            'camera_sim = viscover_ros.nodes.camera_sim:main',
-            'diffdrive_sim = viscover_ros.nodes.diffdrive_sim:main',
-            'explorer = viscover_ros.nodes.explorer:main',
-            'recorder = viscover_ros.nodes.recorder:main',
-            'observation_adapter = viscover_ros.nodes.observation_adapter:main',
-            'foxglove_bridge = viscover_ros.nodes.foxglove_bridge:main',
+            'coverage_controller = viscover_ros.ros.nodes.coverage_controller:main',
+            'camera_sim = viscover_ros.ros.nodes.camera_sim:main',
+            'diffdrive_sim = viscover_ros.ros.nodes.diffdrive_sim:main',
+            'explorer = viscover_ros.ros.nodes.explorer:main',
+            'recorder = viscover_ros.ros.nodes.recorder:main',
+            'observation_adapter = viscover_ros.ros.nodes.observation_adapter:main',
+            'foxglove_bridge = viscover_ros.ros.nodes.foxglove_bridge:main',
         ],
     },
 )

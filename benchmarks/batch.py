@@ -18,19 +18,19 @@ observations). All three give the same goals (checked). Milliseconds per batch, 
 """
 
 import argparse
+from pathlib import Path
 import statistics
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from viscover_ros.bench import load_scene, observation_poses  # noqa: E402
-from viscover_ros.core import params as P  # noqa: E402
-from viscover_ros.core.controller import CoverageController, GoalRequest  # noqa: E402
-from viscover_ros.core.visibility import Camera, PointVisibility  # noqa: E402
+from viscover_ros.bench import load_scene, observation_poses
+from viscover_ros.core import params as P
+from viscover_ros.core.controller import CoverageController, GoalRequest
+from viscover_ros.core.visibility import Camera, PointVisibility
 
 MODES = (('windows', False), ('whole', True), ('policy', None))
 

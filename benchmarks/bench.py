@@ -9,7 +9,7 @@ import sys
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from viscover_ros import cli  # noqa: E402  (after the path is set)
+from viscover_ros import cli
 
 if __name__ == '__main__':
     sys.exit(cli.main(['bench'] + sys.argv[1:]))

@@ -44,7 +44,7 @@ def make_executor(kind, context):
     if kind == 'multi6':
         return MultiThreadedExecutor(num_threads=6, context=context)
     if kind == 'lean':
-        from viscover_ros.nodes.executor import LeanExecutor
+        from viscover_ros.ros.executor import LeanExecutor
 
         return LeanExecutor(context=context)
     from rclpy.experimental import EventsExecutor
@@ -106,10 +106,11 @@ def measure(kind, robots, waiting, messages, domain):
 
 def measure_fleet(kind, robots, wakeups, domain):
     """Return the mean cost [s] of one wake-up of a process shaped like ``robots`` robots."""
-    from rclpy.action import ActionClient, ActionServer
     from nav2_msgs.action import NavigateToPose
+    from rclpy.action import ActionClient, ActionServer
+
     from viscover_interfaces.srv import NextGoal, Observe, Stop
-    from viscover_ros.nodes.common import ViscoverNode
+    from viscover_ros.ros.graph import ViscoverNode
 
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain)

@@ -42,8 +42,8 @@ import psutil
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from viscover_ros.launcher import ros_env  # noqa: E402
-from viscover_ros.nodes.request_timing import TIMING_FILE  # noqa: E402
+from viscover_ros.launch.launcher import ros_env  # noqa: E402
+from viscover_ros.ros.request_timing import TIMING_FILE  # noqa: E402
 
 PIAZZA = ROOT / 'maps' / 'piazza'
 FLOOD_DOMAIN_OFFSET = 50  # the flood runs in --domain-id + this
@@ -72,7 +72,7 @@ PROFILE_BUCKETS = (
                                              'next_goal (viscover_ros/core/controller.py')),
     ('fusion: descriptor and map (core)', ('observe (viscover_ros/core/controller.py',)),
     ('checkpoint', ('_save_checkpoint (', '_write_checkpoint (')),
-    ('observation: conversion and checks', ('_fuse (viscover_ros/nodes/coverage_controller',
+    ('observation: conversion and checks', ('_fuse (viscover_ros/ros/nodes/coverage_controller',
                                             'observation_callback (')),
     ('stats and run files', ('stats_callback (', '_write_run (')),
     ('next_goal callback (other)', ('next_goal_callback (',)),
@@ -173,7 +173,7 @@ class CpuMeter:
             t = p.cpu_times()
             if kind is None:
                 cmd = p.cmdline()
-                mod = next((a for a in cmd if a.startswith('viscover_ros.nodes.')), '')
+                mod = next((a for a in cmd if a.startswith('viscover_ros.ros.nodes.')), '')
                 kind = mod.rsplit('.', 1)[-1] or 'other'
         except psutil.Error:
             return
@@ -306,9 +306,9 @@ def start_profilers(launch, robots, folder):
     spy = shutil.which('py-spy') or str(Path(sys.executable).with_name('py-spy'))
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    wanted = {'controller': 'viscover_ros.nodes.coverage_controller',
-              'robots': 'viscover_ros.nodes.container' if robots > 1
-              else 'viscover_ros.nodes.explorer'}
+    wanted = {'controller': 'viscover_ros.ros.nodes.coverage_controller',
+              'robots': 'viscover_ros.ros.container' if robots > 1
+              else 'viscover_ros.ros.nodes.explorer'}
     found = {}
     deadline = time.monotonic() + 120
     parent = psutil.Process(launch.pid)
@@ -377,11 +377,10 @@ def flood(domain, seconds, robots, points, hz, workdir, window=None):
     from rclpy.executors import SingleThreadedExecutor
 
     from viscover_interfaces.msg import CoverageStats, Observation
-
-    from viscover_ros import convert
     from viscover_ros.core import params as P
-    from viscover_ros.core.scene import Scene
-    from viscover_ros.nodes.observation_sender import ObservationSender
+    from viscover_ros.ros import convert
+    from viscover_ros.ros.observation_sender import ObservationSender
+    from viscover_ros.scene.model import Scene
 
     run = Path(workdir) / 'flood'
     run.mkdir()
@@ -392,7 +391,7 @@ def flood(domain, seconds, robots, points, hz, workdir, window=None):
     (run / 'params.yaml').write_text(P.render_yaml(values))
     env = ros_env(domain)
     log = open(run / 'controller.log', 'wb')
-    ctl = subprocess.Popen([sys.executable, '-m', 'viscover_ros.nodes.coverage_controller',
+    ctl = subprocess.Popen([sys.executable, '-m', 'viscover_ros.ros.nodes.coverage_controller',
                             '--ros-args', '--params-file', str(run / 'params.yaml')], env=env,
                            stdout=log, stderr=subprocess.STDOUT)
     proc = psutil.Process(ctl.pid)
@@ -535,7 +534,8 @@ def main(argv=None):
             if main:
                 print(f'  {t["robots"]} robots: main threads on a CPU / waiting for one: '
                       + ', '.join(f'{k} {v["ran_s"]:.0f} / {v["waited_s"]:.0f} s'
-                                  for k, v in sorted(main.items(), key=lambda kv: -kv[1]['ran_s'])))
+                                  for k, v in sorted(main.items(),
+                                                     key=lambda kv: -kv[1]['ran_s'])))
             print_breakdown(t['robots'], t['breakdown'])
             if t.get('profile'):
                 print_profile(t['robots'], t['profile'])

@@ -36,9 +36,9 @@ STAGES = (  # py-spy frames naming each stage of a build, checked in order on ea
     ('outlier removal (open3d)', ('remove_outliers',)),
     ('occupancy footprint (hull)', ('footprint_mask',)),
     ('occupancy counts', ('build_occupancy',)),
-    ('alignment', ('align (viscover_ros/core/align.py',)),
-    ('write the bundle', ('write_bundle', 'save (viscover_ros/core/scene.py')),
-    ('scene info', ('info (viscover_ros/core/scene.py',)),
+    ('alignment', ('align (viscover_ros/scene/align.py',)),
+    ('write the bundle', ('write_bundle', 'save (viscover_ros/scene/model.py')),
+    ('scene info', ('info (viscover_ros/scene/model.py',)),
     ('crop, grid', ('finish_scene',)),
     ('imports', ('<module>',)),
 )

@@ -33,9 +33,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from viscover_ros.core import params as P  # noqa: E402
-from viscover_ros.core.episode import run_episode  # noqa: E402
-from viscover_ros.core.scene import Scene  # noqa: E402
-from viscover_ros.runio import write_run  # noqa: E402
+from viscover_ros.runs.files import write_run  # noqa: E402
+from viscover_ros.scene.model import Scene  # noqa: E402
+from viscover_ros.sim.episode import run_episode  # noqa: E402
 from viscover_ros.view import page as V  # noqa: E402
 
 EMPTY_VIEWER = """import * as THREE from 'three';

@@ -57,7 +57,7 @@ def fetch(tmp):
     name = npm('pack', f'three@{THREE_VERSION}', '--silent', cwd=tmp).splitlines()[-1]
     data = (Path(tmp) / name).read_bytes()
     if integrity(data) != THREE_INTEGRITY:
-        sys.exit(f'{name}: sha512 {integrity(data)} differs from the registry\'s')
+        sys.exit(f"{name}: sha512 {integrity(data)} differs from the registry's")
     return Path(tmp) / name
 
 

@@ -50,7 +50,7 @@ def defaults():
 @pytest.fixture(scope='session')
 def piazza():
     """Return the committed maps/piazza Scene."""
-    from viscover_ros.core.scene import Scene
+    from viscover_ros.scene.model import Scene
 
     return Scene.load(REPO / 'maps' / 'piazza')
 
@@ -58,7 +58,7 @@ def piazza():
 def _bal(path):
     if not path.is_file():
         pytest.skip(f'{path} is not available')
-    from viscover_ros.core.scene_io import read_bal
+    from viscover_ros.scene.readers import read_bal
 
     return read_bal(path)
 
@@ -78,7 +78,7 @@ def dubrovnik_recon():
 @pytest.fixture(scope='session')
 def trafalgar(trafalgar_recon):
     """Return the Trafalgar Scene built with the default parameters."""
-    from viscover_ros.core.scene import build_scene
+    from viscover_ros.scene.model import build_scene
 
     return build_scene(trafalgar_recon, P.resolve())
 
@@ -86,6 +86,6 @@ def trafalgar(trafalgar_recon):
 @pytest.fixture(scope='session')
 def dubrovnik(dubrovnik_recon):
     """Return the Dubrovnik Scene built with the default parameters."""
-    from viscover_ros.core.scene import build_scene
+    from viscover_ros.scene.model import build_scene
 
     return build_scene(dubrovnik_recon, P.resolve())

@@ -6,9 +6,9 @@ camera's x (right), y (image-up) and z (backwards: BAL cameras look along -z) ax
 and t = -R C for the centre C.
 """
 
-from pathlib import Path
 import contextlib
 import io
+from pathlib import Path
 import time
 
 import numpy as np

@@ -33,6 +33,7 @@ def domain_id():
 def ros_available():
     try:
         import rclpy  # noqa: F401
+
         import viscover_interfaces.msg  # noqa: F401
     except ImportError:
         return False
@@ -47,8 +48,8 @@ def sim_params(path, robots=1, **shared):
     """Write to ``path`` a params file for diffdrive_sim on the piazza: a start at a free cell
     (yaw 0), sim_rate 20, the odometry noise off, ``shared`` values (max_travel, ...) for every
     node; return the start (x, y)."""
-    from viscover_ros.core.episode import start_poses
-    from viscover_ros.core.scene import Scene
+    from viscover_ros.scene.model import Scene
+    from viscover_ros.sim.episode import start_poses
 
     x, y, _ = start_poses(Scene.load(PIAZZA), 1, 10.0, 0)[0]
     extra = ''.join(f'    {k}: {v}\n' for k, v in shared.items())
@@ -62,7 +63,7 @@ def sim_params(path, robots=1, **shared):
 
 def node_env(domain):
     """Return the environment of a node process in ``domain``."""
-    from viscover_ros.launcher import ros_env
+    from viscover_ros.launch.launcher import ros_env
 
     return ros_env(domain)
 

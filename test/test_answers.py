@@ -1,4 +1,4 @@
-"""common.Answers: a deferred service's answer that DDS could not deliver yet (rmw_fastrtps's
+"""answers.Answers: a deferred service's answer that DDS could not deliver yet (rmw_fastrtps's
 "failed to send response (timeout)" warning, the client's answer reader not matched within
 100 ms) is sent again until it goes out, at most ``attempts`` times."""
 
@@ -25,7 +25,7 @@ class FlakyService:
         if self.drops > 0:
             self.drops -= 1
             warnings.warn('failed to send response (timeout): client will not receive '
-                          'response, at rmw_response.cpp:164', RuntimeWarning)
+                          'response, at rmw_response.cpp:164', RuntimeWarning, stacklevel=2)
             return
         self.sent.append((response, header))
 
@@ -34,8 +34,9 @@ class FlakyService:
 def node():
     import rclpy
     from rclpy.context import Context
-    from viscover_ros.nodes.common import ViscoverNode
-    from viscover_ros.nodes.executor import LeanExecutor
+
+    from viscover_ros.ros.executor import LeanExecutor
+    from viscover_ros.ros.graph import ViscoverNode
 
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     ctx = Context()
@@ -52,7 +53,7 @@ def node():
 
 
 def test_an_answer_dds_drops_is_sent_again_until_it_goes_out(node):
-    from viscover_ros.nodes.common import Answers
+    from viscover_ros.ros.answers import Answers
 
     n, ex = node
     answers = Answers(n, period=0.01, attempts=8)
@@ -67,7 +68,7 @@ def test_an_answer_dds_drops_is_sent_again_until_it_goes_out(node):
 
 
 def test_an_answer_that_never_goes_out_is_given_up_after_its_attempts(node):
-    from viscover_ros.nodes.common import Answers
+    from viscover_ros.ros.answers import Answers
 
     n, ex = node
     answers = Answers(n, period=0.01, attempts=4)

@@ -14,7 +14,7 @@ import textwrap
 import pytest
 
 from helpers import REPO, wait_for
-from viscover_ros.core import atomic
+from viscover_ros.util import atomic
 
 BIG = 64 * 2**20  # [bytes]
 
@@ -45,9 +45,9 @@ def test_write_bytes_killed_before_the_rename_leaves_the_old_file(tmp_path):
     target.write_bytes(b'old')
     marker = tmp_path / 'marker'
     # the child blocks inside write_bytes after writing everything but before the rename
-    proc = _child(f'''
+    proc = _child(f"""
         import os, signal
-        from viscover_ros.core import atomic
+        from viscover_ros.util import atomic
         real = os.fsync
         def fsync(fd):
             real(fd)
@@ -55,7 +55,7 @@ def test_write_bytes_killed_before_the_rename_leaves_the_old_file(tmp_path):
             signal.pause()  # blocked here until the test kills it
         os.fsync = fsync
         atomic.write_bytes({str(target)!r}, b'n' * {BIG})
-    ''')
+    """)
     met, err = _kill_when(proc, marker.exists)
     assert met and proc.returncode == -signal.SIGKILL, err
     tmp = _temporaries(tmp_path, 'metrics.json')
@@ -67,10 +67,10 @@ def test_write_bytes_killed_while_writing_is_old_or_new(tmp_path):
     target = tmp_path / 'points.bin'
     old, new = b'o' * 1000, b'n' * BIG
     target.write_bytes(old)
-    proc = _child(f'''
-        from viscover_ros.core import atomic
+    proc = _child(f"""
+        from viscover_ros.util import atomic
         atomic.write_bytes({str(target)!r}, b'n' * {BIG})
-    ''')
+    """)
     # kill as soon as the temporary file shows up (while the data goes in)
     met, err = _kill_when(proc, lambda: _temporaries(tmp_path, 'points.bin'), period=0.0005)
     content = target.read_bytes()
@@ -84,14 +84,14 @@ def test_write_bytes_killed_while_writing_is_old_or_new(tmp_path):
 def test_folder_killed_midway_leaves_no_target(tmp_path):
     target = tmp_path / 'scene'
     marker = tmp_path / 'marker'
-    proc = _child(f'''
+    proc = _child(f"""
         import signal
-        from viscover_ros.core import atomic
+        from viscover_ros.util import atomic
         with atomic.folder({str(target)!r}) as tmp:
             (tmp / 'points.npy').write_bytes(b'x' * 1000)
             open({str(marker)!r}, 'w').close()
             signal.pause()  # blocked here until the test kills it
-    ''')
+    """)
     met, err = _kill_when(proc, marker.exists)
     assert met, err
     assert not target.exists()
@@ -104,15 +104,15 @@ def test_folder_killed_midway_leaves_the_old_folder(tmp_path):
     target.mkdir()
     (target / 'metrics.json').write_text('old')
     marker = tmp_path / 'marker'
-    proc = _child(f'''
+    proc = _child(f"""
         import signal
-        from viscover_ros.core import atomic
+        from viscover_ros.util import atomic
         with atomic.folder({str(target)!r}) as tmp:
             (tmp / 'metrics.json').write_text('new')
             (tmp / 'observations.csv').write_text('robot,step')
             open({str(marker)!r}, 'w').close()
             signal.pause()  # blocked here until the test kills it
-    ''')
+    """)
     met, err = _kill_when(proc, marker.exists)
     assert met, err
     assert sorted(p.name for p in target.iterdir()) == ['metrics.json']

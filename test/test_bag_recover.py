@@ -71,7 +71,7 @@ def _messages_before(bag, cut):
 
 
 def test_every_cut_recovers_its_complete_chunks_and_keeps_the_original(tmp_path, bag):
-    from viscover_ros.bagtools import info
+    from viscover_ros.runs.bags import info
 
     _, data, ends = bag
     assert len(ends) == MESSAGES // PER_CHUNK
@@ -148,13 +148,19 @@ def test_a_channel_added_mid_file_is_recovered_with_its_offered_qos(tmp_path):
     """The recorder adds a topic once its publisher appears (issue 6), so a channel record can
     come after chunks of other topics; the recovered bag has both topics, every message of
     the complete chunks, and each topic's offered QoS profiles (a replay serves /map latched)."""
-    import yaml
-    from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
-                                    QosReliability, QosTime)
+    from rosbags.interfaces import (
+        Qos,
+        QosDurability,
+        QosHistory,
+        QosLiveliness,
+        QosReliability,
+        QosTime,
+    )
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import get_typestore, Stores
+    import yaml
 
-    from viscover_ros.bagtools import info
+    from viscover_ros.runs.bags import info
 
     def qos(durability):
         never = QosTime(0, 0)

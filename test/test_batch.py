@@ -11,13 +11,12 @@ smaller than the map and the update path is really taken (the tests check it was
 import numpy as np
 import pytest
 
+from helpers import REPO
 from viscover_ros.core import params as P
 from viscover_ros.core.controller import CoverageController, GoalRequest
 from viscover_ros.core.fusion import CoverageMap
-from viscover_ros.core.scene import Scene
 from viscover_ros.core.visibility import Camera, PointVisibility
-
-from helpers import REPO
+from viscover_ros.scene.model import Scene
 
 TOL = 1e-9  # of the largest reward (issue 9)
 ROBOTS = 6
@@ -68,7 +67,7 @@ def test_batched_answers_equal_answers_in_order(piazza, strategy, candidates):
     ctrl_b, _, _ = controller(piazza, strategy, candidates)
     ctrl_c, _, _ = controller(piazza, strategy, candidates)
     now = 1.0
-    for rounds in range(3):  # rounds: fusions between batches, reservations from the last one
+    for _ in range(3):  # rounds: fusions between batches, reservations from the last one
         reqs = [GoalRequest(r, poses[r], now) for r in range(ROBOTS)]
         one_by_one = [ctrl_a.next_goal(r.robot, r.pose, r.now) for r in reqs]
         batched = ctrl_b.next_goals(reqs, whole_map=True)  # crops of one field, updated

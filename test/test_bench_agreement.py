@@ -22,9 +22,9 @@ from helpers import run_cli
 from viscover_ros import bench
 from viscover_ros.core import params as P
 from viscover_ros.core.controller import CoverageController
-from viscover_ros.core.grid import FREE, OCCUPIED, OccupancyGrid, VoxelGrid
-from viscover_ros.core.scene import Scene
+from viscover_ros.core.grid import FREE, OccupancyGrid, OCCUPIED, VoxelGrid
 from viscover_ros.core.visibility import PointVisibility
+from viscover_ros.scene.model import Scene
 
 TOL = 1e-9  # of the largest reward (issue 3)
 SEEDS = (11, 12, 13)

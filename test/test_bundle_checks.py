@@ -8,8 +8,8 @@ import pytest
 import yaml
 
 from helpers import REPO, run_cli
-from viscover_ros.core.errors import SceneFormatError
-from viscover_ros.core.scene import Scene
+from viscover_ros.scene.model import Scene
+from viscover_ros.util.errors import SceneFormatError
 
 PIAZZA = REPO / 'maps' / 'piazza'
 

@@ -16,13 +16,13 @@ def camera(tmp_path):
     """Yield (executor, camera node, test node, observe client, nav_status publisher)."""
     import rclpy
     from rclpy.context import Context
-    from viscover_interfaces.msg import Observation
-    from viscover_interfaces.msg import NavStatus
-    from viscover_interfaces.srv import Observe
 
-    from viscover_ros.nodes.camera_sim import CameraSimNode
-    from viscover_ros.nodes.common import (DeferringExecutor, OBSERVATIONS, STATUS,
-                                           ViscoverNode)
+    from viscover_interfaces.msg import NavStatus, Observation
+    from viscover_interfaces.srv import Observe
+    from viscover_ros.ros.graph import ViscoverNode
+    from viscover_ros.ros.nodes.camera_sim import CameraSimNode
+    from viscover_ros.ros.qos import OBSERVATIONS, STATUS
+    from viscover_ros.ros.rclpy_ext import DeferringExecutor
 
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     ctx = Context()
@@ -52,7 +52,7 @@ def camera(tmp_path):
 
 def _status(node, code, x):
     from viscover_interfaces.msg import NavStatus
-    from viscover_ros import convert
+    from viscover_ros.ros import convert
 
     msg = NavStatus(status=code, message='test')
     msg.header.frame_id = 'map'

@@ -9,13 +9,12 @@ between two checkpoints.
 import numpy as np
 import pytest
 
-from viscover_ros import checkpoint
+from helpers import REPO
 from viscover_ros.core import params as P
 from viscover_ros.core.controller import CoverageController
-from viscover_ros.core.scene import Scene
 from viscover_ros.core.visibility import Camera, PointVisibility
-
-from helpers import REPO
+from viscover_ros.runs import checkpoint
+from viscover_ros.scene.model import Scene
 
 
 def random_rows(rng, n, start=0):
@@ -123,11 +122,11 @@ def test_tables_in_append_only_files_written_again_and_again(piazza, tmp_path):
     # not ours: refused, left as it was
     foreign = tmp_path / 'other.npz'
     theirs = checkpoint.TableFiles(foreign).file('rows')
-    theirs.write_bytes(b'somebody else\'s file')
+    theirs.write_bytes(b"somebody else's file")
     with pytest.raises(checkpoint.CheckpointError, match='not a viscover checkpoint table'):
         checkpoint.write(foreign, checkpoint.snapshot(ctrl, identity, {}, {
             'rows': table.array(rows)}), checkpoint.TableFiles(foreign))
-    assert theirs.read_bytes() == b'somebody else\'s file' and not foreign.exists()
+    assert theirs.read_bytes() == b"somebody else's file" and not foreign.exists()
     # a table file shorter than its checkpoint counts: refused at load
     files.file('rows').write_bytes(files.file('rows').read_bytes()[:16 + 48])
     with pytest.raises(checkpoint.CheckpointError, match='rows, the checkpoint counts'):

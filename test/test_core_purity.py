@@ -5,8 +5,8 @@ import pkgutil
 import subprocess
 import sys
 
-import viscover_ros.core
 from helpers import REPO
+import viscover_ros.core
 
 CORE = REPO / 'viscover_ros' / 'core'
 
@@ -20,8 +20,8 @@ MODULES = _modules()
 
 def test_the_core_has_the_expected_modules():
     assert list(viscover_ros.core.__path__) == [str(CORE)]
-    for name in ('params', 'scene', 'scene_io', 'visibility', 'descriptor', 'fusion', 'reward',
-                 'planner', 'episode', 'metrics', 'atomic'):
+    for name in ('params', 'grid', 'visibility', 'descriptor', 'fusion', 'reward', 'fields',
+                 'planner', 'navigation', 'controller', 'metrics', 'plausibility', 'stuck'):
         assert f'viscover_ros.core.{name}' in MODULES
 
 
@@ -62,7 +62,7 @@ def test_no_core_source_imports_rclpy_or_the_layers_above():
             top = name.split('.')[0]
             assert top not in ('rclpy', 'rosidl_runtime_py', 'viscover_interfaces'), (path, name)
             if top == 'viscover_ros':
-                assert name.startswith('viscover_ros.core'), (path, name)
+                assert name.startswith(('viscover_ros.core', 'viscover_ros.util')), (path, name)
             assert not name.startswith('..'), (path, name)
         # and no dynamic import spelled out in a string
         text = path.read_text()
@@ -70,8 +70,8 @@ def test_no_core_source_imports_rclpy_or_the_layers_above():
 
 
 def test_nodes_and_core_never_import_the_cli():
-    """The CLI sits on top: nodes and the core find scenes through viscover_ros.resources."""
-    for folder in ('nodes', 'core'):
+    """The CLI sits on top: nodes and the core find scenes through viscover_ros.scene.lookup."""
+    for folder in ('ros/nodes', 'core'):
         for path in sorted((REPO / 'viscover_ros' / folder).glob('*.py')):
             for name in _imports(path):
                 assert name not in ('viscover_ros.cli', 'viscover_ros.bench'), (path, name)

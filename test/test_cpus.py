@@ -12,8 +12,8 @@ import psutil
 import pytest
 
 from ros_helpers import domain_id, PIAZZA, requires_ros, wait_for
-from viscover_ros.core.errors import ConfigError
-from viscover_ros.cpus import available, format_cpus, parse_cpus, pin, rest_of
+from viscover_ros.util.cpus import available, format_cpus, parse_cpus, pin, rest_of
+from viscover_ros.util.errors import ConfigError
 
 TWO_CPUS = pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2,
                               reason='needs two CPUs this process may use')
@@ -69,7 +69,7 @@ def test_the_parameter_takes_an_integer_as_its_text():
 
 
 # a process of 4 threads that lives until its stdin closes
-THREADS = textwrap.dedent('''
+THREADS = textwrap.dedent("""
     import sys, threading
     stop = threading.Event()
     for _ in range(3):
@@ -77,7 +77,7 @@ THREADS = textwrap.dedent('''
     print('up', flush=True)
     sys.stdin.read()
     stop.set()
-''')
+""")
 
 
 def affinities(pid):
@@ -124,8 +124,8 @@ def test_a_launch_keeps_the_graph_off_the_controllers_cpus(tmp_path):
             found = {}
             for p in psutil.process_iter(['cmdline']):
                 line = ' '.join(p.info['cmdline'] or [])
-                if str(run) in line and '-m viscover_ros.nodes.' in line:
-                    found[line.split('-m viscover_ros.nodes.')[1].split()[0]] = p.pid
+                if str(run) in line and '-m viscover_ros.ros.nodes.' in line:
+                    found[line.split('-m viscover_ros.ros.nodes.')[1].split()[0]] = p.pid
             return found
 
         assert wait_for(lambda: (run / 'observations.csv').exists()

@@ -7,7 +7,8 @@ Grid used by the hand cases: unit voxels from the origin, so voxel (1, 1, 1) is 
 
 import math
 
-from hypothesis import assume, given, settings, strategies as st
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 import numpy as np
 import pytest
 

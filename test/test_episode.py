@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from viscover_ros.core import params as P
-from viscover_ros.core.episode import run_episode, start_poses
 from viscover_ros.core.navigation import Navigator
+from viscover_ros.sim.episode import run_episode, start_poses
 
 STRATEGIES = ('coordinated', 'uncoordinated', 'random')
 MAX_TRAVEL = 60.0  # [m]

@@ -28,7 +28,7 @@ def ros(request):
     made = []
 
     def node(name, **kw):
-        from viscover_ros.nodes.common import ViscoverNode
+        from viscover_ros.ros.graph import ViscoverNode
         n = ViscoverNode(name, context=ctx, **kw)
         made.append(n)
         return n
@@ -37,7 +37,8 @@ def ros(request):
 
     def executor(kind):
         from rclpy.executors import SingleThreadedExecutor
-        from viscover_ros.nodes.executor import LeanExecutor
+
+        from viscover_ros.ros.executor import LeanExecutor
         ex = (LeanExecutor if kind == 'lean' else SingleThreadedExecutor)(context=ctx)
         executors.append(ex)
         return ex
@@ -96,10 +97,10 @@ def test_timers_subscriptions_services_and_guards_run_as_with_rclpy(ros, kind):
 def test_an_action_goal_awaited_by_a_coroutine_is_driven_to_its_result(ros, kind):
     """The shape of diffdrive_sim: an async execute callback awaiting a Future that a timer
     completes, and an action client on the same executor."""
+    from nav2_msgs.action import NavigateToPose
     from rclpy.action import ActionClient, ActionServer
     from rclpy.callback_groups import ReentrantCallbackGroup
     from rclpy.task import Future
-    from nav2_msgs.action import NavigateToPose
 
     ctx, make = ros
     node, ex = ctx.spun('lean_action', kind)
@@ -256,7 +257,8 @@ def test_one_wait_per_event_and_done_callbacks_at_once(ros):
 
 def test_a_coroutine_on_a_pending_future_is_parked_until_the_future_is_done(ros):
     from rclpy.task import Future
-    from viscover_ros.nodes.executor import awaited_future, parked
+
+    from viscover_ros.ros.executor import awaited_future, parked
 
     ctx, make = ros
     node, ex = ctx.spun('lean_parked', 'lean')
@@ -336,9 +338,9 @@ def test_an_action_server_s_kept_futures_get_the_executor_once(ros, kind, monkey
     """rclpy sets the executor again on every future an action keeps (each goal's result
     future, for result_timeout) at every take: calls that grow with the goals done; none
     here."""
+    from nav2_msgs.action import NavigateToPose
     from rclpy.action import ActionClient, ActionServer
     from rclpy.task import Future
-    from nav2_msgs.action import NavigateToPose
 
     ctx, make = ros
     node, ex = ctx.spun('lean_futures', kind)

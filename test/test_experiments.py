@@ -19,14 +19,14 @@ import pytest
 import yaml
 
 from helpers import REPO, run_cli, wait_for
-from viscover_ros.core.errors import ViscoverError
-from viscover_ros.core.grid import FREE, OCCUPIED, OccupancyGrid, VoxelGrid
-from viscover_ros.core.scene import Scene
-from viscover_ros.experiments import results as R
+from viscover_ros.core.grid import FREE, OccupancyGrid, OCCUPIED, VoxelGrid
 from viscover_ros.experiments import report as REP
+from viscover_ros.experiments import results as R
 from viscover_ros.experiments.plan import load_experiment
 from viscover_ros.experiments.runner import run_sweep
 from viscover_ros.experiments.summary import SUMMARY_COLUMNS
+from viscover_ros.scene.model import Scene
+from viscover_ros.util.errors import ViscoverError
 
 PIAZZA = REPO / 'maps' / 'piazza'
 COMPARED = [c for c in R.RUN_COLUMNS if c != 'wall_s']  # all but the wall time must agree
@@ -341,7 +341,7 @@ def test_summary_equals_a_plain_recomputation(tiny):
             assert math.isclose(float(s[f'{metric}_mean']), mean, rel_tol=1e-12)
             assert math.isclose(float(s[f'{metric}_se']), se, rel_tol=1e-9, abs_tol=1e-12)
     md = (out / 'summary.md').read_text()
-    assert "Fig. 4" in md and 'Table I' in md
+    assert 'Fig. 4' in md and 'Table I' in md
     first = next(s for s in summary if (s['robots'], s['strategy']) == ('1', 'coordinated'))
     assert f'{float(first["voxels_per_metre_mean"]):.2f} ± ' \
            f'{float(first["voxels_per_metre_se"]):.2f}' in md
@@ -488,9 +488,9 @@ def test_battery_lines_count_the_robots_the_cap_stopped(rng):
 
 
 def test_a_bundle_with_a_lattice_offset_is_revoxelised(tmp_path):
-    from viscover_ros.core.scene import Scene
     from viscover_ros.experiments.plan import load_experiment
     from viscover_ros.experiments.scenes import prepare_scenes
+    from viscover_ros.scene.model import Scene
 
     exp = load_experiment(write_experiment(tmp_path / 'offset.yaml', scenes=[
         {'name': 'shifted', 'bundle': str(PIAZZA), 'build': {'grid_offset': 0.5}}],

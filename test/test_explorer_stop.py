@@ -16,8 +16,15 @@ import time
 
 import pytest
 
-from ros_helpers import (Processes, domain_id, node_env, requires_ros, ros_context,
-                         spin_until, wait_for)
+from ros_helpers import (
+    domain_id,
+    node_env,
+    Processes,
+    requires_ros,
+    ros_context,
+    spin_until,
+    wait_for,
+)
 
 HOLDER = textwrap.dedent('''
     import sys, threading
@@ -26,7 +33,7 @@ HOLDER = textwrap.dedent('''
     from rclpy.callback_groups import ReentrantCallbackGroup
     from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
     from viscover_interfaces.srv import NextGoal, Observe
-    from viscover_ros.nodes.common import NEXT_GOAL
+    from viscover_ros.ros.qos import NEXT_GOAL
 
     out = Path(sys.argv[1])
     release = threading.Event()
@@ -85,7 +92,7 @@ def held(tmp_path):
 
 def start_explorer(procs, *args):
     """Start robot 0's explorer, asking the stand-in's /coverage/next_goal."""
-    return procs.start('viscover_ros.nodes.explorer', '-r', '__ns:=/robot_0',
+    return procs.start('viscover_ros.ros.nodes.explorer', '-r', '__ns:=/robot_0',
                        '-p', 'robot_id:=0', *args, '-r', 'next_goal:=/coverage/next_goal')
 
 
@@ -111,7 +118,7 @@ def test_a_call_cut_short_by_a_stop_is_neither_timed_out_nor_lost(held):
 @pytest.mark.parametrize('now, last, due', [(10.0, -float('inf'), True), (10.0, 9.5, False),
                                             (10.0, 9.0, True), (10.0, 8.0, True)])
 def test_the_heartbeat_is_due_once_no_request_went_out_for_a_period(now, last, due):
-    from viscover_ros.nodes.explorer import heartbeat_due
+    from viscover_ros.ros.nodes.explorer import heartbeat_due
 
     assert heartbeat_due(now, last, 1.0) is due
 
@@ -119,7 +126,7 @@ def test_the_heartbeat_is_due_once_no_request_went_out_for_a_period(now, last, d
 @pytest.mark.parametrize('now, answered, trusted', [(10.0, None, False), (10.0, 9.5, True),
                                                    (10.0, 9.0, False), (10.0, 10.0, True)])
 def test_a_service_is_trusted_only_within_its_window_after_an_answer(now, answered, trusted):
-    from viscover_ros.nodes.explorer import trusted as is_trusted
+    from viscover_ros.ros.nodes.explorer import trusted as is_trusted
 
     assert is_trusted(now, answered, 1.0) is trusted
 
@@ -146,7 +153,7 @@ def fake_explorer(clients):
     import threading
     import types
 
-    from viscover_ros.nodes.explorer import ExplorerNode
+    from viscover_ros.ros.nodes.explorer import ExplorerNode
 
     def call(client, request, timeout):
         client.calls += 1
@@ -199,7 +206,7 @@ def test_an_explorer_waiting_for_its_answer_goes_on_beating(held):
     heartbeat resumes (the controller would otherwise take the robot for lost)."""
     from std_msgs.msg import String
 
-    from viscover_ros.nodes.common import LATCHED
+    from viscover_ros.ros.qos import LATCHED
 
     tmp_path, procs = held
     with ros_context(procs.domain) as (_, node, ex):

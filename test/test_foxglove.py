@@ -134,8 +134,8 @@ def live(tmp_path_factory):
 @pytest.mark.ros
 @pytest.mark.slow
 def test_channels_are_advertised_with_ros2msg_schemas(live):
-    from viscover_ros.launcher import recorded_topics
-    from viscover_ros.nodes.recorder import typestore
+    from viscover_ros.ros.topics import recorded_topics
+    from viscover_ros.runs.typestore import typestore
 
     run, port, out, rc, seen = live
     assert rc == 0, out[-3000:]
@@ -157,7 +157,7 @@ def test_channels_are_advertised_with_ros2msg_schemas(live):
 @pytest.mark.ros
 @pytest.mark.slow
 def test_a_subscription_delivers_messages_that_decode(live, piazza):
-    from viscover_ros.nodes.recorder import typestore
+    from viscover_ros.runs.typestore import typestore
 
     run, _, out, rc, seen = live
     store = typestore()
@@ -222,12 +222,12 @@ def test_viscover_view_of_the_ros_run_draws_the_bag_trajectories(live, tmp_path)
 
 @requires_ros
 def test_the_layout_names_only_topics_and_fields_the_graph_has():
-    from viscover_ros import foxglove_layout as L
-    from viscover_ros.launcher import recorded_topics
-    from viscover_ros.nodes.recorder import typestore
+    from viscover_ros.launch import foxglove_layout as L
+    from viscover_ros.ros.topics import recorded_topics
+    from viscover_ros.runs.typestore import typestore
 
     text = (REPO / 'config' / 'foxglove-layout.json').read_text()
-    assert text == L.render(), 'regenerate: python -m viscover_ros.foxglove_layout > ' \
+    assert text == L.render(), 'regenerate: python -m viscover_ros.launch.foxglove_layout > ' \
         'config/foxglove-layout.json'
     doc = json.loads(text)
     types = dict(recorded_topics(L.LAYOUT_ROBOTS))

@@ -1,6 +1,7 @@
 """The fused map (eq. 9) and the per-voxel gain (eq. 13)."""
 
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import numpy as np
 import pytest
 

@@ -1,14 +1,26 @@
 """The voxel grid and the occupancy grid, and the map_server files they are written as."""
 
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import numpy as np
 import pytest
 import yaml
 
-from viscover_ros.core.grid import build_occupancy, FREE, OCCUPIED, OccupancyGrid, UNKNOWN, \
-    VoxelGrid
-from viscover_ros.core.scene_io import image_to_occupancy, map_yaml, occupancy_to_image, \
-    read_pgm, write_bundle
+from viscover_ros.core.grid import (
+    build_occupancy,
+    FREE,
+    OccupancyGrid,
+    OCCUPIED,
+    UNKNOWN,
+    VoxelGrid,
+)
+from viscover_ros.scene.readers import (
+    image_to_occupancy,
+    map_yaml,
+    occupancy_to_image,
+    read_pgm,
+    write_bundle,
+)
 
 
 @settings(max_examples=300, deadline=None)

@@ -31,7 +31,7 @@ import pytest
 import yaml
 
 from helpers import crowded_bal, REPO, run_cli
-from viscover_ros.core import atomic, yamlio
+from viscover_ros.util import atomic, yamlio
 
 PIAZZA = REPO / 'maps' / 'piazza'
 OK, ERR = 'ok', 'error'
@@ -596,9 +596,9 @@ CASE_IDS = _ids()
 def guards(monkeypatch):
     """Fail loudly (instead of starting a graph, a benchmark or a sweep) if a refused value
     got through."""
-    from viscover_ros import launcher
     from viscover_ros.bench import report
     from viscover_ros.experiments import runner
+    from viscover_ros.launch import launcher
 
     def stop(what):
         def fail(*args, **kwargs):

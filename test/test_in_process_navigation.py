@@ -16,14 +16,14 @@ pytestmark = [pytest.mark.ros, requires_ros]
 @pytest.fixture
 def fleet(tmp_path):
     """Yield (executor, sim_action, sim_local, action_client, node) in a private context."""
+    from nav2_msgs.action import NavigateToPose
     import rclpy
     from rclpy.action import ActionClient
     from rclpy.context import Context
-    from nav2_msgs.action import NavigateToPose
 
-    from viscover_ros.nodes.common import ViscoverNode
-    from viscover_ros.nodes.diffdrive_sim import DiffDriveSimNode, Fleet
-    from viscover_ros.nodes.executor import LeanExecutor
+    from viscover_ros.ros.executor import LeanExecutor
+    from viscover_ros.ros.graph import ViscoverNode
+    from viscover_ros.ros.nodes.diffdrive_sim import DiffDriveSimNode, Fleet
 
     params = tmp_path / 'params.yaml'
     x, y = sim_params(params, robots=2, max_travel=40.0)
@@ -55,7 +55,8 @@ def fleet(tmp_path):
 def _goal(x, y, yaw, frame='map'):
     from builtin_interfaces.msg import Time
     from nav2_msgs.action import NavigateToPose
-    from viscover_ros import convert
+
+    from viscover_ros.ros import convert
 
     goal = NavigateToPose.Goal()
     goal.pose = convert.pose_stamped(x, y, yaw, frame, Time())
@@ -81,8 +82,8 @@ def _drive(ex, nav, goal, cancel_after=None):
 
 
 def test_direct_calls_drive_the_robot_as_the_action_does(fleet):
-    import numpy as np
     from action_msgs.msg import GoalStatus
+    import numpy as np
 
     ex, sim_a, sim_b, client, node, group, (x, y) = fleet
     local = group.navigation('/robot_1/navigate_to_pose')

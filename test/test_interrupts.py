@@ -1,4 +1,4 @@
-"""Ctrl-C never reaches rclpy's C++ code as an exception (viscover_ros.interrupts).
+"""Ctrl-C never reaches rclpy's C++ code as an exception (viscover_ros.util.interrupts).
 
 Seen in CI: a launcher Ctrl-C'd while rclpy converted a ``/coverage/stats`` message crashed
 with ``RuntimeError: Unable to convert call argument '0' to Python object`` and exit 1, not its
@@ -7,8 +7,6 @@ time: the nested message's ``__init__`` (which rclpy's C++ calls while it conver
 message) sends it.
 """
 
-import os
-import signal
 import subprocess
 import sys
 import textwrap
@@ -17,7 +15,7 @@ import threading
 import pytest
 
 from ros_helpers import domain_id, node_env, requires_ros
-from viscover_ros.interrupts import Gate
+from viscover_ros.util.interrupts import Gate
 
 
 def test_an_interrupt_outside_a_deferred_block_is_raised_at_once():
@@ -73,9 +71,9 @@ SCRIPT = textwrap.dedent('''
         os.kill(os.getpid(), signal.SIGINT)
 
     if MODE == 'node':
-        from viscover_ros.nodes import common
+        from viscover_ros.ros import graph, spin
 
-        class Loop(common.ViscoverNode):
+        class Loop(graph.ViscoverNode):
             """Takes its own stats: every message taken carries a Ctrl-C."""
             def __init__(self):
                 super().__init__('loop')
@@ -84,14 +82,14 @@ SCRIPT = textwrap.dedent('''
                 self.create_timer(0.01, lambda: self.pub.publish(STATS))
                 RobotStats.__init__ = init
 
-        status = common.spin_nodes([Loop])
+        status = spin.spin_nodes([Loop])
         print('exit', status, flush=True)
         sys.exit(status)
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     if MODE == 'watcher':  # what the launcher runs
-        from viscover_ros.graph import GraphWatcher
-        from viscover_ros.interrupts import GATE
+        from viscover_ros.launch.graph import GraphWatcher
+        from viscover_ros.util.interrupts import GATE
         signal.signal(signal.SIGINT, GATE.handler)
         node = GraphWatcher(1)
         spin = node.spin

@@ -1,9 +1,10 @@
 """Grid navigation: straight-segment checks against dense sampling, and routes."""
 
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import numpy as np
 
-from viscover_ros.core.grid import FREE, OCCUPIED, OccupancyGrid
+from viscover_ros.core.grid import FREE, OccupancyGrid, OCCUPIED
 from viscover_ros.core.navigation import Navigator, route_length
 
 ORIGIN = (-3.1, 2.3)

@@ -99,19 +99,19 @@ def _popen(argv, tmp_path, **kwargs):
 def test_the_lifeline_ends_a_grandchild_that_ignores_its_parents_death(tmp_path):
     """The mechanism alone: a child that would block for ever exits once its parent is gone,
     although it is not told (no signal reaches it: it is its own session's leader)."""
-    parent = textwrap.dedent(f'''
+    parent = textwrap.dedent(f"""
         import signal, subprocess, sys
-        from viscover_ros import procs
+        from viscover_ros.util import procs
         child = subprocess.Popen([sys.executable, '-c', {CHILD!r}], start_new_session=True,
                                  **procs.popen_kwargs())
         signal.pause()
-    ''')
+    """)
     proc = _popen([sys.executable, '-c', parent], tmp_path)
     recorded = kill_and_check(proc, lambda t: len(t) == 2)  # the parent and its child
     assert len(recorded) == 2
 
 
-CHILD = ('import signal; from viscover_ros import procs; procs.watch_from_env(); '
+CHILD = ('import signal; from viscover_ros.util import procs; procs.watch_from_env(); '
          'signal.signal(signal.SIGTERM, signal.SIG_IGN); signal.pause()')
 
 
@@ -138,7 +138,7 @@ def test_a_killed_benchmark_leaves_no_probe(tmp_path):
     scratch = [p for p in Path(os.environ.get('TMPDIR', '/tmp')).iterdir()
                if p.name.startswith(f'.viscover-bench.{proc.pid}-')]
     # the killed benchmark's scratch folder is the next one's to remove (core.atomic)
-    from viscover_ros.core import atomic
+    from viscover_ros.util import atomic
     with atomic.scratch_folder('viscover-bench'):
         assert not [p for p in scratch if p.exists()]
 
@@ -159,11 +159,11 @@ def test_a_killed_launch_leaves_no_node(tmp_path):
     assert (tmp_path / 'run' / 'bag' / 'metadata.yaml').exists()
 
 
-NODE = textwrap.dedent('''
+NODE = textwrap.dedent("""
     import os, sys
     from pathlib import Path
     from rclpy.node import Node
-    from viscover_ros.nodes import common
+    from viscover_ros.ros import spin
 
     out = Path(sys.argv[1])
 
@@ -179,8 +179,8 @@ NODE = textwrap.dedent('''
                 pass
             (out / 'closed').touch()
 
-    raise SystemExit(common.spin_nodes([Closer]))
-''')
+    raise SystemExit(spin.spin_nodes([Closer]))
+""")
 
 
 @pytest.mark.ros
@@ -190,15 +190,16 @@ def test_an_orphaned_node_closes_its_files_whatever_signals_come(tmp_path):
     the bag had no metadata.yaml); a signal during the close does not cut it short either."""
     from ros_helpers import domain_id
 
-    parent = textwrap.dedent(f'''
+    parent = textwrap.dedent(f"""
         import signal, subprocess, sys
-        from viscover_ros import launcher, procs
+        from viscover_ros.launch import launcher
+        from viscover_ros.util import procs
         env = launcher.ros_env({domain_id()})
         child = subprocess.Popen([sys.executable, '-c', {NODE!r}, {str(tmp_path)!r}],
-                                 preexec_fn=launcher.die_with_parent,
+                                 preexec_fn=procs.die_with_parent,
                                  **procs.popen_kwargs(env))
         signal.pause()
-    ''')
+    """)
     proc = _popen([sys.executable, '-c', parent], tmp_path)
     recorded = {}
     try:
@@ -230,11 +231,11 @@ HUNG = textwrap.dedent('''
     import sys, threading
     from pathlib import Path
     from rclpy.task import Future
-    from viscover_ros.nodes import common
+    from viscover_ros.ros import graph, spin
 
     out = Path(sys.argv[1])
 
-    class Hangs(common.ViscoverNode):
+    class Hangs(graph.ViscoverNode):
         """Done at once; its files close, then its ROS teardown never ends."""
         def __init__(self):
             super().__init__('hangs')
@@ -252,7 +253,7 @@ HUNG = textwrap.dedent('''
             (out / 'teardown').touch()
             threading.Event().wait()  # never set: a teardown that never ends
 
-    sys.exit(common.spin_nodes([Hangs]))
+    sys.exit(spin.spin_nodes([Hangs]))
 ''')
 
 
@@ -262,7 +263,7 @@ def test_a_node_whose_ros_teardown_hangs_exits_once_its_files_are_closed(tmp_pat
     SIGINT and SIGTERM until it was killed, and the finished run was reported as crashed)
     ends with the node's own status once its files are closed, its stacks in its log."""
     from ros_helpers import domain_id
-    from viscover_ros.nodes.common import TEARDOWN_TIMEOUT
+    from viscover_ros.ros.spin import TEARDOWN_TIMEOUT
 
     proc = _popen([sys.executable, '-c', HUNG, str(tmp_path), where], tmp_path,
                   env={'ROS_DOMAIN_ID': str(domain_id())})

@@ -17,7 +17,7 @@ import textwrap
 import pytest
 
 from helpers import crowded_bal, REPO, run_cli, wait_for
-from viscover_ros.core import atomic, outputs
+from viscover_ros.util import atomic, outputs
 
 PIAZZA = REPO / 'maps' / 'piazza'
 RUN = ('run', '--scene', PIAZZA, '--robots', 1, '--set', 'max_travel=3')
@@ -199,17 +199,17 @@ def test_bench_plots_carry_their_mark(tmp_path):
 
 # ------------------------------------------------------------------------------ races
 
-WRITER = '''
+WRITER = """
 import sys
-from viscover_ros.core import atomic, outputs
+from viscover_ros.util import atomic, outputs
 target, token, n = sys.argv[1], sys.argv[2], int(sys.argv[3])
 for i in range(n):
     with atomic.folder(target, 'run', outputs.replace_check('run')) as tmp:
         for name in ('metrics.json', 'observations.csv', 'trajectory.csv'):
             (tmp / name).write_text(f'{token} {i}\\n' * 2000)
-'''
+"""
 
-READER = '''
+READER = """
 import os, sys
 from pathlib import Path
 target, stop = sys.argv[1], Path(sys.argv[2])
@@ -232,7 +232,7 @@ while not stop.exists():
     seen += 1
     mixed += len(texts) != 1  # files of two different writes in one folder
 print(seen, missing, mixed)
-'''
+"""
 
 
 def test_racing_writers_never_lose_the_folder(tmp_path):
@@ -283,11 +283,11 @@ def _hidden(folder):
 def test_a_run_killed_while_writing_leaves_what_the_next_run_removes(tmp_path):
     out = tmp_path / 'r'
     marker = tmp_path / 'marker'
-    proc = _child(f'''
+    proc = _child(f"""
         import signal
         from pathlib import Path
-        from viscover_ros import runio
-        from viscover_ros.core import atomic
+        from viscover_ros.runs import files as runio
+        from viscover_ros.util import atomic
         real = atomic.swap_into_place
         def blocked(tmp, path, check=None):
             Path({str(marker)!r}).touch()
@@ -296,10 +296,10 @@ def test_a_run_killed_while_writing_leaves_what_the_next_run_removes(tmp_path):
         from viscover_ros import cli
         cli.main(['run', '--scene', {str(PIAZZA)!r}, '--robots', '1', '--set',
                   'max_travel=3', '--out', {str(out)!r}])
-    ''')
+    """)
     _kill_when(proc, marker.exists)
     marker.unlink()
-    left = [n for n in _hidden(tmp_path)]
+    left = list(_hidden(tmp_path))
     assert len(left) == 1 and atomic.TEMP_RE.match(left[0])['what'] == 'tmp', left
     assert not out.exists()
     rc, _, err = run_cli([*RUN, '--out', out])
@@ -315,10 +315,10 @@ def test_a_swap_killed_between_its_renames_gives_the_old_folder_back(tmp_path):
     assert run_cli([*RUN, '--out', out])[0] == 0
     before = snapshot(out)
     marker = tmp_path / 'marker'
-    proc = _child(f'''
+    proc = _child(f"""
         import os, signal
         from pathlib import Path
-        from viscover_ros.core import atomic, outputs
+        from viscover_ros.util import atomic, outputs
         atomic.exchange = lambda a, b: False
         real = os.rename
         def rename(a, b):
@@ -329,7 +329,7 @@ def test_a_swap_killed_between_its_renames_gives_the_old_folder_back(tmp_path):
         os.rename = rename
         with atomic.folder({str(out)!r}, 'run', outputs.replace_check('run')) as tmp:
             (tmp / 'metrics.json').write_text('new')
-    ''')
+    """)
     _kill_when(proc, marker.exists)
     marker.unlink()
     assert not out.exists()
@@ -343,16 +343,16 @@ def test_a_swap_killed_between_its_renames_gives_the_old_folder_back(tmp_path):
 def test_a_file_write_killed_leaves_a_temporary_the_next_write_removes(tmp_path):
     target = tmp_path / 'metrics.json'
     marker = tmp_path / 'marker'
-    proc = _child(f'''
+    proc = _child(f"""
         import os, signal
         from pathlib import Path
-        from viscover_ros.core import atomic
+        from viscover_ros.util import atomic
         def fsync(fd):
             Path({str(marker)!r}).touch()
             signal.pause()
         os.fsync = fsync
         atomic.write_text({str(target)!r}, 'half')
-    ''')
+    """)
     _kill_when(proc, marker.exists)
     marker.unlink()
     assert len(_hidden(tmp_path)) == 1
@@ -366,14 +366,14 @@ def test_only_dead_writers_leftovers_are_removed(tmp_path):
     folder of the right name all stay."""
     target = tmp_path / 'r'
     marker = tmp_path / 'marker'
-    proc = _child(f'''
+    proc = _child(f"""
         import signal
         from pathlib import Path
-        from viscover_ros.core import atomic
+        from viscover_ros.util import atomic
         with atomic.folder({str(target)!r}, 'run') as tmp:
             Path({str(marker)!r}).touch()
             signal.pause()
-    ''')
+    """)
     try:
         assert wait_for(marker.exists, 60)
         live = _hidden(tmp_path)

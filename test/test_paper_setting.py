@@ -11,16 +11,21 @@ import numpy as np
 import pytest
 
 from viscover_ros.core import params as P
-from viscover_ros.core.controller import CoverageController, generator, STREAM_LOCALISATION, \
-    STREAM_NOISE
-from viscover_ros.core.episode import free_centroid, run_episode, start_area, start_poses
-from viscover_ros.core.grid import FREE, OCCUPIED, OccupancyGrid, VoxelGrid
+from viscover_ros.core.controller import (
+    CoverageController,
+    generator,
+    STREAM_LOCALISATION,
+    STREAM_NOISE,
+)
+from viscover_ros.core.costs import wrap
+from viscover_ros.core.grid import FREE, OccupancyGrid, OCCUPIED, VoxelGrid
 from viscover_ros.core.metrics import above_terrain, ground_heights
-from viscover_ros.core.motion import Body, wrap
 from viscover_ros.core.navigation import Navigator
 from viscover_ros.core.planner import nearest_heading, NO_BATTERY
-from viscover_ros.core.scene import Scene
 from viscover_ros.core.visibility import HEADINGS
+from viscover_ros.scene.model import Scene
+from viscover_ros.sim.episode import free_centroid, run_episode, start_area, start_poses
+from viscover_ros.sim.motion import Body
 
 NOISE_OFF = {'odom_alpha1': 0.0, 'odom_alpha2': 0.0, 'odom_alpha3': 0.0, 'odom_alpha4': 0.0}
 

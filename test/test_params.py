@@ -2,13 +2,14 @@
 
 import math
 
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import pytest
 import yaml
 
 from helpers import REPO, run_cli
 from viscover_ros.core import params as P
-from viscover_ros.core.errors import ConfigError
+from viscover_ros.util.errors import ConfigError
 
 CONFIG = REPO / 'config' / 'viscover.yaml'
 

@@ -11,15 +11,16 @@ import subprocess
 import sys
 import tempfile
 
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import given, HealthCheck, settings
+from hypothesis import strategies as st
 import numpy as np
 import pytest
 
 from helpers import tiny_bal
-from viscover_ros.core.errors import SceneFormatError
 from viscover_ros.core.grid import OccupancyGrid, VoxelGrid
-from viscover_ros.core.scene import Scene
-from viscover_ros.core.scene_io import read_bal, read_colmap, read_point_cloud, write_bundle
+from viscover_ros.scene.model import Scene
+from viscover_ros.scene.readers import read_bal, read_colmap, read_point_cloud, write_bundle
+from viscover_ros.util.errors import SceneFormatError
 
 # VISCOVER_FUZZ_EXAMPLES=5000 for a longer hunt than the default run's
 FUZZ = settings(max_examples=int(os.environ.get('VISCOVER_FUZZ_EXAMPLES', '150')), deadline=None,
@@ -224,8 +225,8 @@ def test_pcd_header_that_crashed_open3d(tmp_path):
     crash; now the header check refuses it (in a child, so that a crash fails only this)."""
     bad = PCD_ASCII.replace(b'COUNT 1 1 1', b'COUNT 1 1 \x19')
     path = _write(tmp_path, 'bad.pcd', bad)
-    script = ('import sys\nfrom viscover_ros.core.scene_io import read_point_cloud\n'
-              'from viscover_ros.core.errors import SceneFormatError\n'
+    script = ('import sys\nfrom viscover_ros.scene.readers import read_point_cloud\n'
+              'from viscover_ros.util.errors import SceneFormatError\n'
               f'try:\n    read_point_cloud({str(path)!r})\n'
               'except SceneFormatError as exc:\n    print(exc)\n    sys.exit(3)\n')
     proc = subprocess.run([sys.executable, '-c', script], capture_output=True, text=True,

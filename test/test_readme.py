@@ -38,7 +38,7 @@ def test_no_placeholder_is_left():
 
 def test_every_command_and_topic_is_documented():
     from viscover_ros.cli import build_parser
-    from viscover_ros.launcher import recorded_topics
+    from viscover_ros.ros.topics import recorded_topics
 
     parser = build_parser()
     sub = next(a for a in parser._actions if a.__class__.__name__ == '_SubParsersAction')

@@ -7,7 +7,7 @@ The phases must add up to the request's own time and be attributed to the right 
 
 import pytest
 
-from viscover_ros.nodes import request_timing as T
+from viscover_ros.ros import request_timing as T
 
 
 @pytest.fixture
@@ -101,7 +101,7 @@ def test_the_load_benchmark_reads_the_timing_file_the_controller_writes(clock, t
     """benchmarks/load.py joins the explorers' calls with next_goal_timing.csv as the controller
     writes it (its text column too: a number-only reader failed on 'own')."""
 
-    from viscover_ros.runio import csv_text
+    from viscover_ros.runs.files import csv_text
 
     load = load_bench()
     timer = T.RequestTimer()
@@ -128,7 +128,7 @@ def test_the_request_s_stamp_splits_the_transport(clock, tmp_path):
     or after the callback) gives nan, and the split is left out for that row."""
     import math
 
-    from viscover_ros.runio import csv_text
+    from viscover_ros.runs.files import csv_text
 
     timer = T.RequestTimer()
     phases = timer.request(1, 'own', sent=1e9 + 100.0 - 0.03)  # sent 30 ms before its callback
@@ -158,7 +158,7 @@ def test_dds_timestamps_split_the_way_in(clock, tmp_path):
     inbound_s. Unknown timestamps (0) or ones out of order give nan, not a wrong split."""
     import math
 
-    from viscover_ros.runio import csv_text
+    from viscover_ros.runs.files import csv_text
 
     timer = T.RequestTimer()
     callback = 1e9 + 100.0
@@ -195,9 +195,9 @@ def test_dds_timestamps_split_the_way_in(clock, tmp_path):
 def test_the_cpu_meter_reads_each_main_thread_s_time_on_and_waiting_for_a_cpu():
     """benchmarks/load.py's CpuMeter: a child that spins for a second ran about a second (its
     main thread's schedstat), a parent that sleeps did not; both by kind."""
+    from pathlib import Path
     import subprocess
     import sys
-    from pathlib import Path
 
     if not Path('/proc/self/task').exists():
         pytest.skip('Linux /proc only')

@@ -10,7 +10,8 @@ computations could round to different sides; the test checks that premise too.
 
 import math
 
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import numpy as np
 import pytest
 

@@ -15,8 +15,17 @@ import math
 import numpy as np
 import pytest
 
-from ros_helpers import (call, domain_id, PIAZZA, Processes, requires_ros, ROOT, ros_context,
-                         spin_until, wait_for)
+from ros_helpers import (
+    call,
+    domain_id,
+    PIAZZA,
+    Processes,
+    requires_ros,
+    ROOT,
+    ros_context,
+    spin_until,
+    wait_for,
+)
 
 pytestmark = [pytest.mark.ros, requires_ros]
 
@@ -25,14 +34,14 @@ CONFIG = ROOT / 'config' / 'viscover.yaml'
 
 @pytest.fixture(scope='module')
 def scene():
-    from viscover_ros.core.scene import Scene
+    from viscover_ros.scene.model import Scene
 
     return Scene.load(PIAZZA)
 
 
 @pytest.fixture(scope='module')
 def starts(scene):
-    from viscover_ros.core.episode import start_poses
+    from viscover_ros.sim.episode import start_poses
 
     return start_poses(scene, 2, 10.0, 4)
 
@@ -54,25 +63,25 @@ def graph(tmp_path_factory, starts):
     noise_off = [a for k in range(1, 5) for a in ('-p', f'odom_alpha{k}:=0.0')]
     try:
         nodes = {
-            'controller': procs.start('viscover_ros.nodes.coverage_controller', *common,
+            'controller': procs.start('viscover_ros.ros.nodes.coverage_controller', *common,
                                       '-p', 'alpha:=7.5', '-p', 'robots:=1',
                                       '-p', 'max_robots:=3', '-p', 'stats_period:=0.3',
                                       name='controller'),
-            'camera': procs.start('viscover_ros.nodes.camera_sim', *common,
+            'camera': procs.start('viscover_ros.ros.nodes.camera_sim', *common,
                                   '-p', 'robots:=1', '-p', 'max_robots:=1',
                                   '-p', 'observation_history:=5', name='camera'),
-            'features': procs.start('viscover_ros.nodes.camera_sim', *common,
+            'features': procs.start('viscover_ros.ros.nodes.camera_sim', *common,
                                     '-r', '__node:=features_camera', '-p', 'robots:=2',
                                     '-p', 'camera_output:=features', '-p', 'features_rate:=5.0',
                                     name='features'),
-            'explorer': procs.start('viscover_ros.nodes.explorer', *common,
+            'explorer': procs.start('viscover_ros.ros.nodes.explorer', *common,
                                     '-r', '__ns:=/robot_9', '-p', 'robot_id:=9',
                                     '-p', 'max_steps:=7', name='explorer'),
-            'recorder': procs.start('viscover_ros.nodes.recorder', *common,
+            'recorder': procs.start('viscover_ros.ros.nodes.recorder', *common,
                                     '-p', f'bag_path:={tmp / "bag"}',
                                     '-p', 'record_topics:=/map,/robot_0/nav_status',
                                     name='recorder'),
-            'adapter': procs.start('viscover_ros.nodes.observation_adapter', *common,
+            'adapter': procs.start('viscover_ros.ros.nodes.observation_adapter', *common,
                                    '-r', '__ns:=/robot_1', '-p', 'robot_id:=1',
                                    '-r', 'observations:=/observations',
                                    '-p', 'observe_timeout:=5.0', name='adapter'),
@@ -80,7 +89,7 @@ def graph(tmp_path_factory, starts):
         for r in (0, 1):
             x, y, yaw = (float(v) for v in starts[r])
             nodes[f'sim{r}'] = procs.start(
-                'viscover_ros.nodes.diffdrive_sim', *common, '-r', f'__ns:=/robot_{r}',
+                'viscover_ros.ros.nodes.diffdrive_sim', *common, '-r', f'__ns:=/robot_{r}',
                 '-p', f'robot_id:={r}', '-p', f'start_x:={x!r}', '-p', f'start_y:={y!r}',
                 '-p', f'start_yaw:={yaw!r}', '-p', 'sim_rate:=8.0', *noise_off,
                 name=f'sim{r}')
@@ -120,9 +129,8 @@ def _latest_status(ex, node, robot, timeout=20.0):
     """Return robot's nav_status, the first one published after this call (the heartbeat
     repeats it every second; the transient-local history before it does not count)."""
     from viscover_interfaces.msg import NavStatus
-
-    from viscover_ros import convert
-    from viscover_ros.nodes.common import STATUS
+    from viscover_ros.ros import convert
+    from viscover_ros.ros.qos import STATUS
 
     since = node.get_clock().now().nanoseconds
     seen = []
@@ -137,8 +145,8 @@ def _latest_status(ex, node, robot, timeout=20.0):
 
 def test_command_line_overrides_the_params_file_for_every_node(graph, starts):
     """-p name:=value beats the default params file's value, for every node type."""
-    from viscover_ros import convert
     from viscover_ros.core import params as P
+    from viscover_ros.ros import convert
 
     domain, nodes, tmp = graph
     expected = {'/coverage_controller': {'alpha': 7.5, 'max_robots': 3, 'stats_period': 0.3},
@@ -169,8 +177,7 @@ def test_live_parameter_changes_are_checked_and_take_effect(graph, starts):
     from rcl_interfaces.srv import DescribeParameters
 
     from viscover_interfaces.srv import NextGoal
-
-    from viscover_ros import convert
+    from viscover_ros.ros import convert
 
     domain, nodes, _ = graph
     ctl = '/coverage_controller'
@@ -240,11 +247,10 @@ def _free_cell_towards(scene, start, distance, reachable=True):
 
 def test_navigate_to_pose_round_trip_with_rejection_abort_and_cancel(graph, scene, starts):
     from action_msgs.msg import GoalStatus
+    from nav2_msgs.action import NavigateToPose
     from rclpy.action import ActionClient
 
-    from nav2_msgs.action import NavigateToPose
-
-    from viscover_ros import convert
+    from viscover_ros.ros import convert
 
     domain, nodes, _ = graph
     start = starts[0]
@@ -309,10 +315,9 @@ def test_observation_adapter_turns_a_camera_cloud_and_tf_into_an_observation(
     """The contract for a real camera: a PointCloud2 in the optical frame plus TF."""
     from viscover_interfaces.msg import CoverageStats, Observation
     from viscover_interfaces.srv import Observe
-
-    from viscover_ros import convert
     from viscover_ros.core.visibility import Camera, PointVisibility
-    from viscover_ros.nodes.common import OBSERVATIONS
+    from viscover_ros.ros import convert
+    from viscover_ros.ros.qos import OBSERVATIONS
 
     domain, nodes, _ = graph
     seen, stats = [], []
@@ -325,7 +330,7 @@ def test_observation_adapter_turns_a_camera_cloud_and_tf_into_an_observation(
         assert spin_until(ex, lambda: any(o.robot_id == 1 for o in seen), 20.0)
         assert spin_until(ex, lambda: stats and any(
             r.robot_id == 1 and r.observations >= 1 for r in stats[-1].robots), 20.0), \
-            'the controller did not fuse the adapter\'s view (robot 1 joins with it)'
+            "the controller did not fuse the adapter's view (robot 1 joins with it)"
     obs = [o for o in seen if o.robot_id == 1][-1]
     assert obs.header.frame_id == 'map' and resp.step == obs.step == 0
     pose = convert.planar_pose(obs.camera_pose)
@@ -349,7 +354,7 @@ def test_a_third_robot_started_by_hand_joins_a_running_two_robot_graph(tmp_path,
 
     from test_ros_faults import Launch
 
-    from viscover_ros.core.episode import start_poses
+    from viscover_ros.sim.episode import start_poses
 
     run = tmp_path / 'team'
     # the team's batteries outlast robot 2's; the run is ended by Ctrl-C once robot 2 stopped
@@ -361,11 +366,11 @@ def test_a_third_robot_started_by_hand_joins_a_running_two_robot_graph(tmp_path,
         x, y, yaw = (float(v) for v in start_poses(scene, 3, 10.0, 3)[2])
         common = ['--params-file', str(run / 'params.yaml'), '-r', '__ns:=/robot_2',
                   '-p', 'robot_id:=2', '-p', 'max_travel:=20.0']
-        sim = procs.start('viscover_ros.nodes.diffdrive_sim', *common, '-p', f'start_x:={x!r}',
+        sim = procs.start('viscover_ros.ros.nodes.diffdrive_sim', *common, '-p', f'start_x:={x!r}',
                           '-p', f'start_y:={y!r}', '-p', f'start_yaw:={yaw!r}', name='sim2')
         # no remapping: robot 2 asks /coverage/next_goal until the controller, which it joins
         # with its first request or view, serves /robot_2/next_goal, and then that one
-        explorer = procs.start('viscover_ros.nodes.explorer', *common, name='explorer2')
+        explorer = procs.start('viscover_ros.ros.nodes.explorer', *common, name='explorer2')
         assert wait_for(lambda: explorer.poll() is not None, 120), \
             'robot 2 did not finish: ' + explorer.log_path.read_text()[-2000:]
         assert explorer.returncode == 0, explorer.log_path.read_text()[-2000:]

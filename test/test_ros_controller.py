@@ -20,7 +20,7 @@ ROBOTS = 2
 
 @pytest.fixture(scope='module')
 def scene():
-    from viscover_ros.core.scene import Scene
+    from viscover_ros.scene.model import Scene
 
     return Scene.load(PIAZZA)
 
@@ -36,7 +36,7 @@ def controller(tmp_path_factory):
                       f'    observation_wait: 0.5\n')
     domain = domain_id()
     procs = Processes(domain, tmp)
-    proc = procs.start('viscover_ros.nodes.coverage_controller', '--params-file', str(params))
+    proc = procs.start('viscover_ros.ros.nodes.coverage_controller', '--params-file', str(params))
     yield domain, proc
     status = procs.stop(proc)
     procs.close()
@@ -45,8 +45,7 @@ def controller(tmp_path_factory):
 
 def request(robot, x, y, yaw, frame='map'):
     from viscover_interfaces.srv import NextGoal
-
-    from viscover_ros import convert
+    from viscover_ros.ros import convert
 
     req = NextGoal.Request()
     req.robot_id = robot
@@ -57,14 +56,13 @@ def request(robot, x, y, yaw, frame='map'):
 
 
 def start_pose(scene, robot=0):
-    from viscover_ros.core.episode import start_poses
+    from viscover_ros.sim.episode import start_poses
 
     return start_poses(scene, ROBOTS, 10.0, 0)[robot]
 
 
 def test_next_goal_is_a_reachable_free_cell(controller, scene):
     from viscover_interfaces.srv import NextGoal
-
     from viscover_ros.core.navigation import Navigator
 
     domain, proc = controller
@@ -128,8 +126,7 @@ def _observation(robot, step, pose, xyz, index, stamp=None, distance=0.0, frame=
     from builtin_interfaces.msg import Time
 
     from viscover_interfaces.msg import Observation
-
-    from viscover_ros import convert
+    from viscover_ros.ros import convert
 
     msg = Observation()
     msg.header.frame_id = frame
@@ -150,9 +147,8 @@ def test_bad_observations_are_dropped_counted_and_service_goes_on(controller, sc
 
     from viscover_interfaces.msg import CoverageStats, Observation
     from viscover_interfaces.srv import NextGoal
-
     from viscover_ros.core.visibility import Camera, PointVisibility
-    from viscover_ros.nodes.common import OBSERVATIONS
+    from viscover_ros.ros.qos import OBSERVATIONS
 
     domain, proc = controller
     pose = start_pose(scene, 1)
@@ -223,9 +219,8 @@ def test_implausible_observations_are_dropped_by_reason(controller, scene):
     from builtin_interfaces.msg import Time
 
     from viscover_interfaces.msg import CoverageStats, Observation
-
     from viscover_ros.core.visibility import Camera, PointVisibility
-    from viscover_ros.nodes.common import OBSERVATIONS
+    from viscover_ros.ros.qos import OBSERVATIONS
 
     domain, proc = controller
     pose = start_pose(scene, 0)
@@ -285,12 +280,12 @@ def test_bad_parameters_are_refused_at_start(tmp_path, override, word):
     import subprocess
     import sys
 
-    from viscover_ros.launcher import ros_env
+    from viscover_ros.launch.launcher import ros_env
 
     params = tmp_path / 'p.yaml'
     params.write_text(f'/**:\n  ros__parameters:\n    scene: {PIAZZA}\n'
                       f'/**/coverage_controller:\n  ros__parameters:\n    {override}\n')
-    done = subprocess.run([sys.executable, '-m', 'viscover_ros.nodes.coverage_controller',
+    done = subprocess.run([sys.executable, '-m', 'viscover_ros.ros.nodes.coverage_controller',
                            '--ros-args', '--params-file', str(params)],
                           env=ros_env(domain_id()), capture_output=True, text=True, timeout=60)
     assert done.returncode == 2

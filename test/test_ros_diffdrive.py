@@ -21,7 +21,7 @@ def sim(tmp_path):
     x, y = sim_params(params, turn_energy=TURN_ENERGY, max_travel=BATTERY)
     domain = domain_id()
     procs = Processes(domain, tmp_path)
-    proc = procs.start('viscover_ros.nodes.diffdrive_sim', '--params-file', str(params),
+    proc = procs.start('viscover_ros.ros.nodes.diffdrive_sim', '--params-file', str(params),
                        '-r', '__ns:=/robot_0')
     yield domain, (x, y), proc
     status = procs.stop(proc)
@@ -34,10 +34,10 @@ def test_a_turn_in_place_spends_the_battery_turn_energy_says(sim):
     from geometry_msgs.msg import PoseStamped
     from nav2_msgs.action import NavigateToPose
     from rclpy.action import ActionClient
-    from viscover_interfaces.msg import NavStatus
 
-    from viscover_ros import convert
-    from viscover_ros.nodes.common import RELIABLE, STATUS
+    from viscover_interfaces.msg import NavStatus
+    from viscover_ros.ros import convert
+    from viscover_ros.ros.qos import RELIABLE, STATUS
 
     domain, (x, y), _ = sim
     with ros_context(domain) as (_, node, executor):

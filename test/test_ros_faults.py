@@ -82,7 +82,7 @@ RERUN_AFTER_SIGKILL = pytest.mark.flaky(reruns=1)
 def last_stats(bag):
     from rosbags.highlevel import AnyReader
 
-    from viscover_ros.nodes.recorder import typestore
+    from viscover_ros.runs.typestore import typestore
 
     with AnyReader([bag], default_typestore=typestore()) as reader:
         conns = [c for c in reader.connections if c.topic == '/coverage/stats']
@@ -102,11 +102,11 @@ def test_killed_explorer_is_lost_stays_lost_and_the_others_finish(tmp_path):
                     '--set', 'robot_timeout=3.0')
     assert wait_for(lambda: sum(r['robot'] == '1' for r in launch.rows()) >= 2, 120), \
         'robot 1 never observed'
-    launch.kill('viscover_ros.nodes.explorer', '__ns:=/robot_1')
+    launch.kill('viscover_ros.ros.nodes.explorer', '__ns:=/robot_1')
     assert wait_for(lambda: 'robot 1 lost' in launch.log('coverage_controller'), 30)
     assert wait_for(lambda: json.loads(np.load(run / 'checkpoint.npz')['meta'].tobytes())[
         'records']['1']['lost'], 30), 'the lost robot is in the checkpoint'
-    launch.kill('viscover_ros.nodes.coverage_controller')
+    launch.kill('viscover_ros.ros.nodes.coverage_controller')
     assert wait_for(lambda: 'restored' in launch.log('coverage_controller'), 60), \
         'the controller was not restarted from its checkpoint'
     # the restarted controller answers the healthy robots again
@@ -124,7 +124,7 @@ def test_killed_explorer_is_lost_stays_lost_and_the_others_finish(tmp_path):
     assert per[0]['stopped'] == per[2]['stopped'] == 'interrupted (Ctrl-C)'
     log = launch.log('coverage_controller')
     assert 'robot 1 lost' in log and 'reservation are released' in log
-    assert 'robot 1 is back' not in log, 'its simulator\'s status is not its explorer\'s life'
+    assert 'robot 1 is back' not in log, "its simulator's status is not its explorer's life"
     stats = last_stats(run / 'bag')
     final = {r.robot_id: r for r in stats[-1].robots}
     assert final[1].lost and not final[1].finished
@@ -138,7 +138,7 @@ def test_killed_explorer_is_lost_stays_lost_and_the_others_finish(tmp_path):
 def checkpoint_rows(run):
     """The observation rows in the run's checkpoint (none before the first one is written;
     it is replaced atomically, so a file there is whole)."""
-    from viscover_ros import checkpoint
+    from viscover_ros.runs import checkpoint
 
     try:
         with np.load(run / 'checkpoint.npz') as z:
@@ -153,7 +153,7 @@ def checkpoint_rows(run):
 def test_killed_controller_restarts_from_its_checkpoint(tmp_path):
     from viscover_ros.core import params as P
     from viscover_ros.core.metrics import replay
-    from viscover_ros.core.scene import Scene
+    from viscover_ros.scene.model import Scene
 
     run = tmp_path / 'kill_controller'
     launch = Launch(run, '--robots', '2', '--strategy', 'coordinated', '--seed', '2',
@@ -164,7 +164,7 @@ def test_killed_controller_restarts_from_its_checkpoint(tmp_path):
     # the checkpoint is written in the background at most every checkpoint_period, so it can
     # lag the run files: wait for a checkpoint that holds 6 observations, then kill
     assert wait_for(lambda: len(checkpoint_rows(run)) >= 6, 120)
-    launch.kill('viscover_ros.nodes.coverage_controller')
+    launch.kill('viscover_ros.ros.nodes.coverage_controller')
     # the checkpoint of the controller that was killed: the state to come back to (fused
     # observations it did not hold yet were not acknowledged, so their senders send them again)
     saved = checkpoint_rows(run)
@@ -214,7 +214,7 @@ def test_unreachable_and_frozen_goals_are_blacklisted(tmp_path):
 
 @RERUN_AFTER_SIGKILL
 def test_killed_recorder_leaves_a_readable_bag(tmp_path):
-    from viscover_ros import bagtools
+    from viscover_ros.runs import bags as bagtools
 
     run = tmp_path / 'kill_recorder'
     launch = Launch(run, '--robots', '2', '--strategy', 'coordinated', '--seed', '5',
@@ -222,7 +222,7 @@ def test_killed_recorder_leaves_a_readable_bag(tmp_path):
     assert wait_for(lambda: len(launch.rows()) >= 6, 120)
     # let the recorder flush at least one chunk with observations in it
     assert wait_for(lambda: (run / 'bag' / 'bag.mcap').stat().st_size > 1_200_000, 30)
-    launch.kill('viscover_ros.nodes.recorder')
+    launch.kill('viscover_ros.ros.nodes.recorder')
     status, out = launch.finish()
     assert status == 1, out
     assert 'truncated at byte' in out and 'recovered' in out

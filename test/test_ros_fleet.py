@@ -40,7 +40,7 @@ def _run(run, per_process):
 def test_a_fleet_process_drives_its_robots_as_single_robot_processes(tmp_path):
     """The fleet's explorers drive their simulators by direct calls (in_process_navigation),
     the single-robot processes through navigate_to_pose: the same goals and views."""
-    from viscover_ros.nodes.explorer import IN_PROCESS
+    from viscover_ros.ros.nodes.explorer import IN_PROCESS
 
     alone = _run(tmp_path / 'alone', 1)
     fleet = _run(tmp_path / 'fleet', ROBOTS)

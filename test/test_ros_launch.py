@@ -66,8 +66,8 @@ def test_launch_runs_to_the_end_and_exits_cleanly(recorded):
 def test_bag_holds_every_topic_and_reads_back(recorded):
     from rosbags.highlevel import AnyReader
 
-    from viscover_ros.launcher import recorded_topics
-    from viscover_ros.nodes.recorder import typestore
+    from viscover_ros.ros.topics import recorded_topics
+    from viscover_ros.runs.typestore import typestore
 
     run, done = recorded
     assert done.returncode == 0
@@ -139,7 +139,7 @@ def test_tf_gives_every_robot_its_frames_and_its_true_pose(recorded):
     from rosbags.typesys import get_typestore, Stores
 
     from viscover_ros.core import transforms as T
-    from viscover_ros.nodes.recorder import typestore
+    from viscover_ros.runs.typestore import typestore
 
     run, _ = recorded
     tree = T.TransformTree()
@@ -216,7 +216,7 @@ def assert_metrics_match_last_stats(run, metrics):
 def test_observations_csv_replays_to_the_metrics(recorded):
     from viscover_ros.core import params as P
     from viscover_ros.core.metrics import replay
-    from viscover_ros.core.scene import Scene
+    from viscover_ros.scene.model import Scene
 
     run, _ = recorded
     metrics = json.loads((run / 'metrics.json').read_text())
@@ -236,8 +236,8 @@ def test_single_robot_matches_the_headless_runner(tmp_path, strategy, noise):
     """With one robot the graph's goals are exactly the headless runner's: with noise off, and
     with the default odometry noise too (one robot, one noise stream, nothing interleaves)."""
     from viscover_ros.core import params as P
-    from viscover_ros.core.episode import run_episode
-    from viscover_ros.core.scene import Scene
+    from viscover_ros.scene.model import Scene
+    from viscover_ros.sim.episode import run_episode
 
     run = tmp_path / 'ros'
     done = launch(run, '--robots', '1', '--strategy', strategy, '--seed', '3', '--out', str(run),
@@ -315,7 +315,7 @@ def test_duration_stops_the_robots_as_stopped_and_counts_from_the_graph_up(tmp_p
     # as long. The idle wait this guards against was 15 s.
     import os
 
-    from viscover_ros.nodes.coverage_controller import FINAL_ACK_TIMEOUT
+    from viscover_ros.ros.nodes.coverage_controller import FINAL_ACK_TIMEOUT
 
     limit = FINAL_ACK_TIMEOUT + 3.0
     if os.getloadavg()[0] > 2 * os.cpu_count():

@@ -3,8 +3,8 @@ answered, no two robots are sent to the same cell at the same time, no observati
 (32 robots and the request latencies: benchmarks/load.py.)"""
 
 import csv
-import math
 import json
+import math
 import re
 import subprocess
 import sys

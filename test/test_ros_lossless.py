@@ -8,8 +8,15 @@ import time
 import numpy as np
 import pytest
 
-from ros_helpers import (domain_id, PIAZZA, Processes, requires_ros, ros_context, spin_until,
-                         wait_for)
+from ros_helpers import (
+    domain_id,
+    PIAZZA,
+    Processes,
+    requires_ros,
+    ros_context,
+    spin_until,
+    wait_for,
+)
 
 pytestmark = [pytest.mark.ros, requires_ros]
 
@@ -38,9 +45,8 @@ class LossyPublisher:
 
 def _observation(robot, step, scene):
     from viscover_interfaces.msg import Observation
-
-    from viscover_ros import convert
-    from viscover_ros.core.episode import start_poses
+    from viscover_ros.ros import convert
+    from viscover_ros.sim.episode import start_poses
 
     pose = start_poses(scene, 2, 10.0, 0)[robot]
     idx = np.arange(40 * step, 40 * step + 40)
@@ -60,9 +66,8 @@ def test_a_lost_send_is_resent_and_fused_exactly_once(tmp_path):
     so is step 2's, the last (only the resend timer can notice): both are resent, every step
     is fused once, and a copy sent again is dropped as a duplicate, not fused twice."""
     from viscover_interfaces.msg import CoverageStats
-
-    from viscover_ros.core.scene import Scene
-    from viscover_ros.nodes.observation_sender import ObservationSender
+    from viscover_ros.ros.observation_sender import ObservationSender
+    from viscover_ros.scene.model import Scene
 
     scene = Scene.load(PIAZZA)
     params = tmp_path / 'params.yaml'
@@ -72,7 +77,7 @@ def test_a_lost_send_is_resent_and_fused_exactly_once(tmp_path):
     domain = domain_id()
     procs = Processes(domain, tmp_path)
     try:
-        procs.start('viscover_ros.nodes.coverage_controller', '--params-file', str(params))
+        procs.start('viscover_ros.ros.nodes.coverage_controller', '--params-file', str(params))
         with ros_context(domain) as (_, node, ex):
             stats = []
             node.create_subscription(CoverageStats, '/coverage/stats', stats.append, 10)
@@ -130,7 +135,7 @@ def _answered_while_busy(domain, clients, qos):
     from rclpy.qos import QoSProfile
     from std_srvs.srv import Trigger
 
-    from viscover_ros.nodes.common import NEXT_GOAL
+    from viscover_ros.ros.qos import NEXT_GOAL
 
     sent = []
 
@@ -168,7 +173,7 @@ def test_every_explorer_gets_its_answer_through_the_shared_reply_topic():
     after request_timeout). The answers to the whole team pass through every explorer's reply
     history; the default depth of 10 keeps only the last ten of a burst (the control), the
     explorer's next_goal client keeps them all."""
-    from viscover_ros.nodes.common import NEXT_GOAL
+    from viscover_ros.ros.qos import NEXT_GOAL
 
     team = 40
     assert _answered_while_busy(domain_id(), team, None) < team, 'the control: depth 10 loses'

@@ -76,7 +76,7 @@ class Host:
     """Node processes on one namespace host."""
 
     def __init__(self, ns, env, domain, logs):
-        from viscover_ros.launcher import ros_env
+        from viscover_ros.launch.launcher import ros_env
 
         self.ns = ns
         self.env = ros_env(domain, env)
@@ -107,8 +107,8 @@ class Host:
 @pytest.mark.skipif(not netns_available(), reason='needs root and ip netns')
 def test_link_cut_and_restored_loses_no_observation(tmp_path):
     from viscover_ros.core import params as P
-    from viscover_ros.core.episode import start_poses
-    from viscover_ros.core.scene import Scene
+    from viscover_ros.scene.model import Scene
+    from viscover_ros.sim.episode import start_poses
 
     run = tmp_path / 'run'
     logs = run / 'logs'
@@ -127,17 +127,18 @@ def test_link_cut_and_restored_loses_no_observation(tmp_path):
         rob = Host(hosts['rob'][0], hosts['rob'][2], domain, logs)
         try:
             common = ['--ros-args', '--params-file', str(params)]
-            ctl.start('controller', 'viscover_ros.nodes.coverage_controller', *common)
-            rob.start('camera', 'viscover_ros.nodes.camera_sim', *common)
+            ctl.start('controller', 'viscover_ros.ros.nodes.coverage_controller', *common)
+            rob.start('camera', 'viscover_ros.ros.nodes.camera_sim', *common)
             explorers = []
             for r in range(robots):
                 ns = ['-r', f'__ns:=/robot_{r}', '-p', f'robot_id:={r}']
                 x, y, yaw = (float(v) for v in starts[r])
-                rob.start(f'robot_{r}_sim', 'viscover_ros.nodes.diffdrive_sim', *common, *ns,
+                rob.start(f'robot_{r}_sim', 'viscover_ros.ros.nodes.diffdrive_sim', *common, *ns,
                           '-p', f'start_x:={x!r}', '-p', f'start_y:={y!r}',
                           '-p', f'start_yaw:={yaw!r}')
-                explorers.append(rob.start(f'robot_{r}_explorer', 'viscover_ros.nodes.explorer',
-                                           *common, *ns, '-r', 'next_goal:=/coverage/next_goal'))
+                explorers.append(rob.start(f'robot_{r}_explorer',
+                                           'viscover_ros.ros.nodes.explorer', *common, *ns,
+                                           '-r', 'next_goal:=/coverage/next_goal'))
 
             def metrics():
                 try:

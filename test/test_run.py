@@ -8,8 +8,8 @@ import pytest
 from helpers import REPO, run_cli
 from viscover_ros.core import params as P
 from viscover_ros.core.metrics import replay
-from viscover_ros.core.scene import Scene
-from viscover_ros.runio import OBSERVATIONS_HEADER, read_observations
+from viscover_ros.runs.files import OBSERVATIONS_HEADER, read_observations
+from viscover_ros.scene.model import Scene
 
 PIAZZA = REPO / 'maps' / 'piazza'
 FILES = ('metrics.json', 'observations.csv', 'trajectory.csv', 'coverage_curve.csv',

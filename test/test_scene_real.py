@@ -26,9 +26,9 @@ import yaml
 
 from helpers import bal_text, DUBROVNIK, run_cli, TRAFALGAR
 from viscover_ros.core.grid import FREE
-from viscover_ros.core.scene import Scene
-from viscover_ros.core.scene_io import PGM_FREE, read_pgm
-from viscover_ros.core.synth import synth_piazza
+from viscover_ros.scene.model import Scene
+from viscover_ros.scene.readers import PGM_FREE, read_pgm
+from viscover_ros.scene.synth import synth_piazza
 
 HEIGHT = 1.5  # camera_height default [m]
 NEAR = 20.0  # "near the cameras" for the independent ground [m]

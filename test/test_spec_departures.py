@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 
 from viscover_ros.core import params as P
-from viscover_ros.core.align import estimate_up
 from viscover_ros.core.descriptor import DEGENERATE_PENETRATION, describe, penetration
 from viscover_ros.core.fusion import CoverageMap, FIXED_ONE
 from viscover_ros.core.grid import build_occupancy, FREE, OCCUPIED, VoxelGrid
 from viscover_ros.core.planner import argmax_ties, nearest_heading, Planner, TIE_TOLERANCE
 from viscover_ros.core.visibility import Camera, HEADINGS
+from viscover_ros.scene.align import estimate_up
 
 
 def test_up_ignores_cameras_that_disagree_with_the_consensus():
@@ -104,7 +104,7 @@ def test_turning_spends_the_battery_and_only_affordable_goals_count(piazza):
     metres per radian), and a robot weighs only the goals it can afford (grid path + turning
     within what is left), going on until none is left: SPEC's robot stops at the first goal
     whose route exceeds the battery, with turning free."""
-    from viscover_ros.core.episode import run_episode
+    from viscover_ros.sim.episode import run_episode
 
     params = P.resolve(overrides={'robots': 1, 'seed': 1, 'max_travel': 12.0})
     res = run_episode(piazza, params)
@@ -121,10 +121,10 @@ def test_the_robot_moves_on_its_estimate_and_observes_from_the_truth(piazza):
     loop on an amcl-like estimate to within the goal tolerances, and asks the controller from
     its estimate; the observation is taken (and fused, and written to observations.csv) from
     the true pose. With the noise off both are exact and a move lands on its goal."""
-    from viscover_ros.core.episode import run_episode
+    from viscover_ros.sim.episode import run_episode
 
     noisy = run_episode(piazza, P.resolve(overrides={'robots': 1, 'max_travel': 40.0}))
-    moved = [row for row in noisy.observations[1:]]
+    moved = list(noisy.observations[1:])
     goals = {(round(d[3], 6), round(d[4], 6)) for d in noisy.decisions}
     off_goal = [row for row in moved if (round(row[2], 6), round(row[3], 6)) not in goals]
     assert off_goal, 'with noise the observation poses are not the goal cell centres'
@@ -163,7 +163,7 @@ def test_quaternion_round_trip_snaps_to_the_principal_headings():
     """10. a yaw within 1e-9 rad of k pi/4 read back from a quaternion is k pi/4 exactly (the
     ROS graph then decides exactly as the headless runner)."""
     pytest.importorskip('rclpy')
-    from viscover_ros import convert
+    from viscover_ros.ros import convert
 
     for h in HEADINGS:
         yaw = float(np.arctan2(np.sin(h), np.cos(h)))
@@ -178,7 +178,7 @@ def test_the_reward_is_divided_by_what_a_new_view_is_worth(piazza):
     u = lim_cov x the mean voxels in view: the same decisions as SPEC's plain reward with
     alpha / u, and a view of only unseen voxels worth 1."""
     from viscover_ros.core.controller import CoverageController
-    from viscover_ros.core.episode import start_poses
+    from viscover_ros.sim.episode import start_poses
 
     view = CoverageController(piazza, P.resolve(), 1)
     u = view.planner.reward_unit

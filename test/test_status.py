@@ -3,8 +3,15 @@
 import io
 from types import SimpleNamespace
 
-from viscover_ros.status import (CLEAR, format_status, PLAIN_PERIOD, Status, status_from_stats,
-                                 StatusLine, TTY_PERIOD)
+from viscover_ros.launch.status import (
+    CLEAR,
+    format_status,
+    PLAIN_PERIOD,
+    Status,
+    status_from_stats,
+    StatusLine,
+    TTY_PERIOD,
+)
 
 
 class Clock:

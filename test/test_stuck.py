@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 from viscover_ros.core import params as P
-from viscover_ros.core.episode import run_episode
-from viscover_ros.core.grid import FREE, OCCUPIED, OccupancyGrid, VoxelGrid
-from viscover_ros.core.progress import cells_near, ProgressMonitor
-from viscover_ros.core.scene import Scene
+from viscover_ros.core.grid import FREE, OccupancyGrid, OCCUPIED, VoxelGrid
+from viscover_ros.core.stuck import cells_near, ProgressMonitor
+from viscover_ros.scene.model import Scene
+from viscover_ros.sim.episode import run_episode
 
 NX, NY = 40, 9  # corridor cells (1 m)
 RUBBLE_X = 22  # the column of the world's wall the map does not show

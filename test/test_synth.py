@@ -4,8 +4,8 @@ import numpy as np
 
 from helpers import REPO
 from viscover_ros.core import params as P
-from viscover_ros.core.scene import Scene, synth_scene
-from viscover_ros.core.synth import HALF_X, HALF_Y, synth_piazza
+from viscover_ros.scene.model import Scene, synth_scene
+from viscover_ros.scene.synth import HALF_X, HALF_Y, synth_piazza
 
 
 def test_same_seed_same_piazza_other_seed_other_piazza():

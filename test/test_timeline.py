@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from viscover_ros.core import params as P
-from viscover_ros.core.episode import run_episode
 from viscover_ros.core.metrics import replay
-from viscover_ros.core.timeline import build_timeline, quantise
+from viscover_ros.sim.episode import run_episode
+from viscover_ros.sim.timeline import build_timeline, quantise
 
 
 @pytest.fixture(scope='module')

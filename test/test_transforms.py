@@ -3,7 +3,8 @@ decision, a team that grows, live reconfiguration, and what the nodes take from 
 
 import math
 
-from hypothesis import given, strategies as st
+from hypothesis import given
+from hypothesis import strategies as st
 import numpy as np
 import pytest
 
@@ -83,7 +84,7 @@ def test_frustum_is_the_visibility_cone():
 
 def test_heat_map_of_a_decision_holds_its_goal(piazza, defaults):
     from viscover_ros.core.controller import CoverageController
-    from viscover_ros.core.episode import start_poses
+    from viscover_ros.sim.episode import start_poses
 
     ctrl = CoverageController(piazza, defaults)
     pose = start_poses(piazza, 2, 10.0, 0)[0]
@@ -97,8 +98,13 @@ def test_heat_map_of_a_decision_holds_its_goal(piazza, defaults):
 
 
 def test_a_robot_joins_with_its_own_stream_and_the_team_has_a_limit(piazza, defaults):
-    from viscover_ros.core.controller import (CoverageController, generator, STREAM_RANDOM,
-                                              TeamFull, UnknownRobot)
+    from viscover_ros.core.controller import (
+        CoverageController,
+        generator,
+        STREAM_RANDOM,
+        TeamFull,
+        UnknownRobot,
+    )
 
     params = {**defaults, 'strategy': 'uncoordinated'}
     ctrl = CoverageController(piazza, params)
@@ -115,7 +121,7 @@ def test_a_robot_joins_with_its_own_stream_and_the_team_has_a_limit(piazza, defa
 
 def test_reconfigure_changes_the_next_decision(piazza, defaults):
     from viscover_ros.core.controller import CoverageController
-    from viscover_ros.core.episode import start_poses
+    from viscover_ros.sim.episode import start_poses
 
     pose = start_poses(piazza, 2, 10.0, 0)[0]
     ctrl = CoverageController(piazza, defaults)
@@ -134,7 +140,7 @@ def test_reconfigure_changes_the_next_decision(piazza, defaults):
 def test_reconfigure_takes_the_reward_unit_and_the_random_strategy_live(piazza, defaults):
     """reward_scale and a switch between the random strategies reach the running planner."""
     from viscover_ros.core.controller import CoverageController
-    from viscover_ros.core.episode import start_poses
+    from viscover_ros.sim.episode import start_poses
     pose = start_poses(piazza, 1, 10.0, 0)[0]
     ctrl = CoverageController(piazza, dict(defaults, robots=1))
     unit = ctrl.planner.reward_unit
@@ -160,7 +166,7 @@ def test_reconfigure_takes_the_reward_unit_and_the_random_strategy_live(piazza, 
 
 
 def test_descriptors_carry_ranges_and_read_only_from_the_schema():
-    from viscover_ros.nodes.common import descriptor
+    from viscover_ros.ros.parameters import descriptor
 
     d = descriptor(P.BY_NAME['fov_deg'])
     assert d.read_only and d.floating_point_range[0].from_value == 0.0
@@ -175,8 +181,8 @@ def test_descriptors_carry_ranges_and_read_only_from_the_schema():
 
 
 def test_record_topics_take_names_with_or_without_types():
-    from viscover_ros.core.errors import ConfigError
-    from viscover_ros.nodes.recorder import parse_topics
+    from viscover_ros.ros.nodes.recorder import parse_topics
+    from viscover_ros.util.errors import ConfigError
 
     assert parse_topics('/map, /tf=tf2_msgs/msg/TFMessage,') == [
         ('/map', None), ('/tf', 'tf2_msgs/msg/TFMessage')]
@@ -191,7 +197,7 @@ def test_record_topics_take_names_with_or_without_types():
 def test_the_installed_rviz_config_is_the_generated_one():
     import yaml
 
-    from viscover_ros.rviz import rviz_config
+    from viscover_ros.launch.rviz import rviz_config
 
     assert (REPO / 'config' / 'viscover.rviz').read_text() == rviz_config(2)
     doc = yaml.safe_load(rviz_config(5))
@@ -202,7 +208,7 @@ def test_the_installed_rviz_config_is_the_generated_one():
 
 
 def test_a_scene_by_name_resolves_in_the_package_from_any_folder(tmp_path, monkeypatch):
-    from viscover_ros.resources import resolve_scene
+    from viscover_ros.scene.lookup import resolve_scene
 
     monkeypatch.chdir(tmp_path)
     for name in ('piazza', 'maps/piazza'):
@@ -215,7 +221,7 @@ def test_a_scene_by_name_resolves_in_the_package_from_any_folder(tmp_path, monke
 def test_a_planar_transform_message_is_the_general_one(x, y, yaw):
     from builtin_interfaces.msg import Time
 
-    from viscover_ros import convert
+    from viscover_ros.ros import convert
 
     fast = convert.planar_transform_msg(x, y, yaw, 'map', 'robot_0/odom', Time(sec=3))
     full = convert.transform_msg(T.planar(x, y, yaw), 'map', 'robot_0/odom', Time(sec=3))
@@ -237,7 +243,7 @@ def test_viscover_nodes_add_no_default_qos_event_handlers():
     from std_msgs.msg import String
 
     from ros_helpers import domain_id
-    from viscover_ros.nodes.common import ViscoverNode
+    from viscover_ros.ros.graph import ViscoverNode
 
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain_id())

@@ -16,9 +16,9 @@ import pytest
 
 from helpers import REPO, run_cli
 from viscover_ros.core import params as P
-from viscover_ros.core.episode import run_episode
-from viscover_ros.core.timeline import build_timeline
-from viscover_ros.runio import write_run
+from viscover_ros.runs.files import write_run
+from viscover_ros.sim.episode import run_episode
+from viscover_ros.sim.timeline import build_timeline
 from viscover_ros.view import page as V
 
 SIZE_LIMIT = 20e6  # [bytes] the page of a 1e6-voxel scene stays under this (issue 10)

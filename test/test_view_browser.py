@@ -15,9 +15,9 @@ import pytest
 from browser_helpers import canvas_boxes, chromium_or_skip, png_pixels
 from helpers import REPO, run_cli, wait_for
 from viscover_ros.core import params as P
-from viscover_ros.core.episode import run_episode
-from viscover_ros.core.timeline import build_timeline
-from viscover_ros.runio import write_run
+from viscover_ros.runs.files import write_run
+from viscover_ros.sim.episode import run_episode
+from viscover_ros.sim.timeline import build_timeline
 
 pytestmark = pytest.mark.slow
 
@@ -161,8 +161,8 @@ def test_two_runs_side_by_side_share_one_slider(browser, runs, tmp_path):
 def test_a_browser_session_leaves_nothing_in_the_temporary_folder():
     """Chromium's singleton socket folder (org.chromium.Chromium.XXXXXX) goes into the profile,
     and the profile is removed at close: nothing left in the temporary folder."""
-    import tempfile
     from pathlib import Path
+    import tempfile
 
     from viscover_ros.view.chromium import Browser
 

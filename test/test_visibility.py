@@ -6,13 +6,19 @@ optical centre 1.5 m above the robot.
 
 import math
 
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import numpy as np
 import pytest
 
 from viscover_ros.core.grid import VoxelGrid
-from viscover_ros.core.visibility import Camera, HEADINGS, Occluder, PointVisibility, \
-    voxels_in_view
+from viscover_ros.core.visibility import (
+    Camera,
+    HEADINGS,
+    Occluder,
+    PointVisibility,
+    voxels_in_view,
+)
 
 CAM = Camera(fov_deg=30.0, delta_min=1.0, delta_max=30.0, height=1.5)
 X = np.array([1.0, 0.0, 0.0])

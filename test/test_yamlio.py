@@ -5,8 +5,9 @@ import math
 
 import pytest
 
-from viscover_ros.core import params as P, yamlio
-from viscover_ros.core.errors import ConfigError
+from viscover_ros.core import params as P
+from viscover_ros.util import yamlio
+from viscover_ros.util.errors import ConfigError
 
 # text: the value it is read as (YAML 1.1, PyYAML's default, reads the marked ones otherwise)
 NUMBERS = [

@@ -43,8 +43,14 @@ from viscover_ros.bench.episodes import bench_episode, bench_paper_grid
 from viscover_ros.bench.integration import bench_integration, map_agreement
 from viscover_ros.bench.memory import bench_memory, memory_probe
 from viscover_ros.bench.report import bench_scene, format_table, machine_info, run
-from viscover_ros.bench.scenes import (bal_dir, default_scenes, load_baseline, load_scene,
-                                       observation_poses, scale_scene)
+from viscover_ros.bench.scenes import (
+                                       bal_dir,
+                                       default_scenes,
+                                       load_baseline,
+                                       load_scene,
+                                       observation_poses,
+                                       scale_scene,
+)
 from viscover_ros.bench.series import bench_series, plot_series
 
 __all__ = ['Config', 'Figure', 'bal_dir', 'bench_decision', 'bench_episode', 'bench_integration',

@@ -6,7 +6,7 @@ import numpy as np
 
 from viscover_ros.bench.config import AGREEMENT_TOL, median_time, PAPER_LOCAL_CELLS
 from viscover_ros.bench.scenes import plain_grid
-from viscover_ros.core.errors import ViscoverError
+from viscover_ros.util.errors import ViscoverError
 
 
 def bench_decision(scene, params, kind, views, cfg, base, rng):

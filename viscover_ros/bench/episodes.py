@@ -2,14 +2,19 @@
 
 import time
 
-from viscover_ros.bench.config import (Figure, median_time, PAPER_GRID_REPETITIONS,
-                                       PAPER_GRID_ROBOTS, PAPER_GRID_STRATEGIES,
-                                       TARGET_PAPER_GRID_S)
+from viscover_ros.bench.config import (
+    Figure,
+    median_time,
+    PAPER_GRID_REPETITIONS,
+    PAPER_GRID_ROBOTS,
+    PAPER_GRID_STRATEGIES,
+    TARGET_PAPER_GRID_S,
+)
 
 
 def bench_episode(scene, params, cfg):
     """Return the wall time and tallies of a headless episode (2 robots, coordinated)."""
-    from viscover_ros.core.episode import run_episode
+    from viscover_ros.sim.episode import run_episode
 
     q = dict(params, robots=2, strategy='coordinated', seed=cfg.seed)
     result = None
@@ -37,7 +42,7 @@ def episode_baseline_estimate(ep, local_plain, integ_plain, integ_fast):
 def bench_paper_grid(scenes, params, cfg, records, log, robots=PAPER_GRID_ROBOTS,
                      repetitions=PAPER_GRID_REPETITIONS):
     """Return (figure, record) of the paper grid: scenes x robots x strategies x repetitions."""
-    from viscover_ros.core.episode import run_episode
+    from viscover_ros.sim.episode import run_episode
 
     total = 0.0
     est = 0.0
@@ -73,6 +78,6 @@ def bench_paper_grid(scenes, params, cfg, records, log, robots=PAPER_GRID_ROBOTS
                     est / total if total else float('nan'), '<= 600 s',
                     total <= TARGET_PAPER_GRID_S,
                     f'{episodes} headless episodes, robots {list(robots)}; baseline estimated '
-                    f'from each episode\'s candidates and observations')
+                    f"from each episode's candidates and observations")
     return figure, {'seconds': total, 'per_scene': per_scene, 'episodes': episodes,
                     'baseline_estimate_s': est, 'robots': list(robots)}

@@ -6,11 +6,10 @@ from pathlib import Path
 import subprocess
 import sys
 
-from viscover_ros import procs
 from viscover_ros.bench.config import Figure, SYNTH_LAYERS, TARGET_MEMORY_MB
 from viscover_ros.bench.scenes import scale_scene
-from viscover_ros.core import atomic
-from viscover_ros.core.errors import ViscoverError
+from viscover_ros.util import atomic, procs
+from viscover_ros.util.errors import ViscoverError
 
 
 def memory_probe(mode, n_points, n_voxels, observations, seed=0, layers=SYNTH_LAYERS):

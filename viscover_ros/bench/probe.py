@@ -30,14 +30,14 @@ def _vm_peak_mb():
 
 def probe_main(mode, folder, observations, seed):
     """Body of the memory probe subprocess; prints one JSON line."""
-    import scipy.fft  # noqa: F401  (the floor holds what every mode imports)
-    import scipy.ndimage  # noqa: F401
+    import scipy.fft
+    import scipy.ndimage
     import scipy.spatial  # noqa: F401
 
     report = {'mode': mode}
     if mode != 'floor':
-        from viscover_ros.core.scene import Scene
         from viscover_ros.core.visibility import Camera, PointVisibility
+        from viscover_ros.scene.model import Scene
 
         scene = Scene.load(folder)
         params = dict(P.resolve(), candidates='map')
@@ -73,7 +73,7 @@ def probe_main(mode, folder, observations, seed):
 
 
 if __name__ == '__main__':
-    from viscover_ros import procs
+    from viscover_ros.util import procs
 
     procs.watch_from_env()  # exit if the benchmark that started this probe dies
     probe_main(sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4]))

@@ -10,17 +10,26 @@ import time
 
 import numpy as np
 
-from viscover_ros.bench.config import (AGREEMENT_TOL, Figure, TARGET_INTEGRATION,
-                                       TARGET_LOCAL_SPEEDUP, TARGET_MAP_MS_1E6,
-                                       TARGET_MAP_MS_TRAFALGAR)
+from viscover_ros.bench.config import (
+    AGREEMENT_TOL,
+    Figure,
+    TARGET_INTEGRATION,
+    TARGET_LOCAL_SPEEDUP,
+    TARGET_MAP_MS_1E6,
+    TARGET_MAP_MS_TRAFALGAR,
+)
 from viscover_ros.bench.decisions import bench_decision
 from viscover_ros.bench.episodes import bench_episode, bench_paper_grid, episode_baseline_estimate
 from viscover_ros.bench.integration import bench_integration
 from viscover_ros.bench.memory import bench_memory
-from viscover_ros.bench.scenes import (check_scene_spec, load_baseline, load_scene,
-                                       observation_poses)
+from viscover_ros.bench.scenes import (
+    check_scene_spec,
+    load_baseline,
+    load_scene,
+    observation_poses,
+)
 from viscover_ros.bench.series import bench_series, plot_series
-from viscover_ros.core import atomic, outputs
+from viscover_ros.util import atomic, outputs
 
 
 def bench_scene(name, scene, params, cfg, base, log):
@@ -89,7 +98,7 @@ def bench_scene(name, scene, params, cfg, base, log):
         f'episode/{name}', f'episode {name} (2 robots, coordinated)', 's', ep['seconds'], est,
         est / ep['seconds'], '', None,
         f'{ep["decisions"]} decisions, {ep["observations"]} observations; baseline estimated: '
-        f'the same candidates and observations at the baseline\'s measured rates'))
+        f"the same candidates and observations at the baseline's measured rates"))
     log(f'  episode {ep["seconds"]:.3f} s ({ep["decisions"]} decisions), baseline est. '
         f'{est:.1f} s')
     return figures, record
@@ -181,7 +190,7 @@ def run(scene_specs, params, cfg, json_out=None, series=False, plot=None, paper_
     log('')
     log(format_table(figures))
     log(f'\nfast and baseline agree on every scene: {doc["all_agree"]} '
-        f'(maps; every evaluated candidate\'s reward within {AGREEMENT_TOL:g} of the largest; '
+        f"(maps; every evaluated candidate's reward within {AGREEMENT_TOL:g} of the largest; "
         f'the chosen goal)')
     if json_out:
         outputs.check_file(json_out, 'bench', force)  # again: it may have appeared meanwhile

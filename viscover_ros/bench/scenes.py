@@ -7,15 +7,20 @@ from pathlib import Path
 
 import numpy as np
 
-from viscover_ros.bench.config import (BAL_PROBLEMS, DEFAULT_SCENES, QUICK_SCENES,
-                                       SYNTH_BUILDING_COVER, SYNTH_LAYERS)
-from viscover_ros.core.errors import ViscoverError
-from viscover_ros.core.grid import FREE, OCCUPIED, OccupancyGrid, VoxelGrid
+from viscover_ros.bench.config import (
+    BAL_PROBLEMS,
+    DEFAULT_SCENES,
+    QUICK_SCENES,
+    SYNTH_BUILDING_COVER,
+    SYNTH_LAYERS,
+)
+from viscover_ros.core.grid import FREE, OccupancyGrid, OCCUPIED, VoxelGrid
+from viscover_ros.util.errors import ViscoverError
 
 
 def load_baseline():
     """Return the benchmarks/baseline.py module (the source tree's; it is not installed)."""
-    from viscover_ros.resources import package_root
+    from viscover_ros.scene.lookup import package_root
 
     candidates = [package_root() / 'benchmarks' / 'baseline.py',
                   Path(__file__).resolve().parents[2] / 'benchmarks' / 'baseline.py']
@@ -31,7 +36,7 @@ def load_baseline():
 
 def bal_dir():
     """Return the folder of the BAL problems (VISCOVER_BAL_DIR, else ../shared/data/bal)."""
-    from viscover_ros.resources import package_root
+    from viscover_ros.scene.lookup import package_root
 
     env = os.environ.get('VISCOVER_BAL_DIR')
     if env:
@@ -84,7 +89,7 @@ def scale_scene(n_points, n_voxels, seed=0, voxel_size=1.0, layers=SYNTH_LAYERS)
     cell = grid.cell_of(band)
     per_cell = np.bincount(cell[:, 0] * side + cell[:, 1], minlength=side * side)
     cells = np.where(per_cell.reshape(side, side) > 1, OCCUPIED, FREE).astype(np.int8)
-    from viscover_ros.core.scene import Scene
+    from viscover_ros.scene.model import Scene
 
     return Scene(points, grid, OccupancyGrid(cells, origin[:2], voxel_size), None,
                  {'source': f'synthetic scale scene, {n_points} points, {grid.n_voxels} voxels,'
@@ -133,12 +138,12 @@ def check_scene_spec(spec):
     elif spec.startswith('synthetic:'):
         synthetic_sizes(spec)
     elif spec.endswith(('.txt', '.txt.bz2')) and Path(spec).is_file():
-        from viscover_ros.core.scene_io import read_bal
+        from viscover_ros.scene.readers import read_bal
 
         read_bal(spec)  # the reader's checks, before any measurement
     else:
-        from viscover_ros.core.scene import Scene
-        from viscover_ros.resources import resolve_scene
+        from viscover_ros.scene.lookup import resolve_scene
+        from viscover_ros.scene.model import Scene
 
         Scene.load(resolve_scene(spec))  # the bundle's checks, before any measurement
 
@@ -149,8 +154,8 @@ def load_scene(spec, params):
     spec: ``trafalgar`` or ``dubrovnik`` (built in memory from the BAL problem), a BAL file,
     ``synthetic:POINTS[,VOXELS]`` (a scale scene), or a bundle folder or name under maps/.
     """
-    from viscover_ros.core.scene import build_scene, Scene
-    from viscover_ros.core.scene_io import read_bal
+    from viscover_ros.scene.model import build_scene, Scene
+    from viscover_ros.scene.readers import read_bal
 
     if spec in BAL_PROBLEMS:
         path = bal_dir() / BAL_PROBLEMS[spec]
@@ -163,7 +168,7 @@ def load_scene(spec, params):
             scale_scene(n_points, n_voxels)
     if spec.endswith(('.txt', '.txt.bz2')) and Path(spec).is_file():
         return Path(spec).name.split('.')[0], build_scene(read_bal(spec), params)
-    from viscover_ros.resources import resolve_scene
+    from viscover_ros.scene.lookup import resolve_scene
 
     folder = resolve_scene(spec)
     return folder.name, Scene.load(folder)

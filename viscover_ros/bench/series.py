@@ -1,17 +1,23 @@
 """The synthetic scale series: how each cost grows with the scene, and its plot."""
 
-import time
 from pathlib import Path
+import time
 
 import numpy as np
 
-from viscover_ros.bench.config import (Config, SYNTH_LAYERS, TARGET_MAP_MS_1E6, TARGET_MAP_MS_1E7,
-                                       TARGET_MEMORY_MB, TARGET_MEMORY_MB_1E7)
+from viscover_ros.bench.config import (
+    Config,
+    SYNTH_LAYERS,
+    TARGET_MAP_MS_1E6,
+    TARGET_MAP_MS_1E7,
+    TARGET_MEMORY_MB,
+    TARGET_MEMORY_MB_1E7,
+)
 from viscover_ros.bench.decisions import bench_decision
 from viscover_ros.bench.integration import bench_integration
 from viscover_ros.bench.memory import memory_probe
 from viscover_ros.bench.scenes import observation_poses, scale_scene
-from viscover_ros.core import outputs
+from viscover_ros.util import outputs
 
 
 def bench_series(params, cfg, base, log):

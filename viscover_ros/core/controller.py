@@ -17,10 +17,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from viscover_ros.core.costs import energy_used
 from viscover_ros.core.descriptor import describe
 from viscover_ros.core.fusion import CoverageMap
 from viscover_ros.core.metrics import above_terrain
-from viscover_ros.core.motion import energy_used
 from viscover_ros.core.navigation import SNAP_CELLS
 from viscover_ros.core.planner import NO_CANDIDATE, NoGoal, Planner
 from viscover_ros.core.visibility import Camera, Occluder, voxels_in_view
@@ -152,7 +152,7 @@ class CoverageController:
         reservation_timeout); raise ValueError for one it cannot apply now."""
         strategy = changes.get('strategy', self.strategy)
         if strategy == 'uncoordinated' and not self.own_maps:
-            raise ValueError('strategy uncoordinated needs each robot\'s own map from the first '
+            raise ValueError("strategy uncoordinated needs each robot's own map from the first "
                              'view: start the controller with it')
         self.params.update(changes)
         self.strategy = strategy

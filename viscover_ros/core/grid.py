@@ -12,7 +12,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import ConvexHull, QhullError
 
-from viscover_ros.core.errors import SceneError
+from viscover_ros.util.errors import SceneError
 
 FREE = 0  # OccupancyGrid value of a free cell
 OCCUPIED = 100  # OccupancyGrid value of an occupied cell

@@ -16,8 +16,8 @@ from pathlib import Path
 
 import yaml
 
-from viscover_ros.core import yamlio
-from viscover_ros.core.errors import ConfigError
+from viscover_ros.util import yamlio
+from viscover_ros.util.errors import ConfigError
 
 SHARED = '/**'
 CONTROLLER = 'coverage_controller'
@@ -156,10 +156,10 @@ PARAMS = (
           'scene points a voxel must hold to block the view when occlusion is on', 'points', 1),
     Param('map_frame', SHARED, 'map', 'frame id of the map (world) frame'),
     Param('frame_prefix', SHARED, '',
-          'prefix of a robot\'s own frames (empty: from the namespace, /robot_0 gives robot_0/)'),
+          "prefix of a robot's own frames (empty: from the namespace, /robot_0 gives robot_0/)"),
     Param('odom_frame', SHARED, 'odom',
-          'frame id of a robot\'s odometry frame (after the prefix)'),
-    Param('base_frame', SHARED, 'base_link', 'frame id of a robot\'s body (after the prefix)'),
+          "frame id of a robot's odometry frame (after the prefix)"),
+    Param('base_frame', SHARED, 'base_link', "frame id of a robot's body (after the prefix)"),
     Param('camera_frame', SHARED, 'camera_link',
           'frame id of the camera body, x forward (REP 103; after the prefix)'),
     Param('optical_frame', SHARED, 'camera_optical_frame',
@@ -190,7 +190,7 @@ PARAMS = (
           'side of the square local grid of candidate cells (odd)', 'cells', 1, 100001,
           live=True),
     Param('candidates', CONTROLLER, 'local',
-          'candidate cells: the paper\'s local grid, or every free cell of the map', '',
+          "candidate cells: the paper's local grid, or every free cell of the map", '',
           choices=('local', 'map'), live=True),
     Param('move_cost', CONTROLLER, 'straight',
           'travel part of moveCost: straight line (paper) or path length on the grid', '',
@@ -218,16 +218,16 @@ PARAMS = (
           'are acknowledged to their senders once in a written checkpoint', 's', 0.0,
           live=True),
     Param('cpu_affinity', CONTROLLER, '',
-          'CPUs the controller\'s process runs on, as taskset -c writes them (1, 0,2-3; empty: '
+          "CPUs the controller's process runs on, as taskset -c writes them (1, 0,2-3; empty: "
           'wherever the system runs it); viscover launch then keeps the rest of the graph off '
-          'them, so that the controller never waits for the simulated team\'s CPU',
+          "them, so that the controller never waits for the simulated team's CPU",
           numbers_as_text=True),
     Param('run_dir', CONTROLLER, '',
           'folder for metrics.json, observations.csv and decisions.csv, brought up to date every '
           'stats_period (rows appended) '
           '(empty: none)'),
     Param('observation_wait', CONTROLLER, 3.0,
-          'a next_goal request waits this long for the robot\'s latest observation to be fused',
+          "a next_goal request waits this long for the robot's latest observation to be fused",
           's', 0.0, live=True),
     Param('observation_window', SHARED, 16,
           'observation senders (camera_sim, observation_adapter): unacknowledged observations '
@@ -334,7 +334,7 @@ PARAMS = (
           'client'),
     Param('heartbeat_period', EXPLORER, 1.0,
           'explorer_state is repeated this often, unless a next_goal request went out within '
-          'it: the controller\'s sign that the explorer lives', 's', 0.0, lo_open=True,
+          "it: the controller's sign that the explorer lives", 's', 0.0, lo_open=True,
           live=True),
     # --- the recorder (rosbag2 folder, MCAP storage) ---
     Param('bag_path', RECORDER, '', 'rosbag2 folder to write (must not exist)'),
@@ -352,11 +352,11 @@ PARAMS = (
           65535),
     # --- the launcher and the headless runner: the episode ---
     Param('start_area', LAUNCHER, 'centroid',
-          'centre of the start area: centroid (of the free cells, the paper\'s centre of the '
-          'map) or origin (the map origin: the centroid of the photographers\' cameras)', '',
+          "centre of the start area: centroid (of the free cells, the paper's centre of the "
+          "map) or origin (the map origin: the centroid of the photographers' cameras)", '',
           choices=START_AREAS),
     Param('start_area_radius', LAUNCHER, 10.0,
-          'robots start at random free cells within this distance of the start area\'s centre',
+          "robots start at random free cells within this distance of the start area's centre",
           'm', 0.0, lo_open=True),
     Param('stuck_moves', LAUNCHER, 3,
           'headless episode: a robot whose goal this many moves in a row failed to get it '
@@ -365,7 +365,7 @@ PARAMS = (
           'headless episode: a robot with no progress to its goal for this long (simulated '
           'time) is stuck, and the goal is blacklisted (0 disables)', 's', 0.0),
     Param('stuck_blacklist_radius', LAUNCHER, 2.0,
-          'headless episode: a stuck robot\'s goal is blacklisted with the cells within this '
+          "headless episode: a stuck robot's goal is blacklisted with the cells within this "
           'distance of it', 'm', 0.0),
     # --- building a scene bundle (viscover scene build / synth) ---
     Param('voxel_size', SCENE_BUILD, 1.0, 'voxel edge s', 'm', 0.0, lo_open=True),

@@ -24,8 +24,8 @@ import math
 
 import numpy as np
 
+from viscover_ros.core.costs import wrap
 from viscover_ros.core.fields import RewardFields
-from viscover_ros.core.motion import wrap
 from viscover_ros.core.navigation import Navigator
 from viscover_ros.core.reward import RewardEngine
 from viscover_ros.core.visibility import Camera, HEADINGS, N_HEADINGS

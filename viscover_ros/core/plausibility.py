@@ -81,7 +81,7 @@ def observation_problem(frame, cloud_frame, map_frame, xy, stamp, run_started, d
         return ODOMETER, (f'distance_m {distance:.6g} went backwards (an earlier step had '
                           f'{before:.6g})')
     if after is not None and distance > after + tol:
-        return ODOMETER, (f'distance_m {distance:.6g} exceeds a later step\'s {after:.6g}')
+        return ODOMETER, (f"distance_m {distance:.6g} exceeds a later step's {after:.6g}")
     if stamp == 0.0:
         return STAMP, 'the stamp is not set (0)'
     if stamp < run_started - STAMP_TOLERANCE:

@@ -3,7 +3,7 @@
 from pathlib import Path
 import sys
 
-from viscover_ros.core.errors import ViscoverError
+from viscover_ros.util.errors import ViscoverError
 
 ENGINES = ('headless', 'ros')
 EXIT_ABORTED = 1
@@ -53,11 +53,11 @@ def plot(folders, report=None, echo=print, force=False):
 
     An existing report file is replaced only when viscover wrote it, or with ``force``.
     """
-    from viscover_ros.core import outputs
+    from viscover_ros.experiments.plan import load_plan
     from viscover_ros.experiments.plots import write_figures
     from viscover_ros.experiments.report import write_report
-    from viscover_ros.experiments.plan import load_plan
     from viscover_ros.experiments.summary import write_summary
+    from viscover_ros.util import outputs
 
     folders = [Path(f) for f in folders]
     for folder in folders:

@@ -9,17 +9,18 @@ import csv
 from pathlib import Path
 
 import matplotlib
-matplotlib.use('Agg')
-from matplotlib.collections import LineCollection  # noqa: E402
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
 
-from viscover_ros.core import params as P  # noqa: E402
-from viscover_ros.core.grid import FREE, OCCUPIED  # noqa: E402
-from viscover_ros.core.metrics import replay  # noqa: E402
-from viscover_ros.core.scene import Scene  # noqa: E402
-from viscover_ros.core.visibility import Camera, PointVisibility  # noqa: E402
-from viscover_ros.runio import read_observations  # noqa: E402
+matplotlib.use('Agg')
+from matplotlib.collections import LineCollection
+import matplotlib.pyplot as plt
+import numpy as np
+
+from viscover_ros.core import params as P
+from viscover_ros.core.grid import FREE, OCCUPIED
+from viscover_ros.core.metrics import replay
+from viscover_ros.core.visibility import Camera, PointVisibility
+from viscover_ros.runs.files import read_observations
+from viscover_ros.scene.model import Scene
 
 ROBOT_COLOURS = ('tab:red', 'tab:green', 'tab:blue', 'tab:orange', 'tab:purple', 'tab:brown',
                  'tab:pink', 'tab:olive', 'tab:cyan', 'tab:gray')

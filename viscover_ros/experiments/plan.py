@@ -31,8 +31,9 @@ import math
 from pathlib import Path
 import re
 
-from viscover_ros.core import params as P, yamlio
-from viscover_ros.core.errors import ConfigError, ViscoverError
+from viscover_ros.core import params as P
+from viscover_ros.util import yamlio
+from viscover_ros.util.errors import ConfigError, ViscoverError
 
 PLAN_FILE = 'experiment.json'  # a results folder's plan: what the sweep runs (runner.prepare)
 NAME_RE = re.compile(r'^[A-Za-z0-9][A-Za-z0-9_.-]*$')
@@ -147,6 +148,9 @@ def _fmt_value(v):
     return f'{v:g}' if isinstance(v, float) else str(v)
 
 
+ENGINE_LAYERS = ('util', 'core', 'scene', 'sim')  # what code_digest covers
+
+
 def params_hash(params, scene_fingerprint, code=''):
     """Return a 12-hex digest of a run's effective parameters (paths aside), its scene and the
     engine's code digest."""
@@ -156,11 +160,13 @@ def params_hash(params, scene_fingerprint, code=''):
 
 
 def code_digest():
-    """Return a 12-hex digest of the episode engine's source files (viscover_ros/core/*.py)."""
-    core = Path(__file__).resolve().parent.parent / 'core'
+    """Return a 12-hex digest of the episode engine's source files (the layers a headless run
+    executes: viscover_ros/util, core, scene and sim)."""
+    package = Path(__file__).resolve().parent.parent
     h = hashlib.sha1()
-    for f in sorted(core.glob('*.py')):
-        h.update(f.name.encode() + b'\0' + f.read_bytes() + b'\0')
+    for layer in ENGINE_LAYERS:
+        for f in sorted((package / layer).glob('*.py')):
+            h.update(f'{layer}/{f.name}'.encode() + b'\0' + f.read_bytes() + b'\0')
     return h.hexdigest()[:12]
 
 

@@ -15,15 +15,15 @@ import csv
 from pathlib import Path
 
 import matplotlib
-matplotlib.use('Agg')
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
 
-from viscover_ros.core import params as P  # noqa: E402
-from viscover_ros.experiments import results as R  # noqa: E402
-from viscover_ros.experiments.stats import mean_se, welch  # noqa: E402
-from viscover_ros.experiments.summary import (column_labels, groups, ok_values,  # noqa: E402
-                                              plan_rows)
+matplotlib.use('Agg')
+import matplotlib.pyplot as plt
+import numpy as np
+
+from viscover_ros.core import params as P
+from viscover_ros.experiments import results as R
+from viscover_ros.experiments.stats import mean_se, welch
+from viscover_ros.experiments.summary import column_labels, groups, ok_values, plan_rows
 
 FIGURES_DIR = 'figures'
 BASELINE = 'coordinated'
@@ -179,7 +179,7 @@ def _read_rows(path):
 
 def first_moves(run_dir, moves):
     """Return (observations rows, {robot: (K, 2) path}) of a run folder up to ``moves`` moves."""
-    from viscover_ros.runio import read_observations
+    from viscover_ros.runs.files import read_observations
 
     obs = [o for o in read_observations(Path(run_dir) / 'observations.csv') if o[1] <= moves]
     paths = {}
@@ -193,9 +193,9 @@ def trajectory_figures(plan, out):
     """Write the figure of every kept run and the Fig. 6 comparisons; return the files."""
     import json
 
-    from viscover_ros.core.scene import Scene
     from viscover_ros.experiments.figures import draw_run, run_figure
     from viscover_ros.experiments.runner import RUNS_DIR
+    from viscover_ros.scene.model import Scene
 
     files = []
     runs_dir = out.parent / RUNS_DIR
@@ -221,7 +221,7 @@ def trajectory_figures(plan, out):
                   run_dir.name)] = (run_dir, metrics)
     for s in plan['scenes']:
         pick = {}
-        for (scene, _, n, seed, name), value in sorted(kept.items()):
+        for (scene, _, _, _, name), value in sorted(kept.items()):
             label = name[len(scene) + 1:].rsplit('_r', 1)[0]
             if scene == s['name'] and label in ('coordinated', 'random'):
                 pick.setdefault(label, value)

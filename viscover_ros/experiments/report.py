@@ -15,11 +15,19 @@ from pathlib import Path
 import numpy as np
 from scipy import stats as sps
 
-from viscover_ros.core import atomic, outputs, params as P
+from viscover_ros.core import params as P
 from viscover_ros.experiments import results as R
 from viscover_ros.experiments.stats import bootstrap_ratio, fmt_p, mean_se, paired, welch
-from viscover_ros.experiments.summary import (groups, metric_table, ok_values, PAPER_TABLE_I,
-                                              plan_rows, summarise, table_i_robots)
+from viscover_ros.experiments.summary import (
+    groups,
+    metric_table,
+    ok_values,
+    PAPER_TABLE_I,
+    plan_rows,
+    summarise,
+    table_i_robots,
+)
+from viscover_ros.util import atomic, outputs
 
 SIGNIFICANCE = 0.05
 ROTATION_RATIO = 3.0  # the paper: coordinated robots rotate "three times more" than random
@@ -128,7 +136,7 @@ def claim_coordinated_best(plan, rows):
                     if o == 'uncoordinated':
                         ov_a = mean_se(_cell(by, sc, n, 'coordinated', v, 'overlap'))[1]
                         ov_b = mean_se(_cell(by, sc, n, o, v, 'overlap'))[1]
-                        why += (f'; the uncoordinated robots\' views overlap by '
+                        why += (f"; the uncoordinated robots' views overlap by "
                                 f'{_pct0(ov_b)} (coordinated: {_pct0(ov_a)}), the most a '
                                 f'shared map can save')
                     obs_a = mean_se(_cell(by, sc, n, 'coordinated', v, 'voxels_observed'))[1]
@@ -205,7 +213,7 @@ def claim_falls_with_robots(plan, rows):
 def claim_coverage_closest(plan, rows):
     """The paper (Table I): the coordinated average coverage is the closest to 0.5."""
     n = table_i_robots(plan)
-    title = f'The coordinated strategy\'s average coverage is the closest to 0.5 ({n} robots)'
+    title = f"The coordinated strategy's average coverage is the closest to 0.5 ({n} robots)"
     names = [o for o in ('coordinated', 'uncoordinated', 'random') if o in _strategies(plan)]
     if 'coordinated' not in names or len(names) < 2:
         return Claim(title, UNTESTED, 'the experiment lacks the strategies to compare')
@@ -237,7 +245,7 @@ def claim_coverage_closest(plan, rows):
     paper_ok = [m for m, b in paper_best.items() if b == 'coordinated']
     summary = (f'coordinated is the closest to 0.5 on {n_ok} of {len(plan["scenes"])} scenes')
     lines += [''] + (['Where it does not hold:'] + fails if fails else [])
-    lines += ['', f'In the paper\'s own Table I coordinated is the closest on '
+    lines += ['', f"In the paper's own Table I coordinated is the closest on "
               f'{len(paper_ok)} of {len(paper_best)} maps ({", ".join(paper_ok) or "none"}); '
               'elsewhere the closest is ' + '; '.join(
                   f'{b} on {m}' for m, b in paper_best.items() if b != 'coordinated') + '.',
@@ -251,7 +259,7 @@ ROTATION_DEFINITIONS = (
     ('rotations_in_place', 'turns in place (a new heading at the same cell)'),
     ('rotation_rad', 'angle turned to goal headings [rad]'),
     ('turning_rad', 'all turning [rad], also to face the travel direction and the closed '
-                    'loop\'s corrections'),
+                    "loop's corrections"),
     ('rotations_per_metre', 'goals that change heading, per metre driven'),
     ('turning_per_metre', 'all turning per metre driven [rad/m]'),
 )
@@ -290,7 +298,6 @@ def claim_rotations(plan, rows):
     if 'coordinated' not in names or 'random' not in names:
         return Claim(title, UNTESTED, 'the experiment lacks the strategies to compare')
     v = plan['variants'][0]
-    by = groups(rows)
     randoms = [r for r in ('random', 'random_heading') if r in names]
 
     cells_of_plan = {(sc['name'], n) for sc in plan['scenes'] for n in plan['robots']}
@@ -337,7 +344,7 @@ def claim_rotations(plan, rows):
     moves_ratio = (np.mean([r['moves'] for r in c_rows]) / np.mean([r['moves'] for r in r_rows])
                    if c_rows and r_rows else math.nan)
     summary = (f'coordinated robots make {_f(pooled)} times as many goals that change heading '
-               f'as the paper\'s random (the claim: about {ROTATION_RATIO:g}, taken as within '
+               f"as the paper's random (the claim: about {ROTATION_RATIO:g}, taken as within "
                f'{ROTATION_TOLERANCE:g}); {within} of {len(ratios)} cells are within it; under '
                f'the other readings the ratio is '
                + ', '.join(f'{_ratio_text(defs[k][0])} ({k})'
@@ -346,9 +353,9 @@ def claim_rotations(plan, rows):
     lines += ['', f'Coordinated robots make {_f(moves_ratio)} times as many moves as random '
               f'ones (many of them turns in place, which a turn_energy of '
               f'{_fmt_param(plan_param(plan, "turn_energy"))} m/rad makes cheap but not free); '
-              f'the paper\'s random reaches each goal facing its direction of travel, so it '
+              f"the paper's random reaches each goal facing its direction of travel, so it "
               f'changes heading whenever it travels in a new direction, and never turns in '
-              f'place (its goals are other cells). random_heading (SPEC.md\'s random) draws '
+              f"place (its goals are other cells). random_heading (SPEC.md's random) draws "
               f'the heading too.']
     return Claim(title, HOLDS if ok else FAILS, summary, lines)
 
@@ -395,7 +402,7 @@ def gain_section(plan, rows, strategy='coordinated_plus', baseline='coordinated'
     verdict = (GAINS if m[1] > 0 else LOSES if m[2] < 0 else NO_DIFFERENCE) if multi \
         else UNTESTED
     summary = (f'with 2 or more robots, voxels per metre differs by {_pct(m[0])} % '
-               f'(bootstrap 95 % CI [{_pct(m[1])}, {_pct(m[2])}] %) from {baseline}\'s, '
+               f"(bootstrap 95 % CI [{_pct(m[1])}, {_pct(m[2])}] %) from {baseline}'s, "
                f'averaged over scenes and team sizes; the Welch 95 % interval of the '
                f'difference lies above 0 in {n_pos} and below 0 in {n_neg} of {n_all} cells')
     s1 = est['single']
@@ -425,7 +432,7 @@ def robustness_lines(plan, rows):
 
 
 ALPHA_METRICS = (('voxels_observed', 'voxels observed at a fixed battery', 0),
-                 ('voxels_per_metre', 'voxels observed per metre (the paper\'s metric)', 1),
+                 ('voxels_per_metre', "voxels observed per metre (the paper's metric)", 1),
                  ('voxels_per_energy', 'voxels observed per metre of battery', 1))
 
 
@@ -490,7 +497,7 @@ def _alpha_table(plan, rows, metric, digits):
 
 def alpha_section(plan, rows, paper_folder=None):
     """Return (Claim, best alpha on average by voxels observed) of an alpha sweep."""
-    title = 'The best alpha is 15 (the paper\'s tuning, on average over the scenarios)'
+    title = "The best alpha is 15 (the paper's tuning, on average over the scenarios)"
     if 'alpha' not in plan.get('sweep', {}) or len(plan['sweep']) != 1:
         return Claim(title, UNTESTED, 'no alpha sweep'), None
     alphas = [float(a) for a in plan['sweep']['alpha']]
@@ -505,7 +512,7 @@ def alpha_section(plan, rows, paper_folder=None):
         if best in (alphas[0], alphas[-1]):
             edge = (f', the {"smallest" if best == alphas[0] else "largest"} value tried')
         parts.append(f'by {metric} the best on average is {best:g}{edge} (15 reaches '
-                     f'{100 * share15:.1f} % of each cell\'s best and is within noise of it in '
+                     f"{100 * share15:.1f} % of each cell's best and is within noise of it in "
                      f'{ok15} of {cells} cells)')
         lines += [f'{what[0].upper() + what[1:]} (mean over the seeds):', ''] + table + [
             '', 'Averaged over scenes and team sizes (each cell divided by its best): '
@@ -577,7 +584,7 @@ def table_i_lines(plan, rows, offset=None):
               'that moves when the lattice moves by half a voxel, is sampling noise, not a '
               'property of the strategy.']
     if changes:
-        lines.append(f'Shifting the lattice changes coordinated\'s deviation by '
+        lines.append(f"Shifting the lattice changes coordinated's deviation by "
                      f'{100 * min(changes):.0f} to {100 * max(changes):.0f} % across the '
                      f'scenes.')
     return lines
@@ -698,8 +705,8 @@ def sweep_timing(folder, plan, rows=None):
         total = sum(r['wall_s'] for r in ok)
         if paper and len(paper) < len(ok) and total:
             share = sum(r['wall_s'] for r in paper) / total
-            out.append(f'The {len(paper)} runs of the paper\'s three strategies take '
-                       f'{100 * share:.0f} % of the runs\' compute time, so about '
+            out.append(f"The {len(paper)} runs of the paper's three strategies take "
+                       f"{100 * share:.0f} % of the runs' compute time, so about "
                        f'{share * s["wall_s"]:.0f} s of wall time on this pool (the issue\'s '
                        f'target: 360 runs in under 10 minutes on 2 cores).')
         return out
@@ -713,7 +720,7 @@ def sweep_timing(folder, plan, rows=None):
 def scale_check(bundle):
     """Return (cameras' spread [m], median camera-to-point distance [m], 95th percentile point
     height [m]) of a bundle with cameras, or None: what a scale must make plausible."""
-    from viscover_ros.core.scene import Scene
+    from viscover_ros.scene.model import Scene
 
     scene = Scene.load(bundle)
     if scene.cameras is None or len(scene.cameras) == 0:
@@ -787,7 +794,7 @@ def ros_lines(folder):
              f'are compared with the headless runs of the same seeds:', '']
             + comparison_lines(doc['metrics'])
             + ['', 'The graph is not expected to reproduce the headless runs exactly: the same '
-               'seed gives the same start poses and noise streams, but the robots\' requests '
+               "seed gives the same start poses and noise streams, but the robots' requests "
                'interleave by wall-clock timing rather than by simulated arrival time, so the '
                'decisions part ways early and the runs diverge; what should agree is the '
                'scale of the metrics.'])
@@ -820,12 +827,12 @@ def write_report(folders, out):
         lines += ['## Setup', ''] + setup_lines(plan, rows) + ['']
         lines += sweep_timing(folder, plan, rows) + ['']
         lines += [f'Produced by `viscover experiment {plan["file"]} --out {folder}`.', '']
-        lines += ['## Voxels observed per metre (the paper\'s Fig. 4)', '',
+        lines += ["## Voxels observed per metre (the paper's Fig. 4)", '',
                   'Mean ± standard error over the seeds; figure: '
                   f'`{folder}/figures/fig4_voxels_per_metre.png`.', '']
         lines += metric_table(plan, summary, 'voxels_per_metre') + ['']
         t1 = table_i_robots(plan)
-        lines += [f'## Average coverage deviation from 0.5, {t1} robots (the paper\'s Table I)',
+        lines += [f"## Average coverage deviation from 0.5, {t1} robots (the paper's Table I)",
                   '']
         lines += metric_table(plan, summary, 'coverage_deviation', 4, robots=t1) + ['']
         lines += ['With its noise: mean ± standard error over the seeds'
@@ -834,14 +841,14 @@ def write_report(folders, out):
                      if offset is not None else '') + ':', '']
         lines += table_i_lines(plan, rows, offset[1:] if offset is not None else None) + ['']
         lines += ['## What search and rescue needs', '',
-                  'Beside the paper\'s figures: the voxels a camera on the ground could see '
+                  "Beside the paper's figures: the voxels a camera on the ground could see "
                   '(without the voxel centres below the terrain that the view cones sweep), the '
                   'surfaces seen and how well, and the battery each costs (driving and '
                   'turning). Mean ± standard error over the seeds.', '']
         lines += sar_lines(plan, summary)
         lines += ['## Batteries and localisation', '']
         lines += battery_lines(plan, rows) + ['']
-        lines += ['## The paper\'s claims', '']
+        lines += ["## The paper's claims", '']
         for k, c in enumerate(claims, 1):
             lines += _claim_block(k, c)
         lines += ['## Beyond the paper: coordinated_plus', '',
@@ -850,7 +857,7 @@ def write_report(folders, out):
                   'moves by their path length on the occupancy grid. Same experiment, same '
                   'seeds, same start poses.', '']
         lines += _claim_block(len(claims) + 1, gain)
-        lines += ['Overlap: the share of the robots\' observed voxels that another robot '
+        lines += ["Overlap: the share of the robots' observed voxels that another robot "
                   'observed too (what coordination can save), mean ± s.e.:', '']
         lines += metric_table(plan, summary, 'overlap', 3) + ['']
         lines += ['## Robustness: failed runs, bumps and stuck robots', '',

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from viscover_ros.core import atomic
-from viscover_ros.core.errors import ViscoverError
+from viscover_ros.util import atomic
+from viscover_ros.util.errors import ViscoverError
 
 KEY_COLUMNS = ('scene', 'robots', 'strategy', 'variant', 'seed', 'params_hash')
 METRIC_COLUMNS = ('voxels_observed', 'voxels_full', 'voxels_empty', 'distance_m',

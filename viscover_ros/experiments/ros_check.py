@@ -20,9 +20,9 @@ from pathlib import Path
 import shutil
 import time
 
-from viscover_ros.core import atomic
-from viscover_ros.core.errors import ViscoverError
 from viscover_ros.experiments import results as R
+from viscover_ros.util import atomic
+from viscover_ros.util.errors import ViscoverError
 
 ROS_RUNS_FILE = 'ros_runs.csv'
 ROS_DIR = 'ros'
@@ -89,7 +89,7 @@ def run_ros_check(experiment_file, out, k, domain_id=None, progress=True, log=pr
                   force=False):
     """Run K runs of the sweep through the ROS 2 graph; write the comparison; return a report."""
     from viscover_ros.experiments.runner import prepare, run_task
-    from viscover_ros.launcher import Launcher
+    from viscover_ros.launch.launcher import Launcher
 
     exp, scenes, runs, _ = prepare(experiment_file, out, log, force)
     out = Path(out)
@@ -177,6 +177,6 @@ def write_comparison(out, comparison, exp, rate, seeds):
     md = [f'# Headless vs ROS 2 graph: {exp.ros["scene"]}, {exp.ros["robots"]} robots, '
           f'{exp.ros["strategy"]}, seeds {seeds}, sim_rate {rate:g}', '']
     md += comparison_lines(comparison)
-    md += ['', 'The same seeds give the same start poses and noise streams; the robots\' '
+    md += ['', "The same seeds give the same start poses and noise streams; the robots' "
            'requests interleave by wall-clock timing in the graph, so the runs diverge.']
     atomic.write_text(out / f'{COMPARISON}.md', '\n'.join(md) + '\n')

@@ -25,12 +25,11 @@ import platform
 import time
 from types import SimpleNamespace
 
-from viscover_ros import procs
-from viscover_ros.core import atomic, outputs
-from viscover_ros.core.errors import ViscoverError
 from viscover_ros.experiments import results as R
 from viscover_ros.experiments.plan import code_digest, load_experiment, PLAN_FILE
 from viscover_ros.experiments.scenes import prepare_scenes
+from viscover_ros.util import atomic, outputs, procs
+from viscover_ros.util.errors import ViscoverError
 
 SWEEPS_FILE = 'sweeps.jsonl'
 RUNS_DIR = 'runs'
@@ -46,13 +45,13 @@ def _worker_init():
     The pool's initializer is procs.worker_init, which watches the lifeline (the workers are
     the forkserver's children, so only that reaches them); this is its second step.
     """
-    from viscover_ros.launcher import die_with_parent
+    from viscover_ros.util.procs import die_with_parent
 
     die_with_parent()
 
 
 def _scene_for(folder):
-    from viscover_ros.core.scene import Scene
+    from viscover_ros.scene.model import Scene
 
     scene = _SCENES.get(folder)
     if scene is None:
@@ -72,7 +71,7 @@ def run_task(task, scene=None):
     task: {'key': {...KEY_COLUMNS}, 'params', 'scene_dir', 'keep'}; scene: the Scene, or None to
     load it from task['scene_dir'] (cached per process).
     """
-    from viscover_ros.core.episode import run_episode
+    from viscover_ros.sim.episode import run_episode
 
     row = dict(task['key'])
     t = time.perf_counter()
@@ -262,7 +261,8 @@ def _dask_results(tasks, scheduler, scenes):
     shared filesystem.
     """
     try:
-        from distributed import as_completed as dask_completed, Client
+        from distributed import as_completed as dask_completed
+        from distributed import Client
     except ImportError:
         raise ViscoverError('--scheduler needs dask.distributed (pip install distributed)') \
             from None
@@ -289,7 +289,7 @@ def _dask_results(tasks, scheduler, scenes):
 
 
 def _write_kept(out, name, artefacts):
-    from viscover_ros.runio import write_run
+    from viscover_ros.runs.files import write_run
 
     result = SimpleNamespace(**artefacts)
     write_run(Path(out) / RUNS_DIR / name, result, force=True)  # inside our results folder
@@ -306,7 +306,7 @@ def run_sweep(experiment_file, out, workers=None, scheduler=None, retry_failed=F
     from viscover_ros.experiments.summary import write_summary
 
     t0 = time.perf_counter()
-    started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds')
+    started = datetime.datetime.now(datetime.UTC).isoformat(timespec='seconds')
     exp, scenes, runs, code = prepare(experiment_file, out, log, force)
     out = Path(out)
     runs_file, curves_file, done = recover(out, runs, retry_failed)

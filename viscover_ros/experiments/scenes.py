@@ -13,7 +13,7 @@ from pathlib import Path
 import yaml
 
 from viscover_ros.core import params as P
-from viscover_ros.core.scene import build_scene, Scene
+from viscover_ros.scene.model import build_scene, Scene
 
 SCENES_DIR = 'scenes'  # under the results folder
 
@@ -63,8 +63,8 @@ def prepare_scenes(exp, out, log=print):
     ``out/scenes/NAME`` (no second crop or outlier removal: the points are the bundle's).
     Errors in a scene (a corrupt file, no free cell) raise ViscoverError.
     """
-    from viscover_ros.core.scene import finish_scene
-    from viscover_ros.core.scene_io import read_bal
+    from viscover_ros.scene.model import finish_scene
+    from viscover_ros.scene.readers import read_bal
 
     out = Path(out)
     result = {}

@@ -9,10 +9,10 @@ mean coverage, rotations and failures.
 
 from pathlib import Path
 
-from viscover_ros.core import atomic
 from viscover_ros.experiments import results as R
 from viscover_ros.experiments.plan import load_plan
 from viscover_ros.experiments.stats import mean_se
+from viscover_ros.util import atomic
 
 SUMMARY_METRICS = ('voxels_per_metre', 'full_voxels_per_metre', 'voxels_observed',
                    'voxels_full', 'distance_m', 'mean_coverage', 'coverage_deviation',
@@ -142,13 +142,13 @@ def write_summary(out):
              f'(of {n_planned}); mean ± standard error over the seeds {plan["seeds"]}.'
              + (f' {stale} rows of runs.csv belong to another plan and are ignored.'
                 if stale else ''), '',
-             '## Voxels observed per metre (the paper\'s Fig. 4)', '']
+             "## Voxels observed per metre (the paper's Fig. 4)", '']
     lines += metric_table(plan, summary, 'voxels_per_metre')
     t1 = table_i_robots(plan)
-    lines += ['', f'## Average coverage deviation from LimCov = 0.5, {t1} robots (the paper\'s '
+    lines += ['', f"## Average coverage deviation from LimCov = 0.5, {t1} robots (the paper's "
               f'Table I)', '']
     lines += metric_table(plan, summary, 'coverage_deviation', 4, robots=t1)
-    lines += ['', 'The paper\'s Table I, for reference (its scenes; only Trafalgar Square is '
+    lines += ['', "The paper's Table I, for reference (its scenes; only Trafalgar Square is "
               'shared, from a larger reconstruction):', '',
               '| map | random | uncoordinated | coordinated |', '|---|---|---|---|']
     for name, v in PAPER_TABLE_I.items():
@@ -159,7 +159,7 @@ def write_summary(out):
     lines += metric_table(plan, summary, 'rotations', 1)
     lines += ['', '## Voxels observed (team, union map)', '']
     lines += metric_table(plan, summary, 'voxels_observed', 0)
-    lines += ['', '## Overlap (share of the robots\' voxels that another robot saw too)', '']
+    lines += ['', "## Overlap (share of the robots' voxels that another robot saw too)", '']
     lines += metric_table(plan, summary, 'overlap', 3)
     if errors:
         lines += ['', '## Failed runs', '']

@@ -30,11 +30,12 @@ import re
 
 import numpy as np
 
-from viscover_ros.core import atomic, params as P
-from viscover_ros.core.errors import ViscoverError
-from viscover_ros.core.scene import Scene
-from viscover_ros.core.timeline import build_timeline, MAX_CHANGES, MAX_VOXELS
-from viscover_ros.resources import resolve_scene
+from viscover_ros.core import params as P
+from viscover_ros.scene.lookup import resolve_scene
+from viscover_ros.scene.model import Scene
+from viscover_ros.sim.timeline import build_timeline, MAX_CHANGES, MAX_VOXELS
+from viscover_ros.util import atomic
+from viscover_ros.util.errors import ViscoverError
 
 HERE = Path(__file__).resolve().parent
 VENDOR = HERE / 'vendor' / 'three'
@@ -76,7 +77,7 @@ def read_metrics(folder):
 
 def read_observations(folder, robots):
     """Return (rows (K, 6) float64: robot, step, x, y, yaw, distance_m) of observations.csv."""
-    from viscover_ros.runio import OBSERVATIONS_HEADER
+    from viscover_ros.runs.files import OBSERVATIONS_HEADER
 
     path = Path(folder) / 'observations.csv'
     try:
@@ -160,10 +161,10 @@ def trajectories_from_bag(bag, robots, fusion_step):
     from rosbags.highlevel import AnyReader
 
     try:
-        from viscover_ros.convert import MessageError, planar_pose
-        from viscover_ros.nodes.recorder import typestore
+        from viscover_ros.ros.convert import MessageError, planar_pose
+        from viscover_ros.runs.typestore import typestore
         store = typestore()
-    except Exception as exc:  # noqa: BLE001 (no ROS message packages: fall back, say why)
+    except Exception as exc:
         raise ViewError(f'cannot read the bag ({exc})') from None
     samples = {r: [] for r in range(robots)}
     stamps = {r: [] for r in range(robots)}
@@ -183,7 +184,7 @@ def trajectories_from_bag(bag, robots, fusion_step):
                     samples[want[conn.topic]].append((stamp, *planar_pose(msg.pose.pose)))
                 except MessageError:
                     continue  # a bad sample is not drawn; the others are
-    except Exception as exc:  # noqa: BLE001 (rosbags raises many kinds on a damaged bag)
+    except Exception as exc:
         raise ViewError(f'{bag}: cannot read ({exc})') from None
     last = max(fusion_step.values(), default=0)
     out = {}
@@ -274,7 +275,7 @@ def group_deltas(values, starts):
 
 def _lut():
     """Return the coverage colour map as 256 x (r, g, b) bytes: the topics' own colours."""
-    from viscover_ros.convert import coverage_rgb
+    from viscover_ros.ros.convert import coverage_rgb
 
     rgb = coverage_rgb(np.linspace(0.0, 1.0, 256))
     return np.stack([(rgb >> 16) & 255, (rgb >> 8) & 255, rgb & 255], axis=1).ravel().tolist()
@@ -328,7 +329,7 @@ def read_run(folder, scene_dir=None, max_voxels=MAX_VOXELS, max_changes=MAX_CHAN
         notes.append(f'replaying observations.csv on {scene_dir} gives {observed} voxels '
                      f'observed and {full} full, metrics.json says '
                      f'{metrics.get("voxels_observed")} and {metrics.get("voxels_full")}: is '
-                     f'this the run\'s scene?')
+                     f"this the run's scene?")
     fusion_step = {(int(r), int(s)): k for k, (r, s) in enumerate(obs[:, :2], start=1)}
     source = 'straight lines between the views'
     traj = None
@@ -341,7 +342,7 @@ def read_run(folder, scene_dir=None, max_voxels=MAX_VOXELS, max_changes=MAX_CHAN
     elif (folder / 'bag' / 'metadata.yaml').is_file():
         try:
             traj = trajectories_from_bag(folder / 'bag', robots, fusion_step)
-            source = 'the bag\'s /robot_<i>/ground_truth'
+            source = "the bag's /robot_<i>/ground_truth"
         except ViewError as exc:
             notes.append(f'trajectories: {exc}; drawn as straight lines between the views')
     if traj is None:
@@ -437,7 +438,7 @@ def budget_run(scene, metrics, params, steps=2000, robots=16, seed=0):
     for ``scene`` (the size test and benchmarks/view.py use it).
     """
     from viscover_ros.core.fusion import CoverageMap
-    from viscover_ros.core.timeline import Timeline
+    from viscover_ros.sim.timeline import Timeline
 
     rng = np.random.default_rng(seed)
     n = min(MAX_VOXELS, scene.grid.n_voxels)

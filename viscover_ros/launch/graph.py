@@ -1,0 +1,146 @@
+"""The launcher's window on the ROS graph: what is up, the latest stats, the explorers' states,
+and the explorers' stop services."""
+
+import re
+import time
+
+import rclpy
+from std_msgs.msg import String
+
+from viscover_interfaces.msg import CoverageStats
+from viscover_interfaces.srv import Stop
+from viscover_ros.ros.graph import ViscoverNode
+from viscover_ros.ros.qos import LATCHED, RELIABLE
+from viscover_ros.util.interrupts import GATE
+
+_OBSERVATIONS = re.compile(r'observations (\d+)')
+
+
+class GraphWatcher(ViscoverNode):
+    """Discovers the graph and follows /coverage/stats and every /robot_<i>/explorer_state.
+
+    Every rclpy call is made inside ``GATE.deferred()`` (see viscover_ros.util.interrupts): a
+    Ctrl-C reaches the launcher as KeyboardInterrupt once the call is over, never as
+    rclpy's RuntimeError from the middle of a message conversion.
+    """
+
+    def __init__(self, robots):
+        super().__init__('viscover_launcher')
+        self.robots = robots
+        self.stats = None
+        self.stats_time = 0.0  # [s, steady clock] when the last stats arrived
+        self.final_time = 0.0  # ... and the last one marked final (a controller's last)
+        self.states = {}
+        self.create_subscription(CoverageStats, '/coverage/stats', self._stats, RELIABLE)
+        for r in range(robots):
+            self.create_subscription(String, f'/robot_{r}/explorer_state',
+                                     lambda msg, r=r: self.states.__setitem__(r, msg.data),
+                                     LATCHED)
+
+    def _stats(self, msg):
+        self.stats = msg
+        self.stats_time = time.monotonic()
+        if msg.final:
+            self.final_time = self.stats_time
+
+    def spin(self, seconds):
+        """Process callbacks for up to ``seconds``."""
+        with GATE.deferred():
+            rclpy.spin_once(self, timeout_sec=seconds)
+
+    def required(self, record):
+        """Return (services, topics) that must exist for the graph to be up."""
+        services = ['/coverage/next_goal'] + [f'/robot_{r}/{name}' for r in range(self.robots)
+                                              for name in ('observe', 'next_goal')]
+        topics = ['/map', '/coverage/stats', '/observations']
+        topics += [f'/robot_{r}/nav_status' for r in range(self.robots)]
+        return services, topics
+
+    def missing(self, record):
+        """Return the names of required services and topics not discovered yet."""
+        services, topics = self.required(record)
+        with GATE.deferred():
+            have_s = {name for name, _ in self.get_service_names_and_types()}
+            have_t = {name for name, _ in self.get_topic_names_and_types()}
+        return [s for s in services if s not in have_s] + [t for t in topics if t not in have_t]
+
+    def recorder_missing(self, topics, node='recorder'):
+        """Return the recorded topics that have publishers but no subscription of ``node``
+        (the recorder, the Foxglove bridge) yet: the recorder subscribes to a topic once it
+        has a publisher, as ros2 bag does."""
+        with GATE.deferred():
+            return [t for t in topics if self.get_publishers_info_by_topic(t) and not any(
+                i.node_name == node for i in self.get_subscriptions_info_by_topic(t))]
+
+    def wait_recorder(self, topics, timeout, abort, node='recorder'):
+        """Wait until ``node`` (the recorder, the Foxglove bridge) subscribes to every topic
+        that has a publisher; return those still missing."""
+        deadline = time.monotonic() + timeout
+        while True:
+            missing = self.recorder_missing(topics, node)
+            if not missing or abort() or time.monotonic() > deadline:
+                return missing
+            self.spin(0.1)
+
+    def wait_graph(self, timeout, record, abort):
+        """Wait until the graph is up; return what is still missing ([] when up)."""
+        deadline = time.monotonic() + timeout
+        while True:
+            missing = self.missing(record)
+            if not missing or abort() or time.monotonic() > deadline:
+                return missing
+            self.spin(0.2)
+
+    def stopped(self, robot):
+        """Return True once robot's explorer has said that it stopped."""
+        return self.states.get(robot, '').startswith('stopped')
+
+    def expected_observations(self, robots):
+        """Return the observations the explorers of ``robots`` say they sent (None if unknown)."""
+        total = 0
+        for r in robots:
+            m = _OBSERVATIONS.search(self.states.get(r, ''))
+            if m is None:
+                return None
+            total += int(m.group(1))
+        return total
+
+    def settled(self, robots, since=0.0):
+        """Return True when the controller's stats (received after ``since``, steady clock)
+        have every observation the stopped explorers of ``robots`` say they sent, and show
+        each of them stopped or lost."""
+        want = self.expected_observations(robots)
+        if want is None or self.stats is None or self.stats_time <= since \
+                or self.stats.observations_fused < want:
+            return False
+        seen = {r.robot_id: r for r in self.stats.robots}
+        return all(r in seen and (seen[r].finished or seen[r].lost) for r in robots)
+
+    def wait_settled(self, timeout, robots, since=0.0):
+        """Wait until settled(robots, since) (robots that died are not waited for)."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if self.settled(robots, since):
+                return True
+            self.spin(0.1)
+        return False
+
+    def stop_explorers(self, robots, reason, timeout, ended):
+        """Ask the explorers of ``robots`` to stop for ``reason`` (their stop service); wait
+        until ended() or ``timeout``; return the robots whose explorer did not answer."""
+        with GATE.deferred():
+            clients = {r: self.create_client(Stop, f'/robot_{r}/stop') for r in robots}
+        futures = {}
+        deadline = time.monotonic() + timeout
+        try:
+            while time.monotonic() < deadline and not ended():
+                with GATE.deferred():
+                    for r, client in clients.items():
+                        if r not in futures and client.service_is_ready():
+                            futures[r] = client.call_async(Stop.Request(reason=reason))
+                self.spin(0.05)
+        finally:
+            with GATE.deferred():
+                for client in clients.values():
+                    self.destroy_client(client)
+        return [r for r in robots if r not in futures or not futures[r].done()]

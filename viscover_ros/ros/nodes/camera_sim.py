@@ -1,0 +1,322 @@
+"""camera_sim: the team's camera simulator (the paper's "ad-hoc procedures").
+
+For each robot i (ids 0..robots-1 from the start, and any robot_<i>/nav_status that appears in
+the graph later, up to max_robots) it
+  subscribes  robot_<i>/nav_status   viscover_interfaces/NavStatus (the true pose and odometer,
+                                     on every change and in the 1 s heartbeat; ground_truth at
+                                     update_rate would cost a team of 32 robots 640 messages a
+                                     second)
+and, with camera_output observations (the default),
+  serves      robot_<i>/observe      viscover_interfaces/srv/Observe: take a view now, once the
+                                     robot is at rest, from its true pose; the answer gives the
+                                     step, the pose and the odometer of the view, and the
+                                     robot's localisation estimate (nav_status)
+  publishes   observations           viscover_interfaces/Observation (reliable, transient local,
+                                     depth observation_history): header (stamp, map_frame),
+                                     robot_id, step, camera_pose, distance_m, turning_rad, points
+                                     (x, y, z float32 in map_frame, index int32 into the scene),
+                                     each kept until acknowledged on observations/ack and resent
+                                     when missing (nodes/observation_sender.py)
+              robot_<i>/observations_sent std_msgs/UInt32 (transient local): how many so far
+or, with camera_output features, what a real camera and feature tracker would give an
+observation_adapter instead:
+  publishes   robot_<i>/features     sensor_msgs/PointCloud2 (x, y, z float32) of the features in
+                                     view, in robot_<i>/camera_optical_frame, features_rate a
+                                     second, stamped with the /tf time of the pose they were
+                                     seen from
+  subscribes  /tf, /tf_static        tf2_msgs/TFMessage (that pose: map -> optical frame)
+A view is refused until the coverage controller's subscription is matched (so that the first
+view of a robot is not published into the void). The visible features come from the core's
+visibility model (FoV cone, focus and resolution ranges, occlusion when enabled) applied to the
+scene from the robot's TRUE pose; the message carries that pose as camera_pose, as SPEC.md's
+observations.csv does. observe_on_arrival also takes a view on every arrival nav_status reports
+(for goals that no explorer sent).
+"""
+
+from concurrent.futures import ThreadPoolExecutor
+import re
+import threading
+
+import numpy as np
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from std_msgs.msg import UInt32
+
+from viscover_interfaces.msg import NavStatus, Observation
+from viscover_interfaces.srv import Observe
+from viscover_ros.core import transforms as T
+from viscover_ros.core.visibility import Camera, Occluder, PointVisibility
+from viscover_ros.ros import convert
+from viscover_ros.ros.answers import Answers, Waiter
+from viscover_ros.ros.graph import matched_all, ViscoverNode
+from viscover_ros.ros.observation_sender import ObservationSender
+from viscover_ros.ros.parameters import declare_parameters
+from viscover_ros.ros.qos import LATCHED, RELIABLE, STATUS
+from viscover_ros.ros.spin import spin_node
+from viscover_ros.ros.tf import TfListener
+from viscover_ros.scene.lookup import resolve_scene
+from viscover_ros.scene.model import Scene
+
+REST_TIMEOUT = 3.0  # [s] observe waits this long for a driving robot to come to rest
+ROOM_TIMEOUT = 1.0  # [s] observe waits this long for the controller to acknowledge views
+DISCOVERY_PERIOD = 1.0  # [s] between two looks for robots that joined
+_STATUS_TOPIC = re.compile(r'robot_(\d+)/nav_status$')
+
+
+class RobotView:
+    """What the camera knows of one robot."""
+
+    def __init__(self):
+        self.pose = None  # latest true pose (x, y, yaw)
+        self.estimate = None  # latest localisation estimate (x, y, yaw), what it plans from
+        self.status = None  # latest NavStatus.status
+        self.distance = 0.0
+        self.turning = 0.0
+        self.step = 0
+        self.last_goal = -1
+
+
+class CameraSimNode(ViscoverNode):
+    """Publishes what each robot's camera sees."""
+
+    def __init__(self, **kwargs):
+        super().__init__('camera_sim', **kwargs)
+        self.params = p = declare_parameters(self, 'camera_sim', apply=self.apply_parameters)
+        self.frame = p['map_frame']
+        scene = Scene.load(resolve_scene(p['scene']))
+        self.points = scene.points
+        camera = Camera.from_params(p)
+        occluder = None
+        if p['occlusion']:
+            occluder = Occluder(scene.grid, scene.point_voxels(), p['occlusion_min_points'])
+        self.vis = PointVisibility(scene.points, camera, occluder)
+        self.features = p['camera_output'] == 'features'
+        self.lock = threading.Lock()
+        self.waiter = Waiter()
+        self.robots = {}
+        self.count_pubs = {}
+        self.observe_srvs = {}
+        self.answers = Answers(self)  # observe answers, sent again when DDS drops one
+        self.feature_pubs = {}
+        self.pub = None
+        self.sender = None
+        if not self.features:
+            # kept until the controller acknowledges them, resent when missing
+            self.sender = ObservationSender(
+                self, 'observations', p['observation_window'], p['observation_resend'],
+                p['observation_history'], callback_group=MutuallyExclusiveCallbackGroup())
+            self.pub = self.sender.pub
+        self.status_group = ReentrantCallbackGroup()
+        self.view_group = MutuallyExclusiveCallbackGroup()  # one view at a time, in order
+        # the views asked for (observe, observe_on_arrival) are taken one at a time, in order,
+        # by this thread: taking one waits for the robot at rest and for room in the
+        # observation window, which the executor's thread (one, a LeanExecutor) keeps taking
+        # nav_status and acknowledgements for meanwhile. rclpy's MultiThreadedExecutor did
+        # the same with 3 threads at several times the cost per wake-up.
+        self.views = ThreadPoolExecutor(max_workers=1, thread_name_prefix='views')
+        if self.features:
+            self.tf = TfListener(self, self.status_group)
+            self.feature_timer = self.create_timer(1.0 / p['features_rate'],
+                                                   self.features_callback,
+                                                   callback_group=self.view_group)
+        for r in range(p['robots']):
+            self.add_robot(r)
+        self.create_timer(DISCOVERY_PERIOD, self.discovery_callback,
+                          callback_group=self.status_group)
+
+    def apply_parameters(self, changed):
+        if 'features_rate' in changed and self.features:
+            self.feature_timer.cancel()
+            self.destroy_timer(self.feature_timer)
+            self.feature_timer = self.create_timer(1.0 / changed['features_rate'],
+                                                   self.features_callback,
+                                                   callback_group=self.view_group)
+
+    # ---------------------------------------------------------------- the team
+
+    def add_robot(self, robot):
+        """Serve robot ``robot`` (its nav_status, and its observe service or features)."""
+        with self.lock:
+            if robot in self.robots or len(self.robots) >= self.params['max_robots']:
+                return
+            self.robots[robot] = RobotView()
+        ns = f'robot_{robot}'
+        self.create_subscription(NavStatus, f'{ns}/nav_status',
+                                 lambda msg, r=robot: self.status_callback(r, msg), STATUS,
+                                 callback_group=self.status_group)
+        if self.features:
+            self.feature_pubs[robot] = self.create_publisher(convert.PointCloud2,
+                                                             f'{ns}/features', RELIABLE)
+            return
+        self.count_pubs[robot] = self.create_publisher(UInt32, f'{ns}/observations_sent',
+                                                       LATCHED)
+        srv = self.create_service(Observe, f'{ns}/observe',
+                                  lambda req, header, r=robot: self.observe_later(r, req, header),
+                                  callback_group=self.view_group)
+        srv.deferred = True  # answered by the views thread (rclpy_ext.DeferringExecutor)
+        self.observe_srvs[robot] = srv
+        if robot >= self.params['robots']:
+            self.get_logger().info(f'robot {robot} joined')
+
+    def discovery_callback(self):
+        """Serve the robots whose nav_status appeared in the graph (robots that join)."""
+        ns = self.get_namespace().rstrip('/') + '/'
+        for name, _ in self.get_topic_names_and_types():
+            m = _STATUS_TOPIC.match(name[len(ns):]) if name.startswith(ns) else None
+            if m is not None and int(m.group(1)) not in self.robots:
+                if len(self.robots) >= self.params['max_robots']:
+                    self.get_logger().warning(
+                        f'robot {m.group(1)} not served: max_robots ({self.params["max_robots"]})'
+                        f' reached', throttle_duration_sec=10.0)
+                    continue
+                self.add_robot(int(m.group(1)))
+
+    # ---------------------------------------------------------------- status and views
+
+    def status_callback(self, robot, msg):
+        """Keep the robot's true pose; observe on an arrival when observe_on_arrival is set."""
+        try:
+            pose = convert.planar_pose(msg.pose)
+        except convert.MessageError as exc:
+            self.get_logger().warning(f'robot {robot}: status ignored: {exc}')
+            return
+        try:  # what the robot believes (a status without an estimate: its true pose)
+            estimate = convert.planar_pose(msg.estimate)
+        except convert.MessageError:
+            estimate = pose
+        view = self.robots[robot]
+        with self.lock:
+            view.pose = pose
+            view.estimate = estimate
+            view.status = msg.status
+            view.distance = msg.distance_m
+            view.turning = msg.turning_rad
+            arrived = msg.arrived and msg.goal_seq != view.last_goal
+            if arrived:
+                view.last_goal = msg.goal_seq
+        self.waiter.notify()
+        if arrived and self.params['observe_on_arrival'] and not self.features \
+                and self.controller_listening():
+            self.views.submit(self._guarded, self.observe, robot)
+
+    def observe_later(self, robot, request, header):
+        """An observe request: taken and answered by the views thread."""
+        self.views.submit(self._guarded, self._answer_observe, robot, request, header)
+
+    def _answer_observe(self, robot, request, header):
+        try:
+            response = self.observe_callback(robot, request, Observe.Response())
+        except Exception as exc:
+            self.get_logger().error(f'robot {robot}: observe failed: {exc!r}')
+            response = Observe.Response(success=False, message=f'observe failed: {exc!r}')
+        self.answers.send(self.observe_srvs[robot], response, header)  # again if DDS drops it
+
+    def _guarded(self, work, *args):
+        """Run ``work`` in the views thread: a failure is logged, the node goes on."""
+        try:
+            work(*args)
+        except Exception as exc:
+            self.get_logger().error(f'view failed: {exc!r}')
+
+    def close(self):
+        """Finish the view being taken; drop the ones asked for after it (the node goes)."""
+        self.views.shutdown(wait=True, cancel_futures=True)
+
+    def observe_callback(self, robot, request, response):
+        """Observe: a view from the robot's true pose once it is at rest."""
+        view = self.robots[robot]
+        if view.pose is None:
+            response.success = False
+            response.message = f'robot {robot}: no pose received yet'
+            return response
+        if not self.controller_listening():
+            response.success = False
+            response.message = 'the coverage controller is not subscribed to observations yet'
+            return response
+        # the explorer asks right after its navigation ended; the simulator's last status
+        # (sent before the result) may still be on its way: wait for the robot at rest
+        if not self.waiter.wait_for(lambda: view.status != NavStatus.ACTIVE, REST_TIMEOUT):
+            self.get_logger().warning(f'robot {robot}: observed while still driving')
+        taken = self.observe(robot)
+        if taken is None:
+            response.success = False
+            response.message = (f'robot {robot}: {self.sender.pending(robot)} observations not '
+                                f'acknowledged by the controller yet (observation_window)')
+            return response
+        step, n, pose, distance, turning, stamp = taken
+        with self.lock:
+            estimate = view.estimate
+        response.success = True
+        response.message = f'step {step}: {n} points'
+        response.step = step
+        response.observations_sent = step + 1
+        response.camera_pose = convert.pose_stamped(*pose, self.frame, stamp)
+        response.estimate = convert.pose_stamped(*estimate, self.frame, stamp)
+        response.distance_m = float(distance)
+        response.turning_rad = float(turning)
+        response.points = n
+        return response
+
+    def controller_listening(self):
+        """Return True once every subscriber of observations (the controller among them, and the
+        recorder if any) is matched."""
+        return matched_all(self, self.pub, 'coverage_controller')
+
+    def observe(self, robot):
+        """Publish the Observation of ``robot`` from its latest true pose.
+
+        Returns (step, points, pose (x, y, yaw), distance [m], turning [rad], stamp), or None
+        when observation_window views of the robot are still unacknowledged (back-pressure:
+        none is taken).
+        """
+        if not self.sender.wait_for_room(robot, ROOM_TIMEOUT):
+            return None
+        with self.lock:
+            view = self.robots[robot]
+            pose = view.pose
+            step = view.step
+            view.step += 1
+            distance, turning = view.distance, view.turning
+        idx = self.vis.visible(np.asarray(pose))
+        msg = Observation()
+        msg.header.frame_id = self.frame
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.robot_id = robot
+        msg.step = step
+        msg.camera_pose = convert.pose_msg(*pose)
+        msg.distance_m = float(distance)
+        msg.turning_rad = float(turning)
+        msg.points = convert.points_cloud(self.points[idx], idx, self.frame, msg.header.stamp)
+        self.sender.send(msg)
+        self.count_pubs[robot].publish(UInt32(data=step + 1))
+        return step, len(idx), pose, distance, turning, msg.header.stamp
+
+    # ---------------------------------------------------------------- features mode
+
+    def features_callback(self):
+        """Publish each robot's features in its optical frame, from the pose /tf gives."""
+        p = self.params
+        for robot in list(self.robots):
+            prefix = f'robot_{robot}/'
+            optical, base = prefix + p['optical_frame'], prefix + p['base_frame']
+            try:
+                with self.tf.lock:
+                    tree = self.tf.tree
+                    stamp = tree.newest(self.frame, optical)
+                    t_map_optical = tree.lookup(self.frame, optical, stamp)
+                    pose = T.planar_pose(tree.lookup(self.frame, base, stamp))
+            except T.TransformError:
+                continue  # this robot's frames are not up yet
+            idx = self.vis.visible(np.asarray(pose))
+            xyz = T.apply(T.inverse(t_map_optical), self.points[idx])
+            ns = stamp if stamp is not None else self.get_clock().now().nanoseconds
+            cloud = convert.xyz_cloud(xyz, optical, convert.time_msg(ns))
+            self.feature_pubs[robot].publish(cloud)
+
+
+def main(args=None):
+    """Run the camera_sim node."""
+    return spin_node(CameraSimNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,643 @@
+"""diffdrive_sim: one differential-drive robot, standing in for a robot running nav2.
+
+Run one per robot in its namespace (/robot_<i>).
+Serves      navigate_to_pose  nav2_msgs/action/NavigateToPose, as nav2's bt_navigator does: a
+                              goal in map_frame is planned and driven; feedback (current_pose,
+                              navigation_time, estimated_time_remaining, distance_remaining) at
+                              update_rate; the result NONE when reached, UNKNOWN with error_msg
+                              ("unreachable: ...", "battery: ...", "bumped: ...") when aborted;
+                              current_pose is the localisation estimate (as nav2's, from amcl);
+                              a cancel stops the robot where it is; a new goal preempts (aborts)
+                              the current one. A goal in another frame, or not a pose, is
+                              rejected (not accepted).
+Subscribes  goal_pose         geometry_msgs/PoseStamped (reliable, volatile): a goal without the
+                              action, as RViz's "2D Goal Pose" tool sends to bt_navigator
+Publishes   odom              nav_msgs/Odometry, dead reckoning (<prefix>odom ->
+                              <prefix>base_link), drifting from the truth by the odometry noise
+            ground_truth      nav_msgs/Odometry, the true pose (map_frame -> <prefix>base_link)
+            plan              nav_msgs/Path, the route of the current goal (transient local)
+            nav_status        viscover_interfaces/NavStatus (reliable, transient local, depth 10;
+                              repeated every second): the true pose and the odometer (what
+                              camera_sim observes from), the localisation estimate (what the
+                              explorer asks the controller from, through Observe)
+            /tf               map -> <prefix>odom (the localisation correction, which makes
+                              map -> base_link the true pose: amcl taken as exact) and
+                              <prefix>odom -> <prefix>base_link, at update_rate
+            /tf_static        <prefix>base_link -> <prefix>camera_link (camera_height up) ->
+                              <prefix>camera_optical_frame (REP 103), transient local
+The prefix is frame_prefix, by default the namespace (robot_0/).
+
+A goal is planned on the occupancy grid from the robot's estimate (straight when the segment is
+free, else the shortened 8-connected grid path); one that is unreachable, or any goal once the
+battery is spent, is aborted at once with the reason. The route is driven by core.motion.Body.move,
+the code the headless episode runs: closed loop on the localisation estimate (core.localisation,
+amcl-like) to within the goal tolerances, odometry noise per control step, bumping instead of
+entering a non-free cell (the goal is then aborted where the robot stopped), the battery spent
+by driving and by turning (turn_energy; a move stops where the battery runs out). The result is
+played back in time with trapezoidal velocity profiles within the speed and acceleration limits,
+sim_rate times faster than real time. A preempted or cancelled goal leaves the robot where it is,
+its localisation restarted around the estimate it had there.
+"""
+
+import math
+import threading
+
+from action_msgs.msg import GoalStatus
+from geometry_msgs.msg import PoseStamped
+from nav2_msgs.action import NavigateToPose
+from nav_msgs.msg import Odometry
+import numpy as np
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.task import Future
+from tf2_msgs.msg import TFMessage
+
+from viscover_interfaces.msg import NavStatus
+from viscover_ros.core import transforms as T
+from viscover_ros.core.controller import generator, STREAM_LOCALISATION, STREAM_NOISE
+from viscover_ros.core.costs import energy_used, wrap
+from viscover_ros.core.navigation import Navigator, route_length
+from viscover_ros.ros import convert
+from viscover_ros.ros.graph import frame_prefix, ViscoverNode
+from viscover_ros.ros.parameters import declare_parameters
+from viscover_ros.ros.qos import LATCHED, RELIABLE, STATUS, TF, TF_STATIC
+from viscover_ros.ros.spin import spin_node
+from viscover_ros.scene.lookup import resolve_scene
+from viscover_ros.scene.model import Scene
+from viscover_ros.sim.motion import Body, profile_position
+
+EMPTY_BATTERY = 1e-9  # [m]
+HEARTBEAT = 1.0  # [s] nav_status is repeated this often (liveness, the camera's pose)
+SUCCEEDED, ABORTED, CANCELED = 'succeeded', 'aborted', 'canceled'
+
+
+class Playback:
+    """A MoveResult played back in time: pose, odometry and speeds at a time since the start."""
+
+    def __init__(self, result, kin, odom_start):
+        self.result = result
+        self.kin = kin
+        self.odom = [np.asarray(odom_start, dtype=np.float64)]
+        for turn, forward in result.odometry:
+            x, y, th = self.odom[-1]
+            th = th + turn
+            self.odom.append(np.array([x + forward * math.cos(th), y + forward * math.sin(th),
+                                       th]))
+
+    def estimate_at(self, t):
+        """Return the localisation estimate (3,) after the keyframes reached by t [s]."""
+        r = self.result
+        k = int(np.searchsorted(r.times, t, side='right')) - 1
+        return r.estimates[min(max(k, 0), len(r.times) - 1)]
+
+    @property
+    def duration(self):
+        """Return the move's duration [s]."""
+        return float(self.result.times[-1])
+
+    def at(self, t):
+        """Return (true pose (3,), odom pose (3,), travelled [m], turned [rad], v, w) at t [s]."""
+        r = self.result
+        k = int(np.searchsorted(r.times, t, side='right')) - 1
+        if k >= len(r.times) - 1:
+            return r.poses[-1], self.odom[-1], r.distance, r.turning, 0.0, 0.0
+        a, b = r.poses[k], r.poses[k + 1]
+        oa, ob = self.odom[k], self.odom[k + 1]
+        dt = t - r.times[k]
+        step = math.hypot(b[0] - a[0], b[1] - a[1])
+        turned_before = float(r.turned[k])
+        if step > 0:  # straight segment
+            d = profile_position(dt, step, self.kin.v_max, self.kin.a_max)
+            f = d / step
+            true = a + f * (b - a)
+            odo = oa + f * (ob - oa)
+            v = (profile_position(dt + 1e-3, step, self.kin.v_max, self.kin.a_max) - d) / 1e-3
+            return true, odo, r.travelled[k] + d, turned_before, v, 0.0
+        cmd = r.odometry[k][0] or float(wrap(b[2] - a[2]))
+        angle = math.copysign(float(r.turned[k + 1] - r.turned[k]), cmd)
+        d = profile_position(dt, angle, self.kin.w_max, self.kin.alpha_max)
+        f = d / abs(angle) if angle else 1.0
+        true = np.array([a[0], a[1], a[2] + f * angle])
+        odo = np.array([oa[0], oa[1], oa[2] + f * (ob[2] - oa[2])])
+        w = math.copysign((profile_position(dt + 1e-3, angle, self.kin.w_max,
+                                            self.kin.alpha_max) - d) / 1e-3, angle)
+        return true, odo, r.travelled[k], turned_before + d, 0.0, w
+
+
+class Navigation:
+    """The goal being driven: its action handle (None for a goal_pose goal), the future its
+    execute callback awaits, and the playback."""
+
+    def __init__(self, seq, handle, future):
+        self.seq = seq
+        self.handle = handle
+        self.future = future
+        self.play = None
+        self.start = 0.0  # [s] sim time at the start of the playback
+        self.wall_start = 0.0  # [s] wall clock at the start
+        self.route_m = 0.0
+
+    def settle(self, outcome, message):
+        if self.future is not None and not self.future.done():
+            self.future.set_result((outcome, message))
+
+
+class LocalGoalHandle:
+    """One goal of InProcessNavigation: what the simulator's playback uses of an action's goal
+    handle (is_cancel_requested, publish_feedback) and what the explorer uses of a client's
+    (accepted, get_result_async, cancel_goal_async)."""
+
+    def __init__(self, feedback_callback):
+        self.accepted = False
+        self.is_cancel_requested = False
+        self._feedback = feedback_callback
+        self._result = Future()
+
+    def publish_feedback(self, feedback):
+        if self._feedback is not None:
+            self._feedback(NavigateToPose.Impl.FeedbackMessage(feedback=feedback))
+
+    def finish(self, outcome, message):
+        """The goal ended: its result as the action's get_result would give it."""
+        result = NavigateToPose.Result(error_msg=message)
+        if outcome not in (SUCCEEDED, CANCELED):
+            result.error_code = NavigateToPose.Result.UNKNOWN
+        status = {SUCCEEDED: GoalStatus.STATUS_SUCCEEDED,
+                  CANCELED: GoalStatus.STATUS_CANCELED}.get(outcome, GoalStatus.STATUS_ABORTED)
+        self._result.set_result(NavigateToPose.Impl.GetResultService.Response(
+            status=status, result=result))
+
+    def get_result_async(self):
+        return self._result
+
+    def cancel_goal_async(self):
+        """Ask for a cancel: the next tick stops the robot where it is (as the action's
+        cancel_callback accepts every cancel)."""
+        self.is_cancel_requested = True
+        done = Future()
+        done.set_result(None)
+        return done
+
+
+class InProcessNavigation:
+    """NavigateToPose for an explorer hosted in the simulator's own process (a fleet): the goal,
+    its feedback, its result and a cancel are calls into the simulator instead of DDS messages.
+
+    rclpy has no intra-process communication: the action's messages of every goal (the goal and
+    result requests and their answers, the status arrays, feedback at update_rate) were over a
+    quarter of a process of 8 robots' Python time (benchmarks/load.py --profile). The robot
+    drives exactly as through the action (DiffDriveSimNode.local_goal: the same acceptance,
+    preemption, playback, feedback and outcome; test/test_in_process_navigation.py,
+    test/test_ros_fleet.py), publishes the same topics, and keeps serving
+    navigate_to_pose to every other client. Duck-types what ExplorerNode uses of ActionClient.
+    """
+
+    def __init__(self, sim):
+        self.sim = sim
+
+    def server_is_ready(self):
+        return True
+
+    def wait_for_server(self, timeout_sec=None):
+        return True
+
+    def send_goal_async(self, goal, feedback_callback=None):
+        sent = Future()
+        sent.set_result(self.sim.local_goal(goal.pose, feedback_callback))
+        return sent
+
+    def destroy(self):
+        pass
+
+
+class Fleet:
+    """The simulators of one process (a fleet): one timer ticks them all, one /tf message
+    carries all their transforms.
+
+    K robots in a process each with its own update_rate timer cost the executor K wake-ups
+    (and K rebuilds of its wait set over every entity of the process) per period, and K /tf
+    messages: the fleet costs one of each. Every robot keeps its own topics, frames and
+    navigate_to_pose action server; what each publishes is what it would publish alone.
+    """
+
+    def __init__(self):
+        self.sims = []
+        self.timer = None
+        self.tf_pub = None
+
+    def navigation(self, action):
+        """Return an InProcessNavigation to the fleet's simulator serving the fully qualified
+        action name ``action`` (remappings applied), or None."""
+        sim = next((s for s in self.sims
+                    if s.resolve_topic_name('navigate_to_pose') == action), None)
+        return None if sim is None else InProcessNavigation(sim)
+
+    def add(self, sim):
+        """Tick ``sim`` with the others (the first one's update_rate sets the period)."""
+        self.sims.append(sim)
+        if self.timer is None:
+            self.tf_pub = sim.tf_pub
+            self.timer = sim.create_timer(1.0 / sim.params['update_rate'], self.tick)
+        return self.timer
+
+    def set_rate(self, rate):
+        """A live update_rate change of any member changes the fleet's period."""
+        owner = self.sims[0]
+        self.timer.cancel()
+        owner.destroy_timer(self.timer)
+        self.timer = owner.create_timer(1.0 / rate, self.tick)
+        for sim in self.sims:
+            sim.timer = self.timer
+
+    def tick(self):
+        transforms = []
+        for sim in self.sims:
+            transforms.extend(sim.step())
+        if transforms:
+            self.tf_pub.publish(TFMessage(transforms=transforms))
+
+
+class DiffDriveSimNode(ViscoverNode):
+    """Kinematics, odometry, TF and navigation of one robot (alone, or in a Fleet)."""
+
+    def __init__(self, fleet=None, **kwargs):
+        super().__init__('diffdrive_sim', **kwargs)
+        self.fleet = fleet
+        self.params = p = declare_parameters(self, 'diffdrive_sim', apply=self.apply_parameters)
+        prefix = frame_prefix(self, p['frame_prefix'])
+        self.map_frame = p['map_frame']
+        self.odom_frame = prefix + p['odom_frame']
+        self.base_frame = prefix + p['base_frame']
+        self.camera_frame = prefix + p['camera_frame']
+        self.optical_frame = prefix + p['optical_frame']
+        scene = Scene.load(resolve_scene(p['scene']))
+        self.nav = Navigator(scene.occupancy)
+        self.lock = threading.RLock()  # the timer, the action callbacks and goal_pose share state
+        self.rate = p['sim_rate']
+        now = self.wall()
+        self.clock_base = (now, now * self.rate)  # (wall, sim) at the last sim_rate change
+        self.pose = np.array([p['start_x'], p['start_y'], float(wrap(p['start_yaw']))])
+        # the robot's body: the same core code and the same seeded streams as the headless
+        # episode, so that the same seed gives the same motion and localisation
+        self.body = Body(self.nav, scene.occupancy, p,
+                         generator(p['seed'], STREAM_NOISE, p['robot_id']),
+                         generator(p['seed'], STREAM_LOCALISATION, p['robot_id']), self.pose)
+        self.estimate = self.body.estimate
+        if not self.nav.is_free_xy(self.pose[:2]):
+            self.get_logger().warning(f'start ({p["start_x"]}, {p["start_y"]}) is not on a free '
+                                      f'cell: every goal will be aborted')
+        self.odom_pose = np.zeros(3)  # the odom frame starts at the start pose
+        self.distance = 0.0
+        self.turning = 0.0
+        self.goal_seq = 0  # goals received (action and goal_pose), accepted or not
+        self.goal = None
+        self.active = None  # the Navigation being driven
+        self.last_v = (0.0, 0.0)
+        self.status = None  # the last NavStatus published
+        self.status_time = 0.0
+        self.stalled = False
+        self.odom_pub = self.create_publisher(Odometry, 'odom', RELIABLE)
+        self.truth_pub = self.create_publisher(Odometry, 'ground_truth', RELIABLE)
+        self.plan_pub = self.create_publisher(convert.Path, 'plan', LATCHED)
+        self.status_pub = self.create_publisher(NavStatus, 'nav_status', STATUS)
+        # tf2's topics are absolute (remap /tf:=tf to keep a robot's tree in its namespace)
+        self.tf_pub = self.create_publisher(TFMessage, '/tf', TF)
+        self.tf_static_pub = self.create_publisher(TFMessage, '/tf_static', TF_STATIC)
+        group = ReentrantCallbackGroup()
+        self.create_subscription(PoseStamped, 'goal_pose', self.goal_pose_callback, RELIABLE,
+                                 callback_group=group)
+        self.action = ActionServer(self, NavigateToPose, 'navigate_to_pose',
+                                   self.execute_callback, goal_callback=self.goal_callback,
+                                   handle_accepted_callback=self.accepted_callback,
+                                   cancel_callback=self.cancel_callback, callback_group=group)
+        self.timer = (fleet.add(self) if fleet is not None
+                      else self.create_timer(1.0 / p['update_rate'], self.timer_callback))
+        self.publish_static()
+        self.publish_status(NavStatus.IDLE, 'waiting for a goal')
+        self.publish_state()
+
+    # ------------------------------------------------------------------ clock, parameters
+
+    def wall(self):
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def sim_time(self):
+        """Return the simulated time [s]: wall clock x sim_rate, continuous across changes."""
+        wall0, sim0 = self.clock_base
+        return sim0 + (self.wall() - wall0) * self.rate
+
+    def apply_parameters(self, changed):
+        """Apply live changes: the clock rate, the timer; the rest is read per goal."""
+        with self.lock:
+            if 'sim_rate' in changed:
+                self.clock_base = (self.wall(), self.sim_time())
+                self.rate = changed['sim_rate']
+            if 'update_rate' in changed and self.fleet is not None:
+                self.fleet.set_rate(changed['update_rate'])
+            elif 'update_rate' in changed:
+                self.timer.cancel()
+                self.destroy_timer(self.timer)
+                self.timer = self.create_timer(1.0 / changed['update_rate'], self.timer_callback)
+
+    # ------------------------------------------------------------------ goals
+
+    def goal_callback(self, request):
+        """Accept a goal that is a pose in map_frame (fault injection may refuse one)."""
+        return GoalResponse.ACCEPT if self._acceptable(request.pose) else GoalResponse.REJECT
+
+    def _acceptable(self, msg):
+        """Count a new goal (PoseStamped ``msg``); return whether it is accepted (logged if
+        not)."""
+        with self.lock:
+            self.goal_seq += 1
+            seq = self.goal_seq
+        reason = self._goal_problem(msg)
+        if reason is None and seq == self.params['fault_reject_goal']:
+            reason = 'fault injection: fault_reject_goal'
+        if reason is not None:
+            self.get_logger().info(f'goal {seq} rejected: {reason}')
+        return reason is None
+
+    def local_goal(self, msg, feedback_callback=None):
+        """Take a goal (PoseStamped ``msg``) from an explorer in this process, as the action
+        would take it (the same acceptance, preemption, driving, feedback and outcome), and
+        return its LocalGoalHandle; see InProcessNavigation."""
+        handle = LocalGoalHandle(feedback_callback)
+        if not self._acceptable(msg):
+            return handle
+        handle.accepted = True
+        future = Future()
+        future.add_done_callback(lambda f: handle.finish(*f.result()))  # at once: no executor
+        with self.lock:
+            self._preempt()
+            nav = Navigation(self.goal_seq, handle, future)
+            error = self.start(nav, msg)
+        if error is not None:
+            future.set_result((ABORTED, error))
+        return handle
+
+    def _goal_problem(self, msg):
+        """Return why a PoseStamped cannot be a goal, or None."""
+        try:
+            convert.planar_pose(msg.pose)
+        except convert.MessageError as exc:
+            return f'bad goal: {exc}'
+        if msg.header.frame_id and msg.header.frame_id.lstrip('/') != self.map_frame:
+            return f'goal in frame {msg.header.frame_id!r}, expected {self.map_frame!r}'
+        return None
+
+    def accepted_callback(self, handle):
+        """A new goal preempts the current one (nav2's behaviour), then executes."""
+        with self.lock:
+            self._preempt()
+        handle.execute()
+
+    def cancel_callback(self, request):
+        return CancelResponse.ACCEPT
+
+    def _preempt(self, why='preempted by a new goal'):
+        """Stop the current navigation where the robot is; its goal ends aborted (lock held)."""
+        nav = self.active
+        if nav is None:
+            return
+        self._stop_here(nav)
+        self.publish_status(NavStatus.ABORTED, why, nav.seq, arrived=False)
+        nav.settle(ABORTED, why)
+
+    def _stop_here(self, nav):
+        """End ``nav`` where the robot is now: the body stays there, believing the estimate it
+        had at that point of the move (lock held)."""
+        if nav.play is not None:
+            if not self.stalled:
+                self.advance(nav, self.sim_time())
+            self.body.stop_at(self.pose, self.estimate)
+            self.estimate = self.body.estimate
+        self.active = None
+        self.last_v = (0.0, 0.0)
+
+    async def execute_callback(self, handle):
+        """Drive to the goal; the timer settles the outcome (reached, bumped, cancelled).
+
+        The simulator spins on one thread (main): rclpy's MultiThreadedExecutor hands every
+        waiting coroutine to its pool at every turn, which made a process of 8 driving robots
+        spin its CPU; one thread resumes each once per wake-up."""
+        future = Future()
+        with self.lock:
+            nav = Navigation(self.goal_seq, handle, future)
+            error = self.start(nav, handle.request.pose)
+        result = NavigateToPose.Result()
+        if error is not None:
+            outcome, message = ABORTED, error
+        else:
+            outcome, message = await future
+        if outcome == SUCCEEDED:
+            handle.succeed()
+        elif outcome == CANCELED:
+            handle.canceled()
+        else:
+            handle.abort()
+            result.error_code = NavigateToPose.Result.UNKNOWN
+        result.error_msg = message
+        return result
+
+    def goal_pose_callback(self, msg):
+        """A goal from the goal_pose topic: driven like an action goal, without a handle."""
+        with self.lock:
+            self.goal_seq += 1
+            self._preempt()
+            problem = self._goal_problem(msg)
+            if problem is not None:
+                return self.publish_status(NavStatus.REJECTED, problem)
+            self.start(Navigation(self.goal_seq, None, None), msg)
+
+    def start(self, nav, msg):
+        """Plan and start ``nav`` to PoseStamped msg; return an error text or None (lock held)."""
+        self.goal = msg
+        gx, gy, gyaw = convert.planar_pose(msg.pose)
+        route = self.body.route_to(self.nav, (gx, gy))
+        if route is None:
+            message = f'unreachable: no free path to ({gx:.2f}, {gy:.2f})'
+            self.publish_status(NavStatus.REJECTED, message, nav.seq)
+            return message
+        left = self.params['max_travel'] - energy_used(self.distance, self.turning,
+                                                       self.params['turn_energy'])
+        length = route_length(route)
+        if left <= EMPTY_BATTERY:  # a move the battery cannot finish stops where it runs out
+            message = f'battery: route {length:.2f} m, {max(left, 0.0):.2f} m left'
+            self.publish_status(NavStatus.REJECTED, message, nav.seq)
+            return message
+        self.body.configure(self.params)  # live noise, limits and tolerances: from this goal on
+        result = self.body.move(route, gyaw, left)
+        nav.play = Playback(result, self.body.kin, self.odom_pose)
+        nav.route_m = length
+        nav.start = self.sim_time()
+        nav.wall_start = self.wall()
+        nav.base = (self.distance, self.turning)
+        self.stalled = nav.seq == self.params['fault_stall_goal']  # fault injection
+        self.active = nav
+        self.plan_pub.publish(convert.path_msg(route, gyaw, self.map_frame,
+                                               self.get_clock().now().to_msg()))
+        self.publish_status(NavStatus.ACTIVE, f'driving {length:.2f} m', nav.seq)
+        return None
+
+    def advance(self, nav, now):
+        """Move the robot along nav's playback to sim time ``now``; True when done."""
+        t = now - nav.start
+        true, odo, travelled, turned, v, w = nav.play.at(t)
+        self.pose = np.array(true, dtype=np.float64)
+        self.pose[2] = float(wrap(self.pose[2]))
+        self.odom_pose = np.array(odo, dtype=np.float64)
+        self.estimate = nav.play.estimate_at(t)
+        self.distance = nav.base[0] + travelled
+        self.turning = nav.base[1] + turned
+        self.last_v = (v * self.rate, w * self.rate)
+        return t >= nav.play.duration
+
+    def timer_callback(self):
+        """Advance the motion, settle goals, publish odometry, ground truth, TF, feedback."""
+        transforms = self.step()
+        self.tf_pub.publish(TFMessage(transforms=transforms))
+
+    def step(self):
+        """Advance the motion, settle goals, publish odometry, ground truth and feedback;
+        return this robot's /tf transforms of now (its caller publishes them)."""
+        with self.lock:
+            nav = self.active
+            if nav is not None and nav.handle is not None and nav.handle.is_cancel_requested:
+                self._stop_here(nav)
+                self.publish_status(NavStatus.ABORTED, 'cancelled', nav.seq, arrived=True)
+                nav.settle(CANCELED, 'cancelled: stopped where it was')
+            elif nav is not None and self.stalled:
+                nav.start = self.sim_time()  # frozen: the motion never progresses
+            elif nav is not None and self.advance(nav, self.sim_time()):
+                self.finish(nav)
+            transforms = self.publish_state(tf=False)
+            if self.active is not None and self.active.handle is not None:
+                self.publish_feedback(self.active)
+            if self.status is not None and self.wall() - self.status_time >= HEARTBEAT:
+                self.publish_status(self.status.status, self.status.message,
+                                    self.status.goal_seq, self.status.arrived)
+        return transforms
+
+    def finish(self, nav):
+        """The playback of ``nav`` is over: the robot reached the goal or stopped short."""
+        result = nav.play.result
+        self.pose = result.final.copy()
+        self.estimate = result.final_estimate.copy()
+        self.distance = nav.base[0] + result.distance
+        self.turning = nav.base[1] + result.turning
+        self.active = None
+        self.last_v = (0.0, 0.0)
+        self.publish_state()  # the final pose goes out (odom, /tf) before the result
+        if result.reached:
+            self.publish_status(NavStatus.SUCCEEDED, 'goal reached', nav.seq, arrived=True)
+            nav.settle(SUCCEEDED, '')
+        else:
+            message = f'{result.reason}: stopped {self._left_to_goal():.2f} m short of the goal'
+            self.publish_status(NavStatus.ABORTED, f'stopped: {message}', nav.seq, arrived=True)
+            nav.settle(ABORTED, message)
+
+    def _left_to_goal(self):
+        g = self.goal.pose.position
+        return math.hypot(g.x - self.pose[0], g.y - self.pose[1])
+
+    # ------------------------------------------------------------------ publishing
+
+    def publish_feedback(self, nav):
+        fb = NavigateToPose.Feedback()
+        now = self.get_clock().now()
+        # what the robot believes (nav2's current_pose is amcl's), as the explorer plans from it
+        fb.current_pose = convert.pose_stamped(*self.estimate, self.map_frame, now.to_msg())
+        elapsed = self.wall() - nav.wall_start
+        fb.navigation_time = convert.duration_msg(elapsed)
+        left = max(nav.play.duration - (self.sim_time() - nav.start), 0.0) / self.rate
+        fb.estimated_time_remaining = convert.duration_msg(left)
+        fb.distance_remaining = float(max(nav.route_m - (self.distance - nav.base[0]), 0.0))
+        nav.handle.publish_feedback(fb)
+
+    def odometry(self, frame, pose, stamp):
+        msg = Odometry()
+        msg.header.frame_id = frame
+        msg.header.stamp = stamp
+        msg.child_frame_id = self.base_frame
+        msg.pose.pose = convert.pose_msg(*pose)
+        msg.twist.twist.linear.x = float(self.last_v[0])
+        msg.twist.twist.angular.z = float(self.last_v[1])
+        return msg
+
+    def publish_state(self, tf=True):
+        """Publish odom (dead reckoning), ground_truth (true pose) and, with ``tf``, /tf;
+        return the /tf transforms."""
+        stamp = self.get_clock().now().to_msg()
+        # streams (volatile): a message nobody follows is not built (a robot of a fleet ticks
+        # at update_rate, and building it was the tick's largest cost)
+        if self.odom_pub.get_subscription_count():
+            self.odom_pub.publish(self.odometry(self.odom_frame, self.odom_pose, stamp))
+        if self.truth_pub.get_subscription_count():
+            self.truth_pub.publish(self.odometry(self.map_frame, self.pose, stamp))
+        if not self.tf_pub.get_subscription_count():
+            return []
+        transforms = [
+            convert.planar_transform_msg(*T.planar_pose(T.map_to_odom(self.pose, self.odom_pose)),
+                                         self.map_frame, self.odom_frame, stamp),
+            convert.planar_transform_msg(*self.odom_pose, self.odom_frame, self.base_frame,
+                                         stamp)]
+        if tf:
+            self.tf_pub.publish(TFMessage(transforms=transforms))
+        return transforms
+
+    def publish_static(self):
+        """Publish the camera's mounting on /tf_static (latched, as tf2's static broadcaster)."""
+        stamp = self.get_clock().now().to_msg()
+        self.tf_static_pub.publish(TFMessage(transforms=[
+            convert.transform_msg(T.camera_mount(self.params['camera_height']), self.base_frame,
+                                  self.camera_frame, stamp),
+            convert.transform_msg(T.optical_in_camera(), self.camera_frame, self.optical_frame,
+                                  stamp)]))
+
+    def publish_status(self, status, message, seq=None, arrived=False):
+        """Publish nav_status with the true pose, the estimate and the odometer (repeated as a
+        heartbeat)."""
+        repeat = self.status is not None and (status, message, seq) == (
+            self.status.status, self.status.message, self.status.goal_seq)
+        msg = NavStatus()
+        msg.header.frame_id = self.map_frame
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.status = status
+        msg.message = message
+        msg.arrived = arrived
+        msg.goal_seq = self.goal_seq if seq is None else seq
+        if self.goal is not None:
+            msg.goal = self.goal
+        msg.pose = convert.pose_msg(*self.pose)
+        msg.estimate = convert.pose_msg(*self.estimate)
+        msg.distance_m = float(self.distance)
+        msg.turning_rad = float(self.turning)
+        self.status_pub.publish(msg)
+        self.status = msg
+        self.status_time = self.wall()
+        if status in (NavStatus.REJECTED, NavStatus.ABORTED) and not repeat:
+            self.get_logger().info(f'goal {msg.goal_seq}: {message}')
+
+    def request_stop(self, reason):
+        """End the goal being driven (aborted, the robot stops) while the node still spins."""
+        with self.lock:
+            self._preempt(f'the simulator is stopping: {reason}')
+
+    def close(self):
+        """End the goal being driven, before the node goes."""
+        with self.lock:
+            self._preempt('the simulator is shutting down')
+
+    def teardown(self):
+        """Destroy the action server (spin_nodes, under its teardown watchdog)."""
+        self.action.destroy()
+
+
+def main(args=None):
+    """Run the diffdrive_sim node."""
+    return spin_node(DiffDriveSimNode, args)  # one thread (see execute_callback)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

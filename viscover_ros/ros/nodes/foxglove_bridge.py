@@ -1,0 +1,157 @@
+"""foxglove_bridge: the graph's topics served live to the Foxglove app (foxglove-sdk WebSocket).
+
+  subscribes  every topic a run records (launcher.recorded_topics for the parameter robots,
+              the one list the bag uses too, so a topic added there is served as well: the
+              map, the scene, the voxels, the stats, the markers, /tf and /tf_static, each
+              robot's odometry, ground truth, plan, navigation and explorer state), raw
+              (serialized CDR); as the recorder does, each once a publisher of it is discovered,
+              with the QoS its publishers offer (transient local when they all keep a history)
+  serves      ws://foxglove_host:foxglove_port, the Foxglove WebSocket protocol v1 (subprotocol
+              foxglove.sdk.v1: foxglove-sdk's name for foxglove.websocket.v1, the same messages)
+
+Each topic is one Foxglove channel, advertised from the start: message encoding cdr, schema
+encoding ros2msg, schema the type's definition as rosbags' typestore (ROS 2 Kilted plus
+viscover_interfaces, the recorder's) writes it into the bag. Messages are forwarded as received,
+not decoded, with the receive time. The protocol has no latching: the last message of each
+publisher of a transient-local topic (the map, the scene points, the voxels, the plans, every
+robot's /tf_static, ...) is kept and sent to every client that subscribes to it, so an app that
+connects mid-run shows them at once. foxglove_host is 127.0.0.1 by default: only this machine
+can connect.
+"""
+
+import threading
+
+from rclpy.qos import DurabilityPolicy
+
+from viscover_ros.ros.graph import publishers_to_follow, ViscoverNode
+from viscover_ros.ros.nodes.recorder import message_class, subscription_qos
+from viscover_ros.ros.parameters import declare_parameters
+from viscover_ros.ros.spin import spin_node
+from viscover_ros.ros.topics import recorded_topics
+from viscover_ros.runs.typestore import typestore
+from viscover_ros.util.errors import ConfigError
+
+SERVER_NAME = 'viscover'
+DISCOVERY_PERIOD = 0.1  # [s] between two looks for publishers of the topics not served yet
+
+
+def ros2msg_schema(store, type_name):
+    """Return the ros2msg schema text of 'pkg/msg/Type' (its definition, then its dependencies,
+    each after a line of '=' and 'MSG: pkg/Type', as rosbag2 and Foxglove read it)."""
+    text, _ = store.generate_msgdef(type_name, ros_version=2)
+    return text
+
+
+def publisher_key(info):
+    """Return a hashable key of the publisher of a message (rclpy's MessageInfo)."""
+    gid = (info or {}).get('publisher_gid')
+    if isinstance(gid, dict):
+        return tuple(sorted((k, bytes(v) if isinstance(v, (list, bytes, bytearray)) else v)
+                            for k, v in gid.items()))
+    return gid
+
+
+class Listener:
+    """foxglove-sdk's server listener (called from the server's thread)."""
+
+    def __init__(self, bridge):
+        self.bridge = bridge
+
+    def on_subscribe(self, client, channel):
+        """A client subscribed to a channel: a latched topic's last messages go to it."""
+        self.bridge.resend_latched(client.id, channel.id)
+
+    def on_unsubscribe(self, client, channel):
+        """A client unsubscribed (nothing to do: the channel stays advertised)."""
+
+
+class FoxgloveBridgeNode(ViscoverNode):
+    """Raw subscriptions forwarded to foxglove-sdk channels of a WebSocket server."""
+
+    def __init__(self, **kwargs):
+        import foxglove
+        from foxglove import Channel, Schema
+
+        super().__init__('foxglove_bridge', **kwargs)
+        p = declare_parameters(self, 'foxglove_bridge')
+        self.topics = recorded_topics(p['robots'])
+        store = typestore()
+        self.lock = threading.Lock()
+        self.latest = {}  # channel id -> {publisher: (data, stamp)} of a latched topic
+        self.channels = {}  # channel id -> Channel
+        self.by_topic = {}  # topic -> Channel
+        self.counts = {}  # topic -> messages forwarded, for the topics subscribed so far
+        self.refused = set()
+        try:
+            self.server = foxglove.start_server(name=SERVER_NAME, host=p['foxglove_host'],
+                                                port=p['foxglove_port'],
+                                                server_listener=Listener(self))
+        except RuntimeError as exc:
+            raise ConfigError(f'foxglove_port {p["foxglove_port"]}: cannot serve on '
+                              f'{p["foxglove_host"]}: {exc}') from None
+        for topic, type_name in self.topics:
+            channel = Channel(topic, message_encoding='cdr',
+                              schema=Schema(name=type_name, encoding='ros2msg',
+                                            data=ros2msg_schema(store, type_name).encode()))
+            self.channels[channel.id()] = channel
+            self.by_topic[topic] = channel
+        self.types = dict(self.topics)
+        self.create_timer(DISCOVERY_PERIOD, self.discovery_callback)
+        self.discovery_callback()
+        self.get_logger().info(f'Foxglove: ws://{p["foxglove_host"]}:{self.server.port} '
+                               f'serving {len(self.topics)} topics')
+
+    def discovery_callback(self):
+        """Subscribe to every served topic that has publishers now (of the expected type)."""
+        for topic, type_name in self.types.items():
+            if topic in self.counts or topic in self.refused:
+                continue
+            found = publishers_to_follow(self, topic, type_name, self.refused, 'served')
+            if found is None:
+                continue
+            infos = found[1]
+            qos = subscription_qos([i.qos_profile for i in infos])
+            latched = qos.durability == DurabilityPolicy.TRANSIENT_LOCAL
+            channel = self.by_topic[topic]
+            self.counts[topic] = 0
+            self.create_subscription(
+                message_class(type_name), topic,
+                lambda data, info, c=channel, t=topic, keep=latched:
+                    self.forward(c, t, data, info, keep),
+                qos, raw=True)
+
+    def forward(self, channel, topic, data, info=None, keep=False):
+        """Log one serialized message to its channel (kept for new clients when latched)."""
+        data = bytes(data)
+        stamp = self.get_clock().now().nanoseconds
+        if keep:
+            with self.lock:
+                self.latest.setdefault(channel.id(), {})[publisher_key(info)] = (data, stamp)
+        channel.log(data, log_time=stamp)
+        self.counts[topic] += 1
+
+    def resend_latched(self, client_id, channel_id):
+        """Send a new subscriber the last message of each publisher of a latched topic (to
+        its own sink only), oldest first."""
+        with self.lock:
+            kept = sorted(self.latest.get(channel_id, {}).values(), key=lambda m: m[1])
+        for data, stamp in kept:
+            self.channels[channel_id].log(data, log_time=stamp, sink_id=client_id)
+
+    def close(self):
+        """Stop the WebSocket server."""
+        server = getattr(self, 'server', None)
+        if server is not None:
+            server.stop()
+            self.server = None
+            self.get_logger().info('Foxglove server stopped; forwarded ' + ', '.join(
+                f'{t} {n}' for t, n in self.counts.items() if n))
+
+
+def main(args=None):
+    """Run the foxglove_bridge node."""
+    return spin_node(FoxgloveBridgeNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,177 @@
+"""recorder: writes a rosbag2 folder (MCAP storage, metadata.yaml) of the topics it is given.
+
+Parameters bag_path (the folder, which must not exist) and record_topics (comma-separated
+absolute topic names, each optionally with its type: "/map" or "/map=nav_msgs/msg/OccupancyGrid").
+As ros2 bag record does, a topic is subscribed once a publisher of it is discovered: its type
+comes from the graph (it must match a type given), metadata.yaml lists the QoS profiles its
+publishers offer (offered_qos_profiles, so a replay serves /map transient local again), and the
+subscription takes the QoS they allow (reliable if all are reliable, transient local if all keep
+a history: what was published before the recorder matched is still recorded). Messages are
+received serialized (raw subscriptions) and written as CDR with rosbags, which ros2 bag,
+Foxglove and rosbags itself read. SIGINT or SIGTERM takes in what has already arrived, then
+closes the bag properly (metadata.yaml is written on close); a SIGKILL loses at most the last
+FLUSH_PERIOD of messages, and bagtools.recover (which the launcher runs) repairs the folder.
+"""
+
+import importlib
+import os
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosbags.interfaces import (
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
+from rosbags.rosbag2 import StoragePlugin, Writer
+
+from viscover_ros.ros.graph import publishers_to_follow, ViscoverNode
+from viscover_ros.ros.parameters import declare_parameters
+from viscover_ros.ros.spin import spin_node
+from viscover_ros.runs.typestore import typestore
+from viscover_ros.util.errors import ConfigError
+
+
+def message_class(type_name):
+    """Return the rclpy message class of 'pkg/msg/Type'."""
+    pkg, kind, name = type_name.split('/')
+    return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
+
+
+def parse_topics(text):
+    """Return [(topic, type or None)] from '/name,/other=pkg/msg/Type,...' (absolute names)."""
+    out = []
+    for item in filter(None, (t.strip() for t in text.split(','))):
+        topic, _, type_name = item.partition('=')
+        topic, type_name = topic.strip(), type_name.strip() or None
+        if not topic.startswith('/') or topic.endswith('/') or '//' in topic:
+            raise ConfigError(f'parameter record_topics: {topic!r} is not an absolute topic '
+                              f'name (e.g. /map)')
+        if type_name is not None and (type_name.count('/') != 2 or '' in type_name.split('/')):
+            raise ConfigError(f'parameter record_topics: {item!r}: the type must be '
+                              f'pkg/msg/Type')
+        out.append((topic, type_name))
+    return out
+
+
+def bag_qos(profile):
+    """Return the rosbags Qos of an rclpy QoSProfile (the enums share the rmw values)."""
+    def t(duration):
+        ns = duration.nanoseconds
+        return QosTime(ns // 1_000_000_000, ns % 1_000_000_000)
+
+    return Qos(QosHistory(int(profile.history)), int(profile.depth),
+               QosReliability(int(profile.reliability)), QosDurability(int(profile.durability)),
+               t(profile.deadline), t(profile.lifespan), QosLiveliness(int(profile.liveliness)),
+               t(profile.liveliness_lease_duration),
+               bool(profile.avoid_ros_namespace_conventions))
+
+
+def subscription_qos(offered):
+    """Return the QoS to record with, given the publishers' profiles (as ros2 bag adapts it)."""
+    reliable = all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
+    latched = all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
+    return QoSProfile(depth=max([100] + [int(q.depth) for q in offered]),
+                      history=HistoryPolicy.KEEP_LAST,
+                      reliability=(ReliabilityPolicy.RELIABLE if reliable
+                                   else ReliabilityPolicy.BEST_EFFORT),
+                      durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
+                                  else DurabilityPolicy.VOLATILE))
+
+
+FLUSH_PERIOD = 1.0  # [s] at most this much of the recording is lost if the recorder is killed
+DISCOVERY_PERIOD = 0.1  # [s] between two looks for publishers of the topics not recorded yet
+
+
+class RecorderNode(ViscoverNode):
+    """Raw subscriptions feeding a rosbags MCAP writer."""
+
+    def __init__(self, **kwargs):
+        super().__init__('recorder', **kwargs)
+        p = declare_parameters(self, 'recorder')
+        if not p['bag_path']:
+            raise ConfigError('parameter bag_path: required (the rosbag2 folder to write)')
+        self.wanted = dict(parse_topics(p['record_topics']))
+        self.store = typestore()
+        self.writer = Writer(p['bag_path'], version=9, storage_plugin=StoragePlugin.MCAP)
+        self.writer.open()
+        self.counts = {}  # topic -> messages written, for the topics subscribed so far
+        self.refused = set()
+        self.create_timer(DISCOVERY_PERIOD, self.discovery_callback)
+        self.create_timer(FLUSH_PERIOD, self.flush_callback)
+        self.discovery_callback()
+        self.get_logger().info(f'recording {len(self.wanted)} topics to {p["bag_path"]}')
+
+    def discovery_callback(self):
+        """Subscribe to every wanted topic that has publishers now."""
+        for topic, want in self.wanted.items():
+            if topic in self.counts or topic in self.refused:
+                continue
+            found = publishers_to_follow(self, topic, want, self.refused, 'recorded')
+            if found is None:
+                continue
+            type_name, infos = found
+            offered = [i.qos_profile for i in infos]
+            try:
+                cls = message_class(type_name)
+                conn = self.writer.add_connection(
+                    topic, type_name, typestore=self.store,
+                    offered_qos_profiles=[bag_qos(q) for q in offered])
+            except Exception as exc:  # a type rosbags or rclpy does not know
+                self.refused.add(topic)
+                self.get_logger().error(f'{topic}: not recorded: {exc}')
+                continue
+            self.counts[topic] = 0
+            self.create_subscription(cls, topic,
+                                     lambda data, c=conn, t=topic: self.write(c, t, data),
+                                     subscription_qos(offered), raw=True)
+
+    def activity(self):
+        """Return how many messages were written (a drain waits until it stops growing)."""
+        return sum(self.counts.values())
+
+    def holding(self):
+        """Return True while a drain should go on: /coverage/stats is recorded and its
+        publisher (the controller, whose last stats end a run) is still in the graph."""
+        return '/coverage/stats' in self.counts and bool(
+            self.get_publishers_info_by_topic('/coverage/stats'))
+
+    def flush_callback(self):
+        """Close the pending MCAP chunk and flush it to disk.
+
+        rosbags writes a chunk only once it holds 1 MiB; closing it every FLUSH_PERIOD bounds
+        what a SIGKILL can lose to that period (bagtools.recover reads the complete chunks).
+        This reaches into rosbags' MCAP storage writer (pinned 0.11.9: storage.chunk,
+        storage.close_chunk(), storage.bio).
+        """
+        storage = getattr(self.writer, 'storage', None)
+        if storage is None or not hasattr(storage, 'close_chunk'):
+            return
+        if storage.chunk.bio.tell():
+            storage.close_chunk()
+        storage.bio.flush()
+        os.fsync(storage.bio.fileno())
+
+    def write(self, conn, topic, data):
+        """Write one serialized message, stamped with the receive time."""
+        self.writer.write(conn, self.get_clock().now().nanoseconds, bytes(data))
+        self.counts[topic] += 1
+
+    def close(self):
+        """Close the bag (writes metadata.yaml)."""
+        if self.writer is not None:
+            self.writer.close()
+            self.writer = None
+            self.get_logger().info('bag closed: ' + ', '.join(
+                f'{t} {n}' for t, n in self.counts.items()))
+
+
+def main(args=None):
+    """Run the recorder node."""
+    return spin_node(RecorderNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,94 @@
+"""Run folders: metrics.json, observations.csv, trajectory.csv and friends, written atomically."""
+
+import csv
+import io
+import json
+from pathlib import Path
+
+import yaml
+
+from viscover_ros.util import atomic, outputs
+from viscover_ros.core import params as P
+
+OBSERVATIONS_HEADER = ('robot', 'step', 'x', 'y', 'yaw', 'distance_m')
+TRAJECTORY_HEADER = ('robot', 'step', 't_s', 'x', 'y', 'yaw', 'distance_m')
+CURVE_HEADER = ('t_s', 'team_distance_m', 'voxels_observed', 'voxels_full', 'mean_coverage')
+DECISIONS_HEADER = ('robot', 'step', 't_s', 'goal_x', 'goal_y', 'goal_yaw', 'utility', 'reward',
+                    'move_cost', 'candidates')
+
+
+def csv_text(header, rows):
+    """Return CSV text (floats in repr, so that values round-trip exactly); header None: the
+    rows only (to append to a file)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator='\n')
+    if header is not None:
+        w.writerow(header)
+    for row in rows:
+        w.writerow([repr(float(v)) if isinstance(v, float) else v for v in row])
+    return buf.getvalue()
+
+
+def write_run(out, result, force=False):
+    """Write an EpisodeResult as a run folder, atomically (all files or none).
+
+    An existing ``out`` is replaced only when it is a previous run folder, or with ``force``
+    (core.outputs).
+    """
+    out = Path(out)
+    with atomic.folder(out, 'run', outputs.replace_check('run', force)) as tmp:
+        write_metrics_files(tmp, result.metrics, result.observations)
+        (tmp / 'trajectory.csv').write_text(csv_text(TRAJECTORY_HEADER, result.trajectory))
+        (tmp / 'coverage_curve.csv').write_text(csv_text(CURVE_HEADER, result.curve))
+        (tmp / 'decisions.csv').write_text(csv_text(DECISIONS_HEADER, result.decisions))
+    return out
+
+
+def write_metrics_files(folder, metrics, observations):
+    """Write metrics.json, observations.csv and params.yaml into ``folder`` (not atomic alone)."""
+    folder = Path(folder)
+    (folder / 'metrics.json').write_text(json.dumps(metrics, indent=2, sort_keys=True) + '\n')
+    (folder / 'observations.csv').write_text(csv_text(OBSERVATIONS_HEADER, observations))
+    effective = {k: v for k, v in metrics['params'].items() if k in P.BY_NAME}
+    (folder / 'params.yaml').write_text(P.render_yaml(effective))
+
+
+def read_observations(path):
+    """Return the rows of an observations.csv as (robot, step, x, y, yaw, distance_m) tuples."""
+    with open(path, newline='') as f:
+        r = csv.reader(f)
+        header = next(r)
+        if tuple(header) != OBSERVATIONS_HEADER:
+            raise ValueError(f'{path}: unexpected header {header}')
+        return [(int(a), int(b), float(c), float(d), float(e), float(g))
+                for a, b, c, d, e, g in r]
+
+
+def _rounded(x, digits=4):
+    return 'n/a' if x is None else round(x, digits)
+
+
+def summary_lines(metrics):
+    """Return a short human summary of a metrics document."""
+    m = metrics
+    vpm = m['voxels_per_metre']
+    lines = [
+        f"strategy {m['strategy']}, {m['robots']} robots, seed {m['seed']}",
+        f"voxels observed {m['voxels_observed']} (full {m['voxels_full']}, empty "
+        f"{m['voxels_empty']}) over {m['distance_m']:.1f} m: "
+        f"{'n/a' if vpm is None else f'{vpm:.2f}'} voxels per metre",
+        f"mean coverage {_rounded(m['mean_coverage'])} (deviation from LimCov "
+        f"{_rounded(m['coverage_deviation'])}), {m['rotations']} rotations, {m['moves']} moves, "
+        f"{m['observations']} observations",
+    ]
+    for r in m['per_robot']:
+        lines.append(f"  robot {r['robot']}: {r['distance_m']:.1f} m, {r['moves']} moves, "
+                     f"{r['rotations']} rotations, {r['observations']} observations; "
+                     + (f"stopped: {r['stopped']}" if r.get('stopped') else
+                        'lost' if r.get('lost') else ''))
+    return lines
+
+
+def load_yaml(path):
+    """Return a YAML document from a file."""
+    return yaml.safe_load(Path(path).read_text())
