@@ -22,7 +22,7 @@ def camera(tmp_path):
     from viscover_ros.ros.graph import ViscoverNode
     from viscover_ros.ros.nodes.camera_sim import CameraSimNode
     from viscover_ros.ros.qos import OBSERVATIONS, STATUS
-    from viscover_ros.ros.rclpy_ext import DeferringExecutor
+    from viscover_ros.ros.rclpy_ext import make_executor
 
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     ctx = Context()
@@ -35,7 +35,7 @@ def camera(tmp_path):
     ctl.create_subscription(Observation, '/observations', views.append, OBSERVATIONS)
     status = ctl.create_publisher(NavStatus, '/robot_0/nav_status', STATUS)
     client = ctl.create_client(Observe, '/robot_0/observe')
-    ex = DeferringExecutor(context=ctx)
+    ex = make_executor(context=ctx)
     for n in (cam, ctl):
         ex.add_node(n)
     try:

@@ -1,19 +1,24 @@
-"""LeanExecutor: rclpy's SingleThreadedExecutor, the same callbacks on the same thread, at a
-fraction of its cost per wake-up.
+"""Every use of rclpy's private code, in one place: LeanExecutor, the deferred services, and a
+Node's parameter overrides.
 
-Where a process of 8 simulated robots spent its time (benchmarks/load.py --profile, 16 robots,
-2026-12-16): rclpy's executor took 51 % of the Python time. ``benchmarks/executors.py --fleet
-K`` measures one wake-up (one ready guard condition) in a process shaped like it (8 robots:
-451 us with rclpy's, 171 us with this one). What rclpy does at every wake-up, and what this
-executor does instead:
+Imported by ``rclpy_ext`` only, once it has checked that the installed rclpy is a version this
+code was tested with (``rclpy_ext.TESTED_RCLPY``); on any other version rclpy_ext uses rclpy's
+own executors and public API instead, and this module is never imported. Written against rclpy
+9.1.2 (Kilted): it uses rclpy internals (``Node`` entity lists and parameter overrides,
+``Executor`` task lists and handlers, ``Task`` and ``Future`` state, a service handle's take).
+
+LeanExecutor: rclpy's SingleThreadedExecutor, the same callbacks on the same thread, at a
+fraction of its cost per wake-up (``benchmarks/executors.py --fleet K`` measures one wake-up;
+see docs/performance.md). rclpy's executor was the largest part of a process of simulated
+robots' Python time. What rclpy does at every wake-up, and what this executor does instead:
 
 - it walks every entity of every node in Python (a filter, a callback-group check with a lock,
   a context manager on an ExitStack, an add to the wait set, then a readiness test each); six
-  of a node's entities are its parameter services (rcl_interfaces), 96 of the 170 entities of
-  8 robots, asked a few times a run. Here the entity lists are kept until a node's change, the
-  callback groups are asked once each, and the parameter and type-description services (the
-  *cold* services) are in the wait set at most every ``cold_period`` (0.1 s): a parameter
-  request waits up to that long, no other callback waits longer;
+  of a node's entities are its parameter services (rcl_interfaces), most of a simulated
+  robot's entities, asked a few times a run. Here the entity lists are kept until a node's
+  change, the callback groups are asked once each, and the parameter and type-description
+  services (the *cold* services) are in the wait set at most every ``cold_period`` (0.1 s): a
+  parameter request waits up to that long, no other callback waits longer;
 - every callback it hands out triggers the executor's guard condition twice (so that another
   thread's wait takes the entity back), which wakes the next wait at once for nothing: one
   extra walk per wake-up. On one thread nothing waits meanwhile, so nothing is triggered;
@@ -37,8 +42,15 @@ executor does instead:
 The order within one wake-up is rclpy's (tasks, waitables, timers, subscriptions, guard
 conditions, clients, services), the callback groups are honoured, and rclpy's public API is
 unchanged (``test/test_executor.py`` compares both executors on every kind of entity).
-Written against rclpy 9.1.2 (Kilted): it uses rclpy internals (``Node`` entity lists, ``Task``
-and ``Future`` state), and the tests fail if a later rclpy changes them.
+
+Deferred services (DeferringExecutor, DeferringMultiThreadedExecutor): rclpy answers a service
+with what its callback returns, so a callback that must wait (a next_goal request for an
+observation still on its way) has to be a coroutine, and rclpy's executor resumes every waiting
+coroutine at every turn of its loop, never sleeping while one waits: a busy loop that took most
+of the controller's CPU with a large team waiting. The callback of a service whose ``deferred``
+attribute is True is called with (request, header) instead, returns nothing, and the node
+answers when it can with ``service.send_response(response, header)``; nothing is left in the
+executor meanwhile. Nodes reach this through ``rclpy_ext.DeferredService``.
 """
 
 import time
@@ -57,6 +69,7 @@ from rclpy.executors import (
     await_or_execute,
     ConditionReachedException,
     ExternalShutdownException,
+    MultiThreadedExecutor,
     ShutdownException,
     SingleThreadedExecutor,
     TimeoutException,
@@ -80,6 +93,30 @@ COLD_SERVICE_TYPES = frozenset((DescribeParameters, GetParameters, GetParameterT
 COLD_PERIOD = 0.1  # [s] the cold services are in the wait set at least this often
 _AWAIT_CODE = Future.__await__.__code__
 MESSAGE_ONLY = Subscription.CallbackType.MessageOnly
+READY_KINDS = ('subscription', 'guard_condition', 'timer', 'client', 'service')
+
+
+def parameter_overrides(node):
+    """Return {name: rclpy Parameter} of every --params-file / -p / parameter_overrides value
+    rclpy holds for ``node`` (the flat /** file gives it every node's parameters)."""
+    return dict(getattr(node, '_parameter_overrides', {}))
+
+
+def drain_pool(executor):
+    """Let a MultiThreadedExecutor's pool finish what it has queued, its nodes' timers
+    cancelled (nothing new is queued); nothing to do for a single-threaded executor.
+
+    rclpy 9.1.2's Executor.shutdown() sets its shut-down flag before it tests it, so it never
+    waits for the work a MultiThreadedExecutor has queued in its thread pool; a queued callback
+    that runs after the executor's guard condition is destroyed raises in its thread
+    ("exception never retrieved"). Draining the pool first avoids that.
+    """
+    pool = getattr(executor, '_executor', None)
+    if pool is not None:
+        for node in executor.get_nodes():
+            for timer in list(node.timers):
+                timer.cancel()
+        pool.shutdown(wait=True)
 
 
 def awaited_future(task):
@@ -111,6 +148,33 @@ def parked(task):
     return future is not None and not future.done()
 
 
+def _enter(pairs, entered):
+    """Enter the handles of the (entity, node) pairs; return the pairs entered (a destroyed
+    entity is left out), each handle appended to ``entered``."""
+    kept = []
+    for entity, node in pairs:
+        try:
+            entity.handle.__enter__()
+        except InvalidHandle:
+            continue
+        entered.append(entity.handle)
+        kept.append((entity, node))
+    return kept
+
+
+def _enter_waitables(pairs, entered):
+    """Enter the (waitable, node) pairs (a waitable is its own context manager)."""
+    kept = []
+    for wt, node in pairs:
+        try:
+            wt.__enter__()
+        except InvalidHandle:
+            continue
+        entered.append(wt)
+        kept.append((wt, node))
+    return kept
+
+
 class _Entities:
     """The entities of the executor's nodes, kept until one of the nodes changes."""
 
@@ -136,6 +200,18 @@ class _Entities:
     def key_of(cls, nodes):
         return tuple((node,) + tuple(tuple(getattr(node, kind)) for kind in cls.KINDS)
                      for node in nodes)
+
+
+class _Round:
+    """The (entity, node) pairs of one wake-up, by kind; after the wait, those entered and
+    what the wait set found ready."""
+
+    def __init__(self, subs, timers, clients, services, waitables, guards, own):
+        self.subs, self.timers, self.clients = subs, timers, clients
+        self.services, self.waitables, self.guards = services, waitables, guards
+        self.own = own  # the executor's own guard conditions (its wake-up, SIGINT)
+        self.ready = {}  # kind -> set of the ready handles' pointers
+        self.ready_waitables = []
 
 
 class LeanExecutor(SingleThreadedExecutor):
@@ -173,8 +249,8 @@ class LeanExecutor(SingleThreadedExecutor):
     def _take_waitable(self, waitable):
         """rclpy's, but a future of the waitable gets the executor once, not at every take: an
         action server keeps every goal's result future for result_timeout (15 min), and
-        rclpy sets each again whenever its action takes anything (3.6 % of a process of 8
-        robots' Python time, growing with the run)."""
+        rclpy sets each again whenever its action takes anything, a cost that grows with the
+        run."""
         data = waitable.take_data()
 
         async def _execute():
@@ -269,18 +345,7 @@ class LeanExecutor(SingleThreadedExecutor):
         yielded_work = False
         while not yielded_work and not self._is_shutdown and not condition():
             nodes_to_use = self.get_nodes() if nodes is None else nodes
-
-            with self._tasks_lock:
-                tasks = list(self._tasks)
-            if tasks:
-                for task, entity, node in tasks:
-                    if (not task.executing() and not task.done() and
-                            (node is None or node in nodes_to_use) and not parked(task)):
-                        yielded_work = True
-                        yield task, entity, node
-                with self._tasks_lock:
-                    self._tasks = [t for t in self._tasks
-                                   if not t[0].done() and not t[0].cancelled()]
+            yielded_work = yield from self._ready_tasks(nodes_to_use)
 
             if self._entities is None or _Entities.key_of(nodes_to_use) != self._entities.key:
                 self._entities = _Entities(nodes_to_use)
@@ -289,117 +354,10 @@ class LeanExecutor(SingleThreadedExecutor):
             with_cold = now >= self._cold_due
             if with_cold:
                 self._cold_due = now + self.cold_period
-            # how long to wait [ns]: -1 for ever, 0 not at all
-            if timeout_nsec == 0:
-                wait_nsec = 0
-            elif deadline is None:
-                wait_nsec = -1
-            else:
-                wait_nsec = max(0, int((deadline - now) * 1e9))
-            if not with_cold and ents.cold:
-                cold_nsec = max(0, int((self._cold_due - now) * 1e9))
-                wait_nsec = cold_nsec if wait_nsec < 0 else min(wait_nsec, cold_nsec)
-
-            groups = {}
-            subs = self._runnable(ents.subscriptions, groups)
-            timers = self._runnable(ents.timers, groups)
-            clients = self._runnable(ents.clients, groups)
-            services = self._runnable(ents.services + ents.cold if with_cold
-                                      else ents.services, groups)
-            waitables = self._runnable(ents.waitables, groups)
-            guards = []
-            for gc, node in self._runnable(ents.guards, groups):
-                if gc._executor_triggered:  # triggered but not handled: wait on it again
-                    gc.trigger()
-                guards.append((gc, node))
-            own = [g for g in (self._guard, self._sigint_gc) if g]
-
-            entered = []
-            ready = {}
-            ready_waitables = []
-            try:
-                def enter(pairs):
-                    kept = []
-                    for entity, node in pairs:
-                        try:
-                            entity.handle.__enter__()
-                        except InvalidHandle:
-                            continue
-                        entered.append(entity.handle)
-                        kept.append((entity, node))
-                    return kept
-                subs, clients, services, timers = (enter(subs), enter(clients),
-                                                   enter(services), enter(timers))
-                guards = enter(guards)
-                own_entered = [g for g, _ in enter([(g, None) for g in own])]
-                counts = NumberOfEntities(len(subs), len(guards) + len(own_entered),
-                                          len(timers), len(clients), len(services))
-                kept_waitables = []
-                for wt, node in waitables:
-                    try:
-                        wt.__enter__()
-                    except InvalidHandle:
-                        continue
-                    entered.append(wt)
-                    kept_waitables.append((wt, node))
-                    counts += ents.sizes[wt]
-                if self._context.handle is None:
-                    raise RuntimeError('Cannot enter context if context is None')
-                with self._context.handle:
-                    wait_set = _rclpy.WaitSet(
-                        counts.num_subscriptions, counts.num_guard_conditions,
-                        counts.num_timers, counts.num_clients, counts.num_services,
-                        counts.num_events, self._context.handle)
-                    wait_set.clear_entities()
-                    for e, _ in subs:
-                        wait_set.add_subscription(e.handle)
-                    for e, _ in clients:
-                        wait_set.add_client(e.handle)
-                    for e, _ in services:
-                        wait_set.add_service(e.handle)
-                    for e, _ in timers:
-                        wait_set.add_timer(e.handle)
-                    for e, _ in guards:
-                        wait_set.add_guard_condition(e.handle)
-                    for g in own_entered:
-                        wait_set.add_guard_condition(g.handle)
-                    for wt, _ in kept_waitables:
-                        wt.add_to_wait_set(wait_set)
-
-                    self.waits += 1
-                    wait_set.wait(wait_nsec)
-                    if self._is_shutdown:
-                        raise ShutdownException()
-                    if not self._context.ok():
-                        raise ExternalShutdownException()
-
-                    for kind in ('subscription', 'guard_condition', 'timer', 'client',
-                                 'service'):
-                        ready[kind] = set(wait_set.get_ready_entities(kind))
-                    for gc, _ in guards:
-                        if gc.handle.pointer in ready['guard_condition']:
-                            gc._executor_triggered = True
-                    ready_waitables = [(wt, node) for wt, node in kept_waitables
-                                       if wt.is_ready(wait_set)]
-            finally:
-                for handle in reversed(entered):
-                    handle.__exit__(None, None, None)
-
-            order = (  # rclpy's: waitables, timers, subscriptions, guard conditions, clients,
-                # services
-                (ready_waitables, lambda w: True, self._take_waitable),
-                (timers, lambda t: t.handle.pointer in ready['timer'] and
-                 t.handle.is_timer_ready(), self._take_timer),
-                (subs, lambda s: s.handle.pointer in ready['subscription'],
-                 self._take_subscription),
-                (guards, lambda g: g._executor_triggered, self._take_guard_condition),
-                (clients, lambda c: c.handle.pointer in ready['client'], self._take_client),
-                (services, lambda v: v.handle.pointer in ready['service'], self._take_service))
-            for pairs, is_ready, take in order:
-                for entity, node in pairs:
-                    if is_ready(entity) and _can_run(entity):
-                        yielded_work = True
-                        yield self._make_handler(entity, node, take), entity, node
+            wait_nsec = self._wait_nsec(timeout_nsec, deadline, now, with_cold, ents)
+            ready = self._wait(self._candidates(ents, with_cold), ents, wait_nsec)
+            if (yield from self._ready_handlers(ready)):
+                yielded_work = True
 
             if not yielded_work and (timeout_nsec == 0 or deadline is not None and
                                      time.monotonic() >= deadline):
@@ -408,3 +366,165 @@ class LeanExecutor(SingleThreadedExecutor):
             raise ShutdownException()
         if condition():
             raise ConditionReachedException()
+
+    def _ready_tasks(self, nodes_to_use):
+        """Yield the executor's tasks that may run now (not parked on a pending Future), then
+        forget the finished ones; return whether any was yielded."""
+        yielded = False
+        with self._tasks_lock:
+            tasks = list(self._tasks)
+        if tasks:
+            for task, entity, node in tasks:
+                if (not task.executing() and not task.done() and
+                        (node is None or node in nodes_to_use) and not parked(task)):
+                    yielded = True
+                    yield task, entity, node
+            with self._tasks_lock:
+                self._tasks = [t for t in self._tasks
+                               if not t[0].done() and not t[0].cancelled()]
+        return yielded
+
+    def _wait_nsec(self, timeout_nsec, deadline, now, with_cold, ents):
+        """Return how long to wait [ns]: -1 for ever, 0 not at all; no longer than until the
+        cold services are due when they are not in this wait."""
+        if timeout_nsec == 0:
+            wait_nsec = 0
+        elif deadline is None:
+            wait_nsec = -1
+        else:
+            wait_nsec = max(0, int((deadline - now) * 1e9))
+        if not with_cold and ents.cold:
+            cold_nsec = max(0, int((self._cold_due - now) * 1e9))
+            wait_nsec = cold_nsec if wait_nsec < 0 else min(wait_nsec, cold_nsec)
+        return wait_nsec
+
+    def _candidates(self, ents, with_cold):
+        """Return the _Round of the entities whose callbacks may run now (the cold services
+        with ``with_cold`` only); a guard condition triggered but not handled is triggered
+        again, to be waited on again."""
+        groups = {}
+        subs = self._runnable(ents.subscriptions, groups)
+        timers = self._runnable(ents.timers, groups)
+        clients = self._runnable(ents.clients, groups)
+        services = self._runnable(ents.services + ents.cold if with_cold
+                                  else ents.services, groups)
+        waitables = self._runnable(ents.waitables, groups)
+        guards = []
+        for gc, node in self._runnable(ents.guards, groups):
+            if gc._executor_triggered:  # triggered but not handled: wait on it again
+                gc.trigger()
+            guards.append((gc, node))
+        own = [g for g in (self._guard, self._sigint_gc) if g]
+        return _Round(subs, timers, clients, services, waitables, guards, own)
+
+    def _wait(self, rnd, ents, wait_nsec):
+        """Enter the handles of ``rnd`` (_Round), wait on them up to ``wait_nsec``; return
+        ``rnd`` holding only the entities entered, with what is ready."""
+        entered = []
+        try:
+            rnd.subs, rnd.clients = _enter(rnd.subs, entered), _enter(rnd.clients, entered)
+            rnd.services, rnd.timers = (_enter(rnd.services, entered),
+                                        _enter(rnd.timers, entered))
+            rnd.guards = _enter(rnd.guards, entered)
+            rnd.own = [g for g, _ in _enter([(g, None) for g in rnd.own], entered)]
+            counts = NumberOfEntities(len(rnd.subs), len(rnd.guards) + len(rnd.own),
+                                      len(rnd.timers), len(rnd.clients), len(rnd.services))
+            rnd.waitables = _enter_waitables(rnd.waitables, entered)
+            for wt, _ in rnd.waitables:
+                counts += ents.sizes[wt]
+            if self._context.handle is None:
+                raise RuntimeError('Cannot enter context if context is None')
+            with self._context.handle:
+                self._wait_on(rnd, counts, wait_nsec)
+        finally:
+            for handle in reversed(entered):
+                handle.__exit__(None, None, None)
+        return rnd
+
+    def _wait_on(self, rnd, counts, wait_nsec):
+        """Build the wait set of ``rnd``'s entered entities, wait, and note what is ready
+        (handles entered, the context's too)."""
+        wait_set = _rclpy.WaitSet(
+            counts.num_subscriptions, counts.num_guard_conditions, counts.num_timers,
+            counts.num_clients, counts.num_services, counts.num_events, self._context.handle)
+        wait_set.clear_entities()
+        for e, _ in rnd.subs:
+            wait_set.add_subscription(e.handle)
+        for e, _ in rnd.clients:
+            wait_set.add_client(e.handle)
+        for e, _ in rnd.services:
+            wait_set.add_service(e.handle)
+        for e, _ in rnd.timers:
+            wait_set.add_timer(e.handle)
+        for e, _ in rnd.guards:
+            wait_set.add_guard_condition(e.handle)
+        for g in rnd.own:
+            wait_set.add_guard_condition(g.handle)
+        for wt, _ in rnd.waitables:
+            wt.add_to_wait_set(wait_set)
+
+        self.waits += 1
+        wait_set.wait(wait_nsec)
+        if self._is_shutdown:
+            raise ShutdownException()
+        if not self._context.ok():
+            raise ExternalShutdownException()
+
+        for kind in READY_KINDS:
+            rnd.ready[kind] = set(wait_set.get_ready_entities(kind))
+        for gc, _ in rnd.guards:
+            if gc.handle.pointer in rnd.ready['guard_condition']:
+                gc._executor_triggered = True
+        rnd.ready_waitables = [(wt, node) for wt, node in rnd.waitables
+                               if wt.is_ready(wait_set)]
+
+    def _ready_handlers(self, rnd):
+        """Yield a handler for every ready entity of ``rnd`` whose group lets it run, in
+        rclpy's order (waitables, timers, subscriptions, guard conditions, clients,
+        services); return whether any was yielded."""
+        ready = rnd.ready
+        order = (
+            (rnd.ready_waitables, lambda w: True, self._take_waitable),
+            (rnd.timers, lambda t: t.handle.pointer in ready['timer'] and
+             t.handle.is_timer_ready(), self._take_timer),
+            (rnd.subs, lambda s: s.handle.pointer in ready['subscription'],
+             self._take_subscription),
+            (rnd.guards, lambda g: g._executor_triggered, self._take_guard_condition),
+            (rnd.clients, lambda c: c.handle.pointer in ready['client'], self._take_client),
+            (rnd.services, lambda v: v.handle.pointer in ready['service'], self._take_service))
+        yielded = False
+        for pairs, is_ready, take in order:
+            for entity, node in pairs:
+                if is_ready(entity) and _can_run(entity):
+                    yielded = True
+                    yield self._make_handler(entity, node, take), entity, node
+        return yielded
+
+
+class _Deferring:
+    """An executor whose services marked ``deferred`` are answered later (see the module
+    docstring): their callback gets (request, header), the node answers with
+    ``service.send_response(response, header)``."""
+
+    def _take_service(self, srv):
+        if not getattr(srv, 'deferred', False):
+            return super()._take_service(srv)
+        try:
+            with srv.handle:
+                request, header = srv.handle.service_take_request(srv.srv_type.Request)
+        except InvalidHandle:  # destroyed meanwhile: nothing to answer
+            return None
+
+        async def _execute():
+            if header is not None:
+                srv.callback(request, header)
+        return _execute
+
+
+class DeferringExecutor(_Deferring, LeanExecutor):
+    """LeanExecutor (rclpy's SingleThreadedExecutor, cheaper per wake-up) with deferred
+    services (see _Deferring)."""
+
+
+class DeferringMultiThreadedExecutor(_Deferring, MultiThreadedExecutor):
+    """MultiThreadedExecutor with deferred services (see _Deferring)."""

@@ -21,11 +21,20 @@ class ViscoverNode(Node):
 
     rclpy gives every publisher and subscription two event handlers by default (a warning on
     an incompatible QoS or type), and each is a Python waitable that the executor walks at
-    every wake-up, twice, one of the walks a list search (quadratic in their number): 16 of the
-    22 waitables of a simulated robot, the executor's largest cost in a process of 8 robots
-    (benchmarks/load.py --profile). Handlers a caller asks for (``event_callbacks``) are kept;
-    the other end of an incompatible connection (RViz, ros2 topic echo) still warns.
+    every wake-up, twice, one of the walks a list search (quadratic in their number): most of
+    a simulated robot's waitables, and the executor's largest cost in a process of several
+    robots (``benchmarks/load.py --profile``; see docs/performance.md). Handlers a caller asks
+    for (``event_callbacks``) are kept; the other end of an incompatible connection (RViz,
+    ros2 topic echo) still warns.
+
+    ``node_options`` keeps the keyword arguments the node was made with (its cli_args,
+    parameter_overrides, ...): rclpy_ext reads a node's parameter overrides from them when it
+    may not use rclpy's private code.
     """
+
+    def __init__(self, node_name, **kwargs):
+        self.node_options = dict(kwargs)
+        super().__init__(node_name, **kwargs)
 
     def create_publisher(self, *args, event_callbacks=None, **kwargs):
         return super().create_publisher(

@@ -23,6 +23,7 @@ from rcl_interfaces.msg import (
 from rclpy.parameter import Parameter
 
 from viscover_ros.core import params as P
+from viscover_ros.ros import rclpy_ext
 from viscover_ros.util.errors import ConfigError
 
 EXIT_CONFIG = 2  # a node refused its parameters
@@ -68,11 +69,12 @@ class LiveParameters:
         self.check = check
         self.apply = apply
         self.lock = threading.Lock()
-        builtin = set(node._parameters)  # use_sim_time, start_type_description_service, ...
+        # declared already: use_sim_time, start_type_description_service, ...
+        builtin = set(node.list_parameters([], 0).names)
         # rclpy keeps every --params-file / -p value for this node (the flat /** file gives it
         # every node's parameters): check ours, ignore the other nodes', refuse unknown names
         # (a misspelt parameter would otherwise leave its default silently in force)
-        overrides = dict(getattr(node, '_parameter_overrides', {}))
+        overrides = rclpy_ext.parameter_overrides(node)
         unknown = sorted(n for n in overrides if n not in P.BY_NAME and n not in builtin
                          and not n.startswith('qos_overrides.'))
         if unknown:

@@ -27,8 +27,8 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.signals import SignalHandlerOptions
 
+from viscover_ros.ros import rclpy_ext
 from viscover_ros.ros.parameters import EXIT_CONFIG
-from viscover_ros.ros.rclpy_ext import DeferringExecutor, DeferringMultiThreadedExecutor
 from viscover_ros.util import procs
 from viscover_ros.util.errors import ViscoverError
 from viscover_ros.util.interrupts import GATE
@@ -45,9 +45,9 @@ def spin_node(factory, args=None, threads=None):
     """Init rclpy, build the node, spin until shutdown; return the exit status.
 
     factory: callable returning the node; threads: None for a single-threaded executor, or the
-    number of threads of a MultiThreadedExecutor. A node with a ``done`` future (the explorer)
-    ends the process when it completes. A ConfigError (bad parameter) prints one line and exits
-    with status 2.
+    number of threads of a multi-threaded one (rclpy_ext.make_executor). A node with a
+    ``done`` future (the explorer) ends the process when it completes. A ConfigError (bad
+    parameter) prints one line and exits with status 2.
     """
     return spin_nodes([factory], args, threads)
 
@@ -104,8 +104,7 @@ def spin_nodes(factories, args=None, threads=None):
     try:
         for factory in factories:
             nodes.append(factory())
-        executor = (DeferringMultiThreadedExecutor(num_threads=threads) if threads
-                    else DeferringExecutor())
+        executor = rclpy_ext.make_executor(threads)
         for node in nodes:
             executor.add_node(node)
         finishing = [n.done for n in nodes if getattr(n, 'done', None) is not None]
@@ -117,7 +116,7 @@ def spin_nodes(factories, args=None, threads=None):
             if stop.reason is not None:
                 _stop_gracefully(executor, nodes, finishing, stop.reason)
         finally:
-            _shutdown(executor)
+            rclpy_ext.shutdown_executor(executor)
     except ViscoverError as exc:
         name = getattr(factories[len(nodes)] if len(nodes) < len(factories) else factories[0],
                        '__name__', 'node')
@@ -161,23 +160,6 @@ def _teardown_hung(status):
     faulthandler.dump_traceback(all_threads=True)
     sys.stderr.flush()
     os._exit(status)
-
-
-def _shutdown(executor):
-    """Shut the executor down once the callbacks it has handed to its threads are done.
-
-    rclpy 9.1.2's Executor.shutdown() sets its shut-down flag before it tests it, so it never
-    waits for the work a MultiThreadedExecutor has queued in its thread pool; a queued callback
-    that runs after the executor's guard condition is destroyed raises in its thread
-    ("exception never retrieved"). Draining the pool first avoids that.
-    """
-    pool = getattr(executor, '_executor', None)
-    if pool is not None:
-        for node in executor.get_nodes():
-            for timer in list(node.timers):
-                timer.cancel()
-        pool.shutdown(wait=True)
-    executor.shutdown()
 
 
 def _stop_gracefully(executor, nodes, finishing, reason):

@@ -51,6 +51,7 @@ from viscover_ros.ros.graph import matched_all, ViscoverNode
 from viscover_ros.ros.observation_sender import ObservationSender
 from viscover_ros.ros.parameters import declare_parameters
 from viscover_ros.ros.qos import LATCHED, RELIABLE, STATUS
+from viscover_ros.ros.rclpy_ext import DeferredService
 from viscover_ros.ros.spin import spin_node
 from viscover_ros.ros.tf import TfListener
 from viscover_ros.scene.lookup import resolve_scene
@@ -149,11 +150,11 @@ class CameraSimNode(ViscoverNode):
             return
         self.count_pubs[robot] = self.create_publisher(UInt32, f'{ns}/observations_sent',
                                                        LATCHED)
-        srv = self.create_service(Observe, f'{ns}/observe',
-                                  lambda req, header, r=robot: self.observe_later(r, req, header),
-                                  callback_group=self.view_group)
-        srv.deferred = True  # answered by the views thread (rclpy_ext.DeferringExecutor)
-        self.observe_srvs[robot] = srv
+        # answered by the views thread, without holding the executor meanwhile
+        self.observe_srvs[robot] = DeferredService(
+            self, Observe, f'{ns}/observe',
+            lambda req, call, r=robot: self.observe_later(r, req, call), self.answers,
+            callback_group=self.view_group)
         if robot >= self.params['robots']:
             self.get_logger().info(f'robot {robot} joined')
 
@@ -198,17 +199,17 @@ class CameraSimNode(ViscoverNode):
                 and self.controller_listening():
             self.views.submit(self._guarded, self.observe, robot)
 
-    def observe_later(self, robot, request, header):
+    def observe_later(self, robot, request, call):
         """An observe request: taken and answered by the views thread."""
-        self.views.submit(self._guarded, self._answer_observe, robot, request, header)
+        self.views.submit(self._guarded, self._answer_observe, robot, request, call)
 
-    def _answer_observe(self, robot, request, header):
+    def _answer_observe(self, robot, request, call):
         try:
             response = self.observe_callback(robot, request, Observe.Response())
         except Exception as exc:
             self.get_logger().error(f'robot {robot}: observe failed: {exc!r}')
             response = Observe.Response(success=False, message=f'observe failed: {exc!r}')
-        self.answers.send(self.observe_srvs[robot], response, header)  # again if DDS drops it
+        self.observe_srvs[robot].answer(response, call)  # again if DDS drops it
 
     def _guarded(self, work, *args):
         """Run ``work`` in the views thread: a failure is logged, the node goes on."""

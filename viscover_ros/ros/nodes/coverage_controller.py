@@ -72,6 +72,7 @@ from viscover_ros.ros.graph import ViscoverNode
 from viscover_ros.ros.observation_sender import ACK_QOS, ack_topic
 from viscover_ros.ros.parameters import declare_parameters
 from viscover_ros.ros.qos import LATCHED, NEXT_GOAL, OBSERVATIONS, RELIABLE
+from viscover_ros.ros.rclpy_ext import DeferredService
 from viscover_ros.ros.request_timing import RequestTimer, TIMING_FILE, TIMING_HEADER
 from viscover_ros.ros.spin import spin_node
 from viscover_ros.runs import checkpoint
@@ -230,11 +231,10 @@ class CoverageControllerNode(ViscoverNode):
         obs_sub.drain = OBSERVATION_DRAIN
         self.ack_pub = self.create_publisher(ObservationAck, ack_topic(
             self.resolve_topic_name('observations')), ACK_QOS)
-        # answered when ready (rclpy_ext.DeferringExecutor): no coroutine waits in the executor
-        self.next_goal_srv = self.create_service(NextGoal, 'coverage/next_goal',
-                                                 self.next_goal_callback, qos_profile=NEXT_GOAL,
-                                                 callback_group=self.srv_group)
-        self.next_goal_srv.deferred = True
+        # answered when ready (rclpy_ext.DeferredService): no coroutine waits in the executor
+        self.next_goal_srv = DeferredService(self, NextGoal, 'coverage/next_goal',
+                                             self.next_goal_callback, self.answers,
+                                             qos_profile=NEXT_GOAL, callback_group=self.srv_group)
         # the requests that became ready are answered together (one next_goals call) once the
         # executor has taken what was ready with them
         self.answer_gc = self.create_guard_condition(self.answer_ready,
@@ -267,11 +267,10 @@ class CoverageControllerNode(ViscoverNode):
         # the robot's own next_goal: DDS delivers a service's answers to every client of it (the
         # client drops those not its own), so with one service for the team each answer went to
         # all 64 robots' clients (benchmarks/load.py)
-        own = self.create_service(NextGoal, f'robot_{robot}/next_goal',
-                                  lambda request, header, r=robot: self.next_goal_callback(
-                                      request, header, r),
-                                  qos_profile=NEXT_GOAL, callback_group=self.srv_group)
-        own.deferred = True
+        own = DeferredService(self, NextGoal, f'robot_{robot}/next_goal',
+                              lambda request, header, r=robot: self.next_goal_callback(
+                                  request, header, r), self.answers,
+                              qos_profile=NEXT_GOAL, callback_group=self.srv_group)
         self.own_services[robot] = own
 
     def join(self, robot):
@@ -671,7 +670,7 @@ class CoverageControllerNode(ViscoverNode):
         header = getattr(item_or_header, 'header', item_or_header)
         service = getattr(item_or_header, 'service', service) or self.next_goal_srv
         try:
-            self.answers.send(service, response, header)  # again if DDS drops it (Answers)
+            service.answer(response, header)  # again if DDS drops it (Answers)
         except Exception as exc:
             self.get_logger().warning(f'next_goal answer not sent: {exc!r}',
                                       throttle_duration_sec=5.0)
