@@ -43,7 +43,7 @@ def measure(scene, strategy, k, rounds, seed=0):
     poses = observation_poses(scene, k * (rounds + 1), rng)
     vis = PointVisibility(scene.points, Camera.from_params(params))
     views = [scene.points[vis.visible(p)] for p in poses]
-    ctrls = {name: CoverageController(scene, params) for name, _ in MODES}
+    ctrls = {name: CoverageController.from_params(scene, params) for name, _ in MODES}
     times = {name: [] for name, _ in MODES}
     agree = True
     for rnd in range(rounds + 1):

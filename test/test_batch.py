@@ -40,7 +40,7 @@ def controller(scene, strategy, candidates, seed=3):
     params = dict(P.resolve(), strategy=strategy, candidates=candidates, robots=ROBOTS,
                   delta_max=9.5, move_cost='path' if strategy == 'coordinated_plus'
                   else 'straight')
-    ctrl = CoverageController(scene, params)
+    ctrl = CoverageController.from_params(scene, params)
     rng = np.random.default_rng(seed)
     vis = PointVisibility(scene.points, Camera.from_params(params))
     poses = start_poses(scene, ROBOTS, rng)

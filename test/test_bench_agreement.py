@@ -66,7 +66,7 @@ def random_case(seed, nx=26, ny=22, nz=9, n_points=2500, n_obs=12):
                   delta_min=float(rng.uniform(0.4, 1.6)), delta_max=float(rng.uniform(6.0, 11.0)),
                   camera_height=float(rng.uniform(0.9, 2.1)), alpha=float(rng.uniform(5, 20)),
                   local_grid_cells=9)
-    vis = PointVisibility(points, CoverageController(scene, params).camera)
+    vis = PointVisibility(points, CoverageController.from_params(scene, params).camera)
     free = np.argwhere(cells == FREE)
     views = []
     for c in free[rng.choice(len(free), n_obs, replace=False)]:
@@ -80,7 +80,7 @@ def random_case(seed, nx=26, ny=22, nz=9, n_points=2500, n_obs=12):
 def fuse_both(scene, params, views, base, kind='local'):
     """Return (fast CoverageController, baseline PlainMap, PlainPlanner) after fusing views."""
     q = dict(params, candidates=kind)
-    ctrl = CoverageController(scene, q)
+    ctrl = CoverageController.from_params(scene, q)
     g = scene.grid
     planner = base.PlainPlanner(g.origin, g.size, g.dims, scene.occupancy.free, q)
     pmap = base.PlainMap(g.n_voxels)

@@ -56,7 +56,7 @@ def piazza():
 
 def test_tables_come_back_from_a_written_checkpoint(piazza, tmp_path):
     params = dict(P.resolve(), robots=2)
-    ctrl = CoverageController(piazza, params)
+    ctrl = CoverageController.from_params(piazza, params)
     vis = PointVisibility(piazza.points, Camera.from_params(params))
     pose = np.array([0.5, 0.5, 0.3])
     ctrl.observe(0, pose, piazza.points[vis.visible(pose)])
@@ -66,7 +66,7 @@ def test_tables_come_back_from_a_written_checkpoint(piazza, tmp_path):
     path = tmp_path / 'checkpoint.npz'
     checkpoint.write(path, checkpoint.snapshot(ctrl, identity, {'note': 'x'},
                                                {'rows': table.array(rows)}))
-    fresh = CoverageController(piazza, params)
+    fresh = CoverageController.from_params(piazza, params)
     extra = checkpoint.load(path, fresh, identity)
     assert extra['note'] == 'x'
     assert table.rows(extra['rows']) == rows
@@ -91,7 +91,7 @@ def test_tables_in_append_only_files_written_again_and_again(piazza, tmp_path):
     fresh TableFiles after a load goes on from there, and a file that is not a table is never
     touched."""
     params = dict(P.resolve(), robots=2)
-    ctrl = CoverageController(piazza, params)
+    ctrl = CoverageController.from_params(piazza, params)
     identity = {'scene': 'piazza', 'strategy': params['strategy'], 'robots': 2}
     rng = np.random.default_rng(3)
     table = checkpoint.Table(6, ints=(0, 1))
@@ -111,13 +111,13 @@ def test_tables_in_append_only_files_written_again_and_again(piazza, tmp_path):
     extra_rows = random_rows(rng, 7, len(rows))
     checkpoint.TableFiles(path).append('rows', table.array(rows + extra_rows))
     again = checkpoint.TableFiles(path)
-    back = checkpoint.load(path, CoverageController(piazza, params), identity, again)
+    back = checkpoint.load(path, CoverageController.from_params(piazza, params), identity, again)
     assert table.rows(back['rows']) == rows
     # the restarted controller goes on from the checkpoint's rows, over the cut-off ones
     more = rows + random_rows(rng, 2, len(rows))
     checkpoint.write(path, checkpoint.snapshot(ctrl, identity, {}, {
         'rows': checkpoint.Table(6, ints=(0, 1)).array(more)}), again)
-    assert table.rows(checkpoint.load(path, CoverageController(piazza, params),
+    assert table.rows(checkpoint.load(path, CoverageController.from_params(piazza, params),
                                       identity)['rows']) == more
     # not ours: refused, left as it was
     foreign = tmp_path / 'other.npz'
@@ -130,4 +130,4 @@ def test_tables_in_append_only_files_written_again_and_again(piazza, tmp_path):
     # a table file shorter than its checkpoint counts: refused at load
     files.file('rows').write_bytes(files.file('rows').read_bytes()[:16 + 48])
     with pytest.raises(checkpoint.CheckpointError, match='rows, the checkpoint counts'):
-        checkpoint.load(path, CoverageController(piazza, params), identity)
+        checkpoint.load(path, CoverageController.from_params(piazza, params), identity)

@@ -49,7 +49,7 @@ def test_a_view_of_only_unseen_voxels_is_worth_one_whatever_the_voxel_size(size)
 
     scene = open_square(size)
     params = P.resolve()
-    ctrl = CoverageController(scene, params, 1)
+    ctrl = CoverageController.from_params(scene, params, 1)
     planner = ctrl.planner
     n = scene.grid.dims[0]
     centre = (n // 2, n // 2)
@@ -71,12 +71,12 @@ def test_the_plain_reward_scales_with_the_voxel_count_and_the_normalised_one_doe
     params = P.resolve()
     gain_units = {}
     for size in (1.0, 2.0):
-        planner = CoverageController(open_square(size), params, 1).planner
+        planner = CoverageController.from_params(open_square(size), params, 1).planner
         gain_units[size] = planner.reward_unit
     # a voxel of twice the edge: about 8 times fewer voxels in view
     assert 6.0 < gain_units[1.0] / gain_units[2.0] < 10.0
     plain = P.resolve(overrides={'reward_scale': 'voxels'})
-    assert CoverageController(open_square(1.0), plain, 1).planner.reward_unit == 1.0
+    assert CoverageController.from_params(open_square(1.0), plain, 1).planner.reward_unit == 1.0
 
 
 def test_alpha_changes_the_runs(piazza):
@@ -226,7 +226,7 @@ def _cheapest_by_hand(ctrl, robot, pose, te):
     pose = np.asarray(pose, dtype=np.float64)
     cell = nav.cell_of(pose[:2])
     dist = nav.distances(pose[:2])
-    half = ctrl.params['local_grid_cells'] // 2
+    half = ctrl.config.planner.local_grid_cells // 2
     own = nearest_heading(pose[2])
     best = math.inf
     for i in range(cell[0] - half, cell[0] + half + 1):
@@ -277,7 +277,7 @@ def test_a_robot_stopped_by_battery_has_less_left_than_its_cheapest_candidate(pi
 
 def test_every_goal_handed_out_was_affordable(piazza):
     params = P.resolve(overrides={'robots': 1, 'seed': 6, 'max_travel': 20.0, **NOISE_OFF})
-    ctrl = CoverageController(piazza, params, 1)
+    ctrl = CoverageController.from_params(piazza, params, 1)
     pose = start_poses(piazza, 1, 10.0, 6)[0]
     ctrl.observe(0, pose, piazza.points[:0], 0.0, distance_m=17.0, turning_rad=2.0)
     left = ctrl.battery(0)
@@ -394,7 +394,7 @@ def test_an_estimate_next_to_a_wall_is_planned_from_the_free_map():
     cells[3, :] = OCCUPIED
     scene = Scene(np.array([[0.5, 0.5, 1.0]]), VoxelGrid((0.0, 0.0, 0.0), 1.0, (6, 6, 4)),
                   OccupancyGrid(cells, (0.0, 0.0), 1.0), None, {})
-    ctrl = CoverageController(scene, P.resolve(overrides={'robots': 1}), 1)
+    ctrl = CoverageController.from_params(scene, P.resolve(overrides={'robots': 1}), 1)
     pose = np.array([3.1, 2.5, 0.0])  # an estimate 0.1 m inside the wall
     snapped = ctrl.planning_pose(pose)
     assert tuple(ctrl.planner.nav.cell_of(snapped[:2])) in ((2, 2), (4, 2))

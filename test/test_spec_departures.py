@@ -10,7 +10,13 @@ from viscover_ros.core import params as P
 from viscover_ros.core.descriptor import DEGENERATE_PENETRATION, describe, penetration
 from viscover_ros.core.fusion import CoverageMap, FIXED_ONE
 from viscover_ros.core.grid import build_occupancy, FREE, OCCUPIED, VoxelGrid
-from viscover_ros.core.planner import argmax_ties, nearest_heading, Planner, TIE_TOLERANCE
+from viscover_ros.core.planner import (
+    argmax_ties,
+    nearest_heading,
+    Planner,
+    PlannerConfig,
+    TIE_TOLERANCE,
+)
 from viscover_ros.core.visibility import Camera, HEADINGS
 from viscover_ros.scene.align import estimate_up
 
@@ -79,7 +85,7 @@ def test_the_current_view_is_not_a_candidate(piazza):
     """5. the robot's own cell at its own principal heading is never chosen (it would re-take
     the view it has, at no cost, for ever)."""
     params = P.resolve(overrides={'candidates': 'local'})
-    planner = Planner(piazza, params)
+    planner = Planner(piazza, PlannerConfig.from_params(params))
     free = np.argwhere(piazza.occupancy.cells == FREE)[len(np.argwhere(
         piazza.occupancy.cells == FREE)) // 2]
     x, y = piazza.grid.cell_centre(*free)
@@ -146,7 +152,8 @@ def test_occlusion_hides_points_but_the_reward_uses_the_open_cone(piazza):
 
     on = P.resolve(overrides={'occlusion': True})
     off = P.resolve()
-    ctrl_on, ctrl_off = CoverageController(piazza, on), CoverageController(piazza, off)
+    ctrl_on = CoverageController.from_params(piazza, on)
+    ctrl_off = CoverageController.from_params(piazza, off)
     gain = np.full(piazza.grid.n_voxels, 0.5)
     pose = (0.5, -12.5, math.pi / 2)  # looking north at the monument
     a = ctrl_on.planner.decide(gain, pose)
@@ -180,11 +187,11 @@ def test_the_reward_is_divided_by_what_a_new_view_is_worth(piazza):
     from viscover_ros.core.controller import CoverageController
     from viscover_ros.sim.episode import start_poses
 
-    view = CoverageController(piazza, P.resolve(), 1)
+    view = CoverageController.from_params(piazza, P.resolve(), 1)
     u = view.planner.reward_unit
     assert u == pytest.approx(0.5 * np.mean(view.planner.engine.stencils.size))
-    plain = CoverageController(piazza, P.resolve(overrides={'reward_scale': 'voxels',
-                                                            'alpha': 15.0 / u}), 1)
+    plain = CoverageController.from_params(
+        piazza, P.resolve(overrides={'reward_scale': 'voxels', 'alpha': 15.0 / u}), 1)
     rng = np.random.default_rng(13)
     for pose in start_poses(piazza, 4, 20.0, 13):
         gain = rng.uniform(0.0, 0.5, piazza.grid.n_voxels)
@@ -203,7 +210,8 @@ def test_random_arrives_facing_its_travel_and_random_heading_is_specs(piazza):
     pose = np.array([0.5, 0.5, 0.0])
     headings = {}
     for strategy in ('random', 'random_heading'):
-        planner = Planner(piazza, P.resolve(overrides={'strategy': strategy}))
+        config = PlannerConfig.from_params(P.resolve(overrides={'strategy': strategy}))
+        planner = Planner(piazza, config)
         rng = np.random.default_rng(14)
         match = 0
         for _ in range(40):
@@ -221,7 +229,7 @@ def test_an_estimate_just_off_the_free_map_is_planned_from_the_nearest_free_cell
     of the nearest free cell (within 2 cells; farther it is refused)."""
     from viscover_ros.core.controller import CoverageController
 
-    ctrl = CoverageController(piazza, P.resolve(), 1)
+    ctrl = CoverageController.from_params(piazza, P.resolve(), 1)
     occ = np.argwhere(piazza.occupancy.cells == OCCUPIED)
     nav = ctrl.planner.nav
     near_free = [c for c in occ if nav.nearest_free(nav.cell_centre(c))[1] <= 1.0]

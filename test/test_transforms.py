@@ -86,7 +86,7 @@ def test_heat_map_of_a_decision_holds_its_goal(piazza, defaults):
     from viscover_ros.core.controller import CoverageController
     from viscover_ros.sim.episode import start_poses
 
-    ctrl = CoverageController(piazza, defaults)
+    ctrl = CoverageController.from_params(piazza, defaults)
     pose = start_poses(piazza, 2, 10.0, 0)[0]
     cells, utility = ctrl.heat_map(0, pose)
     decision = ctrl.next_goal(0, pose)
@@ -107,7 +107,7 @@ def test_a_robot_joins_with_its_own_stream_and_the_team_has_a_limit(piazza, defa
     )
 
     params = {**defaults, 'strategy': 'uncoordinated'}
-    ctrl = CoverageController(piazza, params)
+    ctrl = CoverageController.from_params(piazza, params)
     assert ctrl.robot_ids == [0, 1]
     with pytest.raises(UnknownRobot, match='the team is 0, 1'):
         ctrl.record(7)
@@ -124,7 +124,7 @@ def test_reconfigure_changes_the_next_decision(piazza, defaults):
     from viscover_ros.sim.episode import start_poses
 
     pose = start_poses(piazza, 2, 10.0, 0)[0]
-    ctrl = CoverageController(piazza, defaults)
+    ctrl = CoverageController.from_params(piazza, defaults)
     before = ctrl.next_goal(0, pose)
     assert before.utility == pytest.approx(15.0 * before.reward - before.move_cost)
     ctrl.reconfigure({'alpha': 0.0})
@@ -142,7 +142,7 @@ def test_reconfigure_takes_the_reward_unit_and_the_random_strategy_live(piazza, 
     from viscover_ros.core.controller import CoverageController
     from viscover_ros.sim.episode import start_poses
     pose = start_poses(piazza, 1, 10.0, 0)[0]
-    ctrl = CoverageController(piazza, dict(defaults, robots=1))
+    ctrl = CoverageController.from_params(piazza, dict(defaults, robots=1))
     unit = ctrl.planner.reward_unit
     assert unit > 100.0  # a new view is worth hundreds of voxel rewards before the division
     view = ctrl.next_goal(0, pose)

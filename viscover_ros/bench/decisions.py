@@ -15,7 +15,7 @@ def bench_decision(scene, params, kind, views, cfg, base, rng):
 
     # every candidate is weighed, as by the baseline: no battery limit cuts the far ones off
     q = dict(params, candidates=kind, local_grid_cells=PAPER_LOCAL_CELLS, max_travel=1e12)
-    ctrl = CoverageController(scene, q)
+    ctrl = CoverageController.from_params(scene, q)
     origin, size, dims = plain_grid(scene)
     cam = base.PlainCamera.from_params(q)
     pmap = base.PlainMap(scene.grid.n_voxels)

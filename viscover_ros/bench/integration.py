@@ -21,8 +21,8 @@ def bench_integration(scene, params, views, cfg, base):
             ctrl.observe(0, pose, pts)
 
     t_fast, runs = median_time(fuse_all, cfg.repeat, cfg.timing_budget,
-                               setup=lambda: CoverageController(scene, params))
-    ctrl = CoverageController(scene, params)
+                               setup=lambda: CoverageController.from_params(scene, params))
+    ctrl = CoverageController.from_params(scene, params)
     fuse_all(ctrl)
 
     origin, size, dims = plain_grid(scene)

@@ -48,7 +48,7 @@ def probe_main(mode, folder, observations, seed):
         if mode == 'fast':
             from viscover_ros.core.controller import CoverageController
 
-            ctrl = CoverageController(scene, params)
+            ctrl = CoverageController.from_params(scene, params)
             for pose in poses:
                 ctrl.observe(0, pose, scene.points[vis.visible(pose)])
             d = ctrl.next_goal(0, poses[0])

@@ -13,17 +13,19 @@ is updated there (core.fields). Whether a whole-map field pays is decided per re
 estimated costs and the number of requests still waiting.
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from viscover_ros.core import params as P
 from viscover_ros.core.costs import energy_used
 from viscover_ros.core.descriptor import describe
 from viscover_ros.core.fusion import CoverageMap
 from viscover_ros.core.metrics import above_terrain
 from viscover_ros.core.navigation import SNAP_CELLS
-from viscover_ros.core.planner import NO_CANDIDATE, NoGoal, Planner
-from viscover_ros.core.visibility import Camera, Occluder, voxels_in_view
+from viscover_ros.core.planner import NO_CANDIDATE, NoGoal, Planner, PlannerConfig
+from viscover_ros.core.schema import Applies, with_changes
+from viscover_ros.core.visibility import Occluder, voxels_in_view
 
 STREAM_STARTS = 0  # seed-sequence spawn keys: one independent stream per purpose and robot
 STREAM_NOISE = 1
@@ -45,10 +47,48 @@ class TeamFull(ValueError):
     """A robot cannot join: the team already has max_robots robots."""
 
 
-# what reconfigure() may change in a running controller (the planner's weights and candidates,
-# the strategy, timeouts); the rest (scene, camera, seed, team layout) is fixed at start
-PLANNER_PARAMS = ('alpha', 'reward_scale', 'local_grid_cells', 'candidates', 'move_cost',
-                  'rotation_cost', 'strategy')  # strategy: random or random_heading
+# the components whose parameters reconfigure() takes (the schema's Param.applies)
+LIVE = (Applies.PLANNER, Applies.CONTROLLER)
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """What a CoverageController is built with, each field the parameter of its name.
+
+    planner: its PlannerConfig; strategy: one of core.params.STRATEGIES; lim_cov: LimCov (eq.
+    11); reservation_timeout: how long a coordinated_plus reservation holds [s]; max_travel:
+    each robot's battery [m]; turn_energy [m/rad]; seed: of the robots' random streams; robots:
+    the initial team (ids 0..robots-1); occlusion, occlusion_min_points: the occluder's.
+    """
+
+    planner: PlannerConfig
+    strategy: str
+    lim_cov: float
+    reservation_timeout: float
+    max_travel: float
+    turn_energy: float
+    seed: int
+    robots: int
+    occlusion: bool
+    occlusion_min_points: int
+
+    @classmethod
+    def from_params(cls, p):
+        """Build from effective parameters (those of the fields, the planner's and camera's)."""
+        return cls(PlannerConfig.from_params(p), p['strategy'], float(p['lim_cov']),
+                   float(p['reservation_timeout']), float(p['max_travel']),
+                   float(p['turn_energy']), int(p['seed']), int(p['robots']),
+                   bool(p['occlusion']), int(p['occlusion_min_points']))
+
+    @property
+    def camera(self):
+        """Return the camera (core.visibility.Camera) the planner weighs views with."""
+        return self.planner.camera
+
+    def changed(self, changes):
+        """Return this configuration with live changes ({name: value}) applied, the planner's
+        included."""
+        return replace(with_changes(self, changes), planner=with_changes(self.planner, changes))
 
 
 @dataclass
@@ -87,22 +127,21 @@ class RobotRecord:
 
 
 class CoverageController:
-    """Team coverage state. scene: core.scene.Scene; params: effective parameters."""
+    """Team coverage state. scene: core.scene.Scene; config: ControllerConfig; robots: the
+    initial team's size (None: config.robots)."""
 
-    def __init__(self, scene, params, robots=None):
+    def __init__(self, scene, config, robots=None):
         self.scene = scene
-        self.params = dict(params)
-        self.strategy = params['strategy']
-        self.lim_cov = float(params['lim_cov'])
-        self.camera = Camera.from_params(params)
-        self.planner = Planner(scene, params)
+        self.config = config
+        self.camera = config.camera
+        self.planner = Planner(scene, config.planner)
         self.grid = scene.grid
-        n = int(params['robots'] if robots is None else robots)
+        n = int(config.robots if robots is None else robots)
         self.robot_ids = []  # in the order they joined: 0..n-1, then any that join later
         self.team = CoverageMap(self.grid.n_voxels)
         # each robot's own map exists only when the run starts uncoordinated (it must hold
         # every view of its robot from the first one on)
-        self.own_maps = self.strategy == 'uncoordinated'
+        self.own_maps = config.strategy == 'uncoordinated'
         self.own = {}
         self.records = {}
         self.reservations = {}
@@ -113,9 +152,23 @@ class CoverageController:
         for r in range(n):
             self.add_robot(r)
         self.occluder = None
-        if params['occlusion']:
-            self.occluder = Occluder(self.grid, scene.point_voxels(),
-                                     int(params['occlusion_min_points']))
+        if config.occlusion:
+            self.occluder = Occluder(self.grid, scene.point_voxels(), config.occlusion_min_points)
+
+    @classmethod
+    def from_params(cls, scene, params, robots=None):
+        """Return a controller built from effective parameters (ControllerConfig.from_params)."""
+        return cls(scene, ControllerConfig.from_params(params), robots)
+
+    @property
+    def strategy(self):
+        """Return the strategy it decides with (core.params.STRATEGIES)."""
+        return self.config.strategy
+
+    @property
+    def lim_cov(self):
+        """Return LimCov, the coverage a new observation is expected to give (eq. 11)."""
+        return self.config.lim_cov
 
     def add_robot(self, robot, limit=None):
         """Add ``robot`` (an id >= 0) to the team; return its RobotRecord.
@@ -134,7 +187,7 @@ class CoverageController:
                            f'(max_robots)')
         self.robot_ids.append(robot)
         self.records[robot] = RobotRecord()
-        self.rngs[robot] = generator(self.params['seed'], STREAM_RANDOM, robot)
+        self.rngs[robot] = generator(self.config.seed, STREAM_RANDOM, robot)
         if self.own_maps:
             self.own[robot] = CoverageMap(self.grid.n_voxels)
         return self.records[robot]
@@ -148,17 +201,20 @@ class CoverageController:
             raise UnknownRobot(f'unknown robot id {robot!r} (the team is {team})') from None
 
     def reconfigure(self, changes):
-        """Apply parameter changes in a running controller (PLANNER_PARAMS, strategy, lim_cov,
-        reservation_timeout); raise ValueError for one it cannot apply now."""
+        """Apply live parameter changes ({name: value}) in a running controller, from its next
+        decision: a change the schema says reaches the planner (Applies.PLANNER) builds a new
+        one, the others (Applies.CONTROLLER) are read at each decision. Raise ValueError for a
+        parameter that does not reach the controller, or a change it cannot apply now."""
+        others = sorted(k for k in changes if P.BY_NAME[k].applies not in LIVE)
+        if others:
+            raise ValueError(f'parameter {others[0]} does not change in a running controller')
         strategy = changes.get('strategy', self.strategy)
         if strategy == 'uncoordinated' and not self.own_maps:
             raise ValueError("strategy uncoordinated needs each robot's own map from the first "
                              'view: start the controller with it')
-        self.params.update(changes)
-        self.strategy = strategy
-        self.lim_cov = float(self.params['lim_cov'])
-        if any(k in changes for k in PLANNER_PARAMS):
-            self.planner = Planner(self.scene, self.params, nav=self.planner.nav)
+        self.config = self.config.changed(changes)
+        if any(P.BY_NAME[k].applies is Applies.PLANNER for k in changes):
+            self.planner = Planner(self.scene, self.config.planner, nav=self.planner.nav)
             self._field_basis = None  # the new planner's reward fields start empty
 
     def observe(self, robot, pose, points, now=0.0, distance_m=None, turning_rad=None):
@@ -197,7 +253,7 @@ class CoverageController:
     def _reserved_for(self, robot, now):
         """Return the reservations discounted for ``robot`` (others', not timed out)."""
         return tuple(res for r, res in self.reservations.items() if r != robot
-                     and now - res.stamp <= self.params['reservation_timeout'])
+                     and now - res.stamp <= self.config.reservation_timeout)
 
     def _planning_gain(self, robot, now):
         """Return (gain (V,) float64, basis): the gain for ``robot`` and what it derives from
@@ -262,8 +318,8 @@ class CoverageController:
     def battery(self, robot):
         """Return the battery [m] ``robot`` has left after its last observation."""
         rec = self.record(robot)
-        return float(self.params['max_travel']) - energy_used(
-            rec.distance, rec.turning, self.params['turn_energy'])
+        return self.config.max_travel - energy_used(rec.distance, rec.turning,
+                                                    self.config.turn_energy)
 
     def planning_pose(self, pose):
         """Return the pose (3,) to plan from for a robot that believes it is at ``pose``.

@@ -1,137 +1,44 @@
 """The one parameter schema of viscover: names, defaults, units, ranges and who reads them.
 
-Every parameter is declared here once. The params file under ``config/`` holds them all in one
-``/**`` section (names are unique across nodes): rcl ranks a node-specific section above a
-command-line ``-p name:=value`` (which is ``/**`` too), so a flat file is what lets ``-p``
-override it for every node. Each ROS node declares only its own parameters (its section and
-the shared ones) and ignores those of the other nodes; the headless runner reads the same file;
-the README's parameter table is generated from this table (a test keeps the three in step).
-``live`` parameters may change in a running node through its parameter services; the others
-are read-only there (scene, voxel size, team layout, frames, ...).
+Every parameter is declared here once (core/schema.py is what a parameter is made of). The
+params file under ``config/`` holds them all in one ``/**`` section (names are unique across
+nodes): rcl ranks a node-specific section above a command-line ``-p name:=value`` (which is
+``/**`` too), so a flat file is what lets ``-p`` override it for every node. Each ROS node
+declares only its own parameters (its section and the shared ones) and ignores those of the
+other nodes; the headless runner reads the same file; the README's parameter table is generated
+from this table (a test keeps the three in step). ``live`` parameters may change in a running
+node through its parameter services, and each names the component the change reaches
+(``applies``); the others are read-only there (scene, voxel size, team layout, frames, ...).
 """
 
-from dataclasses import dataclass
-import math
 from pathlib import Path
 
 import yaml
 
+from viscover_ros.core.schema import (
+    ADAPTER,
+    Applies,
+    CAMERA,
+    CONTROLLER,
+    DIFFDRIVE,
+    EXPLORER,
+    FOXGLOVE,
+    key_section,
+    LAUNCHER,
+    Param,
+    RECORDER,
+    SCENE_BUILD,
+    section_key,
+    SECTIONS,
+    SHARED,
+)
 from viscover_ros.util import yamlio
 from viscover_ros.util.errors import ConfigError
-
-SHARED = '/**'
-CONTROLLER = 'coverage_controller'
-CAMERA = 'camera_sim'
-DIFFDRIVE = 'diffdrive_sim'
-EXPLORER = 'explorer'
-RECORDER = 'recorder'
-ADAPTER = 'observation_adapter'
-FOXGLOVE = 'foxglove_bridge'
-LAUNCHER = 'launcher'
-SCENE_BUILD = 'scene_build'
-SECTIONS = (SHARED, CONTROLLER, CAMERA, DIFFDRIVE, EXPLORER, RECORDER, ADAPTER, FOXGLOVE,
-            LAUNCHER, SCENE_BUILD)
-# the ROS nodes
-NODE_SECTIONS = (CONTROLLER, CAMERA, DIFFDRIVE, EXPLORER, RECORDER, ADAPTER, FOXGLOVE)
-
-
-def section_key(section):
-    """Return the key of a section in the old per-node layout: nodes match in any namespace
-    ('/**/name'), the others by their name (still read by load_yaml, no longer written)."""
-    return f'/**/{section}' if section in NODE_SECTIONS else section
-
-
-def key_section(key):
-    """Return the section of a params-file key ('/**/explorer', 'explorer', '/**', ...)."""
-    name = key[4:] if key.startswith('/**/') else key.lstrip('/') if key != SHARED else key
-    return name if name in SECTIONS else None
 
 STRATEGIES = ('coordinated', 'uncoordinated', 'random', 'random_heading', 'coordinated_plus')
 REWARD_SCALES = ('view', 'voxels')
 START_AREAS = ('centroid', 'origin')
 LOCALISATIONS = ('amcl', 'exact', 'open_loop')
-
-
-@dataclass(frozen=True)
-class Param:
-    """One parameter: its YAML section, default, unit, allowed range and meaning."""
-
-    name: str
-    section: str
-    default: object
-    description: str
-    unit: str = ''
-    lo: float | None = None
-    hi: float | None = None
-    lo_open: bool = False
-    hi_open: bool = False
-    choices: tuple | None = None
-    live: bool = False  # may change in a running node (else read-only there)
-    numbers_as_text: bool = False  # a str parameter that takes an integer as its text (-p x:=1)
-
-    @property
-    def kind(self):
-        """Return the Python type of the parameter (bool, int, float or str)."""
-        return type(self.default)
-
-    def range_text(self):
-        """Return the allowed values as text, e.g. ``(0, 180)`` or ``one of a, b``."""
-        if self.choices:
-            return 'one of ' + ', '.join(self.choices)
-        if self.lo is None and self.hi is None:
-            return 'any' if self.kind is not bool else 'true or false'
-        left = '(' if self.lo_open else '['
-        right = ')' if self.hi_open or self.hi is None else ']'
-        lo = '-inf' if self.lo is None else _fmt(self.lo)
-        hi = 'inf' if self.hi is None else _fmt(self.hi)
-        return f'{left}{lo}, {hi}{right}'
-
-    def check(self, value):
-        """Return ``value`` converted to this parameter's type, or raise ConfigError."""
-        kind = self.kind
-        if kind is bool:
-            if not isinstance(value, bool):
-                raise ConfigError(f'parameter {self.name}: expected true or false, got {value!r}')
-            return value
-        if kind is int:
-            if isinstance(value, bool) or not isinstance(value, int):
-                if isinstance(value, float) and value.is_integer():
-                    value = int(value)
-                else:
-                    raise ConfigError(
-                        f'parameter {self.name}: expected an integer in {self.range_text()}, '
-                        f'got {value!r}')
-        elif kind is float:
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ConfigError(
-                    f'parameter {self.name}: expected a number in {self.range_text()}, '
-                    f'got {value!r}')
-            value = float(value)
-            if not math.isfinite(value):
-                raise ConfigError(f'parameter {self.name}: must be finite, got {value!r}')
-        elif kind is str:
-            if self.numbers_as_text and isinstance(value, int) and not isinstance(value, bool):
-                value = str(value)
-            if not isinstance(value, str):
-                raise ConfigError(f'parameter {self.name}: expected a string, got {value!r}')
-        if self.choices and value not in self.choices:
-            raise ConfigError(
-                f'parameter {self.name}: {value!r} is not {self.range_text()}')
-        if kind in (int, float):
-            lo, hi = self.lo, self.hi
-            bad_lo = lo is not None and (value <= lo if self.lo_open else value < lo)
-            bad_hi = hi is not None and (value >= hi if self.hi_open else value > hi)
-            if bad_lo or bad_hi:
-                raise ConfigError(
-                    f'parameter {self.name}: {value!r} is outside the allowed range '
-                    f'{self.range_text()}' + (f' [{self.unit}]' if self.unit else ''))
-        return value
-
-
-def _fmt(x):
-    if float(x).is_integer() and abs(x) < 1e15:
-        return str(int(x))
-    return f'{x:g}'
 
 
 PARAMS = (
@@ -173,50 +80,52 @@ PARAMS = (
     Param('max_robots', SHARED, 64,
           'most robots the controller and the camera serve at once: robots beyond the initial '
           'team join on their first request or view up to this many', 'robots', 1, 256,
-          live=True),
+          applies=Applies.TEAM),
     # --- the central coverage controller (planner) ---
     Param('strategy', CONTROLLER, 'coordinated', 'goal selection strategy (a running controller '
-          'switches to uncoordinated only if it started so)', '', choices=STRATEGIES, live=True),
+          'switches to uncoordinated only if it started so)', '', choices=STRATEGIES,
+          applies=Applies.PLANNER),
     Param('alpha', CONTROLLER, 15.0,
           'reward weight of the utility alpha * rew - moveCost (eq. 14); with reward_scale view, '
-          'what a view of only unseen voxels is worth in metres of travel', 'm', 0.0, live=True),
+          'what a view of only unseen voxels is worth in metres of travel', 'm', 0.0,
+          applies=Applies.PLANNER),
     Param('reward_scale', CONTROLLER, 'view',
           'unit of rew in the utility: view (rew / (lim_cov x voxels in a view), so a view of '
           'only unseen voxels is worth 1 whatever the voxel size) or voxels (the plain sum of '
-          'eq. 12, SPEC.md)', '', choices=REWARD_SCALES, live=True),
+          'eq. 12, SPEC.md)', '', choices=REWARD_SCALES, applies=Applies.PLANNER),
     Param('lim_cov', CONTROLLER, 0.5, 'expected coverage of a new observation, LimCov (eq. 11)',
-          '', 0.0, 1.0, lo_open=True, live=True),
+          '', 0.0, 1.0, lo_open=True, applies=Applies.PLANNER),
     Param('local_grid_cells', CONTROLLER, 21,
           'side of the square local grid of candidate cells (odd)', 'cells', 1, 100001,
-          live=True),
+          applies=Applies.PLANNER),
     Param('candidates', CONTROLLER, 'local',
           "candidate cells: the paper's local grid, or every free cell of the map", '',
-          choices=('local', 'map'), live=True),
+          choices=('local', 'map'), applies=Applies.PLANNER),
     Param('move_cost', CONTROLLER, 'straight',
           'travel part of moveCost: straight line (paper) or path length on the grid', '',
-          choices=('straight', 'path'), live=True),
+          choices=('straight', 'path'), applies=Applies.PLANNER),
     Param('rotation_cost', CONTROLLER, 1.0,
           'moveCost of a 180 degree turn (SPEC: 1 m, as the paper defines alpha)', 'm/pi', 0.0,
-          live=True),
+          applies=Applies.PLANNER),
     Param('reservation_timeout', CONTROLLER, 120.0,
           'coordinated_plus: a reservation with no observation after this long is dropped',
-          's', 0.0, lo_open=True, live=True),
+          's', 0.0, lo_open=True, applies=Applies.CONTROLLER),
     Param('robot_timeout', CONTROLLER, 30.0,
           'a robot whose explorer is silent (no heartbeat, no request) for this long is marked '
-          'lost', 's', 0.0, lo_open=True, live=True),
+          'lost', 's', 0.0, lo_open=True, applies=Applies.TEAM),
     Param('stats_period', CONTROLLER, 1.0, 'period of /coverage/stats and /coverage/voxels', 's',
-          0.0, lo_open=True, live=True),
+          0.0, lo_open=True, applies=Applies.NODE),
     Param('checkpoint', CONTROLLER, '',
           'fused-map checkpoint file, loaded at start when it exists (empty: none)'),
     Param('checkpoint_every', CONTROLLER, 1,
           'a checkpoint is due after this many fused observations (and whenever a sender '
           'waits for an acknowledgement, and at shutdown); see checkpoint_period',
-          'observations', 1, live=True),
+          'observations', 1, applies=Applies.CHECKPOINTS),
     Param('checkpoint_period', CONTROLLER, 0.5,
           'a checkpoint due after fusions is written at most this often, in a background '
           'thread; a robot that stops, is lost or comes back is written at once. Observations '
           'are acknowledged to their senders once in a written checkpoint', 's', 0.0,
-          live=True),
+          applies=Applies.CHECKPOINTS),
     Param('cpu_affinity', CONTROLLER, '',
           "CPUs the controller's process runs on, as taskset -c writes them (1, 0,2-3; empty: "
           'wherever the system runs it); viscover launch then keeps the rest of the graph off '
@@ -228,7 +137,7 @@ PARAMS = (
           '(empty: none)'),
     Param('observation_wait', CONTROLLER, 3.0,
           "a next_goal request waits this long for the robot's latest observation to be fused",
-          's', 0.0, live=True),
+          's', 0.0, applies=Applies.REQUESTS),
     Param('observation_window', SHARED, 16,
           'observation senders (camera_sim, observation_adapter): unacknowledged observations '
           'kept per robot for resending; a view waits (back-pressure) while this many are '
@@ -237,11 +146,11 @@ PARAMS = (
           'observation senders: an observation the controller has not acknowledged for this '
           'long is sent again, the wait doubling with each send up to 8 times this (one it '
           'reports missing is resent at once)', 's', 0.0,
-          lo_open=True, live=True),
+          lo_open=True, applies=Applies.SENDERS),
     # --- the camera simulator ---
     Param('observe_on_arrival', CAMERA, False,
           'also observe when a robot reports an arrival on nav_status (for goals not sent by '
-          'an explorer, which asks for its views itself)', live=True),
+          'an explorer, which asks for its views itself)', applies=Applies.NODE),
     Param('observation_history', CAMERA, 10,
           'observations kept for late or restarted subscribers (transient local depth)',
           'messages', 1, 1000),
@@ -251,43 +160,43 @@ PARAMS = (
           'an observation_adapter, as a real camera would', '',
           choices=('observations', 'features')),
     Param('features_rate', CAMERA, 2.0, 'camera_output features: clouds per second per robot',
-          'Hz', 0.0, 100.0, lo_open=True, live=True),
+          'Hz', 0.0, 100.0, lo_open=True, applies=Applies.NODE),
     # --- the differential-drive simulator (one per robot) ---
     Param('start_x', DIFFDRIVE, 0.0, 'start position x in the map frame', 'm'),
     Param('start_y', DIFFDRIVE, 0.0, 'start position y in the map frame', 'm'),
     Param('start_yaw', DIFFDRIVE, 0.0, 'start heading in the map frame', 'rad'),
     Param('max_linear_speed', DIFFDRIVE, 1.0, 'linear velocity limit (from the next goal on)',
-          'm/s', 0.0, lo_open=True, live=True),
+          'm/s', 0.0, lo_open=True, applies=Applies.BODY),
     Param('max_angular_speed', DIFFDRIVE, 1.0, 'angular velocity limit (from the next goal on)',
-          'rad/s', 0.0, lo_open=True, live=True),
+          'rad/s', 0.0, lo_open=True, applies=Applies.BODY),
     Param('max_linear_accel', DIFFDRIVE, 1.0, 'linear acceleration limit (from the next goal on)',
-          'm/s^2', 0.0, lo_open=True, live=True),
+          'm/s^2', 0.0, lo_open=True, applies=Applies.BODY),
     Param('max_angular_accel', DIFFDRIVE, 2.0,
           'angular acceleration limit (from the next goal on)', 'rad/s^2', 0.0, lo_open=True,
-          live=True),
+          applies=Applies.BODY),
     Param('odom_alpha1', DIFFDRIVE, 0.2,
           'odometry noise: rotation std per unit of rotation, drawn per control step '
-          '(Stage/amcl alpha1; the paper: 0.2)', 'rad/rad', 0.0, live=True),
+          '(Stage/amcl alpha1; the paper: 0.2)', 'rad/rad', 0.0, applies=Applies.BODY),
     Param('odom_alpha2', DIFFDRIVE, 0.2,
           'odometry noise: rotation std per metre of translation (alpha2)', 'rad/m', 0.0,
-          live=True),
+          applies=Applies.BODY),
     Param('odom_alpha3', DIFFDRIVE, 0.2,
           'odometry noise: translation std per metre of translation (alpha3)', 'm/m', 0.0,
-          live=True),
+          applies=Applies.BODY),
     Param('odom_alpha4', DIFFDRIVE, 0.2,
           'odometry noise: translation std per radian of rotation (alpha4)', 'm/rad', 0.0,
-          live=True),
+          applies=Applies.BODY),
     Param('sim_rate', DIFFDRIVE, 1.0, 'simulation speed factor (2 = twice real time)', 'x', 0.0,
-          lo_open=True, live=True),
+          lo_open=True, applies=Applies.NODE),
     Param('update_rate', DIFFDRIVE, 20.0,
           'kinematics, odometry and /tf publishing rate (wall clock)', 'Hz', 0.0, lo_open=True,
-          live=True),
+          applies=Applies.NODE),
     Param('fault_stall_goal', DIFFDRIVE, 0,
           'fault injection: the robot freezes (stays ACTIVE) on this goal number (0: never)',
-          'goal', 0, live=True),
+          'goal', 0, applies=Applies.NODE),
     Param('fault_reject_goal', DIFFDRIVE, 0,
           'fault injection: this goal number is rejected (navigate_to_pose answers not '
-          'accepted; 0: never)', 'goal', 0, live=True),
+          'accepted; 0: never)', 'goal', 0, applies=Applies.NODE),
     Param('localisation', DIFFDRIVE, 'amcl',
           'what the robot navigates on: amcl (a particle filter on the odometry and a simulated '
           'laser on the map, closed loop), exact (closed loop on the true pose) or open_loop '
@@ -295,14 +204,14 @@ PARAMS = (
           choices=LOCALISATIONS),
     Param('xy_goal_tolerance', DIFFDRIVE, 0.25,
           'a goal is reached when the estimate is this close to it (nav2 default; from the next '
-          'goal on)', 'm', 0.0, lo_open=True, live=True),
+          'goal on)', 'm', 0.0, lo_open=True, applies=Applies.BODY),
     Param('yaw_goal_tolerance', DIFFDRIVE, 0.25,
           'and its heading within this of the goal heading (nav2 default; from the next goal '
-          'on)', 'rad', 0.0, lo_open=True, live=True),
+          'on)', 'rad', 0.0, lo_open=True, applies=Applies.BODY),
     Param('control_step', DIFFDRIVE, 0.5,
           'closed loop: the follower re-aims, and the odometry noise and the localisation '
           'update are applied, after each straight step of at most this length (from the next '
-          'goal on)', 'm', 0.0, lo_open=True, live=True),
+          'goal on)', 'm', 0.0, lo_open=True, applies=Applies.BODY),
     Param('particles', DIFFDRIVE, 300, 'amcl: particles of the localisation filter',
           'particles', 10, 100000),
     Param('laser_beams', DIFFDRIVE, 60, 'amcl: laser beams used per update (nav2 amcl max_beams)',
@@ -319,15 +228,15 @@ PARAMS = (
     # --- the explorer (one per robot): the paper's loop ---
     Param('max_steps', EXPLORER, 1000,
           'safety limit on goals per robot (with turn_energy > 0 a 100 m battery allows at '
-          'most about 510 goals, so it does not bind)', 'goals', 1, live=True),
+          'most about 510 goals, so it does not bind)', 'goals', 1, applies=Applies.NODE),
     Param('stuck_timeout', EXPLORER, 60.0,
           'a goal with no motion for this long (wall clock) is cancelled and blacklisted', 's',
-          0.0, lo_open=True, live=True),
+          0.0, lo_open=True, applies=Applies.NODE),
     Param('request_log', EXPLORER, '',
           'CSV of every next_goal call (time, latency, success), written at exit (empty: none)'),
     Param('request_timeout', EXPLORER, 15.0,
           'wait for one service answer before retrying (above observation_wait)', 's',
-          0.0, lo_open=True, live=True),
+          0.0, lo_open=True, applies=Applies.NODE),
     Param('in_process_navigation', EXPLORER, True,
           'drive a simulator hosted in the same process (--robots-per-process) by direct calls '
           'instead of its navigate_to_pose action, which it still serves to every other '
@@ -335,7 +244,7 @@ PARAMS = (
     Param('heartbeat_period', EXPLORER, 1.0,
           'explorer_state is repeated this often, unless a next_goal request went out within '
           "it: the controller's sign that the explorer lives", 's', 0.0, lo_open=True,
-          live=True),
+          applies=Applies.NODE),
     # --- the recorder (rosbag2 folder, MCAP storage) ---
     Param('bag_path', RECORDER, '', 'rosbag2 folder to write (must not exist)'),
     Param('record_topics', RECORDER, '',
@@ -344,7 +253,7 @@ PARAMS = (
     # --- the observation adapter (one per real robot): features + TF -> Observation ---
     Param('observe_timeout', ADAPTER, 2.0,
           'observe waits this long for a features cloud taken after the request, and its '
-          'transform', 's', 0.0, lo_open=True, live=True),
+          'transform', 's', 0.0, lo_open=True, applies=Applies.NODE),
     # --- the Foxglove bridge (viscover launch --foxglove): not live, the server is bound at start
     Param('foxglove_host', FOXGLOVE, '127.0.0.1',
           'address the Foxglove WebSocket server binds (0.0.0.0: every interface)'),

@@ -85,31 +85,64 @@ def nearest_heading(yaw):
     return int(np.round(float(wrap(yaw)) / (2 * np.pi / N_HEADINGS))) % N_HEADINGS
 
 
+@dataclass(frozen=True)
+class PlannerConfig:
+    """What a Planner weighs its candidates with, each field the parameter of its name.
+
+    camera: the visibility model (core.visibility.Camera); alpha: the reward weight of eq. 14
+    [m]; lim_cov: LimCov, which sets the reward's unit with reward_scale ``view``; reward_scale:
+    'view' or 'voxels'; local_grid_cells: the side of the local grid [cells] (odd); candidates:
+    'local' or 'map'; move_cost: 'straight' or 'path'; rotation_cost: the moveCost of a half
+    turn [m]; turn_energy: the battery a radian of turning spends [m/rad]; strategy: one of
+    core.params.STRATEGIES (the random ones draw their goals).
+    """
+
+    camera: Camera
+    alpha: float
+    lim_cov: float
+    reward_scale: str
+    local_grid_cells: int
+    candidates: str
+    move_cost: str
+    rotation_cost: float
+    turn_energy: float
+    strategy: str
+
+    @classmethod
+    def from_params(cls, p):
+        """Build from effective parameters (those of the fields, and the camera's)."""
+        return cls(Camera.from_params(p), float(p['alpha']), float(p['lim_cov']),
+                   p['reward_scale'], int(p['local_grid_cells']), p['candidates'],
+                   p['move_cost'], float(p['rotation_cost']), float(p['turn_energy']),
+                   p['strategy'])
+
+
 class Planner:
     """Evaluates candidates on a scene for given per-voxel gains; holds no coverage state.
 
-    scene: core.scene.Scene; params: effective parameters (alpha, local_grid_cells, candidates,
-    move_cost, rotation_cost and the camera's).
+    scene: core.scene.Scene; config: PlannerConfig; nav: the Navigator of the scene's map, when
+    one is at hand (a new planner after a live change keeps its routes' caches).
     """
 
-    def __init__(self, scene, params, nav=None):
+    def __init__(self, scene, config, nav=None):
         self.scene = scene
+        self.config = config
         self.grid = scene.grid
-        self.camera = Camera.from_params(params)
+        self.camera = config.camera
         self.nav = nav if nav is not None else Navigator(scene.occupancy)
         self.engine = RewardEngine(self.grid, self.camera)
-        self.reward_unit = (self.engine.new_view_reward(params['lim_cov'])
-                            if params['reward_scale'] == 'view' else 1.0)
+        self.reward_unit = (self.engine.new_view_reward(config.lim_cov)
+                            if config.reward_scale == 'view' else 1.0)
         if not self.reward_unit > 0:
             self.reward_unit = 1.0  # a camera that sees no voxel at all: nothing to scale
         self.fields = RewardFields(self.engine)  # per window, or cropped from a whole-map field
-        self.alpha = float(params['alpha'])
-        self.turn_energy = float(params['turn_energy'])
-        self.strategy = params['strategy']
-        self.local_cells = int(params['local_grid_cells'])
-        self.whole_map = params['candidates'] == 'map'
-        self.path_cost = params['move_cost'] == 'path'
-        self.rotation_cost = float(params['rotation_cost'])
+        self.alpha = config.alpha
+        self.turn_energy = config.turn_energy
+        self.strategy = config.strategy
+        self.local_cells = config.local_grid_cells
+        self.whole_map = config.candidates == 'map'
+        self.path_cost = config.move_cost == 'path'
+        self.rotation_cost = config.rotation_cost
 
     def window(self, pose):
         """Return the candidate window (i0, j0, wx, wy) of cells for a robot at pose.

@@ -36,8 +36,9 @@ from viscover_ros.core.controller import (
 from viscover_ros.core.costs import energy_used, wrap
 from viscover_ros.core.metrics import team_metrics
 from viscover_ros.core.navigation import Navigator
-from viscover_ros.core.planner import nearest_heading, NO_BATTERY
+from viscover_ros.core.planner import NO_BATTERY
 from viscover_ros.core.stuck import cells_near, ProgressMonitor
+from viscover_ros.core.tally import RobotTally
 from viscover_ros.core.visibility import HEADINGS, PointVisibility
 from viscover_ros.sim.motion import Body
 from viscover_ros.util.errors import SceneError
@@ -121,8 +122,9 @@ def start_poses(scene, n, radius, seed, area=CENTROID):
 
 @dataclass
 class RobotRun:
-    """One robot's state and tallies during an episode. body: core.motion.Body (true pose,
-    estimate); max_travel and turn_energy: its battery [m] and what a radian costs [m/rad]."""
+    """One robot's state during an episode. body: core.motion.Body (true pose, estimate);
+    max_travel and turn_energy: its battery [m] and what a radian costs [m/rad]; distance [m]
+    and turning [rad]: its odometer; tally: what metrics.json says of it (core.tally)."""
 
     robot: int
     body: Body
@@ -130,11 +132,6 @@ class RobotRun:
     turn_energy: float
     distance: float = 0.0
     turning: float = 0.0
-    rotations: int = 0
-    rotations_in_place: int = 0
-    rotation_rad: float = 0.0
-    moves: int = 0
-    observations: int = 0
     bumps: int = 0
     stuck: int = 0
     unconverged: int = 0
@@ -143,6 +140,10 @@ class RobotRun:
     loc_error: list = field(default_factory=list)
     monitor: ProgressMonitor = field(default_factory=ProgressMonitor)
     reached: bool = True
+    tally: RobotTally = field(init=False)
+
+    def __post_init__(self):
+        self.tally = RobotTally(self.robot)
 
     @property
     def pose(self):
@@ -160,15 +161,12 @@ class RobotRun:
         return self.max_travel - self.energy
 
     def summary(self):
-        """Return the per_robot entry of metrics.json."""
+        """Return the per_robot entry of metrics.json: the tally's, and what only the episode
+        knows (collisions, stuck goals, localisation errors, why it stopped)."""
         err = np.asarray(self.loc_error, dtype=np.float64).reshape(-1, 2)
-        return {'robot': self.robot, 'distance_m': self.distance, 'rotations': self.rotations,
-                'rotations_in_place': self.rotations_in_place,
-                'rotation_rad': self.rotation_rad, 'turning_rad': self.turning,
-                'energy_m': self.energy,
-                'moves': self.moves, 'observations': self.observations, 'bumps': self.bumps,
-                'stuck': self.stuck, 'unconverged': self.unconverged,
-                'battery_left_m': max(0.0, self.battery), 'stopped': self.stopped,
+        return {**self.tally.entry(self.max_travel, self.turn_energy),
+                'bumps': self.bumps, 'stuck': self.stuck, 'unconverged': self.unconverged,
+                'stopped': self.stopped,
                 'cheapest_goal_m': None if not np.isfinite(self.cheapest)
                 else float(self.cheapest),
                 'localisation_error_max_m': float(err[:, 0].max()) if len(err) else 0.0,
@@ -202,90 +200,131 @@ def run_episode(scene, params, starts=None, progress=None, world=None):
     poses or None (from start_poses); progress: callable(event_count) or None; world: the
     OccupancyGrid the robots collide with (same shape as the scene's), or None for the scene's.
     """
-    n = int(params['robots'])
-    seed = int(params['seed'])
     if starts is None:
-        starts = start_poses(scene, n, params['start_area_radius'], seed, params['start_area'])
-    ctrl = CoverageController(scene, params, n)
-    nav = ctrl.planner.nav
-    world_nav = nav if world is None else Navigator(world)
-    vis = PointVisibility(scene.points, ctrl.camera, ctrl.occluder)
-    max_steps = int(params['max_steps'])
-    stuck_radius = float(params['stuck_blacklist_radius']) / nav.res  # [cells]
-    robots = [RobotRun(r, Body(world_nav, scene.occupancy, params,
-                               generator(seed, STREAM_NOISE, r),
-                               generator(seed, STREAM_LOCALISATION, r),
-                               np.asarray(starts[r], dtype=np.float64)),
-                       float(params['max_travel']), float(params['turn_energy']),
-                       monitor=ProgressMonitor.from_params(params)) for r in range(n)]
-    obs_rows, traj_rows, curve, decisions, move_rows = [], [], [], [], []
-    for rb in robots:
-        traj_rows.append((rb.robot, 0, 0.0, *rb.pose, 0.0, *rb.body.estimate, 0.0))
-    queue = [(0.0, rb.robot, 0.0) for rb in robots]
+        starts = start_poses(scene, int(params['robots']), params['start_area_radius'],
+                             int(params['seed']), params['start_area'])
+    episode = Episode(scene, params, starts, world)
+    # (arrival time [s], robot, distance of the move that ended then [m]): the robot that
+    # arrives first acts next, ties by id
+    queue = [(0.0, rb.robot, 0.0) for rb in episode.robots]
     heapq.heapify(queue)
-    team_distance = 0.0
     events = 0
     while queue:
         t, r, arrived_distance = heapq.heappop(queue)
-        team_distance += arrived_distance  # a move's distance counts once it is driven
-        rb = robots[r]
-        idx = vis.visible(rb.pose)
-        ctrl.observe(r, rb.pose, scene.points[idx], t, rb.distance, rb.turning)
-        rb.observations += 1
-        obs_rows.append((r, rb.observations - 1, *rb.pose, rb.distance))
-        observed, full, _ = ctrl.team.counts()
-        curve.append((t, team_distance, observed, full, ctrl.team.mean_coverage()))
+        rb = episode.robots[r]
+        episode.observe(rb, t, arrived_distance)
         events += 1
         if progress is not None:
             progress(events)
+        move = episode.act(rb, t)
+        if move is not None:
+            heapq.heappush(queue, (t + move.duration, r, move.distance))
+    return episode.result()
+
+
+class Episode:
+    """A running episode: the controller, the robots and the rows of the run (see the module).
+
+    ``observe`` and ``act`` are one event of one robot: its view at its true pose, then its
+    next goal asked for from where it believes it is, and the move there.
+    """
+
+    def __init__(self, scene, params, starts, world=None):
+        n, seed = int(params['robots']), int(params['seed'])
+        self.scene, self.params = scene, params
+        self.ctrl = CoverageController.from_params(scene, params, n)
+        self.nav = self.ctrl.planner.nav
+        world_nav = self.nav if world is None else Navigator(world)
+        self.vis = PointVisibility(scene.points, self.ctrl.camera, self.ctrl.occluder)
+        self.max_steps = int(params['max_steps'])
+        self.stuck_radius = float(params['stuck_blacklist_radius']) / self.nav.res  # [cells]
+        self.robots = [RobotRun(r, Body(world_nav, scene.occupancy, params,
+                                        generator(seed, STREAM_NOISE, r),
+                                        generator(seed, STREAM_LOCALISATION, r),
+                                        np.asarray(starts[r], dtype=np.float64)),
+                                float(params['max_travel']), float(params['turn_energy']),
+                                monitor=ProgressMonitor.from_params(params)) for r in range(n)]
+        self.observations, self.curve, self.decisions, self.moves = [], [], [], []
+        self.trajectory = [(rb.robot, 0, 0.0, *rb.pose, 0.0, *rb.body.estimate, 0.0)
+                           for rb in self.robots]
+        self.team_distance = 0.0  # [m] of the moves driven so far
+
+    def observe(self, rb, t, arrived_distance):
+        """Fuse robot ``rb``'s view at time ``t`` [s], once its move of ``arrived_distance``
+        [m] is driven (a move's distance counts for the team once it is)."""
+        self.team_distance += arrived_distance
+        idx = self.vis.visible(rb.pose)
+        self.ctrl.observe(rb.robot, rb.pose, self.scene.points[idx], t, rb.distance, rb.turning)
+        rb.tally.observed(rb.distance, rb.turning)
+        self.observations.append((rb.robot, rb.tally.observations - 1, *rb.pose, rb.distance))
+        observed, full, _ = self.ctrl.team.counts()
+        self.curve.append((t, self.team_distance, observed, full,
+                           self.ctrl.team.mean_coverage()))
+
+    def act(self, rb, t):
+        """Give robot ``rb`` its next goal at time ``t`` [s] and drive it there; return the
+        core.motion.MoveResult, or None when the robot stops (``rb.stopped`` says why)."""
         if rb.battery <= EMPTY_BATTERY:
             rb.stopped = STOP_BATTERY
-            continue
-        if rb.moves >= max_steps:
+            return None
+        if rb.tally.moves >= self.max_steps:
             rb.stopped = STOP_MAX_STEPS
-            continue
+            return None
         est = rb.body.estimate  # the robot knows only this
+        self._give_up_if_stuck(rb, est, t)
+        decision, route = self._next_goal(rb, est, t)
+        if decision is None or route is None:
+            return None
+        self.decisions.append((rb.robot, rb.tally.moves, t, *decision.goal, decision.utility,
+                               decision.reward, decision.move_cost, decision.candidates))
+        rb.monitor.goal(decision.cell, _distance_to_cell(self.nav, est, decision.cell), t)
+        rb.tally.decided(est, decision, self.nav)
+        return self._drive(rb, route, decision, t)
+
+    def _give_up_if_stuck(self, rb, est, t):
+        """Blacklist the goal ``rb`` is stuck on, with the cells around it (core.stuck)."""
         goal_cell = rb.monitor.cell
         if goal_cell is not None and rb.monitor.arrived(
-                rb.reached, _distance_to_cell(nav, est, goal_cell), t):
-            for cell in cells_near(goal_cell, stuck_radius, nav.free.shape):
-                ctrl.blacklist(r, cell)  # stuck: give the goal and its area up
+                rb.reached, _distance_to_cell(self.nav, est, goal_cell), t):
+            for cell in cells_near(goal_cell, self.stuck_radius, self.nav.free.shape):
+                self.ctrl.blacklist(rb.robot, cell)  # stuck: give the goal and its area up
             rb.monitor.clear()
             rb.stuck += 1
+
+    def _next_goal(self, rb, est, t):
+        """Return (decision, route) for ``rb`` at its estimate ``est``; a goal whose route
+        cannot be planned is blacklisted and another asked for (MAX_ROUTE_RETRIES). A None in
+        either: the robot stops, and ``rb.stopped`` says why."""
+        r = rb.robot
         route = decision = None
         for _ in range(MAX_ROUTE_RETRIES):
-            decision = ctrl.next_goal(r, est, t)
+            decision = self.ctrl.next_goal(r, est, t)
             if decision is None:
                 break
-            route = rb.body.route_to(nav, decision.goal[:2])
+            route = rb.body.route_to(self.nav, decision.goal[:2])
             if route is not None:
                 break
-            ctrl.blacklist(r, decision.cell)
+            self.ctrl.blacklist(r, decision.cell)
         if decision is None:
-            refusal = ctrl.record(r).refusal
+            refusal = self.ctrl.record(r).refusal
             if refusal is not None and refusal.reason == NO_BATTERY:
                 rb.stopped, rb.cheapest = STOP_BATTERY, refusal.cheapest
             else:
                 rb.stopped = STOP_NO_CANDIDATE
-            continue
-        if route is None:
+        elif route is None:
             rb.stopped = STOP_UNREACHABLE
-            continue
-        decisions.append((r, rb.moves, t, *decision.goal, decision.utility, decision.reward,
-                          decision.move_cost, decision.candidates))
-        rb.monitor.goal(decision.cell, _distance_to_cell(nav, est, decision.cell), t)
-        turned = nearest_heading(est[2]) != decision.heading
-        rb.rotations += int(turned)
-        rb.rotation_rad += abs(float(wrap(decision.goal[2] - est[2])))
-        if turned and tuple(nav.cell_of(est[:2])) == decision.cell:
-            rb.rotations_in_place += 1
+        return decision, route
+
+    def _drive(self, rb, route, decision, t):
+        """Drive ``rb`` along ``route`` to ``decision``'s goal from time ``t`` [s]; note its
+        trajectory and the move; return the MoveResult."""
         res = rb.body.move(route, decision.goal[2], rb.battery)
-        rb.moves += 1
+        step = rb.tally.moves + 1  # the move's number: its view is the robot's next
         for k in range(1, len(res.poses)):
-            traj_rows.append((r, rb.moves, t + res.times[k], *res.poses[k],
-                              rb.distance + res.travelled[k], *res.estimates[k],
-                              energy_used(rb.distance + res.travelled[k],
-                                          rb.turning + res.turned[k], rb.turn_energy)))
+            self.trajectory.append((rb.robot, step, t + res.times[k], *res.poses[k],
+                                    rb.distance + res.travelled[k], *res.estimates[k],
+                                    energy_used(rb.distance + res.travelled[k],
+                                                rb.turning + res.turned[k], rb.turn_energy)))
         rb.distance += res.distance
         rb.turning += res.turning
         rb.bumps += int(res.reason == 'bumped')
@@ -294,17 +333,21 @@ def run_episode(scene, params, starts=None, progress=None, world=None):
         final, fest = res.final, res.final_estimate
         rb.loc_error.append((float(np.hypot(*(final[:2] - fest[:2]))),
                              abs(float(wrap(final[2] - fest[2])))))
-        move_rows.append((r, rb.moves, *decision.goal, *final, *fest, int(res.reached),
-                          res.reason))
-        heapq.heappush(queue, (t + res.duration, r, res.distance))
-    per_robot = [rb.summary() for rb in robots]
-    metrics = team_metrics(ctrl.team, per_robot, params,
-                           {'sim_time_s': max(row[0] for row in curve),
-                            'scene': scene.source,
-                            'bumps': sum(rb.bumps for rb in robots),
-                            'stuck': sum(rb.stuck for rb in robots)},
-                           terrain=ctrl.terrain)
-    return EpisodeResult(metrics, obs_rows, traj_rows, curve, decisions, ctrl, move_rows)
+        self.moves.append((rb.robot, step, *decision.goal, *final, *fest, int(res.reached),
+                           res.reason))
+        return res
+
+    def result(self):
+        """Return the EpisodeResult of the episode so far."""
+        per_robot = [rb.summary() for rb in self.robots]
+        metrics = team_metrics(self.ctrl.team, per_robot, self.params,
+                               {'sim_time_s': max(row[0] for row in self.curve),
+                                'scene': self.scene.source,
+                                'bumps': sum(rb.bumps for rb in self.robots),
+                                'stuck': sum(rb.stuck for rb in self.robots)},
+                               terrain=self.ctrl.terrain)
+        return EpisodeResult(metrics, self.observations, self.trajectory, self.curve,
+                             self.decisions, self.ctrl, self.moves)
 
 
 def _distance_to_cell(nav, pose, cell):

@@ -38,6 +38,7 @@ reconstruction has none, so in wide open areas the filter leans on the odometry 
 is the true pose; also used whenever the odometry noise is off, as there is nothing to correct).
 """
 
+from dataclasses import dataclass
 import math
 
 import numpy as np
@@ -231,16 +232,37 @@ class ParticleFilter:
         return np.sqrt(self.weights @ (d * d))
 
 
+@dataclass(frozen=True)
+class LocaliserConfig:
+    """amcl's settings, each field the parameter of its name: particles; laser_beams (per
+    update); laser_max_range [m]; laser_sigma_hit [m], the sensor model's std; and the spread
+    of the initial estimate around the start, initial_pose_sd_xy [m] and initial_pose_sd_yaw
+    [rad]."""
+
+    particles: int
+    laser_beams: int
+    laser_max_range: float
+    laser_sigma_hit: float
+    initial_pose_sd_xy: float
+    initial_pose_sd_yaw: float
+
+    @classmethod
+    def from_params(cls, p):
+        """Build from effective parameters (those of the fields)."""
+        return cls(int(p['particles']), int(p['laser_beams']), float(p['laser_max_range']),
+                   float(p['laser_sigma_hit']), float(p['initial_pose_sd_xy']),
+                   float(p['initial_pose_sd_yaw']))
+
+
 class Localiser:
     """What one robot believes its pose is.
 
     mode: 'amcl' or 'exact'; true_pose: (3,) the start; with amcl, also occupancy (the robot's
-    map), world (the grid its laser sees), noise (OdometryNoise), params (particles,
-    laser_beams, laser_max_range, laser_sigma_hit, initial_pose_sd_xy, initial_pose_sd_yaw)
-    and rng (the robot's localisation stream: the initial spread, the filter, the laser).
+    map), world (the grid its laser sees), noise (OdometryNoise), config (LocaliserConfig) and
+    rng (the robot's localisation stream: the initial spread, the filter, the laser).
     """
 
-    def __init__(self, mode, true_pose, occupancy=None, world=None, noise=None, params=None,
+    def __init__(self, mode, true_pose, occupancy=None, world=None, noise=None, config=None,
                  rng=None):
         self.mode = mode
         self.rng = rng
@@ -248,11 +270,11 @@ class Localiser:
         self._estimate = np.asarray(true_pose, dtype=np.float64).copy()
         if mode == AMCL:
             self.laser = Rangefinder(world if world is not None else occupancy,
-                                     params['laser_beams'], params['laser_max_range'])
+                                     config.laser_beams, config.laser_max_range)
             self.filter = ParticleFilter(
-                LikelihoodField(occupancy), self.laser, noise, params['particles'], true_pose,
-                params['initial_pose_sd_xy'], params['initial_pose_sd_yaw'],
-                params['laser_sigma_hit'], rng)
+                LikelihoodField(occupancy), self.laser, noise, config.particles, true_pose,
+                config.initial_pose_sd_xy, config.initial_pose_sd_yaw, config.laser_sigma_hit,
+                rng)
             self._estimate = self.filter.estimate
 
     @property

@@ -42,7 +42,7 @@ import numpy as np
 
 from viscover_ros.core.costs import energy_used, wrap
 from viscover_ros.core.navigation import SNAP_CELLS
-from viscover_ros.sim.localisation import AMCL, EXACT, Localiser
+from viscover_ros.sim.localisation import AMCL, EXACT, Localiser, LocaliserConfig
 
 BUMP_STEP = 0.1  # fraction of a cell by which a blocked translation backs off
 EPS = 1e-12
@@ -448,8 +448,8 @@ class Body:
         self.rng = rng
         self.pose = np.asarray(pose, dtype=np.float64).copy()
         amcl = self.mode == AMCL and not self.noise.off
-        self.localiser = Localiser(AMCL if amcl else EXACT, self.pose, occupancy,
-                                   nav.occ, self.noise, params, loc_rng)
+        self.localiser = Localiser(AMCL if amcl else EXACT, self.pose, occupancy, nav.occ,
+                                   self.noise, LocaliserConfig.from_params(params), loc_rng)
         self.initial_sd = (float(params['initial_pose_sd_xy']),
                            float(params['initial_pose_sd_yaw']))
 

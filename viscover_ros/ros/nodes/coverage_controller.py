@@ -61,8 +61,9 @@ from visualization_msgs.msg import MarkerArray
 
 from viscover_interfaces.msg import CoverageStats, Observation, ObservationAck, RobotStats
 from viscover_interfaces.srv import NextGoal
+from viscover_ros.core import params as P
 from viscover_ros.core import plausibility
-from viscover_ros.core.controller import CoverageController, TeamFull, UnknownRobot
+from viscover_ros.core.controller import CoverageController, LIVE, TeamFull, UnknownRobot
 from viscover_ros.core.costs import energy_used, wrap
 from viscover_ros.core.metrics import team_metrics
 from viscover_ros.core.planner import nearest_heading
@@ -164,7 +165,7 @@ class CoverageControllerNode(ViscoverNode):
         self.frame = p['map_frame']
         self.scene_dir = resolve_scene(p['scene'])
         self.scene = Scene.load(self.scene_dir)
-        self.ctrl = CoverageController(self.scene, p)
+        self.ctrl = CoverageController.from_params(self.scene, p)
         self.lock = threading.RLock()  # the core controller is not thread-safe
         self.tally, self.processed, self.steps = {}, {}, {}
         self.own_services = {}  # robot -> its own next_goal service (robot_<i>/next_goal)
@@ -303,7 +304,7 @@ class CoverageControllerNode(ViscoverNode):
         """Apply accepted live changes: the planner, the strategy, the stats period."""
         with self.lock:
             self.ctrl.reconfigure({k: v for k, v in changed.items()
-                                   if k in self.ctrl.params})
+                                   if P.BY_NAME[k].applies in LIVE})
             self.files_dirty = True
         if 'stats_period' in changed:
             self.stats_timer.cancel()
