@@ -44,7 +44,7 @@ def test_the_layer_contract_would_see_an_upward_import(graph):
     # the graph the contract checks really holds the package's imports, deferred ones too
     assert graph.direct_import_exists(importer='viscover_ros.core.planner',
                                       imported='viscover_ros.core.reward')
-    assert graph.direct_import_exists(importer='viscover_ros.cli',
+    assert graph.direct_import_exists(importer='viscover_ros.cli.experiment',
                                       imported='viscover_ros.experiments.commands')
     assert not graph.chain_exists(importer='viscover_ros.core', imported='viscover_ros.ros',
                                   as_packages=True)

@@ -1,0 +1,124 @@
+"""``viscover launch``: an episode through the real ROS 2 graph, one process per node (or K
+robots per process), supervised until every battery is spent or --duration passes."""
+
+import json
+import os
+from pathlib import Path
+import sys
+import threading
+
+from viscover_ros.cli import options
+from viscover_ros.scene.lookup import resolve_scene
+
+HELP = 'run an episode through the real ROS 2 graph'
+DESCRIPTION = ('Start every node as its own process (private ROS_DOMAIN_ID, discovery on '
+               'localhost), wait for the graph, run until every battery is spent or --duration '
+               'passes, stop cleanly.')
+STARTUP_TIMEOUT = 60.0  # [s] for the graph to come up
+DEFAULT_DOMAINS = 100  # the default ROS_DOMAIN_ID is 1 + pid mod this
+
+
+def parents():
+    return [options.team(),
+            options.declared(
+                options.Output('--record', 'launch', 'record a rosbag2 (MCAP) folder DIR/bag; '
+                               'DIR is the run folder (metrics.json beside the bag)',
+                               metavar='DIR'),
+                options.Output('--out', 'launch', 'run folder when not recording',
+                               metavar='DIR')),
+            options.OWN,
+            options.domain(f'ROS_DOMAIN_ID, 0 to {options.MAX_DOMAIN_ID} (default: 1 + pid mod '
+                           f'{DEFAULT_DOMAINS})'),
+            options.parameter_files()]
+
+
+def add_arguments(parser):
+    options.add_param_flag(parser, '--rate')
+    parser.add_argument('--duration', type=options.POSITIVE,
+                        help='stop after this many wall seconds')
+    parser.add_argument('--startup-timeout', type=options.POSITIVE, default=STARTUP_TIMEOUT,
+                        help=f'seconds to wait for the graph to come up (default '
+                        f'{STARTUP_TIMEOUT:g})')
+    options.add_param_flag(parser, '--controller-cpus', metavar='LIST')
+    parser.add_argument('--robots-per-process', type=options.number(int, 1), default=1,
+                        metavar='K', help='host K robots (simulator and explorer nodes) per '
+                        'process, as a component container does (default 1: one process per '
+                        'node)')
+    parser.add_argument('--no-respawn', action='store_true',
+                        help='do not restart the controller when it dies')
+    parser.add_argument('--print-ros2-run', action='store_true',
+                        help="start nothing: write the run folder's params file and print the "
+                        'graph as `ros2 run viscover_ros <node> --ros-args ...` lines, one per '
+                        'process, to start by hand on a ROS 2 machine')
+    # negatives are refused here, the rest of the range by the schema; bare: the parameter's
+    options.add_param_flag(parser, '--foxglove', nargs='?', type=options.number(int, 0),
+                           const=options.FROM_PARAMETERS, metavar='PORT')
+
+
+def main(args):
+    from viscover_ros.launch.launcher import Launcher
+    from viscover_ros.launch.status import status_from_stats, StatusLine
+
+    params = options.effective_params(args)
+    folder = resolve_scene(params['scene'])
+    run_dir = Path(args.record or args.out or
+                   f'runs/launch_{params["strategy"]}_{params["robots"]}_{params["seed"]}')
+    domain = args.domain_id if args.domain_id is not None else \
+        1 + os.getpid() % DEFAULT_DOMAINS
+    status = StatusLine(sys.stdout)
+    launcher = Launcher(folder, params, run_dir, domain, record=bool(args.record),
+                        duration=args.duration, startup_timeout=args.startup_timeout,
+                        robots_per_process=args.robots_per_process,
+                        respawn=not args.no_respawn, echo=status.echo,
+                        on_final=lambda d: _run_figure(
+                            folder, d, json.loads((d / 'metrics.json').read_text())),
+                        progress=lambda stats, elapsed: status.update(status_from_stats(
+                            stats, params['robots'], params['max_travel'], elapsed)),
+                        foxglove_port=None if args.foxglove is None
+                        else params['foxglove_port'], force=args.force)
+    if args.print_ros2_run:
+        launcher.prepare()
+        print('\n'.join(launcher.ros2_run_lines()))
+        return 0
+    # matplotlib takes seconds to import: do it while the graph runs, not after it
+    threading.Thread(target=_import_figures, daemon=True).start()
+    try:
+        result = launcher.run()
+    finally:
+        status.close()
+    _report(result, run_dir, launcher.final_output)
+    return result.status
+
+
+def _report(result, run_dir, figure):
+    """Print what the run left: its summary, where its files are, its notes and its error."""
+    from viscover_ros.runs.files import summary_lines
+
+    if result.metrics:
+        for line in summary_lines(result.metrics):
+            print(line)
+        print(f'metrics: {run_dir / "metrics.json"}, observations: '
+              f'{run_dir / "observations.csv"}' + (f', figure: {figure}' if figure else ''))
+    if result.bag is not None:
+        print(f'bag: {result.bag} (rosbag2, MCAP storage)')
+    print(f'logs: {run_dir / "logs"}')
+    for note in result.notes:
+        print(f'note: {note}')
+    if result.message:
+        print(f'viscover launch: {result.message}', file=sys.stderr)
+
+
+def _import_figures():
+    try:
+        import viscover_ros.experiments.figures  # noqa: F401
+    except ImportError:
+        pass
+
+
+def _run_figure(scene_dir, run_dir, metrics):
+    """Write the run's top-down figure; return its path (None if matplotlib is missing)."""
+    try:
+        from viscover_ros.experiments.figures import run_figure
+    except ImportError:
+        return None
+    return run_figure(scene_dir, run_dir, metrics)
