@@ -26,12 +26,15 @@ import shutil
 import subprocess
 import zlib
 
+import corpus_report
 import numpy as np
 import pytest
 import yaml
 
 from helpers import crowded_bal, REPO, run_cli
 from viscover_ros.util import atomic, yamlio
+
+pytest_plugins = ['corpus_report']  # the corpus's line at the end of the session
 
 PIAZZA = REPO / 'maps' / 'piazza'
 OK, ERR = 'ok', 'error'
@@ -562,8 +565,9 @@ def _entries(root):
     return out
 
 
-def _ids():
-    """The case ids are computed from a sandbox layout that does not need the mounts."""
+def _expected():
+    """Return {case id: expected}, computed from a sandbox layout that does not need the
+    mounts."""
     fake = {'root': Path('/sandbox'), 'work': Path('/sandbox/work'), 'user': Path('/s/u'),
             'userfile': Path('/s/f'), 'ro': Path('/s/ro'), 'full': Path('/s/full'),
             'busy': Path('/s/busy'), 'bal': Path('/s/b.txt'), 'bal_multi': Path('/s/m'),
@@ -578,7 +582,7 @@ def _ids():
             'runfolder': Path('/s/rf'), 'user_png': Path('/s/u.png'),
             'user_svg': Path('/s/d.png'), 'folder_png': Path('/s/p.png'),
             'run': Path('/s/run')}
-    return [c[0] for c in cases(fake)]
+    return {c[0]: c[2] for c in cases(fake)}
 
 
 FILE_NAMES = (
@@ -589,7 +593,10 @@ FILE_NAMES = (
     'value_octal_like', 'key_int', 'null_params', 'valid_1e6', 'valid', 'exp_seeds_huge',
     'exp_seeds_float', 'exp_robots_huge', 'exp_product', 'exp_scenes_string', 'exp_scenes_map',
     'exp_strategies_int', 'exp_ros_rate', 'exp_missing_scene', 'exp_params_list', 'huge')
-CASE_IDS = _ids()
+EXPECTED = _expected()
+CASE_IDS = list(EXPECTED)
+corpus_report.register('hostile-argument corpus', 'test_hostile_arguments_give_exit_0_or_one_line',
+                       EXPECTED)
 
 
 @pytest.fixture
