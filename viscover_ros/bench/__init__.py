@@ -34,7 +34,7 @@ The parts, each importing only those below it (and the core), never the CLI:
     series       the scale series and its plot
     report       one scene's figures, the whole run (``run``), the table and the JSON
 
-``viscover bench`` (viscover_ros/cli.py) parses the command line and calls ``run``.
+``viscover bench`` (viscover_ros/cli/bench.py) parses the command line and calls ``run``.
 """
 
 from viscover_ros.bench.config import Config, Figure
