@@ -26,8 +26,8 @@ OBSERVATIONS = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,
 # requests: the default (10) lost requests of teams above 10 robots while one fusion ran. The
 # explorers' responses: every explorer's client reads the controller's one reply topic, so the
 # answers to the whole team pass through it, and the default dropped a busy process's own
-# answer behind the others' (8.7 % of the calls of 64 robots lost, each retried after
-# request_timeout)
+# answer behind the others' (a 64-robot team lost calls by the thousand, each retried after
+# request_timeout: docs/measurements/2026-12-16-team-scale-phase-3.md)
 NEXT_GOAL = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST,
                        reliability=ReliabilityPolicy.RELIABLE)
 

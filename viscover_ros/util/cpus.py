@@ -1,9 +1,9 @@
 """CPU affinity: the coverage controller on CPUs of its own (parameter ``cpu_affinity``).
 
 A simulated team shares the machine with its controller. With 64 robots on 2 cores the
-controller's main thread waited for a CPU for 59 s of the 145 s it was runnable (its
+controller's main thread waited for a CPU for much of the time it was runnable (its
 schedstat), and its requests queued behind that: the request's way to its callback was the
-controller's queue, 121 ms at the median (benchmarks/load.py). A controller given a core of
+controller's queue (benchmarks/load.py; see docs/performance.md). A controller given a core of
 its own, the rest of the graph kept off it (the launcher does so when ``cpu_affinity`` is set),
 never waits for the simulated robots' CPU, as a controller on a base station does not wait for
 the robots' computers. Linux only (sched_setaffinity); pure Python, no rclpy.

@@ -75,9 +75,9 @@ def heartbeat_due(now, last_request, period):
     request went out within the last ``period`` [s] (``last_request``, -inf for none).
 
     The controller takes a request as a sign of life too, and each carries the count of views
-    sent; at 64 robots the heartbeats of a team asking about every 0.7 s were 7 % of the
-    robots' processes' Python time (benchmarks/load.py --profile), each also taken by the
-    controller, the launcher and the recorder.
+    sent; at 64 robots the heartbeats were a share of the robots' processes' Python time worth
+    saving (benchmarks/load.py --profile: docs/measurements/2026-12-16-team-scale-phase-3.md),
+    each also taken by the controller, the launcher and the recorder.
     """
     return now - last_request >= period
 
@@ -195,8 +195,9 @@ class ExplorerNode(ViscoverNode):
         first of the others whose service is (None if none is).
 
         A first client that answered within READY_TRUST is taken without asking the graph:
-        with 64 robots in the graph the two queries per goal (rmw's graph cache) were 12 % of
-        a process of 8 robots' Python time (benchmarks/load.py --profile).
+        with 64 robots in the graph the two queries per goal (rmw's graph cache, under its lock)
+        were a large share of a robots process's Python time (benchmarks/load.py --profile:
+        docs/measurements/2026-12-16-team-scale-phase-6.md).
         A service gone since is found by the call's timeout: a call that went unanswered ends
         its client's trust, and the graph is asked again.
         """
@@ -436,8 +437,9 @@ class ExplorerNode(ViscoverNode):
                     return 'battery'
                 return f'no goal: {resp.message}'
             g = resp.goal.pose.position
-            # debug: a line per goal was 2 % of a robots process (rclpy's logger walks the
-            # stack); every goal is in the run's decisions.csv
+            # debug: a line per goal cost a robots process measurably (rclpy's logger walks the
+            # stack: docs/measurements/2026-12-16-team-scale-phase-5.md); every goal is in the
+            # run's decisions.csv
             self.get_logger().debug(f'robot {self.robot}: goal ({g.x:.1f}, {g.y:.1f}), '
                                    f'utility {resp.utility:.2f}, reward {resp.reward:.2f}, '
                                    f'move cost {resp.move_cost:.2f}')
