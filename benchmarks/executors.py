@@ -7,7 +7,7 @@ a future that is not done yet, as next_goal requests waiting for an observation)
 node in the same process publishes M small messages to one more subscription as fast as they
 are taken; the figure is messages handled per second, for SingleThreadedExecutor,
 MultiThreadedExecutor (6 threads, as the controller), rclpy's EventsExecutor and viscover's
-LeanExecutor (nodes/executor.py).
+LeanExecutor (ros/executor.py).
 
 ``--fleet K ...`` measures instead a process of K simulated robots (--robots-per-process K):
 per robot an explorer-shaped node (state publisher, three service clients, an action client, a

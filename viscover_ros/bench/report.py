@@ -143,7 +143,7 @@ def run(scene_specs, params, cfg, json_out=None, series=False, plot=None, paper_
     """Run the benchmark; print the table; return the JSON document (dict).
 
     json_out, plot: output files, replaced only when a previous benchmark wrote them, or with
-    ``force`` (core.outputs); both, and every scene, are checked before anything is measured.
+    ``force`` (util.outputs); both, and every scene, are checked before anything is measured.
     """
     if json_out:
         outputs.check_file(json_out, 'bench', force)

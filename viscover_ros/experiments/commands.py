@@ -14,7 +14,7 @@ def experiment(file, out, workers=None, scheduler=None, retry_failed=False, engi
     """Run (or resume) a sweep, or its ROS check; print where things are; return the status.
 
     force: replace what is at ``out`` (a folder viscover did not write, or a previous results
-    folder: the sweep then starts afresh) instead of refusing or resuming (core.outputs).
+    folder: the sweep then starts afresh) instead of refusing or resuming (util.outputs).
     """
     if engine not in ENGINES:
         raise ViscoverError(f'--engine {engine!r}: expected one of {", ".join(ENGINES)}')

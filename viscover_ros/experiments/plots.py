@@ -203,7 +203,7 @@ def trajectory_figures(plan, out):
     kept = {}
     (out / 'trajectories').mkdir(parents=True, exist_ok=True)
     if runs_dir.is_dir():
-        # hidden entries are viscover's temporaries (core.atomic), never runs
+        # hidden entries are viscover's temporaries (util.atomic), never runs
         for run_dir in sorted(p for p in runs_dir.iterdir()
                               if p.is_dir() and not p.name.startswith('.')):
             metrics_path = run_dir / 'metrics.json'

@@ -184,7 +184,7 @@ def prepare(experiment_file, out, log=print, force=False):
 
     Everything that can be wrong with the inputs is found here, before any run starts. ``out``
     must be a results folder to resume, an empty or new one, or (with ``force``) anything to
-    replace (core.outputs).
+    replace (util.outputs).
     """
     exp = load_experiment(experiment_file)
     out = outputs.claim(out, 'results', force)

@@ -29,7 +29,7 @@ import shutil
 import socket
 import tempfile
 
-MARKER = '.viscover.json'  # written into every folder viscover makes (see core.outputs)
+MARKER = '.viscover.json'  # written into every folder viscover makes (see util.outputs)
 MARKER_FORMAT = 1
 
 
@@ -344,9 +344,9 @@ def swap_into_place(tmp, path, check=None):
 def folder(path, kind=None, check=None):
     """Yield a temporary folder; on success it replaces ``path`` in one step.
 
-    kind: when given, the folder gets viscover's marker for outputs of that kind (core.outputs);
+    kind: when given, the folder gets viscover's marker for outputs of that kind (util.outputs);
     check: callable(path), called under the parent's lock just before the swap, that raises to
-    refuse replacing what is at ``path`` then (core.outputs.replace_check). On an exception the
+    refuse replacing what is at ``path`` then (util.outputs.replace_check). On an exception the
     temporary folder, and any parent folder it had to create, is removed and ``path`` is left
     as it was. The replaced folder is removed only after the new one is in place.
     """

@@ -67,7 +67,7 @@ FOLDER_KINDS = {k.name: k for k in (
 )}
 FILE_KINDS = {'bench': 'benchmark JSON', 'bench-plot': 'benchmark figure',
               'report': 'reproduction report', 'rviz': 'RViz config'}
-TEMP_OVERHEAD = 40  # [bytes] a temporary's name adds to its target's (core.atomic)
+TEMP_OVERHEAD = 40  # [bytes] a temporary's name adds to its target's (util.atomic)
 MARK_PREFIX = 'viscover-output: '
 MARK_WINDOW = 65536  # [bytes] where in a file the mark is looked for
 

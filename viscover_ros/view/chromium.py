@@ -1,7 +1,7 @@
 """Headless Chromium driven over the Chrome DevTools protocol: open a page offline, evaluate,
 screenshot, and collect what the console said and which URLs the page requested.
 
-The tests of `viscover view`, its benchmark and the README's screenshot use it. One small
+The tests of `viscover view`, its benchmark and the screenshot docs/view.png use it. One small
 dependency (websocket-client) instead of playwright: playwright would bring its own driver (a
 Node.js runtime inside the wheel, ~40 MB) and wants to download its own browser builds, while
 all that is needed here is a dozen CDP commands to the Debian chromium.

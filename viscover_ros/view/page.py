@@ -5,7 +5,7 @@ What a page holds, per run (see assets/viewer.js for how it is drawn):
   density, not individual points), quantised to uint16 over their bounding box (< 2 mm on a
   100 m scene);
 - the occupancy grid (where robots can drive) as one byte per cell;
-- the timeline of core.timeline: the voxels ever full with the step at which each appears, the
+- the timeline of sim.timeline: the voxels ever full with the step at which each appears, the
   changes of their coverage psi, and per step |F u E|, |F|, mean psi and the team distance;
 - every observation's pose and robot (the camera frustums), each robot's trajectory with, per
   vertex, the step by which it was driven: trajectory.csv (headless runs), the ground truth of the
@@ -297,7 +297,7 @@ class Run:
     """A run folder as the page shows it.
 
     obs: (K, 6) float64 rows of observations.csv; trajectories: {robot: (xy (T, 2), step (T,))};
-    timeline: core.timeline.Timeline of the replay on ``scene``.
+    timeline: sim.timeline.Timeline of the replay on ``scene``.
     """
 
     label: str

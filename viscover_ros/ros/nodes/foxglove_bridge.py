@@ -1,6 +1,6 @@
 """foxglove_bridge: the graph's topics served live to the Foxglove app (foxglove-sdk WebSocket).
 
-  subscribes  every topic a run records (launcher.recorded_topics for the parameter robots,
+  subscribes  every topic a run records (ros.topics.recorded_topics for the parameter robots,
               the one list the bag uses too, so a topic added there is served as well: the
               map, the scene, the voxels, the stats, the markers, /tf and /tf_static, each
               robot's odometry, ground truth, plan, navigation and explorer state), raw

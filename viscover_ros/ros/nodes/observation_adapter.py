@@ -19,7 +19,7 @@ Publishes   observations      viscover_interfaces/Observation (remap to /observa
                               transient local): camera_pose is the robot's base pose in
                               map_frame at the cloud's stamp, points in map_frame, index -1;
                               each kept until acknowledged on <observations>/ack and resent
-                              when missing (nodes/observation_sender.py)
+                              when missing (ros/observation_sender.py)
             observations_sent std_msgs/UInt32 (transient local): views published so far
 
 The controller models the camera as SPEC.md does: at camera_height above the base, looking

@@ -10,7 +10,7 @@ a history: what was published before the recorder matched is still recorded). Me
 received serialized (raw subscriptions) and written as CDR with rosbags, which ros2 bag,
 Foxglove and rosbags itself read. SIGINT or SIGTERM takes in what has already arrived, then
 closes the bag properly (metadata.yaml is written on close); a SIGKILL loses at most the last
-FLUSH_PERIOD of messages, and bagtools.recover (which the launcher runs) repairs the folder.
+FLUSH_PERIOD of messages, and runs.bags.recover (which the launcher runs) repairs the folder.
 """
 
 import importlib
@@ -142,7 +142,7 @@ class RecorderNode(ViscoverNode):
         """Close the pending MCAP chunk and flush it to disk.
 
         rosbags writes a chunk only once it holds 1 MiB; closing it every FLUSH_PERIOD bounds
-        what a SIGKILL can lose to that period (bagtools.recover reads the complete chunks).
+        what a SIGKILL can lose to that period (runs.bags.recover reads the complete chunks).
         This reaches into rosbags' MCAP storage writer (pinned 0.11.9: storage.chunk,
         storage.close_chunk(), storage.bio).
         """
