@@ -12,7 +12,7 @@ standard-deviation factors, as before: the paper's 0.2 is the same number under 
 only for unit motions.) The simulated robot executes the noisy motion; its odometry reports the
 commanded one, so dead reckoning drifts from the truth by exactly the noise.
 
-``Body`` is one robot: its true pose, its Localiser (core.localisation) and how it moves, by
+``Body`` is one robot: its true pose, its Localiser (sim.localisation) and how it moves, by
 ``localisation``:
 - ``amcl`` and ``exact`` (closed loop, as move_base does on amcl's pose): the follower works on
   the estimate only. It aims at the next waypoint, drives at most ``control_step`` metres,
