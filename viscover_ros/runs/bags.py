@@ -74,7 +74,7 @@ def read_stream(path):
                 chunks += isinstance(record, Chunk)
                 good = f.tell()
             complete = True
-        except Exception:  # noqa: BLE001 (the cut may fall anywhere: struct, EOF, CRC, ...)
+        except Exception:  # the cut may fall anywhere: struct, EOF, CRC, ...
             pass  # the first incomplete or damaged record: the end of what can be read
     return channels, messages, chunks, good, complete
 
@@ -85,7 +85,7 @@ def _qos(text):
 
     try:
         return parse_qos(text) if text else []
-    except Exception:  # noqa: BLE001 (a damaged profile must not stop the recovery)
+    except Exception:  # a damaged profile must not stop the recovery
         return []
 
 
@@ -181,5 +181,5 @@ def info(bag):
     try:
         with AnyReader([path], default_typestore=typestore()) as reader:
             return {c.topic: (c.msgtype, c.msgcount) for c in reader.connections}
-    except Exception as exc:  # noqa: BLE001 (rosbags raises several unrelated types)
+    except Exception as exc:  # rosbags raises several unrelated types
         raise BagError(f'{bag}: cannot read ({" ".join(str(exc).split())})') from None
