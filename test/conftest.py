@@ -58,7 +58,7 @@ def piazza():
 def _bal(path):
     if not path.is_file():
         pytest.skip(f'{path} is not available')
-    from viscover_ros.scene.readers import read_bal
+    from viscover_ros.scene.bal import read_bal
 
     return read_bal(path)
 

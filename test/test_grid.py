@@ -14,12 +14,12 @@ from viscover_ros.core.grid import (
     UNKNOWN,
     VoxelGrid,
 )
-from viscover_ros.scene.readers import (
+from viscover_ros.scene.bundle import write_bundle
+from viscover_ros.scene.map_server import (
     image_to_occupancy,
     map_yaml,
     occupancy_to_image,
     read_pgm,
-    write_bundle,
 )
 
 

@@ -18,8 +18,11 @@ import pytest
 
 from helpers import tiny_bal
 from viscover_ros.core.grid import OccupancyGrid, VoxelGrid
+from viscover_ros.scene.bal import read_bal
+from viscover_ros.scene.bundle import write_bundle
+from viscover_ros.scene.colmap import read_colmap
 from viscover_ros.scene.model import Scene
-from viscover_ros.scene.readers import read_bal, read_colmap, read_point_cloud, write_bundle
+from viscover_ros.scene.pointcloud import read_point_cloud
 from viscover_ros.util.errors import SceneFormatError
 
 # VISCOVER_FUZZ_EXAMPLES=5000 for a longer hunt than the default run's
@@ -225,7 +228,7 @@ def test_pcd_header_that_crashed_open3d(tmp_path):
     crash; now the header check refuses it (in a child, so that a crash fails only this)."""
     bad = PCD_ASCII.replace(b'COUNT 1 1 1', b'COUNT 1 1 \x19')
     path = _write(tmp_path, 'bad.pcd', bad)
-    script = ('import sys\nfrom viscover_ros.scene.readers import read_point_cloud\n'
+    script = ('import sys\nfrom viscover_ros.scene.pointcloud import read_point_cloud\n'
               'from viscover_ros.util.errors import SceneFormatError\n'
               f'try:\n    read_point_cloud({str(path)!r})\n'
               'except SceneFormatError as exc:\n    print(exc)\n    sys.exit(3)\n')

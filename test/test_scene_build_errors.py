@@ -93,7 +93,7 @@ def test_the_unmutated_input_builds(good, tmp_path):
     assert (tmp_path / 'scene' / 'points.npy').is_file()
     tiny = tmp_path / 'tiny.txt'
     tiny.write_text(good)
-    from viscover_ros.scene.readers import read_bal
+    from viscover_ros.scene.bal import read_bal
     recon = read_bal(tiny)
     assert recon.points.shape == (6, 3) and len(recon.cameras) == 2
 

@@ -26,8 +26,8 @@ import yaml
 
 from helpers import bal_text, DUBROVNIK, run_cli, TRAFALGAR
 from viscover_ros.core.grid import FREE
+from viscover_ros.scene.map_server import PGM_FREE, read_pgm
 from viscover_ros.scene.model import Scene
-from viscover_ros.scene.readers import PGM_FREE, read_pgm
 from viscover_ros.scene.synth import synth_piazza
 
 HEIGHT = 1.5  # camera_height default [m]

@@ -138,7 +138,7 @@ def check_scene_spec(spec):
     elif spec.startswith('synthetic:'):
         synthetic_sizes(spec)
     elif spec.endswith(('.txt', '.txt.bz2')) and Path(spec).is_file():
-        from viscover_ros.scene.readers import read_bal
+        from viscover_ros.scene.bal import read_bal
 
         read_bal(spec)  # the reader's checks, before any measurement
     else:
@@ -154,8 +154,8 @@ def load_scene(spec, params):
     spec: ``trafalgar`` or ``dubrovnik`` (built in memory from the BAL problem), a BAL file,
     ``synthetic:POINTS[,VOXELS]`` (a scale scene), or a bundle folder or name under maps/.
     """
+    from viscover_ros.scene.bal import read_bal
     from viscover_ros.scene.model import build_scene, Scene
-    from viscover_ros.scene.readers import read_bal
 
     if spec in BAL_PROBLEMS:
         path = bal_dir() / BAL_PROBLEMS[spec]

@@ -63,8 +63,8 @@ def prepare_scenes(exp, out, log=print):
     ``out/scenes/NAME`` (no second crop or outlier removal: the points are the bundle's).
     Errors in a scene (a corrupt file, no free cell) raise ViscoverError.
     """
+    from viscover_ros.scene.bal import read_bal
     from viscover_ros.scene.model import finish_scene
-    from viscover_ros.scene.readers import read_bal
 
     out = Path(out)
     result = {}

@@ -86,7 +86,7 @@ def rotation_to_z(up):
 def align(points, cameras, camera_height, metres_per_unit=None, up=None, ground_percentile=5.0):
     """Find the map-frame alignment of a reconstruction.
 
-    points: (N, 3) input frame; cameras: scene_io.Cameras or None; camera_height [m];
+    points: (N, 3) input frame; cameras: reconstruction.Cameras or None; camera_height [m];
     metres_per_unit: scale when known (else from the camera height); up: (3,) input-frame up
     when known (else from the cameras; +z without cameras). Returns an Alignment.
     """

@@ -9,8 +9,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from viscover_ros.core.grid import build_occupancy, FREE, OCCUPIED, VoxelGrid
-from viscover_ros.scene import readers as scene_io
 from viscover_ros.scene.align import align
+from viscover_ros.scene.bundle import read_bundle_parts, write_bundle
 from viscover_ros.util.errors import SceneError
 
 
@@ -19,7 +19,7 @@ class Scene:
     """A scene bundle in memory.
 
     points: (N, 3) float64 [m, map frame]; grid: VoxelGrid; occupancy: OccupancyGrid;
-    cameras: scene_io.Cameras in the map frame, or None; meta: the scene.yaml fields.
+    cameras: reconstruction.Cameras in the map frame, or None; meta: the scene.yaml fields.
     """
 
     points: np.ndarray
@@ -41,7 +41,7 @@ class Scene:
     @classmethod
     def load(cls, folder):
         """Read a scene bundle folder (raises SceneFormatError with a one-line reason)."""
-        points, grid, occ, meta, cameras = scene_io.read_bundle_parts(folder)
+        points, grid, occ, meta, cameras = read_bundle_parts(folder)
         return cls(points, grid, occ, cameras, meta)
 
     def save(self, folder, force=False):
@@ -49,8 +49,7 @@ class Scene:
         unless ``force``: see core.outputs)."""
         meta = {k: v for k, v in self.meta.items() if k not in ('voxel_size', 'origin', 'dims',
                                                                   'points', 'cameras')}
-        scene_io.write_bundle(folder, self.points, self.grid, self.occupancy, meta, self.cameras,
-                              force)
+        write_bundle(folder, self.points, self.grid, self.occupancy, meta, self.cameras, force)
 
     def point_voxels(self):
         """Return the flat voxel id (N,) int64 of every point (all points lie in the grid)."""
@@ -58,7 +57,7 @@ class Scene:
 
     def info(self):
         """Return the scene's figures as a dict (points, voxels, extent, free cells, scale)."""
-        # a loaded bundle has points (scene_io refuses one without); the extent of none is 0
+        # a loaded bundle has points (scene.bundle refuses one without); the extent of none is 0
         pts = self.points if len(self.points) else np.zeros((1, 3))
         lo = pts.min(axis=0)
         hi = pts.max(axis=0)
@@ -120,7 +119,7 @@ def build_scene(recon, params, metres_per_unit=None, up=None):
 def finish_scene(points, cameras, params, meta):
     """Crop, remove outliers, voxelise and derive the occupancy grid of map-frame points.
 
-    points: (N, 3) float64 [m], z up, ground at z = 0; cameras: scene_io.Cameras (map frame)
+    points: (N, 3) float64 [m], z up, ground at z = 0; cameras: reconstruction.Cameras (map frame)
     or None, whose positions count as known ground; meta: scene.yaml fields to keep.
     """
     n_read = len(points)

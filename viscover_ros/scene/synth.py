@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from viscover_ros.scene.readers import Cameras
+from viscover_ros.scene.reconstruction import Cameras
 
 HALF_X = 35.0  # half width of the open square [m]
 HALF_Y = 25.0  # half depth [m]

@@ -51,8 +51,8 @@ def _printer():
 
 def main(args):
     from viscover_ros.scene import fetch
+    from viscover_ros.scene.bal import read_bal
     from viscover_ros.scene.model import build_scene
-    from viscover_ros.scene.readers import read_bal
 
     url = fetch.problem_url(args.dataset, args.problem, args.base_url)
     dest = Path(args.cache) / url.rsplit('/', 1)[1]
