@@ -1,0 +1,191 @@
+"""The coverage controller node's next_goal services: requests taken, queued and answered.
+
+coverage/next_goal serves any robot (one not in the team joins with its request), and each robot
+of the team has its own robot_<i>/next_goal: DDS delivers a service's answers to every client
+of it (the client drops those not its own), so with one service for the team each answer went
+to every robot's client. A request is answered at once when it is refused (a robot that cannot
+join, a pose not in map_frame: the controller does not transform poses) or says that its robot
+stopped; otherwise it waits in the queue (core/requests.py) until its robot's latest view is
+processed, and the requests that are ready together are answered in one
+CoverageController.next_goals pass, each answer sent as soon as it is decided. The services are
+answered later (rclpy_ext.DeferredService): no coroutine waits in the executor, which goes on
+taking views meanwhile. Where each request's time goes is noted (ros/request_timing.py).
+"""
+
+from dataclasses import dataclass
+import time
+
+from std_msgs.msg import String
+
+from viscover_interfaces.srv import NextGoal
+from viscover_ros.core import plausibility
+from viscover_ros.core.controller import TeamFull, UnknownRobot
+from viscover_ros.ros import convert
+from viscover_ros.ros.answers import Answers
+from viscover_ros.ros.qos import NEXT_GOAL
+from viscover_ros.ros.rclpy_ext import DeferredService
+
+
+@dataclass
+class Ticket:
+    """What a waiting request is answered with: the request, the service it came on and its
+    call (DeferredService), and the clock of its phases (request_timing.RequestPhases)."""
+
+    request: object
+    service: DeferredService
+    call: object
+    phases: object
+
+
+class GoalRequests:
+    """The node's next_goal services and the answers to their requests (see the module).
+
+    node: the CoverageControllerNode: its lock, ctrl, team, queue, record, outputs, timing,
+    join, heard_from and state_callback; group: the callback group of the services.
+    """
+
+    def __init__(self, node, group):
+        self.node = node
+        self.group = group
+        self.answers = Answers(node)  # next_goal answers, sent again when DDS drops one
+        self.own = {}  # robot -> its own next_goal service (robot_<i>/next_goal)
+        self.team_service = None
+        self.guard = None
+
+    def serve(self):
+        """Create coverage/next_goal, and the guard condition that answers the ready requests
+        together once the executor has taken what was ready with them."""
+        self.team_service = self._service('coverage/next_goal')
+        self.guard = self.node.create_guard_condition(self.answer_ready,
+                                                      callback_group=self.group)
+
+    def serve_robot(self, robot):
+        """Create robot ``robot``'s own next_goal service."""
+        self.own[robot] = self._service(f'robot_{robot}/next_goal', robot)
+
+    def _service(self, name, own=None):
+        """Return a next_goal service, answered when its request is ready (``answer``). own:
+        the robot whose own service it is, or None."""
+        return DeferredService(self.node, NextGoal, name,
+                               lambda request, call: self.next_goal_callback(request, call, own),
+                               self.answers, qos_profile=NEXT_GOAL, callback_group=self.group)
+
+    def answer(self, service, call, response):
+        """Send a next_goal answer (again if DDS drops it, see answers.Answers)."""
+        try:
+            service.answer(response, call)
+        except Exception as exc:
+            self.node.get_logger().warning(f'next_goal answer not sent: {exc!r}',
+                                           throttle_duration_sec=5.0)
+
+    def next_goal_callback(self, request, call, own=None):
+        """Take a NextGoal request (on coverage/next_goal, or on robot ``own``'s own service):
+        answer at once a refusal or a stop; otherwise queue it until the robot's latest view is
+        processed, to be answered with the others ready then (answer_ready)."""
+        node = self.node
+        node.outputs.requests += 1
+        node.events += 1
+        service = self.team_service if own is None else self.own[own]
+        try:
+            if own is not None and int(request.robot_id) != own:
+                raise convert.MessageError(f"robot_id {request.robot_id} on robot {own}'s "
+                                           f'own next_goal service')
+            robot = node.join(request.robot_id)
+            pose = convert.planar_pose(request.pose.pose)
+            problem = plausibility.goal_request_problem(request.pose.header.frame_id, node.frame)
+            if problem is not None:
+                raise convert.MessageError(f'robot {robot}: {problem}')
+        except (UnknownRobot, TeamFull, convert.MessageError) as exc:
+            node.outputs.rejected += 1
+            why = exc.args[0] if isinstance(exc, UnknownRobot) else str(exc)
+            return self.answer(service, call, NextGoal.Response(success=False, message=why))
+        if request.stopped:
+            return self.answer(service, call, self._stopped(robot, request))
+        node.heard_from(robot)
+        want = int(request.observations_sent)
+        with node.lock:
+            node.outputs.mark(files=node.team.running(robot, want))
+        stamp = request.pose.header.stamp
+        phases = node.timing.request(robot, 'team' if own is None else 'own',
+                                     stamp.sec + stamp.nanosec * 1e-9,
+                                     getattr(call, 'source_timestamp', 0) * 1e-9,
+                                     getattr(call, 'received_timestamp', 0) * 1e-9)
+        with node.lock:
+            node.queue.add(robot, pose, want, Ticket(request, service, call, phases))
+
+    def _stopped(self, robot, request):
+        """A stopping explorer's last request: note why it stopped; return the answer."""
+        self.node.state_callback(robot, String(data=f'stopped: {request.stopped}; '
+                                                    f'observations '
+                                                    f'{int(request.observations_sent)}'))
+        return NextGoal.Response(success=True, message=f'robot {robot} stopped: '
+                                                       f'{request.stopped}')
+
+    def ready(self, query, first):
+        """The queue made ``query`` ready: the answers are due once the executor has taken
+        what is ready with it (RequestQueue's on_ready; lock held)."""
+        query.ticket.phases.ready(query.waited)
+        if first:
+            self.guard.trigger()
+
+    def answer_ready(self):
+        """Answer every ready request in one CoverageController.next_goals pass (the answers
+        are those of answering them one after the other, in the order they became ready),
+        each sent as soon as it is decided, not after the decisions of the batch."""
+        node = self.node
+        with node.lock:
+            now = time.monotonic()
+            asked = [q for q in node.queue.take() if self._plannable(q)]
+            decision = None
+            if asked:
+                stamp = node.get_clock().now().to_msg()
+                wall = node.wall()
+                decisions = node.ctrl.iter_next_goals([(q.robot, q.pose, now) for q in asked])
+                for query, decision in zip(asked, decisions):
+                    query.ticket.phases.decided()
+                    self.answer(query.ticket.service, query.ticket.call,
+                                self._decided(query, decision, stamp, wall))
+            if decision is not None and node.outputs.wants_markers():
+                node.record.heat = node.ctrl.heat_map(asked[-1].robot, asked[-1].pose, now)
+
+    def _plannable(self, query):
+        """Blacklist the goal the robot of ``query`` failed to reach, if any; return whether
+        its pose can be planned from, refusing the request when not (lock held)."""
+        node = self.node
+        query.ticket.phases.locked()
+        request, robot, pose = query.ticket.request, query.robot, query.pose
+        if request.previous_goal_failed:
+            g = request.failed_goal.pose.position
+            cell = node.scene.grid.cell_of((g.x, g.y))
+            node.ctrl.blacklist(robot, (int(cell[0]), int(cell[1])))
+            node.get_logger().info(f'robot {robot}: goal ({g.x:.1f}, {g.y:.1f}) '
+                                   f'blacklisted ({request.previous_goal_failure})')
+        if node.ctrl.planning_pose(pose) is not None:
+            return True
+        node.outputs.rejected += 1
+        query.ticket.phases.done(False)
+        self.answer(query.ticket.service, query.ticket.call, NextGoal.Response(
+            success=False, message=f'robot {robot}: pose ({pose[0]:.2f}, {pose[1]:.2f}) is '
+                                   f'not on (or next to) a free cell of the map'))
+        return False
+
+    def _decided(self, query, decision, stamp, wall):
+        """Return the NextGoal answer of ``decision`` for ``query`` and note it (lock held)."""
+        node = self.node
+        robot, pose = query.robot, query.pose
+        if decision is None:
+            why = node.ctrl.record(robot).refusal
+            query.ticket.phases.done(False)
+            return NextGoal.Response(success=False, message=(
+                f'robot {robot}: battery: no affordable candidate ({why.battery:.2f} m '
+                f'left, the cheapest costs {why.cheapest:.2f} m)'
+                if why is not None and why.reason == 'battery'
+                else f'robot {robot}: no reachable candidate left'))
+        node.record.decided(robot, pose, decision, wall, node.ctrl.planner.nav)
+        node.outputs.mark(files=True, markers=True)
+        query.ticket.phases.done(True)
+        return NextGoal.Response(
+            success=True, message='ok' + query.note,
+            goal=convert.pose_stamped(*decision.goal, node.frame, stamp),
+            utility=decision.utility, reward=decision.reward, move_cost=decision.move_cost,
+            travel_m=decision.travel, candidates=decision.candidates)
