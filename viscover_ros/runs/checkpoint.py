@@ -57,8 +57,8 @@ class Table:
     checkpoint: only the rows appended since the last call are converted.
 
     The observation and decision rows grow with the run; encoding them all as JSON at every
-    checkpoint made a checkpoint's cost grow with the run (16 % of a 16-robot controller's
-    CPU at the end of a 100 m run, benchmarks/load.py --profile). Integer columns (robot,
+    checkpoint made a checkpoint's cost grow with the run, until it was a large share of a
+    team's controller's CPU late in a run (see docs/performance.md). Integer columns (robot,
     step, ...) are exact in float64 (below 2**53) and come back as int (``rows``).
     """
 
@@ -89,7 +89,7 @@ def runs(values):
     """Return a set of ints as sorted [start, end) runs: [[0, 290]] for steps 0..289.
 
     A robot's observation steps are nearly always one run; as a plain list they were most of a
-    64-robot checkpoint's JSON (123 kB, encoded twice a second)."""
+    large team's checkpoint JSON, encoded at every checkpoint."""
     out = []
     for v in sorted(values):
         if out and out[-1][1] == v:
@@ -137,9 +137,9 @@ class TableFiles:
     a 16-byte header, the magic and the row width, then float64 rows), so that a checkpoint
     writes only the rows appended since the one before.
 
-    The tables grow with the run: written whole into every .npz they were 2.4 of the 4 MB a
-    64-robot controller wrote twice a second at the end of a run, its checkpoint writer 15 % of
-    its time (benchmarks/load.py --profile), holding the GIL against the executor's thread.
+    The tables grow with the run: written whole into every .npz they were most of what a
+    large team's controller wrote at every checkpoint late in a run, its writer thread holding
+    the GIL against the executor's thread (see docs/performance.md).
     The .npz records each table's row count; rows a file holds beyond it (a write cut short
     before its .npz) are cut off by the next append, and ignored by ``load``. A file at that
     place that is not such a table is never touched (CheckpointError).

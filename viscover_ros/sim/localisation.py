@@ -13,10 +13,10 @@ module is the amcl part. ``ParticleFilter`` is MCL with amcl's two models:
   free space), the beam's likelihood is q = Z_HIT exp(-d^2 / (2 sigma_hit^2)) + Z_RAND /
   max_range. The particle's weight is multiplied by exp(LIKELIHOOD_TEMPER sum log q): the
   product over beams, tempered because neighbouring beams are not independent. amcl sums
-  q^3 instead; on these maps (1 m cells, obstacles a cell or more thick) that sum moved the
-  weights by a few per cent between a particle at the truth and one a metre off, and the
-  filter drifted (median error 0.8 m on the piazza against 0.15 m with the tempered product,
-  over 250 moves). Beams with no return are skipped, as amcl skips max-range readings.
+  q^3 instead; on these maps (1 m cells, obstacles a cell or more thick) that sum hardly told a
+  particle at the truth from one a metre off, and the filter drifted where the tempered
+  product holds (see docs/performance.md). Beams with no return are skipped, as amcl skips
+  max-range readings.
 
 After each update the particles are resampled (systematic, low variance; amcl resamples every
 update by default) and the estimate is their mean (circular mean for the heading). A filter
