@@ -11,6 +11,10 @@ every robot plans on the same gain, so one whole-map field serves every request 
 coordinated_plus consecutive robots' gains differ only on reserved views, so the whole-map field
 is updated there (core.fields). Whether a whole-map field pays is decided per request from the
 estimated costs and the number of requests still waiting.
+
+It is built from a ControllerConfig, the parameters it reads, typed (its planner's in a
+PlannerConfig); a live change reaches it through ``reconfigure``, which builds a new planner
+for exactly the parameters the schema says reach the planner (core/schema.py, Param.applies).
 """
 
 from dataclasses import dataclass, field, replace
@@ -127,7 +131,7 @@ class RobotRecord:
 
 
 class CoverageController:
-    """Team coverage state. scene: core.scene.Scene; config: ControllerConfig; robots: the
+    """Team coverage state. scene: scene.model.Scene; config: ControllerConfig; robots: the
     initial team's size (None: config.robots)."""
 
     def __init__(self, scene, config, robots=None):

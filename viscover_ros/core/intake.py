@@ -106,7 +106,7 @@ def scene_points(scene, xyz, index):
 class Intake:
     """The checks of every view a controller is sent (see the module).
 
-    scene: core.scene.Scene; map_frame: the frame everything is in; max_travel [m]: a robot's
+    scene: scene.model.Scene; map_frame: the frame everything is in; max_travel [m]: a robot's
     battery (bounds its odometer); run_started [s] since the epoch: the run's first start
     (kept across restarts); clock: callable returning seconds, for the warnings.
     """

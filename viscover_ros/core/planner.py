@@ -120,7 +120,7 @@ class PlannerConfig:
 class Planner:
     """Evaluates candidates on a scene for given per-voxel gains; holds no coverage state.
 
-    scene: core.scene.Scene; config: PlannerConfig; nav: the Navigator of the scene's map, when
+    scene: scene.model.Scene; config: PlannerConfig; nav: the Navigator of the scene's map, when
     one is at hand (a new planner after a live change keeps its routes' caches).
     """
 

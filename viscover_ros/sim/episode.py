@@ -5,7 +5,7 @@ within start_area_radius of the centroid of the map's free cells, in its largest
 area; or, as before, around the map origin) with a battery of max_travel metres, spent by
 driving and by turning (turn_energy metres per radian). Each robot loops: observe at its true
 pose, send the observation (with its odometer), ask for the next goal from where it believes
-it is (its localisation estimate), drive there (core.motion.Body: closed loop on the estimate,
+it is (its localisation estimate), drive there (sim.motion.Body: closed loop on the estimate,
 with odometry noise), observe again. Robots act asynchronously: the next event is always the
 robot that arrives first (ties by id), so a decision sees exactly the observations that had
 arrived by then. The controller weighs only goals the robot can afford; a robot stops when
@@ -14,7 +14,7 @@ goals; the episode ends when all have stopped.
 
 Two kinds of goal are given up and blacklisted for the robot (CoverageController.blacklist):
 one whose route cannot be planned (MAX_ROUTE_RETRIES in a row stop the robot), and one the
-robot is stuck on: moves that end short of it without getting closer (core.progress, after
+robot is stuck on: moves that end short of it without getting closer (core.stuck, after
 stuck_moves moves or progress_timeout seconds of simulated time; with it go the cells within
 stuck_blacklist_radius). Routes are planned on the scene's map, all that the robots know;
 ``world`` may give the occupancy grid they really move in, with obstacles the map lacks (rubble
@@ -122,7 +122,7 @@ def start_poses(scene, n, radius, seed, area=CENTROID):
 
 @dataclass
 class RobotRun:
-    """One robot's state during an episode. body: core.motion.Body (true pose, estimate);
+    """One robot's state during an episode. body: sim.motion.Body (true pose, estimate);
     max_travel and turn_energy: its battery [m] and what a radian costs [m/rad]; distance [m]
     and turning [rad]: its odometer; tally: what metrics.json says of it (core.tally)."""
 
@@ -196,7 +196,7 @@ class EpisodeResult:
 def run_episode(scene, params, starts=None, progress=None, world=None):
     """Run one headless episode; return an EpisodeResult.
 
-    scene: core.scene.Scene; params: effective parameters (validated); starts: (n, 3) start
+    scene: scene.model.Scene; params: effective parameters (validated); starts: (n, 3) start
     poses or None (from start_poses); progress: callable(event_count) or None; world: the
     OccupancyGrid the robots collide with (same shape as the scene's), or None for the scene's.
     """
@@ -263,7 +263,7 @@ class Episode:
 
     def act(self, rb, t):
         """Give robot ``rb`` its next goal at time ``t`` [s] and drive it there; return the
-        core.motion.MoveResult, or None when the robot stops (``rb.stopped`` says why)."""
+        sim.motion.MoveResult, or None when the robot stops (``rb.stopped`` says why)."""
         if rb.battery <= EMPTY_BATTERY:
             rb.stopped = STOP_BATTERY
             return None
