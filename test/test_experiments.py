@@ -20,6 +20,7 @@ import yaml
 
 from helpers import REPO, run_cli, wait_for
 from viscover_ros.core.grid import FREE, OccupancyGrid, OCCUPIED, VoxelGrid
+from viscover_ros.experiments import claims as C
 from viscover_ros.experiments import report as REP
 from viscover_ros.experiments import results as R
 from viscover_ros.experiments.plan import load_experiment
@@ -386,7 +387,7 @@ def test_alpha_sweep_figure_and_best_alpha(tmp_path):
         bests[metric] = max(means, key=means.get)
     assert best == bests['voxels_observed']  # at a fixed battery
     fifteen = sum(b == 15.0 for b in bests.values())
-    assert claim.verdict == (REP.HOLDS, REP.PARTLY, REP.FAILS)[2 - fifteen]
+    assert claim.verdict == (C.HOLDS, C.PARTLY, C.FAILS)[2 - fifteen]
 
 
 # ------------------------------------------------------------------ the report's verdicts
@@ -439,10 +440,10 @@ def test_report_verdicts_are_computed(holds, rng):
     plan, rows = crafted(holds, rng)
     claims = [REP.claim_coordinated_best(plan, rows), REP.claim_falls_with_robots(plan, rows),
               REP.claim_coverage_closest(plan, rows), REP.claim_rotations(plan, rows)]
-    expected = REP.HOLDS if holds else REP.FAILS
+    expected = C.HOLDS if holds else C.FAILS
     assert [c.verdict for c in claims] == [expected] * 4
     gain, est = REP.gain_section(plan, rows)
-    assert gain.verdict == (REP.GAINS if holds else REP.LOSES)
+    assert gain.verdict == (C.GAINS if holds else C.LOSES)
     truth = (0.2 if holds else -0.2)  # coordinated_plus is 240/200 or 80/100 of coordinated
     assert abs(est['multi'][0] - truth) < 0.02
     assert (est['multi'][1] > 0) if holds else (est['multi'][2] < 0)
@@ -471,7 +472,7 @@ def test_the_sensitivity_table_gives_each_setting_its_verdicts(rng):
     bad = [r for r in bad if r['robots'] in (2, 3)]
     lines, table = REP.sensitivity_lines(('paper', plan, rows), [('s', sens, bad)])
     verdicts = [[c.verdict for c in claims] for _, claims in table]
-    assert verdicts == [[REP.HOLDS] * 4, [REP.FAILS] * 4]
+    assert verdicts == [[C.HOLDS] * 4, [C.FAILS] * 4]
     assert 'turn_energy = 0' in table[1][0] and 'robots 2, 3' in table[0][0]
     assert len([ln for ln in lines if ln.startswith('| ')]) == 1 + 2  # header and two rows
 
@@ -512,7 +513,7 @@ def test_a_claim_that_holds_on_one_scene_only_partly_holds(rng):
         if r['scene'] == 's2' and r['strategy'] == 'random':
             r['voxels_per_metre'] *= 2.0
     claim = REP.claim_coordinated_best(plan, rows)
-    assert claim.verdict == REP.PARTLY
+    assert claim.verdict == C.PARTLY
     assert 'it is at every team size: s1' in claim.summary
 
 
