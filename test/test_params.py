@@ -187,3 +187,27 @@ def test_overrides_on_the_command_line(tmp_path):
     assert (name, value) == ('fov_deg', 45.0)
     assert P.parse_override('scene=42') == ('scene', '42')  # a string stays the text given
     assert P.parse_override('occlusion=true') == ('occlusion', True)
+
+
+def test_a_live_parameter_names_the_component_it_reaches():
+    """live is applies: a parameter that may change in a running node says where the change
+    goes (test_live_params.py checks that it goes there), and every component is named."""
+    from dataclasses import fields
+
+    from viscover_ros.core.controller import ControllerConfig
+    from viscover_ros.core.planner import PlannerConfig
+    from viscover_ros.core.schema import Applies
+
+    assert all(p.live == (p.applies is not None) for p in P.PARAMS)
+    assert {p.applies for p in P.PARAMS if p.live} == set(Applies)
+    # what a configuration of the core is built from and a change may reach there
+    planner = {f.name for f in fields(PlannerConfig)}
+    controller = {f.name for f in fields(ControllerConfig)}
+    for p in P.PARAMS:
+        if p.applies is Applies.PLANNER:
+            assert p.name in planner, p.name
+        elif p.applies is Applies.CONTROLLER:
+            assert p.name in controller and p.name not in planner, p.name
+        elif p.name in planner | controller:
+            assert not p.live, f'{p.name} is live but reaches neither the planner nor the ' \
+                               f'controller'
