@@ -26,6 +26,7 @@ from pathlib import Path
 import xml.etree.ElementTree as ET
 
 import rclpy
+from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.logging import get_logger
 from rclpy.node import Node
@@ -167,6 +168,11 @@ class DeferredService:
     tested rclpy: its ``source_timestamp`` and ``received_timestamp`` [ns] are DDS's). An
     answer DDS cannot deliver yet is sent again (answers.Answers ``answers``, which may serve
     several services of the node). ``service`` is the rclpy Service.
+
+    On rclpy's own executors (an untested rclpy) the request waits for its answer in a
+    coroutine of a reentrant callback group of its own, where ``callback`` runs too: with one
+    thread nothing changes, with several ``callback`` may run beside ``callback_group``'s
+    other callbacks (viscover's deferred services are served by one thread).
     """
 
     def __init__(self, node, srv_type, name, callback, answers, *, qos_profile=None,
@@ -181,6 +187,10 @@ class DeferredService:
             self.service = node.create_service(srv_type, name, callback, **options)
             self.service.deferred = True  # taken by the Deferring executors (ros/executor.py)
             return
+        # the coroutine waiting for the answer holds its callback group until then: a group
+        # of its own, so that a waiting request holds nothing the node's other callbacks need
+        # (one thread runs one callback at a time all the same)
+        options['callback_group'] = ReentrantCallbackGroup()
         self.service = node.create_service(srv_type, name, self._serve, **options)
         # rclpy's executor sends what _serve returns with the service's send_response: through
         # Answers, as on the lean path, so that an answer DDS drops is sent again
