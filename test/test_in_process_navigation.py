@@ -1,4 +1,4 @@
-"""In-process navigation (diffdrive_sim.InProcessNavigation, the explorers of a fleet) drives a
+"""In-process navigation (ros/fleet.py's InProcessNavigation, the explorers of a fleet) drives a
 simulator exactly as its navigate_to_pose action does: two simulators of one fleet at the same
 start with the noise off, one driven through the action and one by direct calls, end each goal
 with the same status, message and pose, both give feedback, a goal in another frame is refused
@@ -22,8 +22,9 @@ def fleet(tmp_path):
     from rclpy.context import Context
 
     from viscover_ros.ros.executor import LeanExecutor
+    from viscover_ros.ros.fleet import Fleet
     from viscover_ros.ros.graph import ViscoverNode
-    from viscover_ros.ros.nodes.diffdrive_sim import DiffDriveSimNode, Fleet
+    from viscover_ros.ros.nodes.diffdrive_sim import DiffDriveSimNode
 
     params = tmp_path / 'params.yaml'
     x, y = sim_params(params, robots=2, max_travel=40.0)

@@ -5,11 +5,11 @@
 SPEC.yaml lists the nodes: ``- {kind: diffdrive_sim, args: [--ros-args, -r, __ns:=/robot_3,
 --params-file, robot_3.yaml]}``; each node gets its own arguments (namespace, parameters,
 remappings). The launcher uses it to host many robots in few processes (--robots-per-process):
-one Python interpreter per node costs ~100 MB and a second of start-up, which 16 or 32 robots
-multiply. The simulators of a container form a fleet (diffdrive_sim.Fleet): one timer ticks
-every robot's motion and one /tf message carries every robot's transforms, while each robot
-keeps its own topics, frames and navigate_to_pose server. The process ends when every explorer
-in it has stopped, or at SIGINT.
+one Python interpreter per node costs its memory and its start-up, which a large team
+multiplies (see docs/performance.md). The simulators of a container form a fleet
+(ros/fleet.py's Fleet): one timer ticks every robot's motion and one /tf message carries every
+robot's transforms, while each robot keeps its own topics, frames and navigate_to_pose server.
+The process ends when every explorer in it has stopped, or at SIGINT.
 """
 
 import functools
@@ -17,9 +17,10 @@ import sys
 
 import yaml
 
+from viscover_ros.ros.fleet import Fleet
 from viscover_ros.ros.nodes.camera_sim import CameraSimNode
 from viscover_ros.ros.nodes.coverage_controller import CoverageControllerNode
-from viscover_ros.ros.nodes.diffdrive_sim import DiffDriveSimNode, Fleet
+from viscover_ros.ros.nodes.diffdrive_sim import DiffDriveSimNode
 from viscover_ros.ros.nodes.explorer import ExplorerNode
 from viscover_ros.ros.nodes.observation_adapter import ObservationAdapterNode
 from viscover_ros.ros.spin import spin_nodes
@@ -46,7 +47,7 @@ def main(argv=None):
         factory = functools.partial(cls, cli_args=[str(a) for a in entry['args']], **extra)
         factory.__name__ = entry['kind']
         factories.append(factory)
-    # one thread: rclpy's MultiThreadedExecutor spent most of a process of 8 robots' CPU
+    # one thread: rclpy's MultiThreadedExecutor spent most of a process of robots' CPU
     # rebuilding its wait set and handing work to its pool (benchmarks/load.py --profile); the
     # explorers' loops run in their own threads
     return spin_nodes(factories, None)

@@ -29,20 +29,21 @@ The prefix is frame_prefix, by default the namespace (robot_0/).
 
 A goal is planned on the occupancy grid from the robot's estimate (straight when the segment is
 free, else the shortened 8-connected grid path); one that is unreachable, or any goal once the
-battery is spent, is aborted at once with the reason. The route is driven by core.motion.Body.move,
-the code the headless episode runs: closed loop on the localisation estimate (core.localisation,
-amcl-like) to within the goal tolerances, odometry noise per control step, bumping instead of
-entering a non-free cell (the goal is then aborted where the robot stopped), the battery spent
-by driving and by turning (turn_energy; a move stops where the battery runs out). The result is
-played back in time with trapezoidal velocity profiles within the speed and acceleration limits,
-sim_rate times faster than real time. A preempted or cancelled goal leaves the robot where it is,
-its localisation restarted around the estimate it had there.
+battery is spent, is aborted at once with the reason. The route is driven by
+sim.motion.Body.move, the code the headless episode runs: closed loop on the localisation
+estimate (sim.localisation, amcl-like) to within the goal tolerances, odometry noise per
+control step, bumping instead of entering a non-free cell (the goal is then aborted where the
+robot stopped), the battery spent by driving and by turning (turn_energy; a move stops where
+the battery runs out). The result is played back in time (sim.playback) with trapezoidal
+velocity profiles within the speed and acceleration limits, sim_rate times faster than real
+time. A preempted or cancelled goal leaves the robot where it is, its localisation restarted
+around the estimate it had there. In a container the simulators form a fleet (ros/fleet.py):
+one timer, one /tf message, and navigation by direct calls for the explorers beside them.
 """
 
 import math
 import threading
 
-from action_msgs.msg import GoalStatus
 from geometry_msgs.msg import PoseStamped
 from nav2_msgs.action import NavigateToPose
 from nav_msgs.msg import Odometry
@@ -58,70 +59,18 @@ from viscover_ros.core.controller import generator, STREAM_LOCALISATION, STREAM_
 from viscover_ros.core.costs import energy_used, wrap
 from viscover_ros.core.navigation import Navigator, route_length
 from viscover_ros.ros import convert
+from viscover_ros.ros.fleet import ABORTED, CANCELED, LocalGoalHandle, SUCCEEDED
 from viscover_ros.ros.graph import frame_prefix, ViscoverNode
 from viscover_ros.ros.parameters import declare_parameters
 from viscover_ros.ros.qos import LATCHED, RELIABLE, STATUS, TF, TF_STATIC
 from viscover_ros.ros.spin import spin_node
 from viscover_ros.scene.lookup import resolve_scene
 from viscover_ros.scene.model import Scene
-from viscover_ros.sim.motion import Body, profile_position
+from viscover_ros.sim.motion import Body
+from viscover_ros.sim.playback import Playback
 
 EMPTY_BATTERY = 1e-9  # [m]
 HEARTBEAT = 1.0  # [s] nav_status is repeated this often (liveness, the camera's pose)
-SUCCEEDED, ABORTED, CANCELED = 'succeeded', 'aborted', 'canceled'
-
-
-class Playback:
-    """A MoveResult played back in time: pose, odometry and speeds at a time since the start."""
-
-    def __init__(self, result, kin, odom_start):
-        self.result = result
-        self.kin = kin
-        self.odom = [np.asarray(odom_start, dtype=np.float64)]
-        for turn, forward in result.odometry:
-            x, y, th = self.odom[-1]
-            th = th + turn
-            self.odom.append(np.array([x + forward * math.cos(th), y + forward * math.sin(th),
-                                       th]))
-
-    def estimate_at(self, t):
-        """Return the localisation estimate (3,) after the keyframes reached by t [s]."""
-        r = self.result
-        k = int(np.searchsorted(r.times, t, side='right')) - 1
-        return r.estimates[min(max(k, 0), len(r.times) - 1)]
-
-    @property
-    def duration(self):
-        """Return the move's duration [s]."""
-        return float(self.result.times[-1])
-
-    def at(self, t):
-        """Return (true pose (3,), odom pose (3,), travelled [m], turned [rad], v, w) at t [s]."""
-        r = self.result
-        k = int(np.searchsorted(r.times, t, side='right')) - 1
-        if k >= len(r.times) - 1:
-            return r.poses[-1], self.odom[-1], r.distance, r.turning, 0.0, 0.0
-        a, b = r.poses[k], r.poses[k + 1]
-        oa, ob = self.odom[k], self.odom[k + 1]
-        dt = t - r.times[k]
-        step = math.hypot(b[0] - a[0], b[1] - a[1])
-        turned_before = float(r.turned[k])
-        if step > 0:  # straight segment
-            d = profile_position(dt, step, self.kin.v_max, self.kin.a_max)
-            f = d / step
-            true = a + f * (b - a)
-            odo = oa + f * (ob - oa)
-            v = (profile_position(dt + 1e-3, step, self.kin.v_max, self.kin.a_max) - d) / 1e-3
-            return true, odo, r.travelled[k] + d, turned_before, v, 0.0
-        cmd = r.odometry[k][0] or float(wrap(b[2] - a[2]))
-        angle = math.copysign(float(r.turned[k + 1] - r.turned[k]), cmd)
-        d = profile_position(dt, angle, self.kin.w_max, self.kin.alpha_max)
-        f = d / abs(angle) if angle else 1.0
-        true = np.array([a[0], a[1], a[2] + f * angle])
-        odo = np.array([oa[0], oa[1], oa[2] + f * (ob[2] - oa[2])])
-        w = math.copysign((profile_position(dt + 1e-3, angle, self.kin.w_max,
-                                            self.kin.alpha_max) - d) / 1e-3, angle)
-        return true, odo, r.travelled[k], turned_before + d, 0.0, w
 
 
 class Navigation:
@@ -140,121 +89,6 @@ class Navigation:
     def settle(self, outcome, message):
         if self.future is not None and not self.future.done():
             self.future.set_result((outcome, message))
-
-
-class LocalGoalHandle:
-    """One goal of InProcessNavigation: what the simulator's playback uses of an action's goal
-    handle (is_cancel_requested, publish_feedback) and what the explorer uses of a client's
-    (accepted, get_result_async, cancel_goal_async)."""
-
-    def __init__(self, feedback_callback):
-        self.accepted = False
-        self.is_cancel_requested = False
-        self._feedback = feedback_callback
-        self._result = Future()
-
-    def publish_feedback(self, feedback):
-        if self._feedback is not None:
-            self._feedback(NavigateToPose.Impl.FeedbackMessage(feedback=feedback))
-
-    def finish(self, outcome, message):
-        """The goal ended: its result as the action's get_result would give it."""
-        result = NavigateToPose.Result(error_msg=message)
-        if outcome not in (SUCCEEDED, CANCELED):
-            result.error_code = NavigateToPose.Result.UNKNOWN
-        status = {SUCCEEDED: GoalStatus.STATUS_SUCCEEDED,
-                  CANCELED: GoalStatus.STATUS_CANCELED}.get(outcome, GoalStatus.STATUS_ABORTED)
-        self._result.set_result(NavigateToPose.Impl.GetResultService.Response(
-            status=status, result=result))
-
-    def get_result_async(self):
-        return self._result
-
-    def cancel_goal_async(self):
-        """Ask for a cancel: the next tick stops the robot where it is (as the action's
-        cancel_callback accepts every cancel)."""
-        self.is_cancel_requested = True
-        done = Future()
-        done.set_result(None)
-        return done
-
-
-class InProcessNavigation:
-    """NavigateToPose for an explorer hosted in the simulator's own process (a fleet): the goal,
-    its feedback, its result and a cancel are calls into the simulator instead of DDS messages.
-
-    rclpy has no intra-process communication: the action's messages of every goal (the goal and
-    result requests and their answers, the status arrays, feedback at update_rate) were over a
-    quarter of a process of 8 robots' Python time (benchmarks/load.py --profile). The robot
-    drives exactly as through the action (DiffDriveSimNode.local_goal: the same acceptance,
-    preemption, playback, feedback and outcome; test/test_in_process_navigation.py,
-    test/test_ros_fleet.py), publishes the same topics, and keeps serving
-    navigate_to_pose to every other client. Duck-types what ExplorerNode uses of ActionClient.
-    """
-
-    def __init__(self, sim):
-        self.sim = sim
-
-    def server_is_ready(self):
-        return True
-
-    def wait_for_server(self, timeout_sec=None):
-        return True
-
-    def send_goal_async(self, goal, feedback_callback=None):
-        sent = Future()
-        sent.set_result(self.sim.local_goal(goal.pose, feedback_callback))
-        return sent
-
-    def destroy(self):
-        pass
-
-
-class Fleet:
-    """The simulators of one process (a fleet): one timer ticks them all, one /tf message
-    carries all their transforms.
-
-    K robots in a process each with its own update_rate timer cost the executor K wake-ups
-    (and K rebuilds of its wait set over every entity of the process) per period, and K /tf
-    messages: the fleet costs one of each. Every robot keeps its own topics, frames and
-    navigate_to_pose action server; what each publishes is what it would publish alone.
-    """
-
-    def __init__(self):
-        self.sims = []
-        self.timer = None
-        self.tf_pub = None
-
-    def navigation(self, action):
-        """Return an InProcessNavigation to the fleet's simulator serving the fully qualified
-        action name ``action`` (remappings applied), or None."""
-        sim = next((s for s in self.sims
-                    if s.resolve_topic_name('navigate_to_pose') == action), None)
-        return None if sim is None else InProcessNavigation(sim)
-
-    def add(self, sim):
-        """Tick ``sim`` with the others (the first one's update_rate sets the period)."""
-        self.sims.append(sim)
-        if self.timer is None:
-            self.tf_pub = sim.tf_pub
-            self.timer = sim.create_timer(1.0 / sim.params['update_rate'], self.tick)
-        return self.timer
-
-    def set_rate(self, rate):
-        """A live update_rate change of any member changes the fleet's period."""
-        owner = self.sims[0]
-        self.timer.cancel()
-        owner.destroy_timer(self.timer)
-        self.timer = owner.create_timer(1.0 / rate, self.tick)
-        for sim in self.sims:
-            sim.timer = self.timer
-
-    def tick(self):
-        transforms = []
-        for sim in self.sims:
-            transforms.extend(sim.step())
-        if transforms:
-            self.tf_pub.publish(TFMessage(transforms=transforms))
 
 
 class DiffDriveSimNode(ViscoverNode):
