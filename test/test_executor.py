@@ -1,4 +1,4 @@
-"""LeanExecutor (nodes/executor.py) against rclpy's SingleThreadedExecutor: the same callbacks
+"""LeanExecutor (ros/executor.py) against rclpy's SingleThreadedExecutor: the same callbacks
 for every kind of entity, callback groups honoured, parameter services answered, nodes that
 change while spinning, and the savings it exists for (one wait per event, done callbacks at
 once, parked coroutines left alone)."""

@@ -2,15 +2,13 @@
 Node's parameter overrides.
 
 Imported by ``rclpy_ext`` only, once it has checked that the installed rclpy is a version this
-code was tested with (``rclpy_ext.TESTED_RCLPY``); on any other version rclpy_ext uses rclpy's
-own executors and public API instead, and this module is never imported. Written against rclpy
-9.1.2 (Kilted): it uses rclpy internals (``Node`` entity lists and parameter overrides,
-``Executor`` task lists and handlers, ``Task`` and ``Future`` state, a service handle's take).
+code was tested with (``rclpy_ext.TESTED_RCLPY``); on any other version this module is never
+imported. Written against rclpy 9.1.2 (Kilted): ``Node`` entity lists and parameter overrides,
+``Executor`` task lists and handlers, ``Task`` and ``Future`` state, a service handle's take.
 
 LeanExecutor: rclpy's SingleThreadedExecutor, the same callbacks on the same thread, at a
-fraction of its cost per wake-up (``benchmarks/executors.py --fleet K`` measures one wake-up;
-see docs/performance.md). rclpy's executor was the largest part of a process of simulated
-robots' Python time. What rclpy does at every wake-up, and what this executor does instead:
+fraction of its cost per wake-up (``benchmarks/executors.py --fleet K``; docs/performance.md).
+What rclpy does at every wake-up, and what this executor does instead:
 
 - it walks every entity of every node in Python (a filter, a callback-group check with a lock,
   a context manager on an ExitStack, an add to the wait set, then a readiness test each); six
@@ -31,26 +29,20 @@ robots' Python time. What rclpy does at every wake-up, and what this executor do
 - every coroutine awaiting a Future (a NavigateToPose goal being driven) is resumed at every
   wake-up to find it still pending. Here a task whose innermost await is a pending
   ``rclpy.task.Future`` is left alone until the future is done;
-- an action's every take sets the executor on every future the action keeps (each result
-  future for 15 minutes); here once per future;
+- an action's every take sets the executor on every future it keeps; here once per future;
 - ``spin_once(timeout_sec)`` creates an rcl timer for the timeout; here the wait's own timeout;
 - a subscription gives one message per wake-up. One whose ``drain`` attribute is N > 1 (the
-  controller's observations) gives up to N in a row: a next_goal request taken in the same
-  wake-up as its robot's observation no longer waits a turn of the loop per observation queued
-  before it.
+  controller's observations) gives up to N in a row (a request no longer waits a turn of the
+  loop per observation queued before its robot's).
 
 The order within one wake-up is rclpy's (tasks, waitables, timers, subscriptions, guard
 conditions, clients, services), the callback groups are honoured, and rclpy's public API is
 unchanged (``test/test_executor.py`` compares both executors on every kind of entity).
 
-Deferred services (DeferringExecutor, DeferringMultiThreadedExecutor): rclpy answers a service
-with what its callback returns, so a callback that must wait (a next_goal request for an
-observation still on its way) has to be a coroutine, and rclpy's executor resumes every waiting
-coroutine at every turn of its loop, never sleeping while one waits: a busy loop that took most
-of the controller's CPU with a large team waiting. The callback of a service whose ``deferred``
-attribute is True is called with (request, header) instead, returns nothing, and the node
-answers when it can with ``service.send_response(response, header)``; nothing is left in the
-executor meanwhile. Nodes reach this through ``rclpy_ext.DeferredService``.
+Deferred services (DeferringExecutor, DeferringMultiThreadedExecutor): the callback of a
+service whose ``deferred`` attribute is True gets (request, header), returns nothing, and the
+node answers later with ``service.send_response(response, header)``: nothing waits in the
+executor meanwhile (why: rclpy_ext.DeferredService, which nodes use).
 """
 
 import time
@@ -148,30 +140,18 @@ def parked(task):
     return future is not None and not future.done()
 
 
-def _enter(pairs, entered):
+def _enter(pairs, entered, handle_of=lambda entity: entity.handle):
     """Enter the handles of the (entity, node) pairs; return the pairs entered (a destroyed
-    entity is left out), each handle appended to ``entered``."""
+    entity is left out), each handle appended to ``entered``. A waitable is its own handle."""
     kept = []
     for entity, node in pairs:
+        handle = handle_of(entity)
         try:
-            entity.handle.__enter__()
+            handle.__enter__()
         except InvalidHandle:
             continue
-        entered.append(entity.handle)
+        entered.append(handle)
         kept.append((entity, node))
-    return kept
-
-
-def _enter_waitables(pairs, entered):
-    """Enter the (waitable, node) pairs (a waitable is its own context manager)."""
-    kept = []
-    for wt, node in pairs:
-        try:
-            wt.__enter__()
-        except InvalidHandle:
-            continue
-        entered.append(wt)
-        kept.append((wt, node))
     return kept
 
 
@@ -248,9 +228,8 @@ class LeanExecutor(SingleThreadedExecutor):
 
     def _take_waitable(self, waitable):
         """rclpy's, but a future of the waitable gets the executor once, not at every take: an
-        action server keeps every goal's result future for result_timeout (15 min), and
-        rclpy sets each again whenever its action takes anything, a cost that grows with the
-        run."""
+        action server keeps every goal's result future for result_timeout (15 min), and rclpy
+        sets each again whenever its action takes anything (a cost growing with the run)."""
         data = waitable.take_data()
 
         async def _execute():
@@ -429,7 +408,7 @@ class LeanExecutor(SingleThreadedExecutor):
             rnd.own = [g for g, _ in _enter([(g, None) for g in rnd.own], entered)]
             counts = NumberOfEntities(len(rnd.subs), len(rnd.guards) + len(rnd.own),
                                       len(rnd.timers), len(rnd.clients), len(rnd.services))
-            rnd.waitables = _enter_waitables(rnd.waitables, entered)
+            rnd.waitables = _enter(rnd.waitables, entered, lambda wt: wt)
             for wt, _ in rnd.waitables:
                 counts += ents.sizes[wt]
             if self._context.handle is None:
@@ -522,8 +501,7 @@ class _Deferring:
 
 
 class DeferringExecutor(_Deferring, LeanExecutor):
-    """LeanExecutor (rclpy's SingleThreadedExecutor, cheaper per wake-up) with deferred
-    services (see _Deferring)."""
+    """LeanExecutor with deferred services (see _Deferring)."""
 
 
 class DeferringMultiThreadedExecutor(_Deferring, MultiThreadedExecutor):

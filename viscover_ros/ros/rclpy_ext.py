@@ -163,6 +163,13 @@ class DeferredService:
     """A service whose requests the node answers later, from any thread, without a coroutine
     holding the executor (on a tested rclpy).
 
+    rclpy answers a service with what its callback returns, so a callback that must wait (a
+    next_goal request for an observation still on its way, a view for a robot still driving)
+    has to be a coroutine, and rclpy's executor resumes every waiting coroutine at every turn
+    of its loop, never sleeping while one waits: a busy loop that took most of the
+    controller's CPU with a large team waiting. Here the request is taken from rclpy and the
+    node answers once it is ready; nothing is left in the executor meanwhile.
+
     ``callback(request, call)`` takes a request and returns nothing; the node answers it with
     ``answer(response, call)`` once it can. ``call`` is opaque (rclpy's request header on a
     tested rclpy: its ``source_timestamp`` and ``received_timestamp`` [ns] are DDS's). An

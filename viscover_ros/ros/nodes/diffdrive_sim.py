@@ -253,8 +253,9 @@ class DiffDriveSimNode(ViscoverNode):
         """Drive to the goal; the timer settles the outcome (reached, bumped, cancelled).
 
         The simulator spins on one thread (main): rclpy's MultiThreadedExecutor hands every
-        waiting coroutine to its pool at every turn, which made a process of 8 driving robots
-        spin its CPU; one thread resumes each once per wake-up."""
+        waiting coroutine to its pool at every turn, which made a process of driving robots
+        spin its CPU; on one thread the LeanExecutor leaves this coroutine alone until its
+        future is done (ros/executor.py)."""
         future = Future()
         with self.lock:
             nav = Navigation(self.goal_seq, handle, future)
