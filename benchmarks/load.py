@@ -42,7 +42,7 @@ import psutil
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from viscover_ros.launch.launcher import ros_env  # noqa: E402
+from viscover_ros.launch.description import ros_env  # noqa: E402
 from viscover_ros.ros.request_timing import TIMING_FILE  # noqa: E402
 
 PIAZZA = ROOT / 'maps' / 'piazza'

@@ -63,7 +63,7 @@ def sim_params(path, robots=1, **shared):
 
 def node_env(domain):
     """Return the environment of a node process in ``domain``."""
-    from viscover_ros.launch.launcher import ros_env
+    from viscover_ros.launch.description import ros_env
 
     return ros_env(domain)
 

@@ -192,9 +192,9 @@ def test_an_orphaned_node_closes_its_files_whatever_signals_come(tmp_path):
 
     parent = textwrap.dedent(f"""
         import signal, subprocess, sys
-        from viscover_ros.launch import launcher
+        from viscover_ros.launch import description
         from viscover_ros.util import procs
-        env = launcher.ros_env({domain_id()})
+        env = description.ros_env({domain_id()})
         child = subprocess.Popen([sys.executable, '-c', {NODE!r}, {str(tmp_path)!r}],
                                  preexec_fn=procs.die_with_parent,
                                  **procs.popen_kwargs(env))

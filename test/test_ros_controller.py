@@ -280,7 +280,7 @@ def test_bad_parameters_are_refused_at_start(tmp_path, override, word):
     import subprocess
     import sys
 
-    from viscover_ros.launch.launcher import ros_env
+    from viscover_ros.launch.description import ros_env
 
     params = tmp_path / 'p.yaml'
     params.write_text(f'/**:\n  ros__parameters:\n    scene: {PIAZZA}\n'

@@ -76,7 +76,7 @@ class Host:
     """Node processes on one namespace host."""
 
     def __init__(self, ns, env, domain, logs):
-        from viscover_ros.launch.launcher import ros_env
+        from viscover_ros.launch.description import ros_env
 
         self.ns = ns
         self.env = ros_env(domain, env)

@@ -1,0 +1,194 @@
+"""The viscover graph of one run, described: which node processes, with which executables,
+parameters, remappings and namespaces, in which environment.
+
+Every node runs as its own process with the run's params file (one flat /** section), its
+namespace and per-robot ``-p`` values (robot id, start pose, request log), a private
+ROS_DOMAIN_ID and discovery limited to localhost; with ``robots_per_process`` > 1 the robots'
+simulators and explorers share container processes (ros/container.py) instead. The description
+starts and writes nothing: the supervisor starts its processes, the launcher writes the files it
+names (params.yaml, the container specs), and ``ros2_run_lines`` gives the same graph as
+``ros2 run`` commands.
+"""
+
+from dataclasses import dataclass
+import os
+from pathlib import Path
+import shlex
+import sys
+
+import yaml
+
+from viscover_ros.core import params as P
+from viscover_ros.ros.topics import recorded_topics
+
+NODE_MODULES = {
+    'coverage_controller': 'viscover_ros.ros.nodes.coverage_controller',
+    'camera_sim': 'viscover_ros.ros.nodes.camera_sim',
+    'diffdrive_sim': 'viscover_ros.ros.nodes.diffdrive_sim',
+    'explorer': 'viscover_ros.ros.nodes.explorer',
+    'recorder': 'viscover_ros.ros.nodes.recorder',
+    'observation_adapter': 'viscover_ros.ros.nodes.observation_adapter',
+    'foxglove_bridge': 'viscover_ros.ros.nodes.foxglove_bridge',
+}
+CONTAINER_MODULE = 'viscover_ros.ros.container'  # several robots' nodes in one process
+PACKAGE = 'viscover_ros'
+ROBOT_NODES = ('diffdrive_sim', 'explorer')  # one of each per robot, in a robot's namespace
+
+
+def ros_env(domain_id, base=None):
+    """Return the environment of a node process: private domain, discovery on localhost."""
+    env = dict(os.environ if base is None else base)
+    env['ROS_DOMAIN_ID'] = str(int(domain_id))
+    # localhost unless the caller chose a range or a Fast DDS profile (the netns test does)
+    if 'FASTDDS_DEFAULT_PROFILES_FILE' not in env:
+        env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    prefix = str(Path(sys.prefix))
+    ament = env.get('AMENT_PREFIX_PATH', '')
+    if prefix not in ament.split(':'):
+        env['AMENT_PREFIX_PATH'] = prefix + (':' + ament if ament else '')
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+@dataclass
+class NodeProcess:
+    """One process of the graph. finishes: it ends by itself when its robots stop (explorers);
+    respawn: restarted when it dies (the controller, which resumes from its checkpoint);
+    stage: the order in which the launcher stops processes (explorers 0, then simulators,
+    camera and controller 1, the recorder and the Foxglove bridge 2 last); ros2_run: the same
+    as a `ros2 run` line; robots: the robots whose nodes it runs."""
+
+    name: str
+    argv: list
+    log: Path
+    stage: int = 1
+    ros2_run: str = ''
+    finishes: bool = False
+    respawn: bool = False
+    robots: tuple = ()
+
+
+@dataclass
+class GraphDescription:
+    """The graph of one run.
+
+    params: effective parameters (robots, strategy, seed, ...); scene_dir, run_dir: absolute
+    folders; starts: (robots, 3) start poses (x [m], y [m], yaw [rad]); record: with the
+    recorder (a rosbag2 folder run_dir/bag); foxglove_port: with the Foxglove bridge on this
+    port; per_process: robots (simulator and explorer) per process; respawn: restart the
+    controller when it dies.
+    """
+
+    params: dict
+    scene_dir: Path
+    run_dir: Path
+    starts: object = None
+    record: bool = False
+    foxglove_port: int | None = None
+    per_process: int = 1
+    respawn: bool = True
+
+    @property
+    def n(self):
+        """Return the number of robots."""
+        return int(self.params['robots'])
+
+    @property
+    def params_file(self):
+        """Return the path of the run's params file."""
+        return self.run_dir / 'params.yaml'
+
+    @property
+    def bag(self):
+        """Return the bag folder (None without recording)."""
+        return self.run_dir / 'bag' if self.record else None
+
+    def params_yaml(self):
+        """Return the text of the params file: the parameters and the run's paths."""
+        values = {**self.params, 'scene': str(self.scene_dir), 'run_dir': str(self.run_dir),
+                  'checkpoint': str(self.run_dir / 'checkpoint.npz')}
+        if self.foxglove_port is not None:
+            values['foxglove_port'] = int(self.foxglove_port)
+        if self.record:
+            values['bag_path'] = str(self.bag)
+            values['record_topics'] = ','.join(f'{t}={ty}' for t, ty in
+                                               recorded_topics(self.n))
+        return P.render_yaml(values)
+
+    def ros_args(self, node, robot=None):
+        """Return the --ros-args of ``node`` (of robot ``robot`` for per-robot nodes)."""
+        args = ['--ros-args', '--params-file', str(self.params_file)]
+        if robot is None:
+            return args
+        x, y, yaw = (float(v) for v in self.starts[robot])
+        args += ['-r', f'__ns:=/robot_{robot}', '-p', f'robot_id:={robot}']
+        if node == 'diffdrive_sim':
+            args += ['-p', f'start_x:={x!r}', '-p', f'start_y:={y!r}',
+                     '-p', f'start_yaw:={yaw!r}']
+        elif node == 'explorer':
+            log = self.run_dir / 'logs' / f'robot_{robot}_requests.csv'
+            args += ['-p', f'request_log:={log}']
+        return args
+
+    def _process(self, node, robot=None, **kw):
+        name = node if robot is None else f'robot_{robot}/{node}'
+        log = self.run_dir / 'logs' / (name.replace('/', '_') + '.log')
+        args = self.ros_args(node, robot)
+        return NodeProcess(name, [sys.executable, '-m', NODE_MODULES[node]] + args, log,
+                           ros2_run=shlex.join(['ros2', 'run', PACKAGE, node] + args), **kw)
+
+    def processes(self):
+        """Return every NodeProcess of the graph: one per node, or robots per container."""
+        processes = [self._process('coverage_controller', respawn=self.respawn),
+                     self._process('camera_sim')]
+        if self.record:
+            processes.insert(0, self._process('recorder', stage=2))
+        if self.foxglove_port is not None:
+            # stopped with the recorder, after the controller's final stats (it serves them)
+            processes.append(self._process('foxglove_bridge', stage=2))
+        if self.per_process == 1:
+            for r in range(self.n):
+                processes.append(self._process('diffdrive_sim', r, robots=(r,)))
+                processes.append(self._process('explorer', r, finishes=True, robots=(r,),
+                                               stage=0))
+            return processes
+        for name, group in self._groups():
+            path = self.run_dir / f'{name}.yaml'
+            processes.append(NodeProcess(f'{name}/container',
+                                         [sys.executable, '-m', CONTAINER_MODULE, str(path)],
+                                         self.run_dir / 'logs' / f'{name}.log',
+                                         finishes=True, robots=group, stage=0))
+        return processes
+
+    def _groups(self):
+        """Return [(container name, its robots)] of the robots shared out per_process each."""
+        groups = []
+        for first in range(0, self.n, self.per_process):
+            group = tuple(range(first, min(first + self.per_process, self.n)))
+            groups.append((f'robots_{group[0]}-{group[-1]}', group))
+        return groups
+
+    def container_specs(self):
+        """Return {spec file: its YAML text} of the containers (none with one robot per
+        process): the nodes each runs, with their arguments (ros/container.py reads it)."""
+        if self.per_process == 1:
+            return {}
+        return {self.run_dir / f'{name}.yaml': yaml.safe_dump(
+            [{'kind': kind, 'args': self.ros_args(kind, r)} for r in group
+             for kind in ROBOT_NODES]) for name, group in self._groups()}
+
+    def ros2_run_lines(self):
+        """Return the graph as `ros2 run` commands, one per node process."""
+        lines = [f'# viscover graph: {self.n} robots, {self.params["strategy"]}, seed '
+                 f'{self.params["seed"]}; run folder {self.run_dir}',
+                 '# each line in its own shell, after sourcing ROS 2 and the workspace '
+                 '(install/setup.bash, or setup.sh),',
+                 '# all with the same ROS_DOMAIN_ID; the explorers last, once the others are up']
+        kinds = [('recorder', None)] if self.record else []
+        kinds += [('coverage_controller', None), ('camera_sim', None)]
+        kinds += [('foxglove_bridge', None)] if self.foxglove_port is not None else []
+        kinds += [('diffdrive_sim', r) for r in range(self.n)]
+        kinds += [('explorer', r) for r in range(self.n)]
+        for node, robot in kinds:
+            lines.append(shlex.join(['ros2', 'run', PACKAGE, node] + self.ros_args(node, robot)))
+        return lines
