@@ -116,3 +116,42 @@ def test_files_that_are_not_small_regular_files(tmp_path):
                        (tmp_path / 'nope', 'no such parameters file')):
         with pytest.raises(yamlio.YamlError, match=word):
             yamlio.load(path, 'parameters file')
+
+
+# ------------------------------------------------------------------ one scene.yaml, one reading
+
+def _bundle_with(tmp_path, **lines):
+    """Return a copy of the piazza bundle whose scene.yaml has these top-level lines instead
+    of its own (key: the value's text, as a user would write it)."""
+    import shutil
+
+    from helpers import REPO
+
+    piazza = REPO / 'maps' / 'piazza'
+    folder = tmp_path / 'bundle'
+    if not folder.is_dir():
+        shutil.copytree(piazza, folder)
+    kept = [ln for ln in (piazza / 'scene.yaml').read_text().splitlines()
+            if ln.split(':', 1)[0] not in lines]
+    (folder / 'scene.yaml').write_text('\n'.join(kept + [f'{k}: {v}' for k, v in lines.items()])
+                                       + '\n')
+    return folder
+
+
+def test_a_scene_yaml_value_reads_the_same_through_every_path(tmp_path):
+    """Scene.load (the nodes, the episode), the sweep's cache check and fingerprint, and the
+    run files' load_yaml all read a bundle's scene.yaml by yamlio's rule (YAML 1.2 numbers)."""
+    from viscover_ros.experiments import scenes
+    from viscover_ros.runs import files
+    from viscover_ros.scene.model import Scene
+
+    for text in [t for t, _ in NUMBERS] + STRINGS:
+        folder = _bundle_with(tmp_path, note=text, build_key=text)
+        want = yamlio.scalar(text)
+        assert Scene.load(folder).meta['note'] == want, text
+        assert files.load_yaml(folder / 'scene.yaml')['note'] == want, text
+        assert scenes._built_key(folder) == want, text
+    plain = scenes.bundle_fingerprint(_bundle_with(tmp_path, voxel_size='1.0'))
+    folder = _bundle_with(tmp_path, voxel_size='1e0')  # YAML 1.1: the string '1e0'
+    assert Scene.load(folder).grid.size == 1.0
+    assert scenes.bundle_fingerprint(folder) == plain

@@ -10,10 +10,9 @@ import hashlib
 import json
 from pathlib import Path
 
-import yaml
-
 from viscover_ros.core import params as P
 from viscover_ros.scene.model import build_scene, Scene
+from viscover_ros.util import yamlio
 
 SCENES_DIR = 'scenes'  # under the results folder
 
@@ -30,7 +29,7 @@ def file_digest(path, chunk=1 << 20):
 def bundle_fingerprint(folder):
     """Return a digest of what a run sees of a bundle: its points, its map and its grid."""
     folder = Path(folder)
-    meta = yaml.safe_load((folder / 'scene.yaml').read_text())
+    meta = yamlio.load(folder / 'scene.yaml', 'scene.yaml')
     grid = {k: meta[k] for k in ('voxel_size', 'origin', 'dims')}
     h = hashlib.sha1(json.dumps(grid, sort_keys=True).encode())
     for name in ('points.npy', 'map.pgm'):
@@ -55,6 +54,14 @@ def _build_key(exp, spec):
     return hashlib.sha1(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:16]
 
 
+def _built_key(folder):
+    """Return the build_key a cached bundle's scene.yaml says it was built from (None
+    without one)."""
+    if not (folder / 'scene.yaml').is_file():
+        return None
+    return (yamlio.load(folder / 'scene.yaml', 'scene.yaml') or {}).get('build_key')
+
+
 def prepare_scenes(exp, out, log=print):
     """Return {scene name: (bundle folder, fingerprint, Scene)} for every scene of ``exp``.
 
@@ -72,11 +79,7 @@ def prepare_scenes(exp, out, log=print):
         if spec.kind == 'bundle' and spec.build:
             folder = out / SCENES_DIR / spec.name
             key = _build_key(exp, spec)
-            cached = None
-            if (folder / 'scene.yaml').is_file():
-                cached = (yaml.safe_load((folder / 'scene.yaml').read_text()) or {}).get(
-                    'build_key')
-            if cached != key:
+            if _built_key(folder) != key:
                 log(f're-voxelising scene {spec.name} from {spec.path}')
                 src = Scene.load(spec.path)
                 q = dict(build_params(exp, spec), crop_percentile=100.0, outlier_neighbors=0)
@@ -90,11 +93,7 @@ def prepare_scenes(exp, out, log=print):
         else:
             folder = out / SCENES_DIR / spec.name
             key = _build_key(exp, spec)
-            cached = None
-            if (folder / 'scene.yaml').is_file():
-                cached = (yaml.safe_load((folder / 'scene.yaml').read_text()) or {}).get(
-                    'build_key')
-            if cached != key:
+            if _built_key(folder) != key:
                 log(f'building scene {spec.name} from {spec.path}')
                 scene = build_scene(read_bal(spec.path), build_params(exp, spec),
                                     spec.metres_per_unit)

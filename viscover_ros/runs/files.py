@@ -5,10 +5,8 @@ import io
 import json
 from pathlib import Path
 
-import yaml
-
-from viscover_ros.util import atomic, outputs
 from viscover_ros.core import params as P
+from viscover_ros.util import atomic, outputs, yamlio
 
 OBSERVATIONS_HEADER = ('robot', 'step', 'x', 'y', 'yaw', 'distance_m')
 TRAJECTORY_HEADER = ('robot', 'step', 't_s', 'x', 'y', 'yaw', 'distance_m')
@@ -90,5 +88,6 @@ def summary_lines(metrics):
 
 
 def load_yaml(path):
-    """Return a YAML document from a file."""
-    return yaml.safe_load(Path(path).read_text())
+    """Return a YAML document from a file, read as every user and bundle file is (util.yamlio:
+    bounded, YAML 1.2 numbers; a YamlError of one line when it cannot be)."""
+    return yamlio.load(Path(path))
