@@ -1,4 +1,4 @@
-"""The rule for numbers in --set and in YAML files (core/yamlio.py: YAML 1.2's core schema), and
+"""The rule for numbers in --set and in YAML files (util/yamlio.py: YAML 1.2's core schema), and
 the bounds on what a YAML input may hold."""
 
 import math

@@ -496,7 +496,7 @@ def write_report(folders, out):
     head = ['## Verdicts', '', '| claim | verdict | in numbers |', '|---|---|---|']
     head += [f'| {t} | **{v}** | {s} |' for t, v, s in verdicts]
     lines[4:4] = head + ['']
-    # the mark that lets a later `viscover plot` replace this file (core.outputs)
+    # the mark that lets a later `viscover plot` replace this file (util.outputs)
     lines += ['', f'<!-- {outputs.file_mark("report")} -->']
     atomic.write_text(out, '\n'.join(lines) + '\n')
     return out

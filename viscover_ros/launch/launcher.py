@@ -129,7 +129,7 @@ class Launcher(Supervisor):
         started).
 
         Everything is checked before the run folder is touched; a previous launch run folder
-        there is replaced (any folder with force; core.outputs), so a launch that failed never
+        there is replaced (any folder with force; util.outputs), so a launch that failed never
         blocks the next one.
         """
         if self.foxglove_port is not None:

@@ -31,7 +31,7 @@ def write_run(out, result, force=False):
     """Write an EpisodeResult as a run folder, atomically (all files or none).
 
     An existing ``out`` is replaced only when it is a previous run folder, or with ``force``
-    (core.outputs).
+    (util.outputs).
     """
     out = Path(out)
     with atomic.folder(out, 'run', outputs.replace_check('run', force)) as tmp:

@@ -36,7 +36,7 @@ def write_bundle(out, points, grid, occupancy, meta, cameras=None, force=False):
 
     points: (N, 3) float64 [m]; grid: VoxelGrid; occupancy: OccupancyGrid; meta: dict merged into
     scene.yaml (must hold ``metres_per_unit`` and ``source``); cameras: Cameras or None. An
-    existing ``out`` is replaced only when it is a previous bundle (core.outputs) or ``force``.
+    existing ``out`` is replaced only when it is a previous bundle (util.outputs) or ``force``.
     """
     out = Path(out)
     doc = {**grid.to_dict(), **meta, 'points': int(len(points)),

@@ -46,7 +46,7 @@ class Scene:
 
     def save(self, folder, force=False):
         """Write this scene as a bundle folder, atomically (replacing only a previous bundle,
-        unless ``force``: see core.outputs)."""
+        unless ``force``: see util.outputs)."""
         meta = {k: v for k, v in self.meta.items() if k not in ('voxel_size', 'origin', 'dims',
                                                                   'points', 'cameras')}
         write_bundle(folder, self.points, self.grid, self.occupancy, meta, self.cameras, force)
