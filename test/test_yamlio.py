@@ -155,3 +155,22 @@ def test_a_scene_yaml_value_reads_the_same_through_every_path(tmp_path):
     folder = _bundle_with(tmp_path, voxel_size='1e0')  # YAML 1.1: the string '1e0'
     assert Scene.load(folder).grid.size == 1.0
     assert scenes.bundle_fingerprint(folder) == plain
+
+
+@pytest.mark.parametrize('text', ['1234567e89012345', '0123', '1e6', '1E-9', '.5', '0o17', '0x1f',
+                                  'yes', 'Off', '1_000', '1:30', '2001-12-14', 'null', '~', '=',
+                                  'true', '+2.0e+3', '.inf', 'map', 'robot_0/odom'])
+def test_what_viscover_writes_reads_back_the_same_under_either_number_grammar(text):
+    import yaml
+
+    written = yamlio.dump({'key': text, 'list': [text]})
+    assert yamlio.loads(written, 'x') == {'key': text, 'list': [text]}  # YAML 1.2 (viscover)
+    assert yaml.safe_load(written) == {'key': text, 'list': [text]}  # YAML 1.1 (PyYAML, rcl)
+
+
+def test_numbers_are_written_as_before():
+    import yaml
+
+    doc = {'voxel_size': 1.0, 'origin': [-50.0, -39.0, -1.0], 'dims': [100, 78, 22],
+           'tiny': 1e-6, 'on': True, 'name': 'piazza'}
+    assert yamlio.dump(doc, sort_keys=False) == yaml.safe_dump(doc, sort_keys=False)

@@ -13,8 +13,6 @@ node through its parameter services, and each names the component the change rea
 
 from pathlib import Path
 
-import yaml
-
 from viscover_ros.core.schema import (
     ADAPTER,
     Applies,
@@ -344,7 +342,7 @@ def validate(values):
 def parse_override(text):
     """Parse ``NAME=VALUE`` into ``(name, value)`` checked by the schema.
 
-    VALUE is read as one YAML 1.2 value (core.yamlio: 1e6 and 1e-9 are numbers, 010 is ten);
+    VALUE is read as one YAML 1.2 value (util.yamlio: 1e6 and 1e-9 are numbers, 010 is ten);
     for a string parameter it is taken as written.
     """
     if '=' not in text:
@@ -366,7 +364,7 @@ def load_yaml(path):
     section per node (``/**/explorer``, ``launcher``, ...), is read too. Sections that are not
     viscover's are refused, as are unknown names and, in a node's section, another node's
     parameters, so that a typo cannot silently leave a default in force. The file is read by
-    core.yamlio (bounded, YAML 1.2 numbers); every problem is a one-line ConfigError naming
+    util.yamlio (bounded, YAML 1.2 numbers); every problem is a one-line ConfigError naming
     the file.
     """
     path = Path(path)
@@ -449,7 +447,7 @@ def render_yaml(values=None):
             continue
         lines.append(f'    # --- {READERS.get(section, section)} ---')
         for p in block:
-            value = yaml.safe_dump(values[p.name], default_flow_style=True).strip()
+            value = yamlio.dump(values[p.name], default_flow_style=True).strip()
             if value.endswith('\n...'):
                 value = value[:-4].strip()
             value = value.removesuffix('...').strip()

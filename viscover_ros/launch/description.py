@@ -16,10 +16,9 @@ from pathlib import Path
 import shlex
 import sys
 
-import yaml
-
 from viscover_ros.core import params as P
 from viscover_ros.ros.topics import recorded_topics
+from viscover_ros.util import yamlio
 
 NODE_MODULES = {
     'coverage_controller': 'viscover_ros.ros.nodes.coverage_controller',
@@ -173,7 +172,7 @@ class GraphDescription:
         process): the nodes each runs, with their arguments (ros/container.py reads it)."""
         if self.per_process == 1:
             return {}
-        return {self.run_dir / f'{name}.yaml': yaml.safe_dump(
+        return {self.run_dir / f'{name}.yaml': yamlio.dump(
             [{'kind': kind, 'args': self.ros_args(kind, r)} for r in group
              for kind in ROBOT_NODES]) for name, group in self._groups()}
 

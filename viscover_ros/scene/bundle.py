@@ -12,7 +12,6 @@ from pathlib import Path
 import tokenize
 
 import numpy as np
-import yaml
 
 from viscover_ros.core.grid import MAX_VOXELS, VoxelGrid
 from viscover_ros.scene.map_server import (
@@ -46,9 +45,9 @@ def write_bundle(out, points, grid, occupancy, meta, cameras=None, force=False):
                 allow_pickle=False)
         if cameras is not None:
             np.save(tmp / 'cameras.npy', cameras.as_array(), allow_pickle=False)
-        (tmp / 'scene.yaml').write_text(yaml.safe_dump(doc, sort_keys=False))
+        (tmp / 'scene.yaml').write_text(yamlio.dump(doc, sort_keys=False))
         (tmp / 'map.pgm').write_bytes(write_pgm(None, occupancy_to_image(occupancy)))
-        (tmp / 'map.yaml').write_text(yaml.safe_dump(map_yaml(occupancy), sort_keys=False))
+        (tmp / 'map.yaml').write_text(yamlio.dump(map_yaml(occupancy), sort_keys=False))
 
 
 NPY_ERRORS = (ValueError, OSError, SyntaxError, TypeError, tokenize.TokenError)

@@ -79,6 +79,25 @@ Loader.add_constructor(INT_TAG, _construct_int)
 Loader.add_constructor(FLOAT_TAG, _construct_float)
 
 
+class Dumper(yaml.SafeDumper):
+    """PyYAML's safe dumper that quotes every string which YAML 1.1 *or* 1.2 would read as
+    something else, so that what viscover writes reads back the same through this module's
+    Loader, through PyYAML's own (YAML 1.1) and through rcl's parameter parser (libyaml): a
+    digest ``1234567e89012345`` or ``0123`` stays a string whichever reads it."""
+
+
+Dumper.yaml_implicit_resolvers = {
+    first: list(resolvers) for first, resolvers in yaml.SafeDumper.yaml_implicit_resolvers.items()}
+Dumper.add_implicit_resolver(BOOL_TAG, BOOL_RE, list('tTfF'))
+Dumper.add_implicit_resolver(INT_TAG, INT_RE, list('-+0123456789'))
+Dumper.add_implicit_resolver(FLOAT_TAG, FLOAT_RE, list('-+.0123456789'))
+
+
+def dump(doc, **kwargs):
+    """Return ``doc`` as YAML text written with Dumper (keyword arguments as yaml.dump's)."""
+    return yaml.dump(doc, Dumper=Dumper, **kwargs)
+
+
 def problem(exc):
     """Return a one-line account of a YAML error, with its line and column when known."""
     mark = getattr(exc, 'problem_mark', None)
