@@ -1,5 +1,5 @@
-"""The repository is a ROS 2 workspace's source, as README's "On a machine with a real ROS 2
-install" says: colcon (from PyPI, with the wheels) builds it, every node lands where
+"""The repository is a ROS 2 workspace's source, as docs/ros-interface.md's "On a machine with
+a real ROS 2 install" says: colcon (from PyPI, with the wheels) builds it, every node lands where
 `ros2 run viscover_ros <node>` looks (install/viscover_ros/lib/viscover_ros/<node>), and the
 graph that `viscover launch --print-ros2-run` prints, run line by line from another folder with
 the environment install/setup.sh gives, fuses observations and answers goals.

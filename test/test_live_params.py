@@ -139,3 +139,35 @@ def test_every_live_parameter_of_the_node_reaches_its_component_and_only_it(cont
         assert changed == want, p.name
         assert holds(node, p.name, value), p.name
         assert node.params[p.name] == value
+
+
+@pytest.mark.ros
+@requires_ros
+@pytest.mark.parametrize('kind', ['camera_sim', 'observation_adapter'])
+def test_a_live_change_of_the_senders_reaches_the_observation_sender(kind):
+    """observation_resend (Applies.SENDERS) reaches the running sender of both kinds of node
+    that send observations, not only the value read at start."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.parameter import Parameter
+
+    from viscover_ros.ros.nodes.camera_sim import CameraSimNode
+    from viscover_ros.ros.nodes.observation_adapter import ObservationAdapterNode
+
+    senders = [p.name for p in P.PARAMS if p.applies is Applies.SENDERS]
+    assert senders == ['observation_resend']
+    cls = CameraSimNode if kind == 'camera_sim' else ObservationAdapterNode
+    overrides = [Parameter('scene', value=str(PIAZZA))] if kind == 'camera_sim' else []
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain_id())
+    node = cls(context=ctx, parameter_overrides=overrides)
+    try:
+        before = node.sender.resend_after
+        result = node.set_parameters([Parameter('observation_resend', value=before * 3)])[0]
+        assert result.successful, result.reason
+        assert node.sender.resend_after == before * 3 != before
+        refused = node.set_parameters([Parameter('observation_resend', value=-1.0)])[0]
+        assert not refused.successful and node.sender.resend_after == before * 3
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)

@@ -1,8 +1,9 @@
 """The coverage_controller node as a client sees it: real processes, real DDS on loopback.
 
-The client code here uses only what the README documents: the service /coverage/next_goal
-(viscover_interfaces/srv/NextGoal), the topic /observations (viscover_interfaces/msg/Observation,
-reliable) and /coverage/stats (viscover_interfaces/msg/CoverageStats).
+The client code here uses only what docs/ros-interface.md documents: the service
+/coverage/next_goal (viscover_interfaces/srv/NextGoal), the topic /observations
+(viscover_interfaces/msg/Observation, reliable) and /coverage/stats
+(viscover_interfaces/msg/CoverageStats).
 """
 
 import math

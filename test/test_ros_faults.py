@@ -75,7 +75,7 @@ class Launch:
 # DDS after a SIGKILL: once in a while the recorder misses what the killed node's successor (or,
 # in a fresh launch, the controller) publishes for seconds (a bag without the restarted
 # controller's stats, a recovered bag whose /map came after the last complete chunk). The cause
-# is not found (README, Limitations): these tests run once more before they fail.
+# is not found (docs/design.md, Limitations): these tests run once more before they fail.
 RERUN_AFTER_SIGKILL = pytest.mark.flaky(reruns=1)
 
 

@@ -1,5 +1,6 @@
-"""Each place where viscover departs from (or pins down further) ../shared/SPEC.md, as the README's
-"Departures from SPEC.md" lists them: one test per entry, asserting the chosen behaviour."""
+"""Each place where viscover departs from (or pins down further) ../shared/SPEC.md, as
+docs/design.md's "Departures from SPEC.md" lists them: one test per entry, asserting the chosen
+behaviour."""
 
 import math
 

@@ -99,7 +99,7 @@ def corridor_runs():
         # here; max_steps 200 bounds the run without detection, which bumps without end; and
         # the robot knows where it is (localisation exact): a laser that sees rubble the map
         # lacks, in a corridor that looks the same both ways, misleads the particle filter
-        # into the mirror image, as it would amcl (the README's Limitations)
+        # into the mirror image, as it would amcl (docs/design.md, Limitations)
         params = P.resolve(overrides={'robots': 1, 'seed': 0, 'max_travel': BATTERY,
                                       'reward_scale': 'voxels', 'max_steps': 200,
                                       'localisation': 'exact', **overrides})

@@ -1,4 +1,5 @@
-"""``viscover params``: the parameter schema, as the README's table or as the params file."""
+"""``viscover params``: the parameter schema, as docs/ros-interface.md's table or as the params
+file."""
 
 import sys
 

@@ -5,9 +5,9 @@ params file under ``config/`` holds them all in one ``/**`` section (names are u
 nodes): rcl ranks a node-specific section above a command-line ``-p name:=value`` (which is
 ``/**`` too), so a flat file is what lets ``-p`` override it for every node. Each ROS node
 declares only its own parameters (its section and the shared ones) and ignores those of the
-other nodes; the headless runner reads the same file; the README's parameter table is generated
-from this table (a test keeps the three in step). ``live`` parameters may change in a running
-node through its parameter services, and each names the component the change reaches
+other nodes; the headless runner reads the same file; docs/ros-interface.md's parameter table is
+generated from this table (a test keeps the three in step). ``live`` parameters may change in a
+running node through its parameter services, and each names the component the change reaches
 (``applies``); the others are read-only there (scene, voxel size, team layout, frames, ...).
 """
 
@@ -459,7 +459,7 @@ def render_yaml(values=None):
 
 
 def markdown_table():
-    """Return the README's parameter table (Markdown) generated from the schema."""
+    """Return the parameter table of docs/ros-interface.md (Markdown) generated from the schema."""
     rows = ['| parameter | read by | default | unit | allowed | live | meaning |',
             '|---|---|---|---|---|---|---|']
     for p in PARAMS:

@@ -15,8 +15,6 @@ The process ends when every explorer in it has stopped, or at SIGINT.
 import functools
 import sys
 
-import yaml
-
 from viscover_ros.ros.fleet import Fleet
 from viscover_ros.ros.nodes.camera_sim import CameraSimNode
 from viscover_ros.ros.nodes.coverage_controller import CoverageControllerNode
@@ -24,6 +22,7 @@ from viscover_ros.ros.nodes.diffdrive_sim import DiffDriveSimNode
 from viscover_ros.ros.nodes.explorer import ExplorerNode
 from viscover_ros.ros.nodes.observation_adapter import ObservationAdapterNode
 from viscover_ros.ros.spin import spin_nodes
+from viscover_ros.util import yamlio
 
 KINDS = {'diffdrive_sim': DiffDriveSimNode, 'explorer': ExplorerNode,
          'camera_sim': CameraSimNode, 'coverage_controller': CoverageControllerNode,
@@ -36,8 +35,7 @@ def main(argv=None):
     if len(argv) < 1:
         print('usage: python -m viscover_ros.ros.container SPEC.yaml', file=sys.stderr)
         return 2
-    with open(argv[0]) as f:
-        spec = yaml.safe_load(f)
+    spec = yamlio.load(argv[0], 'container spec')
     factories = []
     fleet = Fleet()  # the simulators share one timer and one /tf message
     for entry in spec:

@@ -57,7 +57,7 @@ class ObservationSender:
                  callback_group=None):
         self.node = node
         self.window = int(window)
-        self.resend_after = float(resend_after)
+        self.resend_after = float(resend_after)  # live: observation_resend (reconfigure)
         self.pub = node.create_publisher(Observation, topic, observations_qos(history))
         self.topic = self.pub.topic_name
         self.robots = {}
@@ -83,6 +83,12 @@ class ObservationSender:
         with self.cond:
             return self.cond.wait_for(lambda: len(self._robot(robot).sent) < self.window,
                                       timeout)
+
+    def reconfigure(self, changed):
+        """Apply live parameter changes that name the senders (Applies.SENDERS in the schema)."""
+        if 'observation_resend' in changed:
+            with self.cond:
+                self.resend_after = float(changed['observation_resend'])
 
     def send(self, msg, timeout=None):
         """Publish Observation ``msg`` and keep it until acknowledged; return True.

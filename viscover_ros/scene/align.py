@@ -2,8 +2,8 @@
 
 SPEC.md, Scenes: up from the cameras' image-up axes, ground from a low percentile of the points
 under the cameras, scale from the camera height (or given), x/y centred on the cameras.
-One refinement departs from SPEC.md's plain mean (README, "Departures from SPEC.md"): cameras
-whose image-up disagrees with the consensus (a portrait photo) are left out of the mean.
+One refinement departs from SPEC.md's plain mean (docs/design.md, "Departures from SPEC.md"):
+cameras whose image-up disagrees with the consensus (a portrait photo) are left out of the mean.
 """
 
 from dataclasses import dataclass

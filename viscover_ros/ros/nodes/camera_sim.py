@@ -125,6 +125,8 @@ class CameraSimNode(ViscoverNode):
                           callback_group=self.status_group)
 
     def apply_parameters(self, changed):
+        if self.sender is not None:
+            self.sender.reconfigure(changed)
         if 'features_rate' in changed and self.features:
             self.feature_timer.cancel()
             self.destroy_timer(self.feature_timer)

@@ -343,8 +343,8 @@ class CoverageControllerNode(ViscoverNode):
 
 def main(args=None):
     """Run the coverage_controller node."""
-    # one thread (rclpy_ext.DeferringExecutor): it dispatches far more callbacks a second than
-    # rclpy's MultiThreadedExecutor (see docs/performance.md)
+    # one thread (rclpy_ext.make_executor's executor): it dispatches far more callbacks a
+    # second than rclpy's MultiThreadedExecutor (see docs/performance.md)
     return spin_node(CoverageControllerNode, args)
 
 

@@ -15,7 +15,7 @@ Calls       observe           viscover_interfaces/srv/Observe (camera_sim, or th
                               its feedback, its result; cancelled when the explorer stops. A
                               simulator hosted in the same process (a fleet container) is
                               driven by direct calls instead, the same goal, feedback, result
-                              and cancel (in_process_navigation; diffdrive_sim.InProcessNavigation)
+                              and cancel (in_process_navigation; ros/fleet.py InProcessNavigation)
 Serves      stop              viscover_interfaces/srv/Stop: stop the robot, saying why
 Publishes   explorer_state    std_msgs/String (reliable, transient local), repeated every
                               heartbeat_period unless a next_goal request went out within it

@@ -55,7 +55,8 @@ class ObservationAdapterNode(ViscoverNode):
 
     def __init__(self, **kwargs):
         super().__init__('observation_adapter', **kwargs)
-        self.params = p = declare_parameters(self, 'observation_adapter')
+        self.params = p = declare_parameters(self, 'observation_adapter',
+                                             apply=self.apply_parameters)
         self.robot = p['robot_id']
         self.frame = p['map_frame']
         self.base_frame = frame_prefix(self, p['frame_prefix']) + p['base_frame']
@@ -77,6 +78,10 @@ class ObservationAdapterNode(ViscoverNode):
         self.tf = TfListener(self, inputs, on_update=self.waiter.notify)
         self.create_service(Observe, 'observe', self.observe_callback,
                             callback_group=MutuallyExclusiveCallbackGroup())
+
+    def apply_parameters(self, changed):
+        """Apply live parameter changes (observation_resend reaches the sender)."""
+        self.sender.reconfigure(changed)
 
     def features_callback(self, msg):
         with self.lock:
