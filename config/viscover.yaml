@@ -58,10 +58,12 @@
     max_angular_speed: 1.0  # angular velocity limit (from the next goal on) [rad/s]; (0, inf); live
     max_linear_accel: 1.0  # linear acceleration limit (from the next goal on) [m/s^2]; (0, inf); live
     max_angular_accel: 2.0  # angular acceleration limit (from the next goal on) [rad/s^2]; (0, inf); live
-    odom_alpha1: 0.2  # odometry noise: rotation std per unit of rotation, drawn per control step (Stage/amcl alpha1; the paper: 0.2) [rad/rad]; [0, inf); live
-    odom_alpha2: 0.2  # odometry noise: rotation std per metre of translation (alpha2) [rad/m]; [0, inf); live
-    odom_alpha3: 0.2  # odometry noise: translation std per metre of translation (alpha3) [m/m]; [0, inf); live
-    odom_alpha4: 0.2  # odometry noise: translation std per radian of rotation (alpha4) [m/rad]; [0, inf); live
+    odom_alpha1: 0.2  # odometry noise of rotation from rotation (amcl alpha1; the paper: 0.2, read as odom_alpha_reading says), drawn per control step [rad^2/rad^2]; [0, inf); live
+    odom_alpha2: 0.2  # odometry noise of rotation from translation (amcl alpha2) [rad^2/m^2]; [0, inf); live
+    odom_alpha3: 0.2  # odometry noise of translation from translation (amcl alpha3) [m^2/m^2]; [0, inf); live
+    odom_alpha4: 0.2  # odometry noise of translation from rotation (amcl alpha4) [m^2/rad^2]; [0, inf); live
+    odom_alpha_reading: variance  # how the alphas make the noise: variance (sd = sqrt(a1 rot^2 + a2 trans^2), as nav2 and ROS 1 amcl diff-corrected read them: the paper says variance), sd (sd = a1 |rot| + a2 |trans|, viscover before) or ros1_diff (sd = a1 rot^2 + a2 trans^2, ROS 1 amcl diff); units as for variance; one of variance, sd, ros1_diff; live
+    odom_error_model: stage  # where the odometry error goes: stage (the body moves as commanded, the odometry reading carries the error, as in Stage 2D) or executed (the body executes the noisy motion, the odometry reports the commanded one: viscover before); one of stage, executed; live
     sim_rate: 1.0  # simulation speed factor (2 = twice real time) [x]; (0, inf); live
     update_rate: 20.0  # kinematics, odometry and /tf publishing rate (wall clock) [Hz]; (0, inf); live
     fault_stall_goal: 0  # fault injection: the robot freezes (stays ACTIVE) on this goal number (0: never) [goal]; [0, inf); live

@@ -6,6 +6,7 @@ The contracts live in .importlinter (import-linter reads every import, at module
 inside functions); docs/design.md says what each layer holds.
 """
 
+from pathlib import Path
 import subprocess
 import sys
 
@@ -26,7 +27,7 @@ def graph():
 
 
 def test_the_contracts_hold():
-    lint = REPO / '.venv' / 'bin' / 'lint-imports'
+    lint = Path(sys.executable).parent / 'lint-imports'
     cmd = [str(lint)] if lint.exists() else [sys.executable, '-m', 'importlinter.cli']
     proc = subprocess.run(cmd + ['--no-cache'], cwd=REPO, capture_output=True, text=True,
                           timeout=300)

@@ -220,8 +220,11 @@ def test_the_episode_starts_in_the_start_area(piazza):
 
 # ------------------------------------------------------------------ 5. batteries spent
 
-def _cheapest_by_hand(ctrl, robot, pose, te):
-    """The cheapest candidate's energy [m], from the candidates' definition, in plain loops."""
+def _cheapest_by_hand(ctrl, robot, pose, te, strategy='coordinated'):
+    """The cheapest candidate's energy [m], from the candidates' definition, in plain loops.
+
+    The random strategy's candidates are the cells other than the robot's own, each at the
+    heading it is reached with along the straight line (core/planner.py's _random_cells)."""
     nav = ctrl.planner.nav
     pose = np.asarray(pose, dtype=np.float64)
     cell = nav.cell_of(pose[:2])
@@ -240,6 +243,9 @@ def _cheapest_by_hand(ctrl, robot, pose, te):
             direction = math.atan2(c[1] - pose[1], c[0] - pose[0])
             for h, yaw in enumerate(HEADINGS):
                 if (i, j) == tuple(cell) and h == own:
+                    continue
+                if strategy == 'random' and ((i, j) == tuple(cell) or straight < 1e-9
+                                             or h != nearest_heading(direction)):
                     continue
                 if straight < 1e-9:
                     turn = abs(float(wrap(yaw - pose[2])))
@@ -270,7 +276,7 @@ def test_a_robot_stopped_by_battery_has_less_left_than_its_cheapest_candidate(pi
         assert left < rec.refusal.cheapest == pytest.approx(r['cheapest_goal_m'])
         # where it stopped (its estimate), no candidate is cheaper than what it was refused
         est = [row for row in res.trajectory if row[0] == r['robot']][-1][7:10]
-        by_hand = _cheapest_by_hand(ctrl, r['robot'], est, params['turn_energy'])
+        by_hand = _cheapest_by_hand(ctrl, r['robot'], est, params['turn_energy'], strategy)
         assert by_hand == pytest.approx(rec.refusal.cheapest, abs=1e-9)
     assert res.metrics['robots_max_steps'] == 0
 
@@ -319,11 +325,35 @@ def test_with_noise_0_2_nearly_every_move_ends_within_the_tolerances(long_run):
     assert len(true_ok) >= 0.9 * len(reached)
 
 
-def test_the_estimate_error_stays_bounded_over_a_long_episode(long_run):
-    _, res = long_run
+def _estimate_errors(res):
+    """Return (position error (K,) [m], heading error (K,) [rad]) at every keyframe."""
     traj = np.array([row[3:10] for row in res.trajectory], dtype=np.float64)
-    err = np.hypot(traj[:, 0] - traj[:, 4], traj[:, 1] - traj[:, 5])
-    yaw = np.abs(wrap(traj[:, 2] - traj[:, 6]))
+    return (np.hypot(traj[:, 0] - traj[:, 4], traj[:, 1] - traj[:, 5]),
+            np.abs(wrap(traj[:, 2] - traj[:, 6])))
+
+
+def test_the_estimate_error_stays_bounded_over_a_long_episode(long_run):
+    """The default (Stage's error model, the alphas as variances): the reading's noise is
+    larger than under the previous standard-deviation reading for every control step (at most
+    control_step metres and TURN_STEP radians, where sqrt(0.2 x) > 0.2 x), so the bounds on
+    the tail are wider than the previous model's below; the filter still holds it, and it
+    does not drift."""
+    _, res = long_run
+    err, yaw = _estimate_errors(res)
+    assert res.metrics['distance_m'] > 150.0
+    assert err.max() < 1.5 and np.median(err) < 0.3 and np.percentile(err, 95) < 0.8
+    assert yaw.max() < 1.0 and np.percentile(yaw, 95) < 0.5
+    thirds = np.array_split(err, 3)
+    assert np.percentile(thirds[2], 90) < 2 * np.percentile(thirds[0], 90) + 0.1  # no drift
+
+
+def test_the_previous_error_model_keeps_its_bounds(piazza):
+    """odom_error_model executed with odom_alpha_reading sd is the model before Stage's, kept
+    as a named setting: its estimate error is as bounded as it was."""
+    res = run_episode(piazza, P.resolve(overrides={
+        'robots': 1, 'seed': 7, 'max_travel': 250.0, 'strategy': 'random',
+        'odom_error_model': 'executed', 'odom_alpha_reading': 'sd'}))
+    err, yaw = _estimate_errors(res)
     assert res.metrics['distance_m'] > 150.0
     assert err.max() < 1.5 and np.median(err) < 0.3 and np.percentile(err, 95) < 0.6
     assert yaw.max() < 1.0 and np.percentile(yaw, 95) < 0.25
@@ -332,13 +362,17 @@ def test_the_estimate_error_stays_bounded_over_a_long_episode(long_run):
 
 
 def test_open_loop_with_the_same_noise_misses_the_goal_heading(piazza):
-    """The motion before closed loop (one noisy turn-drive-turn per leg): with the paper's 0.2
-    the arrival heading is often off by more than the tolerance; closed loop it is not."""
+    """The motion before closed loop (one noisy turn-drive-turn per leg), under the error
+    model that perturbs the executed motion: with the paper's 0.2 the arrival heading is
+    often off by more than the tolerance; closed loop it is not. (Under Stage's model an
+    open-loop body moves exactly as commanded, so it arrives exactly: a test below.)"""
     errors = {}
     for mode in ('open_loop', 'amcl'):
         res = run_episode(piazza, P.resolve(overrides={'robots': 1, 'seed': 8,
                                                        'max_travel': 60.0,
-                                                       'localisation': mode}))
+                                                       'localisation': mode,
+                                                       'odom_error_model': 'executed',
+                                                       'odom_alpha_reading': 'sd'}))
         errors[mode] = [abs(float(wrap(m[7] - m[4]))) for m in res.moves if m[11]]
     tol = P.defaults()['yaw_goal_tolerance']
     assert np.mean(np.array(errors['open_loop']) > tol) > 0.2

@@ -118,8 +118,10 @@ def test_turning_spends_the_battery_and_only_affordable_goals_count(piazza):
     robot = res.metrics['per_robot'][0]
     spent = robot['distance_m'] + params['turn_energy'] * robot['turning_rad']
     assert robot['energy_m'] == pytest.approx(spent) and robot['distance_m'] < spent
-    assert robot['stopped'] == 'battery' and robot['battery_left_m'] < 0.5
-    if robot['cheapest_goal_m'] is not None:
+    assert robot['stopped'] == 'battery'
+    if robot['cheapest_goal_m'] is None:  # the battery ran out during the last move
+        assert robot['battery_left_m'] <= 1e-9
+    else:  # it went on until no goal was affordable
         assert robot['battery_left_m'] < robot['cheapest_goal_m']
 
 

@@ -37,6 +37,8 @@ STRATEGIES = ('coordinated', 'uncoordinated', 'random', 'random_heading', 'coord
 REWARD_SCALES = ('view', 'voxels')
 START_AREAS = ('centroid', 'origin')
 LOCALISATIONS = ('amcl', 'exact', 'open_loop')
+ALPHA_READINGS = ('variance', 'sd', 'ros1_diff')  # sim.motion's readings of the alphas
+ERROR_MODELS = ('stage', 'executed')  # sim.motion's odometry error models
 
 
 PARAMS = (
@@ -173,17 +175,29 @@ PARAMS = (
           'angular acceleration limit (from the next goal on)', 'rad/s^2', 0.0, lo_open=True,
           applies=Applies.BODY),
     Param('odom_alpha1', DIFFDRIVE, 0.2,
-          'odometry noise: rotation std per unit of rotation, drawn per control step '
-          '(Stage/amcl alpha1; the paper: 0.2)', 'rad/rad', 0.0, applies=Applies.BODY),
+          'odometry noise of rotation from rotation (amcl alpha1; the paper: 0.2, read as '
+          'odom_alpha_reading says), drawn per control step', 'rad^2/rad^2', 0.0,
+          applies=Applies.BODY),
     Param('odom_alpha2', DIFFDRIVE, 0.2,
-          'odometry noise: rotation std per metre of translation (alpha2)', 'rad/m', 0.0,
+          'odometry noise of rotation from translation (amcl alpha2)', 'rad^2/m^2', 0.0,
           applies=Applies.BODY),
     Param('odom_alpha3', DIFFDRIVE, 0.2,
-          'odometry noise: translation std per metre of translation (alpha3)', 'm/m', 0.0,
+          'odometry noise of translation from translation (amcl alpha3)', 'm^2/m^2', 0.0,
           applies=Applies.BODY),
     Param('odom_alpha4', DIFFDRIVE, 0.2,
-          'odometry noise: translation std per radian of rotation (alpha4)', 'm/rad', 0.0,
+          'odometry noise of translation from rotation (amcl alpha4)', 'm^2/rad^2', 0.0,
           applies=Applies.BODY),
+    Param('odom_alpha_reading', DIFFDRIVE, 'variance',
+          'how the alphas make the noise: variance (sd = sqrt(a1 rot^2 + a2 trans^2), as nav2 '
+          'and ROS 1 amcl diff-corrected read them: the paper says variance), sd (sd = '
+          'a1 |rot| + a2 |trans|, viscover before) or ros1_diff (sd = a1 rot^2 + a2 trans^2, '
+          'ROS 1 amcl diff); units as for variance', '', choices=ALPHA_READINGS,
+          applies=Applies.BODY),
+    Param('odom_error_model', DIFFDRIVE, 'stage',
+          'where the odometry error goes: stage (the body moves as commanded, the odometry '
+          'reading carries the error, as in Stage 2D) or executed (the body executes the noisy '
+          'motion, the odometry reports the commanded one: viscover before)', '',
+          choices=ERROR_MODELS, applies=Applies.BODY),
     Param('sim_rate', DIFFDRIVE, 1.0, 'simulation speed factor (2 = twice real time)', 'x', 0.0,
           lo_open=True, applies=Applies.NODE),
     Param('update_rate', DIFFDRIVE, 20.0,

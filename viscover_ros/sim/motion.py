@@ -1,16 +1,30 @@
 """Differential-drive motion: following a route to a goal, odometry noise, bumping, battery.
 
-The noise follows the odometry motion model of Stage and amcl ("diff"): a motion is a turn
-rot1, a straight translation trans and a final turn rot2, each perturbed by Gaussian noise with
-standard deviation proportional to the motion:
+The error follows the odometry motion model of amcl ("diff": Thrun et al., Probabilistic
+Robotics, table 5.6): a motion is a turn rot1, a straight translation trans and a final turn rot2,
+each perturbed by Gaussian noise whose spread grows with the motion. How the four alphas make
+that spread is ``odom_alpha_reading``:
 
-    sd(rot1) = a1 |rot1| + a2 |trans|,   sd(trans) = a3 |trans| + a4 (|rot1| + |rot2|),
-    sd(rot2) = a1 |rot2| + a2 |trans|.
+    variance (default; nav2's amcl and ROS 1 amcl's diff-corrected, the paper's "variance"):
+        sd(rot1) = sqrt(a1 rot1^2 + a2 trans^2),
+        sd(trans) = sqrt(a3 trans^2 + a4 (rot1^2 + rot2^2))
+    sd (viscover before the Stage model): the alphas as standard-deviation factors,
+        sd(rot1) = a1 |rot1| + a2 |trans|,
+        sd(trans) = a3 |trans| + a4 (|rot1| + |rot2|)
+    ros1_diff (ROS 1 amcl's original diff model, a known bug of its time): the variance
+        expression itself taken as the standard deviation, sd(rot1) = a1 rot1^2 + a2 trans^2, ...
 
-(amcl reads its alphas as variance factors, sd = sqrt(a1 rot^2 + a2 trans^2); here they are
-standard-deviation factors, as before: the paper's 0.2 is the same number under either reading
-only for unit motions.) The simulated robot executes the noisy motion; its odometry reports the
-commanded one, so dead reckoning drifts from the truth by exactly the noise.
+(rot2 as rot1.) Where the error goes is ``odom_error_model``:
+
+    stage (default; Stage 2D, which the paper used): the body moves exactly as commanded (until it
+        hits something) and the odometry *reading* carries the error, so a turn in place turns
+        the robot and moves it nowhere while the odometer may report a slip; the estimate
+        (dead reckoning, or the amcl-like filter with the same model and the laser) drifts and
+        is corrected.
+    executed (viscover before): the body executes the noisy motion and the odometry reports the
+        commanded one, so a turn in place displaces the robot and the follower drives back.
+
+With the noise off both are the same exact motion.
 
 ``Body`` is one robot: its true pose, its Localiser (sim.localisation) and how it moves, by
 ``localisation``:
@@ -42,6 +56,7 @@ import numpy as np
 
 from viscover_ros.core.costs import energy_used, wrap
 from viscover_ros.core.navigation import SNAP_CELLS
+from viscover_ros.core.params import ALPHA_READINGS, ERROR_MODELS
 from viscover_ros.sim.localisation import AMCL, EXACT, Localiser, LocaliserConfig
 
 BUMP_STEP = 0.1  # fraction of a cell by which a blocked translation backs off
@@ -54,6 +69,8 @@ TURN_STEP = math.pi / 6  # [rad] closed loop: the largest turn of one control st
 BACKUP = 0.25  # [m] closed loop: after a bump the robot backs away this far (nav2's BackUp
 # recovery), so that its next route does not start against the obstacle's corner
 REACHED, BUMPED, BATTERY, TOLERANCE = '', 'bumped', 'battery', 'tolerance'
+STAGE, EXECUTED = ERROR_MODELS  # odom_error_model: where the odometry error goes
+VARIANCE, SD, ROS1_DIFF = ALPHA_READINGS  # odom_alpha_reading: how the alphas are read
 
 
 def profile_time(distance, v_max, a_max):
@@ -91,17 +108,27 @@ def profile_position(t, distance, v_max, a_max):
 
 @dataclass(frozen=True)
 class OdometryNoise:
-    """The four proportional noise factors (see the module docstring)."""
+    """The four noise factors, how they are read and where the error goes (see the module
+    docstring): reading is one of ALPHA_READINGS, model one of ERROR_MODELS."""
 
     a1: float = 0.0
     a2: float = 0.0
     a3: float = 0.0
     a4: float = 0.0
+    reading: str = VARIANCE
+    model: str = STAGE
 
     @classmethod
     def from_params(cls, p):
-        """Build from effective parameters odom_alpha1..4."""
-        return cls(p['odom_alpha1'], p['odom_alpha2'], p['odom_alpha3'], p['odom_alpha4'])
+        """Build from effective parameters odom_alpha1..4, odom_alpha_reading and
+        odom_error_model."""
+        return cls(p['odom_alpha1'], p['odom_alpha2'], p['odom_alpha3'], p['odom_alpha4'],
+                   p['odom_alpha_reading'], p['odom_error_model'])
+
+    @property
+    def stage(self):
+        """Return True when the body moves as commanded and the reading carries the error."""
+        return self.model == STAGE
 
     @property
     def off(self):
@@ -109,10 +136,18 @@ class OdometryNoise:
         return not (self.a1 or self.a2 or self.a3 or self.a4)
 
     def sds(self, rot1, trans, rot2):
-        """Return the standard deviations (3,) of (rot1, trans, rot2) for one motion."""
-        t = abs(trans)
-        return (self.a1 * abs(rot1) + self.a2 * t, self.a3 * t + self.a4 * (abs(rot1) + abs(rot2)),
-                self.a1 * abs(rot2) + self.a2 * t)
+        """Return the standard deviations (3,) [rad, m, rad] of (rot1, trans, rot2) for one
+        motion (rot1, rot2 [rad], trans [m]), by the reading of the alphas."""
+        t, r1, r2 = abs(trans), abs(rot1), abs(rot2)
+        if self.reading == SD:
+            return (self.a1 * r1 + self.a2 * t, self.a3 * t + self.a4 * (r1 + r2),
+                    self.a1 * r2 + self.a2 * t)
+        var = (self.a1 * r1 * r1 + self.a2 * t * t,
+               self.a3 * t * t + self.a4 * (r1 * r1 + r2 * r2),
+               self.a1 * r2 * r2 + self.a2 * t * t)
+        if self.reading == ROS1_DIFF:
+            return var
+        return tuple(math.sqrt(v) for v in var)
 
     def sample(self, rot1, trans, rot2, rng):
         """Return the noisy (rot1, trans, rot2) of one commanded motion (one draw of 3).
@@ -217,8 +252,8 @@ class MoveResult:
 class _Trace:
     """The keyframes of one move being executed, with the battery and the bumper."""
 
-    def __init__(self, nav, start, estimate, kin, battery, turn_energy):
-        self.nav, self.kin = nav, kin
+    def __init__(self, nav, start, estimate, kin, battery, turn_energy, stage=False):
+        self.nav, self.kin, self.stage = nav, kin, stage
         self.battery, self.turn_energy = float(battery), float(turn_energy)
         self.x, self.y, self.th = float(start[0]), float(start[1]), float(start[2])
         self.est = np.asarray(estimate, dtype=np.float64).copy()
@@ -248,9 +283,18 @@ class _Trace:
         self.turned.append(self.turn)
         self.odometry.append((commanded_turn, commanded_forward))
 
+    def read_only(self, turn, forward):
+        """Note an odometry reading of ``turn`` [rad] and ``forward`` [m] while the body did not
+        move (the Stage model: a turn's reported slip, a final turn's reported drift)."""
+        if turn or forward:
+            self._key(turn, forward)
+
     def rotate(self, angle, commanded, target=None):
         """Turn in place by ``angle`` [rad] (to ``target`` exactly when given) where the
         odometry reads ``commanded``; False when the battery ran out."""
+        if self.stage and angle == 0 and target is None:
+            self.read_only(commanded, 0.0)
+            return True
         requested = angle
         if self.turn_energy > 0 and abs(angle) * self.turn_energy > self.left() + EPS:
             angle = math.copysign(max(self.left(), 0.0) / self.turn_energy, angle)
@@ -269,6 +313,8 @@ class _Trace:
         bumped or the battery ran out. A slip (commanded 0: a turn in place that slid) that
         meets an obstacle stops at it without counting as a bump."""
         if tr == 0:
+            if self.stage:
+                self.read_only(0.0, commanded)
             return True
         requested = tr
         if abs(tr) > self.left():
@@ -284,7 +330,7 @@ class _Trace:
                                                                   self.y + tr * s)):
                 tr = math.copysign(max(0.0, abs(tr) - BUMP_STEP * nav.res), tr)
             ex, ey, to = self.x + tr * c, self.y + tr * s, None
-            if commanded:
+            if commanded or self.stage:
                 self.reason = BUMPED
         if to is not None:  # no noise: land exactly on the waypoint, free of rounding
             ex, ey = float(to[0]), float(to[1])
@@ -305,6 +351,12 @@ class _Trace:
                                                                 self.turn_energy), steps)
 
 
+def _moved_read(noise, commanded, noisy):
+    """Return (what the body does, what the odometry reads) of one commanded motion component
+    and its noisy draw, by the error model: Stage moves as commanded and reads the noise."""
+    return (commanded, noisy) if noise.stage else (noisy, commanded)
+
+
 def drive(nav, route, start, goal_yaw, noise, kin, rng, battery, turn_energy=0.0):
     """Drive ``route`` (K, 2) [m] open loop from pose ``start`` (3,), ending at ``goal_yaw``.
 
@@ -312,7 +364,7 @@ def drive(nav, route, start, goal_yaw, noise, kin, rng, battery, turn_energy=0.0
     the true pose. nav: Navigator (collisions); noise: OdometryNoise; kin: Kinematics; rng:
     Generator (used only when noise is on); battery: energy [m] left. Returns a MoveResult.
     """
-    tr_ = _Trace(nav, start, start, kin, battery, turn_energy)
+    tr_ = _Trace(nav, start, start, kin, battery, turn_energy, noise.stage)
     n_legs = max(len(route) - 1, 1)
     for leg in range(n_legs):
         last = leg == n_legs - 1
@@ -326,18 +378,19 @@ def drive(nav, route, start, goal_yaw, noise, kin, rng, battery, turn_energy=0.0
             trans, rot1 = 0.0, 0.0
         rot2 = float(wrap(goal_yaw - (tr_.th + rot1))) if last else 0.0
         r1, tr_noisy, r2 = noise.sample(rot1, trans, rot2, rng)
-        if not tr_.rotate(r1, rot1):
+        if not tr_.rotate(*_moved_read(noise, rot1, r1)):
             break
         if trans == 0:
             tr_noisy = 0.0  # the open-loop model: no slip without a commanded translation
-        ok = tr_.translate(tr_noisy, trans, (wx, wy) if tr_noisy == trans and wx is not None
-                           else None)
+        moved, read = _moved_read(noise, trans, tr_noisy)
+        ok = tr_.translate(moved, read, (wx, wy) if moved == trans and wx is not None else None)
         tr_.est = tr_.pose
         if not ok:
             break
         if last:
-            # without noise, end exactly at the goal heading, free of rounding
-            tr_.rotate(r2, rot2, goal_yaw if r2 == rot2 else None)
+            # without noise (or moving as commanded), end exactly at the goal heading
+            moved, read = _moved_read(noise, rot2, r2)
+            tr_.rotate(moved, read, goal_yaw if moved == rot2 else None)
     tr_.est = tr_.pose
     tr_.estimates = [tuple(p) for p in tr_.poses]
     return tr_.result()
@@ -351,7 +404,7 @@ def follow(nav, route, goal_yaw, truth, localiser, noise, kin, follower, rng, ba
     control step is decided on the estimate, executed with noise (``rng``: the motion stream)
     and followed by ``localiser.update`` (see the module docstring). battery: energy [m] left.
     """
-    tr_ = _Trace(nav, truth, localiser.estimate, kin, battery, turn_energy)
+    tr_ = _Trace(nav, truth, localiser.estimate, kin, battery, turn_energy, noise.stage)
     targets = [np.asarray(w, dtype=np.float64) for w in (route[1:] if len(route) > 1
                                                          else route)]
     exact = noise.off  # nothing perturbs the motion: legs in one step, landing exactly
@@ -393,8 +446,9 @@ def follow(nav, route, goal_yaw, truth, localiser, noise, kin, follower, rng, ba
         r1, t, r2 = noise.sample(rot1, trans, 0.0, rng)
         steps += 1
         first = len(tr_.odometry)
-        ok = (tr_.rotate(r1, rot1, target) and tr_.translate(t, trans, to)
-              and tr_.rotate(r2, 0.0))
+        ok = (tr_.rotate(*_moved_read(noise, rot1, r1), target)
+              and tr_.translate(*_moved_read(noise, trans, t), to)
+              and tr_.rotate(*_moved_read(noise, 0.0, r2)))
         rows = np.array(tr_.odometry[first:], dtype=np.float64).reshape(-1, 2)
         _settle(tr_, localiser, (float(rows[:1, 0].sum()), float(rows[:, 1].sum()),
                                  float(rows[1:, 0].sum())))
@@ -413,7 +467,8 @@ def _back_up(trace, localiser, noise, rng):
     _, t, r2 = noise.sample(0.0, -BACKUP, 0.0, rng)
     trace.reason = REACHED
     first = len(trace.odometry)
-    trace.translate(t, -BACKUP) and trace.rotate(r2, 0.0)
+    (trace.translate(*_moved_read(noise, -BACKUP, t))
+     and trace.rotate(*_moved_read(noise, 0.0, r2)))
     rows = np.array(trace.odometry[first:], dtype=np.float64).reshape(-1, 2)
     if len(rows):
         _settle(trace, localiser, (0.0, float(rows[:, 1].sum()), 0.0))
