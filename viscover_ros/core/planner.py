@@ -33,16 +33,19 @@ from viscover_ros.core.visibility import Camera, HEADINGS, N_HEADINGS
 
 @dataclass
 class NoGoal:
-    """Why a robot got no goal. reason: NO_CANDIDATE or NO_BATTERY; cheapest: the energy [m]
-    of the cheapest candidate (inf when there was none); battery: what was left [m]."""
+    """Why a robot got no goal. reason: NO_CANDIDATE, NO_BATTERY or NO_GAIN; cheapest: the
+    energy [m] of the cheapest candidate (inf when there was none); battery: what was left [m];
+    utility: the best candidate's utility (NO_GAIN: negative)."""
 
     reason: str
     cheapest: float = math.inf
     battery: float = math.inf
+    utility: float = math.nan
 
 
 NO_CANDIDATE = 'no_candidate'
 NO_BATTERY = 'battery'
+NO_GAIN = 'no_gain'  # every candidate's utility is negative (negative_utility: stop)
 
 
 @dataclass
@@ -94,7 +97,8 @@ class PlannerConfig:
     'view' or 'voxels'; local_grid_cells: the side of the local grid [cells] (odd); candidates:
     'local' or 'map'; move_cost: 'straight' or 'path'; rotation_cost: the moveCost of a half
     turn [m]; turn_energy: the battery a radian of turning spends [m/rad]; strategy: one of
-    core.params.STRATEGIES (the random ones draw their goals).
+    core.params.STRATEGIES (the random ones draw their goals); negative_utility: 'stop' (no
+    goal, NO_GAIN, when the best utility is negative) or 'move' (the argmax regardless).
     """
 
     camera: Camera
@@ -107,6 +111,7 @@ class PlannerConfig:
     rotation_cost: float
     turn_energy: float
     strategy: str
+    negative_utility: str
 
     @classmethod
     def from_params(cls, p):
@@ -114,7 +119,7 @@ class PlannerConfig:
         return cls(Camera.from_params(p), float(p['alpha']), float(p['lim_cov']),
                    p['reward_scale'], int(p['local_grid_cells']), p['candidates'],
                    p['move_cost'], float(p['rotation_cost']), float(p['turn_energy']),
-                   p['strategy'])
+                   p['strategy'], p['negative_utility'])
 
 
 class Planner:
@@ -278,6 +283,9 @@ class Planner:
             util = np.where(valid, self.alpha * rewards - cost, -np.inf)
             h, a, b = np.unravel_index(argmax_ties(util), util.shape)
             reward = float(rewards[h, a, b])
+            if util[h, a, b] < 0 and self.config.negative_utility == 'stop':
+                return NoGoal(NO_GAIN, battery=math.inf if battery is None else float(battery),
+                              utility=float(util[h, a, b]))
         ci, cj = int(a + i0), int(b + j0)
         x, y = self.grid.cell_centre(ci, cj)
         mc = float(cost[h, a, b])

@@ -20,6 +20,7 @@ from std_msgs.msg import String
 from viscover_interfaces.srv import NextGoal
 from viscover_ros.core import plausibility
 from viscover_ros.core.controller import TeamFull, UnknownRobot
+from viscover_ros.core.planner import NO_BATTERY, NO_GAIN
 from viscover_ros.ros import convert
 from viscover_ros.ros.answers import Answers
 from viscover_ros.ros.qos import NEXT_GOAL
@@ -179,7 +180,9 @@ class GoalRequests:
             return NextGoal.Response(success=False, message=(
                 f'robot {robot}: battery: no affordable candidate ({why.battery:.2f} m '
                 f'left, the cheapest costs {why.cheapest:.2f} m)'
-                if why is not None and why.reason == 'battery'
+                if why is not None and why.reason == NO_BATTERY
+                else f'robot {robot}: no_gain: no candidate is worth its move (best utility '
+                f'{why.utility:.3f})' if why is not None and why.reason == NO_GAIN
                 else f'robot {robot}: no reachable candidate left'))
         node.record.decided(robot, pose, decision, wall, node.ctrl.planner.nav)
         node.outputs.mark(files=True, markers=True)

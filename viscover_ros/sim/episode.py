@@ -36,7 +36,7 @@ from viscover_ros.core.controller import (
 from viscover_ros.core.costs import energy_used, wrap
 from viscover_ros.core.metrics import team_metrics
 from viscover_ros.core.navigation import Navigator
-from viscover_ros.core.planner import NO_BATTERY
+from viscover_ros.core.planner import NO_BATTERY, NO_GAIN
 from viscover_ros.core.stuck import cells_near, ProgressMonitor
 from viscover_ros.core.tally import RobotTally
 from viscover_ros.core.visibility import HEADINGS, PointVisibility
@@ -48,6 +48,7 @@ MAX_ROUTE_RETRIES = 5  # unreachable goals blacklisted before a robot gives up
 
 STOP_BATTERY = 'battery'
 STOP_NO_CANDIDATE = 'no_candidate'
+STOP_NO_GAIN = NO_GAIN  # no candidate worth its move (negative_utility: stop)
 STOP_MAX_STEPS = 'max_steps'
 STOP_UNREACHABLE = 'unreachable'
 CENTROID, ORIGIN = 'centroid', 'origin'
@@ -309,6 +310,8 @@ class Episode:
             refusal = self.ctrl.record(r).refusal
             if refusal is not None and refusal.reason == NO_BATTERY:
                 rb.stopped, rb.cheapest = STOP_BATTERY, refusal.cheapest
+            elif refusal is not None and refusal.reason == NO_GAIN:
+                rb.stopped = STOP_NO_GAIN
             else:
                 rb.stopped = STOP_NO_CANDIDATE
         elif route is None:

@@ -435,6 +435,8 @@ class ExplorerNode(ViscoverNode):
                 # NO_BATTERY) with a message naming the battery: it stopped by battery
                 if 'battery:' in resp.message:
                     return 'battery'
+                if 'no_gain:' in resp.message:  # core.planner NO_GAIN (negative_utility: stop)
+                    return 'no_gain'
                 return f'no goal: {resp.message}'
             g = resp.goal.pose.position
             # debug: a line per goal cost a robots process measurably (rclpy's logger walks the
