@@ -135,3 +135,35 @@ def test_with_the_noise_off_both_error_models_are_the_same_motion(piazza):
             for m in ('stage', 'executed')]
     assert runs[0].observations == runs[1].observations
     assert runs[0].metrics['voxels_observed'] == runs[1].metrics['voxels_observed']
+
+
+def test_bumps_in_a_row_escalate_the_recovery_and_a_clean_move_resets_it(piazza):
+    """nav2's recovery sequence: the first bump backs up BACKUP, the second twice that and
+    spins a quarter turn, the third three times that, clears the filter and spins a full turn;
+    a move that does not bump starts again from the first level."""
+    from viscover_ros.sim.motion import BACKUP, RECOVERY_SPIN
+
+    params = P.resolve()
+    nav = Navigator(piazza.occupancy)
+    start = np.array([0.5, 0.5, 0.0])  # an obstacle stands 1.5 m east of it
+    body = Body(nav, piazza.occupancy, params, generator(1, STREAM_NOISE),
+                generator(1, STREAM_LOCALISATION), start)
+    into_the_wall = np.array([start[:2], start[:2] + [3.0, 0.0]])
+    levels = []
+    for k in range(1, 5):
+        body.pose = start.copy()
+        body.localiser.relocate(start)
+        res = body.move(into_the_wall, 0.0, battery=100.0)
+        assert res.reason == 'bumped' and body.bumps_in_a_row == k
+        # what the recovery added after the bump: reversing and spinning
+        back = np.diff(res.travelled)[np.diff(res.poses[:, 0]) < 0].sum()
+        levels.append((res.turning, back))
+    level = [min(k, 3) for k in range(1, 5)]
+    for (turning, _), lv in zip(levels, level):
+        assert turning >= RECOVERY_SPIN[lv] - 1e-9
+    assert levels[1][0] > levels[0][0] + 1.0 and levels[2][0] > levels[1][0] + 4.0
+    assert levels[2][1] > levels[0][1] + BACKUP  # it backed up further
+    body.pose = start.copy()
+    body.localiser.relocate(start)
+    res = body.move(np.array([start[:2], start[:2] + [0.5, 0.0]]), 0.0, battery=100.0)
+    assert res.reason != 'bumped' and body.bumps_in_a_row == 0

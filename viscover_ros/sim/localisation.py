@@ -268,6 +268,8 @@ class Localiser:
         self.rng = rng
         self.filter = None
         self._estimate = np.asarray(true_pose, dtype=np.float64).copy()
+        self.initial_sd = ((config.initial_pose_sd_xy, config.initial_pose_sd_yaw)
+                           if config is not None else (0.0, 0.0))
         if mode == AMCL:
             self.laser = Rangefinder(world if world is not None else occupancy,
                                      config.laser_beams, config.laser_max_range)
@@ -292,6 +294,13 @@ class Localiser:
         self.filter.update_estimate()
         self.filter.resample(self.rng)
         self._estimate = self.filter.estimate
+
+    def clear(self):
+        """Spread the filter's particles again about the estimate, by the initial spread (a
+        bumped robot's recovery, as nav2 clears its costmaps: what the filter had converged on
+        may be what drove it into the obstacle). Nothing to clear without a filter."""
+        if self.filter is not None:
+            self.relocate(self._estimate, self.initial_sd)
 
     def relocate(self, pose, sd=(0.0, 0.0)):
         """Start again from ``pose`` (3,) with spread sd (xy [m], yaw [rad]) (a preemption)."""

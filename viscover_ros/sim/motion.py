@@ -68,6 +68,14 @@ TURN_STEP = math.pi / 6  # [rad] closed loop: the largest turn of one control st
 # update_min_a: the filter follows a turn, so a half turn's noise cannot flip the estimate)
 BACKUP = 0.25  # [m] closed loop: after a bump the robot backs away this far (nav2's BackUp
 # recovery), so that its next route does not start against the obstacle's corner
+# Recovery after bumps in a row (nav2's recovery sequence: back up, spin, clear; the goal is then
+# given up by the stuck monitor, core.stuck): the k-th bumped move in a row backs up
+# min(k, RECOVERY_LEVELS) x BACKUP; from the second on the robot also spins in place, a quarter
+# turn (nav2's default spin_dist) and from the third a full turn, so the laser sees the
+# surroundings from every side and the filter re-converges; from the third the filter is first
+# cleared (its particles spread again about the estimate, as a fresh initial pose).
+RECOVERY_LEVELS = 3
+RECOVERY_SPIN = {1: 0.0, 2: math.pi / 2, 3: 2 * math.pi}  # [rad] by recovery level
 REACHED, BUMPED, BATTERY, TOLERANCE = '', 'bumped', 'battery', 'tolerance'
 STAGE, EXECUTED = ERROR_MODELS  # odom_error_model: where the odometry error goes
 VARIANCE, SD, ROS1_DIFF = ALPHA_READINGS  # odom_alpha_reading: how the alphas are read
@@ -397,12 +405,13 @@ def drive(nav, route, start, goal_yaw, noise, kin, rng, battery, turn_energy=0.0
 
 
 def follow(nav, route, goal_yaw, truth, localiser, noise, kin, follower, rng, battery,
-           turn_energy=0.0):
+           turn_energy=0.0, recovery=1):
     """Follow ``route`` (K, 2) [m] closed loop to (route[-1], goal_yaw); return a MoveResult.
 
     The robot starts at ``truth`` (3,) and believes it is at ``localiser.estimate``; every
     control step is decided on the estimate, executed with noise (``rng``: the motion stream)
-    and followed by ``localiser.update`` (see the module docstring). battery: energy [m] left.
+    and followed by ``localiser.update`` (see the module docstring). battery: energy [m] left;
+    recovery: the level (1 .. RECOVERY_LEVELS) of the recovery a bump in this move sets off.
     """
     tr_ = _Trace(nav, truth, localiser.estimate, kin, battery, turn_energy, noise.stage)
     targets = [np.asarray(w, dtype=np.float64) for w in (route[1:] if len(route) > 1
@@ -453,7 +462,7 @@ def follow(nav, route, goal_yaw, truth, localiser, noise, kin, follower, rng, ba
         _settle(tr_, localiser, (float(rows[:1, 0].sum()), float(rows[:, 1].sum()),
                                  float(rows[1:, 0].sum())))
         if tr_.reason == BUMPED:
-            _back_up(tr_, localiser, noise, rng)
+            _recover(tr_, localiser, noise, rng, recovery)
         if not ok or (exact and target is not None):
             break
     else:
@@ -461,17 +470,36 @@ def follow(nav, route, goal_yaw, truth, localiser, noise, kin, follower, rng, ba
     return tr_.result(steps)
 
 
-def _back_up(trace, localiser, noise, rng):
-    """Reverse BACKUP metres after a bump (a noisy control step of its own), if the battery
-    allows; the move stays 'bumped'."""
-    _, t, r2 = noise.sample(0.0, -BACKUP, 0.0, rng)
+def _recover(trace, localiser, noise, rng, level):
+    """After a bump: back up ``level`` x BACKUP metres (a noisy control step of its own), then
+    from level 2 spin RECOVERY_SPIN[level] in place in steps of TURN_STEP (each a control step
+    and a localisation update), having first cleared the filter at level 3; as far as the
+    battery allows. The move stays 'bumped'."""
+    level = max(1, min(int(level), RECOVERY_LEVELS))
+    back = -BACKUP * level
+    _, t, r2 = noise.sample(0.0, back, 0.0, rng)
     trace.reason = REACHED
     first = len(trace.odometry)
-    (trace.translate(*_moved_read(noise, -BACKUP, t))
-     and trace.rotate(*_moved_read(noise, 0.0, r2)))
+    ok = (trace.translate(*_moved_read(noise, back, t))
+          and trace.rotate(*_moved_read(noise, 0.0, r2)))
     rows = np.array(trace.odometry[first:], dtype=np.float64).reshape(-1, 2)
     if len(rows):
         _settle(trace, localiser, (0.0, float(rows[:, 1].sum()), 0.0))
+    if level >= RECOVERY_LEVELS:
+        localiser.clear()
+        trace.est = localiser.estimate
+    spin = RECOVERY_SPIN[level]
+    while ok and spin > EPS:
+        step = min(TURN_STEP, spin)
+        spin -= step
+        r1, t, r2 = noise.sample(step, 0.0, 0.0, rng)
+        first = len(trace.odometry)
+        ok = (trace.rotate(*_moved_read(noise, step, r1))
+              and trace.translate(*_moved_read(noise, 0.0, t))
+              and trace.rotate(*_moved_read(noise, 0.0, r2)))
+        rows = np.array(trace.odometry[first:], dtype=np.float64).reshape(-1, 2)
+        _settle(trace, localiser, (float(rows[:1, 0].sum()), float(rows[:, 1].sum()),
+                                   float(rows[1:, 0].sum())))
     trace.reason = BUMPED if trace.reason != BATTERY else BATTERY
 
 
@@ -507,6 +535,7 @@ class Body:
                                    self.noise, LocaliserConfig.from_params(params), loc_rng)
         self.initial_sd = (float(params['initial_pose_sd_xy']),
                            float(params['initial_pose_sd_yaw']))
+        self.bumps_in_a_row = 0  # bumped moves in a row: the level of the next recovery - 1
 
     def configure(self, params):
         """Take live parameter changes, from the next move on: the odometry noise (also the
@@ -539,7 +568,9 @@ class Body:
             self.localiser.relocate(res.final)
         else:
             res = follow(self.nav, route, goal_yaw, self.pose, self.localiser, self.noise,
-                         self.kin, self.follower, self.rng, battery, self.turn_energy)
+                         self.kin, self.follower, self.rng, battery, self.turn_energy,
+                         self.bumps_in_a_row + 1)
+        self.bumps_in_a_row = self.bumps_in_a_row + 1 if res.reason == BUMPED else 0
         self.pose = res.final.copy()
         return res
 
