@@ -1,12 +1,12 @@
 # Sensitivity of the paper's verdicts: the paper grid (results/paper) with one setting changed.
-# Setting: odometry noise 0.447 = sqrt(0.2): the paper's 0.2 read as amcl reads its alphas, as variances.
-# Run:  viscover experiment config/experiments/sensitivity_noise_variance.yaml --out results/sensitivity_noise_variance
-#       viscover plot results/paper ... results/sensitivity_noise_variance   (a row of REPORT.md's sensitivity table)
+# Setting: the odometry alphas read as ROS 1 amcl's original diff model did (odom_alpha_reading ros1_diff: the variance expression taken as the standard deviation).
+# Run:  viscover experiment config/experiments/sensitivity_noise_ros1_diff.yaml --out results/sensitivity_noise_ros1_diff
+#       viscover plot results/paper ... results/sensitivity_noise_ros1_diff   (a row of REPORT.md's sensitivity table)
 # 3 scenes x 2 team sizes x 4 strategies x 10 seeds = 240 headless episodes.
-name: sensitivity_noise_variance
+name: sensitivity_noise_ros1_diff
 description: >-
   The paper's grid for the verdicts (coordinated, uncoordinated, random, random_heading; 2 and
-  4 robots; 10 seeds) with one setting changed from the default: odometry noise 0.447 = sqrt(0.2): the paper's 0.2 read as amcl reads its alphas, as variances.
+  4 robots; 10 seeds) with one setting changed from the default: the odometry alphas read as ROS 1 amcl's original diff model did (odom_alpha_reading ros1_diff: the variance expression taken as the standard deviation).
 scenes:
   - name: piazza
     bundle: maps/piazza
@@ -23,7 +23,7 @@ strategies:
   - name: random
   - name: random_heading
     strategy: random_heading
-params: {odom_alpha1: 0.447, odom_alpha2: 0.447, odom_alpha3: 0.447, odom_alpha4: 0.447}
+params: {odom_alpha_reading: ros1_diff}
 keep_runs:
   robots: []
   seeds: []
