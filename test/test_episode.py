@@ -95,7 +95,7 @@ def test_metrics_are_consistent(episodes, strategy):
     # every robot observes once at its start, then once per move
     for r in m['per_robot']:
         assert r['observations'] == r['moves'] + 1
-        assert r['stopped'] in ('battery', 'no_candidate', 'max_steps', 'unreachable')
+        assert r['stopped'] in ('battery', 'no_candidate', 'max_steps', 'unreachable', 'no_gain')
     assert m['moves'] == sum(r['moves'] for r in m['per_robot']) == len(result.decisions)
     assert m['params']['max_travel'] == MAX_TRAVEL
 

@@ -428,7 +428,9 @@ def test_an_estimate_next_to_a_wall_is_planned_from_the_free_map():
     cells[3, :] = OCCUPIED
     scene = Scene(np.array([[0.5, 0.5, 1.0]]), VoxelGrid((0.0, 0.0, 0.0), 1.0, (6, 6, 4)),
                   OccupancyGrid(cells, (0.0, 0.0), 1.0), None, {})
-    ctrl = CoverageController.from_params(scene, P.resolve(overrides={'robots': 1}), 1)
+    # nothing to see in this scene: every move has a negative utility, taken regardless here
+    ctrl = CoverageController.from_params(scene, P.resolve(overrides={
+        'robots': 1, 'negative_utility': 'move'}), 1)
     pose = np.array([3.1, 2.5, 0.0])  # an estimate 0.1 m inside the wall
     snapped = ctrl.planning_pose(pose)
     assert tuple(ctrl.planner.nav.cell_of(snapped[:2])) in ((2, 2), (4, 2))

@@ -91,10 +91,11 @@ PARAMS = (
           'what a view of only unseen voxels is worth in metres of travel', 'm', 0.0,
           applies=Applies.PLANNER),
     Param('negative_utility', CONTROLLER, 'stop',
-          "when every candidate's utility is negative (nothing is worth its move, e.g. alpha "
-          '0): stop (the robot ends its run, stop reason no_gain: staying put, utility 0, beats '
-          'every move) or move (take the best utility regardless, as viscover did before)', '',
-          choices=NEGATIVE_UTILITY, applies=Applies.PLANNER),
+          "when every candidate's utility is negative (nothing is worth its move): stop (weigh "
+          'every free cell of the map instead of the local grid, and when none of those is '
+          "worth its move either, end the robot's run, stop reason no_gain: staying put, "
+          'utility 0, beats every move) or move (take the best utility regardless, as viscover '
+          'did before)', '', choices=NEGATIVE_UTILITY, applies=Applies.PLANNER),
     Param('reward_scale', CONTROLLER, 'view',
           'unit of rew in the utility: view (rew / (lim_cov x voxels in a view), so a view of '
           'only unseen voxels is worth 1 whatever the voxel size) or voxels (the plain sum of '

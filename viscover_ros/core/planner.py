@@ -249,9 +249,29 @@ class Planner:
         gain: (V,) float64 per-voxel delta_k; excluded: cells (ix, iy) never to choose;
         rng: a Generator for the random strategies, else None (argmax); battery: what the
         robot has left [m] (None: no limit), so that only affordable candidates count.
+
+        When the best candidate's utility is negative (nothing is worth its move) and
+        negative_utility is 'stop', the candidates are every free cell of the map instead of
+        the local grid; when none of those is worth its move either, NoGoal(NO_GAIN). 'move'
+        takes the local argmax regardless.
         """
         pose = np.asarray(pose, dtype=np.float64)
         window = self.window(pose)
+        choice = self._decide(gain, pose, window, excluded, rng, battery)
+        if (rng is not None or not isinstance(choice, Decision) or choice.utility >= 0
+                or self.config.negative_utility == 'move'):
+            return choice
+        whole = (0, 0) + tuple(int(n) for n in self.grid.dims[:2])
+        if window != whole:
+            wide = self._decide(gain, pose, whole, excluded, None, battery)
+            if isinstance(wide, Decision) and wide.utility >= 0:
+                return wide
+        return NoGoal(NO_GAIN, battery=math.inf if battery is None else float(battery),
+                      utility=choice.utility)
+
+    def _decide(self, gain, pose, window, excluded, rng, battery):
+        """Return the best Decision among the candidates of ``window`` (i0, j0, wx, wy), or
+        a NoGoal (see decide)."""
         i0, j0, wx, wy = window
         if wx == 0 or wy == 0:
             return NoGoal(NO_CANDIDATE)
@@ -283,9 +303,6 @@ class Planner:
             util = np.where(valid, self.alpha * rewards - cost, -np.inf)
             h, a, b = np.unravel_index(argmax_ties(util), util.shape)
             reward = float(rewards[h, a, b])
-            if util[h, a, b] < 0 and self.config.negative_utility == 'stop':
-                return NoGoal(NO_GAIN, battery=math.inf if battery is None else float(battery),
-                              utility=float(util[h, a, b]))
         ci, cj = int(a + i0), int(b + j0)
         x, y = self.grid.cell_centre(ci, cj)
         mc = float(cost[h, a, b])

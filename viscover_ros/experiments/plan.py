@@ -18,9 +18,10 @@ An experiment file (YAML; see config/experiments/paper.yaml) names
 
 Paths are relative to the experiment file's folder, else to the current folder. A run is one
 (scene, robots, strategy, variant, seed); its key adds the hash of its effective parameters, of
-the scene's content and of the episode engine's source (viscover_ros/util, core, scene and sim), so that neither a
-changed file nor changed code ever resumes into stale results: after a change the runs are done
-again (the old rows stay in runs.csv, outside the plan, and are ignored).
+the scene's content and of the episode engine's source (viscover_ros/util, core, scene and
+sim), so that neither a changed file nor changed code ever resumes into stale results: after a
+change the runs are done again (the old rows stay in runs.csv, outside the plan, and are
+ignored).
 """
 
 from dataclasses import dataclass, field
