@@ -30,7 +30,7 @@
     # --- coverage_controller ---
     strategy: coordinated  # goal selection strategy (a running controller switches to uncoordinated only if it started so); one of coordinated, uncoordinated, random, random_heading, coordinated_plus; live
     alpha: 15.0  # reward weight of the utility alpha * rew - moveCost (eq. 14); with reward_scale view, what a view of only unseen voxels is worth in metres of travel [m]; [0, inf); live
-    negative_utility: stop  # when every candidate's utility is negative (nothing is worth its move, e.g. alpha 0): stop (the robot ends its run, stop reason no_gain: staying put, utility 0, beats every move) or move (take the best utility regardless, as viscover did before); one of stop, move; live
+    negative_utility: stop  # when every candidate's utility is negative (nothing is worth its move): stop (weigh every free cell of the map instead of the local grid, and when none of those is worth its move either, end the robot's run, stop reason no_gain: staying put, utility 0, beats every move) or move (take the best utility regardless, as viscover did before); one of stop, move; live
     reward_scale: view  # unit of rew in the utility: view (rew / (lim_cov x voxels in a view), so a view of only unseen voxels is worth 1 whatever the voxel size) or voxels (the plain sum of eq. 12, SPEC.md); one of view, voxels; live
     lim_cov: 0.5  # expected coverage of a new observation, LimCov (eq. 11); (0, 1]; live
     local_grid_cells: 21  # side of the square local grid of candidate cells (odd) [cells]; [1, 100001]; live

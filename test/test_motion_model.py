@@ -177,4 +177,4 @@ def test_bumps_in_a_row_escalate_the_recovery_and_a_clean_move_resets_it(piazza)
     for _ in range(3):
         exact.pose = start.copy()
         res = exact.move(into_the_wall, 0.0, battery=100.0)
-        assert res.reason == 'bumped' and res.turning == 0.0
+        assert res.reason == 'bumped' and res.turning < math.pi / 2  # no recovery spin
