@@ -151,7 +151,7 @@ class Outputs:
                 atomic.write_text(path, csv_text(header, rows[:n]))
             elif n > done:
                 with open(path, 'a') as f:
-                    f.write(csv_text(None, rows[done:n]))
+                    f.write(csv_text(header, rows[done:n], with_header=False))
             self.written[name] = n
         self.files_dirty = False
 

@@ -1,4 +1,10 @@
-"""Run folders: metrics.json, observations.csv, trajectory.csv and friends, written atomically."""
+"""Run folders: metrics.json, observations.csv, trajectory.csv and friends, written atomically.
+
+Every CSV file of a run is written through ``csv_text``, which refuses a row whose width is not
+its header's: a header that names fewer columns than the rows hold (trajectory.csv's lacked
+est_x, est_y, est_yaw and energy_m, so csv.DictReader and pandas dropped them) cannot be
+written again. docs/user-guide.md's Files section names every column (test/test_run_files.py).
+"""
 
 import csv
 import io
@@ -9,20 +15,30 @@ from viscover_ros.core import params as P
 from viscover_ros.util import atomic, outputs, yamlio
 
 OBSERVATIONS_HEADER = ('robot', 'step', 'x', 'y', 'yaw', 'distance_m')
-TRAJECTORY_HEADER = ('robot', 'step', 't_s', 'x', 'y', 'yaw', 'distance_m')
+TRAJECTORY_HEADER = ('robot', 'step', 't_s', 'x', 'y', 'yaw', 'distance_m', 'est_x', 'est_y',
+                     'est_yaw', 'energy_m')
 CURVE_HEADER = ('t_s', 'team_distance_m', 'voxels_observed', 'voxels_full', 'mean_coverage')
+# logs/robot_<i>_requests.csv of a launch, one row per next_goal call of robot i's explorer:
+# its end [s, wall clock], its latency [s], whether it was answered, its attempt (from 1)
+REQUEST_LOG_HEADER = ('wall_time_s', 'latency_s', 'answered', 'attempt')
 DECISIONS_HEADER = ('robot', 'step', 't_s', 'goal_x', 'goal_y', 'goal_yaw', 'utility', 'reward',
                     'move_cost', 'candidates')
 
 
-def csv_text(header, rows):
-    """Return CSV text (floats in repr, so that values round-trip exactly); header None: the
-    rows only (to append to a file)."""
+def csv_text(header, rows, with_header=True):
+    """Return CSV text of ``rows`` under ``header`` (floats in repr, so that values round-trip
+    exactly); with_header False: the rows only, to append to a file that has the header.
+
+    Raises ValueError when a row's width is not the header's (the file would misname columns).
+    """
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator='\n')
-    if header is not None:
+    if with_header:
         w.writerow(header)
-    for row in rows:
+    for k, row in enumerate(rows):
+        if len(row) != len(header):
+            raise ValueError(f'row {k} has {len(row)} values for the {len(header)} columns '
+                             f'{",".join(header)}')
         w.writerow([repr(float(v)) if isinstance(v, float) else v for v in row])
     return buf.getvalue()
 

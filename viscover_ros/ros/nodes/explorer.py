@@ -52,7 +52,7 @@ from viscover_ros.ros.graph import matched_all, ViscoverNode
 from viscover_ros.ros.parameters import declare_parameters
 from viscover_ros.ros.qos import LATCHED, NEXT_GOAL
 from viscover_ros.ros.spin import spin_node
-from viscover_ros.runs.files import csv_text
+from viscover_ros.runs.files import csv_text, REQUEST_LOG_HEADER
 from viscover_ros.util import atomic
 
 MAX_FAILED = 5  # failed goals in a row before the robot gives up
@@ -118,7 +118,7 @@ class ExplorerNode(ViscoverNode):
         self.done = Future()  # completed when the robot has stopped: the process may end
         self.reason = ''
         self.sent = 0  # views of this robot published so far (the observer says)
-        self.calls = []  # (wall time [s], latency [s], answered, attempt) of next_goal calls
+        self.calls = []  # next_goal calls, as REQUEST_LOG_HEADER
         self.answered_once = set()  # clients that got an answer at least once
         self.answered_at = {}  # client: [s, steady clock] its last answer
         self.feedback = None  # (time [s, steady clock], pose (x, y, yaw)) of the last change
@@ -402,8 +402,8 @@ class ExplorerNode(ViscoverNode):
 
     def _write_calls(self):
         if self.params['request_log']:
-            atomic.write_text(self.params['request_log'], csv_text(
-                ('wall_time_s', 'latency_s', 'answered', 'attempt'), self.calls))
+            atomic.write_text(self.params['request_log'],
+                              csv_text(REQUEST_LOG_HEADER, self.calls))
 
     def _loop(self):
         """Return why the robot stopped, or None when asked to stop."""
