@@ -10,6 +10,17 @@ Beside SPEC's figures, what search and rescue needs (issue 8):
   A full voxel always counts (a point was seen in it). The rest of F u E is air: empty space
   seen through, which is information too (nothing stands there);
 - voxels_full and mean_coverage (SPEC's) are the surfaces seen and how well.
+
+Each of the three counts (observed F u E, full F, above the terrain) is given per metre driven
+(the paper's Fig. 4 divides by the distance), as it stands when the batteries are spent (the
+paper's stopping rule: every robot runs until its battery cannot pay for a move, so with the
+same battery for every strategy the count itself is the figure of merit) and per metre of
+battery spent (energy_m), the count made comparable across batteries and team sizes.
+
+A robot is *wedged* when its bumps (each robot's ``bumps`` in per_robot, when the engine counts
+them) reach WEDGED_MIN_BUMPS and exceed WEDGED_BUMP_SHARE of its moves (``wedged``): metrics.json
+holds the counts of every move, not their order, so "bumps in a row on one goal" cannot be told
+from it, but a share can, and by both engines alike.
 """
 
 import math
@@ -20,7 +31,15 @@ from viscover_ros.core.descriptor import describe
 from viscover_ros.core.fusion import CoverageMap
 from viscover_ros.core.visibility import Camera, Occluder, PointVisibility
 
-METRICS_VERSION = 2
+METRICS_VERSION = 3  # 3: terrain_voxels_per_metre, bumps_max, robots_wedged
+
+# A robot is wedged with at least WEDGED_MIN_BUMPS bumps on more than WEDGED_BUMP_SHARE of its
+# moves: one that bumps on one move in ten keeps hitting what its map lacks, whatever stuck
+# detection gives up; the minimum keeps a robot of few long moves that bumped once from
+# counting. Chosen from the bumps of healthy robots and of issue 20's wedged one:
+# docs/measurements/2026-12-20-bumps-per-robot.md.
+WEDGED_MIN_BUMPS = 10
+WEDGED_BUMP_SHARE = 0.1
 
 
 def ground_heights(scene):
@@ -51,12 +70,30 @@ def _num(x, digits=None):
     return round(x, digits) if digits is not None else x
 
 
+def wedged(entry):
+    """Return whether the robot of a per_robot ``entry`` (its ``bumps`` and ``moves``) is
+    wedged (see the module), or None when its bumps are not known."""
+    bumps = entry.get('bumps')
+    if bumps is None:
+        return None
+    return bumps >= WEDGED_MIN_BUMPS and bumps > WEDGED_BUMP_SHARE * entry['moves']
+
+
+def _per(count, denominator):
+    """Return count / denominator, JSON-safe, or None when either is missing or 0 [/m]."""
+    if count is None or not denominator:
+        return None
+    return _num(count / denominator)
+
+
 def team_metrics(team_map, per_robot, params, extra=None, terrain=None):
     """Return the metrics.json document.
 
     team_map: the union CoverageMap; per_robot: list of dicts with at least distance_m,
     rotations, rotation_rad, turning_rad, moves, observations; params: effective parameters;
     terrain: (V,) bool above_terrain mask, or None (voxels_above_terrain is then None).
+    A robot's ``bumps``, when known, give bumps_max and robots_wedged (None when no robot's
+    are).
     """
     observed, full, empty = team_map.counts()
     distance = float(sum(r['distance_m'] for r in per_robot))
@@ -66,20 +103,21 @@ def team_metrics(team_map, per_robot, params, extra=None, terrain=None):
     if terrain is not None:
         above = int(np.count_nonzero(team_map.full | (team_map.seen_empty & terrain)))
     mean_cov = team_map.mean_coverage()
+    bumps = [int(r['bumps']) for r in per_robot if r.get('bumps') is not None]
     doc = {
         'metrics_version': METRICS_VERSION,
         'voxels_observed': observed,
         'voxels_full': full,
         'voxels_empty': empty,
         'distance_m': distance,
-        'voxels_per_metre': _num(observed / distance) if distance > 0 else None,
-        'full_voxels_per_metre': _num(full / distance) if distance > 0 else None,
+        'voxels_per_metre': _per(observed, distance),
+        'full_voxels_per_metre': _per(full, distance),
+        'terrain_voxels_per_metre': _per(above, distance),
         'energy_m': energy,
-        'voxels_per_energy': _num(observed / energy) if energy > 0 else None,
-        'full_voxels_per_energy': _num(full / energy) if energy > 0 else None,
+        'voxels_per_energy': _per(observed, energy),
+        'full_voxels_per_energy': _per(full, energy),
         'voxels_above_terrain': above,
-        'terrain_voxels_per_energy': _num(above / energy) if energy > 0 and above is not None
-        else None,
+        'terrain_voxels_per_energy': _per(above, energy),
         'mean_coverage': _num(mean_cov),
         'coverage_deviation': _num(abs(mean_cov - params['lim_cov'])),
         'rotations': int(sum(r['rotations'] for r in per_robot)),
@@ -99,6 +137,9 @@ def team_metrics(team_map, per_robot, params, extra=None, terrain=None):
         'heading_error_max_rad': float(max([r.get('heading_error_max_rad', 0.0)
                                             for r in per_robot] + [0.0])),
         'observations': int(sum(r['observations'] for r in per_robot)),
+        'bumps_max': max(bumps) if bumps else None,
+        'robots_wedged': sum(wedged(r) for r in per_robot if r.get('bumps') is not None)
+        if bumps else None,
         'robots': len(per_robot),
         'strategy': params['strategy'],
         'seed': int(params['seed']),
