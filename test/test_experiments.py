@@ -354,7 +354,8 @@ def test_plots_and_report_are_written(tiny, tmp_path):
     rc, stdout, err = run_cli(['plot', out, '--report', report])
     assert rc == 0, err
     figures = out / 'figures'
-    for name in ('fig4_voxels_per_metre', 'coverage_curves',
+    for name in ('fig4_voxels_per_metre', 'fig4_voxels_observed', 'fig4_measures',
+                 'coverage_curves',
                  'fig6_piazza_coordinated_vs_random',
                  'trajectories/piazza_coordinated_r2_s0'):
         png, svg = figures / f'{name}.png', figures / f'{name}.svg'
@@ -365,6 +366,7 @@ def test_plots_and_report_are_written(tiny, tmp_path):
         assert svg.read_text().lstrip().startswith('<?xml')
     text = report.read_text()
     assert '## Verdicts' in text and 'Fig. 4' in text
+    assert '### Under every measure' in text and 'Full voxels at a spent battery:' in text
 
 
 def test_alpha_sweep_figure_and_best_alpha(tmp_path):

@@ -73,7 +73,7 @@ def test_every_csv_a_run_and_a_sweep_write_names_every_column(written):
     kept = [n for n in names if n.startswith('runs/')]
     assert {n.rsplit('/', 1)[1] for n in kept} >= {'trajectory.csv', 'observations.csv',
                                                    'decisions.csv', 'coverage_curve.csv'}
-    for name, (header, n_rows) in written.items():
+    for name, (_, n_rows) in written.items():
         assert n_rows > 0, name
 
 

@@ -6,6 +6,13 @@ none; each verdict object keeps the numbers of every cell (and of the cells wher
 that report.py can print them beside it. Significance: two-sided Welch t test at SIGNIFICANCE
 over the repetitions (seeds). Nothing here formats text: report.py renders the verdicts, and
 further_claims.py evaluates the claims beyond these four the same way.
+
+The claims about voxels per metre (1 and 2) take the measure they are judged by
+(experiments.measures: each count per metre driven, at a spent battery, per metre of battery);
+the default is the paper's, voxels observed per metre driven. Table I (claim 3) is about the
+coverage of the full voxels and claim 4 about rotations: neither depends on the measure. When
+no scene's comparison of Table I is significant, its verdict is NOISE, whichever strategy
+happens to be closest: the data show no difference.
 """
 
 from dataclasses import dataclass, field
@@ -16,6 +23,7 @@ from scipy import stats as sps
 
 from viscover_ros.core import params as P
 from viscover_ros.experiments import results as R
+from viscover_ros.experiments.measures import BY_KEY, PAPER
 from viscover_ros.experiments.stats import mean_se, welch
 from viscover_ros.experiments.summary import groups, ok_values, PAPER_TABLE_I, table_i_robots
 
@@ -25,7 +33,10 @@ ROTATION_TOLERANCE = 1.0  # "about three times": a ratio within 3 +- 1
 SATURATION = 0.9  # a cell observing this share of the most any run saw on its scene saturates
 HOLDS, PARTLY, FAILS, UNTESTED = 'holds', 'partly holds', 'does not hold', 'not tested'
 GAINS, LOSES, NO_DIFFERENCE = 'gains', 'loses', 'no significant difference'
+NOISE = 'the data show no difference (sampling noise)'  # no comparison is significant
 LACKING = 'the experiment lacks the strategies to compare'  # why a comparison is untested
+NOT_A_RATE = ("the team's battery grows with its size, so a count at a spent battery is not "
+              'a rate that could fall')  # why claim 2 is untested under such a measure
 
 
 def verdict_of(n_ok, n_all):
@@ -45,7 +56,7 @@ def cell_values(by, scene, n, strategy, variant, metric):
     return ok_values(by.get((scene, n, strategy, variant), []), metric)
 
 
-def by_seed(by, scene, n, strategy, variant, metric='voxels_per_metre'):
+def by_seed(by, scene, n, strategy, variant, metric=PAPER.key):
     """Return {seed: value of ``metric``} of one cell's finished runs."""
     return {r['seed']: r[metric] for r in by.get((scene, n, strategy, variant), [])
             if r['status'] == R.STATUS_OK}
@@ -68,7 +79,7 @@ def _scene_max(rows, scene):
 
 @dataclass
 class Versus:
-    """Coordinated against ``other`` in one cell: the Welch comparison of voxels per metre.
+    """Coordinated against ``other`` in one cell: the Welch comparison of the claim's measure.
 
     same_algorithm: one robot against uncoordinated (no comparison; identical: whether their
     runs agree seed by seed); holds: significantly better; overlap: (coordinated, other) mean
@@ -88,7 +99,7 @@ class Versus:
 
 @dataclass
 class BestCell:
-    """One (scene, robots) cell: coordinated's mean and s.e. of voxels per metre, and its
+    """One (scene, robots) cell: coordinated's mean and s.e. of the claim's measure, and its
     comparisons with the other strategies."""
 
     scene: str
@@ -100,11 +111,13 @@ class BestCell:
 
 @dataclass
 class CoordinatedBest:
-    """Claim 1's verdict: the cells, how many comparisons hold, the scenes where all do."""
+    """Claim 1's verdict under ``measure`` (a runs.csv column of experiments.measures): the
+    cells, how many comparisons hold, the scenes where all do."""
 
     title: str
     verdict: str
     untested: str = ''
+    measure: str = PAPER.key
     others: list = field(default_factory=list)
     cells: list = field(default_factory=list)
     n_ok: int = 0
@@ -112,13 +125,13 @@ class CoordinatedBest:
     good_scenes: list = field(default_factory=list)
 
 
-def _versus(by, scene, n, other, variant, a, top):
-    """Return coordinated (voxels per metre ``a``) against ``other`` in one cell."""
-    b = cell_values(by, scene, n, other, variant, 'voxels_per_metre')
+def _versus(by, scene, n, other, variant, a, top, metric):
+    """Return coordinated (its values ``a`` of ``metric``) against ``other`` in one cell."""
+    b = cell_values(by, scene, n, other, variant, metric)
     c = welch(a, b)
     if other == 'uncoordinated' and n == 1:
-        same = (by_seed(by, scene, n, 'coordinated', variant)
-                == by_seed(by, scene, n, other, variant))
+        same = (by_seed(by, scene, n, 'coordinated', variant, metric)
+                == by_seed(by, scene, n, other, variant, metric))
         return Versus(other, c, same_algorithm=True, identical=same)
     good = c.diff > 0 and c.p < SIGNIFICANCE
     out = Versus(other, c, holds=bool(good), top=top)
@@ -134,28 +147,29 @@ def _versus(by, scene, n, other, variant, a, top):
     return out
 
 
-def coordinated_best(plan, rows):
-    """The paper: coordinated beats uncoordinated and random in voxels per metre, every map."""
-    title = ('Coordinated beats uncoordinated and random in voxels observed per metre on every '
+def coordinated_best(plan, rows, metric=PAPER.key):
+    """The paper: coordinated beats uncoordinated and random in voxels per metre, every map;
+    judged by ``metric`` (a key of experiments.measures)."""
+    title = (f'Coordinated beats uncoordinated and random in {BY_KEY[metric].what} on every '
              'scene')
     names = strategy_names(plan)
     others = [o for o in ('uncoordinated', 'random') if o in names]
     if 'coordinated' not in names or not others:
-        return CoordinatedBest(title, UNTESTED, LACKING)
+        return CoordinatedBest(title, UNTESTED, LACKING, metric)
     v = plan['variants'][0]
     by = groups(rows)
-    out = CoordinatedBest(title, UNTESTED, others=others)
+    out = CoordinatedBest(title, UNTESTED, measure=metric, others=others)
     scene_ok = {}
     for s in plan['scenes']:
         sc = s['name']
         top = _scene_max(rows, sc)
         scene_ok[sc] = True
         for n in plan['robots']:
-            a = cell_values(by, sc, n, 'coordinated', v, 'voxels_per_metre')
+            a = cell_values(by, sc, n, 'coordinated', v, metric)
             _, ma, sa = mean_se(a)
             cell = BestCell(sc, n, ma, sa)
             for o in others:
-                versus = _versus(by, sc, n, o, v, a, top)
+                versus = _versus(by, sc, n, o, v, a, top, metric)
                 cell.versus.append(versus)
                 if versus.same_algorithm:
                     continue
@@ -173,7 +187,7 @@ def coordinated_best(plan, rows):
 
 @dataclass
 class FallSeries:
-    """One (scene, strategy) series over the team sizes: the mean voxels per metre of each,
+    """One (scene, strategy) series over the team sizes: the mean of the measure for each,
     the regression slope per robot with its 95 % interval and p, and whether it falls at every
     step. steps: (robots, next robots, mean, next mean) of each step."""
 
@@ -190,24 +204,26 @@ class FallSeries:
 
 @dataclass
 class FallsWithRobots:
-    """Claim 2's verdict: the series, and in how many it falls at every step."""
+    """Claim 2's verdict under ``measure``: the series, and in how many it falls at every
+    step."""
 
     title: str
     verdict: str
     untested: str = ''
+    measure: str = PAPER.key
     robots: list = field(default_factory=list)
     series: list = field(default_factory=list)
     n_ok: int = 0
     n_all: int = 0
 
 
-def _fall_series(by, plan, scene, strategy, variant):
+def _fall_series(by, plan, scene, strategy, variant, metric):
     robots = plan['robots']
-    means = [mean_se(cell_values(by, scene, n, strategy, variant, 'voxels_per_metre'))[1]
+    means = [mean_se(cell_values(by, scene, n, strategy, variant, metric))[1]
              for n in robots]
     xs, ys = [], []
     for n in robots:
-        vals = cell_values(by, scene, n, strategy, variant, 'voxels_per_metre')
+        vals = cell_values(by, scene, n, strategy, variant, metric)
         xs += [n] * len(vals)
         ys += vals
     slope = lo = hi = p = math.nan
@@ -221,17 +237,21 @@ def _fall_series(by, plan, scene, strategy, variant):
     return FallSeries(scene, strategy, means, slope, lo, hi, p, falls, steps)
 
 
-def falls_with_robots(plan, rows):
-    """The paper: voxels per metre decreases as robots are added."""
-    title = 'Voxels observed per metre falls as robots are added'
+def falls_with_robots(plan, rows, metric=PAPER.key):
+    """The paper: voxels per metre decreases as robots are added; judged by ``metric`` (a
+    rate of experiments.measures; a count is untested: NOT_A_RATE)."""
+    what = BY_KEY[metric].what
+    title = f'{what[0].upper() + what[1:]} falls as robots are added'
+    if not BY_KEY[metric].rate:
+        return FallsWithRobots(title, UNTESTED, NOT_A_RATE, metric)
     if len(plan['robots']) < 2:
-        return FallsWithRobots(title, UNTESTED, 'one team size only')
+        return FallsWithRobots(title, UNTESTED, 'one team size only', metric)
     v = plan['variants'][0]
     by = groups(rows)
-    out = FallsWithRobots(title, UNTESTED, robots=plan['robots'])
+    out = FallsWithRobots(title, UNTESTED, measure=metric, robots=plan['robots'])
     for s in plan['scenes']:
         for st in strategy_names(plan):
-            series = _fall_series(by, plan, s['name'], st, v)
+            series = _fall_series(by, plan, s['name'], st, v, metric)
             out.series.append(series)
             out.n_all += 1
             out.n_ok += series.falls
@@ -245,7 +265,8 @@ def falls_with_robots(plan, rows):
 @dataclass
 class ClosestScene:
     """One scene of Table I: each strategy's mean deviation and mean coverage, the closest
-    strategy, and the Welch test of coordinated against the closest other one."""
+    strategy, the Welch test of coordinated against the closest other one, whether that test
+    is significant, and whether coordinated is the closest (``holds``)."""
 
     scene: str
     means: dict
@@ -253,12 +274,15 @@ class ClosestScene:
     best: str
     test: object  # stats.Comparison
     holds: bool
+    significant: bool = False
 
 
 @dataclass
 class CoverageClosest:
-    """Claim 3's verdict; paper_best: the closest strategy of each map of the paper's own
-    Table I, paper_ok: the maps where it is coordinated."""
+    """Claim 3's verdict. n_ok: scenes where coordinated is the closest; n_significant: scenes
+    whose comparison is significant, n_closer: those where coordinated is the closest;
+    paper_best: the closest strategy of each map of the paper's own Table I, paper_ok: the maps
+    where it is coordinated."""
 
     title: str
     verdict: str
@@ -266,6 +290,8 @@ class CoverageClosest:
     names: list = field(default_factory=list)
     scenes: list = field(default_factory=list)
     n_ok: int = 0
+    n_significant: int = 0
+    n_closer: int = 0
     paper_best: dict = field(default_factory=dict)
     paper_ok: list = field(default_factory=list)
 
@@ -289,12 +315,24 @@ def coverage_closest(plan, rows):
         rival = min((o for o in names if o != 'coordinated'), key=lambda o: means[o])
         c = welch(dev['coordinated'], dev[rival])
         ok = best == 'coordinated'
+        significant = bool(c.p < SIGNIFICANCE)
         out.n_ok += ok
-        out.scenes.append(ClosestScene(sc, means, cov, best, c, ok))
+        out.n_significant += significant
+        out.n_closer += ok and significant
+        out.scenes.append(ClosestScene(sc, means, cov, best, c, ok, significant))
     out.paper_best = {m: min(v_, key=v_.get) for m, v_ in PAPER_TABLE_I.items()}
     out.paper_ok = [m for m, b in out.paper_best.items() if b == 'coordinated']
-    out.verdict = verdict_of(out.n_ok, len(plan['scenes']))
+    out.verdict = table_i_verdict(out.n_closer, out.n_significant, len(plan['scenes']))
     return out
+
+
+def table_i_verdict(n_closer, n_significant, n_scenes):
+    """Return Table I's verdict: NOISE when no scene's comparison is significant (whichever
+    strategy happens to be closest), else as verdict_of the scenes where coordinated is
+    significantly the closest, of all."""
+    if n_scenes and n_significant == 0:
+        return NOISE
+    return verdict_of(n_closer, n_scenes)
 
 
 # ------------------------------------------------- 4. three times more rotations

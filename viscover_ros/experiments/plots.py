@@ -1,11 +1,15 @@
 """The figures of a results folder (matplotlib; each written as PNG and SVG in RESULTS/figures).
 
 - fig4_voxels_per_metre: the paper's Fig. 4, voxels observed per metre, bars (mean) with
-  standard-error whiskers, grouped by scene and team size, one colour per strategy;
+  standard-error whiskers, grouped by scene and team size, one colour per strategy; the same
+  per metre of battery (fig4_voxels_per_energy) and at a spent battery (fig4_voxels_observed);
+- fig4_measures: Fig. 4 under every measure (experiments.measures), one panel each: rows the
+  counts (observed, full, above the terrain), columns per metre driven, at a spent battery and
+  per metre of battery;
 - coverage_curves: voxels observed against team distance travelled, mean with a band of one
   standard error, per strategy (a run that has stopped keeps its final count);
-- gain_<strategy>: the difference in voxels per metre to the coordinated strategy with its Welch
-  95 % interval, per scene and team size;
+- gain_<strategy>: the relative difference to the coordinated strategy with its Welch 95 %
+  interval, per scene and team size, one panel per measure (laid out as fig4_measures);
 - trajectories/NAME: the top-down figure of each kept run (figures.run_figure), and
   fig6_SCENE: coordinated beside random over the first moves, as the paper's Figs. 5 and 6;
 - alpha_voxels_per_metre: voxels per metre against alpha (an experiment with a sweep on alpha).
@@ -22,6 +26,7 @@ import numpy as np
 
 from viscover_ros.core import params as P
 from viscover_ros.experiments import results as R
+from viscover_ros.experiments.measures import MEASURES
 from viscover_ros.experiments.stats import mean_se, welch
 from viscover_ros.experiments.summary import column_labels, groups, ok_values, plan_rows
 
@@ -47,7 +52,10 @@ def _save(fig, path):
 
 FIG4_METRICS = (('voxels_per_metre', 'voxels observed per metre', 'fig4_voxels_per_metre'),
                 ('voxels_per_energy', 'voxels observed per metre of battery (driving and '
-                 'turning)', 'fig4_voxels_per_energy'))
+                 'turning)', 'fig4_voxels_per_energy'),
+                ('voxels_observed', 'voxels observed at a spent battery',
+                 'fig4_voxels_observed'))
+GRID = 3  # fig4_measures and gain_<strategy>: MEASURES as 3 counts x 3 ways, in their order
 
 
 def fig4(plan, rows, out, metric='voxels_per_metre'):
@@ -142,32 +150,66 @@ def coverage_curves(plan, rows, out):
     return _save(fig, out / 'coverage_curves')
 
 
+def _measure_axes(title, n_cells):
+    """Return (figure, axes in the order of MEASURES) of a GRID x GRID panel figure whose panels
+    show ``n_cells`` (scene, robots) cells each."""
+    fig, axes = plt.subplots(GRID, GRID, squeeze=False,
+                             figsize=(5.0 * GRID, max(3.3, 1.2 + 0.22 * n_cells) * GRID))
+    fig.suptitle(title, fontsize=10)
+    return fig, [ax for row in axes for ax in row]
+
+
+def fig4_measures(plan, rows, out):
+    """Write Fig. 4 under every measure, one panel each (bars: mean, whiskers: standard error,
+    grouped by scene and team size); return the files."""
+    cols = column_labels(plan)
+    colours = _colours([c[2] for c in cols])
+    by = groups(rows)
+    cells = [(s['name'], n) for s in plan['scenes'] for n in plan['robots']]
+    fig, axes = _measure_axes(f'Fig. 4 under every measure (mean, whiskers: standard error, '
+                              f'{len(plan["seeds"])} seeds)', len(cells))
+    width = 0.8 / len(cols)
+    for ax, m in zip(axes, MEASURES):
+        for k, (st, v, label) in enumerate(cols):
+            stats_ = [mean_se(ok_values(by.get((sc, n, st, v), []), m.key)) for sc, n in cells]
+            x = np.arange(len(cells)) - 0.4 + width * (k + 0.5)
+            ax.bar(x, [s[1] for s in stats_], width, color=colours[label], label=label,
+                   yerr=[0.0 if s[2] != s[2] else s[2] for s in stats_], capsize=2,
+                   error_kw={'elinewidth': 0.8})
+        ax.set_xticks(np.arange(len(cells)), [f'{sc}, {n}' for sc, n in cells], fontsize=7)
+        ax.set_title(m.what, fontsize=9)
+        ax.grid(axis='y', alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.supxlabel('scene, robots', fontsize=9)
+    fig.tight_layout()
+    return _save(fig, out / 'fig4_measures')
+
+
 def gain_figure(plan, rows, out, strategy, baseline=BASELINE):
-    """Write the difference in voxels per metre of ``strategy`` to ``baseline`` with Welch 95 %
-    intervals, per scene and team size; return the files."""
+    """Write the relative difference of ``strategy`` to ``baseline`` with its Welch 95 %
+    interval, per scene and team size, one panel per measure; return the files."""
     by = groups(rows)
     variant = plan['variants'][0]
-    labels, diffs, los, his = [], [], [], []
-    for s in plan['scenes']:
-        for n in plan['robots']:
-            c = welch(ok_values(by.get((s['name'], n, strategy, variant), []),
-                                'voxels_per_metre'),
-                      ok_values(by.get((s['name'], n, baseline, variant), []),
-                                'voxels_per_metre'))
-            labels.append(f'{s["name"]}, {n}')
-            diffs.append(c.diff)
-            los.append(c.lo if c.lo == c.lo else c.diff)
-            his.append(c.hi if c.hi == c.hi else c.diff)
-    y = np.arange(len(labels))[::-1]
-    fig, ax = plt.subplots(figsize=(6.0, 0.32 * len(labels) + 1.2))
-    d = np.asarray(diffs)
-    ax.errorbar(d, y, xerr=[d - np.asarray(los), np.asarray(his) - d], fmt='o', ms=4,
-                capsize=3, color='tab:blue')
-    ax.axvline(0.0, color='k', lw=0.8)
-    ax.set_yticks(y, labels, fontsize=8)
-    ax.set_xlabel(f'voxels per metre: {strategy} - {baseline} (Welch 95 % interval)')
-    ax.set_ylabel('scene, robots')
-    ax.grid(axis='x', alpha=0.3)
+    cells = [(s['name'], n) for s in plan['scenes'] for n in plan['robots']]
+    y = np.arange(len(cells))[::-1]
+    fig, axes = _measure_axes(f'{strategy} - {baseline}, relative to {baseline} (Welch 95 % '
+                              f'interval)', len(cells))
+    for ax, m in zip(axes, MEASURES):
+        tests = [welch(ok_values(by.get((sc, n, strategy, variant), []), m.key),
+                       ok_values(by.get((sc, n, baseline, variant), []), m.key))
+                 for sc, n in cells]
+        d = 100 * np.array([c.relative for c in tests])
+        lo = 100 * np.array([c.relative_lo if c.relative_lo == c.relative_lo else c.relative
+                             for c in tests])
+        hi = 100 * np.array([c.relative_hi if c.relative_hi == c.relative_hi else c.relative
+                             for c in tests])
+        ax.errorbar(d, y, xerr=[np.nan_to_num(d - lo), np.nan_to_num(hi - d)], fmt='o', ms=4,
+                    capsize=3, color='tab:blue')
+        ax.axvline(0.0, color='k', lw=0.8)
+        ax.set_yticks(y, [f'{sc}, {n}' for sc, n in cells], fontsize=7)
+        ax.set_title(m.what, fontsize=9)
+        ax.set_xlabel('relative difference [%]', fontsize=8)
+        ax.grid(axis='x', alpha=0.3)
     fig.tight_layout()
     return _save(fig, out / f'gain_{strategy}')
 
@@ -311,6 +353,8 @@ def write_figures(results):
         files += fig4(plan, rows, out)
         if any(r.get('voxels_per_energy') is not None for r in rows):
             files += fig4(plan, rows, out, 'voxels_per_energy')
+        files += fig4(plan, rows, out, 'voxels_observed')
+        files += fig4_measures(plan, rows, out)
         names = [s['name'] for s in plan['strategies']]
         if BASELINE in names:
             for name in names:

@@ -13,6 +13,7 @@ from pathlib import Path
 
 from viscover_ros.experiments import claims as C
 from viscover_ros.experiments import further_claims as F
+from viscover_ros.experiments import report_measures as M
 from viscover_ros.experiments.claims import (
     ROTATION_DEFINITIONS,
     ROTATION_RATIO,
@@ -20,6 +21,7 @@ from viscover_ros.experiments.claims import (
     SIGNIFICANCE,
     UNTESTED,
 )
+from viscover_ros.experiments.measures import BY_KEY, OBSERVED
 from viscover_ros.experiments.report_sections import (
     battery_lines,
     fmt,
@@ -28,7 +30,6 @@ from viscover_ros.experiments.report_sections import (
     pct0,
     robustness_lines,
     ros_lines,
-    sar_lines,
     setup_lines,
     sweep_timing,
     table_i_lines,
@@ -161,8 +162,17 @@ def claim_coverage_closest(plan, rows):
             fails.append(f'- {s.scene}: {s.best} is closer ({fmt(s.means[s.best], 4)} vs '
                          f'coordinated {fmt(s.means["coordinated"], 4)}); {noise} (p = '
                          f'{fmt_p(s.test.p)}).')
-    summary = f'coordinated is the closest to 0.5 on {v.n_ok} of {len(plan["scenes"])} scenes'
-    lines += [''] + (['Where it does not hold:'] + fails if fails else [])
+    n = len(plan['scenes'])
+    if v.verdict == C.NOISE:
+        summary = (f"no scene's comparison is significant (p "
+                   f'{_p_range(s.test.p for s in v.scenes)}, none below {SIGNIFICANCE}), so the '
+                   f'data show no difference between the strategies: which one is closest '
+                   f'(coordinated on {v.n_ok} of {n} scenes) is sampling noise')
+    else:
+        summary = (f'coordinated is significantly the closest to 0.5 on {v.n_closer} of {n} '
+                   f'scenes and the closest on {v.n_ok}; {n - v.n_significant} of {n} '
+                   f'comparisons are within noise')
+    lines += [''] + (['Where coordinated is not the closest:'] + fails if fails else [])
     lines += ['', f"In the paper's own Table I coordinated is the closest on "
               f'{len(v.paper_ok)} of {len(v.paper_best)} maps ({", ".join(v.paper_ok) or "none"}'
               '); elsewhere the closest is ' + '; '.join(
@@ -170,6 +180,14 @@ def claim_coverage_closest(plan, rows):
               'The deviation is |mean coverage - 0.5| of each run, averaged over the seeds; the '
               'mean coverage (in brackets) is the mean psi over the full voxels of the team.']
     return Claim(v.title, v.verdict, summary, lines)
+
+
+def _p_range(ps):
+    """Return the range of finite p-values as text ('0.27-0.34', or one value), or n/a."""
+    ps = sorted(p for p in ps if p is not None and math.isfinite(p))
+    if not ps:
+        return 'n/a'
+    return fmt_p(ps[0]) if ps[0] == ps[-1] else f'{fmt_p(ps[0])}-{fmt_p(ps[-1])}'
 
 
 # ------------------------------------------------- 4. three times more rotations
@@ -235,7 +253,7 @@ def gain_section(plan, rows, strategy='coordinated_plus', baseline='coordinated'
                      f'[{pct(c.relative_lo)}, {pct(c.relative_hi)}] | '
                      f'{fmt_p(c.p)} | {fmt(pc.diff)} [{fmt(pc.lo)}, {fmt(pc.hi)}] |')
     m = v.estimates['multi']
-    summary = (f'with 2 or more robots, voxels per metre differs by {pct(m[0])} % '
+    summary = (f'with 2 or more robots, {BY_KEY[v.measure].what} differs by {pct(m[0])} % '
                f"(bootstrap 95 % CI [{pct(m[1])}, {pct(m[2])}] %) from {baseline}'s, "
                f'averaged over scenes and team sizes; the Welch 95 % interval of the '
                f'difference lies above 0 in {v.positive} and below 0 in {v.negative} of '
@@ -285,9 +303,16 @@ def alpha_section(plan, rows, paper_folder=None):
         return Claim(v.title, v.verdict, v.untested), None
     lines, parts = [], []
     for m in v.metrics:
+        if BY_KEY[m.metric].count != OBSERVED:
+            continue  # the other counts: each scene's best alpha (report_measures)
         part, more = _alpha_metric_lines(v, m)
         parts.append(part)
         lines += more
+    for m in v.metrics:
+        if m.metric in ('voxels_observed', 'voxels_per_metre') and m.scenes:
+            parts.append(f"each scene's best by {m.metric} [95 % bootstrap interval]: "
+                         + ', '.join(f'{sc.scene} {sc.best:g} [{sc.lo:g}, {sc.hi:g}]'
+                                     for sc in m.scenes))
     lines += [f'The goal cap (max_steps {v.max_steps}) stopped {v.capped} of the '
               f'{v.robots} robots of the sweep; every other robot stopped when no goal was left '
               f'that it could afford (or its battery ran out on the way).',
@@ -373,6 +398,13 @@ def _paper_figures(folder, plan, rows, summary, offset):
               'Mean ± standard error over the seeds; figure: '
               f'`{folder}/figures/fig4_voxels_per_metre.png`.', '']
     lines += metric_table(plan, summary, 'voxels_per_metre') + ['']
+    lines += ['## Fig. 4 under both denominators and on surfaces', '',
+              "Beside the paper's measure: the voxels observed, the full voxels (the surfaces "
+              'seen) and the voxels a camera on the ground could see (without the voxel centres '
+              'below the terrain that the view cones sweep), each per metre driven, at a spent '
+              'battery and per metre of battery (driving and turning). Mean ± standard error '
+              f'over the seeds; figure: `{folder}/figures/fig4_measures.png`.', '']
+    lines += M.fig4_lines(plan, rows, summary)
     t1 = table_i_robots(plan)
     lines += [f"## Average coverage deviation from 0.5, {t1} robots (the paper's Table I)", '']
     lines += metric_table(plan, summary, 'coverage_deviation', 4, robots=t1) + ['']
@@ -381,22 +413,27 @@ def _paper_figures(folder, plan, rows, summary, offset):
                  f'(`{offset[0]}`, `viscover experiment {offset[1]["file"]}`)'
                  if offset is not None else '') + ':', '']
     lines += table_i_lines(plan, rows, offset[1:] if offset is not None else None) + ['']
-    lines += ['## What search and rescue needs', '',
-              "Beside the paper's figures: the voxels a camera on the ground could see "
-              '(without the voxel centres below the terrain that the view cones sweep), the '
-              'surfaces seen and how well, and the battery each costs (driving and '
-              'turning). Mean ± standard error over the seeds.', '']
-    lines += sar_lines(plan, summary)
+    lines += ['## How well the surfaces are seen', '',
+              'Mean coverage (mean psi over the full voxels), mean ± standard error over the '
+              'seeds:', '']
+    lines += metric_table(plan, summary, 'mean_coverage', 4) + ['']
     lines += ['## Batteries and localisation', '']
     lines += battery_lines(plan, rows) + ['']
     return lines
 
 
 def _paper_sections(folder, plan, rows, offset):
-    """Return (lines, verdicts) of the paper experiment: figures, claims, beyond the paper."""
+    """Return (lines, verdicts, verdicts under every measure (report_measures.evaluate)) of the
+    paper experiment: figures, claims, beyond the paper."""
     claims = [claim_coordinated_best(plan, rows), claim_falls_with_robots(plan, rows),
               claim_coverage_closest(plan, rows), claim_rotations(plan, rows)]
     gain, _ = gain_section(plan, rows)
+    measured = M.evaluate(plan, rows)
+    for claim, more in ((claims[0], M.best_lines(measured['best'])),
+                        (claims[1], M.falls_lines(measured['falls'])),
+                        (gain, M.gain_lines(measured['gain']))):
+        if more and not claim.verdict == UNTESTED:
+            claim.lines += [''] + more
     summary = summarise(plan, rows)
     verdicts = [(c.title, c.verdict, c.summary) for c in claims + [gain]]
     lines = _paper_figures(folder, plan, rows, summary, offset)
@@ -421,11 +458,12 @@ def _paper_sections(folder, plan, rows, offset):
         lines += ['## The ROS 2 graph against the headless runs', ''] + rl + [
             '', f'Produced by `viscover experiment {plan["file"]} --out {folder} --engine '
             f'ros --runs K`.', '']
-    return lines, verdicts
+    return lines, verdicts, measured
 
 
 def _alpha_sections(folder, plan, rows, paper, k):
-    """Return (lines, verdict) of an alpha sweep, its claim numbered ``k``."""
+    """Return (lines, verdict, further_claims.Alpha) of an alpha sweep, its claim numbered
+    ``k``."""
     claim, _ = alpha_section(plan, rows, paper[0] if paper is not None else None)
     lines = ['## Tuning alpha', '', f'Produced by `viscover experiment {plan["file"]} '
              f'--out {folder}`; figure: `{folder}/figures/alpha_voxels_per_metre.png`. '
@@ -434,7 +472,9 @@ def _alpha_sections(folder, plan, rows, paper, k):
              f'{plan["strategies"][0]["name"]} for each alpha; every other parameter as '
              f'above.', '']
     lines += _claim_block(k, claim)
-    return lines, (claim.title, claim.verdict, claim.summary)
+    v = F.alpha(plan, rows)
+    lines += M.alpha_best_lines(v)
+    return lines, (claim.title, claim.verdict, claim.summary), v
 
 
 def _other_sections(folder, plan, rows):
@@ -474,12 +514,12 @@ def write_report(folders, out):
     lines = ['# Reproduction report: Visual Coverage Using Autonomous Mobile Robots (SSRR 2013)',
              '', f'Generated by `viscover plot {cmd_folders}` from the results folders; do not '
              f'edit by hand. Regenerate after re-running the experiments.', '']
-    verdicts = []
+    verdicts, measured, alpha_v = [], None, None
     if paper is not None:
-        more, verdicts = _paper_sections(*paper, offset)
+        more, verdicts, measured = _paper_sections(*paper, offset)
         lines += more
     if alpha is not None:
-        more, verdict = _alpha_sections(*alpha, paper, len(verdicts) + 1)
+        more, verdict, alpha_v = _alpha_sections(*alpha, paper, len(verdicts) + 1)
         lines += more
         verdicts.append(verdict)
     if paper is not None and sensitivity:
@@ -495,6 +535,14 @@ def write_report(folders, out):
         lines += _other_sections(folder, plan, rows)
     head = ['## Verdicts', '', '| claim | verdict | in numbers |', '|---|---|---|']
     head += [f'| {t} | **{v}** | {s} |' for t, v, s in verdicts]
+    if measured is not None:
+        head += ['', '### Under every measure', '',
+                 'The claims about voxels per metre, judged by each count (voxels observed, full '
+                 'voxels, voxels above the terrain) per metre driven, at a spent battery and per '
+                 "metre of battery; the first column is the paper's measure, whose verdicts are "
+                 'those above and those the report gave before issue 20. Table I (coverage of '
+                 'the full voxels) and the rotations do not depend on the measure.', '']
+        head += M.verdict_lines(measured, alpha_v)
     lines[4:4] = head + ['']
     # the mark that lets a later `viscover plot` replace this file (util.outputs)
     lines += ['', f'<!-- {outputs.file_mark("report")} -->']

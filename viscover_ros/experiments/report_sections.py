@@ -1,5 +1,5 @@
 """The report's sections beside the claims: the setup, the sweep's timing, Table I with its
-noise, the search-and-rescue metrics, batteries and localisation, robustness, the ROS check.
+noise, batteries and localisation, robustness (bumps and wedged robots), the ROS check.
 
 Each returns the Markdown lines of its section (report.write_report puts them in order), and
 the number formats here (fmt, pct, pct0, fmt_param) are the whole report's.
@@ -12,10 +12,11 @@ from pathlib import Path
 import numpy as np
 
 from viscover_ros.core import params as P
+from viscover_ros.core.metrics import WEDGED_BUMP_SHARE, WEDGED_MIN_BUMPS
 from viscover_ros.experiments import results as R
 from viscover_ros.experiments.claims import cell_values, plan_param, strategy_names
 from viscover_ros.experiments.stats import mean_se
-from viscover_ros.experiments.summary import groups, metric_table, ok_values, table_i_robots
+from viscover_ros.experiments.summary import groups, ok_values, table_i_robots
 
 SETUP_PARAMS = ('alpha', 'reward_scale', 'fov_deg', 'delta_min', 'delta_max', 'camera_height',
                 'max_travel', 'turn_energy', 'max_steps', 'local_grid_cells', 'candidates',
@@ -196,22 +197,6 @@ def table_i_lines(plan, rows, offset=None):
     return lines
 
 
-SAR_METRICS = (('voxels_above_terrain', 'voxels observed above the terrain', 0),
-               ('voxels_full', 'full voxels observed (surfaces seen)', 0),
-               ('mean_coverage', 'their mean coverage', 4),
-               ('terrain_voxels_per_energy', 'voxels above the terrain per metre of battery', 1),
-               ('voxels_per_energy', 'voxels observed per metre of battery', 1))
-
-
-def sar_lines(plan, summary_rows):
-    """Return the search-and-rescue metrics' tables (means ± s.e. over the seeds)."""
-    lines = []
-    for metric, what, digits in SAR_METRICS:
-        lines += [f'{what[0].upper() + what[1:]}:', ''] + metric_table(
-            plan, summary_rows, metric, digits) + ['']
-    return lines
-
-
 def battery_lines(plan, rows):
     """Return lines on how the batteries were spent and how well the robots were localised."""
     lines = ['| strategy | robots | battery left per robot [m], mean (max) | stopped by '
@@ -241,16 +226,28 @@ def battery_lines(plan, rows):
 
 
 def robustness_lines(plan, rows):
-    """Return lines on failed runs, bumps and stuck detections per strategy."""
-    lines = ['| strategy | runs | failed | bumps (mean per run) | stuck detections | runs with '
-             'one |', '|---|---|---|---|---|---|']
+    """Return lines on failed runs, bumps per robot, wedged robots and stuck detections per
+    strategy (bumps an engine does not count are unknown, not 0)."""
+    lines = ['| strategy | runs | failed | bumps per robot (mean) | most bumps of a robot | runs '
+             'with a wedged robot | stuck detections | runs with one |',
+             '|---|---|---|---|---|---|---|---|']
     for st in strategy_names(plan):
         rs = [r for r in rows if r['strategy'] == st]
         ok = [r for r in rs if r['status'] == R.STATUS_OK]
+        per_robot = [r['bumps'] / r['robots'] for r in ok if r['bumps'] is not None]
+        most = [r['bumps_max'] for r in ok if r.get('bumps_max') is not None]
+        known = [r for r in ok if r.get('robots_wedged') is not None]
+        wedged = (f'{sum(1 for r in known if r["robots_wedged"])} of {len(known)}' if known
+                  else 'unknown')
         lines.append(f'| {st} | {len(rs)} | {len(rs) - len(ok)} | '
-                     f'{fmt(mean_se([r["bumps"] for r in ok])[1])} | '
-                     f'{sum(r["stuck"] or 0 for r in ok)} | '
+                     f'{fmt(mean_se(per_robot)[1])} | {max(most) if most else "unknown"} | '
+                     f'{wedged} | {sum(r["stuck"] or 0 for r in ok)} | '
                      f'{sum(1 for r in ok if r["stuck"])} |')
+    lines += ['', f'A robot is wedged when it bumps at least {WEDGED_MIN_BUMPS} times, on more '
+              f'than {100 * WEDGED_BUMP_SHARE:.0f} % of its moves (core.metrics.wedged; why '
+              'these: docs/measurements/2026-12-20-bumps-per-robot.md). "unknown": the runs do '
+              "not say (an engine that does not count a robot's bumps, or results written "
+              'before they were counted).']
     return lines
 
 

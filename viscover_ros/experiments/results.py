@@ -27,12 +27,15 @@ METRIC_COLUMNS = ('voxels_observed', 'voxels_full', 'voxels_empty', 'distance_m'
                   'voxels_above_terrain', 'terrain_voxels_per_energy', 'battery_left_m',
                   'robots_battery', 'robots_max_steps', 'unconverged',
                   'localisation_error_max_m', 'localisation_error_mean_m',
-                  'heading_error_max_rad')
+                  'heading_error_max_rad',
+                  # issue 20: every count per metre driven too, and the wedged robots
+                  'terrain_voxels_per_metre', 'bumps_max', 'robots_wedged')
 RUN_COLUMNS = KEY_COLUMNS + ('status',) + METRIC_COLUMNS + ('overlap', 'wall_s', 'error')
 CURVE_COLUMNS = KEY_COLUMNS + ('t_s', 'team_distance_m', 'voxels_observed', 'voxels_full')
 INT_COLUMNS = {'robots', 'seed', 'voxels_observed', 'voxels_full', 'voxels_empty', 'rotations',
                'rotations_in_place', 'moves', 'observations', 'bumps', 'stuck',
-               'voxels_above_terrain', 'robots_battery', 'robots_max_steps', 'unconverged'}
+               'voxels_above_terrain', 'robots_battery', 'robots_max_steps', 'unconverged',
+               'bumps_max', 'robots_wedged'}
 STR_COLUMNS = {'scene', 'strategy', 'variant', 'params_hash', 'status', 'error', 'engine',
                'launch_status', 'headless_hash'}
 STATUS_OK = 'ok'
@@ -138,7 +141,12 @@ class AppendFile:
 
 
 def read_rows(path, columns=RUN_COLUMNS):
-    """Return the typed rows of a runs.csv-like file (a torn last line is ignored, not cut)."""
+    """Return the typed rows of a runs.csv-like file (a torn last line is ignored, not cut).
+
+    A file of an earlier version, whose header holds the key columns and status and otherwise
+    only some of ``columns``, is read too, the columns it lacks as None: so that a report can
+    be made of results written before a column was added (appending to it is refused).
+    """
     path = Path(path)
     if not path.exists():
         raise ViscoverError(f'{path}: no such file (run `viscover experiment` first)')
@@ -149,6 +157,16 @@ def read_rows(path, columns=RUN_COLUMNS):
     header = next(reader, None)
     if header is None:
         return []
-    if tuple(header) != tuple(columns):
+    if tuple(header) != tuple(columns) and not _earlier(header, columns):
         raise ViscoverError(f'{path}: unexpected header {",".join(header)}')
-    return [{c: parse_value(c, v) for c, v in zip(columns, values)} for values in reader]
+    missing = {c: None for c in columns if c not in header}
+    return [{**missing, **{c: parse_value(c, v) for c, v in zip(header, values)}}
+            for values in reader]
+
+
+def _earlier(header, columns):
+    """Return whether ``header`` is an earlier version's of ``columns``: the key and status
+    columns, then others all among ``columns``, none twice."""
+    need = [c for c in KEY_COLUMNS + ('status',) if c in columns]
+    return (len(set(header)) == len(header) and set(header) <= set(columns)
+            and set(need) <= set(header))

@@ -136,6 +136,47 @@ def bootstrap_ratio(groups, rng, n_boot=10000, confidence=CONFIDENCE):
     return est, float(np.quantile(reps, tail)), float(np.quantile(reps, 1.0 - tail))
 
 
+def bootstrap_argmax(groups, rng, n_boot=10000, confidence=CONFIDENCE):
+    """Return (best, lo, hi, share): which of K options has the highest mean over groups of
+    mean(option) / max over the options of mean(option), with a bootstrap interval.
+
+    groups: list of K-lists of samples (one K-list per group, e.g. the alphas of one scene and
+    team size); a group whose means are all missing or whose best is not positive is left out,
+    an option without values in a group is left out of that group. best: the index of the
+    highest average; lo, hi: the percentile interval of the bootstrap replicates' argmax, as
+    indices (the options in their order, e.g. the alphas ascending); share: the replicates
+    whose argmax is ``best``. Each replicate resamples every sample with replacement. rng: a
+    numpy Generator (seeded by the caller). (-1, -1, -1, nan) when no group counts.
+    """
+    samples = [[_clean(x) for x in g] for g in groups]
+    k = max((len(g) for g in samples), default=0)
+    points, reps = [], []
+    for g in samples:
+        means = np.array([x.mean() if len(x) else np.nan for x in g] + [np.nan] * (k - len(g)))
+        if not np.isfinite(means).any() or np.nanmax(means) <= 0:
+            continue
+        points.append(means / np.nanmax(means))
+        rep = np.full((n_boot, k), np.nan)
+        for j, x in enumerate(g):
+            if len(x):
+                rep[:, j] = x[rng.integers(len(x), size=(n_boot, len(x)))].mean(axis=1)
+        top = np.nanmax(rep, axis=1, keepdims=True)
+        with np.errstate(divide='ignore', invalid='ignore'):
+            reps.append(np.where(top > 0, rep / top, np.nan))
+    if not points:
+        return -1, -1, -1, math.nan
+    with warnings.catch_warnings():
+        warnings.simplefilter('ignore', RuntimeWarning)  # an option missing in every group
+        point = np.nanmean(np.array(points), axis=0)
+        avg = np.nanmean(np.array(reps), axis=0)  # (n_boot, k)
+    best = int(np.nanargmax(point))
+    finite = np.isfinite(avg)
+    arg = np.where(finite.any(axis=1), np.where(finite, avg, -np.inf).argmax(axis=1), best)
+    tail = (1.0 - confidence) / 2.0
+    return (best, int(np.quantile(arg, tail, method='lower')),
+            int(np.quantile(arg, 1.0 - tail, method='higher')), float(np.mean(arg == best)))
+
+
 def fmt_p(p):
     """Return a p-value as text (``< 1e-6`` below that)."""
     if p is None or not math.isfinite(p):

@@ -19,7 +19,10 @@ SUMMARY_METRICS = ('voxels_per_metre', 'full_voxels_per_metre', 'voxels_observed
                    'rotations', 'rotations_in_place', 'rotation_rad', 'moves', 'overlap',
                    'bumps', 'stuck', 'wall_s', 'turning_rad', 'energy_m', 'voxels_per_energy',
                    'voxels_above_terrain', 'terrain_voxels_per_energy', 'battery_left_m',
-                   'localisation_error_mean_m')
+                   'localisation_error_mean_m',
+                   # issue 20: every count of experiments.measures, and the wedged robots
+                   'full_voxels_per_energy', 'terrain_voxels_per_metre', 'bumps_max',
+                   'robots_wedged')
 GROUP_COLUMNS = ('scene', 'robots', 'strategy', 'variant')
 SUMMARY_COLUMNS = GROUP_COLUMNS + ('n', 'errors') + tuple(
     f'{m}_{s}' for m in SUMMARY_METRICS for s in ('mean', 'se'))
@@ -144,6 +147,8 @@ def write_summary(out):
                 if stale else ''), '',
              "## Voxels observed per metre (the paper's Fig. 4)", '']
     lines += metric_table(plan, summary, 'voxels_per_metre')
+    lines += ['', '## Voxels observed per metre of battery (driving and turning)', '']
+    lines += metric_table(plan, summary, 'voxels_per_energy')
     t1 = table_i_robots(plan)
     lines += ['', f"## Average coverage deviation from LimCov = 0.5, {t1} robots (the paper's "
               f'Table I)', '']
@@ -157,7 +162,7 @@ def write_summary(out):
     lines += metric_table(plan, summary, 'mean_coverage', 4)
     lines += ['', '## Rotations (moves that change the principal heading)', '']
     lines += metric_table(plan, summary, 'rotations', 1)
-    lines += ['', '## Voxels observed (team, union map)', '']
+    lines += ['', '## Voxels observed at a spent battery (team, union map)', '']
     lines += metric_table(plan, summary, 'voxels_observed', 0)
     lines += ['', "## Overlap (share of the robots' voxels that another robot saw too)", '']
     lines += metric_table(plan, summary, 'overlap', 3)
