@@ -377,7 +377,7 @@ def sensitivity_lines(paper, others):
     lines = ['Claims: ' + '; '.join(f'{k}. {t}' for k, t in enumerate(titles, 1)) + '.', '',
              'Each verdict computed on the same cells (robots ' + ', '.join(map(str, robots))
              + '; strategies ' + ', '.join(strategies) + '; 10 seeds), the setting changed one '
-             'at a time:', ''] + lines
+             "at a time, by the paper's measure (voxels observed per metre driven):", ''] + lines
     return lines, table
 
 
@@ -488,6 +488,7 @@ def _other_sections(folder, plan, rows):
             if claim.verdict != UNTESTED:
                 lines += [f'### {claim.title}: **{claim.verdict}**', '',
                           claim.summary + '.', ''] + claim.lines + ['']
+                lines += M.gain_lines(M.gains(plan, rows, st))
     return lines
 
 

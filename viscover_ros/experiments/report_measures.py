@@ -30,7 +30,13 @@ def evaluate(plan, rows, strategy='coordinated_plus', baseline='coordinated'):
     ``baseline``, each a list of verdict objects in the order of MEASURES."""
     return {'best': [C.coordinated_best(plan, rows, m.key) for m in MEASURES],
             'falls': [C.falls_with_robots(plan, rows, m.key) for m in MEASURES],
-            'gain': [F.gain(plan, rows, strategy, baseline, m.key) for m in MEASURES]}
+            'gain': gains(plan, rows, strategy, baseline)}
+
+
+def gains(plan, rows, strategy, baseline='coordinated'):
+    """Return the gain of ``strategy`` over ``baseline`` (further_claims.Gain) under each of
+    MEASURES."""
+    return [F.gain(plan, rows, strategy, baseline, m.key) for m in MEASURES]
 
 
 def battery_note(rows):
