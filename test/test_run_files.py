@@ -98,3 +98,50 @@ def test_csv_text_refuses_a_row_of_another_width(rows, ok):
             F.csv_text(('a', 'b'), rows)
         with pytest.raises(ValueError):
             F.csv_text(('a', 'b'), rows, with_header=False)
+
+
+# ------------------------------------------------------------------ documented, every column
+
+
+def files_section():
+    """Return the user guide's Files section (from '## Files' to the next '## ')."""
+    text = (REPO / 'docs' / 'user-guide.md').read_text()
+    start = text.index('\n## Files\n')
+    return text[start:text.index('\n## ', start + 1)]
+
+
+def named(section, column):
+    """Return whether ``column`` is named in ``section`` as code (`column`)."""
+    return f'`{column}`' in section
+
+
+def test_every_column_of_every_csv_is_named_in_the_user_guide(written):
+    section = files_section()
+    missing = []
+    for name, (header, _) in sorted(written.items()):
+        for column in header:
+            stem = column
+            if name == 'summary.csv' and column.endswith(('_mean', '_se')):
+                stem = column.rsplit('_', 1)[0]  # <metric>_mean and <metric>_se
+            if not named(section, stem):
+                missing.append(f'{name}: {column}')
+    assert not missing, missing
+
+
+def test_the_graph_runs_files_and_metrics_json_are_named_in_the_user_guide(written, tmp_path):
+    import json
+
+    from viscover_ros.experiments.ros_check import COMPARISON_COLUMNS
+    from viscover_ros.ros.request_timing import TIMING_HEADER
+
+    section = files_section()
+    # the files only `viscover launch` and `--engine ros` write: their headers as constants
+    for header in (TIMING_HEADER, F.REQUEST_LOG_HEADER, COMPARISON_COLUMNS):
+        assert [c for c in header if not named(section, c)] == []
+    rc, _, err = run_cli(['run', '--scene', PIAZZA, '--robots', 1, '--seed', 0, '--out',
+                          tmp_path / 'r', '--set', 'max_travel=3'])
+    assert rc == 0, err
+    m = json.loads((tmp_path / 'r' / 'metrics.json').read_text())
+    assert [k for k in m if not named(section, k)] == []
+    assert [k for k in m['per_robot'][0] if not named(section, k)] == []
+    assert named(section, 'bumps_max') and named(section, 'robots_wedged')

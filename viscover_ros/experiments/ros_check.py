@@ -25,6 +25,8 @@ from viscover_ros.util import atomic
 from viscover_ros.util.errors import ViscoverError
 
 ROS_RUNS_FILE = 'ros_runs.csv'
+COMPARISON_COLUMNS = ('metric', 'runs', 'headless_mean', 'ros_mean', 'mean_abs_diff',
+                      'mean_rel_diff', 'max_rel_diff')  # ros_comparison.csv
 ROS_DIR = 'ros'
 COMPARISON = 'ros_comparison'
 COMPARE_METRICS = ('voxels_observed', 'voxels_full', 'distance_m', 'voxels_per_metre',
@@ -165,8 +167,7 @@ def comparison_lines(comparison):
 def write_comparison(out, comparison, exp, rate, seeds):
     """Write ros_comparison.csv, .md and .json."""
     out = Path(out)
-    cols = ('metric', 'runs', 'headless_mean', 'ros_mean', 'mean_abs_diff', 'mean_rel_diff',
-            'max_rel_diff')
+    cols = COMPARISON_COLUMNS
     text = ','.join(cols) + '\n' + ''.join(
         ','.join(R.format_value(c[k]) for k in cols) + '\n' for c in comparison)
     atomic.write_text(out / f'{COMPARISON}.csv', text)

@@ -55,7 +55,8 @@ class RunRecord:
         tally.decided(pose, decision, nav)
         self.last_pose.setdefault(robot, pose)
         self.last_goal[robot] = decision.goal
-        self.decisions.append((robot, tally.observations, wall, *decision.goal,
+        # step: its moves so far, the view it decided from (as the headless decisions.csv)
+        self.decisions.append((robot, tally.moves, wall, *decision.goal,
                                decision.utility, decision.reward, decision.move_cost,
                                decision.candidates))
 
