@@ -261,6 +261,10 @@ def test_single_robot_matches_the_headless_runner(tmp_path, strategy, noise):
         assert ros[key] == headless.metrics[key], key
     assert ros['distance_m'] == pytest.approx(headless.metrics['distance_m'], abs=1e-9)
     assert ros['mean_coverage'] == pytest.approx(headless.metrics['mean_coverage'], abs=1e-12)
+    # decisions.csv numbers each goal as both engines do: the robot's moves before it
+    with open(run / 'decisions.csv', newline='') as f:
+        ros_steps = [(int(r['robot']), int(r['step'])) for r in csv.DictReader(f)]
+    assert ros_steps == [(d[0], d[1]) for d in headless.decisions]
 
 
 def test_launch_refuses_an_existing_run_folder(tmp_path):
