@@ -540,9 +540,10 @@ def write_report(folders, out):
         head += ['', '### Under every measure', '',
                  'The claims about voxels per metre, judged by each count (voxels observed, full '
                  'voxels, voxels above the terrain) per metre driven, at a spent battery and per '
-                 "metre of battery; the first column is the paper's measure, whose verdicts are "
-                 'those above and those the report gave before issue 20. Table I (coverage of '
-                 'the full voxels) and the rotations do not depend on the measure.', '']
+                 "metre of battery. The first row is the paper's measure, the one the verdicts "
+                 'above are judged by, as every verdict of the report was before issue 20. '
+                 'Table I (coverage of the full voxels) and the rotations do not depend on the '
+                 'measure.', '']
         head += M.verdict_lines(measured, alpha_v)
     lines[4:4] = head + ['']
     # the mark that lets a later `viscover plot` replace this file (util.outputs)
