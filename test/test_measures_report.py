@@ -14,6 +14,7 @@ from viscover_ros.experiments import report as REP
 from viscover_ros.experiments import report_measures as M
 from viscover_ros.experiments import results as R
 from viscover_ros.experiments.measures import MEASURES, PAPER
+from viscover_ros.experiments.report_alpha import alpha_best_lines
 from viscover_ros.experiments.report_sections import robustness_lines
 from viscover_ros.experiments.stats import bootstrap_argmax
 from viscover_ros.experiments.summary import SUMMARY_COLUMNS, SUMMARY_METRICS
@@ -253,7 +254,7 @@ def test_each_scene_has_its_best_alpha_with_an_interval():
         assert tied[('large', 1)] == [15.0, 50.0]  # 99 vs 100: within noise (Welch p 0.35)
         assert tied[('small', 1)] == [5.0]
     assert v.verdict == C.HOLDS
-    lines = '\n'.join(M.alpha_best_lines(v))
+    lines = '\n'.join(alpha_best_lines(v))
     assert '| voxels observed at a spent battery | 5 [5, 5] (100 %) | 50 [15, 50] (' in lines
     assert M.alpha_verdict(v.metrics[0]) == C.HOLDS
 

@@ -4,10 +4,10 @@ claims.py and further_claims.py evaluate every claim on runs.csv (nothing is tun
 claim hold); this module renders each verdict as a Claim (its verdict, a one-sentence summary
 and the Markdown lines with the numbers that back it) and writes the report: the setup, the
 paper's figures and table, the claims, what lies beyond the paper, and how every verdict moves
-with the setting. The sections that are not claims are report_sections.py's.
+with the setting. The sections that are not claims are report_sections.py's, the claims under
+every measure report_measures.py's and the alpha sweep's report_alpha.py's.
 """
 
-from dataclasses import dataclass, field
 import math
 from pathlib import Path
 
@@ -21,9 +21,11 @@ from viscover_ros.experiments.claims import (
     SIGNIFICANCE,
     UNTESTED,
 )
-from viscover_ros.experiments.measures import BY_KEY, OBSERVED
+from viscover_ros.experiments.measures import BY_KEY
+from viscover_ros.experiments.report_alpha import alpha_best_lines, alpha_section
 from viscover_ros.experiments.report_sections import (
     battery_lines,
+    Claim,
     fmt,
     fmt_param,
     pct,
@@ -40,16 +42,6 @@ from viscover_ros.util import atomic, outputs
 
 SENSITIVITY_PREFIX = 'sensitivity_'  # experiment names of the sensitivity grids
 OFFSET_NAME = 'table1_offset'  # the experiment of Table I with the lattice shifted
-
-
-@dataclass
-class Claim:
-    """One claim rendered: its verdict, a one-sentence summary, and the lines that back it."""
-
-    title: str
-    verdict: str
-    summary: str
-    lines: list = field(default_factory=list)
 
 
 # ------------------------------------------------- 1. coordinated beats the others
@@ -270,66 +262,6 @@ def gain_section(plan, rows, strategy='coordinated_plus', baseline='coordinated'
     return Claim(v.title, v.verdict, summary, lines), v.estimates
 
 
-# ------------------------------------------------- the paper's tuning: alpha 15
-
-
-def _alpha_metric_lines(v, m):
-    """Return the summary part and the lines of one AlphaMetric ``m`` of the Alpha ``v``."""
-    alphas = v.alphas
-    edge = ''
-    if m.best in (alphas[0], alphas[-1]):
-        edge = (f', the {"smallest" if m.best == alphas[0] else "largest"} value tried')
-    part = (f'by {m.metric} the best on average is {m.best:g}{edge} (15 reaches '
-            f"{100 * m.share15:.1f} % of each cell's best and is within noise of it in "
-            f'{m.within15} of {m.cells_tested} cells)')
-    table = ['| scene | robots | ' + ' | '.join(f'{a:g}' for a in alphas)
-             + ' | best | alpha 15 vs best: p |', '|---|---|' + '---|' * len(alphas) + '---|---|']
-    for cell in m.cells:
-        table.append(f'| {cell.scene} | {cell.robots} | '
-                     + ' | '.join(fmt(x, m.digits) for x in cell.means)
-                     + f' | {cell.best:g} | {fmt_p(cell.p)} |')
-    what = m.what
-    lines = [f'{what[0].upper() + what[1:]} (mean over the seeds):', ''] + table + [
-        '', 'Averaged over scenes and team sizes (each cell divided by its best): '
-        + ', '.join(f'{a:g}: {x:.3f}' for a, x in zip(alphas, m.average)) + '.', '']
-    return part, lines
-
-
-def alpha_section(plan, rows, paper_folder=None):
-    """Return (Claim, best alpha on average by voxels observed) of an alpha sweep
-    (further_claims.alpha rendered)."""
-    v = F.alpha(plan, rows)
-    if v.untested:
-        return Claim(v.title, v.verdict, v.untested), None
-    lines, parts = [], []
-    for m in v.metrics:
-        if BY_KEY[m.metric].count != OBSERVED:
-            continue  # the other counts: each scene's best alpha (report_measures)
-        part, more = _alpha_metric_lines(v, m)
-        parts.append(part)
-        lines += more
-    for m in v.metrics:
-        if m.metric in ('voxels_observed', 'voxels_per_metre') and m.scenes:
-            parts.append(f"each scene's best by {m.metric} [95 % bootstrap interval]: "
-                         + ', '.join(f'{sc.scene} {sc.best:g} [{sc.lo:g}, {sc.hi:g}]'
-                                     for sc in m.scenes))
-    lines += [f'The goal cap (max_steps {v.max_steps}) stopped {v.capped} of the '
-              f'{v.robots} robots of the sweep; every other robot stopped when no goal was left '
-              f'that it could afford (or its battery ran out on the way).',
-              '', 'Moves per robot, mean over the runs: '
-              + '; '.join(f'{a:g}: ' + fmt(moves, 0) for a, moves in zip(v.alphas, v.moves))
-              + '.',
-              '', 'With reward_scale view a view of only unseen voxels is worth 1, so alpha is '
-              'what such a view is worth in metres of travel (the paper: "the reward that has '
-              'the same value for moving 1 meter or rotating by 180 degrees", i.e. 1/alpha of '
-              'a new view). At small alpha the robots turn in place (the cheapest move) and see '
-              'little; at large alpha they cross the local grid for the richest view and spend '
-              'the battery on driving. Every robot spends its whole battery, so voxels per '
-              'metre of battery ranks the alphas as voxels observed does; voxels per metre '
-              'driven rewards the alphas that turn more and drive less.']
-    return Claim(v.title, v.verdict, '; '.join(parts), lines), v.best_observed
-
-
 # ------------------------------------------------- the verdicts against the setting
 
 
@@ -473,7 +405,7 @@ def _alpha_sections(folder, plan, rows, paper, k):
              f'above.', '']
     lines += _claim_block(k, claim)
     v = F.alpha(plan, rows)
-    lines += M.alpha_best_lines(v)
+    lines += alpha_best_lines(v)
     return lines, (claim.title, claim.verdict, claim.summary), v
 
 

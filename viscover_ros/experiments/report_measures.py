@@ -150,33 +150,6 @@ def alpha_verdict(metric):
     return C.HOLDS if metric.best == 15.0 else f'{C.FAILS} (best {metric.best:g})'
 
 
-def alpha_best_lines(v):
-    """Return each scene's best alpha under every measure, with its bootstrap interval
-    (further_claims.Alpha)."""
-    if v.untested or not v.metrics:
-        return []
-    scenes = [s.scene for s in v.metrics[0].scenes]
-    lines = ["Each scene's best alpha (its team sizes each divided by their best, averaged), "
-             'with the 95 % percentile interval of the best alpha over '
-             f'{F.ARGMAX_REPLICATES} bootstrap replicates (the seeds of every alpha and team '
-             'size resampled; Generator seed '
-             f'{F.BOOTSTRAP_SEED}) and the share of the replicates in which it is the best:', '',
-             '| measure | ' + ' | '.join(scenes) + ' | on average over the scenes |',
-             '|---|' + '---|' * len(scenes) + '---|']
-    for m in v.metrics:
-        by = {s.scene: s for s in m.scenes}
-        cells = [f'{by[sc].best:g} [{by[sc].lo:g}, {by[sc].hi:g}] ({100 * by[sc].share:.0f} %)'
-                 if sc in by else 'n/a' for sc in scenes]
-        lines.append(f'| {m.what} | ' + ' | '.join(cells) + f' | {m.best:g} |')
-    lines += ['', 'Per scene and team size, the best alpha and the alphas it does not beat '
-              f'significantly (Welch p >= {C.SIGNIFICANCE} against the best):', '']
-    for m in v.metrics:
-        lines.append(f'- {m.what}: ' + '; '.join(
-            f'{c.scene} {c.robots}: ' + ', '.join(f'{a:g}' for a in c.tied) for c in m.cells)
-            + '.')
-    return lines + ['']
-
-
 def verdict_lines(measured, alpha=None):
     """Return the table of every verdict about voxels per metre under every measure (a row
     each, the paper's first); measured: ``evaluate``'s; alpha: further_claims.Alpha or None."""

@@ -5,6 +5,7 @@ Each returns the Markdown lines of its section (report.write_report puts them in
 the number formats here (fmt, pct, pct0, fmt_param) are the whole report's.
 """
 
+from dataclasses import dataclass, field
 import json
 import math
 from pathlib import Path
@@ -25,6 +26,17 @@ SETUP_PARAMS = ('alpha', 'reward_scale', 'fov_deg', 'delta_min', 'delta_max', 'c
                 'laser_max_range', 'control_step', 'xy_goal_tolerance', 'yaw_goal_tolerance',
                 'start_area', 'start_area_radius', 'occlusion', 'stuck_moves', 'progress_timeout',
                 'stuck_blacklist_radius', 'voxel_size')
+
+
+@dataclass
+class Claim:
+    """One claim rendered: its verdict, a one-sentence summary, and the lines that back it."""
+
+    title: str
+    verdict: str
+    summary: str
+    lines: list = field(default_factory=list)
+
 
 
 def fmt(x, digits=2):
