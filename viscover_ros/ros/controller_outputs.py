@@ -55,7 +55,8 @@ class RunRecord:
         tally.decided(pose, decision, nav)
         self.last_pose.setdefault(robot, pose)
         self.last_goal[robot] = decision.goal
-        self.decisions.append((robot, tally.observations, wall, *decision.goal,
+        # step: its moves so far, the view it decided from (as the headless decisions.csv)
+        self.decisions.append((robot, tally.moves, wall, *decision.goal,
                                decision.utility, decision.reward, decision.move_cost,
                                decision.candidates))
 
@@ -151,7 +152,7 @@ class Outputs:
                 atomic.write_text(path, csv_text(header, rows[:n]))
             elif n > done:
                 with open(path, 'a') as f:
-                    f.write(csv_text(None, rows[done:n]))
+                    f.write(csv_text(header, rows[done:n], with_header=False))
             self.written[name] = n
         self.files_dirty = False
 
