@@ -17,7 +17,8 @@ from viscover_ros.core.controller import generator, STREAM_LOCALISATION, STREAM_
 from viscover_ros.core.costs import wrap
 from viscover_ros.core.navigation import Navigator
 from viscover_ros.sim.episode import run_episode
-from viscover_ros.sim.motion import Body, OdometryNoise
+from viscover_ros.sim.motion import Body
+from viscover_ros.sim.odometry import OdometryNoise
 
 NOISE_OFF = {'odom_alpha1': 0.0, 'odom_alpha2': 0.0, 'odom_alpha3': 0.0, 'odom_alpha4': 0.0}
 START = np.array([0.5, 0.5, 0.3])  # a free cell of the piazza, off a principal heading

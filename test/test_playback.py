@@ -8,7 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from viscover_ros.sim.motion import Kinematics, MoveResult
+from viscover_ros.sim.kinematics import Kinematics
+from viscover_ros.sim.motion import MoveResult
 from viscover_ros.sim.playback import Playback
 
 KIN = Kinematics(v_max=1.0, w_max=1.0, a_max=1.0, alpha_max=2.0)

@@ -1,12 +1,12 @@
 # Sensitivity of the paper's verdicts: the paper grid (results/paper) with one setting changed.
-# Setting: the odometry error perturbs the executed motion and the odometry reports the commanded one, with the alphas as standard deviations (odom_error_model executed, odom_alpha_reading sd: viscover's model before Stage's, byte for byte).
+# Setting: the odometry error perturbs the executed motion and the odometry reports the commanded one, with the alphas as standard deviations (odom_error_model executed, odom_alpha_reading sd: viscover's model before Stage's).
 # Run:  viscover experiment config/experiments/sensitivity_executed_motion.yaml --out results/sensitivity_executed_motion
 #       viscover plot results/paper ... results/sensitivity_executed_motion   (a row of REPORT.md's sensitivity table)
 # 3 scenes x 2 team sizes x 4 strategies x 10 seeds = 240 headless episodes.
 name: sensitivity_executed_motion
 description: >-
   The paper's grid for the verdicts (coordinated, uncoordinated, random, random_heading; 2 and
-  4 robots; 10 seeds) with one setting changed from the default: the odometry error perturbs the executed motion and the odometry reports the commanded one, with the alphas as standard deviations (odom_error_model executed, odom_alpha_reading sd: viscover's model before Stage's, byte for byte).
+  4 robots; 10 seeds) with one setting changed from the default: the odometry error perturbs the executed motion and the odometry reports the commanded one, with the alphas as standard deviations (odom_error_model executed, odom_alpha_reading sd: viscover's model before Stage's).
 scenes:
   - name: piazza
     bundle: maps/piazza

@@ -4,7 +4,7 @@ The paper's robots navigated with amcl (adaptive Monte Carlo localisation) and m
 module is the amcl part. ``ParticleFilter`` is MCL with amcl's two models:
 
 - motion: the odometry model "diff" (Thrun et al., Probabilistic Robotics, table 5.6), the same
-  function the simulator draws the executed motion from (sim.motion.OdometryNoise), so the
+  function the simulator draws the executed motion from (sim.odometry.OdometryNoise), so the
   filter's noise model matches the robot's;
 - sensor: amcl's likelihood field. A beam of range z from particle pose p ends at e; with d the
   distance from e to the nearest obstacle surface (a distance transform of the occupied cells'
@@ -136,7 +136,7 @@ class ParticleFilter:
     """Monte Carlo localisation (see the module docstring).
 
     field: LikelihoodField of the robot's map; laser: Rangefinder (its beam angles and range);
-    noise: sim.motion.OdometryNoise; n: particles; pose: the initial pose (3,); sd_xy [m],
+    noise: sim.odometry.OdometryNoise; n: particles; pose: the initial pose (3,); sd_xy [m],
     sd_yaw [rad]: the initial spread; sigma_hit [m]: the sensor model's std; rng: Generator.
     """
 

@@ -1,30 +1,7 @@
 """Differential-drive motion: following a route to a goal, odometry noise, bumping, battery.
 
-The error follows the odometry motion model of amcl ("diff": Thrun et al., Probabilistic
-Robotics, table 5.6): a motion is a turn rot1, a straight translation trans and a final turn rot2,
-each perturbed by Gaussian noise whose spread grows with the motion. How the four alphas make
-that spread is ``odom_alpha_reading``:
-
-    variance (default; nav2's amcl and ROS 1 amcl's diff-corrected, the paper's "variance"):
-        sd(rot1) = sqrt(a1 rot1^2 + a2 trans^2),
-        sd(trans) = sqrt(a3 trans^2 + a4 (rot1^2 + rot2^2))
-    sd (viscover before the Stage model): the alphas as standard-deviation factors,
-        sd(rot1) = a1 |rot1| + a2 |trans|,
-        sd(trans) = a3 |trans| + a4 (|rot1| + |rot2|)
-    ros1_diff (ROS 1 amcl's original diff model, a known bug of its time): the variance
-        expression itself taken as the standard deviation, sd(rot1) = a1 rot1^2 + a2 trans^2, ...
-
-(rot2 as rot1.) Where the error goes is ``odom_error_model``:
-
-    stage (default; Stage 2D, which the paper used): the body moves exactly as commanded (until it
-        hits something) and the odometry *reading* carries the error, so a turn in place turns
-        the robot and moves it nowhere while the odometer may report a slip; the estimate
-        (dead reckoning, or the amcl-like filter with the same model and the laser) drifts and
-        is corrected.
-    executed (viscover before): the body executes the noisy motion and the odometry reports the
-        commanded one, so a turn in place displaces the robot and the follower drives back.
-
-With the noise off both are the same exact motion.
+The odometry error (its model, and how the alphas are read) is sim/odometry.py's; the speed
+profiles and limits are sim/kinematics.py's.
 
 ``Body`` is one robot: its true pose, its Localiser (sim.localisation) and how it moves, by
 ``localisation``:
@@ -56,8 +33,9 @@ import numpy as np
 
 from viscover_ros.core.costs import energy_used, wrap
 from viscover_ros.core.navigation import SNAP_CELLS
-from viscover_ros.core.params import ALPHA_READINGS, ERROR_MODELS
+from viscover_ros.sim.kinematics import Follower, Kinematics
 from viscover_ros.sim.localisation import AMCL, EXACT, Localiser, LocaliserConfig
+from viscover_ros.sim.odometry import moved_and_read, OdometryNoise
 
 BUMP_STEP = 0.1  # fraction of a cell by which a blocked translation backs off
 EPS = 1e-12
@@ -78,144 +56,6 @@ BACKUP = 0.25  # [m] closed loop: after a bump the robot backs away this far (na
 RECOVERY_LEVELS = 3
 RECOVERY_SPIN = {1: 0.0, 2: math.pi / 2, 3: 2 * math.pi}  # [rad] by recovery level
 REACHED, BUMPED, BATTERY, TOLERANCE = '', 'bumped', 'battery', 'tolerance'
-STAGE, EXECUTED = ERROR_MODELS  # odom_error_model: where the odometry error goes
-VARIANCE, SD, ROS1_DIFF = ALPHA_READINGS  # odom_alpha_reading: how the alphas are read
-
-
-def profile_time(distance, v_max, a_max):
-    """Return the time [s] of a rest-to-rest trapezoidal (or triangular) velocity profile."""
-    d = abs(float(distance))
-    if d <= 0:
-        return 0.0
-    if d >= v_max * v_max / a_max:
-        return d / v_max + v_max / a_max
-    return 2.0 * math.sqrt(d / a_max)
-
-
-def profile_position(t, distance, v_max, a_max):
-    """Return the distance [m] covered at time t [s] by the profile of ``profile_time``."""
-    d = abs(float(distance))
-    total = profile_time(d, v_max, a_max)
-    if t >= total:
-        return d
-    if t <= 0:
-        return 0.0
-    if d >= v_max * v_max / a_max:
-        ta = v_max / a_max
-        if t < ta:
-            return 0.5 * a_max * t * t
-        if t < total - ta:
-            return 0.5 * v_max * ta + v_max * (t - ta)
-        rest = total - t
-        return d - 0.5 * a_max * rest * rest
-    half = total / 2.0
-    if t < half:
-        return 0.5 * a_max * t * t
-    rest = total - t
-    return d - 0.5 * a_max * rest * rest
-
-
-@dataclass(frozen=True)
-class OdometryNoise:
-    """The four noise factors, how they are read and where the error goes (see the module
-    docstring): reading is one of ALPHA_READINGS, model one of ERROR_MODELS."""
-
-    a1: float = 0.0
-    a2: float = 0.0
-    a3: float = 0.0
-    a4: float = 0.0
-    reading: str = VARIANCE
-    model: str = STAGE
-
-    @classmethod
-    def from_params(cls, p):
-        """Build from effective parameters odom_alpha1..4, odom_alpha_reading and
-        odom_error_model."""
-        return cls(p['odom_alpha1'], p['odom_alpha2'], p['odom_alpha3'], p['odom_alpha4'],
-                   p['odom_alpha_reading'], p['odom_error_model'])
-
-    @property
-    def stage(self):
-        """Return True when the body moves as commanded and the reading carries the error."""
-        return self.model == STAGE
-
-    @property
-    def off(self):
-        """Return True when every factor is zero."""
-        return not (self.a1 or self.a2 or self.a3 or self.a4)
-
-    def sds(self, rot1, trans, rot2):
-        """Return the standard deviations (3,) [rad, m, rad] of (rot1, trans, rot2) for one
-        motion (rot1, rot2 [rad], trans [m]), by the reading of the alphas."""
-        t, r1, r2 = abs(trans), abs(rot1), abs(rot2)
-        if self.reading == SD:
-            return (self.a1 * r1 + self.a2 * t, self.a3 * t + self.a4 * (r1 + r2),
-                    self.a1 * r2 + self.a2 * t)
-        var = (self.a1 * r1 * r1 + self.a2 * t * t,
-               self.a3 * t * t + self.a4 * (r1 * r1 + r2 * r2),
-               self.a1 * r2 * r2 + self.a2 * t * t)
-        if self.reading == ROS1_DIFF:
-            return var
-        return tuple(math.sqrt(v) for v in var)
-
-    def sample(self, rot1, trans, rot2, rng):
-        """Return the noisy (rot1, trans, rot2) of one commanded motion (one draw of 3).
-
-        A translation keeps its direction (forward or reversing) and never changes sign; a turn
-        in place slips forward or back by the translation noise.
-        """
-        if self.off:
-            return rot1, trans, rot2
-        e = rng.normal(0.0, 1.0, 3) * self.sds(rot1, trans, rot2)
-        tr = math.copysign(max(0.0, abs(trans) + e[1]), trans) if trans else float(e[1])
-        return rot1 + e[0], tr, rot2 + e[2]
-
-    def sample_many(self, rot1, trans, rot2, rng, n):
-        """Return n noisy draws (3 arrays (n,)) of one motion (a particle filter's prediction)."""
-        e = rng.normal(0.0, 1.0, (n, 3)) * self.sds(rot1, trans, rot2)
-        if trans:
-            tr = np.copysign(np.maximum(0.0, abs(trans) + e[:, 1]), trans)
-        else:
-            tr = e[:, 1]
-        return rot1 + e[:, 0], tr, rot2 + e[:, 2]
-
-
-@dataclass(frozen=True)
-class Kinematics:
-    """Speed and acceleration limits [m/s, rad/s, m/s^2, rad/s^2]."""
-
-    v_max: float = 1.0
-    w_max: float = 1.0
-    a_max: float = 1.0
-    alpha_max: float = 2.0
-
-    @classmethod
-    def from_params(cls, p):
-        """Build from effective parameters max_linear_speed etc."""
-        return cls(p['max_linear_speed'], p['max_angular_speed'], p['max_linear_accel'],
-                   p['max_angular_accel'])
-
-    def turn_time(self, angle):
-        """Return the time [s] of an in-place turn by ``angle`` [rad]."""
-        return profile_time(angle, self.w_max, self.alpha_max)
-
-    def drive_time(self, distance):
-        """Return the time [s] of a straight drive of ``distance`` [m]."""
-        return profile_time(distance, self.v_max, self.a_max)
-
-
-@dataclass(frozen=True)
-class Follower:
-    """How a closed-loop move ends and how finely it is controlled (see the module)."""
-
-    xy_tolerance: float = 0.25  # [m]
-    yaw_tolerance: float = 0.25  # [rad]
-    step: float = 0.5  # [m]
-
-    @classmethod
-    def from_params(cls, p):
-        """Build from effective parameters xy_goal_tolerance, yaw_goal_tolerance, control_step."""
-        return cls(p['xy_goal_tolerance'], p['yaw_goal_tolerance'], p['control_step'])
 
 
 @dataclass
@@ -360,12 +200,6 @@ class _Trace:
                                                                 self.turn_energy), steps)
 
 
-def _moved_read(noise, commanded, noisy):
-    """Return (what the body does, what the odometry reads) of one commanded motion component
-    and its noisy draw, by the error model: Stage moves as commanded and reads the noise."""
-    return (commanded, noisy) if noise.stage else (noisy, commanded)
-
-
 def drive(nav, route, start, goal_yaw, noise, kin, rng, battery, turn_energy=0.0):
     """Drive ``route`` (K, 2) [m] open loop from pose ``start`` (3,), ending at ``goal_yaw``.
 
@@ -387,18 +221,18 @@ def drive(nav, route, start, goal_yaw, noise, kin, rng, battery, turn_energy=0.0
             trans, rot1 = 0.0, 0.0
         rot2 = float(wrap(goal_yaw - (tr_.th + rot1))) if last else 0.0
         r1, tr_noisy, r2 = noise.sample(rot1, trans, rot2, rng)
-        if not tr_.rotate(*_moved_read(noise, rot1, r1)):
+        if not tr_.rotate(*moved_and_read(noise, rot1, r1)):
             break
         if trans == 0:
             tr_noisy = 0.0  # the open-loop model: no slip without a commanded translation
-        moved, read = _moved_read(noise, trans, tr_noisy)
+        moved, read = moved_and_read(noise, trans, tr_noisy)
         ok = tr_.translate(moved, read, (wx, wy) if moved == trans and wx is not None else None)
         tr_.est = tr_.pose
         if not ok:
             break
         if last:
             # without noise (or moving as commanded), end exactly at the goal heading
-            moved, read = _moved_read(noise, rot2, r2)
+            moved, read = moved_and_read(noise, rot2, r2)
             tr_.rotate(moved, read, goal_yaw if moved == rot2 else None)
     tr_.est = tr_.pose
     tr_.estimates = [tuple(p) for p in tr_.poses]
@@ -456,9 +290,9 @@ def follow(nav, route, goal_yaw, truth, localiser, noise, kin, follower, rng, ba
         r1, t, r2 = noise.sample(rot1, trans, 0.0, rng)
         steps += 1
         first = len(tr_.odometry)
-        ok = (tr_.rotate(*_moved_read(noise, rot1, r1), target)
-              and tr_.translate(*_moved_read(noise, trans, t), to)
-              and tr_.rotate(*_moved_read(noise, 0.0, r2)))
+        ok = (tr_.rotate(*moved_and_read(noise, rot1, r1), target)
+              and tr_.translate(*moved_and_read(noise, trans, t), to)
+              and tr_.rotate(*moved_and_read(noise, 0.0, r2)))
         rows = np.array(tr_.odometry[first:], dtype=np.float64).reshape(-1, 2)
         _settle(tr_, localiser, (float(rows[:1, 0].sum()), float(rows[:, 1].sum()),
                                  float(rows[1:, 0].sum())))
@@ -483,8 +317,8 @@ def _recover(trace, localiser, noise, rng, level):
     _, t, r2 = noise.sample(0.0, back, 0.0, rng)
     trace.reason = REACHED
     first = len(trace.odometry)
-    ok = (trace.translate(*_moved_read(noise, back, t))
-          and trace.rotate(*_moved_read(noise, 0.0, r2)))
+    ok = (trace.translate(*moved_and_read(noise, back, t))
+          and trace.rotate(*moved_and_read(noise, 0.0, r2)))
     rows = np.array(trace.odometry[first:], dtype=np.float64).reshape(-1, 2)
     if len(rows):
         _settle(trace, localiser, (0.0, float(rows[:, 1].sum()), 0.0))
@@ -497,9 +331,9 @@ def _recover(trace, localiser, noise, rng, level):
         spin -= step
         r1, t, r2 = noise.sample(step, 0.0, 0.0, rng)
         first = len(trace.odometry)
-        ok = (trace.rotate(*_moved_read(noise, step, r1))
-              and trace.translate(*_moved_read(noise, 0.0, t))
-              and trace.rotate(*_moved_read(noise, 0.0, r2)))
+        ok = (trace.rotate(*moved_and_read(noise, step, r1))
+              and trace.translate(*moved_and_read(noise, 0.0, t))
+              and trace.rotate(*moved_and_read(noise, 0.0, r2)))
         rows = np.array(trace.odometry[first:], dtype=np.float64).reshape(-1, 2)
         _settle(trace, localiser, (float(rows[:1, 0].sum()), float(rows[:, 1].sum()),
                                    float(rows[1:, 0].sum())))

@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from viscover_ros.core.costs import wrap
-from viscover_ros.sim.motion import profile_position
+from viscover_ros.sim.kinematics import profile_position
 
 SPEED_DT = 1e-3  # [s] of profile over which the reported speeds are differenced
 
