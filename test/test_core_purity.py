@@ -1,9 +1,11 @@
-"""The pure core never imports rclpy (nor anything of viscover's above it)."""
+"""The pure core never imports rclpy (nor anything of viscover's above it), in its source.
+
+(That importing it loads no rclpy at run time is test_layers.py's check, for every layer below
+ros/.)
+"""
 
 import ast
 import pkgutil
-import subprocess
-import sys
 
 from helpers import REPO
 import viscover_ros.core
@@ -23,20 +25,6 @@ def test_the_core_has_the_expected_modules():
     for name in ('params', 'grid', 'visibility', 'descriptor', 'fusion', 'reward', 'fields',
                  'planner', 'navigation', 'controller', 'metrics', 'plausibility', 'stuck'):
         assert f'viscover_ros.core.{name}' in MODULES
-
-
-def test_importing_every_core_module_loads_no_rclpy():
-    code = ('import importlib, sys\n'
-            f'for name in {_modules()!r}:\n'
-            '    importlib.import_module(name)\n'
-            "bad = sorted(m for m in sys.modules if m == 'rclpy' or m.startswith('rclpy.')\n"
-            "             or m.startswith('rosidl') or m.startswith('viscover_interfaces'))\n"
-            "print(len(sys.modules), bad)\n"
-            'sys.exit(1 if bad else 0)\n')
-    proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                          cwd=REPO, timeout=120)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    assert proc.stdout.strip().endswith('[]')
 
 
 def _imports(path):
