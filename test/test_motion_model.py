@@ -141,8 +141,8 @@ def test_with_the_noise_off_both_error_models_are_the_same_motion(piazza):
 def test_bumps_in_a_row_escalate_the_recovery_and_a_clean_move_resets_it(piazza):
     """nav2's recovery sequence, over bumped moves to one goal: the first bump backs up BACKUP,
     the second twice that and spins a quarter turn, the third three times that, clears the
-    filter and spins a full turn; a move that does not bump starts again from the first level,
-    and so does a new goal; a robot without a filter only backs away."""
+    filter and spins a full turn, whatever the goals; a move that does not bump starts again
+    from the first level; a robot without a filter only backs away."""
     from viscover_ros.sim.motion import BACKUP, RECOVERY_SPIN
 
     params = P.resolve()
@@ -169,11 +169,11 @@ def test_bumps_in_a_row_escalate_the_recovery_and_a_clean_move_resets_it(piazza)
     body.localiser.relocate(start)
     res = body.move(np.array([start[:2], start[:2] + [0.5, 0.0]]), 0.0, battery=100.0)
     assert res.reason != 'bumped' and body.bumps_in_a_row == 0
-    for goal_yaw in (0.1, 0.2):  # two goals, one bump each: both first-level recoveries
+    for k, goal_yaw in enumerate((0.1, 0.2), start=1):  # goal after goal: it escalates
         body.pose = start.copy()
         body.localiser.relocate(start)
         res = body.move(into_the_wall, goal_yaw, battery=100.0)
-        assert res.reason == 'bumped' and body.bumps_in_a_row == 1
+        assert res.reason == 'bumped' and body.bumps_in_a_row == k
     exact = _body(piazza, 1)  # localisation exact: no filter to re-localise
     for _ in range(3):
         exact.pose = start.copy()

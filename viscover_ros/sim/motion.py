@@ -46,9 +46,10 @@ TURN_STEP = math.pi / 6  # [rad] closed loop: the largest turn of one control st
 # update_min_a: the filter follows a turn, so a half turn's noise cannot flip the estimate)
 BACKUP = 0.25  # [m] closed loop: after a bump the robot backs away this far (nav2's BackUp
 # recovery), so that its next route does not start against the obstacle's corner
-# Recovery after bumps in a row to one goal (nav2's recovery sequence within a navigation: back
-# up, spin, clear; the goal is then given up by the stuck monitor, core.stuck, after stuck_moves
-# moves without progress; a new goal starts the sequence again): the k-th bumped move backs up
+# Recovery after bumped moves in a row (nav2's recovery sequence: back up, spin, clear; a goal is
+# given up by the stuck monitor, core.stuck, after stuck_moves moves without progress): the
+# sequence runs over consecutive bumped moves whatever their goals, since a robot that bumps on
+# goal after goal is mislocalised rather than blocked; the k-th bumped move in a row backs up
 # min(k, RECOVERY_LEVELS) x BACKUP; from the second on the robot also spins in place, a quarter
 # turn (nav2's default spin_dist) and from the third a full turn, so the laser sees the
 # surroundings from every side and the filter re-converges; from the third the filter is first
@@ -372,8 +373,7 @@ class Body:
                                    self.noise, LocaliserConfig.from_params(params), loc_rng)
         self.initial_sd = (float(params['initial_pose_sd_xy']),
                            float(params['initial_pose_sd_yaw']))
-        self.bumps_in_a_row = 0  # bumped moves in a row to one goal: the next recovery's level - 1
-        self.bumped_goal = None  # the goal (x, y, yaw) those moves were for
+        self.bumps_in_a_row = 0  # bumped moves in a row: the next recovery's level - 1
 
     def configure(self, params):
         """Take live parameter changes, from the next move on: the odometry noise (also the
@@ -405,17 +405,10 @@ class Body:
                         battery, self.turn_energy)
             self.localiser.relocate(res.final)
         else:
-            # the recovery escalates over bumped moves to the same goal, as nav2's recovery
-            # sequence does within one navigation; a new goal starts it again
-            goal = (float(route[-1][0]), float(route[-1][1]), float(goal_yaw))
-            if goal != self.bumped_goal:
-                self.bumps_in_a_row = 0
             res = follow(self.nav, route, goal_yaw, self.pose, self.localiser, self.noise,
                          self.kin, self.follower, self.rng, battery, self.turn_energy,
                          self.bumps_in_a_row + 1)
-            bumped = res.reason == BUMPED
-            self.bumps_in_a_row = self.bumps_in_a_row + 1 if bumped else 0
-            self.bumped_goal = goal if bumped else None
+            self.bumps_in_a_row = self.bumps_in_a_row + 1 if res.reason == BUMPED else 0
         self.pose = res.final.copy()
         return res
 
