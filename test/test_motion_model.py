@@ -139,7 +139,7 @@ def test_with_the_noise_off_both_error_models_are_the_same_motion(piazza):
 
 
 def test_bumps_in_a_row_escalate_the_recovery_and_a_clean_move_resets_it(piazza):
-    """nav2's recovery sequence, over bumped moves to one goal: the first bump backs up BACKUP,
+    """nav2's recovery sequence, over consecutive bumped moves: the first backs up BACKUP,
     the second twice that and spins a quarter turn, the third three times that, clears the
     filter and spins a full turn, whatever the goals; a move that does not bump starts again
     from the first level; a robot without a filter only backs away."""
