@@ -127,8 +127,8 @@ def test_reconfigure_changes_the_next_decision(piazza, defaults):
     ctrl = CoverageController.from_params(piazza, defaults)
     before = ctrl.next_goal(0, pose)
     assert before.utility == pytest.approx(15.0 * before.reward - before.move_cost)
-    ctrl.reconfigure({'alpha': 0.0})
-    assert ctrl.next_goal(0, pose) is None  # no move is worth it (negative_utility: stop)
+    ctrl.reconfigure({'alpha': 0.0, 'negative_utility': 'stop'})
+    assert ctrl.next_goal(0, pose) is None  # no move is worth it, and the rule says stop
     ctrl.reconfigure({'negative_utility': 'move'})
     after = ctrl.next_goal(0, pose)
     assert after.utility == pytest.approx(-after.move_cost)

@@ -39,7 +39,7 @@ START_AREAS = ('centroid', 'origin')
 LOCALISATIONS = ('amcl', 'exact', 'open_loop')
 ALPHA_READINGS = ('variance', 'sd', 'ros1_diff')  # sim.motion's readings of the alphas
 ERROR_MODELS = ('stage', 'executed')  # sim.motion's odometry error models
-NEGATIVE_UTILITY = ('stop', 'move')  # core.planner: what a robot does when no move is worth it
+NEGATIVE_UTILITY = ('move', 'stop', 'reward')  # core.planner: when no move is worth its cost
 
 
 PARAMS = (
@@ -90,12 +90,14 @@ PARAMS = (
           'reward weight of the utility alpha * rew - moveCost (eq. 14); with reward_scale view, '
           'what a view of only unseen voxels is worth in metres of travel', 'm', 0.0,
           applies=Applies.PLANNER),
-    Param('negative_utility', CONTROLLER, 'stop',
-          "when every candidate's utility is negative (nothing is worth its move): stop (weigh "
-          'every free cell of the map instead of the local grid, and when none of those is '
-          "worth its move either, end the robot's run, stop reason no_gain: staying put, "
-          'utility 0, beats every move) or move (take the best utility regardless, as viscover '
-          'did before)', '', choices=NEGATIVE_UTILITY, applies=Applies.PLANNER),
+    Param('negative_utility', CONTROLLER, 'move',
+          "when every candidate's utility is negative (nothing is worth its move): move (the "
+          "argmax regardless, the paper's greedy rule: under Stage's model the cheapest move is "
+          'a turn in place, a new view for turn_energy), stop (weigh every free cell of the map '
+          'instead of the local grid, take the best there if it is worth its move, else end the '
+          "robot's run, stop reason no_gain) or reward (the same, but instead of stopping take "
+          'the candidate of the most reward on the map, cost aside, while any has some)', '',
+          choices=NEGATIVE_UTILITY, applies=Applies.PLANNER),
     Param('reward_scale', CONTROLLER, 'view',
           'unit of rew in the utility: view (rew / (lim_cov x voxels in a view), so a view of '
           'only unseen voxels is worth 1 whatever the voxel size) or voxels (the plain sum of '

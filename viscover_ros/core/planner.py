@@ -250,28 +250,35 @@ class Planner:
         rng: a Generator for the random strategies, else None (argmax); battery: what the
         robot has left [m] (None: no limit), so that only affordable candidates count.
 
-        When the best candidate's utility is negative (nothing is worth its move) and
-        negative_utility is 'stop', the candidates are every free cell of the map instead of
-        the local grid; when none of those is worth its move either, NoGoal(NO_GAIN). 'move'
-        takes the local argmax regardless.
+        When the best candidate's utility is negative (nothing is worth its move), by
+        negative_utility: 'move' takes it regardless; 'stop' and 'reward' weigh every free cell
+        of the map instead of the local grid and take the best there if its utility is not
+        negative; failing that, 'reward' takes the candidate of the most reward on the map
+        (cost aside) while any candidate still has some, and 'stop' gives NoGoal(NO_GAIN), as
+        'reward' does when nothing on the map has any reward left.
         """
         pose = np.asarray(pose, dtype=np.float64)
         window = self.window(pose)
+        rule = self.config.negative_utility
         choice = self._decide(gain, pose, window, excluded, rng, battery)
         if (rng is not None or not isinstance(choice, Decision) or choice.utility >= 0
-                or self.config.negative_utility == 'move'):
+                or rule == 'move'):
             return choice
         whole = (0, 0) + tuple(int(n) for n in self.grid.dims[:2])
         if window != whole:
             wide = self._decide(gain, pose, whole, excluded, None, battery)
             if isinstance(wide, Decision) and wide.utility >= 0:
                 return wide
+        if rule == 'reward':
+            richest = self._decide(gain, pose, whole, excluded, None, battery, by_reward=True)
+            if isinstance(richest, Decision) and richest.reward > 0:
+                return richest
         return NoGoal(NO_GAIN, battery=math.inf if battery is None else float(battery),
                       utility=choice.utility)
 
-    def _decide(self, gain, pose, window, excluded, rng, battery):
+    def _decide(self, gain, pose, window, excluded, rng, battery, by_reward=False):
         """Return the best Decision among the candidates of ``window`` (i0, j0, wx, wy), or
-        a NoGoal (see decide)."""
+        a NoGoal (see decide): the best by utility, or with ``by_reward`` by reward alone."""
         i0, j0, wx, wy = window
         if wx == 0 or wy == 0:
             return NoGoal(NO_CANDIDATE)
@@ -300,7 +307,8 @@ class Planner:
             reward = self.reward_at(gain, (a + i0, b + j0), h)
         else:
             rewards = self.rewards(gain, window)
-            util = np.where(valid, self.alpha * rewards - cost, -np.inf)
+            score = rewards if by_reward else self.alpha * rewards - cost
+            util = np.where(valid, score, -np.inf)
             h, a, b = np.unravel_index(argmax_ties(util), util.shape)
             reward = float(rewards[h, a, b])
         ci, cj = int(a + i0), int(b + j0)
