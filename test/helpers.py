@@ -104,3 +104,13 @@ def wait_for(condition, timeout=10.0, period=0.005):
             return True
         time.sleep(period)
     return bool(condition())
+
+
+class FakeClock:
+    """A clock for code that takes one (a callable returning seconds): tests set ``t``."""
+
+    def __init__(self, t=0.0):
+        self.t = float(t)
+
+    def __call__(self):
+        return self.t

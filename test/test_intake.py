@@ -6,27 +6,13 @@ import math
 import numpy as np
 import pytest
 
-from helpers import REPO
+from helpers import FakeClock
 from viscover_ros.core import plausibility as PL
 from viscover_ros.core.intake import Drops, Intake, Refused, scene_points, View
 from viscover_ros.core.visibility import Camera, PointVisibility
-from viscover_ros.scene.model import Scene
 
 START = 1_800_000_000.0  # [s] the run's start
 POSE = (0.5, 0.5, 0.3)
-
-
-class FakeClock:
-    def __init__(self):
-        self.t = 0.0
-
-    def __call__(self):
-        return self.t
-
-
-@pytest.fixture(scope='module')
-def piazza():
-    return Scene.load(REPO / 'maps' / 'piazza')
 
 
 @pytest.fixture

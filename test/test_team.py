@@ -8,33 +8,19 @@ neither lost nor counted among the active robots.
 
 import pytest
 
-from helpers import REPO
+from helpers import FakeClock
 from viscover_ros.core import params as P
 from viscover_ros.core.controller import CoverageController, TeamFull, UnknownRobot
 from viscover_ros.core.team import Team
-from viscover_ros.scene.model import Scene
 
 TIMEOUT = 30.0  # [s] robot_timeout of these tests
-
-
-class FakeClock:
-    def __init__(self):
-        self.t = 100.0
-
-    def __call__(self):
-        return self.t
-
-
-@pytest.fixture(scope='module')
-def piazza():
-    return Scene.load(REPO / 'maps' / 'piazza')
 
 
 @pytest.fixture
 def team(piazza):
     ctrl = CoverageController.from_params(piazza, dict(P.resolve(), robots=2,
                                                        strategy='coordinated_plus'))
-    return Team(ctrl, FakeClock(), max_robots=3, robot_timeout=TIMEOUT)
+    return Team(ctrl, FakeClock(100.0), max_robots=3, robot_timeout=TIMEOUT)
 
 
 def test_robots_join_up_to_max_robots_active_ones(team):
@@ -123,7 +109,7 @@ def test_running_notes_the_views_sent_and_configure_takes_live_changes(team):
 def test_members_round_trip_through_a_checkpoint(team):
     team.state(1, 'stopped: battery; observations 2')
     team.heard_from(1)
-    other = Team(team.ctrl, FakeClock(), 3, TIMEOUT)
+    other = Team(team.ctrl, FakeClock(100.0), 3, TIMEOUT)
     other.members[1].load(team.members[1].to_dict())
     assert other.members[1].to_dict() == {'state': 'stopped: battery; observations 2',
                                           'contacted': True, 'explorer_seen': True}
