@@ -332,6 +332,18 @@ def _estimate_errors(res):
             np.abs(wrap(traj[:, 2] - traj[:, 6])))
 
 
+def _assert_bounded(res, p95, yaw_p95):
+    """A long run's estimate error: at most 1.5 m and 1 rad, median under 0.3 m, the 95th
+    percentiles under ``p95`` [m] and ``yaw_p95`` [rad], and no drift from the first third of
+    the run to the last."""
+    err, yaw = _estimate_errors(res)
+    assert res.metrics['distance_m'] > 150.0
+    assert err.max() < 1.5 and np.median(err) < 0.3 and np.percentile(err, 95) < p95
+    assert yaw.max() < 1.0 and np.percentile(yaw, 95) < yaw_p95
+    thirds = np.array_split(err, 3)
+    assert np.percentile(thirds[2], 90) < 2 * np.percentile(thirds[0], 90) + 0.1  # no drift
+
+
 def test_the_estimate_error_stays_bounded_over_a_long_episode(long_run):
     """The default (Stage's error model, the alphas as variances): the reading's noise is
     larger than under the previous standard-deviation reading for every control step (at most
@@ -339,12 +351,7 @@ def test_the_estimate_error_stays_bounded_over_a_long_episode(long_run):
     the tail are wider than the previous model's below; the filter still holds it, and it
     does not drift."""
     _, res = long_run
-    err, yaw = _estimate_errors(res)
-    assert res.metrics['distance_m'] > 150.0
-    assert err.max() < 1.5 and np.median(err) < 0.3 and np.percentile(err, 95) < 0.8
-    assert yaw.max() < 1.0 and np.percentile(yaw, 95) < 0.5
-    thirds = np.array_split(err, 3)
-    assert np.percentile(thirds[2], 90) < 2 * np.percentile(thirds[0], 90) + 0.1  # no drift
+    _assert_bounded(res, p95=0.8, yaw_p95=0.5)
 
 
 def test_the_previous_error_model_keeps_its_bounds(piazza):
@@ -353,12 +360,7 @@ def test_the_previous_error_model_keeps_its_bounds(piazza):
     res = run_episode(piazza, P.resolve(overrides={
         'robots': 1, 'seed': 7, 'max_travel': 250.0, 'strategy': 'random',
         'odom_error_model': 'executed', 'odom_alpha_reading': 'sd'}))
-    err, yaw = _estimate_errors(res)
-    assert res.metrics['distance_m'] > 150.0
-    assert err.max() < 1.5 and np.median(err) < 0.3 and np.percentile(err, 95) < 0.6
-    assert yaw.max() < 1.0 and np.percentile(yaw, 95) < 0.25
-    thirds = np.array_split(err, 3)
-    assert np.percentile(thirds[2], 90) < 2 * np.percentile(thirds[0], 90) + 0.1  # no drift
+    _assert_bounded(res, p95=0.6, yaw_p95=0.25)
 
 
 def test_open_loop_with_the_same_noise_misses_the_goal_heading(piazza):
