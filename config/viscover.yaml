@@ -25,6 +25,9 @@
     max_travel: 100.0  # battery of each robot, in metres of straight driving (turning spends it too: turn_energy) [m]; (0, inf)
     turn_energy: 0.25  # battery spent per radian turned (differential drive: each wheel of a robot of track b rolls b/2 per radian turned in place; 0.25 = a 0.5 m track) [m/rad]; [0, inf)
     max_robots: 64  # most robots the controller and the camera serve at once: robots beyond the initial team join on their first request or view up to this many [robots]; [1, 256]; live
+    signing: true  # sign the team's traffic (observations and their acknowledgements, next_goal requests and answers, explorer states, stop requests) and drop what is not signed by a key of the team; with it the controller refuses remote parameter changes (docs/design.md, "Signed team traffic"); true or false
+    key_file: ''  # key file (viscover keys; viscover launch makes them): the team key for the coverage_controller and camera_sim, the robot's own for its explorer and observation_adapter; any
+    signing_window: 60.0  # signed messages older than this are refused as stale (a replay to a restarted node); the team's clocks must agree within it [s]; (0, inf)
     observation_window: 16  # observation senders (camera_sim, observation_adapter): unacknowledged observations kept per robot for resending; a view waits (back-pressure) while this many are unacknowledged [messages]; [1, 1000]
     observation_resend: 5.0  # observation senders: an observation the controller has not acknowledged for this long is sent again, the wait doubling with each send up to 8 times this (one it reports missing is resent at once) [s]; (0, inf); live
     # --- coverage_controller ---

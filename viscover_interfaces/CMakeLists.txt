@@ -13,6 +13,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/RobotStats.msg"
   "msg/CoverageStats.msg"
   "msg/NavStatus.msg"
+  "msg/Signature.msg"
+  "msg/ExplorerState.msg"
   "srv/NextGoal.srv"
   "srv/Observe.srv"
   "srv/Stop.srv"

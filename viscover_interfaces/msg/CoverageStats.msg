@@ -22,5 +22,9 @@ uint32 requests_rejected
 float64 fusion_lag_max_s          # largest (receive time - stamp) of the observations fused since the last stats
 float64 fused_points_per_s        # points fused per second since the last stats
 uint32 restored_observations      # observations restored from the checkpoint at start (0: fresh start)
+bool signing                      # the team's traffic is signed (parameter signing)
+uint32 untrusted                  # messages dropped as not signed by a key of the team (all streams)
+string[] untrusted_kinds          # "<stream> <reason>", e.g. "next_goal bad_signature" (ros/signing.py)
+uint32[] untrusted_counts         # messages dropped for each of untrusted_kinds
 bool final                        # the controller's last stats (at its shutdown, after its final metrics.json)
 RobotStats[] robots

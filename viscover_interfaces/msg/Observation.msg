@@ -6,3 +6,4 @@ geometry_msgs/Pose camera_pose    # robot pose on the ground plane (x, y, yaw as
 float64 distance_m                # the robot's odometer (distance travelled) when it was taken [m]
 float64 turning_rad               # the robot's total turning when it was taken [rad]
 sensor_msgs/PointCloud2 points    # visible features: x, y, z float32 [m, map] and index int32 (scene point, -1 if none)
+Signature signature               # by the robot's key (msg/Signature.msg)

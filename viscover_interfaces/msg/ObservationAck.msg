@@ -6,3 +6,4 @@ uint32 robot_id
 uint32 next_step                  # every step below this one is held
 uint32 received_until             # no step at or above this one was received
 uint32[] missing                  # the steps in [next_step, received_until) never received
+Signature signature               # by the controller, with the robot's key

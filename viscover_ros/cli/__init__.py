@@ -21,6 +21,7 @@ from viscover_ros.cli import (
     bag,
     bench,
     experiment,
+    keys,
     launch,
     options,
     params,
@@ -35,7 +36,8 @@ from viscover_ros.util.errors import ViscoverError
 
 # in the order of `viscover --help`
 VERBS = {'scene': scene, 'run': run, 'launch': launch, 'view': view, 'bench': bench,
-         'bag': bag, 'experiment': experiment, 'plot': plot, 'rviz': rviz, 'params': params}
+         'bag': bag, 'experiment': experiment, 'plot': plot, 'rviz': rviz, 'params': params,
+         'keys': keys}
 MAX_MESSAGE = 2000  # [characters] of an error line
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports it
 

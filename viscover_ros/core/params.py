@@ -82,6 +82,18 @@ PARAMS = (
           'most robots the controller and the camera serve at once: robots beyond the initial '
           'team join on their first request or view up to this many', 'robots', 1, 256,
           applies=Applies.TEAM),
+    Param('signing', SHARED, True,
+          "sign the team's traffic (observations and their acknowledgements, next_goal "
+          'requests and answers, explorer states, stop requests) and drop what is not signed '
+          'by a key of the team; with it the controller refuses remote parameter changes '
+          '(docs/design.md, "Signed team traffic")'),
+    Param('key_file', SHARED, '',
+          'key file (viscover keys; viscover launch makes them): the team key for the '
+          "coverage_controller and camera_sim, the robot's own for its explorer and "
+          'observation_adapter'),
+    Param('signing_window', SHARED, 60.0,
+          'signed messages older than this are refused as stale (a replay to a restarted '
+          "node); the team's clocks must agree within it", 's', 0.0, lo_open=True),
     # --- the central coverage controller (planner) ---
     Param('strategy', CONTROLLER, 'coordinated', 'goal selection strategy (a running controller '
           'switches to uncoordinated only if it started so)', '', choices=STRATEGIES,

@@ -18,7 +18,7 @@ import sys
 
 from viscover_ros.core import params as P
 from viscover_ros.ros.topics import recorded_topics
-from viscover_ros.util import yamlio
+from viscover_ros.util import keys, yamlio
 
 NODE_MODULES = {
     'coverage_controller': 'viscover_ros.ros.nodes.coverage_controller',
@@ -102,10 +102,30 @@ class GraphDescription:
         """Return the bag folder (None without recording)."""
         return self.run_dir / 'bag' if self.record else None
 
+    @property
+    def signing(self):
+        """Return True when the team's traffic is signed (parameter signing)."""
+        return bool(self.params.get('signing', True))
+
+    @property
+    def team_key(self):
+        """Return the team's key file: the user's key_file, else run_dir/keys/team.key (None
+        with signing off)."""
+        if not self.signing:
+            return None
+        given = self.params.get('key_file', '')
+        return Path(given).resolve() if given else self.run_dir / 'keys' / keys.TEAM_FILE
+
+    def robot_key(self, robot):
+        """Return robot ``robot``'s key file (run_dir/keys/robot_<i>.key)."""
+        return self.run_dir / 'keys' / keys.robot_file(robot)
+
     def params_yaml(self):
         """Return the text of the params file: the parameters and the run's paths."""
         values = {**self.params, 'scene': str(self.scene_dir), 'run_dir': str(self.run_dir),
                   'checkpoint': str(self.run_dir / 'checkpoint.npz')}
+        if self.signing:
+            values['key_file'] = str(self.team_key)  # the per-robot nodes': their own
         if self.foxglove_port is not None:
             values['foxglove_port'] = int(self.foxglove_port)
         if self.record:
@@ -127,6 +147,8 @@ class GraphDescription:
         elif node == 'explorer':
             log = self.run_dir / 'logs' / f'robot_{robot}_requests.csv'
             args += ['-p', f'request_log:={log}']
+            if self.signing:
+                args += ['-p', f'key_file:={self.robot_key(robot)}']
         return args
 
     def _process(self, node, robot=None, **kw):

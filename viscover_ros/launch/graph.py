@@ -5,12 +5,12 @@ import re
 import time
 
 import rclpy
-from std_msgs.msg import String
 
-from viscover_interfaces.msg import CoverageStats
+from viscover_interfaces.msg import CoverageStats, ExplorerState
 from viscover_interfaces.srv import Stop
 from viscover_ros.ros.graph import ViscoverNode
 from viscover_ros.ros.qos import LATCHED, RELIABLE
+from viscover_ros.ros.signing import STATE, TeamSigning
 from viscover_ros.util.interrupts import GATE
 
 _OBSERVATIONS = re.compile(r'observations (\d+)')
@@ -22,20 +22,27 @@ class GraphWatcher(ViscoverNode):
     Every rclpy call is made inside ``GATE.deferred()`` (see viscover_ros.util.interrupts): a
     Ctrl-C reaches the launcher as KeyboardInterrupt once the call is over, never as
     rclpy's RuntimeError from the middle of a message conversion.
+
+    keyring: the team's keys (util.keys.Keyring; None: signing off): the explorers' states are
+    taken only when signed, and the stop requests are signed; window [s]: signing_window.
     """
 
-    def __init__(self, robots):
+    def __init__(self, robots, keyring=None, window=60.0):
         super().__init__('viscover_launcher')
         self.robots = robots
+        self.signing = TeamSigning(keyring, window)
         self.stats = None
         self.stats_time = 0.0  # [s, steady clock] when the last stats arrived
         self.final_time = 0.0  # ... and the last one marked final (a controller's last)
         self.states = {}
         self.create_subscription(CoverageStats, '/coverage/stats', self._stats, RELIABLE)
         for r in range(robots):
-            self.create_subscription(String, f'/robot_{r}/explorer_state',
-                                     lambda msg, r=r: self.states.__setitem__(r, msg.data),
-                                     LATCHED)
+            self.create_subscription(ExplorerState, f'/robot_{r}/explorer_state',
+                                     lambda msg, r=r: self._state(r, msg), LATCHED)
+
+    def _state(self, robot, msg):
+        if int(msg.robot_id) == robot and self.signing.check(msg, STATE, robot) is None:
+            self.states[robot] = msg.state
 
     def _stats(self, msg):
         self.stats = msg
@@ -137,7 +144,8 @@ class GraphWatcher(ViscoverNode):
                 with GATE.deferred():
                     for r, client in clients.items():
                         if r not in futures and client.service_is_ready():
-                            futures[r] = client.call_async(Stop.Request(reason=reason))
+                            futures[r] = client.call_async(self.signing.sign(
+                                Stop.Request(reason=reason, robot_id=r), r))
                 self.spin(0.05)
         finally:
             with GATE.deferred():

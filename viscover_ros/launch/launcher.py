@@ -26,9 +26,9 @@ from viscover_ros.launch.supervisor import Child, SIGINT_TIMEOUT, Supervisor
 from viscover_ros.ros.topics import recorded_topics
 from viscover_ros.scene.model import Scene
 from viscover_ros.sim.episode import start_poses
-from viscover_ros.util import atomic, outputs
+from viscover_ros.util import atomic, keys, outputs
 from viscover_ros.util.cpus import available, parse_cpus, pin, rest_of
-from viscover_ros.util.errors import ViscoverError
+from viscover_ros.util.errors import ConfigError, ViscoverError
 from viscover_ros.util.interrupts import GATE
 
 FUSE_TIMEOUT = 15.0  # [s] wait for the last observations to be fused before stopping
@@ -111,6 +111,7 @@ class Launcher(Supervisor):
         self.params_file = self.graph.params_file
         self.progress = progress  # called as progress(latest CoverageStats or None, elapsed s)
         self.foxglove_port = foxglove_port  # serve the topics to Foxglove on this port
+        self.keyring = None  # the team's keys (util.keys.Keyring), from prepare() with signing
 
     @property
     def final_output(self):
@@ -139,6 +140,7 @@ class Launcher(Supervisor):
                                         self.params['seed'], self.params['start_area'])
         outputs.claim(self.run_dir, 'launch', self.force)
         (self.run_dir / 'logs').mkdir(exist_ok=True)
+        self._make_keys()
         atomic.write_text(self.params_file, self.graph.params_yaml())
         from viscover_ros.launch.rviz import rviz_config
 
@@ -148,6 +150,23 @@ class Launcher(Supervisor):
             atomic.write_text(path, text)
         self.children = [Child.of(p) for p in self.graph.processes()]
         return self.children
+
+    def _make_keys(self):
+        """With signing on, make the team's keys in run_dir/keys (mode 0700, files 0600): the
+        team key (unless the user gave one, key_file) and each robot's own."""
+        if not self.graph.signing:
+            return
+        folder = self.run_dir / 'keys'
+        if self.params.get('key_file'):
+            team = keys.load(self.graph.team_key)
+            if team.kind != 'team':
+                raise ConfigError(f'{team.path}: a robot key; the launcher needs the team key')
+            folder.mkdir(mode=0o700, exist_ok=True)
+            for r in range(self.n):
+                keys.write_robot(folder, team.key, r)
+        else:
+            keys.write_team(folder, range(self.n))
+        self.keyring = keys.load(self.graph.team_key)
 
     def ros_args(self, node, robot=None):
         """Return the --ros-args of ``node`` (of robot ``robot`` for per-robot nodes)."""
@@ -187,7 +206,8 @@ class Launcher(Supervisor):
         result = LaunchResult(0, run_dir=self.run_dir, bag=self.bag)
         try:
             with GATE.deferred():
-                watcher = GraphWatcher(self.n)
+                watcher = GraphWatcher(self.n, self.keyring,
+                                       self.params.get('signing_window', 60.0))
             self.print_commands()
             if self._bring_up(watcher, result):
                 reason = self._run_loop(watcher, result)

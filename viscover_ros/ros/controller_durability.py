@@ -49,6 +49,7 @@ class Durability:
         self.last = -math.inf  # [s, steady clock] when the last checkpoint was taken
         self.unacked = set()  # robots whose senders have not been told what is held
         self.ack_lock = threading.Lock()  # unacked (the writer thread takes only this one)
+        self.sign_lock = threading.Lock()  # acknowledgements signed and published in order
         self.writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix='checkpoint')
         self.ack_pub = node.create_publisher(ObservationAck, ack_topic(
             node.resolve_topic_name('observations')), ACK_QOS)
@@ -168,4 +169,5 @@ class Durability:
         msg.received_until = top
         if top > n:
             msg.missing = [s for s in range(n, top) if s not in steps]
-        self.ack_pub.publish(msg)
+        with self.sign_lock:  # signed and sent in timestamp order (the sender refuses replays)
+            self.ack_pub.publish(self.node.signing.sign(msg, robot))

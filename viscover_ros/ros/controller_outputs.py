@@ -132,7 +132,9 @@ class Outputs:
                              'points_dropped': node.intake.points_dropped,
                              'observations_missed': node.intake.missed(),
                              'robots_lost': [r for r in ctrl.robot_ids if ctrl.records[r].lost],
-                             'restored_observations': node.record.restored},
+                             'restored_observations': node.record.restored,
+                             'signing': node.signing.enabled,
+                             'untrusted': node.signing.counts()},
                             terrain=ctrl.terrain)
 
     def write_run(self):
@@ -220,6 +222,12 @@ class Outputs:
         msg.fusion_lag_max_s = float(lag)
         msg.fused_points_per_s = points_per_s
         msg.restored_observations = node.record.restored
+        msg.signing = node.signing.enabled
+        for stream, reasons in m['untrusted'].items():
+            for why, n in reasons.items():
+                msg.untrusted_kinds.append(f'{stream} {why}')
+                msg.untrusted_counts.append(n)
+        msg.untrusted = sum(msg.untrusted_counts)
         msg.final = final
         for (r, finished, state, blacklisted, requests), entry in zip(robots, m['per_robot']):
             msg.robots.append(RobotStats(

@@ -15,13 +15,11 @@ taking views meanwhile. Where each request's time goes is noted (ros/request_tim
 from dataclasses import dataclass
 import time
 
-from std_msgs.msg import String
-
 from viscover_interfaces.srv import NextGoal
 from viscover_ros.core import plausibility
 from viscover_ros.core.controller import TeamFull, UnknownRobot
 from viscover_ros.core.planner import NO_BATTERY, NO_GAIN
-from viscover_ros.ros import convert
+from viscover_ros.ros import convert, signing
 from viscover_ros.ros.answers import Answers
 from viscover_ros.ros.qos import NEXT_GOAL
 from viscover_ros.ros.rclpy_ext import DeferredService
@@ -71,8 +69,12 @@ class GoalRequests:
                                lambda request, call: self.next_goal_callback(request, call, own),
                                self.answers, qos_profile=NEXT_GOAL, callback_group=self.group)
 
-    def answer(self, service, call, response):
-        """Send a next_goal answer (again if DDS drops it, see answers.Answers)."""
+    def answer(self, service, call, response, request=None):
+        """Send a next_goal answer (again if DDS drops it, see answers.Answers), signed with
+        the key of ``request``'s robot and bound to it (none given: an untrusted request's
+        refusal, unsigned)."""
+        if request is not None:
+            self.node.signing.sign(response, request.robot_id, signing.mac_of(request))
         try:
             service.answer(response, call)
         except Exception as exc:
@@ -87,6 +89,12 @@ class GoalRequests:
         node.outputs.requests += 1
         node.events += 1
         service = self.team_service if own is None else self.own[own]
+        untrusted = node.signing.check(request, signing.NEXT_GOAL, request.robot_id)
+        if untrusted is not None:
+            node.outputs.rejected += 1
+            node.warn_untrusted('next_goal request', request.robot_id, untrusted)
+            return self.answer(service, call, NextGoal.Response(
+                success=False, message=f'refused: {untrusted} (signed team traffic)'))
         try:
             if own is not None and int(request.robot_id) != own:
                 raise convert.MessageError(f"robot_id {request.robot_id} on robot {own}'s "
@@ -99,9 +107,10 @@ class GoalRequests:
         except (UnknownRobot, TeamFull, convert.MessageError) as exc:
             node.outputs.rejected += 1
             why = exc.args[0] if isinstance(exc, UnknownRobot) else str(exc)
-            return self.answer(service, call, NextGoal.Response(success=False, message=why))
+            return self.answer(service, call, NextGoal.Response(success=False, message=why),
+                               request)
         if request.stopped:
-            return self.answer(service, call, self._stopped(robot, request))
+            return self.answer(service, call, self._stopped(robot, request), request)
         node.heard_from(robot)
         want = int(request.observations_sent)
         with node.lock:
@@ -116,9 +125,8 @@ class GoalRequests:
 
     def _stopped(self, robot, request):
         """A stopping explorer's last request: note why it stopped; return the answer."""
-        self.node.state_callback(robot, String(data=f'stopped: {request.stopped}; '
-                                                    f'observations '
-                                                    f'{int(request.observations_sent)}'))
+        self.node.take_state(robot, f'stopped: {request.stopped}; observations '
+                                    f'{int(request.observations_sent)}')
         return NextGoal.Response(success=True, message=f'robot {robot} stopped: '
                                                        f'{request.stopped}')
 
@@ -145,7 +153,7 @@ class GoalRequests:
                 for query, decision in zip(asked, decisions):
                     query.ticket.phases.decided()
                     self.answer(query.ticket.service, query.ticket.call,
-                                self._decided(query, decision, stamp, wall))
+                                self._decided(query, decision, stamp, wall), query.ticket.request)
             if decision is not None and node.outputs.wants_markers():
                 node.record.heat = node.ctrl.heat_map(asked[-1].robot, asked[-1].pose, now)
 
@@ -167,7 +175,7 @@ class GoalRequests:
         query.ticket.phases.done(False)
         self.answer(query.ticket.service, query.ticket.call, NextGoal.Response(
             success=False, message=f'robot {robot}: pose ({pose[0]:.2f}, {pose[1]:.2f}) is '
-                                   f'not on (or next to) a free cell of the map'))
+                                   f'not on (or next to) a free cell of the map'), request)
         return False
 
     def _decided(self, query, decision, stamp, wall):

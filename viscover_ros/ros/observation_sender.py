@@ -12,6 +12,11 @@ robot: ``send`` waits (back-pressure) for room, so memory stays bounded when the
 falls behind. A resent copy of a step the controller already holds is dropped there as a
 duplicate, and acknowledged again: nothing is fused twice.
 
+With signing (a ros/signing.TeamSigning holding the robots' keys) each copy is signed as it
+is sent, a resend afresh (the controller refuses a timestamp it has seen), and an
+acknowledgement is taken only when the controller signed it with the robot's key: a forged one
+could otherwise make the sender forget views the controller never got.
+
 Used by camera_sim, observation_adapter and benchmarks/load.py's flood.
 """
 
@@ -22,6 +27,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from viscover_interfaces.msg import Observation, ObservationAck
 from viscover_ros.ros.qos import observations_qos
+from viscover_ros.ros.signing import ACK
 
 ACK_QOS = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,
                      reliability=ReliabilityPolicy.RELIABLE)
@@ -50,12 +56,15 @@ class ObservationSender:
     resend_after: seconds before an unacknowledged observation is sent again
     (observation_resend); history: the publisher's transient-local depth (for a late or
     restarted controller); callback_group: for the ack subscription and the resend timer (a
-    group other than the one of a callback that blocks in ``send``).
+    group other than the one of a callback that blocks in ``send``); signing: a
+    ros/signing.TeamSigning (None: unsigned).
     """
 
     def __init__(self, node, topic='observations', window=16, resend_after=5.0, history=10,
-                 callback_group=None):
+                 callback_group=None, signing=None):
         self.node = node
+        self.signing = signing
+        self.publish_lock = threading.Lock()  # copies signed and published in timestamp order
         self.window = int(window)
         self.resend_after = float(resend_after)  # live: observation_resend (reconfigure)
         self.pub = node.create_publisher(Observation, topic, observations_qos(history))
@@ -102,8 +111,15 @@ class ObservationSender:
             return False
         with self.cond:
             self._robot(robot).sent[int(msg.step)] = [msg, time.monotonic(), 1]
-        self.pub.publish(msg)
+        self._publish(msg)
         return True
+
+    def _publish(self, msg):
+        """Sign (afresh) and publish one copy of Observation ``msg``."""
+        with self.publish_lock:
+            if self.signing is not None:
+                self.signing.sign(msg, msg.robot_id)
+            self.pub.publish(msg)
 
     def pending(self, robot=None):
         """Return how many observations (of ``robot``, or of all) are unacknowledged."""
@@ -120,7 +136,14 @@ class ObservationSender:
     # ------------------------------------------------------------------ acknowledgements
 
     def ack_callback(self, ack):
-        """Forget what the controller holds; resend at once what it reports missing."""
+        """Forget what the controller holds; resend at once what it reports missing. An
+        acknowledgement the controller did not sign with the robot's key is ignored."""
+        if self.signing is not None and int(ack.robot_id) in self.robots and \
+                self.signing.check(ack, ACK, ack.robot_id) is not None:
+            self.node.get_logger().warning(f'observation ack of robot {ack.robot_id} not '
+                                           f'signed by the controller: ignored',
+                                           throttle_duration_sec=5.0)
+            return
         again = []
         with self.cond:
             u = self.robots.get(int(ack.robot_id))
@@ -144,7 +167,7 @@ class ObservationSender:
             if held:
                 self.cond.notify_all()
         for msg in again:
-            self.pub.publish(msg)
+            self._publish(msg)
 
     def resend_callback(self):
         """Send again what has been unacknowledged for resend_after seconds, doubling the wait
@@ -161,4 +184,4 @@ class ObservationSender:
                         u.resent += 1
                         again.append(entry[0])
         for msg in again:
-            self.pub.publish(msg)
+            self._publish(msg)

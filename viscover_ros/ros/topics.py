@@ -18,6 +18,6 @@ def recorded_topics(robots):
                    (f'{ns}/plan', 'nav_msgs/msg/Path'),
                    (f'{ns}/nav_status', 'viscover_interfaces/msg/NavStatus'),
                    (f'{ns}/navigate_to_pose/_action/status', 'action_msgs/msg/GoalStatusArray'),
-                   (f'{ns}/explorer_state', 'std_msgs/msg/String'),
+                   (f'{ns}/explorer_state', 'viscover_interfaces/msg/ExplorerState'),
                    (f'{ns}/observations_sent', 'std_msgs/msg/UInt32')]
     return topics

@@ -45,7 +45,7 @@ from viscover_interfaces.msg import NavStatus, Observation
 from viscover_interfaces.srv import Observe
 from viscover_ros.core import transforms as T
 from viscover_ros.core.visibility import Camera, Occluder, PointVisibility
-from viscover_ros.ros import convert
+from viscover_ros.ros import convert, signing
 from viscover_ros.ros.answers import Answers, Waiter
 from viscover_ros.ros.graph import matched_all, ViscoverNode
 from viscover_ros.ros.observation_sender import ObservationSender
@@ -104,7 +104,8 @@ class CameraSimNode(ViscoverNode):
             # kept until the controller acknowledges them, resent when missing
             self.sender = ObservationSender(
                 self, 'observations', p['observation_window'], p['observation_resend'],
-                p['observation_history'], callback_group=MutuallyExclusiveCallbackGroup())
+                p['observation_history'], callback_group=MutuallyExclusiveCallbackGroup(),
+                signing=signing.TeamSigning.from_params(p))
             self.pub = self.sender.pub
         self.status_group = ReentrantCallbackGroup()
         self.view_group = MutuallyExclusiveCallbackGroup()  # one view at a time, in order

@@ -1,8 +1,8 @@
 """coverage_controller: the central controller of the paper (one for the team).
 
 Subscribes  observations             viscover_interfaces/Observation (reliable, transient local)
-            robot_<i>/explorer_state std_msgs/String (transient local): each explorer's state,
-                                     repeated as its heartbeat
+            robot_<i>/explorer_state viscover_interfaces/ExplorerState (transient local): each
+                                     explorer's state, repeated as its heartbeat
 Serves      coverage/next_goal       viscover_interfaces/NextGoal, for any robot (one that joins)
             robot_<i>/next_goal      viscover_interfaces/NextGoal, robot i's own (for every
                                      robot of the team): its answers go to robot i alone, where
@@ -19,6 +19,13 @@ Publishes   observations/ack         viscover_interfaces/ObservationAck (reliabl
                                      robot's goal, camera frustum and name, and the last
                                      decision's candidate utilities as a heat map
 All names are relative: a namespace or a remapping rewires them. Frames: everything in map_frame.
+
+With signing on (the default) every view, request and state must be signed by the key of the
+robot it names (ros/signing.py; the node holds the team key, key_file): what is not is dropped
+before it can change the map, the team or a robot's state, and counted by stream and reason
+(coverage/stats, metrics.json "untrusted"); the answers and acknowledgements are signed with
+the robot's key; and the parameters cannot be changed through the parameter services (an
+operator restarts the controller with the new values: its checkpoint keeps the run).
 
 This module is the wiring; each job is done where its module says. The team (core/team.py):
 robots 0..robots-1 from the start, others joining on their first view or request up to
@@ -44,16 +51,15 @@ import time
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
-from std_msgs.msg import String
 
-from viscover_interfaces.msg import Observation
+from viscover_interfaces.msg import ExplorerState, Observation
 from viscover_ros.core import params as P
 from viscover_ros.core.controller import CoverageController, LIVE, TeamFull, UnknownRobot
 from viscover_ros.core.intake import Intake, Refused, View
 from viscover_ros.core.requests import RequestQueue
 from viscover_ros.core.schema import Applies
 from viscover_ros.core.team import Team
-from viscover_ros.ros import convert
+from viscover_ros.ros import convert, signing
 from viscover_ros.ros.controller_durability import Durability
 from viscover_ros.ros.controller_outputs import Outputs, RunRecord
 from viscover_ros.ros.controller_requests import GoalRequests
@@ -107,6 +113,7 @@ class CoverageControllerNode(ViscoverNode):
         self.scene_dir = resolve_scene(p['scene'])
         self.scene = Scene.load(self.scene_dir)
         self.ctrl = CoverageController.from_params(self.scene, p)
+        self.signing = signing.TeamSigning.from_params(p)
         self.lock = threading.RLock()  # the core and its parts are not thread-safe
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.clock = lambda: steady.now().nanoseconds * 1e-9  # [s] for timeouts and waits
@@ -162,7 +169,7 @@ class CoverageControllerNode(ViscoverNode):
             return
         for part in (self.team, self.queue, self.intake, self.record):
             part.track(robot)
-        self.create_subscription(String, f'robot_{robot}/explorer_state',
+        self.create_subscription(ExplorerState, f'robot_{robot}/explorer_state',
                                  lambda msg, r=robot: self.state_callback(r, msg), LATCHED,
                                  callback_group=self.misc)
         self.goals.serve_robot(robot)  # its own next_goal (ros/controller_requests.py)
@@ -188,11 +195,26 @@ class CoverageControllerNode(ViscoverNode):
                 self.durability.save()
                 self.get_logger().info(f'robot {robot} is back')
 
+    def warn_untrusted(self, what, robot, why):
+        """Warn of a message not signed by a key of the team (at most every 5 s)."""
+        self.get_logger().warning(f'{what} naming robot {robot} dropped: {why} (signed team '
+                                  f'traffic; counts in coverage/stats)',
+                                  throttle_duration_sec=5.0)
+
     def state_callback(self, robot, msg):
-        """explorer_state: the explorer's heartbeat; 'stopped: ...' releases the robot."""
+        """explorer_state: the explorer's heartbeat, taken when signed by the robot."""
         self.events += 1
+        why = self.signing.check(msg, signing.STATE, robot)
+        if why is None and int(msg.robot_id) != robot:
+            why = 'wrong_robot'
+        if why is not None:
+            return self.warn_untrusted('explorer_state', robot, why)
+        self.take_state(robot, msg.state)
+
+    def take_state(self, robot, text):
+        """Take robot ``robot``'s state ``text``: 'stopped: ...' releases the robot."""
         with self.lock:
-            changed, stopping = self.team.state(robot, msg.data)
+            changed, stopping = self.team.state(robot, text)
             self.outputs.mark(files=changed)
             if stopping:
                 self.record.tallies[robot].cancel()
@@ -200,7 +222,7 @@ class CoverageControllerNode(ViscoverNode):
                 self.durability.save()
         self.heard_from(robot)
         if stopping:
-            self.get_logger().info(f'robot {robot} {msg.data}')
+            self.get_logger().info(f'robot {robot} {text}')
             self.stats_callback()  # say so at once
 
     def liveness_callback(self):
@@ -222,7 +244,12 @@ class CoverageControllerNode(ViscoverNode):
     # -------------------------------------------------------------- parameters
 
     def check_parameters(self, changed, merged):
-        """Refuse a live change the controller cannot apply (raise ConfigError)."""
+        """Refuse a live change the controller cannot apply (raise ConfigError): any, when
+        signing is on (a set_parameters request carries no signature)."""
+        if self.signing.enabled:
+            raise ConfigError('signing is on: the coverage_controller takes no parameter '
+                              'change from the parameter services; restart it with the new '
+                              'values (its checkpoint keeps the run)')
         if changed.get('strategy') == 'uncoordinated' and not self.ctrl.own_maps:
             raise ConfigError("parameter strategy: uncoordinated needs each robot's own map "
                               'from its first view: start the controller with it')
@@ -260,6 +287,10 @@ class CoverageControllerNode(ViscoverNode):
         in the team joins with its first view."""
         self.events += 1
         start = time.monotonic()
+        untrusted = self.signing.check(msg, signing.OBSERVATION, msg.robot_id)
+        if untrusted is not None:  # before anything: it changes neither the team nor a wait
+            return self._drop(untrusted, f'robot {msg.robot_id} step {msg.step} not signed '
+                                         f'by its key')
         try:
             robot = self.join(msg.robot_id)
         except UnknownRobot as exc:

@@ -17,7 +17,8 @@ Calls       observe           viscover_interfaces/srv/Observe (camera_sim, or th
                               driven by direct calls instead, the same goal, feedback, result
                               and cancel (in_process_navigation; ros/fleet.py InProcessNavigation)
 Serves      stop              viscover_interfaces/srv/Stop: stop the robot, saying why
-Publishes   explorer_state    std_msgs/String (reliable, transient local), repeated every
+Publishes   explorer_state    viscover_interfaces/ExplorerState (reliable, transient local),
+                              repeated every
                               heartbeat_period unless a next_goal request went out within it
                               (either is the controller's sign that this explorer lives):
                               "running; observations N", then "stopped: <why>; observations N"
@@ -32,6 +33,11 @@ stops: battery spent (driving and turning, turn_energy) or too short for any goa
 left, max_steps goals, too many failed goals in a row, or a stop request (the stop service,
 SIGINT, SIGTERM); its last explorer_state says why, once the coverage controller has it
 (bounded wait).
+
+With signing on (the default; key_file: this robot's key) its requests and states are signed
+and an answer is taken only when the controller signed it for this very request (another is
+treated as no answer: the request is sent again); a stop request must be signed with this
+robot's key (the launcher's are) or it is refused (ros/signing.py).
 """
 
 import math
@@ -43,17 +49,18 @@ from nav2_msgs.action import NavigateToPose
 from rclpy.action import ActionClient
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.task import Future
-from std_msgs.msg import String
 
+from viscover_interfaces.msg import ExplorerState
 from viscover_interfaces.srv import NextGoal, Observe, Stop
 from viscover_ros.core.costs import energy_used
-from viscover_ros.ros import convert
+from viscover_ros.ros import convert, signing
 from viscover_ros.ros.graph import matched_all, ViscoverNode
 from viscover_ros.ros.parameters import declare_parameters
 from viscover_ros.ros.qos import LATCHED, NEXT_GOAL
 from viscover_ros.ros.spin import spin_node
 from viscover_ros.runs.files import csv_text, REQUEST_LOG_HEADER
 from viscover_ros.util import atomic
+from viscover_ros.util.errors import ConfigError
 
 MAX_FAILED = 5  # failed goals in a row before the robot gives up
 BACKOFF_MAX = 8.0  # [s] longest wait between retries of a request
@@ -99,9 +106,12 @@ class ExplorerNode(ViscoverNode):
         self.params = p = declare_parameters(self, 'explorer', apply=self.apply_parameters)
         self.robot = p['robot_id']
         self.frame = p['map_frame']
+        self.signing = signing.TeamSigning.from_params(p)
+        if not self.signing.holds(self.robot):
+            raise ConfigError(f'{p["key_file"]}: holds no key of robot {self.robot}')
         self.group = ReentrantCallbackGroup()
         self.state = 'running; observations 0'
-        self.state_pub = self.create_publisher(String, 'explorer_state', LATCHED)
+        self.state_pub = self.create_publisher(ExplorerState, 'explorer_state', LATCHED)
         self.observe_client = self.create_client(Observe, 'observe', callback_group=self.group)
         self.goal_client = self.create_client(NextGoal, 'next_goal', qos_profile=NEXT_GOAL,
                                               callback_group=self.group)
@@ -142,17 +152,32 @@ class ExplorerNode(ViscoverNode):
         """Repeat explorer_state, unless a next_goal request (the controller's other sign of
         life, carrying the count of views) went out within the last heartbeat_period."""
         if heartbeat_due(time.monotonic(), self.last_request, self.params['heartbeat_period']):
-            self.state_pub.publish(String(data=self.state))
+            self.send_state()
         if not self.controller_seen and matched_all(self, self.state_pub, 'coverage_controller'):
             self.controller_seen = True
 
+    def send_state(self):
+        """Publish explorer_state (signed)."""
+        self.state_pub.publish(self.signing.sign(
+            ExplorerState(robot_id=self.robot, state=self.state), self.robot))
+
     def publish_state(self, text):
         self.state = text
-        self.state_pub.publish(String(data=text))
+        self.send_state()
         self.get_logger().info(f'robot {self.robot}: {text}')
 
     def stop_callback(self, request, response):
-        """Stop: cancel the goal, say why; the node ends once the controller has heard it."""
+        """Stop: cancel the goal, say why; the node ends once the controller has heard it.
+        A request not signed with this robot's key is refused."""
+        why = self.signing.check(request, signing.STOP, self.robot)
+        if why is None and int(request.robot_id) != self.robot:
+            why = f'robot_id {request.robot_id}'
+        if why is not None:
+            self.get_logger().warning(f'robot {self.robot}: stop request refused: {why}',
+                                      throttle_duration_sec=5.0)
+            response.success = False
+            response.message = f'refused: {why} (signed team traffic)'
+            return response
         self.request_stop(request.reason or 'stop requested')
         response.success = True
         response.message = f'robot {self.robot} stopping: {self.stop_reason}'
@@ -183,12 +208,25 @@ class ExplorerNode(ViscoverNode):
         return future.done()
 
     def call(self, client, request, timeout):
-        """Call a service and return the response, or None after ``timeout`` or at a stop."""
+        """Call a service and return the response, or None after ``timeout`` or at a stop.
+        A NextGoal request is signed afresh for each call, and its answer taken only when the
+        controller signed it for this request."""
+        signed = isinstance(request, NextGoal.Request)
+        if signed:
+            self.signing.sign(request, self.robot)
         future = client.call_async(request)
-        if self.wait_future(future, timeout):
-            return future.result()
-        client.remove_pending_request(future)
-        return None
+        if not self.wait_future(future, timeout):
+            client.remove_pending_request(future)
+            return None
+        resp = future.result()
+        why = self.signing.check(resp, signing.ANSWER, self.robot, signing.mac_of(request)) \
+            if signed else None
+        if why is not None:
+            self.get_logger().warning(f'robot {self.robot}: next_goal answer dropped: {why} '
+                                      f'(not signed by the controller for this request)',
+                                      throttle_duration_sec=5.0)
+            return None
+        return resp
 
     def ready_client(self, clients, timeout=POLL):
         """Return the first of ``clients`` if its service is there within ``timeout``, else the
@@ -389,7 +427,7 @@ class ExplorerNode(ViscoverNode):
         while self.context.ok() and time.monotonic() < end:
             client = self.ready_client(self.goal_clients)
             if client is not None:
-                future = client.call_async(req)
+                future = client.call_async(self.signing.sign(req, self.robot))
                 done = threading.Event()
                 future.add_done_callback(lambda _: done.set())
                 if done.wait(max(min(FIRST_CALL_TIMEOUT, end - time.monotonic()), 0.0)):

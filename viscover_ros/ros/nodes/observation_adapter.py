@@ -38,7 +38,7 @@ from std_msgs.msg import UInt32
 from viscover_interfaces.msg import Observation
 from viscover_interfaces.srv import Observe
 from viscover_ros.core import transforms as T
-from viscover_ros.ros import convert
+from viscover_ros.ros import convert, signing
 from viscover_ros.ros.answers import Waiter
 from viscover_ros.ros.graph import frame_prefix, ViscoverNode
 from viscover_ros.ros.observation_sender import ObservationSender
@@ -46,6 +46,7 @@ from viscover_ros.ros.parameters import declare_parameters
 from viscover_ros.ros.qos import LATCHED, OBSERVATIONS, RELIABLE
 from viscover_ros.ros.spin import spin_node
 from viscover_ros.ros.tf import TfListener
+from viscover_ros.util.errors import ConfigError
 
 ROOM_TIMEOUT = 1.0  # [s] observe waits this long for the controller to acknowledge views
 
@@ -66,9 +67,13 @@ class ObservationAdapterNode(ViscoverNode):
         self.cloud = None  # the latest features cloud
         self.step = 0
         # kept until the controller acknowledges them, resent when missing
+        keys = signing.TeamSigning.from_params(p)
+        if not keys.holds(self.robot):
+            raise ConfigError(f'{p["key_file"]}: holds no key of robot {self.robot}')
         self.sender = ObservationSender(self, 'observations', p['observation_window'],
                                         p['observation_resend'], OBSERVATIONS.depth,
-                                        callback_group=MutuallyExclusiveCallbackGroup())
+                                        callback_group=MutuallyExclusiveCallbackGroup(),
+                                        signing=keys)
         self.count_pub = self.create_publisher(UInt32, 'observations_sent', LATCHED)
         inputs = ReentrantCallbackGroup()
         self.create_subscription(PointCloud2, 'features', self.features_callback, RELIABLE,
