@@ -385,7 +385,13 @@ def flood(domain, seconds, robots, points, hz, workdir, window=None):
 
     run = Path(workdir) / 'flood'
     run.mkdir()
+    from viscover_ros.ros.signing import TeamSigning
+    from viscover_ros.util import keys
+
+    keys.write_team(run / 'keys')  # the flood signs as the team's camera does
+    team_key = run / 'keys' / keys.TEAM_FILE
     values = P.resolve(overrides={'scene': str(PIAZZA), 'robots': robots, 'run_dir': str(run),
+                                  'key_file': str(team_key),
                                   'checkpoint': str(run / 'checkpoint.npz'),
                                   'checkpoint_every': 10, 'stats_period': 0.5,
                                   **({'observation_window': window} if window else {})})
@@ -410,7 +416,8 @@ def flood(domain, seconds, robots, points, hz, workdir, window=None):
     stats = []
     node.create_subscription(CoverageStats, '/coverage/stats', stats.append, 50)
     sender = ObservationSender(node, '/observations', values['observation_window'],
-                               values['observation_resend'], values['observation_history'])
+                               values['observation_resend'], values['observation_history'],
+                               signing=TeamSigning(keys.load(team_key)))
     pub = sender.pub
     template = convert.points_cloud(xyz, np.full(points, -1), 'map',
                                     node.get_clock().now().to_msg())

@@ -61,6 +61,17 @@ def sim_params(path, robots=1, **shared):
     return x, y
 
 
+def team_keys(folder, robots=0):
+    """Make a team's keys in ``folder`` (team.key, robot_<i>.key for i < robots); return (the
+    team key file, a ros.signing.TeamSigning holding it: to sign what a test sends)."""
+    from viscover_ros.ros.signing import TeamSigning
+    from viscover_ros.util import keys
+
+    keys.write_team(folder, range(robots))
+    path = Path(folder) / keys.TEAM_FILE
+    return path, TeamSigning(keys.load(path))
+
+
 def node_env(domain):
     """Return the environment of a node process in ``domain``."""
     from viscover_ros.launch.description import ros_env

@@ -92,8 +92,10 @@ def held(tmp_path):
 
 def start_explorer(procs, *args):
     """Start robot 0's explorer, asking the stand-in's /coverage/next_goal."""
+    # unsigned: the stand-in holds no team key (signed traffic: test_hostile_peer.py)
     return procs.start('viscover_ros.ros.nodes.explorer', '-r', '__ns:=/robot_0',
-                       '-p', 'robot_id:=0', *args, '-r', 'next_goal:=/coverage/next_goal')
+                       '-p', 'robot_id:=0', '-p', 'signing:=false', *args,
+                       '-r', 'next_goal:=/coverage/next_goal')
 
 
 @requires_ros
@@ -204,14 +206,13 @@ def test_a_trusted_service_that_went_away_is_found_by_its_timeout_and_the_graph(
 def test_an_explorer_waiting_for_its_answer_goes_on_beating(held):
     """A request that waits long is no sign of life after the first heartbeat_period: the
     heartbeat resumes (the controller would otherwise take the robot for lost)."""
-    from std_msgs.msg import String
-
+    from viscover_interfaces.msg import ExplorerState
     from viscover_ros.ros.qos import LATCHED
 
     tmp_path, procs = held
     with ros_context(procs.domain) as (_, node, ex):
         beats = []
-        node.create_subscription(String, '/robot_0/explorer_state',
+        node.create_subscription(ExplorerState, '/robot_0/explorer_state',
                                  lambda m: beats.append(time.monotonic()), LATCHED)
         start_explorer(procs, '-p', 'heartbeat_period:=0.25')
         assert spin_until(ex, lambda: (tmp_path / 'held').exists(), 60), \

@@ -109,7 +109,8 @@ def controller_node():
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain_id())
     node = CoverageControllerNode(context=ctx, parameter_overrides=[
-        Parameter('scene', value=str(PIAZZA)), Parameter('robots', value=2)])
+        Parameter('scene', value=str(PIAZZA)), Parameter('robots', value=2),
+        Parameter('signing', value=False)])  # signed: no remote change at all (below)
     try:
         yield node
     finally:
@@ -158,6 +159,7 @@ def test_a_live_change_of_the_senders_reaches_the_observation_sender(kind):
     assert senders == ['observation_resend']
     cls = CameraSimNode if kind == 'camera_sim' else ObservationAdapterNode
     overrides = [Parameter('scene', value=str(PIAZZA))] if kind == 'camera_sim' else []
+    overrides.append(Parameter('signing', value=False))
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain_id())
     node = cls(context=ctx, parameter_overrides=overrides)
@@ -171,3 +173,35 @@ def test_a_live_change_of_the_senders_reaches_the_observation_sender(kind):
     finally:
         node.destroy_node()
         rclpy.shutdown(context=ctx)
+
+
+@pytest.mark.ros
+@requires_ros
+def test_with_signing_on_the_controller_takes_no_parameter_change_from_outside(tmp_path):
+    """A set_parameters request carries no signature: with signing on, every change is
+    refused with the reason and none reaches the controller."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.parameter import Parameter
+
+    from ros_helpers import team_keys
+    from viscover_ros.ros.nodes.coverage_controller import CoverageControllerNode
+
+    key, _ = team_keys(tmp_path / 'keys')
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain_id())
+    node = CoverageControllerNode(context=ctx, parameter_overrides=[
+        Parameter('scene', value=str(PIAZZA)), Parameter('robots', value=2),
+        Parameter('key_file', value=str(key))])
+    try:
+        for name, value in (('alpha', 3.0), ('strategy', 'random'), ('robot_timeout', 1.0),
+                            ('max_robots', 200)):
+            before = node.params[name]
+            result = node.set_parameters([Parameter(name, value=value)])[0]
+            assert not result.successful and 'signing is on' in result.reason, name
+            assert node.params[name] == before
+        assert node.ctrl.config.planner.alpha == 15.0 and node.ctrl.strategy == 'coordinated'
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+

@@ -15,6 +15,7 @@ import math
 import numpy as np
 import pytest
 
+from helpers import run_cli
 from ros_helpers import (
     call,
     domain_id,
@@ -59,7 +60,9 @@ def graph(tmp_path_factory, starts):
     procs = Processes(domain, tmp)
     here = os.getcwd()
     os.chdir(elsewhere)  # the children inherit it: no ./maps there
-    common = ['--params-file', str(CONFIG)]
+    # signing off, the compatibility mode: a signed controller takes no parameter change from
+    # outside at all (test_live_params.py), and this graph's tests are of those changes
+    common = ['--params-file', str(CONFIG), '-p', 'signing:=false']
     noise_off = [a for k in range(1, 5) for a in ('-p', f'odom_alpha{k}:=0.0')]
     try:
         nodes = {
@@ -364,8 +367,13 @@ def test_a_third_robot_started_by_hand_joins_a_running_two_robot_graph(tmp_path,
     try:
         assert wait_for(lambda: len(launch.rows()) >= 2, 120), 'the team did not start'
         x, y, yaw = (float(v) for v in start_poses(scene, 3, 10.0, 3)[2])
+        # its key, as docs/ros-interface.md says: viscover keys --team RUN/keys/team.key
+        made = run_cli(['keys', '--team', run / 'keys' / 'team.key', '--robot', '2',
+                        '--out', run / 'keys'])
+        assert made[0] == 0, made
         common = ['--params-file', str(run / 'params.yaml'), '-r', '__ns:=/robot_2',
-                  '-p', 'robot_id:=2', '-p', 'max_travel:=20.0']
+                  '-p', 'robot_id:=2', '-p', 'max_travel:=20.0',
+                  '-p', f'key_file:={run / "keys" / "robot_2.key"}']
         sim = procs.start('viscover_ros.ros.nodes.diffdrive_sim', *common, '-p', f'start_x:={x!r}',
                           '-p', f'start_y:={y!r}', '-p', f'start_yaw:={yaw!r}', name='sim2')
         # no remapping: robot 2 asks /coverage/next_goal until the controller, which it joins

@@ -12,11 +12,21 @@ import time
 import numpy as np
 import pytest
 
-from ros_helpers import call, domain_id, PIAZZA, Processes, requires_ros, ros_context, spin_until
+from ros_helpers import (
+    call,
+    domain_id,
+    PIAZZA,
+    Processes,
+    requires_ros,
+    ros_context,
+    spin_until,
+    team_keys,
+)
 
 pytestmark = [pytest.mark.ros, requires_ros]
 
 ROBOTS = 2
+SIGN = {}  # 'team': the TeamSigning of the controller fixture's team key
 
 
 @pytest.fixture(scope='module')
@@ -32,9 +42,10 @@ def controller(tmp_path_factory):
     tmp = tmp_path_factory.mktemp('controller')
     params = tmp / 'params.yaml'
     # max_robots = robots: a robot with another id cannot join this team
+    key, SIGN['team'] = team_keys(tmp / 'keys')  # what the test sends is signed as the team's
     params.write_text(f'/**:\n  ros__parameters:\n    scene: {PIAZZA}\n    robots: {ROBOTS}\n'
                       f'    max_robots: {ROBOTS}\n    stats_period: 0.2\n'
-                      f'    observation_wait: 0.5\n')
+                      f'    observation_wait: 0.5\n    key_file: {key}\n')
     domain = domain_id()
     procs = Processes(domain, tmp)
     proc = procs.start('viscover_ros.ros.nodes.coverage_controller', '--params-file', str(params))
@@ -53,7 +64,7 @@ def request(robot, x, y, yaw, frame='map'):
     from builtin_interfaces.msg import Time
 
     req.pose = convert.pose_stamped(x, y, yaw, frame, Time())
-    return req
+    return SIGN['team'].sign(req, robot)
 
 
 def start_pose(scene, robot=0):
@@ -196,7 +207,7 @@ def test_bad_observations_are_dropped_counted_and_service_goes_on(controller, sc
         assert spin_until(ex, lambda: stats, 20.0), 'no /coverage/stats'
         before = stats[-1]
         for msg in bad + [good, again]:
-            pub.publish(msg)
+            pub.publish(SIGN['team'].sign(msg, msg.robot_id))
         want_dropped = before.observations_dropped + len(bad) + 1
         assert spin_until(ex, lambda: stats[-1].observations_dropped >= want_dropped
                           and stats[-1].observations_fused >= before.observations_fused + 1,
@@ -244,7 +255,7 @@ def test_implausible_observations_are_dropped_by_reason(controller, scene):
         assert spin_until(ex, lambda: pub.get_subscription_count() > 0 and stats, 20.0)
         before = stats[-1]
         for msg in [good] + bad:
-            pub.publish(msg)
+            pub.publish(SIGN['team'].sign(msg, msg.robot_id))
         want = before.observations_dropped + len(bad)
         assert spin_until(ex, lambda: stats[-1].observations_dropped >= want
                           and stats[-1].observations_fused > before.observations_fused, 20.0)

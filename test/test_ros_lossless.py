@@ -15,6 +15,7 @@ from ros_helpers import (
     requires_ros,
     ros_context,
     spin_until,
+    team_keys,
     wait_for,
 )
 
@@ -71,9 +72,10 @@ def test_a_lost_send_is_resent_and_fused_exactly_once(tmp_path):
 
     scene = Scene.load(PIAZZA)
     params = tmp_path / 'params.yaml'
+    key, team = team_keys(tmp_path / 'keys')
     params.write_text(f'/**:\n  ros__parameters:\n    scene: {PIAZZA}\n    robots: 2\n'
                       f'    stats_period: 0.2\n    checkpoint: {tmp_path / "ck.npz"}\n'
-                      f'    checkpoint_period: 0.1\n')
+                      f'    checkpoint_period: 0.1\n    key_file: {key}\n')
     domain = domain_id()
     procs = Processes(domain, tmp_path)
     try:
@@ -81,7 +83,8 @@ def test_a_lost_send_is_resent_and_fused_exactly_once(tmp_path):
         with ros_context(domain) as (_, node, ex):
             stats = []
             node.create_subscription(CoverageStats, '/coverage/stats', stats.append, 10)
-            sender = ObservationSender(node, '/observations', window=8, resend_after=0.5)
+            sender = ObservationSender(node, '/observations', window=8, resend_after=0.5,
+                                      signing=team)
             lossy = LossyPublisher(sender.pub, [(1, 0), (1, 2)])
             sender.pub = lossy
             assert spin_until(ex, lambda: lossy.get_subscription_count() > 0 and stats, 30.0)

@@ -17,7 +17,7 @@ import time
 
 import pytest
 
-from ros_helpers import domain_id, PIAZZA, requires_ros, wait_for
+from ros_helpers import domain_id, PIAZZA, requires_ros, team_keys, wait_for
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow, requires_ros]
 
@@ -117,7 +117,9 @@ def test_link_cut_and_restored_loses_no_observation(tmp_path):
     values = P.resolve(overrides={'scene': str(PIAZZA), 'robots': robots, 'sim_rate': 4.0,
                                   'max_travel': 70.0, 'robot_timeout': 3.0,
                                   'request_timeout': 3.0, 'run_dir': str(run),
-                                  'checkpoint': str(run / 'checkpoint.npz'), 'seed': 6})
+                                  'checkpoint': str(run / 'checkpoint.npz'), 'seed': 6,
+                                  'key_file': str(run / 'keys' / 'team.key')})
+    team_keys(run / 'keys', robots)
     params = run / 'params.yaml'
     params.write_text(P.render_yaml(values))
     starts = start_poses(Scene.load(PIAZZA), robots, values['start_area_radius'], 6)
@@ -132,13 +134,14 @@ def test_link_cut_and_restored_loses_no_observation(tmp_path):
             explorers = []
             for r in range(robots):
                 ns = ['-r', f'__ns:=/robot_{r}', '-p', f'robot_id:={r}']
+                own = ['-p', f'key_file:={run / "keys" / f"robot_{r}.key"}']
                 x, y, yaw = (float(v) for v in starts[r])
                 rob.start(f'robot_{r}_sim', 'viscover_ros.ros.nodes.diffdrive_sim', *common, *ns,
                           '-p', f'start_x:={x!r}', '-p', f'start_y:={y!r}',
                           '-p', f'start_yaw:={yaw!r}')
                 explorers.append(rob.start(f'robot_{r}_explorer',
                                            'viscover_ros.ros.nodes.explorer', *common, *ns,
-                                           '-r', 'next_goal:=/coverage/next_goal'))
+                                           *own, '-r', 'next_goal:=/coverage/next_goal'))
 
             def metrics():
                 try:
