@@ -7,7 +7,8 @@ comes from the graph (it must match a type given), metadata.yaml lists the QoS p
 publishers offer (offered_qos_profiles, so a replay serves /map transient local again), and the
 subscription takes the QoS they allow (reliable if all are reliable, transient local if all keep
 a history: what was published before the recorder matched is still recorded). Messages are
-received serialized (raw subscriptions) and written as CDR with rosbags, which ros2 bag,
+received serialized (raw subscriptions) and written as CDR with rosbags (runs.bagwriter, which
+adds the chunk and section CRCs rosbags leaves 0, so damage can be found), which ros2 bag,
 Foxglove and rosbags itself read. SIGINT or SIGTERM takes in what has already arrived, then
 closes the bag properly (metadata.yaml is written on close); a SIGKILL loses at most the last
 FLUSH_PERIOD of messages, and runs.bags.recover (which the launcher runs) repairs the folder.
@@ -25,11 +26,11 @@ from rosbags.interfaces import (
     QosReliability,
     QosTime,
 )
-from rosbags.rosbag2 import StoragePlugin, Writer
 
 from viscover_ros.ros.graph import publishers_to_follow, ViscoverNode
 from viscover_ros.ros.parameters import declare_parameters
 from viscover_ros.ros.spin import spin_node
+from viscover_ros.runs.bagwriter import mcap_writer
 from viscover_ros.runs.typestore import typestore
 from viscover_ros.util.errors import ConfigError
 
@@ -86,7 +87,7 @@ DISCOVERY_PERIOD = 0.1  # [s] between two looks for publishers of the topics not
 
 
 class RecorderNode(ViscoverNode):
-    """Raw subscriptions feeding a rosbags MCAP writer."""
+    """Raw subscriptions feeding a rosbags MCAP writer (with CRCs, runs.bagwriter)."""
 
     def __init__(self, **kwargs):
         super().__init__('recorder', **kwargs)
@@ -95,7 +96,7 @@ class RecorderNode(ViscoverNode):
             raise ConfigError('parameter bag_path: required (the rosbag2 folder to write)')
         self.wanted = dict(parse_topics(p['record_topics']))
         self.store = typestore()
-        self.writer = Writer(p['bag_path'], version=9, storage_plugin=StoragePlugin.MCAP)
+        self.writer = mcap_writer(p['bag_path'])
         self.writer.open()
         self.counts = {}  # topic -> messages written, for the topics subscribed so far
         self.refused = set()
