@@ -62,10 +62,10 @@ def bag_paths(bag, verb='recover'):
     return p, files[0]
 
 
-def _scan(src):
+def _scan(src, messages=True):
     """Return the Scan of an MCAP file; raise BagError naming it when it cannot be read."""
     try:
-        return read_stream(src)
+        return read_stream(src, messages)
     except NotMcapError as exc:
         raise BagError(str(exc)) from None
     except OSError as exc:
@@ -235,7 +235,7 @@ def check(bag):
     else:
         files = [bag_paths(bag, 'read')[1]]
     for src in files:
-        scan = _scan(src)
+        scan = _scan(src, messages=False)
         if not scan.complete:
             raise BagError(f'{src}: {scan.problem()}; `viscover bag recover {bag}` rewrites it '
                            f'from its intact chunks')

@@ -257,8 +257,9 @@ def _summary(data, size, schemas, channels, scan):
     scan.indexed = indexed
 
 
-def _scan(data, size):
-    """Return the Scan of the bytes ``data`` of a file of ``size`` bytes."""
+def _scan(data, size, keep):
+    """Return the Scan of the bytes ``data`` of a file of ``size`` bytes (its messages when
+    ``keep``)."""
     scan = Scan(size)
     schemas, channels = {}, {}
     _summary(data, size, schemas, channels, scan)
@@ -291,7 +292,7 @@ def _scan(data, size):
                         schemas[r.id] = r
                     elif isinstance(r, Channel):
                         channels[r.id] = r
-                    elif isinstance(r, Message):
+                    elif keep and isinstance(r, Message):
                         scan.messages.append((r.channel_id, r.log_time, r.data))
                 scan.chunks += 1
                 scan.chunk_ranges.append((pos, end))
@@ -335,8 +336,9 @@ def _scan(data, size):
     return scan
 
 
-def read_stream(path):
-    """Read an MCAP file that may be cut or damaged anywhere; return its Scan.
+def read_stream(path, messages=True):
+    """Read an MCAP file that may be cut or damaged anywhere; return its Scan (without its
+    messages unless ``messages``: a check need not hold the whole file in memory).
 
     Raises NotMcapError (naming the file) when it is not MCAP at all, OSError when it cannot
     be read.
@@ -349,6 +351,6 @@ def read_stream(path):
             return scan
         with mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as data:
             try:
-                return _scan(data, size)
+                return _scan(data, size, messages)
             except NotMcapError as exc:
                 raise NotMcapError(f'{path}: {exc}') from None

@@ -2,7 +2,8 @@
 
 from viscover_ros.cli import options
 
-HELP = DESCRIPTION = 'print the topics, types and message counts'
+HELP = DESCRIPTION = ('print the topics, types and message counts of a bag whose MCAP CRCs and '
+                      'metadata.yaml check')
 
 
 def parents():

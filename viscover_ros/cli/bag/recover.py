@@ -1,9 +1,10 @@
-"""``viscover bag recover``: rewrite a bag whose recorder was killed from its complete chunks."""
+"""``viscover bag recover``: rewrite a cut or damaged bag from its intact chunks (runs.bags)."""
 
 from viscover_ros.cli import options
 
-HELP = DESCRIPTION = ('rewrite a truncated bag from its complete chunks, keeping the original as '
-                      'BAG.mcap.truncated (then .truncated.1, ...)')
+HELP = DESCRIPTION = ('rewrite a cut or damaged bag from its intact chunks, keeping the '
+                      'original as BAG.mcap.truncated or .damaged (then .1, ...); write a '
+                      'missing or unreadable metadata.yaml again from the MCAP file')
 
 
 def parents():
