@@ -295,3 +295,27 @@ def test_recover_keeps_every_chunk_of_a_bag_damaged_only_outside_its_chunks(tmp_
     assert report['chunks'] == CHUNKS and report['dropped'] == 0
     assert 'data section fails its CRC' in report['line']
     assert _messages(copy) == _union(truth)
+
+
+def test_a_damaged_length_in_the_last_chunk_is_damage_not_a_cut(tmp_path, bag):
+    """A length running past the end of a file that ends with its footer was flipped, not
+    cut: every other chunk is kept and the original is kept as damaged."""
+    from viscover_ros.runs.bags import recover
+
+    _, data, _, truth = bag
+    start = truth[-1][0]
+    damaged = bytearray(data)
+    damaged[start + 1:start + 9] = (len(data) * 2).to_bytes(8, 'little')
+    copy = _copy(tmp_path, bag, bytes(damaged), 'length')
+    report = recover(copy)
+    assert report['chunks'] == CHUNKS - 1 and report['dropped'] == 1, report['line']
+    assert 'cut at' not in report['line'] and report['kept'].endswith('.damaged')
+    assert _messages(copy) == _union(truth[:-1])
+
+
+def test_a_metadata_folder_is_refused_in_one_line(tmp_path, bag):
+    copy = _copy(tmp_path, bag, bag[1][:bag[3][5][1] + 3], 'metafolder', metadata=False)
+    (copy / 'metadata.yaml').mkdir()
+    rc, out, err = run_cli(['bag', 'recover', copy])
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and 'metadata.yaml: is a folder' in err
+    assert sorted(p.name for p in copy.iterdir()) == ['bag.mcap', 'metadata.yaml']

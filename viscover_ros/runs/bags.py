@@ -191,6 +191,8 @@ def recover(bag):
     if not scan.channels:
         raise BagError(f'{src}: no complete chunk to recover ({scan.problem() or "no channel"}; '
                        f'the first {scan.end} of {size} bytes hold no whole chunk)')
+    if meta.is_dir() and not meta.is_symlink():
+        raise BagError(f'{meta}: is a folder, not a file; move it away to recover the bag')
     suffix = DAMAGED_SUFFIX if scan.damaged else KEPT_SUFFIX
     with atomic.scratch_folder(f'{src.name}.recover', base=folder) as work:
         out = _rewrite(scan, work)

@@ -95,6 +95,7 @@ class Scan:
     cut_at: int | None = None  # where the file ends mid-record (no chunk after it)
     end: int = 0  # the offset after the last record read whole
     footer: bool = False  # read to the footer and the closing magic
+    ends_with_footer: bool = False  # the file's last bytes are a footer and the magic
     data_crc_failed: bool = False
     summary_crc_failed: bool = False
     orphans: int = 0  # messages whose channel was defined only in what was lost
@@ -230,6 +231,7 @@ def _summary(data, size, schemas, channels, scan):
         record = _parse(Footer, body)
     except _Unreadable:
         return
+    scan.ends_with_footer = True
     start = record.summary_start
     if not start:
         return
@@ -317,8 +319,8 @@ def _scan(data, size, keep):
                 raise _Unreadable
         except _Unreadable as exc:
             after = _next_chunk(data, pos + 1, size)
-            if after is None and isinstance(exc, _PastEnd):
-                scan.cut_at = pos
+            if after is None and isinstance(exc, _PastEnd) and not scan.ends_with_footer:
+                scan.cut_at = pos  # a file with its footer was not cut: a length is damaged
                 break
             scan.skipped.append((pos, size if after is None else after))
             if after is None:
