@@ -1,6 +1,7 @@
-"""Outputs: viscover replaces only what it wrote (or anything with --force, never a file by a
-folder), two writers racing for one folder lose nothing, and a killed write leaves leftovers that
-the next write to the same place removes (and only those).
+"""Outputs: viscover replaces only what it wrote (--force replaces another kind of viscover's
+outputs, never a user's file, nor a file by a folder), two writers racing for one folder lose
+nothing, and a killed write leaves leftovers that the next write to the same place removes (and
+only those).
 
 The race and the kills use real processes (SIGKILL cannot be caught); everything else calls the
 CLI in-process.
@@ -69,18 +70,22 @@ def test_a_previous_run_folder_is_replaced_and_marked(tmp_path):
     ((*RUN, '--out'), 'run'),
     (('scene', 'build', 'square.txt', '--out'), 'scene'),
 ])
-def test_a_users_folder_is_refused_untouched_and_force_replaces_it(tmp_path, argv, kind,
-                                                                   monkeypatch):
+def test_a_users_folder_is_refused_untouched_even_with_force(tmp_path, argv, kind,
+                                                              monkeypatch):
     monkeypatch.chdir(tmp_path)
     (tmp_path / 'square.txt').write_text(crowded_bal())
     out = user_folder(tmp_path / 'mine')
     before = snapshot(out)
     rc, _, err = run_cli([*argv, out])
-    one_line_error(rc, err, out, 'not written by viscover', '--force')
+    one_line_error(rc, err, out, 'not written by viscover', 'not even with --force')
     assert snapshot(out) == before
     rc, _, err = run_cli([*argv, out, '--force'])
-    assert rc == 0, err
-    assert atomic.read_marker(out) == kind and not (out / 'thesis.txt').exists()
+    one_line_error(rc, err, out, "'sub/' and 1 more", 'did not write', 'not even with --force')
+    assert snapshot(out) == before
+    (out / 'sub' / 'data.csv').unlink()
+    (out / 'sub').rmdir()
+    rc, _, err = run_cli([*argv, out, '--force'])
+    one_line_error(rc, err, out, "'thesis.txt'", 'did not write')
     assert sorted(p.name for p in tmp_path.iterdir()) == ['mine', 'square.txt']
 
 

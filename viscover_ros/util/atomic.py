@@ -233,31 +233,80 @@ def write_json(path, obj):
     write_text(path, json.dumps(obj, indent=2, sort_keys=True) + '\n')
 
 
-def marker_text(kind):
-    """Return the content of the marker of a folder of ``kind`` (byte-stable)."""
-    return json.dumps({'format': MARKER_FORMAT, 'kind': kind, 'written_by': 'viscover'},
-                      sort_keys=True) + '\n'
+MARKER_LIMIT = 64 << 20  # [bytes] read of a marker at most (its file list grows with the folder)
 
 
-def write_marker(folder, kind):
-    """Write the marker saying that viscover wrote ``folder`` as a ``kind`` output."""
-    (Path(folder) / MARKER).write_text(marker_text(kind))
+def manifest(folder):
+    """Return ({relative path: [size, mtime_ns]}, [relative folder]) of everything under
+    ``folder`` that viscover wrote there: every regular file and folder at every depth, less
+    the marker, viscover's temporaries, and folders that hold a marker of their own (nested
+    outputs, which list their own). Paths are POSIX, relative to ``folder``, sorted.
+
+    Size and modification time, not a digest: a digest would read every byte of a bag of
+    hundreds of MB once when the list is made and again whenever the folder is to be replaced,
+    while any write through the file system changes the time (see util.outputs).
+    """
+    files, folders = {}, []
+    root = Path(folder)
+
+    def walk(path, rel):
+        for entry in sorted(os.scandir(path), key=lambda e: e.name):
+            if TEMP_RE.match(entry.name) or (not rel and entry.name == MARKER):
+                continue
+            name = f'{rel}{entry.name}'
+            if entry.is_dir(follow_symlinks=False):
+                if (Path(entry.path) / MARKER).is_file():
+                    continue
+                folders.append(name)
+                walk(entry.path, name + '/')
+            elif entry.is_file(follow_symlinks=False):
+                st = entry.stat(follow_symlinks=False)
+                files[name] = [st.st_size, st.st_mtime_ns]
+    walk(root, '')
+    return files, folders
 
 
-def read_marker(folder):
-    """Return the kind recorded in ``folder``'s marker, or None (no marker, or not ours)."""
+def marker_text(kind, complete=None, files=None, folders=None):
+    """Return the content of the marker of a folder of ``kind`` (byte-stable).
+
+    complete: None for the plain marker (no file list); False while viscover is still writing
+    into the folder (a launch, a sweep: what may be there is known by name only); True once
+    ``files`` ({path: [size, mtime_ns]}) and ``folders`` list all it wrote (manifest()).
+    """
+    doc = {'format': MARKER_FORMAT, 'kind': kind, 'written_by': 'viscover'}
+    if complete is not None:
+        doc.update(format=2, complete=bool(complete), files=files or {},
+                   folders=folders or [])
+    return json.dumps(doc, sort_keys=True, separators=(',', ':') if files else None) + '\n'
+
+
+def write_marker(folder, kind, complete=None):
+    """Write the marker saying that viscover wrote ``folder`` as a ``kind`` output; with
+    ``complete`` True it lists everything the folder holds now (manifest())."""
+    files, folders = manifest(folder) if complete else (None, None)
+    write_bytes(Path(folder) / MARKER, marker_text(kind, complete, files, folders).encode())
+
+
+def read_marker_doc(folder):
+    """Return the marker of ``folder`` as a dict, or None (no marker, or not ours)."""
     path = Path(folder) / MARKER
     if not path.is_file() or path.is_symlink():  # a pipe would block the read
         return None
     try:
         with open(path, 'rb') as f:
-            doc = json.loads(f.read(4096))
+            doc = json.loads(f.read(MARKER_LIMIT))
     except (OSError, ValueError):
         return None
-    if not isinstance(doc, dict) or doc.get('written_by') != 'viscover':
+    if not isinstance(doc, dict) or doc.get('written_by') != 'viscover' \
+            or not isinstance(doc.get('kind'), str):
         return None
-    kind = doc.get('kind')
-    return kind if isinstance(kind, str) else None
+    return doc
+
+
+def read_marker(folder):
+    """Return the kind recorded in ``folder``'s marker, or None (no marker, or not ours)."""
+    doc = read_marker_doc(folder)
+    return None if doc is None else doc['kind']
 
 
 # renameat2(2) flags; glibc >= 2.28 has the wrapper
@@ -361,8 +410,10 @@ def folder(path, kind=None, check=None):
     try:
         os.chmod(tmp, FOLDER_MODE)
         if kind is not None:
-            write_marker(tmp, kind)
+            write_marker(tmp, kind, complete=False)
         yield tmp
+        if kind is not None:  # the marker lists every file written: only those are replaced
+            write_marker(tmp, kind, complete=True)
         _fsync_tree(tmp)
         old = swap_into_place(tmp, path, check)
     except BaseException:
@@ -383,7 +434,7 @@ def scratch_folder(name, base=None):
     clean(target, force=True)  # rare enough to look every time
     tmp = Path(tempfile.mkdtemp(prefix=temp_prefix(target), suffix='.tmp', dir=base))
     try:
-        write_marker(tmp, 'scratch')
+        (tmp / MARKER).write_text(marker_text('scratch'))
         yield tmp
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -1,21 +1,36 @@
-"""What viscover may replace at an output path: only what it wrote itself, or with --force.
+"""What viscover may replace at an output path: only what it wrote itself, at every depth.
 
-Every output folder viscover writes holds a marker, ``.viscover.json``
-(``{"format": 1, "kind": KIND, "written_by": "viscover"}``), put there before anything else.
-An existing path is replaced (``run``, ``scene build/synth/fetch``) or continued
-(``experiment``) only when it is
+Every output folder viscover writes holds a marker, ``.viscover.json``, put there before
+anything else: ``{"format": 2, "kind": KIND, "written_by": "viscover", "complete": C,
+"files": {PATH: [SIZE, MTIME_NS]}, "folders": [PATH]}``. Once the output is written
+(``complete`` true) the marker lists every file and folder viscover wrote in it, at every
+depth: a scene bundle or a run folder when it is swapped into place (util.atomic.folder), a
+launch run folder when the launcher has stopped its graph, a results folder when its sweep
+ends (``seal``); a page ``viscover view`` adds to a run folder is added to it (``record``).
+While viscover is still writing into a folder (``complete`` false: a launch under way, or one
+whose launcher was killed; a sweep) and in the markers of earlier versions (format 1, no
+list), only the paths the kind writes, by name (``Kind.written``: ``bag/*.mcap``, not
+``bag/*``), count as viscover's. A subfolder with a marker of its own (a run folder under a
+results folder's ``runs/``) is judged by its own marker.
 
-- an empty folder, or
-- a folder whose marker names the same kind and that holds nothing but the entries that kind
-  writes (so a file a user added to a run folder is never deleted with it),
+An existing path is replaced (``run``, ``scene build/synth/fetch``, ``launch``) or continued
+(``experiment``) only when it is an empty folder, or a folder whose marker names the same
+kind and whose every entry, at every depth, viscover wrote: listed with the size and the
+modification time it has now (a file a user edited in place has another time), or written
+by name while the marker is not complete. ``force`` replaces a viscover output of another
+kind, or a sweep's results afresh; it never deletes what viscover did not write: a folder
+holding anything else (a user's ``bag/notes.txt``, a ``robot_0.yaml`` no launch listed, an
+edited ``metrics.json``) is refused, with or without ``force``, with one line naming the first
+such path. A file is never replaced by a folder, nor a folder by a file; nor is the current
+folder (or one holding it); nor an output that is, holds or lies inside an input of the same
+command (``check_apart``).
 
-or when ``force`` is given, which replaces a folder of any content. Anything else is refused
-with one line naming the folder. A file is never replaced by a folder, and a folder never by a
-file, not even with ``force``; nor is the current folder (or one holding it) replaced.
+Why size and modification time, not a digest: see util.atomic.manifest.
 
 Output files (``bench --json``, ``bench --plot``, ``plot --report``, ``rviz --out``) carry the mark
 ``viscover-output: KIND`` within their first or last 64 KiB (a JSON key, a closing comment,
-image metadata): such a file is replaced, any other only with ``force``.
+image metadata): such a file is replaced, any other only with ``force`` (the user named that
+file as the output), and never an input of the command.
 """
 
 from dataclasses import dataclass
@@ -36,13 +51,16 @@ class OutputError(ViscoverError):
 class Kind:
     """A kind of output folder: its name in the marker, how to call it, what it holds.
 
-    entries: glob patterns of every top-level name viscover writes into it; resume: an
-    existing output of this kind is continued (a sweep), not replaced.
+    written: glob patterns (one per path segment, ``*`` never crosses a ``/``) of every path
+    viscover writes into it, at every depth, folders included; nested: patterns of the
+    subfolders that are outputs of their own (with their own marker); resume: an existing
+    output of this kind is continued (a sweep), not replaced.
     """
 
     name: str
     title: str
-    entries: tuple
+    written: tuple
+    nested: tuple = ()
     resume: bool = False
 
 
@@ -52,18 +70,25 @@ FOLDER_KINDS = {k.name: k for k in (
                                    'map.yaml')),
     Kind('run', 'run folder', ('metrics.json', 'observations.csv', 'trajectory.csv',
                                'coverage_curve.csv', 'decisions.csv', 'params.yaml') + VIEWS),
-    # robot_*.yaml: the per-robot params files of launches before the flat params file
-    Kind('launch', 'launch run folder', ('params.yaml', 'robot_*.yaml', 'robots_*.yaml', 'logs',
-                                         'bag', 'metrics.json', 'observations.csv',
-                                         'decisions.csv', 'next_goal_timing.csv',
-                                         'checkpoint.npz', 'checkpoint.npz.*.table',
-                                         'viscover.rviz', 'trajectories.png',
-                                         'trajectories.svg') + VIEWS),
+    # the launcher's files, the controller's, the explorers' request logs, rcl's logs (the
+    # launcher points ROS_LOG_DIR at logs/ros) and the recorder's bag
+    Kind('launch', 'launch run folder', ('params.yaml', 'robots_*.yaml', 'metrics.json',
+                                         'observations.csv', 'decisions.csv',
+                                         'next_goal_timing.csv', 'checkpoint.npz',
+                                         'checkpoint.npz.*.table', 'viscover.rviz',
+                                         'trajectories.png', 'trajectories.svg', 'logs',
+                                         'logs/*.log', 'logs/robot_*_requests.csv', 'logs/ros',
+                                         'logs/ros/*.log', 'bag', 'bag/*.mcap',
+                                         'bag/metadata.yaml') + VIEWS),
     Kind('results', 'results folder', ('runs.csv', 'curves.csv', 'experiment.json',
                                        'sweeps.jsonl', 'runs', 'scenes', 'summary.csv',
-                                       'summary.md', 'figures', 'ros', 'ros_runs.csv',
-                                       'ros_comparison.csv', 'ros_comparison.md',
-                                       'ros_comparison.json'), resume=True),
+                                       'summary.md', 'figures', 'figures/*.png',
+                                       'figures/*.svg', 'figures/trajectories',
+                                       'figures/trajectories/*.png',
+                                       'figures/trajectories/*.svg', 'ros', 'ros/*.launch.log',
+                                       'ros_runs.csv', 'ros_comparison.csv',
+                                       'ros_comparison.md', 'ros_comparison.json'),
+         nested=('runs/*', 'scenes/*', 'ros/*'), resume=True),
 )}
 FILE_KINDS = {'bench': 'benchmark JSON', 'bench-plot': 'benchmark figure',
               'report': 'reproduction report', 'rviz': 'RViz config'}
@@ -102,15 +127,77 @@ def _holds_cwd(path):
     return real == cwd or real in cwd.parents
 
 
-def foreign_entries(path, kind):
-    """Return the names in folder ``path`` that a ``kind`` output does not write (sorted)."""
-    patterns = FOLDER_KINDS[kind].entries + (atomic.MARKER,)
+def _named(rel, patterns):
+    """Return True when the POSIX path ``rel`` matches one of ``patterns`` segment by segment."""
+    parts = rel.split('/')
+    for pattern in patterns:
+        segments = pattern.split('/')
+        if len(segments) == len(parts) and all(map(fnmatchcase, parts, segments)):
+            return True
+    return False
+
+
+def _unchanged(entry, listed):
+    """Return True when ``entry`` is the regular file the marker lists as [size, mtime_ns]."""
+    if not entry.is_file(follow_symlinks=False) or not isinstance(listed, list):
+        return False
+    st = entry.stat(follow_symlinks=False)
+    return listed == [st.st_size, st.st_mtime_ns]
+
+
+def foreign_entries(path):
+    """Return [(relative path, why)] of what viscover did not write in folder ``path``, in
+    the order of a sorted walk, at every depth (see the module docstring); why: 'unlisted',
+    'changed' (listed by the marker with another size or time) or 'unreadable'. In a folder
+    without a marker everything is foreign."""
     out = []
-    for name in sorted(os.listdir(path)):
-        if any(fnmatchcase(name, p) for p in patterns) or atomic.TEMP_RE.match(name):
-            continue
-        out.append(name)
+
+    def judge(folder, doc, prefix):
+        spec = FOLDER_KINDS.get(doc['kind']) if doc else None
+        complete = bool(doc and doc.get('complete') and isinstance(doc.get('files'), dict))
+        files = doc.get('files', {}) if complete else {}
+        listed_folders = set(doc.get('folders', ())) if complete else set()
+        named = spec.written if spec and not complete else ()
+        nested = spec.nested if spec else ()
+
+        def walk(where, rel):
+            try:
+                entries = sorted(os.scandir(where), key=lambda e: e.name)
+            except OSError:
+                out.append((prefix + rel.rstrip('/'), 'unreadable'))
+                return
+            for entry in entries:
+                name = rel + entry.name
+                if (not rel and entry.name == atomic.MARKER) or atomic.TEMP_RE.match(entry.name):
+                    continue
+                if entry.is_dir(follow_symlinks=False):
+                    inner = atomic.read_marker_doc(entry.path)
+                    if inner is not None and _named(name, nested):
+                        judge(entry.path, inner, f'{prefix}{name}/')
+                    elif name in listed_folders or _named(name, named):
+                        walk(entry.path, name + '/')
+                    else:
+                        out.append((prefix + name + '/', 'unlisted'))
+                elif name in files:
+                    if not _unchanged(entry, files[name]):
+                        out.append((prefix + name, 'changed'))
+                elif not (named and entry.is_file(follow_symlinks=False)
+                          and _named(name, named)):
+                    out.append((prefix + name, 'unlisted'))
+        walk(folder, '')
+
+    judge(path, atomic.read_marker_doc(path), '')
     return out
+
+
+def _refuse_foreign(path, foreign):
+    first, why = foreign[0]
+    more = f' and {len(foreign) - 1} more' if len(foreign) > 1 else ''
+    what = ('which changed since viscover wrote it' if why == 'changed' else
+            'which viscover cannot read' if why == 'unreadable' else
+            'which viscover did not write there')
+    raise OutputError(f'{path}: holds {first!r}{more}, {what}; move it away (viscover deletes '
+                      f'nothing it did not write, not even with --force)')
 
 
 def check_writable(path):
@@ -186,18 +273,20 @@ def check(path, kind, force=False, in_place=False):
     if action == REPLACE and _holds_cwd(p):
         raise OutputError(f'{path}: is the current folder (or holds it); viscover does not '
                           f'replace it, use another path')
-    if empty or force:
+    if empty:
         return action
-    if found is None:
-        _refuse(path, f'exists and was not written by viscover (no {atomic.MARKER} marker)')
-    if found != kind:
+    if found is None and not force:
+        _refuse(path, f'exists and was not written by viscover (no {atomic.MARKER} marker)',
+                'use another path (viscover deletes nothing it did not write, not even with '
+                '--force)')
+    if found is not None and found != kind and not force:
         title = FOLDER_KINDS[found].title if found in FOLDER_KINDS else f'{found!r} output'
         _refuse(path, f'is a viscover {title}, not a {spec.title}')
-    foreign = foreign_entries(p, kind)
+    if action == RESUME:
+        return action  # nothing is deleted
+    foreign = foreign_entries(p)
     if foreign:
-        more = f' and {len(foreign) - 1} more' if len(foreign) > 1 else ''
-        _refuse(path, f'holds {foreign[0]!r}{more}, which viscover did not write there',
-                'move it away, or use --force to replace the whole folder')
+        _refuse_foreign(path, foreign)
     return action
 
 
@@ -228,8 +317,8 @@ def claim(path, kind, force=False):
         created = not os.path.lexists(p)
         p.mkdir(exist_ok=True)
         try:
-            if atomic.read_marker(p) != kind:
-                atomic.write_bytes(p / atomic.MARKER, atomic.marker_text(kind).encode())
+            # not complete: what the kind writes by name counts as viscover's until seal()
+            atomic.write_bytes(p / atomic.MARKER, atomic.marker_text(kind, False).encode())
         except BaseException:
             if created:
                 p.rmdir()  # nothing half-made is left (a full or read-only device)
@@ -238,6 +327,52 @@ def claim(path, kind, force=False):
         atomic.remove_parents(made)
         raise
     return p
+
+
+def seal(path, kind):
+    """Write into the marker of the ``kind`` output folder ``path`` every file and folder it
+    holds now, as viscover's (call it once viscover's writers into it have stopped)."""
+    with atomic.parent_lock(path):
+        atomic.write_marker(path, kind, complete=True)
+
+
+def record(path):
+    """Add the file ``path``, just written, to the list of its folder's complete marker (a
+    page `viscover view` writes into a run folder); a folder without one is left as it is."""
+    folder = Path(path).parent
+    with atomic.parent_lock(folder):
+        doc = atomic.read_marker_doc(folder)
+        if doc is None or not doc.get('complete') or not isinstance(doc.get('files'), dict):
+            return
+        st = os.stat(path, follow_symlinks=False)
+        files = {**doc['files'], Path(path).name: [st.st_size, st.st_mtime_ns]}
+        atomic.write_bytes(folder / atomic.MARKER, atomic.marker_text(
+            doc['kind'], True, files, doc.get('folders')).encode())
+
+
+def _real(path):
+    return Path(os.path.realpath(os.path.abspath(path)))
+
+
+def check_apart(output, inputs):
+    """Raise OutputError when the output path is, holds or lies inside one of ``inputs`` (paths
+    that exist; symbolic links resolved): writing it could replace what the command reads.
+    Not even --force lifts this."""
+    out = _real(output)
+    for item in inputs:
+        if item is None or not str(item) or not os.path.lexists(item):
+            continue
+        inp = _real(item)
+        if out == inp:
+            what = 'is'
+        elif inp in out.parents:
+            what = 'lies inside'
+        elif out in inp.parents:
+            what = 'holds'
+        else:
+            continue
+        raise OutputError(f'{output}: {what} the input {item}; write the output elsewhere '
+                          f'(not even --force replaces an input)')
 
 
 def check_file(path, kind, force=False):
