@@ -9,6 +9,7 @@ import threading
 
 from viscover_ros.cli import options
 from viscover_ros.scene.lookup import resolve_scene
+from viscover_ros.util import outputs
 
 HELP = 'run an episode through the real ROS 2 graph'
 DESCRIPTION = ('Start every node as its own process (private ROS_DOMAIN_ID, discovery on '
@@ -47,9 +48,10 @@ def add_arguments(parser):
     parser.add_argument('--no-respawn', action='store_true',
                         help='do not restart the controller when it dies')
     parser.add_argument('--print-ros2-run', action='store_true',
-                        help="start nothing: write the run folder's params file and print the "
-                        'graph as `ros2 run viscover_ros <node> --ros-args ...` lines, one per '
-                        'process, to start by hand on a ROS 2 machine')
+                        help='start and write nothing: print the shell lines that write the '
+                        "run folder's params file, then the graph as `ros2 run viscover_ros "
+                        "<node> --ros-args ...` lines, one per process, to start by hand on a "
+                        'ROS 2 machine')
     # negatives are refused here, the rest of the range by the schema; bare: the parameter's
     options.add_param_flag(parser, '--foxglove', nargs='?', type=options.number(int, 0),
                            const=options.FROM_PARAMETERS, metavar='PORT')
@@ -63,6 +65,8 @@ def main(args):
     folder = resolve_scene(params['scene'])
     run_dir = Path(args.record or args.out or
                    f'runs/launch_{params["strategy"]}_{params["robots"]}_{params["seed"]}')
+    if not (args.record or args.out):  # the default folder is checked here, not with --out's
+        outputs.check_apart(run_dir, options.input_paths(args))
     domain = args.domain_id if args.domain_id is not None else \
         1 + os.getpid() % DEFAULT_DOMAINS
     status = StatusLine(sys.stdout)
@@ -76,9 +80,13 @@ def main(args):
                             stats, params['robots'], params['max_travel'], elapsed)),
                         foxglove_port=None if args.foxglove is None
                         else params['foxglove_port'], force=args.force)
-    if args.print_ros2_run:
-        launcher.prepare()
-        print('\n'.join(launcher.ros2_run_lines()))
+    if args.print_ros2_run:  # writes nothing: the params file is printed, as a here-document
+        launcher.plan()
+        lines = launcher.ros2_run_lines()
+        heading = [ln for ln in lines if ln.startswith('#')]
+        print('\n'.join(heading[:1] + ['# first write the params file (once, in a shell):']
+                        + launcher.params_script() + heading[1:]
+                        + [ln for ln in lines if not ln.startswith('#')]))
         return 0
     # matplotlib takes seconds to import: do it while the graph runs, not after it
     threading.Thread(target=_import_figures, daemon=True).start()

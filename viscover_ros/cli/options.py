@@ -239,13 +239,49 @@ def _output_paths(kind, value):
     return [Path(value)]
 
 
+# the arguments that name what a verb reads: a path, or a list of paths (scenes by name too)
+INPUTS = ('scene', 'params', 'input', 'file', 'results', 'runs', 'bag', 'cache')
+
+
+def input_paths(args):
+    """Return the paths the verb reads, as given: its input arguments, and the scene bundle
+    its parameters name (--scene, or the scene of --params), found as resolve_scene finds
+    it."""
+    from viscover_ros.scene.lookup import resolve_scene
+    from viscover_ros.util.errors import ViscoverError
+
+    def given(attr):
+        value = getattr(args, attr, None)
+        return [str(v) for v in (value if isinstance(value, (list, tuple)) else [value])
+                if v is not None and str(v)]
+
+    paths = [Path(v) for attr in INPUTS for v in given(attr)]
+    scenes = given('scene')
+    if '--scene' in getattr(args, 'param_flags', ()):
+        try:
+            scenes.append(effective_params(args)['scene'])
+        except (ViscoverError, OSError, ValueError):
+            pass  # the verb reports a bad parameter itself, with its own line
+    for name in scenes:
+        try:
+            paths.append(resolve_scene(name))
+        except ViscoverError:
+            pass
+    return paths
+
+
 def check_outputs(args):
-    """Refuse, before any work, an output path that holds what viscover may not replace."""
+    """Refuse, before any work, an output path that holds what viscover may not replace, or
+    that is, holds or lies inside one of the verb's inputs (even with --force)."""
+    inputs = None
     for attr, kind in getattr(args, 'outputs', ()):
         value = getattr(args, attr, None)
         if value is None:
             continue
         for path in _output_paths(kind, value):
+            if inputs is None:
+                inputs = input_paths(args)
+            outputs.check_apart(path, inputs)
             if kind in outputs.FOLDER_KINDS:
                 outputs.check(path, kind, args.force,
                               in_place=kind in ('launch', 'results'))

@@ -17,7 +17,6 @@ from dataclasses import dataclass, field
 import math
 import os
 from pathlib import Path
-import shutil
 import time
 
 from viscover_ros.experiments import results as R
@@ -115,8 +114,6 @@ def run_ros_check(experiment_file, out, k, domain_id=None, progress=True, log=pr
             ros[run.seed] = done[run.key]
             continue
         run_dir = out / ROS_DIR / run.name
-        if run_dir.exists():
-            shutil.rmtree(run_dir)  # a run of ours that did not finish: start it again
         run_dir.parent.mkdir(parents=True, exist_ok=True)
         logfile = out / ROS_DIR / f'{run.name}.launch.log'
         domain = (base - 1 + i) % MAX_DOMAIN + 1

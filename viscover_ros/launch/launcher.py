@@ -16,12 +16,14 @@ gives the same graph as ``ros2 run`` commands.
 from dataclasses import dataclass, field
 import os
 from pathlib import Path
+import shlex
 import signal
 import threading
 import time
 
 from viscover_ros.launch.description import GraphDescription, ros_env
 from viscover_ros.launch.postrun import crash_lines, final_metrics, FinalStep, recover_bag
+from viscover_ros.launch.shm import ShmTracker
 from viscover_ros.launch.supervisor import Child, SIGINT_TIMEOUT, Supervisor
 from viscover_ros.ros.topics import recorded_topics
 from viscover_ros.scene.model import Scene
@@ -124,19 +126,26 @@ class Launcher(Supervisor):
 
     # ---------------------------------------------------------------- set-up
 
-    def prepare(self):
-        """Write the run's params file and rviz config; return the list of Child (not
-        started).
-
-        Everything is checked before the run folder is touched; a previous launch run folder
-        there is replaced (any folder with force; util.outputs), so a launch that failed never
-        blocks the next one.
-        """
+    def plan(self):
+        """Check everything and describe the graph without writing anything; return the list
+        of Child (not started). ``--print-ros2-run`` stops here."""
         if self.foxglove_port is not None:
             check_port_free(self.params['foxglove_host'], self.foxglove_port)
         scene = Scene.load(self.scene_dir)
         self.graph.starts = start_poses(scene, self.n, self.params['start_area_radius'],
                                         self.params['seed'], self.params['start_area'])
+        self.children = [Child.of(p) for p in self.graph.processes()]
+        return self.children
+
+    def prepare(self):
+        """Write the run's params file and rviz config; return the list of Child (not
+        started).
+
+        Everything is checked before the run folder is touched; a previous launch run folder
+        there is replaced (util.outputs: only when everything in it is what viscover wrote),
+        so a launch that failed never blocks the next one.
+        """
+        self.plan()
         outputs.claim(self.run_dir, 'launch', self.force)
         (self.run_dir / 'logs').mkdir(exist_ok=True)
         atomic.write_text(self.params_file, self.graph.params_yaml())
@@ -146,8 +155,14 @@ class Launcher(Supervisor):
                           rviz_config(self.n, self.params['map_frame']))
         for path, text in self.graph.container_specs().items():
             atomic.write_text(path, text)
-        self.children = [Child.of(p) for p in self.graph.processes()]
         return self.children
+
+    def params_script(self):
+        """Return the shell lines that write the run's params file (what prepare() would)."""
+        end = 'EOF_VISCOVER_PARAMS'
+        return [f'mkdir -p {shlex.quote(str(self.run_dir))} && cat > '
+                f"{shlex.quote(str(self.params_file))} <<'{end}'",
+                *self.graph.params_yaml().splitlines(), end]
 
     def ros_args(self, node, robot=None):
         """Return the --ros-args of ``node`` (of robot ``robot`` for per-robot nodes)."""
@@ -173,6 +188,7 @@ class Launcher(Supervisor):
         from viscover_ros.launch.graph import GraphWatcher
 
         self.prepare()
+        self.shm = ShmTracker(self.domain_id)  # what a killed node leaves in /dev/shm
         os.environ.update(self.env)
         restore = available() if self.other_cpus else None
         if restore:  # the launcher too stays off the controller's CPUs meanwhile
@@ -202,6 +218,7 @@ class Launcher(Supervisor):
         finally:
             try:
                 self.stop_all()
+                self._clean_shm()
             finally:
                 with GATE.deferred():
                     if watcher is not None:
@@ -212,7 +229,18 @@ class Launcher(Supervisor):
                 if restore:
                     pin(0, restore)
         self._conclude(result)
+        outputs.seal(self.run_dir, 'launch')  # every file the graph wrote is listed as ours
         return result
+
+    def _sample_shm(self, force=False):
+        self.shm.sample([c.proc.pid for c in self.children if c.running], force)
+
+    def _clean_shm(self):
+        """Remove the shared-memory segments killed nodes of this launch left (launch.shm)."""
+        removed = self.shm.clean()
+        if removed:
+            self.echo(f'removed {len(removed)} shared-memory segments left by killed nodes '
+                      f'(/dev/shm/{removed[0]}...)')
 
     def _bring_up(self, watcher, result):
         """Start the graph, the explorers last; return False (and say why) if it is not up."""
@@ -239,6 +267,7 @@ class Launcher(Supervisor):
                               if not abort() else 'a node crashed at start')
             return False
         self.start()
+        self._sample_shm(force=True)
         self.t0 = time.monotonic()  # --duration counts from here: the graph is up
         self.echo(f'graph up in {self.t0 - t0:.1f} s: controller, camera, {self.n} robots'
                   f'{", recorder" if self.record else ""}')
@@ -264,6 +293,7 @@ class Launcher(Supervisor):
                 self.echo(f'duration of {self.duration:g} s reached')
                 return f'duration {self.duration:g} s reached'
             watcher.spin(0.1)
+            self._sample_shm()
             if self.progress is not None:
                 self.progress(watcher.stats, time.monotonic() - self.t0)
         return None
@@ -273,6 +303,7 @@ class Launcher(Supervisor):
         last view and state, then stop the rest in order (the recorder last)."""
         if watcher is None:
             return
+        self._sample_shm(force=True)
         running = [r for c in self._active(watcher) for r in c.robots]
         if running and reason:
             watcher.stop_explorers(running, reason, EXPLORER_STOP_TIMEOUT,

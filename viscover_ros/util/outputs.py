@@ -330,10 +330,25 @@ def claim(path, kind, force=False):
 
 
 def seal(path, kind):
-    """Write into the marker of the ``kind`` output folder ``path`` every file and folder it
-    holds now, as viscover's (call it once viscover's writers into it have stopped)."""
+    """Write into the marker of the ``kind`` output folder ``path`` every file and folder
+    viscover wrote in it (call it once its writers have stopped): what the kind writes, by
+    name, that is there now; anything else (a file a user put there meanwhile) stays
+    unlisted, so it stays the user's."""
+    path = Path(path)
     with atomic.parent_lock(path):
-        atomic.write_marker(path, kind, complete=True)
+        doc = atomic.read_marker_doc(path)
+        if doc is None or doc.get('kind') != kind:
+            return
+        foreign = [rel for rel, _ in foreign_entries(path)]
+        files, folders = atomic.manifest(path)
+
+        def ours(rel):
+            return not any(rel == f.rstrip('/') or rel.startswith(f.rstrip('/') + '/')
+                           for f in foreign)
+        files = {rel: v for rel, v in files.items() if ours(rel)}
+        folders = [rel for rel in folders if ours(rel)]
+        atomic.write_bytes(path / atomic.MARKER,
+                           atomic.marker_text(kind, True, files, folders).encode())
 
 
 def record(path):
