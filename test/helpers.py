@@ -8,6 +8,7 @@ and t = -R C for the centre C.
 
 import contextlib
 import io
+import os
 from pathlib import Path
 import time
 
@@ -114,3 +115,15 @@ class FakeClock:
 
     def __call__(self):
         return self.t
+
+
+def tree(folder):
+    """Return {relative path: (bytes or None for a folder, mtime_ns)} of everything below."""
+    folder = Path(folder)
+    out = {}
+    for root, dirs, files in os.walk(folder):
+        for name in dirs + files:
+            p = Path(root, name)
+            out[str(p.relative_to(folder))] = (None if p.is_dir() else p.read_bytes(),
+                                                p.lstat().st_mtime_ns)
+    return out

@@ -108,7 +108,10 @@ def test_printed_ros2_run_lines_make_a_working_graph(workspace, tmp_path):
          '--rate', '25', '--set', 'max_travel=25.0', '--print-ros2-run'],
         cwd=elsewhere, env=env, capture_output=True, text=True, timeout=120)
     assert printed.returncode == 0, printed.stderr
-    lines = [ln for ln in printed.stdout.splitlines() if ln and not ln.startswith('#')]
+    lines = [ln for ln in printed.stdout.splitlines() if ln.startswith('ros2 run ')]
+    assert not run.exists(), 'it writes nothing: the params file is printed'
+    script = printed.stdout.split('ros2 run ', 1)[0]  # writes the params file, as a user would
+    subprocess.run(['sh', '-e'], input=script, text=True, check=True)
     nodes = [shlex.split(ln)[3] for ln in lines]
     assert nodes == ['coverage_controller', 'camera_sim', 'diffdrive_sim', 'diffdrive_sim',
                      'explorer', 'explorer']

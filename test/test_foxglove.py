@@ -288,7 +288,6 @@ def test_the_printed_graph_has_the_bridge_and_its_port(tmp_path):
     the camera (stopped with the recorder, last), and its port is in the params file."""
     import shlex
 
-    from viscover_ros.core import params as P
 
     run = tmp_path / 'run'
     port = free_port()
@@ -299,5 +298,7 @@ def test_the_printed_graph_has_the_bridge_and_its_port(tmp_path):
     assert [shlex.split(ln)[3] for ln in lines] == [
         'recorder', 'coverage_controller', 'camera_sim', 'foxglove_bridge', 'diffdrive_sim',
         'diffdrive_sim', 'explorer', 'explorer']
-    assert P.load_yaml(run / 'params.yaml')['foxglove_port'] == port
-    assert not (run / 'logs' / 'foxglove_bridge.log').exists(), 'nothing was started'
+    printed = out.splitlines()  # the params file is printed as a here-document
+    params = printed[printed.index('EOF_VISCOVER_PARAMS') - 1::-1]
+    assert f'    foxglove_port: {port}' in '\n'.join(params)
+    assert not run.exists(), 'nothing was started, nothing written'

@@ -218,7 +218,6 @@ class Launcher(Supervisor):
         finally:
             try:
                 self.stop_all()
-                self._clean_shm()
             finally:
                 with GATE.deferred():
                     if watcher is not None:
@@ -228,6 +227,7 @@ class Launcher(Supervisor):
                     signal.signal(signal.SIGINT, previous)
                 if restore:
                     pin(0, restore)
+                self._clean_shm()  # once the launcher's own participant is gone too
         self._conclude(result)
         outputs.seal(self.run_dir, 'launch')  # every file the graph wrote is listed as ours
         return result

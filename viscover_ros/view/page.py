@@ -34,7 +34,7 @@ from viscover_ros.core import params as P
 from viscover_ros.scene.lookup import resolve_scene
 from viscover_ros.scene.model import Scene
 from viscover_ros.sim.timeline import build_timeline, MAX_CHANGES, MAX_VOXELS
-from viscover_ros.util import atomic
+from viscover_ros.util import atomic, outputs
 from viscover_ros.util.errors import ViscoverError
 
 HERE = Path(__file__).resolve().parent
@@ -543,6 +543,7 @@ def write_page(text, out):
         raise ViewError(f'{out.parent}: no such folder')
     try:
         atomic.write_text(out, text)
+        outputs.record(out)  # a page in a run folder is the run folder's: replaced with it
     except OSError as exc:
         raise ViewError(f'{out}: cannot write ({exc.strerror or exc})') from None
     return out
