@@ -95,8 +95,9 @@ class Verifier:
 
     def check(self, stream, robot, timestamp, signature, data):
         """Return None when the message of ``robot`` on ``stream`` with ``timestamp`` (int) and
-        ``signature`` (32 bytes) over ``data`` (as ``mac`` takes it) is to be taken (its timestamp then
-        becomes the stream's last), else the reason it is refused (one of REASONS)."""
+        ``signature`` (32 bytes) over ``data`` (as ``mac`` takes it) is to be taken (its
+        timestamp then becomes the stream's last), else the reason it is refused (one of
+        REASONS)."""
         signature = bytes(signature)
         if not timestamp and signature == NO_MAC:
             return UNSIGNED
