@@ -26,6 +26,7 @@ class Corpus:
     test: str
     expected: dict  # {case id: 'ok' | 'error'}
     param: str
+    words: tuple = ('refused cleanly (one line, exit 2)', 'accepted (exit 0)')
     results: dict = field(default_factory=dict)  # {case id: 'passed' | 'failed' | 'skipped'}
 
     def line(self):
@@ -39,8 +40,8 @@ class Corpus:
             text += (f', {len(failed)} NOT as expected: {", ".join(failed[:SHOWN])}'
                      + (' ...' if len(failed) > SHOWN else ''))
         else:
-            text += (f', all as expected: {refused} refused cleanly (one line, exit 2), '
-                     f'{len(ran) - refused} accepted (exit 0)')
+            text += (f', all as expected: {refused} {self.words[0]}, '
+                     f'{len(ran) - refused} {self.words[1]}')
         if skipped:
             text += f'; {skipped} skipped'
         return text
@@ -49,10 +50,12 @@ class Corpus:
 _CORPORA = {}  # {test function name: Corpus}
 
 
-def register(title, test, expected, param='case_id'):
+def register(title, test, expected, param='case_id', words=None):
     """Register a corpus: ``test`` (a function name) runs each case of ``expected`` ({case id:
-    'ok' or 'error'}), the case id being its parameter ``param``."""
-    _CORPORA[test] = Corpus(title, test, dict(expected), param)
+    'ok' or 'error'}), the case id being its parameter ``param``; words: what the line calls
+    the cases expected to be refused and to be accepted."""
+    _CORPORA[test] = Corpus(title, test, dict(expected), param,
+                            *([tuple(words)] if words else []))
 
 
 @pytest.hookimpl(wrapper=True)
