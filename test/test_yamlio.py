@@ -50,7 +50,7 @@ def test_booleans_and_nulls():
 @pytest.mark.parametrize('text, value', [('alpha=1e6', 1e6), ('alpha=1e-9', 1e-9),
                                          ('robots=1e0', 1), ('robots=010', 10),
                                          ('max_travel=0x20', 32.0), ('scene=1e6', '1e6'),
-                                         ('map_frame=010', '010')])
+                                         ('request_log=010', '010')])
 def test_set_reads_every_notation_by_the_rule(text, value):
     name, got = P.parse_override(text)
     assert got == value and type(got) is type(value)

@@ -1,11 +1,24 @@
 """Reading the YAML files a user hands viscover: bounded, one-line errors, YAML 1.2 numbers.
 
 Parameter files, experiment files, ``scene.yaml`` and ``map.yaml`` are read through here. A
-file must be a regular file of at most MAX_BYTES, UTF-8 text (a BOM is allowed), valid YAML,
-nested at most MAX_DEPTH levels and holding at most MAX_VALUES values once aliases are expanded
-(so neither a 10,000-deep nesting nor a "billion laughs" alias bomb can exhaust the stack or the
-memory); anything else is a YamlError of one line naming the file and, where it applies, the
-line and column or byte offset.
+file must be a regular file of at most MAX_BYTES, UTF-8 text (a BOM is allowed) and valid YAML
+within these limits, each generous for the files viscover reads and writes (a parameters file
+holds about 100 keys, a scene.yaml about 15, an experiment's seeds list at most MAX_RUNS =
+100,000 seeds, the longest string is a description or a path):
+
+    MAX_DEPTH     64 levels of nesting
+    MAX_KEYS      10,000 keys in one mapping
+    MAX_ITEMS     100,000 items in one list
+    MAX_NODES     200,000 scalars, lists and mappings in a document (aliases not expanded)
+    MAX_ALIASES   1,000 aliases (``*name``) in a document
+    MAX_CHARS     65,536 characters in one scalar, anchor or tag
+    MAX_EXPANDED  1,000,000 values once aliases are expanded (a "billion laughs" bomb)
+
+The limits are checked on PyYAML's event stream, one event at a time and before any Python
+object is built, so a file is refused at the first limit it crosses, in a time and memory that
+the limit bounds rather than the file (libyaml's C parser reads the events when PyYAML has it;
+docs/performance.md has the numbers). Anything else is a YamlError of one line naming the file
+and, where it applies, the limit, the line and column or byte offset.
 
 Numbers and booleans follow YAML 1.2's core schema rather than PyYAML's YAML 1.1: ``1e6``,
 ``1E-9``, ``.5`` and ``+2.0e+3`` are numbers (YAML 1.1 reads the first two as strings),
@@ -27,7 +40,13 @@ from viscover_ros.util.errors import ViscoverError
 
 MAX_BYTES = 16 * 2**20  # [bytes] a parameters or experiment file is far smaller
 MAX_DEPTH = 64  # nesting levels
-MAX_VALUES = 1_000_000  # scalars, lists and mappings, aliases expanded
+MAX_KEYS = 10_000  # keys of one mapping
+MAX_ITEMS = 100_000  # items of one list (an experiment's seeds list holds up to 100,000)
+MAX_NODES = 200_000  # scalars, lists and mappings of a document, aliases not expanded
+MAX_ALIASES = 1_000  # aliases (*name) of a document
+MAX_CHARS = 65_536  # [characters] of one scalar, anchor or tag
+MAX_EXPANDED = 1_000_000  # scalars, lists and mappings, aliases expanded
+MAX_VALUES = MAX_EXPANDED  # the name before the event-stream limits
 
 BOOL_TAG = 'tag:yaml.org,2002:bool'
 INT_TAG = 'tag:yaml.org,2002:int'
@@ -142,7 +161,7 @@ def read_text(path, what='file'):
 
 
 def check_size(doc, where):
-    """Raise YamlError if ``doc`` nests deeper than MAX_DEPTH or holds over MAX_VALUES values.
+    """Raise YamlError if ``doc`` nests deeper than MAX_DEPTH or holds over MAX_EXPANDED values.
 
     Counts values as if aliases were expanded, and stops as soon as a bound is passed (a
     recursive alias is infinitely deep).
@@ -154,9 +173,9 @@ def check_size(doc, where):
         count += 1
         if depth > MAX_DEPTH:
             raise YamlError(f'{where}: nested more than {MAX_DEPTH} levels deep')
-        if count > MAX_VALUES:
-            raise YamlError(f'{where}: holds more than {MAX_VALUES} values (aliases '
-                            f'expanded)')
+        if count > MAX_EXPANDED:
+            raise YamlError(f'{where}: holds more than {MAX_EXPANDED} values once its aliases '
+                            f'are expanded (MAX_EXPANDED)')
         if isinstance(obj, dict):
             stack.extend((v, depth + 1) for kv in obj.items() for v in kv)
         elif isinstance(obj, list):
@@ -180,30 +199,91 @@ def _rough_depth(text):
     return max(deepest, indent)
 
 
-def _check_depth(text, where):
-    """Refuse nesting beyond MAX_DEPTH before anything recurses.
+def _event_parsers():
+    """Return the parser classes that read the event stream, fastest first: libyaml's C parser
+    (when PyYAML was built with it) and PyYAML's own (whose messages a syntax error reports)."""
+    fast = getattr(yaml, 'CSafeLoader', None) if getattr(yaml, '__with_libyaml__', False) \
+        else None
+    return (fast, Loader) if fast is not None else (Loader,)
+
+
+def _at(event):
+    mark = event.start_mark
+    return f'line {mark.line + 1}, column {mark.column + 1}: '
+
+
+def check_events(text, where, parser=Loader):
+    """Read the event stream of ``text``; raise YamlError at the first limit crossed.
+
+    One event at a time, no recursion and nothing built: the memory is one event and a stack
+    of at most MAX_DEPTH counters, the time at most MAX_NODES events past the start. Returns
+    the number of aliases the document holds. Syntax errors propagate as yaml.YAMLError.
+    """
+    def refuse(event, text):
+        raise YamlError(f'{where}: {_at(event)}{text}')
+
+    stack = []  # per open collection: [is_mapping, children so far]
+    nodes = aliases = 0
+    for event in yaml.parse(text, Loader=parser):
+        if not isinstance(event, yaml.NodeEvent):
+            if isinstance(event, yaml.CollectionEndEvent):
+                stack.pop()
+            continue
+        nodes += 1
+        if nodes > MAX_NODES:
+            refuse(event, f'more than {MAX_NODES} values in the document (MAX_NODES)')
+        for name in ('an anchor', 'a tag'):
+            value = getattr(event, name.split()[1], None)
+            if value is not None and len(value) > MAX_CHARS:
+                refuse(event, f'{name} of {len(value)} characters, more than {MAX_CHARS} '
+                              f'(MAX_CHARS)')
+        if stack:
+            top = stack[-1]
+            top[1] += 1
+            if top[0] and top[1] > 2 * MAX_KEYS:
+                refuse(event, f'more than {MAX_KEYS} keys in one mapping (MAX_KEYS)')
+            if not top[0] and top[1] > MAX_ITEMS:
+                refuse(event, f'more than {MAX_ITEMS} items in one list (MAX_ITEMS)')
+        if isinstance(event, yaml.ScalarEvent):
+            if len(event.value) > MAX_CHARS:
+                refuse(event, f'a value of {len(event.value)} characters, more than '
+                              f'{MAX_CHARS} (MAX_CHARS)')
+        elif isinstance(event, yaml.AliasEvent):
+            aliases += 1
+            if aliases > MAX_ALIASES:
+                refuse(event, f'more than {MAX_ALIASES} aliases (MAX_ALIASES)')
+        elif isinstance(event, yaml.CollectionStartEvent):
+            if len(stack) >= MAX_DEPTH:
+                refuse(event, f'nested more than {MAX_DEPTH} levels deep (MAX_DEPTH)')
+            stack.append([isinstance(event, yaml.MappingStartEvent), 0])
+    return aliases
+
+
+def _check_limits(text, where):
+    """Refuse nesting and sizes beyond the limits before anything recurses or is built.
 
     PyYAML's scanner reads a run of flow brackets or indents ahead in quadratic time, and its
     composer recurses: a 10,000-deep document would take seconds to fail with a RecursionError.
-    So a rough count comes first, then the event stream (one event at a time, no recursion) is
-    read up to the first level too deep.
+    So a rough count comes first, then the event stream is read (check_events) up to the first
+    limit crossed. A syntax error that libyaml reports is read again by PyYAML's parser, so the
+    message is the same with and without libyaml. Returns the document's count of aliases.
     """
     if _rough_depth(text) > FLOW_LIMIT:
-        raise YamlError(f'{where}: nested more than {MAX_DEPTH} levels deep')
-    depth = 0
-    for event in yaml.parse(text, Loader=Loader):
-        if isinstance(event, (yaml.SequenceStartEvent, yaml.MappingStartEvent)):
-            depth += 1
-            if depth > MAX_DEPTH:
-                raise YamlError(f'{where}: nested more than {MAX_DEPTH} levels deep')
-        elif isinstance(event, (yaml.SequenceEndEvent, yaml.MappingEndEvent)):
-            depth -= 1
+        raise YamlError(f'{where}: nested more than {MAX_DEPTH} levels deep (MAX_DEPTH)')
+    parsers = _event_parsers()
+    for parser in parsers:
+        try:
+            return check_events(text, where, parser)
+        except yaml.YAMLError:
+            if parser is parsers[-1]:
+                raise
+    raise AssertionError('unreachable')
 
 
 def loads(text, where):
     """Parse YAML text (YAML 1.2 numbers); raise YamlError naming ``where`` if it is not."""
     try:
-        _check_depth(text, where)
+        aliases = _check_limits(text, where)
         doc = yaml.load(text, Loader=Loader)
     except YamlError:
         raise
@@ -213,7 +293,8 @@ def loads(text, where):
         raise YamlError(f'{where}: nested more than {MAX_DEPTH} levels deep') from None
     except ValueError as exc:  # a scalar the constructors refuse (e.g. a bad timestamp)
         raise YamlError(f'{where}: not valid YAML ({" ".join(str(exc).split())})') from None
-    check_size(doc, where)
+    if aliases:  # without an alias the event stream has counted every value already
+        check_size(doc, where)
     return doc
 
 
@@ -223,13 +304,9 @@ def load(path, what='file'):
 
 
 def scalar(text):
-    """Return ``text`` read as one YAML 1.2 value, or ``text`` itself if it is not YAML."""
+    """Return ``text`` read as one YAML 1.2 value, or ``text`` itself if it is not YAML or
+    crosses a limit (the parameter's own check then says what is wrong with it)."""
     try:
-        value = yaml.load(text, Loader=Loader)
-    except (yaml.YAMLError, RecursionError, ValueError):
-        return text
-    try:
-        check_size(value, 'value')
+        return loads(text, 'value')
     except YamlError:
         return text
-    return value
