@@ -6,7 +6,7 @@
 /**:
   ros__parameters:
     # --- every node ---
-    scene: piazza  # scene bundle: a folder, or a name looked up in ./maps/ and then in the installed share/viscover_ros/maps/; any
+    scene: piazza  # scene bundle: a folder, or a name looked up in ./maps/ and then in the installed share/viscover_ros/maps/; up to 4096 characters
     robots: 2  # robots of the initial team (ids 0..robots-1; others may join up to max_robots) [robots]; [1, 256]
     robot_id: 0  # id of the robot a per-robot node serves (diffdrive_sim, explorer); [0, 255]
     seed: 0  # seed of every random generator of the run; [0, 2147483647]
@@ -16,12 +16,12 @@
     camera_height: 1.5  # optical centre height above the ground plane z = 0 [m]; (0, inf)
     occlusion: false  # hide points behind occupied voxels (an extension; the paper has no occlusion); true or false
     occlusion_min_points: 2  # scene points a voxel must hold to block the view when occlusion is on [points]; [1, inf)
-    map_frame: map  # frame id of the map (world) frame; any
-    frame_prefix: ''  # prefix of a robot's own frames (empty: from the namespace, /robot_0 gives robot_0/); any
-    odom_frame: odom  # frame id of a robot's odometry frame (after the prefix); any
-    base_frame: base_link  # frame id of a robot's body (after the prefix); any
-    camera_frame: camera_link  # frame id of the camera body, x forward (REP 103; after the prefix); any
-    optical_frame: camera_optical_frame  # frame id of the camera optical frame, z forward, x right, y down (after the prefix); any
+    map_frame: map  # frame id of the map (world) frame; a frame id: [A-Za-z_][A-Za-z0-9_]* tokens joined by /
+    frame_prefix: ''  # prefix of a robot's own frames (empty: from the namespace, /robot_0 gives robot_0/); '' or frame-id tokens each ending in /
+    odom_frame: odom  # frame id of a robot's odometry frame (after the prefix); a frame id: [A-Za-z_][A-Za-z0-9_]* tokens joined by /
+    base_frame: base_link  # frame id of a robot's body (after the prefix); a frame id: [A-Za-z_][A-Za-z0-9_]* tokens joined by /
+    camera_frame: camera_link  # frame id of the camera body, x forward (REP 103; after the prefix); a frame id: [A-Za-z_][A-Za-z0-9_]* tokens joined by /
+    optical_frame: camera_optical_frame  # frame id of the camera optical frame, z forward, x right, y down (after the prefix); a frame id: [A-Za-z_][A-Za-z0-9_]* tokens joined by /
     max_travel: 100.0  # battery of each robot, in metres of straight driving (turning spends it too: turn_energy) [m]; (0, inf)
     turn_energy: 0.25  # battery spent per radian turned (differential drive: each wheel of a robot of track b rolls b/2 per radian turned in place; 0.25 = a 0.5 m track) [m/rad]; [0, inf)
     max_robots: 64  # most robots the controller and the camera serve at once: robots beyond the initial team join on their first request or view up to this many [robots]; [1, 256]; live
@@ -40,11 +40,11 @@
     reservation_timeout: 120.0  # coordinated_plus: a reservation with no observation after this long is dropped [s]; (0, inf); live
     robot_timeout: 30.0  # a robot whose explorer is silent (no heartbeat, no request) for this long is marked lost [s]; (0, inf); live
     stats_period: 1.0  # period of /coverage/stats and /coverage/voxels [s]; (0, inf); live
-    checkpoint: ''  # fused-map checkpoint file, loaded at start when it exists (empty: none); any
+    checkpoint: ''  # fused-map checkpoint file, loaded at start when it exists (empty: none); up to 4096 characters
     checkpoint_every: 1  # a checkpoint is due after this many fused observations (and whenever a sender waits for an acknowledgement, and at shutdown); see checkpoint_period [observations]; [1, inf); live
     checkpoint_period: 0.5  # a checkpoint due after fusions is written at most this often, in a background thread; a robot that stops, is lost or comes back is written at once. Observations are acknowledged to their senders once in a written checkpoint [s]; [0, inf); live
-    cpu_affinity: ''  # CPUs the controller's process runs on, as taskset -c writes them (1, 0,2-3; empty: wherever the system runs it); viscover launch then keeps the rest of the graph off them, so that the controller never waits for the simulated team's CPU; any
-    run_dir: ''  # folder for metrics.json, observations.csv and decisions.csv, brought up to date every stats_period (rows appended) (empty: none); any
+    cpu_affinity: ''  # CPUs the controller's process runs on, as taskset -c writes them (1, 0,2-3; empty: wherever the system runs it); viscover launch then keeps the rest of the graph off them, so that the controller never waits for the simulated team's CPU; up to 4096 characters
+    run_dir: ''  # folder for metrics.json, observations.csv and decisions.csv, brought up to date every stats_period (rows appended) (empty: none); up to 4096 characters
     observation_wait: 3.0  # a next_goal request waits this long for the robot's latest observation to be fused [s]; [0, inf); live
     # --- camera_sim ---
     observe_on_arrival: false  # also observe when a robot reports an arrival on nav_status (for goals not sent by an explorer, which asks for its views itself); true or false; live
@@ -82,17 +82,17 @@
     # --- explorer ---
     max_steps: 1000  # safety limit on goals per robot (with turn_energy > 0 a 100 m battery allows at most about 510 goals, so it does not bind) [goals]; [1, inf); live
     stuck_timeout: 60.0  # a goal with no motion for this long (wall clock) is cancelled and blacklisted [s]; (0, inf); live
-    request_log: ''  # CSV of every next_goal call (time, latency, success), written at exit (empty: none); any
+    request_log: ''  # CSV of every next_goal call (time, latency, success), written at exit (empty: none); up to 4096 characters
     request_timeout: 15.0  # wait for one service answer before retrying (above observation_wait) [s]; (0, inf); live
     in_process_navigation: true  # drive a simulator hosted in the same process (--robots-per-process) by direct calls instead of its navigate_to_pose action, which it still serves to every other client; true or false
     heartbeat_period: 1.0  # explorer_state is repeated this often, unless a next_goal request went out within it: the controller's sign that the explorer lives [s]; (0, inf); live
     # --- recorder ---
-    bag_path: ''  # rosbag2 folder to write (must not exist); any
-    record_topics: ''  # comma-separated topic names to record (absolute, e.g. /map,/tf); a name may carry its type as /map=nav_msgs/msg/OccupancyGrid, else the type is discovered; any
+    bag_path: ''  # rosbag2 folder to write (must not exist); up to 4096 characters
+    record_topics: ''  # comma-separated topic names to record (absolute, e.g. /map,/tf); a name may carry its type as /map=nav_msgs/msg/OccupancyGrid, else the type is discovered; up to 65536 characters
     # --- observation_adapter ---
     observe_timeout: 2.0  # observe waits this long for a features cloud taken after the request, and its transform [s]; (0, inf); live
     # --- foxglove_bridge ---
-    foxglove_host: 127.0.0.1  # address the Foxglove WebSocket server binds (0.0.0.0: every interface); any
+    foxglove_host: 127.0.0.1  # address the Foxglove WebSocket server binds (0.0.0.0: every interface); up to 4096 characters
     foxglove_port: 8765  # port of the Foxglove WebSocket server; [1, 65535]
     # --- the launcher and the headless runner ---
     start_area: centroid  # centre of the start area: centroid (of the free cells, the paper's centre of the map) or origin (the map origin: the centroid of the photographers' cameras); one of centroid, origin

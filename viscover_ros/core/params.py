@@ -21,8 +21,11 @@ from viscover_ros.core.schema import (
     DIFFDRIVE,
     EXPLORER,
     FOXGLOVE,
+    FRAME,
+    FRAME_PREFIX,
     key_section,
     LAUNCHER,
+    MAX_FRAME_CHARS,
     Param,
     RECORDER,
     SCENE_BUILD,
@@ -62,16 +65,19 @@ PARAMS = (
           'hide points behind occupied voxels (an extension; the paper has no occlusion)'),
     Param('occlusion_min_points', SHARED, 2,
           'scene points a voxel must hold to block the view when occlusion is on', 'points', 1),
-    Param('map_frame', SHARED, 'map', 'frame id of the map (world) frame'),
+    Param('map_frame', SHARED, 'map', 'frame id of the map (world) frame', name_rule=FRAME),
     Param('frame_prefix', SHARED, '',
-          "prefix of a robot's own frames (empty: from the namespace, /robot_0 gives robot_0/)"),
+          "prefix of a robot's own frames (empty: from the namespace, /robot_0 gives robot_0/)",
+          name_rule=FRAME_PREFIX),
     Param('odom_frame', SHARED, 'odom',
-          "frame id of a robot's odometry frame (after the prefix)"),
-    Param('base_frame', SHARED, 'base_link', "frame id of a robot's body (after the prefix)"),
+          "frame id of a robot's odometry frame (after the prefix)", name_rule=FRAME),
+    Param('base_frame', SHARED, 'base_link', "frame id of a robot's body (after the prefix)",
+          name_rule=FRAME),
     Param('camera_frame', SHARED, 'camera_link',
-          'frame id of the camera body, x forward (REP 103; after the prefix)'),
+          'frame id of the camera body, x forward (REP 103; after the prefix)', name_rule=FRAME),
     Param('optical_frame', SHARED, 'camera_optical_frame',
-          'frame id of the camera optical frame, z forward, x right, y down (after the prefix)'),
+          'frame id of the camera optical frame, z forward, x right, y down (after the prefix)',
+          name_rule=FRAME),
     Param('max_travel', SHARED, 100.0,
           'battery of each robot, in metres of straight driving (turning spends it too: '
           'turn_energy)', 'm', 0.0, lo_open=True),
@@ -270,7 +276,8 @@ PARAMS = (
     Param('bag_path', RECORDER, '', 'rosbag2 folder to write (must not exist)'),
     Param('record_topics', RECORDER, '',
           'comma-separated topic names to record (absolute, e.g. /map,/tf); a name may carry '
-          'its type as /map=nav_msgs/msg/OccupancyGrid, else the type is discovered'),
+          'its type as /map=nav_msgs/msg/OccupancyGrid, else the type is discovered',
+          max_chars=65536),
     # --- the observation adapter (one per real robot): features + TF -> Observation ---
     Param('observe_timeout', ADAPTER, 2.0,
           'observe waits this long for a features cloud taken after the request, and its '
@@ -323,6 +330,7 @@ PARAMS = (
 )
 
 BY_NAME = {p.name: p for p in PARAMS}
+PREFIXED_FRAMES = ('odom_frame', 'base_frame', 'camera_frame', 'optical_frame')  # a robot's own
 assert len(BY_NAME) == len(PARAMS), 'duplicate parameter name'
 
 
@@ -346,9 +354,13 @@ def validate(values):
     out = {}
     for name, value in values.items():
         if name not in BY_NAME:
-            raise ConfigError(f'unknown parameter {name!r}')
+            raise ConfigError(f'unknown parameter {str(name)[:80]!r}')
         out[name] = BY_NAME[name].check(value)
     merged = {**defaults(), **out}
+    for name in PREFIXED_FRAMES:
+        if len(merged['frame_prefix'] + merged[name]) > MAX_FRAME_CHARS:
+            raise ConfigError(f'parameter {name}: with frame_prefix, more than '
+                              f'{MAX_FRAME_CHARS} characters')
     if merged['delta_min'] >= merged['delta_max']:
         raise ConfigError(
             f'parameter delta_min: {merged["delta_min"]!r} must be below delta_max '
@@ -373,7 +385,7 @@ def parse_override(text):
     name, raw = text.split('=', 1)
     name = name.strip()
     if name not in BY_NAME:
-        raise ConfigError(f'unknown parameter {name!r}')
+        raise ConfigError(f'unknown parameter {name[:80]!r}')
     value = yamlio.scalar(raw)
     if BY_NAME[name].kind is str and not isinstance(value, str):
         value = raw

@@ -6,11 +6,18 @@ parameter that may change in a running node names the component that takes the c
 (``applies``): the node routes a change there and nowhere else, and test_live_params.py changes
 every such parameter on a running controller and checks that the component it names saw it,
 and only that one. A parameter without ``applies`` is read-only in a running node.
+
+A string parameter holds at most ``max_chars`` characters (MAX_STRING_CHARS, a path's PATH_MAX,
+unless it says otherwise). A frame id (``name_rule`` FRAME) follows the rules of a ROS 2 name
+as tf2 takes a frame id: tokens of letters, digits and underscores, none starting with a digit,
+joined by single slashes, no leading or trailing slash (tf2 refuses a leading one), at most
+MAX_FRAME_CHARS; a frame prefix (FRAME_PREFIX) is empty or such tokens each followed by a slash.
 """
 
 from dataclasses import dataclass, fields, replace
 from enum import StrEnum
 import math
+import re
 
 from viscover_ros.util.errors import ConfigError
 
@@ -28,6 +35,16 @@ SECTIONS = (SHARED, CONTROLLER, CAMERA, DIFFDRIVE, EXPLORER, RECORDER, ADAPTER, 
             LAUNCHER, SCENE_BUILD)
 # the ROS nodes
 NODE_SECTIONS = (CONTROLLER, CAMERA, DIFFDRIVE, EXPLORER, RECORDER, ADAPTER, FOXGLOVE)
+
+MAX_STRING_CHARS = 4096  # [characters] of a string parameter: PATH_MAX for a path
+MAX_FRAME_CHARS = 255  # [characters] of a frame id, prefix included (rmw's name length)
+FRAME = 'frame'  # Param.name_rule: a frame id as tf2 takes it
+FRAME_PREFIX = 'frame_prefix'  # Param.name_rule: empty, or frame-id tokens each ending in '/'
+TOKEN = r'[A-Za-z_][A-Za-z0-9_]*'  # one token of a ROS 2 name
+NAME_RULES = {FRAME: re.compile(rf'{TOKEN}(?:/{TOKEN})*'),
+              FRAME_PREFIX: re.compile(rf'(?:{TOKEN}/)*')}
+NAME_RULE_TEXT = {FRAME: 'a frame id: [A-Za-z_][A-Za-z0-9_]* tokens joined by /',
+                  FRAME_PREFIX: "'' or frame-id tokens each ending in /"}
 
 
 class Applies(StrEnum):
@@ -75,6 +92,8 @@ class Param:
     choices: tuple | None = None
     applies: Applies | None = None
     numbers_as_text: bool = False  # a str parameter that takes an integer as its text (-p x:=1)
+    max_chars: int = MAX_STRING_CHARS  # [characters] a str parameter may hold
+    name_rule: str | None = None  # FRAME or FRAME_PREFIX: a str parameter that is a ROS name
 
     @property
     def live(self):
@@ -90,6 +109,10 @@ class Param:
         """Return the allowed values as text, e.g. ``(0, 180)`` or ``one of a, b``."""
         if self.choices:
             return 'one of ' + ', '.join(self.choices)
+        if self.name_rule:
+            return NAME_RULE_TEXT[self.name_rule]
+        if self.kind is str:
+            return f'up to {self.max_chars} characters'
         if self.lo is None and self.hi is None:
             return 'any' if self.kind is not bool else 'true or false'
         left = '(' if self.lo_open else '['
@@ -103,7 +126,7 @@ class Param:
         value = self._typed(value)
         if self.choices and value not in self.choices:
             raise ConfigError(
-                f'parameter {self.name}: {value!r} is not {self.range_text()}')
+                f'parameter {self.name}: {_short(repr(value))} is not {self.range_text()}')
         if self.kind in (int, float):
             lo, hi = self.lo, self.hi
             bad_lo = lo is not None and (value <= lo if self.lo_open else value < lo)
@@ -142,8 +165,29 @@ class Param:
         if self.numbers_as_text and isinstance(value, int) and not isinstance(value, bool):
             value = str(value)
         if not isinstance(value, str):
-            raise ConfigError(f'parameter {self.name}: expected a string, got {value!r}')
+            raise ConfigError(f'parameter {self.name}: expected a string, got '
+                              f'{_short(repr(value))}')
+        return self._checked_text(value)
+
+    def _checked_text(self, value):
+        """Return the string ``value`` if its length and, for a ROS name, its form are right;
+        raise ConfigError otherwise (the message quotes at most SHOWN characters of it)."""
+        most = MAX_FRAME_CHARS if self.name_rule else self.max_chars
+        if len(value) > most:
+            raise ConfigError(f'parameter {self.name}: {len(value)} characters, more than '
+                              f'{most}')
+        if self.name_rule and not NAME_RULES[self.name_rule].fullmatch(value):
+            raise ConfigError(f'parameter {self.name}: {_short(repr(value))} is not '
+                              f'{NAME_RULE_TEXT[self.name_rule]}')
         return value
+
+
+SHOWN = 80  # [characters] of a refused value an error message quotes
+
+
+def _short(text):
+    """Return ``text`` cut to SHOWN characters (an ellipsis marks the cut)."""
+    return text if len(text) <= SHOWN else text[:SHOWN - 3] + '...'
 
 
 def fmt_number(x):
