@@ -1,6 +1,9 @@
 """The statistics of the reports: mean and standard error, Welch and paired t tests, intervals.
 
-Standard error = std(ddof=1) / sqrt(n). Welch's t test (unequal variances) compares two
+Standard error = std(ddof=1) / sqrt(n). The mean and the standard error are sums taken with
+math.fsum, which rounds once, at the end: so they do not depend on the order of the values
+(numpy's pairwise sums do, in the last digit), and a sweep resumed after a kill, whose runs.csv
+holds its rows in another order, summarises byte for byte as an uninterrupted one. Welch's t test (unequal variances) compares two
 strategies over their repetitions; its interval is the Welch-Satterthwaite t interval of the
 difference of means. Two groups without any spread are decided exactly (p = 1 when equal, 0
 when not), where the t statistic would be undefined.
@@ -17,13 +20,17 @@ CONFIDENCE = 0.95
 
 
 def mean_se(values):
-    """Return (n, mean, standard error) of finite values (NaN where undefined)."""
-    x = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=np.float64)
+    """Return (n, mean, standard error) of finite values (NaN where undefined), the same
+    whatever their order (math.fsum)."""
+    x = [float(v) for v in values if v is not None and math.isfinite(v)]
     n = len(x)
     if n == 0:
         return 0, math.nan, math.nan
-    se = float(np.std(x, ddof=1) / math.sqrt(n)) if n > 1 else math.nan
-    return n, float(x.mean()), se
+    mean = math.fsum(x) / n
+    if n == 1:
+        return n, mean, math.nan
+    var = math.fsum((v - mean) ** 2 for v in x) / (n - 1)
+    return n, mean, math.sqrt(var) / math.sqrt(n)
 
 
 @dataclass(frozen=True)

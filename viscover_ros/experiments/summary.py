@@ -2,7 +2,9 @@
 
 A group is (scene, robots, strategy, variant): the 10 repetitions (seeds) of one cell of the
 paper's Fig. 4. Only rows of the folder's current plan (experiment.json) count; failed runs are
-counted, not averaged. summary.md holds Fig. 4 as a table (voxels observed per metre, mean ±
+counted, not averaged. Neither file depends on the order of runs.csv's rows (which a resumed
+sweep appends in another order): the rows are taken in the order of their keys, and the
+means and standard errors are order-free sums (experiments.stats.mean_se). summary.md holds Fig. 4 as a table (voxels observed per metre, mean ±
 s.e.), the paper's Table I (average coverage deviation from LimCov = 0.5, 2 robots), and the
 mean coverage, rotations and failures.
 """
@@ -44,8 +46,13 @@ def plan_rows(out, plan=None):
     plan = plan or load_plan(out)
     keys = {tuple(k) for k in plan['keys']}
     rows = R.read_rows(Path(out) / R.RUNS_FILE)
-    mine = [r for r in rows if R.row_key(r) in keys]
+    mine = sorted((r for r in rows if R.row_key(r) in keys), key=_sort_key)
     return plan, mine, len(rows) - len(mine)
+
+
+def _sort_key(row):
+    """Return a run's key as a sortable tuple (its columns as text: a key is unique anyway)."""
+    return tuple(str(v) for v in R.row_key(row))
 
 
 def group_order(plan):
