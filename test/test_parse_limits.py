@@ -112,7 +112,7 @@ def test_a_refused_file_builds_nothing(monkeypatch, small):
 
     monkeypatch.setattr(yamlio.Loader, 'get_single_node', built)
     monkeypatch.setattr(yamlio.Loader, 'construct_document', built)
-    for text, words in HOSTILE:
+    for text, _ in HOSTILE:
         with pytest.raises(yamlio.YamlError):
             yamlio.loads(text, 'x')
 

@@ -23,7 +23,7 @@ def _rows(rng):
     for robots in (1, 2):
         for strategy in STRATEGIES:
             for seed in SEEDS:
-                row = {c: None for c in R.RUN_COLUMNS}
+                row = dict.fromkeys(R.RUN_COLUMNS)
                 row.update(scene='piazza', robots=robots, strategy=strategy, variant='default',
                            seed=seed, params_hash='h', status=R.STATUS_OK, error='')
                 for c in R.METRIC_COLUMNS + ('overlap', 'wall_s'):
@@ -41,7 +41,7 @@ def _folder(path, rows):
     plan = {'name': 'order', 'seeds': SEEDS, 'robots': [1, 2], 'variants': ['default'],
             'scenes': [{'name': 'piazza'}], 'strategies': [{'name': s} for s in STRATEGIES],
             'keys': [list(R.row_key(r)) for r in rows]}
-    plan = {**{k: None for k in PLAN_KEYS}, **plan}
+    plan = {**dict.fromkeys(PLAN_KEYS), **plan}
     (path / PLAN_FILE).write_text(json.dumps(plan))
     (path / R.RUNS_FILE).write_text(','.join(R.RUN_COLUMNS) + '\n'
                                     + R.lines_text(R.RUN_COLUMNS, rows))

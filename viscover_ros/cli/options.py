@@ -152,6 +152,12 @@ def flag_parameters(args):
     return given
 
 
+def command_line_names(args):
+    """Return the names of the parameters given on the command line (--set and the flags)."""
+    names = {s.split('=', 1)[0].strip() for s in (getattr(args, 'set', None) or [])}
+    return names | set(flag_parameters(args))
+
+
 def effective_params(args):
     """Return the run's parameters: schema defaults, --params file, then --set and the
     parameter flags."""

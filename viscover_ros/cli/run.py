@@ -19,12 +19,15 @@ def parents():
 
 def main(args):
     from viscover_ros.runs.files import summary_lines, write_run
+    from viscover_ros.scene.built import as_built
     from viscover_ros.scene.model import Scene
     from viscover_ros.sim.episode import run_episode
 
     params = options.effective_params(args)
     folder = resolve_scene(params['scene'])
     scene = Scene.load(folder)
+    # the bundle's voxel size and build settings are what the run uses, and what it records
+    params = as_built(scene, params, options.command_line_names(args), folder)
     t = time.perf_counter()
     result = run_episode(scene, params)
     wall = time.perf_counter() - t

@@ -186,11 +186,18 @@ def _resolve_path(exp_path, value):
     return None
 
 
-def _check_overrides(path, where, values):
+def _check_overrides(path, where, values, run=False):
+    """Return the checked overrides of ``where``; ``run``: they are a run's, where the
+    parameters a scene fixes when it is built (scene/built.py) have no place."""
     if values is None:
         return {}
     if not isinstance(values, dict):
         raise _err(path, f'{where}: expected a mapping of parameter: value')
+    fixed = [n for n in values
+             if run and n in P.BY_NAME and P.BY_NAME[n].section == P.SCENE_BUILD]
+    if fixed:
+        raise _err(path, f'{where}: {fixed[0]} is fixed when a scene is built: give it in '
+                   "scene_build or in a scene's build")
     try:
         return P.validate(dict(values))
     except ConfigError as exc:
@@ -246,7 +253,7 @@ def load_experiment(path):
         if not isinstance(values, list) or not values:
             raise _err(path, f'sweep: {name}: expected a non-empty list of values')
         for v in values:
-            _check_overrides(path, f'sweep: {name}', {name: v})
+            _check_overrides(path, f'sweep: {name}', {name: v}, run=True)
         if len(set(map(str, values))) != len(values):
             raise _err(path, f'sweep: {name}: repeated values')
     keep = doc.get('keep_runs') or {}
@@ -282,7 +289,7 @@ def load_experiment(path):
         robots=robots,
         seeds=seeds,
         strategies=strategies,
-        params=_check_overrides(path, 'params', doc.get('params')),
+        params=_check_overrides(path, 'params', doc.get('params'), run=True),
         scene_build=_check_overrides(path, 'scene_build', doc.get('scene_build')),
         sweep={k: list(v) for k, v in sweep.items()},
         keep_robots=_int_list(path, 'keep_runs: robots', keep.get('robots', [2]), 1, True),
@@ -358,7 +365,7 @@ def _strategy(path, i, s):
         raise _err(path, f'strategy {name}: {strategy!r} is not one of '
                    f'{", ".join(P.STRATEGIES)}')
     return StrategySpec(name, strategy, _check_overrides(path, f'strategy {name}: params',
-                                                         s.get('params')),
+                                                         s.get('params'), run=True),
                         str(s.get('note') or '').strip())
 
 

@@ -71,6 +71,7 @@ def run_task(task, scene=None):
     task: {'key': {...KEY_COLUMNS}, 'params', 'scene_dir', 'keep'}; scene: the Scene, or None to
     load it from task['scene_dir'] (cached per process).
     """
+    from viscover_ros.scene.built import as_built
     from viscover_ros.sim.episode import run_episode
 
     row = dict(task['key'])
@@ -82,14 +83,17 @@ def run_task(task, scene=None):
                                 f'sweep again')
         if scene is None:
             scene = _scene_for(task['scene_dir'])
-        result = run_episode(scene, task['params'])
+        # recorded as the bundle was built (its voxel size, grid offset, ...); the plan
+        # refuses those parameters outside scene_build and a scene's build
+        params = as_built(scene, task['params'], (), task['scene_dir'])
+        result = run_episode(scene, params)
     except Exception as exc:  # a crashed run is a result too: recorded, the sweep goes on
         row.update(status=R.STATUS_ERROR, wall_s=time.perf_counter() - t,
                    error=f'{type(exc).__name__}: {exc}'[:R.MAX_ERROR_CHARS])
         return {'row': row, 'curve': [], 'artefacts': None}
     m = result.metrics
     row.update({c: m.get(c) for c in R.METRIC_COLUMNS}, status=R.STATUS_OK, error='')
-    row['overlap'] = view_overlap(scene, task['params'], result.observations)
+    row['overlap'] = view_overlap(scene, params, result.observations)
     row['wall_s'] = time.perf_counter() - t
     curve = [(c[0], c[1], c[2], c[3]) for c in result.curve]
     artefacts = None

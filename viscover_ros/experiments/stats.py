@@ -2,11 +2,12 @@
 
 Standard error = std(ddof=1) / sqrt(n). The mean and the standard error are sums taken with
 math.fsum, which rounds once, at the end: so they do not depend on the order of the values
-(numpy's pairwise sums do, in the last digit), and a sweep resumed after a kill, whose runs.csv
-holds its rows in another order, summarises byte for byte as an uninterrupted one. Welch's t test (unequal variances) compares two
-strategies over their repetitions; its interval is the Welch-Satterthwaite t interval of the
-difference of means. Two groups without any spread are decided exactly (p = 1 when equal, 0
-when not), where the t statistic would be undefined.
+(a running sum does, in the last digit), and a sweep resumed after a kill, whose runs.csv
+holds its rows in another order, summarises byte for byte as an uninterrupted one.
+
+Welch's t test (unequal variances) compares two strategies over their repetitions; its interval
+is the Welch-Satterthwaite t interval of the difference of means. Two groups without any spread
+are decided exactly (p = 1 when equal, 0 when not), where the t statistic would be undefined.
 """
 
 from dataclasses import dataclass

@@ -3,10 +3,10 @@
 A group is (scene, robots, strategy, variant): the 10 repetitions (seeds) of one cell of the
 paper's Fig. 4. Only rows of the folder's current plan (experiment.json) count; failed runs are
 counted, not averaged. Neither file depends on the order of runs.csv's rows (which a resumed
-sweep appends in another order): the rows are taken in the order of their keys, and the
-means and standard errors are order-free sums (experiments.stats.mean_se). summary.md holds Fig. 4 as a table (voxels observed per metre, mean ±
-s.e.), the paper's Table I (average coverage deviation from LimCov = 0.5, 2 robots), and the
-mean coverage, rotations and failures.
+sweep appends in another order): the rows are taken in the order of their keys, and the means
+and standard errors are order-free sums (experiments.stats.mean_se). summary.md holds Fig. 4 as
+a table (voxels observed per metre, mean ± s.e.), the paper's Table I (average coverage
+deviation from LimCov = 0.5, 2 robots), and the mean coverage, rotations and failures.
 """
 
 from pathlib import Path
