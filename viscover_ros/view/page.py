@@ -36,6 +36,7 @@ from viscover_ros.scene.model import Scene
 from viscover_ros.sim.timeline import build_timeline, MAX_CHANGES, MAX_VOXELS
 from viscover_ros.util import atomic
 from viscover_ros.util.errors import ViscoverError
+from viscover_ros.view.inputs import check_metrics, ViewError
 
 HERE = Path(__file__).resolve().parent
 VENDOR = HERE / 'vendor' / 'three'
@@ -53,14 +54,11 @@ MODULES = {  # import-map name -> file; three.module.js imports its core by a re
 CORE_IMPORT = "from './three.core.js'"  # rewritten to the import-map name 'three/core'
 
 
-class ViewError(ViscoverError):
-    """A run folder cannot be shown (missing or unreadable files, no scene)."""
-
-
 # ------------------------------------------------------------------------------- reading
 
 def read_metrics(folder):
-    """Return metrics.json of a run folder as a dict (ViewError naming the file if bad)."""
+    """Return metrics.json of a run folder as a dict, the fields the page reads checked
+    (view.inputs; a ViewError of one line naming the file and the field if bad)."""
     path = Path(folder) / 'metrics.json'
     if not Path(folder).is_dir():
         raise ViewError(f'{folder}: no such run folder')
@@ -69,14 +67,15 @@ def read_metrics(folder):
     except FileNotFoundError:
         raise ViewError(f'{path}: missing (not a run folder?)') from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ViewError(f'{path}: not valid JSON ({exc})') from None
-    if not isinstance(doc, dict) or not isinstance(doc.get('params'), dict):
-        raise ViewError(f'{path}: expected a metrics document with "params"')
-    return doc
+        raise ViewError(f'{path}: not valid JSON ({" ".join(str(exc).split())})') from None
+    return check_metrics(path, doc)
 
 
 def read_observations(folder, robots):
-    """Return (rows (K, 6) float64: robot, step, x, y, yaw, distance_m) of observations.csv."""
+    """Return (rows (K, 6) float64: robot, step, x, y, yaw, distance_m) of observations.csv.
+
+    robot: an integer from 0 to robots - 1; step: an integer >= 0; the others finite.
+    """
     from viscover_ros.runs.files import OBSERVATIONS_HEADER
 
     path = Path(folder) / 'observations.csv'
@@ -93,9 +92,11 @@ def read_observations(folder, robots):
                 except ValueError:
                     values = []
                 if len(values) != 6 or not all(map(math.isfinite, values)) \
-                        or not 0 <= values[0] < robots:
+                        or not 0 <= values[0] < robots or values[1] < 0 \
+                        or not (values[0].is_integer() and values[1].is_integer()):
                     raise ViewError(f'{path}, line {line}: expected robot,step,x,y,yaw,'
-                                    f'distance_m with finite numbers and a robot below {robots}')
+                                    f'distance_m with finite numbers, a robot below {robots} '
+                                    f'and a step >= 0 (both integers)')
                 rows.append(values)
     except FileNotFoundError:
         raise ViewError(f'{path}: missing (not a run folder?)') from None
@@ -143,9 +144,11 @@ def trajectories_from_csv(path, fusion_step):
             try:
                 r, s = int(row['robot']), int(row['step'])
                 x, y = float(row['x']), float(row['y'])
+                if not (math.isfinite(x) and math.isfinite(y)):
+                    raise ValueError('not finite')
             except (KeyError, TypeError, ValueError):
-                raise ViewError(f'{path}, line {line}: expected robot,step,t_s,x,y,...') \
-                    from None
+                raise ViewError(f'{path}, line {line}: expected robot,step,t_s,x,y,... '
+                                f'(integers, then finite numbers)') from None
             out.setdefault(r, []).append((x, y, fusion_step.get((r, s), last)))
     return {r: (np.array([v[:2] for v in rows]), np.array([v[2] for v in rows], dtype=np.int64))
             for r, rows in out.items()}
