@@ -238,3 +238,22 @@ def test_signing_on_without_a_key_file_is_a_configuration_error_and_off_takes_al
     off = TeamSigning.from_params({'signing': False, 'key_file': '', 'signing_window': 60.0})
     msg = off.sign(ExplorerState(robot_id=1, state='x'), 1)
     assert msg.signature.timestamp == 0 and off.check(msg, 'state', 1) is None
+
+
+def test_with_ros_security_enabled_the_launcher_gives_each_node_its_enclave(tmp_path):
+    """SROS2 beneath the signing: with ROS_SECURITY_ENABLE=true in its environment the
+    launcher starts every node in its enclave (/viscover/<node>, /viscover/robot_<i>/<node>);
+    without it, none (rcl would refuse an enclave the keystore lacks)."""
+    from viscover_ros.core import params as P
+    from viscover_ros.launch.launcher import Launcher
+
+    values = P.resolve(overrides={'robots': 2})
+    for env, want in (({'ROS_SECURITY_ENABLE': 'true'}, True), ({}, False)):
+        launcher = Launcher(tmp_path / 'scene', values, tmp_path / 'run', 5, env=env)
+        launcher.graph.starts = [(0.0, 0.0, 0.0)] * 2
+        args = {(n, r): launcher.ros_args(n, r) for n, r in
+                (('coverage_controller', None), ('camera_sim', None), ('explorer', 1))}
+        enclaves = {k: a[a.index('--enclave') + 1] for k, a in args.items() if '--enclave' in a}
+        assert enclaves == ({('coverage_controller', None): '/viscover/coverage_controller',
+                             ('camera_sim', None): '/viscover/camera_sim',
+                             ('explorer', 1): '/viscover/robot_1/explorer'} if want else {})

@@ -75,7 +75,8 @@ class GraphDescription:
     folders; starts: (robots, 3) start poses (x [m], y [m], yaw [rad]); record: with the
     recorder (a rosbag2 folder run_dir/bag); foxglove_port: with the Foxglove bridge on this
     port; per_process: robots (simulator and explorer) per process; respawn: restart the
-    controller when it dies.
+    controller when it dies; enclaves: give each node its SROS2 enclave (--enclave
+    /viscover/<node>, a robot's /viscover/robot_<i>/<node>; ROS_SECURITY_ENABLE=true).
     """
 
     params: dict
@@ -86,6 +87,7 @@ class GraphDescription:
     foxglove_port: int | None = None
     per_process: int = 1
     respawn: bool = True
+    enclaves: bool = False
 
     @property
     def n(self):
@@ -137,6 +139,9 @@ class GraphDescription:
     def ros_args(self, node, robot=None):
         """Return the --ros-args of ``node`` (of robot ``robot`` for per-robot nodes)."""
         args = ['--ros-args', '--params-file', str(self.params_file)]
+        if self.enclaves and self.per_process == 1:
+            where = f'/viscover/{node}' if robot is None else f'/viscover/robot_{robot}/{node}'
+            args += ['--enclave', where]
         if robot is None:
             return args
         x, y, yaw = (float(v) for v in self.starts[robot])

@@ -91,7 +91,8 @@ class Launcher(Supervisor):
                                       Path(run_dir).resolve(), record=record,
                                       foxglove_port=foxglove_port,
                                       per_process=max(1, int(robots_per_process)),
-                                      respawn=respawn)
+                                      respawn=respawn,
+                                      enclaves=self.env.get('ROS_SECURITY_ENABLE') == 'true')
         self.params = params
         self.scene_dir = self.graph.scene_dir
         self.run_dir = self.graph.run_dir
