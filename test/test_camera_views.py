@@ -6,7 +6,7 @@ import os
 
 import pytest
 
-from ros_helpers import domain_id, PIAZZA, requires_ros, spin_until
+from ros_helpers import domain_id, PIAZZA, requires_ros, spin_until, team_keys
 
 pytestmark = [pytest.mark.ros, requires_ros]
 
@@ -27,8 +27,9 @@ def camera(tmp_path):
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain_id())
+    key, _ = team_keys(tmp_path / 'keys')
     cam = CameraSimNode(context=ctx, cli_args=['--ros-args', '-p', f'scene:={PIAZZA}',
-                                               '-p', 'robots:=1'])
+                                               '-p', 'robots:=1', '-p', f'key_file:={key}'])
     # the camera gives views once the coverage controller follows its observations
     ctl = ViscoverNode('coverage_controller', context=ctx)
     views = []

@@ -18,6 +18,7 @@ import os
 from pathlib import Path
 import shlex
 import signal
+import sys
 import threading
 import time
 
@@ -185,7 +186,9 @@ class Launcher(Supervisor):
                  *self.graph.params_yaml().splitlines(), end]
         if self.graph.signing:  # the keys prepare() would make (the nodes refuse to start without)
             team = ['--team', str(self.graph.team_key)] if self.params.get('key_file') else []
-            lines.append(shlex.join(['viscover', 'keys', *team, '--robots', str(self.n),
+            # the Python that printed this: viscover need not be on PATH (a sourced workspace)
+            lines.append(shlex.join([sys.executable, '-m', 'viscover_ros.cli', 'keys', *team,
+                                     '--robots', str(self.n),
                                      '--out', str(self.run_dir / 'keys')]))
         return lines
 
