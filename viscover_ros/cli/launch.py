@@ -76,8 +76,9 @@ def main(args):
                         respawn=not args.no_respawn, echo=status.echo,
                         on_final=lambda d: _run_figure(
                             folder, d, json.loads((d / 'metrics.json').read_text())),
-                        progress=lambda stats, elapsed: status.update(status_from_stats(
-                            stats, params['robots'], params['max_travel'], elapsed)),
+                        progress=lambda stats, elapsed, storage='': status.update(
+                            status_from_stats(stats, params['robots'], params['max_travel'],
+                                              elapsed, storage)),
                         foxglove_port=None if args.foxglove is None
                         else params['foxglove_port'], force=args.force)
     if args.print_ros2_run:  # writes nothing: the params file is printed, as a here-document

@@ -1,16 +1,18 @@
 """The launcher's window on the ROS graph: what is up, the latest stats, the explorers' states,
-and the explorers' stop services."""
+the files the nodes could not write (/storage_errors), and the explorers' stop services."""
 
 import re
 import time
 
 import rclpy
+from std_msgs.msg import String
 
 from viscover_interfaces.msg import CoverageStats, ExplorerState
 from viscover_interfaces.srv import Stop
 from viscover_ros.ros.graph import ViscoverNode
-from viscover_ros.ros.qos import LATCHED, RELIABLE
+from viscover_ros.ros.qos import LATCHED, RELIABLE, STATUS
 from viscover_ros.ros.signing import STATE, TeamSigning
+from viscover_ros.ros.storage import STORAGE_ERRORS
 from viscover_ros.util.interrupts import GATE
 
 _OBSERVATIONS = re.compile(r'observations (\d+)')
@@ -35,7 +37,9 @@ class GraphWatcher(ViscoverNode):
         self.stats_time = 0.0  # [s, steady clock] when the last stats arrived
         self.final_time = 0.0  # ... and the last one marked final (a controller's last)
         self.states = {}
+        self.storage_errors = []  # the lines of /storage_errors, in arrival order, once each
         self.create_subscription(CoverageStats, '/coverage/stats', self._stats, RELIABLE)
+        self.create_subscription(String, STORAGE_ERRORS, self._storage, STATUS)
         for r in range(robots):
             self.create_subscription(ExplorerState, f'/robot_{r}/explorer_state',
                                      lambda msg, r=r: self._state(r, msg), LATCHED)
@@ -43,6 +47,10 @@ class GraphWatcher(ViscoverNode):
     def _state(self, robot, msg):
         if int(msg.robot_id) == robot and self.signing.check(msg, STATE, robot) is None:
             self.states[robot] = msg.state
+
+    def _storage(self, msg):
+        if msg.data not in self.storage_errors:
+            self.storage_errors.append(msg.data)
 
     def _stats(self, msg):
         self.stats = msg

@@ -9,8 +9,12 @@ the explorers still running to stop (their stop service, with the reason), waits
 controller to have every last view and state, then stops the rest in order: simulators and
 camera, then the controller (its final metrics.json and stats), then the recorder (which takes
 in what arrived, then closes the bag) and the bridge; each with SIGINT, then SIGTERM, then
-SIGKILL after timeouts. The exit status is non-zero when a node crashed. ``ros2_run_lines``
-gives the same graph as ``ros2 run`` commands.
+SIGKILL after timeouts. A file of the run that a node cannot write (a full, read-only or
+vanished run folder: /storage_errors, ros/storage.py) ends the run the same way, at once, and
+is its last line. At the end the bag's observations and goals are counted against the
+controller's (runs/bagcount.py), and a gap is said and written into metrics.json (bag_gap).
+The exit status is non-zero when a node crashed or a file could not be written.
+``ros2_run_lines`` gives the same graph as ``ros2 run`` commands.
 """
 
 from dataclasses import dataclass, field
@@ -22,9 +26,16 @@ import threading
 import time
 
 from viscover_ros.launch.description import GraphDescription, ros_env
-from viscover_ros.launch.postrun import crash_lines, final_metrics, FinalStep, recover_bag
+from viscover_ros.launch.postrun import (
+    crash_lines,
+    final_metrics,
+    FinalStep,
+    record_bag_gap,
+    recover_bag,
+)
 from viscover_ros.launch.shm import ShmTracker
 from viscover_ros.launch.supervisor import Child, SIGINT_TIMEOUT, Supervisor
+from viscover_ros.ros.storage import storage_path
 from viscover_ros.ros.topics import recorded_topics
 from viscover_ros.scene.model import Scene
 from viscover_ros.sim.episode import start_poses
@@ -62,6 +73,8 @@ class LaunchResult:
     timed_out: bool = False
     message: str = ''
     notes: list = field(default_factory=list)
+    storage: list = field(default_factory=list)  # the files of the run that could not be written
+    bag_gap: dict | None = None  # what the bag lacks against the controller (runs.bagcount)
 
 
 class Launcher(Supervisor):
@@ -247,6 +260,8 @@ class Launcher(Supervisor):
             finally:
                 with GATE.deferred():
                     if watcher is not None:
+                        watcher.spin(0.0)  # a last failure the controller's close reported
+                        result.storage = self._storage_lines(watcher)
                         watcher.destroy_node()
                     rclpy.try_shutdown()
                 if previous is not None:
@@ -255,8 +270,23 @@ class Launcher(Supervisor):
                     pin(0, restore)
                 self._clean_shm()  # once the launcher's own participant is gone too
         self._conclude(result)
-        outputs.seal(self.run_dir, 'launch')  # every file the graph wrote is listed as ours
+        try:
+            outputs.seal(self.run_dir, 'launch')  # every file the graph wrote is listed as ours
+        except OSError as exc:  # a full, read-only or vanished run folder: said, not raised
+            result.notes.append(f"{exc.filename or self.run_dir}: the run folder's marker not "
+                                f'written ({exc.strerror or exc})')
         return result
+
+    def _storage_lines(self, watcher):
+        """Return the /storage_errors lines that name a file of this run (another's are not
+        this run's business, and would let an outsider stop it), and a line of the launcher's
+        own when the run folder is gone."""
+        root = os.path.abspath(self.run_dir)
+        lines = [line for line in watcher.storage_errors
+                 if os.path.abspath(storage_path(line)).startswith(root + os.sep)]
+        if not self.run_dir.is_dir():
+            lines.append(f'{self.run_dir}: the run folder is gone (launcher)')
+        return lines
 
     def _sample_shm(self, force=False):
         self.shm.sample([c.proc.pid for c in self.children if c.running], force)
@@ -314,6 +344,11 @@ class Launcher(Supervisor):
         while self._active(watcher):
             if not self.watch(result.notes):
                 return 'the run was aborted'
+            storage = self._storage_lines(watcher)
+            if storage:  # a clear stop: the run cannot be kept, so it ends now, in order
+                result.storage = storage
+                self.echo(f'not written: {storage[0]}; stopping the run')
+                return f'the run folder cannot be written ({storage_path(storage[0])})'
             if self.duration is not None and time.monotonic() - self.t0 > self.duration:
                 result.timed_out = True
                 self.echo(f'duration of {self.duration:g} s reached')
@@ -321,7 +356,8 @@ class Launcher(Supervisor):
             watcher.spin(0.1)
             self._sample_shm()
             if self.progress is not None:
-                self.progress(watcher.stats, time.monotonic() - self.t0)
+                self.progress(watcher.stats, time.monotonic() - self.t0,
+                              (self._storage_lines(watcher) or [''])[0])
         return None
 
     def _wind_down(self, watcher, result, reason):
@@ -380,14 +416,28 @@ class Launcher(Supervisor):
         final.join()
 
     def _conclude(self, result):
-        """Repair the bag if needed, collect crashes and the final metrics."""
+        """Repair the bag if needed, count what it lacks, collect crashes and the final
+        metrics; a file the run could not write is the run's error (its one last line)."""
         self._check_bag(result)
         crashed = self.crashed()
         result.crashed = crash_lines(crashed)
-        if crashed and result.status == 0:
+        if result.storage:
+            result.status = result.status or 1
+            result.message = result.storage[0] + (
+                f' (and {len(result.storage) - 1} more files not written: see the logs)'
+                if len(result.storage) > 1 else '')
+        elif crashed and result.status == 0:
             result.status = 1
             result.message = 'crashed: ' + '; '.join(result.crashed)
         result.metrics = final_metrics(self.run_dir)
+        if result.metrics is None:
+            result.notes.append(f'{self.run_dir / "metrics.json"}: not written'
+                                + (f': {result.storage[0]}' if result.storage else ''))
+        elif self.record:
+            note = record_bag_gap(self.bag, self.run_dir, result)
+            if note:
+                result.notes.append(note)
+                self.echo(note)
 
     def _check_bag(self, result):
         """After the run: a bag whose recorder did not close it is recovered and reported."""

@@ -49,8 +49,10 @@ def recover_bag(bag, exit_status):
 
     try:
         report = bagtools.recover(bag)
-    except bagtools.BagError as exc:
+    except (bagtools.BagError, OSError) as exc:
         return f'bag {bag}: truncated and not recoverable: {exc}'
+    if report['kept'] is None:  # complete (closed by the recorder at its last commit)
+        return report['line']
     return (f'bag {bag}: the recorder did not close it (exit {exit_status}); truncated at byte '
             f'{report["truncated_at"]}, recovered {report["messages"]} messages in '
             f'{report["chunks"]} complete chunks')
@@ -63,8 +65,32 @@ def crash_lines(crashed):
 
 
 def final_metrics(run_dir):
-    """Return the run's final metrics.json document, or None when there is none."""
+    """Return the run's final metrics.json document, or None when there is none (or it cannot
+    be read: a vanished run folder)."""
     metrics = run_dir / 'metrics.json'
-    if metrics.exists():
+    try:
         return json.loads(metrics.read_text())
-    return None
+    except (OSError, ValueError):
+        return None
+
+
+def record_bag_gap(bag, run_dir, result):
+    """Count what the bag lacks against the controller's run files (runs.bagcount), put it in
+    result.bag_gap and result.metrics, and into metrics.json (bag_gap); return the line to say
+    ('' when the bag lacks nothing and metrics.json took it)."""
+    from viscover_ros.runs import bagcount
+    from viscover_ros.util import atomic
+
+    try:
+        gap = bagcount.bag_gap(bag, run_dir)
+    except Exception as exc:  # a bag or run file that cannot be read: say so, go on
+        return f"bag {bag}: not compared with the controller's files ({exc})"
+    result.bag_gap = gap
+    result.metrics['bag_gap'] = gap
+    line = bagcount.gap_line(bag, gap)
+    try:
+        atomic.write_json(run_dir / 'metrics.json', result.metrics)
+    except OSError as exc:
+        line = ' '.join(filter(None, (line, f'{exc.filename}: bag_gap not written '
+                                           f'({exc.strerror or exc})')))
+    return line

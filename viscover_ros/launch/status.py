@@ -27,20 +27,21 @@ class Status:
     observations_fused: int
     robots_lost: int
     robots: int
+    storage: str = ''  # the first file the team could not write ('' while every write works)
 
 
-def status_from_stats(stats, robots, max_travel, elapsed_s):
+def status_from_stats(stats, robots, max_travel, elapsed_s, storage=''):
     """Return a Status from a viscover_interfaces/CoverageStats message (None: no stats yet).
 
     The team's battery is robots x max_travel metres; what is spent is the team's energy the
     controller has been told (each robot's odometer with its latest observation: its distance
-    plus turn_energy x its turning).
+    plus turn_energy x its turning). storage: the first line of /storage_errors ('' for none).
     """
     if stats is None:
         return None
     return Status(float(elapsed_s), float(stats.energy_m), float(robots * max_travel),
                   int(stats.voxels_observed), int(stats.observations_fused),
-                  sum(1 for r in stats.robots if r.lost), int(robots))
+                  sum(1 for r in stats.robots if r.lost), int(robots), storage)
 
 
 def format_status(s):
@@ -48,7 +49,8 @@ def format_status(s):
     share = 100.0 * s.battery_spent_m / s.battery_m if s.battery_m > 0 else 0.0
     return (f'{s.elapsed_s:6.0f} s  battery spent {s.battery_spent_m:.1f} of {s.battery_m:.0f} m '
             f'({share:.0f}%)  voxels observed {s.voxels_observed:,}  observations fused '
-            f'{s.observations_fused:,}  robots lost {s.robots_lost} of {s.robots}')
+            f'{s.observations_fused:,}  robots lost {s.robots_lost} of {s.robots}'
+            + (f'  NOT WRITTEN: {s.storage}' if s.storage else ''))
 
 
 class StatusLine:

@@ -3,9 +3,10 @@
 Each child runs in its own session with its log file, and dies with the supervisor (its
 lifeline pipe, util/procs.py, and PR_SET_PDEATHSIG), so none is left orphaned even if the
 launcher itself is killed. A child that dies is restarted when it respawns (the controller,
-which resumes from its checkpoint, up to MAX_RESPAWNS times); a lost robot, recorder or bridge
-lets the run go on; any other loss aborts it. Stopping is SIGINT, then SIGTERM, then SIGKILL
-after timeouts, with the threads' stacks asked for (SIGUSR1) before a hung child is killed.
+which resumes from its checkpoint, up to MAX_RESPAWNS times, after which its next death aborts
+the run); a lost robot, recorder or bridge lets the run go on; any other loss aborts it.
+Stopping is SIGINT, then SIGTERM, then SIGKILL after timeouts, with the threads' stacks asked
+for (SIGUSR1) before a hung child is killed.
 """
 
 from dataclasses import dataclass, field, fields
@@ -15,6 +16,7 @@ import subprocess
 import time
 
 from viscover_ros.launch.description import NodeProcess
+from viscover_ros.ros.storage import EXIT_STORAGE
 from viscover_ros.util import procs
 
 SIGINT_TIMEOUT = 10.0  # [s] before SIGTERM
@@ -35,6 +37,7 @@ class Child(NodeProcess):
     killed: bool = False
     restarts: int = 0
     failures: list = field(default_factory=list)
+    given_up: bool = False  # it died for good: the run was stopped for it
 
     @classmethod
     def of(cls, process):
@@ -123,11 +126,18 @@ class Supervisor:
             elif c.name in ('recorder', 'foxglove_bridge') or c.robots:
                 if not c.failures:  # a lost robot or recorder: the run goes on without it
                     c.failures.append(c.returncode)
-                    self.echo(f'{c.name} died (exit {c.returncode})'
-                              + (': the bag is truncated' if c.name == 'recorder' else ''))
-            elif not c.failures:
+                    self.echo(f'{c.name} died (exit {c.returncode})' + (
+                        '' if c.name != 'recorder' else
+                        ': it could not write; its bag is closed at its last complete chunk'
+                        if c.returncode == EXIT_STORAGE else ': the bag is truncated'))
+            elif not c.given_up:
+                # a child that does not respawn, or died once more after its last restart
+                # (the run would otherwise go on without a controller until --duration)
+                c.given_up = True
                 c.failures.append(c.returncode)
-                self.echo(f'{c.name} died (exit {c.returncode}): stopping the run')
+                self.echo(f'{c.name} died (exit {c.returncode})'
+                          + (f' after {c.restarts} restarts' if c.restarts else '')
+                          + ': stopping the run')
                 return False
         for c in self.children:
             if c.finishes and c.proc is not None and not c.running and self.failed(c) \

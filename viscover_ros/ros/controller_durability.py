@@ -146,9 +146,14 @@ class Durability:
         try:
             checkpoint.write(self.path, snap, self.table_files)
         except (OSError, checkpoint.CheckpointError) as exc:
-            # not acknowledged: the senders keep those observations and send them again
-            self.node.get_logger().error(f'checkpoint {self.path} not written: {exc}',
-                                         throttle_duration_sec=10.0)
+            # not acknowledged: the senders keep those observations and send them again; the
+            # map stays in memory and the node goes on (a full disk is said, not fatal)
+            if isinstance(exc, OSError):
+                self.node.storage.failed(exc, self.path, 'checkpoint not written; the map is '
+                                         'kept in memory, the views stay unacknowledged')
+            else:
+                self.node.get_logger().error(f'checkpoint {self.path} not written: {exc}',
+                                             throttle_duration_sec=10.0)
             with self.ack_lock:
                 self.unacked.update(acks)
             return

@@ -134,27 +134,41 @@ class Outputs:
                              'robots_lost': [r for r in ctrl.robot_ids if ctrl.records[r].lost],
                              'restored_observations': node.record.restored,
                              'signing': node.signing.enabled,
-                             'untrusted': node.signing.counts()},
+                             'untrusted': node.signing.counts(),
+                             'storage_errors': node.storage.lines()},
                             terrain=ctrl.terrain)
 
     def write_run(self):
         """Bring metrics.json, observations.csv, decisions.csv and the timing file up to date
-        when they are due."""
+        when they are due.
+
+        A file that cannot be written (a full, read-only or vanished run folder) is reported
+        (ros/storage.py) and tried again when the files are next due; the node goes on. A CSV
+        file whose append failed is written whole next time (the append may have left half a
+        row)."""
         if not self.run_dir or not self.files_dirty:
             return
         node = self.node
-        atomic.write_json(f'{self.run_dir}/metrics.json', self.metrics())
+        path = Path(self.run_dir) / 'metrics.json'
+        try:
+            atomic.write_json(path, self.metrics())
+        except OSError as exc:
+            node.storage.failed(exc, path, 'metrics.json not written; the run goes on')
         for name, header, rows in (('observations.csv', OBSERVATIONS_HEADER, node.record.rows),
                                    ('decisions.csv', DECISIONS_HEADER, node.record.decisions),
                                    (TIMING_FILE, TIMING_HEADER, node.timing.rows)):
             path = Path(self.run_dir) / name
-            done = self.written.get(name)
+            done = self.written.pop(name, None)
             n = len(rows)
-            if done is None or not path.exists():
-                atomic.write_text(path, csv_text(header, rows[:n]))
-            elif n > done:
-                with open(path, 'a') as f:
-                    f.write(csv_text(header, rows[done:n], with_header=False))
+            try:
+                if done is None or not path.exists():
+                    atomic.write_text(path, csv_text(header, rows[:n]))
+                elif n > done:
+                    with open(path, 'a') as f:
+                        f.write(csv_text(header, rows[done:n], with_header=False))
+            except OSError as exc:
+                node.storage.failed(exc, path, f'{name} not written; the run goes on')
+                continue
             self.written[name] = n
         self.files_dirty = False
 

@@ -14,6 +14,8 @@ file is closed, a ROS teardown (a node's ``teardown()`` of its action servers an
 destroying the nodes, rclpy's shutdown) that has not ended after
 TEARDOWN_TIMEOUT seconds writes every thread's stack to the log and exits with the node's status;
 SIGUSR1 writes the stacks at any time (the launcher sends it before it kills a hung node).
+A node that sets ``exit_status`` (the recorder, when its disk is full) ends its process at once
+with that status: it has closed its files itself.
 """
 
 import faulthandler
@@ -109,7 +111,7 @@ def spin_nodes(factories, args=None, threads=None):
             executor.add_node(node)
         finishing = [n.done for n in nodes if getattr(n, 'done', None) is not None]
         try:
-            while rclpy.ok() and stop.reason is None and not (
+            while rclpy.ok() and stop.reason is None and not exit_status(nodes) and not (
                     finishing and all(f.done() for f in finishing)):
                 with GATE.deferred():
                     executor.spin_once(timeout_sec=0.1)
@@ -149,7 +151,13 @@ def spin_nodes(factories, args=None, threads=None):
         finally:
             watchdog.cancel()
         stop.restore()
-    return status
+    return status or exit_status(nodes)
+
+
+def exit_status(nodes):
+    """Return the status a node asks its process to end with at once (``exit_status``: the
+    recorder, once its disk is full and its bag closed), or 0."""
+    return max((getattr(n, 'exit_status', 0) for n in nodes), default=0)
 
 
 def _teardown_hung(status):

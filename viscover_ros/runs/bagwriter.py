@@ -8,19 +8,27 @@ record as soon as rosbags has written the chunk, at the place the MCAP specifica
 it; the two section CRCs once the file is closed, reading it back once. Everything else is
 rosbags' own writing, so the folder is what ros2 bag, Foxglove and rosbags read as before.
 
-This reaches into rosbags' MCAP storage writer (``bio``, ``chunk.bio``, ``close_chunk``), in
+A write that fails (a full disk) need not cost the bag: ``Writer.commit`` puts every complete
+chunk on disk and remembers the point, and ``Writer.close_committed`` cuts the file back there
+and closes it properly (summary, CRCs, metadata.yaml), so the bag reads, up to its last commit.
+
+This reaches into rosbags' MCAP storage writer (``bio``, ``chunk``, ``chunks``,
+``channel_stats``, the message times, ``close_chunk``) and Writer (``counts``, the timestamps), in
 this module only, for the rosbags versions in CHECKED_ROSBAGS; with any other the plain storage
 is used and its bags are read as before, unchecked (runs.mcapscan takes CRC 0 as "not
 computed").
 """
 
+from collections import defaultdict
+import contextlib
 from importlib.metadata import version
+from io import BytesIO
 import os
 import zlib
 
 from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as RosbagsWriter
-from rosbags.rosbag2.storage_mcap import McapWriter
+from rosbags.rosbag2.storage_mcap import McapWriter, PendingChunk
 
 CHECKED_ROSBAGS = ('0.11.',)  # version prefixes whose McapWriter internals are as used here
 CHUNK_CRC_AT = 1 + 8 + 8 + 8 + 8  # [bytes] opcode, length, start, end, size, then the CRC
@@ -77,7 +85,35 @@ def write_section_crcs(path):
 
 
 class CheckedMcapWriter(McapWriter):
-    """rosbags' MCAP storage writer, with the chunk and section CRCs written."""
+    """rosbags' MCAP storage writer, with the chunk and section CRCs written, and a commit
+    point to go back to when a write fails (a full disk: see Writer.close_committed)."""
+
+    committed = None  # (file offset, chunks, channel_stats, start, end) at the last commit
+
+    def commit(self):
+        """Close the pending chunk, flush and fsync the file; remember this as the point to
+        go back to."""
+        if self.chunk.bio.tell():
+            self.close_chunk()
+        self.bio.flush()
+        os.fsync(self.bio.fileno())
+        self.committed = (self.bio.tell(), len(self.chunks), dict(self.channel_stats),
+                          self.message_start_time, self.message_end_time)
+
+    def rollback(self):
+        """Go back to the last commit after a failed write: the file cut there, the pending
+        chunk and what a failed write left after it dropped; the schemas and channels are
+        kept (the summary lists them all)."""
+        pos, n, stats, start, end = self.committed
+        with contextlib.suppress(OSError):  # its buffer may not fit; its descriptor is closed
+            self.bio.close()
+        self.bio = self.path.open('r+b')
+        self.bio.truncate(pos)
+        self.bio.seek(pos)
+        del self.chunks[n:]
+        self.channel_stats = {cid: stats.get(cid, 0) for cid in self.channel_stats}
+        self.message_start_time, self.message_end_time = start, end
+        self.chunk = PendingChunk(2**63 - 1, 0, BytesIO(), defaultdict(list))
 
     def close_chunk(self):
         """Close the pending chunk (rosbags), then write its CRC into its record."""
@@ -101,10 +137,50 @@ def checked():
 
 
 class Writer(RosbagsWriter):
-    """rosbags' rosbag2 Writer whose MCAP files carry their CRCs (see the module docstring)."""
+    """rosbags' rosbag2 Writer whose MCAP files carry their CRCs (see the module docstring),
+    with commit points: ``commit()`` puts what was written on disk, ``close_committed()``
+    closes the bag as it was at the last commit (with its summary and metadata.yaml) after a
+    write failed."""
 
     STORAGE_PLUGINS = {**RosbagsWriter.STORAGE_PLUGINS,
                        **({StoragePlugin.MCAP: CheckedMcapWriter} if checked() else {})}
+    _committed = None  # (counts, min_timestamp, max_timestamp) at the last commit
+
+    def open(self):
+        super().open()
+        self.commit()
+
+    def can_commit(self):
+        """Return True when the storage keeps commit points (a checked rosbags version)."""
+        return isinstance(self.storage, CheckedMcapWriter)
+
+    def commit(self):
+        """Write the pending chunk and put the file on disk (fsync): a later failure goes
+        back to here. Without commit points (another rosbags), flush only."""
+        if not self.can_commit():
+            storage = self.storage  # rosbags' own MCAP writer: close the chunk, flush
+            if storage.chunk.bio.tell():
+                storage.close_chunk()
+            storage.bio.flush()
+            os.fsync(storage.bio.fileno())
+            return
+        self.storage.commit()
+        self._committed = (dict(self.counts), self.min_timestamp, self.max_timestamp)
+
+    def committed_messages(self):
+        """Return how many messages the last commit holds."""
+        return sum(self._committed[0].values()) if self._committed else 0
+
+    def close_committed(self):
+        """Close the bag as it was at the last commit (its summary, CRCs and metadata.yaml):
+        the messages written since are dropped. For a write that failed; needs the few KiB of
+        the summary and metadata (the recorder frees its reserve first)."""
+        if not self.can_commit() or self._committed is None:
+            raise OSError(f'{self.path}: this rosbags version keeps no commit point')
+        counts, self.min_timestamp, self.max_timestamp = self._committed
+        self.counts = {cid: counts.get(cid, 0) for cid in self.counts}
+        self.storage.rollback()
+        self.close()
 
 
 def mcap_writer(path):

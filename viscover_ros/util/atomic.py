@@ -205,8 +205,10 @@ def write_bytes(path, data):
     try:
         clean(path)
         fd, tmp = tempfile.mkstemp(prefix=temp_prefix(path), suffix='.tmp', dir=path.parent)
-    except BaseException:
+    except BaseException as exc:
         remove_parents(made)
+        if isinstance(exc, OSError) and exc.filename is None:
+            raise OSError(exc.errno, exc.strerror, str(path)) from exc
         raise
     try:
         os.fchmod(fd, FILE_MODE)
@@ -215,10 +217,14 @@ def write_bytes(path, data):
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         remove_parents(made)
+        if isinstance(exc, OSError) and exc.filename is None:
+            # a write or fsync that failed (ENOSPC, EIO) names no file: name the target, so
+            # that the one line a user sees says which file could not be written
+            raise OSError(exc.errno, exc.strerror, str(path)) from exc
         raise
     _fsync_dir(path.parent)
 

@@ -58,6 +58,7 @@ from viscover_ros.ros.graph import matched_all, ViscoverNode
 from viscover_ros.ros.parameters import declare_parameters
 from viscover_ros.ros.qos import LATCHED, NEXT_GOAL
 from viscover_ros.ros.spin import spin_node
+from viscover_ros.ros.storage import StorageReport
 from viscover_ros.runs.files import csv_text, REQUEST_LOG_HEADER
 from viscover_ros.util import atomic
 from viscover_ros.util.errors import ConfigError
@@ -112,6 +113,7 @@ class ExplorerNode(ViscoverNode):
         self.group = ReentrantCallbackGroup()
         self.state = 'running; observations 0'
         self.state_pub = self.create_publisher(ExplorerState, 'explorer_state', LATCHED)
+        self.storage = StorageReport(self)  # request_log not written: said, not fatal
         self.observe_client = self.create_client(Observe, 'observe', callback_group=self.group)
         self.goal_client = self.create_client(NextGoal, 'next_goal', qos_profile=NEXT_GOAL,
                                               callback_group=self.group)
@@ -439,9 +441,12 @@ class ExplorerNode(ViscoverNode):
                                   f'it has the stop')
 
     def _write_calls(self):
-        if self.params['request_log']:
-            atomic.write_text(self.params['request_log'],
-                              csv_text(REQUEST_LOG_HEADER, self.calls))
+        path = self.params['request_log']
+        if path:
+            try:
+                atomic.write_text(path, csv_text(REQUEST_LOG_HEADER, self.calls))
+            except OSError as exc:  # a full disk must not take the robot down
+                self.storage.failed(exc, path, 'request log not written; the robot goes on')
 
     def _loop(self):
         """Return why the robot stopped, or None when asked to stop."""

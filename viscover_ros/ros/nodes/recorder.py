@@ -12,10 +12,16 @@ adds the chunk and section CRCs rosbags leaves 0, so damage can be found), which
 Foxglove and rosbags itself read. SIGINT or SIGTERM takes in what has already arrived, then
 closes the bag properly (metadata.yaml is written on close); a SIGKILL loses at most the last
 FLUSH_PERIOD of messages, and runs.bags.recover (which the launcher runs) repairs the folder.
+A write that fails (a full, read-only or vanished folder) closes the bag at its last complete
+chunk, with its summary and metadata.yaml (room for them is held from the start, RESERVE), says
+so on /storage_errors (ros/storage.py: the launcher ends the run and names the file) and ends
+the process with EXIT_STORAGE. Reliable topics are recorded KEEP_ALL (subscription_qos).
 """
 
+import contextlib
 import importlib
 import os
+from pathlib import Path
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import (
@@ -30,6 +36,7 @@ from rosbags.interfaces import (
 from viscover_ros.ros.graph import publishers_to_follow, ViscoverNode
 from viscover_ros.ros.parameters import declare_parameters
 from viscover_ros.ros.spin import spin_node
+from viscover_ros.ros.storage import EXIT_STORAGE, StorageReport
 from viscover_ros.runs.bagwriter import mcap_writer
 from viscover_ros.runs.typestore import typestore
 from viscover_ros.util.errors import ConfigError
@@ -71,11 +78,18 @@ def bag_qos(profile):
 
 
 def subscription_qos(offered):
-    """Return the QoS to record with, given the publishers' profiles (as ros2 bag adapts it)."""
+    """Return the QoS to record with, given the publishers' profiles (as ros2 bag adapts it).
+
+    Reliable topics are recorded KEEP_ALL: a recorder that stalls (a slow disk, SIGSTOP) then
+    loses nothing on its own side; what it can still lose is what the publishers' histories no
+    longer hold when it comes back (a KEEP_LAST writer overwrites what a stalled reader has not
+    acknowledged), which the launcher counts at the end (launch/bagcount.py). Best-effort
+    topics keep the deepest history offered (at least 100).
+    """
     reliable = all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
     latched = all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
     return QoSProfile(depth=max([100] + [int(q.depth) for q in offered]),
-                      history=HistoryPolicy.KEEP_LAST,
+                      history=HistoryPolicy.KEEP_ALL if reliable else HistoryPolicy.KEEP_LAST,
                       reliability=(ReliabilityPolicy.RELIABLE if reliable
                                    else ReliabilityPolicy.BEST_EFFORT),
                       durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
@@ -83,6 +97,10 @@ def subscription_qos(offered):
 
 
 FLUSH_PERIOD = 1.0  # [s] at most this much of the recording is lost if the recorder is killed
+# [bytes] held in the bag folder while recording, freed when a write fails: room for the
+# summary and metadata.yaml of a bag closed on a full disk (a 600-chunk bag's take ~80 KiB)
+RESERVE = 256 << 10
+RESERVE_NAME = '.recorder-reserve'
 DISCOVERY_PERIOD = 0.1  # [s] between two looks for publishers of the topics not recorded yet
 
 
@@ -98,6 +116,10 @@ class RecorderNode(ViscoverNode):
         self.store = typestore()
         self.writer = mcap_writer(p['bag_path'])
         self.writer.open()
+        self.reserve = Path(p['bag_path']) / RESERVE_NAME
+        self._hold_reserve()
+        self.storage = StorageReport(self)
+        self.exit_status = 0  # EXIT_STORAGE once a write failed and the bag is closed
         self.counts = {}  # topic -> messages written, for the topics subscribed so far
         self.refused = set()
         self.create_timer(DISCOVERY_PERIOD, self.discovery_callback)
@@ -140,30 +162,74 @@ class RecorderNode(ViscoverNode):
             self.get_publishers_info_by_topic('/coverage/stats'))
 
     def flush_callback(self):
-        """Close the pending MCAP chunk and flush it to disk.
+        """Close the pending MCAP chunk and put it on disk (a commit point, runs.bagwriter).
 
         rosbags writes a chunk only once it holds 1 MiB; closing it every FLUSH_PERIOD bounds
-        what a SIGKILL can lose to that period (runs.bags.recover reads the complete chunks).
-        This reaches into rosbags' MCAP storage writer (pinned 0.11.9: storage.chunk,
-        storage.close_chunk(), storage.bio).
+        what a SIGKILL can lose to that period (runs.bags.recover reads the complete chunks),
+        and what a full disk costs (the bag is closed at its last commit).
         """
-        storage = getattr(self.writer, 'storage', None)
-        if storage is None or not hasattr(storage, 'close_chunk'):
+        if self.writer is None:
             return
-        if storage.chunk.bio.tell():
-            storage.close_chunk()
-        storage.bio.flush()
-        os.fsync(storage.bio.fileno())
+        try:
+            self.writer.commit()
+        except OSError as exc:
+            self.fail(exc)
 
     def write(self, conn, topic, data):
         """Write one serialized message, stamped with the receive time."""
-        self.writer.write(conn, self.get_clock().now().nanoseconds, bytes(data))
+        if self.writer is None:
+            return  # the disk is full: the bag is closed
+        try:
+            self.writer.write(conn, self.get_clock().now().nanoseconds, bytes(data))
+        except OSError as exc:
+            self.fail(exc)
+            return
         self.counts[topic] += 1
+
+    def _hold_reserve(self):
+        """Take RESERVE bytes in the bag folder (freed to close the bag on a full disk)."""
+        fd = os.open(self.reserve, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        try:
+            os.posix_fallocate(fd, 0, RESERVE)
+        except OSError:  # a file system without fallocate: write it
+            os.write(fd, bytes(RESERVE))
+        finally:
+            os.close(fd)
+
+    def _free_reserve(self):
+        with contextlib.suppress(OSError):
+            self.reserve.unlink()
+
+    def fail(self, exc):
+        """A write failed (a full, read-only or vanished folder): close the bag at its last
+        commit (its summary and metadata.yaml written in the reserve's room), say so on
+        /storage_errors, and end the process with EXIT_STORAGE."""
+        writer, self.writer = self.writer, None
+        if writer is None:
+            return
+        self._free_reserve()
+        path = getattr(writer.storage, 'path', writer.path)
+        try:
+            writer.close_committed()
+            what = (f'bag closed at its last complete chunk, {writer.committed_messages()} '
+                    f'messages; recording stopped')
+        except Exception as again:  # the launcher recovers what it can (runs.bags.recover)
+            with contextlib.suppress(Exception):
+                writer.abort()
+            what = f'recording stopped; the bag could not be closed either ({again})'
+        self.storage.failed(exc, path, what)
+        self.storage.flush()
+        self.exit_status = EXIT_STORAGE
 
     def close(self):
         """Close the bag (writes metadata.yaml)."""
         if self.writer is not None:
-            self.writer.close()
+            self._free_reserve()  # the summary and metadata.yaml may need its room
+            try:
+                self.writer.close()
+            except OSError as exc:
+                self.fail(exc)
+                return
             self.writer = None
             self.get_logger().info('bag closed: ' + ', '.join(
                 f'{t} {n}' for t, n in self.counts.items()))
