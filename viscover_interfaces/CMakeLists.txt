@@ -15,6 +15,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/NavStatus.msg"
   "msg/Signature.msg"
   "msg/ExplorerState.msg"
+  "msg/StorageError.msg"
   "srv/NextGoal.srv"
   "srv/Observe.srv"
   "srv/Stop.srv"

@@ -5,9 +5,8 @@ import re
 import time
 
 import rclpy
-from std_msgs.msg import String
 
-from viscover_interfaces.msg import CoverageStats, ExplorerState
+from viscover_interfaces.msg import CoverageStats, ExplorerState, StorageError
 from viscover_interfaces.srv import Stop
 from viscover_ros.ros.graph import ViscoverNode
 from viscover_ros.ros.qos import LATCHED, RELIABLE, STATUS
@@ -39,7 +38,7 @@ class GraphWatcher(ViscoverNode):
         self.states = {}
         self.storage_errors = []  # the lines of /storage_errors, in arrival order, once each
         self.create_subscription(CoverageStats, '/coverage/stats', self._stats, RELIABLE)
-        self.create_subscription(String, STORAGE_ERRORS, self._storage, STATUS)
+        self.create_subscription(StorageError, STORAGE_ERRORS, self._storage, STATUS)
         for r in range(robots):
             self.create_subscription(ExplorerState, f'/robot_{r}/explorer_state',
                                      lambda msg, r=r: self._state(r, msg), LATCHED)
@@ -49,8 +48,11 @@ class GraphWatcher(ViscoverNode):
             self.states[robot] = msg.state
 
     def _storage(self, msg):
-        if msg.data not in self.storage_errors:
-            self.storage_errors.append(msg.data)
+        """A node could not write a file: taken when signed by a key of the team (an
+        outsider's line would stop the run)."""
+        if self.signing.check(msg, 'storage', msg.robot_id) is None and \
+                msg.line not in self.storage_errors:
+            self.storage_errors.append(msg.line)
 
     def _stats(self, msg):
         self.stats = msg

@@ -285,6 +285,7 @@ class Launcher(Supervisor):
         this run's business, and would let an outsider stop it), and a line of the launcher's
         own when the run folder is gone."""
         root = os.path.abspath(self.run_dir)
+        # the watcher took only the lines signed by a key of the team (signing on)
         lines = [line for line in watcher.storage_errors
                  if os.path.abspath(storage_path(line)).startswith(root + os.sep)]
         if not self.run_dir.is_dir():

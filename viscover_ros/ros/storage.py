@@ -2,10 +2,12 @@
 
 A node whose write fails goes on with what it holds in memory (the controller keeps its map and
 keeps answering), logs the failure and publishes one line, ``<path>: <strerror> (<node>:
-<what>)``, on STORAGE_ERRORS (std_msgs/String, reliable, transient local, depth 10: a launcher
-that matches late still hears it). The launcher follows the topic: it ends the run in order and
-names the path in its last line (launch/launcher.py). A line is published once per path and
-error; the log repeats it at most every REPEAT_PERIOD.
+<what>)``, on STORAGE_ERRORS (viscover_interfaces/StorageError, reliable, transient local,
+depth 10: a launcher that matches late still hears it), signed (ros/signing.py) by the robot's
+key (an explorer) or the team's (the controller, the recorder: signer id util.keys.TEAM), so
+that the launcher takes no outsider's line for a full disk. The launcher follows the topic: it
+ends the run in order and names the path in its last line (launch/launcher.py). A line is
+published once per path and error; the log repeats it at most every REPEAT_PERIOD.
 """
 
 import threading
@@ -30,17 +32,22 @@ def storage_path(line):
 
 
 class StorageReport:
-    """A node's failed writes: logged, kept (``lines()``) and published on STORAGE_ERRORS."""
+    """A node's failed writes: logged, kept (``lines()``) and published on STORAGE_ERRORS.
 
-    def __init__(self, node):
+    signing: the node's ros/signing.TeamSigning (None: unsigned); signer: the robot whose key
+    signs (util.keys.TEAM: the team key).
+    """
+
+    def __init__(self, node, signing=None, signer=-1):
         # imported here: the launcher imports this module's names without ROS (--print-ros2-run)
-        from std_msgs.msg import String
-
+        from viscover_interfaces.msg import StorageError
         from viscover_ros.ros.qos import STATUS
 
         self.node = node
-        self.string = String
-        self.pub = node.create_publisher(String, STORAGE_ERRORS, STATUS)
+        self.message = StorageError
+        self.signing = signing
+        self.signer = int(signer)
+        self.pub = node.create_publisher(StorageError, STORAGE_ERRORS, STATUS)
         self.errors = {}  # path -> its latest failure's line
         self.lock = threading.Lock()  # writes fail in the node's threads and its writer's
 
@@ -55,7 +62,10 @@ class StorageReport:
             self.errors[key] = line
         self.node.get_logger().error(line, throttle_duration_sec=REPEAT_PERIOD)
         if new:
-            self.pub.publish(self.string(data=line))
+            msg = self.message(robot_id=self.signer, line=line)
+            if self.signing is not None:
+                self.signing.sign(msg, self.signer)
+            self.pub.publish(msg)
         return line
 
     def lines(self):

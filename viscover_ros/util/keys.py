@@ -28,6 +28,7 @@ from viscover_ros.util.errors import ConfigError
 KEY_BYTES = 32
 TEAM_FILE = 'team.key'
 KINDS = ('team', 'robot')
+TEAM = -1  # the signer id of a node that signs with the team key itself (not as a robot)
 
 
 def robot_file(robot):
@@ -60,8 +61,11 @@ class Keyring:
         self._derived = {}
 
     def key_for(self, robot):
-        """Return robot ``robot``'s key, or None when this keyring does not hold it."""
+        """Return robot ``robot``'s key (the team key itself for TEAM), or None when this
+        keyring does not hold it."""
         robot = int(robot)
+        if robot == TEAM:
+            return self.key if self.kind == 'team' else None
         if self.kind == 'robot':
             return self.key if robot == self.robot else None
         if robot not in self._derived:

@@ -18,9 +18,10 @@ Publishes   observations/ack         viscover_interfaces/ObservationAck (reliabl
             coverage/markers         visualization_msgs/MarkerArray (transient local): each
                                      robot's goal, camera frustum and name, and the last
                                      decision's candidate utilities as a heat map
-            /storage_errors          std_msgs/String (reliable, transient local): a run file
-                                     or checkpoint that could not be written (ros/storage.py);
-                                     the node keeps its map in memory and goes on answering
+            /storage_errors          viscover_interfaces/StorageError (reliable, transient
+                                     local, signed): a run file or checkpoint that could not
+                                     be written (ros/storage.py); the node keeps its map in
+                                     memory and goes on answering
 All names are relative: a namespace or a remapping rewires them. Frames: everything in map_frame.
 
 With signing on (the default) every view, request and state must be signed by the key of the
@@ -74,6 +75,7 @@ from viscover_ros.ros.spin import spin_node
 from viscover_ros.ros.storage import StorageReport
 from viscover_ros.scene.lookup import resolve_scene
 from viscover_ros.scene.model import Scene
+from viscover_ros.util import keys
 from viscover_ros.util.cpus import format_cpus, parse_cpus, pin
 from viscover_ros.util.errors import ConfigError
 
@@ -133,7 +135,7 @@ class CoverageControllerNode(ViscoverNode):
     def _set_up_outputs(self):
         """The publishers and run files, the checkpoints, and the next_goal services."""
         # a write that fails (full, read-only or vanished run folder) is said, not fatal
-        self.storage = StorageReport(self)
+        self.storage = StorageReport(self, self.signing, keys.TEAM)
         self.outputs = Outputs(self)
         self.durability = Durability(self)
         # views and requests in separate groups: a request may wait for a view

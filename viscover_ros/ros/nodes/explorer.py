@@ -113,7 +113,8 @@ class ExplorerNode(ViscoverNode):
         self.group = ReentrantCallbackGroup()
         self.state = 'running; observations 0'
         self.state_pub = self.create_publisher(ExplorerState, 'explorer_state', LATCHED)
-        self.storage = StorageReport(self)  # request_log not written: said, not fatal
+        # request_log not written: said (signed with the robot's key), not fatal
+        self.storage = StorageReport(self, self.signing, self.robot)
         self.observe_client = self.create_client(Observe, 'observe', callback_group=self.group)
         self.goal_client = self.create_client(NextGoal, 'next_goal', qos_profile=NEXT_GOAL,
                                               callback_group=self.group)

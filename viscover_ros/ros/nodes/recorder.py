@@ -33,12 +33,14 @@ from rosbags.interfaces import (
     QosTime,
 )
 
+from viscover_ros.ros import signing
 from viscover_ros.ros.graph import publishers_to_follow, ViscoverNode
 from viscover_ros.ros.parameters import declare_parameters
 from viscover_ros.ros.spin import spin_node
 from viscover_ros.ros.storage import EXIT_STORAGE, StorageReport
 from viscover_ros.runs.bagwriter import mcap_writer
 from viscover_ros.runs.typestore import typestore
+from viscover_ros.util import keys
 from viscover_ros.util.errors import ConfigError
 
 
@@ -118,7 +120,11 @@ class RecorderNode(ViscoverNode):
         self.writer.open()
         self.reserve = Path(p['bag_path']) / RESERVE_NAME
         self._hold_reserve()
-        self.storage = StorageReport(self)
+        try:  # a recorder started by hand may have no key: its lines then go unsigned
+            keyring = signing.TeamSigning.from_params(p)
+        except ConfigError:
+            keyring = None
+        self.storage = StorageReport(self, keyring, keys.TEAM)
         self.exit_status = 0  # EXIT_STORAGE once a write failed and the bag is closed
         self.counts = {}  # topic -> messages written, for the topics subscribed so far
         self.refused = set()
