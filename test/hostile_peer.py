@@ -2,7 +2,7 @@
 round after round, until SIGINT; then writes what it sent and the answers it got (JSON) to the
 file given as its argument. It holds no key of the team (a key of its own making at most).
 
-    python test/hostile_peer.py OUT.json      (in the team's ROS_DOMAIN_ID)
+    python test/hostile_peer.py OUT.json RUN_DIR      (in the team's ROS_DOMAIN_ID)
 """
 
 import copy
@@ -23,11 +23,17 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
-from viscover_interfaces.msg import CoverageStats, ExplorerState, Observation, ObservationAck
+from viscover_interfaces.msg import (
+    CoverageStats,
+    ExplorerState,
+    Observation,
+    ObservationAck,
+    StorageError,
+)
 from viscover_interfaces.srv import NextGoal, Stop
 from viscover_ros.ros import convert
 from viscover_ros.ros.observation_sender import ACK_QOS
-from viscover_ros.ros.qos import LATCHED, NEXT_GOAL, OBSERVATIONS
+from viscover_ros.ros.qos import LATCHED, NEXT_GOAL, OBSERVATIONS, STATUS
 from viscover_ros.ros.signing import TeamSigning
 from viscover_ros.util import keys
 
@@ -36,8 +42,9 @@ FLOOD = range(2, 42)  # robot ids of the next_goal flood
 
 
 class Peer:
-    def __init__(self, node, ex):
+    def __init__(self, node, ex, run_dir):
         self.node, self.ex = node, ex
+        self.run_dir = run_dir
         self.stranger = TeamSigning(keys.Keyring('team', keys.new_team_key()))
         self.views, self.states = [], []
         self.mine = set()  # the signature timestamps of what this peer sent
@@ -51,6 +58,7 @@ class Peer:
         self.obs_pub = node.create_publisher(Observation, '/observations', OBSERVATIONS)
         self.state_pub = node.create_publisher(ExplorerState, '/robot_0/explorer_state', LATCHED)
         self.ack_pub = node.create_publisher(ObservationAck, '/observations/ack', ACK_QOS)
+        self.storage_pub = node.create_publisher(StorageError, '/storage_errors', STATUS)
         self.own = node.create_client(NextGoal, '/robot_0/next_goal', qos_profile=NEXT_GOAL)
         self.team = node.create_client(NextGoal, '/coverage/next_goal', qos_profile=NEXT_GOAL)
         self.stop = node.create_client(Stop, '/robot_0/stop')
@@ -144,6 +152,9 @@ class Peer:
             self._publish('state_wrong_key', self.state_pub, self.stranger.sign(forged, 0))
         self._publish('ack_forged', self.ack_pub,
                       ObservationAck(robot_id=0, next_step=10**6, received_until=10**6))
+        self._publish('storage_forged', self.storage_pub, StorageError(
+            robot_id=-1, line=f'{self.run_dir}/checkpoint.npz: No space left on device '
+                              f'(coverage_controller: checkpoint not written) #{n}'))
         self._call('stop_unsigned', self.stop, Stop.Request(robot_id=0, reason='hijacked'))
         self._call('set_parameters', self.params, SetParameters.Request(parameters=[
             Parameter('alpha', value=0.0).to_parameter_msg(),
@@ -173,7 +184,7 @@ def main():
     node = rclpy.create_node('intruder')
     ex = SingleThreadedExecutor()
     ex.add_node(node)
-    peer = Peer(node, ex)
+    peer = Peer(node, ex, sys.argv[2])
     rounds = 0
     nxt = time.monotonic()
     try:

@@ -60,4 +60,6 @@ CASES = (
          ('robot_0_explorer.log', 'stop request refused: unsigned')),
     Case("set_parameters of the controller's alpha, strategy and max_robots", 'set_parameters',
          None, 'signing is on'),
+    # to the launcher: a forged full disk would end the run (the team's equality shows it ran on)
+    Case("unsigned 'No space left on device' naming the run's checkpoint", 'storage_forged'),
 )

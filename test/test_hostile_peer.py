@@ -39,8 +39,8 @@ def attacked(tmp_path_factory):
     report = tmp / 'peer.json'
     launch = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     peer = subprocess.Popen([sys.executable, str(ROOT / 'test' / 'hostile_peer.py'),
-                             str(report)], env=node_env(domain), stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True)
+                             str(report), str(run)], env=node_env(domain),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         out, _ = launch.communicate(timeout=300)
     finally:
@@ -88,11 +88,13 @@ def test_each_hostile_case_is_refused_and_counted(attacked, kind):
     assert n > 0, f'{case.name}: never sent'
     if case.counted:
         stream, why = case.counted
-        # the cases counted under one key together: all of them (the peer stops at the
-        # controller's final stats), but those on their way then
+        # the cases counted under one key together: all of them, but those of the last two
+        # rounds (sent between the controller's last metrics.json and its final stats, which
+        # stop the peer)
         total = sum(sent['sent'][c.kind] for c in CASES if c.counted == case.counted)
         got = m['untrusted'].get(stream, {}).get(why, 0)
-        assert 0.95 * total <= got <= total, (case.name, got, total)
+        per_round = -(-total // sent['rounds'])
+        assert total - 2 * per_round <= got <= total, (case.name, got, total)
     if case.refused:
         answers = sent['answers'][kind]
         assert answers, f'{case.name}: no answer'
