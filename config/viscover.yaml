@@ -22,6 +22,7 @@
     base_frame: base_link  # frame id of a robot's body (after the prefix); a frame id: [A-Za-z_][A-Za-z0-9_]* tokens joined by /
     camera_frame: camera_link  # frame id of the camera body, x forward (REP 103; after the prefix); a frame id: [A-Za-z_][A-Za-z0-9_]* tokens joined by /
     optical_frame: camera_optical_frame  # frame id of the camera optical frame, z forward, x right, y down (after the prefix); a frame id: [A-Za-z_][A-Za-z0-9_]* tokens joined by /
+    truth_frame: ground_truth/base_link  # frame id of a simulated robot's true body pose, a child of map_frame beside the odom -> base_link tree of its belief (after the prefix); a frame id: [A-Za-z_][A-Za-z0-9_]* tokens joined by /
     max_travel: 100.0  # battery of each robot, in metres of straight driving (turning spends it too: turn_energy) [m]; (0, inf)
     turn_energy: 0.25  # battery spent per radian turned (differential drive: each wheel of a robot of track b rolls b/2 per radian turned in place; 0.25 = a 0.5 m track) [m/rad]; [0, inf)
     max_robots: 64  # most robots the controller and the camera serve at once: robots beyond the initial team join on their first request or view up to this many [robots]; [1, 256]; live

@@ -58,8 +58,17 @@ def test_a_turn_in_place_follows_its_trapezoid_and_the_end_is_the_last_keyframe(
     assert (travelled, turned, v, w) == (2.0, math.pi / 2, 0.0, 0.0)
 
 
-def test_the_estimate_is_that_of_the_last_keyframe_reached(play):
-    np.testing.assert_allclose(play.estimate_at(-1.0), [0.01, 0.0, 0.0])
-    np.testing.assert_allclose(play.estimate_at(T_DRIVE - 0.1), [0.01, 0.0, 0.0])
-    np.testing.assert_allclose(play.estimate_at(T_DRIVE), [2.01, 0.0, 0.0])
-    np.testing.assert_allclose(play.estimate_at(100.0), [2.01, 0.0, math.pi / 2])
+def test_the_estimate_is_the_last_keyframes_moved_on_by_the_odometry(play):
+    """amcl between updates: the last keyframe's estimate plus the odometry since."""
+    np.testing.assert_allclose(play.estimate_at(-1.0), [0.01, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(play.estimate_at(0.0), [0.01, 0.0, 0.0], atol=1e-12)
+    # half way the odometry has read 0.95 m (its 1.9 m over the segment)
+    np.testing.assert_allclose(play.estimate_at(1.5), [0.96, 0.0, 0.0], atol=1e-12)
+    # just before the keyframe: dead reckoning (1.91 m); at it, the keyframe's estimate (2.01)
+    np.testing.assert_allclose(play.estimate_at(T_DRIVE - 1e-9), [1.91, 0.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(play.estimate_at(T_DRIVE), [2.01, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(play.estimate_at(T_DRIVE + T_TURN / 2),
+                               [2.01, 0.0, math.pi / 4], atol=1e-12)
+    np.testing.assert_allclose(play.estimate_at(100.0), [2.01, 0.0, math.pi / 2], atol=1e-12)
+    _, odo, *_ = play.at(1.5)
+    np.testing.assert_allclose(play.estimate_at(1.5, odo), play.estimate_at(1.5))

@@ -78,6 +78,9 @@ PARAMS = (
     Param('optical_frame', SHARED, 'camera_optical_frame',
           'frame id of the camera optical frame, z forward, x right, y down (after the prefix)',
           name_rule=FRAME),
+    Param('truth_frame', SHARED, 'ground_truth/base_link',
+          "frame id of a simulated robot's true body pose, a child of map_frame beside the "
+          "odom -> base_link tree of its belief (after the prefix)", name_rule=FRAME),
     Param('max_travel', SHARED, 100.0,
           'battery of each robot, in metres of straight driving (turning spends it too: '
           'turn_energy)', 'm', 0.0, lo_open=True),
@@ -342,7 +345,8 @@ PARAMS = (
 )
 
 BY_NAME = {p.name: p for p in PARAMS}
-PREFIXED_FRAMES = ('odom_frame', 'base_frame', 'camera_frame', 'optical_frame')  # a robot's own
+PREFIXED_FRAMES = ('odom_frame', 'base_frame', 'camera_frame', 'optical_frame',
+                   'truth_frame')  # a robot's own
 assert len(BY_NAME) == len(PARAMS), 'duplicate parameter name'
 
 

@@ -4,7 +4,10 @@ Poses and transforms are 4 x 4 homogeneous matrices (float64): ``T_a_b`` maps co
 frame b to coordinates in frame a, so ``T_a_c = T_a_b @ T_b_c``. A robot's frames follow nav2's
 multi-robot convention: ``map -> robot_<i>/odom -> robot_<i>/base_link -> robot_<i>/camera_link
 -> robot_<i>/camera_optical_frame``. The body and camera_link are x forward, y left, z up; the
-optical frame is z forward, x right, y down (REP 103's ``_optical`` suffix).
+optical frame is z forward, x right, y down (REP 103's ``_optical`` suffix). As REP 105 has it,
+``odom -> base_link`` is the odometry reading and ``map -> odom`` the localiser's correction, so
+``map -> base_link`` is where the robot believes it is (map_to_odom); a simulator's truth hangs
+from ``map`` under frames of its own.
 
 TransformTree is what a tf2 buffer does, without ROS: the latest transforms of every edge
 (dynamic ones with a short history, interpolated in time), looked up along the tree. The nodes
@@ -85,10 +88,18 @@ def optical_in_camera():
     return t
 
 
-def map_to_odom(true_pose, odom_pose):
-    """Return T_map_odom (4, 4), the localisation correction: the true pose (x, y, yaw) in map
-    composed with the inverse of the dead-reckoned pose (x, y, yaw) in odom."""
-    return planar(*true_pose) @ inverse(planar(*odom_pose))
+def map_to_odom(estimate, odom_pose):
+    """Return T_map_odom (4, 4), the localiser's correction (REP 105; what amcl publishes): the
+    estimated pose (x, y [m], yaw [rad]) in map composed with the inverse of the odometry
+    reading (x, y, yaw) in odom, so that T_map_odom @ planar(*odom_pose) is the estimate."""
+    return planar(*estimate) @ inverse(planar(*odom_pose))
+
+
+def pose_in(tree, target, frame, pose, stamp_ns=None):
+    """Return the planar pose (x, y [m], yaw [rad]) in ``target`` of ``pose`` (x, y, yaw, z)
+    given in ``frame``, with the transforms of ``tree`` at stamp_ns [ns] (None: the latest), as
+    tf2 transforms a PoseStamped. Raises TransformError as TransformTree.lookup does."""
+    return planar_pose(tree.lookup(target, frame, stamp_ns) @ planar(*pose))
 
 
 class _Edge:

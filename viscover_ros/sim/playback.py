@@ -12,6 +12,7 @@ import math
 import numpy as np
 
 from viscover_ros.core.costs import wrap
+from viscover_ros.core.transforms import map_to_odom, planar, planar_pose
 from viscover_ros.sim.kinematics import profile_position
 
 SPEED_DT = 1e-3  # [s] of profile over which the reported speeds are differenced
@@ -37,11 +38,23 @@ class Playback:
             self.odom.append(np.array([x + forward * math.cos(th), y + forward * math.sin(th),
                                        th]))
 
-    def estimate_at(self, t):
-        """Return the localisation estimate (3,) after the keyframes reached by t [s]."""
+    def estimate_at(self, t, odom=None):
+        """Return what the robot believes at t [s] (3,): the localisation estimate of the last
+        keyframe reached, moved on by the odometry since (``odom``: the odometry pose at t, as
+        ``at`` gives it; computed when None).
+
+        This is amcl's belief between two filter updates: the correction T_map_odom of the last
+        update held, composed with the odometry now (REP 105), so that TF's map -> base_link,
+        nav_status's estimate and the action's feedback are the same pose at every instant; at
+        a keyframe it is that keyframe's estimate (the dead reckoning of sim.motion's _Trace
+        ends where the next keyframe's estimate starts, before the filter corrects it).
+        """
         r = self.result
-        k = int(np.searchsorted(r.times, t, side='right')) - 1
-        return r.estimates[min(max(k, 0), len(r.times) - 1)]
+        k = min(max(int(np.searchsorted(r.times, t, side='right')) - 1, 0), len(r.times) - 1)
+        if odom is None:
+            odom = self.at(max(t, 0.0))[1]
+        correction = map_to_odom(r.estimates[k], self.odom[k])
+        return np.array(planar_pose(correction @ planar(*odom)))
 
     @property
     def duration(self):
