@@ -273,8 +273,12 @@ def test_navigate_to_pose_round_trip_with_rejection_abort_and_cancel(graph, scen
             assert spin_until(ex, fut.done, timeout), 'no result'
             return fut.result()
 
-        # a goal in another frame is not accepted
-        assert not send(start[0], start[1], frame='odom').accepted
+        # a goal in a frame TF does not connect ('odom': this robot's is robot_0/odom) is
+        # accepted, then aborted with TF_ERROR and the reason, as nav2's bt_navigator does
+        res = result(send(start[0], start[1], frame='odom'))
+        assert res.status == GoalStatus.STATUS_ABORTED
+        assert res.result.error_code == NavigateToPose.Result.TF_ERROR
+        assert "'odom'" in res.result.error_msg and 'unknown' in res.result.error_msg
         # a reachable goal: feedback on the way, then succeeded, the robot there
         gx, gy = _free_cell_towards(scene, start, 6.0)
         feedback = []

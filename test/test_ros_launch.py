@@ -132,33 +132,43 @@ def test_bag_metadata_offers_the_publishers_qos_as_rosbag2_does(recorded):
     assert durability['/tf'] == {'volatile'}
 
 
-def test_tf_gives_every_robot_its_frames_and_its_true_pose(recorded):
-    """/tf: map -> robot_i/odom -> robot_i/base_link, the chain equal to the true pose;
-    /tf_static: the camera at camera_height and its optical frame (REP 103)."""
+def test_tf_gives_every_robot_its_frames_its_belief_and_its_truth_apart(recorded):
+    """/tf as nav2 publishes it (REP 105): robot_i/odom -> robot_i/base_link is the odometry
+    reading (/robot_i/odom), map -> robot_i/odom the localiser's correction, so map ->
+    base_link is the robot's estimate (nav_status), not its true pose, which hangs from map as
+    robot_i/ground_truth/base_link (/robot_i/ground_truth); /tf_static: the camera at
+    camera_height and its optical frame (REP 103)."""
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import get_typestore, Stores
 
     from viscover_ros.core import transforms as T
     from viscover_ros.runs.typestore import typestore
 
+    def planar(stamp, pose):
+        q = pose.orientation
+        return (stamp, pose.position.x, pose.position.y, 2 * np.arctan2(q.z, q.w))
+
     run, _ = recorded
     tree = T.TransformTree()
-    truth = {}
+    streams = {}  # (robot, 'ground_truth' | 'odom') -> [(stamp, x, y, yaw)]
+    estimates = {}  # robot -> [(stamp, x, y, yaw)] of nav_status
     edges = set()
     with AnyReader([run / 'bag'], default_typestore=typestore()) as reader:
         tf_conns = [c for c in reader.connections if c.topic in ('/tf', '/tf_static')]
         # the definition built from tf2_msgs (no wheel) is Kilted's own: the same type hash
         kilted = get_typestore(Stores.ROS2_KILTED).hash_rihs01('tf2_msgs/msg/TFMessage')
         assert {c.digest for c in tf_conns} == {kilted}
-        conns = tf_conns + [c for c in reader.connections if c.topic.endswith('/ground_truth')]
+        conns = tf_conns + [c for c in reader.connections if c.topic.rsplit('/', 1)[-1] in (
+            'ground_truth', 'odom', 'nav_status')]
         for c, _, raw in reader.messages(connections=conns):
             msg = reader.deserialize(raw, c.msgtype)
-            if c.topic.endswith('/ground_truth'):
+            robot, kind = c.topic.split('/')[1], c.topic.rsplit('/', 1)[-1]
+            if kind in ('ground_truth', 'odom'):
                 stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
-                q = msg.pose.pose.orientation
-                truth.setdefault(c.topic.split('/')[1], []).append(
-                    (stamp, msg.pose.pose.position.x, msg.pose.pose.position.y,
-                     2 * np.arctan2(q.z, q.w)))
+                streams.setdefault((robot, kind), []).append(planar(stamp, msg.pose.pose))
+                continue
+            if kind == 'nav_status':
+                estimates.setdefault(robot, []).append(planar(0, msg.estimate))
                 continue
             for ts in msg.transforms:
                 tr, q = ts.transform.translation, ts.transform.rotation
@@ -168,8 +178,9 @@ def test_tf_gives_every_robot_its_frames_and_its_true_pose(recorded):
                          T.matrix((tr.x, tr.y, tr.z), (q.x, q.y, q.z, q.w)),
                          static=c.topic == '/tf_static')
         for r in range(2):
-            p = f'robot_{r}/'
-            assert {('map', p + 'odom'), (p + 'odom', p + 'base_link'),
+            p, name = f'robot_{r}/', f'robot_{r}'
+            truth_frame = p + 'ground_truth/base_link'
+            assert {('map', p + 'odom'), (p + 'odom', p + 'base_link'), ('map', truth_frame),
                     (p + 'base_link', p + 'camera_link'),
                     (p + 'camera_link', p + 'camera_optical_frame')} <= edges
             mount = tree.lookup(p + 'base_link', p + 'camera_optical_frame')
@@ -178,16 +189,26 @@ def test_tf_gives_every_robot_its_frames_and_its_true_pose(recorded):
             assert mount[:3, 2] == pytest.approx([1, 0, 0])
             assert mount[:3, 0] == pytest.approx([0, -1, 0])
             assert mount[:3, 1] == pytest.approx([0, 0, -1])
-            # map -> odom -> base_link is the true pose the simulator publishes at that stamp:
-            # the last one the bag holds both of (a simulator that ends right after publishing
-            # its ground truth and its /tf of one stamp may take the /tf with it: seen twice in
-            # full suites, the TF one tick (50 ms) older than the last ground truth)
-            newest = min(tree.edges[p + 'odom'].stamps[-1], tree.edges[p + 'base_link'].stamps[-1])
-            stamp, x, y, yaw = next(s for s in reversed(truth[f'robot_{r}']) if s[0] <= newest)
-            assert truth[f'robot_{r}'][-1][0] - stamp <= 0.2e9, 'at most the last ticks'
-            got = T.planar_pose(tree.lookup('map', p + 'base_link', stamp))
-            assert got[:2] == pytest.approx((x, y), abs=1e-6)
-            assert np.cos(got[2] - yaw) == pytest.approx(1.0, abs=1e-9)
+            # each stream is the TF of its stamp: the last one the bag holds both of (a
+            # simulator that ends right after publishing its topics and its /tf of one stamp
+            # may take the /tf with it: seen twice in full suites, the TF one tick (50 ms) older)
+            newest = min(tree.edges[f].stamps[-1] for f in (p + 'odom', p + 'base_link',
+                                                             truth_frame))
+            for kind, parent, child in (('ground_truth', 'map', truth_frame),
+                                        ('odom', p + 'odom', p + 'base_link')):
+                got_stream = streams[(name, kind)]
+                stamp, x, y, yaw = next(s for s in reversed(got_stream) if s[0] <= newest)
+                assert got_stream[-1][0] - stamp <= 0.2e9, 'at most the last ticks'
+                got = T.planar_pose(tree.lookup(parent, child, stamp))
+                assert got[:2] == pytest.approx((x, y), abs=1e-6), kind
+                assert np.cos(got[2] - yaw) == pytest.approx(1.0, abs=1e-9), kind
+            # at the end, at rest: map -> base_link is the last estimate, away from the truth
+            belief = T.planar_pose(tree.lookup('map', p + 'base_link'))
+            _, x, y, yaw = estimates[name][-1]
+            assert belief[:2] == pytest.approx((x, y), abs=1e-6)
+            true = T.planar_pose(tree.lookup('map', truth_frame))
+            assert np.hypot(belief[0] - true[0], belief[1] - true[1]) > 1e-3, \
+                'the odometry noise is on: the belief is not the truth'
 
 
 def test_metrics_equal_the_bags_last_stats(recorded):

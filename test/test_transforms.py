@@ -17,11 +17,29 @@ coords = st.floats(-100.0, 100.0, allow_nan=False)
 
 
 @given(coords, coords, angles, coords, coords, angles)
-def test_map_to_odom_composed_with_odom_gives_the_true_pose(x, y, yaw, ox, oy, oyaw):
+def test_map_to_odom_composed_with_odom_gives_the_estimate(x, y, yaw, ox, oy, oyaw):
     t = T.map_to_odom((x, y, yaw), (ox, oy, oyaw)) @ T.planar(ox, oy, oyaw)
     got = T.planar_pose(t)
     assert got[:2] == pytest.approx((x, y), abs=1e-9)
     assert math.cos(got[2] - yaw) == pytest.approx(1.0, abs=1e-12)
+
+
+def test_a_pose_in_odom_is_put_in_map_at_its_stamp():
+    """pose_in: robot_0/odom 1 m east of map (then 2 m at t = 1 s), turned a quarter left; a goal
+    1 m ahead of the odom origin is (1, 1) at t = 0 and (2, 1) at t = 1 s, facing +y + its yaw."""
+    tree = T.TransformTree()
+    tree.set('map', 'robot_0/odom', 0, T.planar(1.0, 0.0, math.pi / 2))
+    tree.set('map', 'robot_0/odom', 10**9, T.planar(2.0, 0.0, math.pi / 2))
+    tree.set('robot_0/odom', 'robot_0/base_link', 10**9, T.planar(0.0, 0.0, 0.0))
+    goal = (1.0, 0.0, 0.25, 0.0)
+    for stamp, x in ((0, 1.0), (10**9 // 2, 1.5), (10**9, 2.0), (None, 2.0)):
+        got = T.pose_in(tree, 'map', 'robot_0/odom', goal, stamp)
+        assert got == pytest.approx((x, 1.0, math.pi / 2 + 0.25)), stamp
+    assert T.pose_in(tree, 'map', 'map', goal) == pytest.approx((1.0, 0.0, 0.25))
+    with pytest.raises(T.TransformError, match='unknown'):
+        T.pose_in(tree, 'map', 'robot_2/odom', goal)
+    with pytest.raises(T.TransformError, match='yet'):
+        T.pose_in(tree, 'map', 'robot_0/odom', goal, 2 * 10**9)
 
 
 def test_optical_frame_axes_follow_rep_103():

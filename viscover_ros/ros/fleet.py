@@ -31,11 +31,12 @@ class LocalGoalHandle:
         if self._feedback is not None:
             self._feedback(NavigateToPose.Impl.FeedbackMessage(feedback=feedback))
 
-    def finish(self, outcome, message):
-        """The goal ended: its result as the action's get_result would give it."""
+    def finish(self, outcome, message, code=None):
+        """The goal ended: its result as the action's get_result would give it (``code``: the
+        error code of an abort, UNKNOWN when None)."""
         result = NavigateToPose.Result(error_msg=message)
         if outcome not in (SUCCEEDED, CANCELED):
-            result.error_code = NavigateToPose.Result.UNKNOWN
+            result.error_code = NavigateToPose.Result.UNKNOWN if code is None else code
         status = {SUCCEEDED: GoalStatus.STATUS_SUCCEEDED,
                   CANCELED: GoalStatus.STATUS_CANCELED}.get(outcome, GoalStatus.STATUS_ABORTED)
         self._result.set_result(NavigateToPose.Impl.GetResultService.Response(

@@ -24,7 +24,9 @@ observation_adapter instead:
                                      view, in robot_<i>/camera_optical_frame, features_rate a
                                      second, stamped with the /tf time of the pose they were
                                      seen from
-  subscribes  /tf, /tf_static        tf2_msgs/TFMessage (that pose: map -> optical frame)
+  subscribes  /tf, /tf_static        tf2_msgs/TFMessage (that pose: the truth, map ->
+                                     robot_<i>/<truth_frame>, and the mounting, base_link ->
+                                     optical frame; never the belief, map -> base_link)
 A view is refused until the coverage controller's subscription is matched (so that the first
 view of a robot is not published into the void). The visible features come from the core's
 visibility model (FoV cone, focus and resolution ranges, occlusion when enabled) applied to the
@@ -302,15 +304,19 @@ class CameraSimNode(ViscoverNode):
         for robot in list(self.robots):
             prefix = f'robot_{robot}/'
             optical, base = prefix + p['optical_frame'], prefix + p['base_frame']
+            truth = prefix + p['truth_frame']
             try:
                 with self.tf.lock:
                     tree = self.tf.tree
-                    stamp = tree.newest(self.frame, optical)
-                    t_map_optical = tree.lookup(self.frame, optical, stamp)
-                    pose = T.planar_pose(tree.lookup(self.frame, base, stamp))
+                    # the camera sees from the true pose (map -> truth_frame), not from the
+                    # belief map -> base_link: the adapter puts the features in map with the
+                    # belief at the same stamp, as a real robot's TF would
+                    stamp = tree.newest(self.frame, truth)
+                    t_map_base = tree.lookup(self.frame, truth, stamp)
+                    t_map_optical = t_map_base @ tree.lookup(base, optical)
             except T.TransformError:
                 continue  # this robot's frames are not up yet
-            idx = self.vis.visible(np.asarray(pose))
+            idx = self.vis.visible(np.asarray(T.planar_pose(t_map_base)))
             xyz = T.apply(T.inverse(t_map_optical), self.points[idx])
             ns = stamp if stamp is not None else self.get_clock().now().nanoseconds
             cloud = convert.xyz_cloud(xyz, optical, convert.time_msg(ns))

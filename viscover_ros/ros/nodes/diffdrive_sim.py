@@ -2,17 +2,24 @@
 
 Run one per robot in its namespace (/robot_<i>).
 Serves      navigate_to_pose  nav2_msgs/action/NavigateToPose, as nav2's bt_navigator does: a
-                              goal in map_frame is planned and driven; feedback (current_pose,
-                              navigation_time, estimated_time_remaining, distance_remaining) at
-                              update_rate; the result NONE when reached, UNKNOWN with error_msg
-                              ("unreachable: ...", "battery: ...", "bumped: ...") when aborted;
-                              current_pose is the localisation estimate (as nav2's, from amcl);
-                              a cancel stops the robot where it is; a new goal preempts (aborts)
-                              the current one. A goal in another frame, or not a pose, is
-                              rejected (not accepted).
+                              goal in any frame TF connects to map_frame is put in map_frame at
+                              its stamp (0: the latest), then planned and driven; feedback
+                              (current_pose, navigation_time, estimated_time_remaining,
+                              distance_remaining) at update_rate; the result NONE when reached,
+                              UNKNOWN with error_msg ("unreachable: ...", "battery: ...",
+                              "bumped: ...") when aborted, TF_ERROR with error_msg naming the
+                              frame and tf2's reason when the goal cannot be put in map_frame
+                              within GOAL_TF_TIMEOUT (an empty frame_id included: tf2 refuses
+                              it); current_pose is the robot's belief (as nav2's, map ->
+                              base_link through TF); a cancel stops the robot where it is; a new
+                              goal preempts (aborts) the current one. A goal that is not a pose
+                              (non-finite, a non-unit quaternion) is rejected (not accepted).
 Subscribes  goal_pose         geometry_msgs/PoseStamped (reliable, volatile): a goal without the
-                              action, as RViz's "2D Goal Pose" tool sends to bt_navigator
-Publishes   odom              nav_msgs/Odometry, dead reckoning (<prefix>odom ->
+                              action, as RViz's "2D Goal Pose" tool sends to bt_navigator (put
+                              in map_frame the same way; nav_status says why when it cannot be)
+            /tf, /tf_static   tf2_msgs/TFMessage, only from the first goal in a frame other
+                              than map_frame on (ros/tf.py PoseTransformer)
+Publishes   odom              nav_msgs/Odometry, the odometry reading (<prefix>odom ->
                               <prefix>base_link), drifting from the truth by the odometry noise
             ground_truth      nav_msgs/Odometry, the true pose (map_frame -> <prefix>base_link)
             plan              nav_msgs/Path, the route of the current goal (transient local)
@@ -20,9 +27,14 @@ Publishes   odom              nav_msgs/Odometry, dead reckoning (<prefix>odom ->
                               repeated every second): the true pose and the odometer (what
                               camera_sim observes from), the localisation estimate (what the
                               explorer asks the controller from, through Observe)
-            /tf               map -> <prefix>odom (the localisation correction, which makes
-                              map -> base_link the true pose: amcl taken as exact) and
-                              <prefix>odom -> <prefix>base_link, at update_rate
+            /tf               as nav2 publishes it (REP 105), at update_rate:
+                              <prefix>odom -> <prefix>base_link, the odometry reading (what odom
+                              publishes); map -> <prefix>odom, the localiser's correction
+                              (estimate o reading^-1, amcl's map -> odom), which makes map ->
+                              base_link the robot's belief (nav_status's estimate); and the
+                              truth beside them, map -> <prefix>ground_truth/base_link
+                              (truth_frame: what camera_sim's features are seen from, and what
+                              RViz shows as the true pose)
             /tf_static        <prefix>base_link -> <prefix>camera_link (camera_height up) ->
                               <prefix>camera_optical_frame (REP 103), transient local
 The prefix is frame_prefix, by default the namespace (robot_0/).
@@ -64,6 +76,7 @@ from viscover_ros.ros.graph import frame_prefix, ViscoverNode
 from viscover_ros.ros.parameters import declare_parameters
 from viscover_ros.ros.qos import LATCHED, RELIABLE, STATUS, TF, TF_STATIC
 from viscover_ros.ros.spin import spin_node
+from viscover_ros.ros.tf import PoseTransformer
 from viscover_ros.scene.lookup import resolve_scene
 from viscover_ros.scene.model import Scene
 from viscover_ros.sim.motion import Body
@@ -71,6 +84,10 @@ from viscover_ros.sim.playback import Playback
 
 EMPTY_BATTERY = 1e-9  # [m]
 HEARTBEAT = 1.0  # [s] nav_status is repeated this often (liveness, the camera's pose)
+# [s] a goal in another frame waits this long for TF to put it in map_frame: the listener is made
+# by the first such goal, and its subscription is matched (and fills) within about a second
+GOAL_TF_TIMEOUT = 2.0
+TF_ERROR = NavigateToPose.Result.TF_ERROR
 
 
 class Navigation:
@@ -86,9 +103,15 @@ class Navigation:
         self.wall_start = 0.0  # [s] wall clock at the start
         self.route_m = 0.0
 
-    def settle(self, outcome, message):
-        if self.future is not None and not self.future.done():
-            self.future.set_result((outcome, message))
+    def settle(self, outcome, message, code=None):
+        """End the goal: (outcome, message) or, with an error code, (outcome, message, code)."""
+        settle(self.future, outcome, message, code)
+
+
+def settle(future, outcome, message, code=None):
+    """Complete ``future`` (None: a goal_pose goal, nobody waits) with a goal's outcome."""
+    if future is not None and not future.done():
+        future.set_result((outcome, message) if code is None else (outcome, message, code))
 
 
 class DiffDriveSimNode(ViscoverNode):
@@ -104,6 +127,7 @@ class DiffDriveSimNode(ViscoverNode):
         self.base_frame = prefix + p['base_frame']
         self.camera_frame = prefix + p['camera_frame']
         self.optical_frame = prefix + p['optical_frame']
+        self.truth_frame = prefix + p['truth_frame']
         scene = Scene.load(resolve_scene(p['scene']))
         self.nav = Navigator(scene.occupancy)
         self.lock = threading.RLock()  # the timer, the action callbacks and goal_pose share state
@@ -138,6 +162,7 @@ class DiffDriveSimNode(ViscoverNode):
         self.tf_pub = self.create_publisher(TFMessage, '/tf', TF)
         self.tf_static_pub = self.create_publisher(TFMessage, '/tf_static', TF_STATIC)
         group = ReentrantCallbackGroup()
+        self.goals_tf = PoseTransformer(self, self.map_frame, GOAL_TF_TIMEOUT, group)
         self.create_subscription(PoseStamped, 'goal_pose', self.goal_pose_callback, RELIABLE,
                                  callback_group=group)
         self.action = ActionServer(self, NavigateToPose, 'navigate_to_pose',
@@ -176,12 +201,15 @@ class DiffDriveSimNode(ViscoverNode):
     # ------------------------------------------------------------------ goals
 
     def goal_callback(self, request):
-        """Accept a goal that is a pose in map_frame (fault injection may refuse one)."""
-        return GoalResponse.ACCEPT if self._acceptable(request.pose) else GoalResponse.REJECT
+        """Accept a goal that is a pose (fault injection may refuse one); its frame is seen to
+        after acceptance, as nav2's bt_navigator does (a goal it cannot transform is aborted
+        with TF_ERROR and the reason, which the client reads in the result)."""
+        ok = self._acceptable(request.pose) is not None
+        return GoalResponse.ACCEPT if ok else GoalResponse.REJECT
 
     def _acceptable(self, msg):
-        """Count a new goal (PoseStamped ``msg``); return whether it is accepted (logged if
-        not)."""
+        """Count a new goal (PoseStamped ``msg``); return its sequence number if it is accepted,
+        else None (logged)."""
         with self.lock:
             self.goal_seq += 1
             seq = self.goal_seq
@@ -190,35 +218,57 @@ class DiffDriveSimNode(ViscoverNode):
             reason = 'fault injection: fault_reject_goal'
         if reason is not None:
             self.get_logger().info(f'goal {seq} rejected: {reason}')
-        return reason is None
+        return seq if reason is None else None
 
     def local_goal(self, msg, feedback_callback=None):
         """Take a goal (PoseStamped ``msg``) from an explorer in this process, as the action
         would take it (the same acceptance, preemption, driving, feedback and outcome), and
         return its LocalGoalHandle; see InProcessNavigation."""
         handle = LocalGoalHandle(feedback_callback)
-        if not self._acceptable(msg):
+        seq = self._acceptable(msg)
+        if seq is None:
             return handle
         handle.accepted = True
         future = Future()
         future.add_done_callback(lambda f: handle.finish(*f.result()))  # at once: no executor
         with self.lock:
             self._preempt()
-            nav = Navigation(self.goal_seq, handle, future)
-            error = self.start(nav, msg)
-        if error is not None:
-            future.set_result((ABORTED, error))
+        self._put_in_map(seq, handle, future, msg)
         return handle
 
     def _goal_problem(self, msg):
-        """Return why a PoseStamped cannot be a goal, or None."""
+        """Return why a PoseStamped cannot be a goal at all (not a pose), or None; its frame is
+        seen to later (_put_in_map)."""
         try:
             convert.planar_pose(msg.pose)
         except convert.MessageError as exc:
             return f'bad goal: {exc}'
-        if msg.header.frame_id and msg.header.frame_id.lstrip('/') != self.map_frame:
-            return f'goal in frame {msg.header.frame_id!r}, expected {self.map_frame!r}'
         return None
+
+    def _put_in_map(self, seq, handle, future, msg):
+        """Put goal ``seq`` (PoseStamped ``msg``) in map_frame through TF, then start it; at
+        once for a goal in map_frame (the explorers'), later for one whose transforms are on
+        their way."""
+        self.goals_tf.transform(msg, lambda pose, why: self._begin(seq, handle, future, msg,
+                                                                   pose, why))
+
+    def _begin(self, seq, handle, future, msg, pose, why):
+        """Start goal ``seq`` from ``pose`` (x, y, yaw) in map_frame, or end it with ``why`` it
+        could not be put there (TF_ERROR); a goal preempted or cancelled meanwhile ends so."""
+        with self.lock:
+            if seq != self.goal_seq:
+                return settle(future, ABORTED, 'preempted by a new goal')
+            if why is not None:
+                message = f'TF error: goal frame {msg.header.frame_id!r}: {why}'
+                self.publish_status(NavStatus.REJECTED, message, seq)
+                return settle(future, ABORTED, message, TF_ERROR)
+            if handle is not None and handle.is_cancel_requested:
+                return settle(future, CANCELED, 'cancelled before it started')
+            if msg.header.frame_id.lstrip('/') != self.map_frame:
+                msg = convert.pose_stamped(*pose, self.map_frame, msg.header.stamp)
+            error = self.start(Navigation(seq, handle, future), msg)
+        if error is not None:
+            settle(future, ABORTED, error)
 
     def accepted_callback(self, handle):
         """A new goal preempts the current one (nav2's behaviour), then executes."""
@@ -257,21 +307,16 @@ class DiffDriveSimNode(ViscoverNode):
         spin its CPU; on one thread the LeanExecutor leaves this coroutine alone until its
         future is done (ros/executor.py)."""
         future = Future()
-        with self.lock:
-            nav = Navigation(self.goal_seq, handle, future)
-            error = self.start(nav, handle.request.pose)
+        self._put_in_map(self.goal_seq, handle, future, handle.request.pose)
+        outcome, message, *code = await future
         result = NavigateToPose.Result()
-        if error is not None:
-            outcome, message = ABORTED, error
-        else:
-            outcome, message = await future
         if outcome == SUCCEEDED:
             handle.succeed()
         elif outcome == CANCELED:
             handle.canceled()
         else:
             handle.abort()
-            result.error_code = NavigateToPose.Result.UNKNOWN
+            result.error_code = code[0] if code else NavigateToPose.Result.UNKNOWN
         result.error_msg = message
         return result
 
@@ -279,11 +324,12 @@ class DiffDriveSimNode(ViscoverNode):
         """A goal from the goal_pose topic: driven like an action goal, without a handle."""
         with self.lock:
             self.goal_seq += 1
+            seq = self.goal_seq
             self._preempt()
             problem = self._goal_problem(msg)
             if problem is not None:
                 return self.publish_status(NavStatus.REJECTED, problem)
-            self.start(Navigation(self.goal_seq, None, None), msg)
+        self._put_in_map(seq, None, None, msg)
 
     def start(self, nav, msg):
         """Plan and start ``nav`` to PoseStamped msg; return an error text or None (lock held)."""
@@ -322,7 +368,7 @@ class DiffDriveSimNode(ViscoverNode):
         self.pose = np.array(true, dtype=np.float64)
         self.pose[2] = float(wrap(self.pose[2]))
         self.odom_pose = np.array(odo, dtype=np.float64)
-        self.estimate = nav.play.estimate_at(t)
+        self.estimate = nav.play.estimate_at(t, self.odom_pose)
         self.distance = nav.base[0] + travelled
         self.turning = nav.base[1] + turned
         self.last_v = (v * self.rate, w * self.rate)
@@ -381,7 +427,8 @@ class DiffDriveSimNode(ViscoverNode):
     def publish_feedback(self, nav):
         fb = NavigateToPose.Feedback()
         now = self.get_clock().now()
-        # what the robot believes (nav2's current_pose is amcl's), as the explorer plans from it
+        # what the robot believes: nav2's current_pose is TF's map -> base_link, which is this
+        # estimate (publish_state), and the explorer plans from it
         fb.current_pose = convert.pose_stamped(*self.estimate, self.map_frame, now.to_msg())
         elapsed = self.wall() - nav.wall_start
         fb.navigation_time = convert.duration_msg(elapsed)
@@ -401,8 +448,9 @@ class DiffDriveSimNode(ViscoverNode):
         return msg
 
     def publish_state(self, tf=True):
-        """Publish odom (dead reckoning), ground_truth (true pose) and, with ``tf``, /tf;
-        return the /tf transforms."""
+        """Publish odom (the odometry reading), ground_truth (the true pose) and, with ``tf``,
+        /tf; return the /tf transforms: map -> odom (the correction that makes map -> base_link
+        the estimate), odom -> base_link (the reading) and map -> truth_frame (the truth)."""
         stamp = self.get_clock().now().to_msg()
         # streams (volatile): a message nobody follows is not built (a robot of a fleet ticks
         # at update_rate, and building it was the tick's largest cost)
@@ -412,11 +460,12 @@ class DiffDriveSimNode(ViscoverNode):
             self.truth_pub.publish(self.odometry(self.map_frame, self.pose, stamp))
         if not self.tf_pub.get_subscription_count():
             return []
+        correction = T.planar_pose(T.map_to_odom(self.estimate, self.odom_pose))
         transforms = [
-            convert.planar_transform_msg(*T.planar_pose(T.map_to_odom(self.pose, self.odom_pose)),
-                                         self.map_frame, self.odom_frame, stamp),
+            convert.planar_transform_msg(*correction, self.map_frame, self.odom_frame, stamp),
             convert.planar_transform_msg(*self.odom_pose, self.odom_frame, self.base_frame,
-                                         stamp)]
+                                         stamp),
+            convert.planar_transform_msg(*self.pose, self.map_frame, self.truth_frame, stamp)]
         if tf:
             self.tf_pub.publish(TFMessage(transforms=transforms))
         return transforms
