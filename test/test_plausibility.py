@@ -62,11 +62,12 @@ def test_the_map_frame_is_a_parameter():
     assert problem(map_frame='world')[0] == PL.FRAME
 
 
-def test_goal_requests_in_another_frame_are_refused():
-    assert PL.goal_request_problem('map', 'map') is None
-    for frame in ('odom', '', 'robot_0/odom', ' map'):
-        text = PL.goal_request_problem(frame, 'map')
-        assert text is not None and "expected 'map'" in text and 'not transform' in text
+def test_goal_requests_name_a_frame_and_an_empty_one_is_refused():
+    # a named frame is the node's to transform through TF (it refuses what TF cannot connect)
+    for frame in ('map', 'odom', 'robot_0/odom', 'world'):
+        assert PL.goal_request_problem(frame, 'map') is None
+    text = PL.goal_request_problem('', 'map')
+    assert text.startswith('pose frame_id is empty') and "'map'" in text
 
 
 def test_odometers_give_the_neighbouring_steps():

@@ -268,17 +268,36 @@ def test_implausible_observations_are_dropped_by_reason(controller, scene):
         assert f'observation dropped ({reason})' in log, reason
 
 
-def test_next_goal_in_another_frame_is_refused(controller, scene):
+def test_next_goal_in_a_frame_tf_connects_is_transformed_and_others_refused(controller, scene):
+    """A request's pose in a frame TF connects to map (here by /tf_static, stamp 0: the latest)
+    is put in map; one in a frame TF does not know, or with an empty frame_id, is refused with
+    the reason (the same empty-frame rule as diffdrive_sim's NavigateToPose)."""
+    from tf2_msgs.msg import TFMessage
+
     from viscover_interfaces.srv import NextGoal
+    from viscover_ros.core import transforms as T
+    from viscover_ros.ros import convert
+    from viscover_ros.ros.qos import TF_STATIC
 
     domain, proc = controller
     x, y, yaw = start_pose(scene)
     with ros_context(domain) as (_, node, ex):
+        tf = node.create_publisher(TFMessage, '/tf_static', TF_STATIC)
+        stamp = node.get_clock().now().to_msg()
+        tf.publish(TFMessage(transforms=[
+            convert.transform_msg(T.planar(1.0, 0.5, 0.0), 'map', 'odom', stamp),
+            convert.transform_msg(T.planar(1000.0, 1000.0, 0.0), 'map', 'far', stamp)]))
         client = node.create_client(NextGoal, '/coverage/next_goal')
-        odom = call(ex, client, request(0, x, y, yaw, frame='odom'))
+        odom = call(ex, client, request(0, x - 1.0, y - 0.5, yaw, frame='odom'))
+        far = call(ex, client, request(0, 0.0, 0.0, yaw, frame='far'))
+        unknown = call(ex, client, request(0, x, y, yaw, frame='nowhere'))
         empty = call(ex, client, request(0, x, y, yaw, frame=''))
         good = call(ex, client, request(0, x, y, yaw))
-    assert not odom.success and "frame_id is 'odom', expected 'map'" in odom.message
+    assert odom.success, odom.message
+    # put in map: 1000 m off the map, so not plannable, and the refusal says where it was
+    assert not far.success and 'pose (1000.00, 1000.00)' in far.message, far.message
+    assert not unknown.success and "'nowhere'" in unknown.message, unknown.message
+    assert 'unknown' in unknown.message
     assert not empty.success and 'frame_id is empty' in empty.message
     assert good.success, good.message
     assert proc.poll() is None

@@ -9,8 +9,11 @@ counts the message by the returned reason, like every other bad message.
 Rules (SPEC.md's contract: everything is in the map frame, odometers count from 0 and only go
 up, the robots drive on the map):
 
-- frame: the observation's header and its cloud's header name ``map_frame``; a next-goal
-  request's pose does too (an empty frame_id is not taken as the map frame);
+- frame: the observation's header and its cloud's header name ``map_frame`` (an empty frame_id
+  is not taken as the map frame); a next-goal request's pose names a frame, which the node
+  transforms into ``map_frame`` through TF (an empty one is refused, as tf2 refuses an empty
+  frame id and nav2's planner then fails the goal: the same rule as diffdrive_sim's
+  NavigateToPose);
 - pose: the camera's (x, y) lies on the map, the voxel grid's x/y extent, within one cell;
 - odometer: ``distance_m`` is at least 0 and at most ODOMETER_SLACK times the battery
   (``max_travel``), never less than an earlier observation's of the same robot nor more than a
@@ -90,9 +93,13 @@ def observation_problem(frame, cloud_frame, map_frame, xy, stamp, run_started, d
 
 
 def goal_request_problem(frame, map_frame):
-    """Return None when a next-goal request's pose frame is the map frame, else why not."""
-    text = frame_problem(frame, map_frame, 'pose')
-    return None if text is None else f'{text} (the controller does not transform request poses)'
+    """Return None when a next-goal request's pose names a frame (``map_frame``, or one the node
+    transforms into it through TF), else why not: an empty frame_id, which tf2 cannot look up
+    and which is not taken as ``map_frame``."""
+    if frame:
+        return None
+    return (f'pose frame_id is empty: name the frame the pose is in ({map_frame!r}, or any '
+            f'frame TF connects to it)')
 
 
 class Odometers:

@@ -3,9 +3,12 @@
 coverage/next_goal serves any robot (one not in the team joins with its request), and each robot
 of the team has its own robot_<i>/next_goal: DDS delivers a service's answers to every client
 of it (the client drops those not its own), so with one service for the team each answer went
-to every robot's client. A request is answered at once when it is refused (a robot that cannot
-join, a pose not in map_frame: the controller does not transform poses) or says that its robot
-stopped; otherwise it waits in the queue (core/requests.py) until its robot's latest view is
+to every robot's client. A request's pose is put in map_frame first: at once when it is there,
+else through TF at its stamp (0: the latest; ros/tf.py PoseTransformer, whose listener the first
+such request makes), within REQUEST_TF_TIMEOUT. A request is answered at once when it is
+refused (a robot that cannot join, an empty frame_id, a pose TF cannot put in map_frame, each
+with the reason) or says that its robot stopped; otherwise it waits in the queue
+(core/requests.py) until its robot's latest view is
 processed, and the requests that are ready together are answered in one
 CoverageController.next_goals pass, each answer sent as soon as it is decided. The services are
 answered later (rclpy_ext.DeferredService): no coroutine waits in the executor, which goes on
@@ -23,6 +26,11 @@ from viscover_ros.ros import convert, signing
 from viscover_ros.ros.answers import Answers
 from viscover_ros.ros.qos import NEXT_GOAL
 from viscover_ros.ros.rclpy_ext import DeferredService
+from viscover_ros.ros.tf import PoseTransformer
+
+# [s] a request's pose in another frame waits this long for TF (the listener is made by the first
+# such request; its subscription is matched and fills within about a second)
+REQUEST_TF_TIMEOUT = 2.0
 
 
 @dataclass
@@ -50,6 +58,7 @@ class GoalRequests:
         self.own = {}  # robot -> its own next_goal service (robot_<i>/next_goal)
         self.team_service = None
         self.guard = None
+        self.poses = PoseTransformer(node, node.frame, REQUEST_TF_TIMEOUT, group)
 
     def serve(self):
         """Create coverage/next_goal, and the guard condition that answers the ready requests
@@ -83,8 +92,9 @@ class GoalRequests:
 
     def next_goal_callback(self, request, call, own=None):
         """Take a NextGoal request (on coverage/next_goal, or on robot ``own``'s own service):
-        answer at once a refusal or a stop; otherwise queue it until the robot's latest view is
-        processed, to be answered with the others ready then (answer_ready)."""
+        answer at once a refusal or a stop; otherwise, once its pose is in map_frame (``take``),
+        queue it until the robot's latest view is processed, to be answered with the others
+        ready then (answer_ready)."""
         node = self.node
         node.outputs.requests += 1
         node.events += 1
@@ -100,7 +110,7 @@ class GoalRequests:
                 raise convert.MessageError(f"robot_id {request.robot_id} on robot {own}'s "
                                            f'own next_goal service')
             robot = node.join(request.robot_id)
-            pose = convert.planar_pose(request.pose.pose)
+            convert.planar_pose(request.pose.pose)
             problem = plausibility.goal_request_problem(request.pose.header.frame_id, node.frame)
             if problem is not None:
                 raise convert.MessageError(f'robot {robot}: {problem}')
@@ -111,6 +121,17 @@ class GoalRequests:
                                request)
         if request.stopped:
             return self.answer(service, call, self._stopped(robot, request), request)
+        self.poses.transform(request.pose, lambda pose, why: self.take(
+            request, call, own, service, robot, pose, why))
+
+    def take(self, request, call, own, service, robot, pose, why):
+        """Queue robot ``robot``'s request from ``pose`` (x, y, yaw) in map_frame, or refuse it
+        with ``why`` its pose could not be put there."""
+        node = self.node
+        if why is not None:
+            node.outputs.rejected += 1
+            return self.answer(service, call, NextGoal.Response(
+                success=False, message=f'robot {robot}: {why}'), request)
         node.heard_from(robot)
         want = int(request.observations_sent)
         with node.lock:

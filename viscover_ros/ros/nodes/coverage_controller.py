@@ -18,7 +18,8 @@ Publishes   observations/ack         viscover_interfaces/ObservationAck (reliabl
             coverage/markers         visualization_msgs/MarkerArray (transient local): each
                                      robot's goal, camera frustum and name, and the last
                                      decision's candidate utilities as a heat map
-All names are relative: a namespace or a remapping rewires them. Frames: everything in map_frame.
+All names are relative: a namespace or a remapping rewires them. Frames: everything in map_frame
+(a next_goal pose in another frame is transformed: /tf and /tf_static are followed from the first).
 
 With signing on (the default) every view, request and state must be signed by the key of the
 robot it names (ros/signing.py; the node holds the team key, key_file): what is not is dropped
@@ -36,11 +37,12 @@ points inside the scene, duplicates by (robot, step), plausibility), a bad one d
 counted warning; no callback raises. The requests (core/requests.py): a next_goal request waits,
 without holding the executor, until its robot's latest view is processed, and the requests that
 are ready together are answered in one CoverageController.next_goals call (the same answers as
-one after the other); one whose pose is not in map_frame is refused (the controller does not
-transform poses). The fusion, the decisions and each robot's tally are those of the headless
-runner (core/controller.py, core/tally.py). Checkpoints and the acknowledgements of what is held
-are ros/controller_durability.py's; metrics.json, the CSV files, the stats and the markers
-ros/controller_outputs.py's; where each next_goal's time goes, next_goal_timing.csv, is
+one after the other); a pose in another frame is put in map_frame through TF at its stamp,
+and one TF cannot put there (or with an empty frame_id) is refused with the reason
+(ros/controller_requests.py). The fusion, the decisions and each robot's tally are those of the
+headless runner (core/controller.py, core/tally.py). Checkpoints and the acknowledgements of
+what is held are ros/controller_durability.py's; metrics.json, the CSV files, the stats and the
+markers ros/controller_outputs.py's; where each next_goal's time goes, next_goal_timing.csv, is
 ros/request_timing.py's. A live parameter change reaches the component the schema names for it
 (core/schema.py, Param.applies), from its next use on.
 """
