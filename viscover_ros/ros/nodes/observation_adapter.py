@@ -14,7 +14,9 @@ Subscribes  features          sensor_msgs/PointCloud2 (fields x, y, z; any numer
             odom              nav_msgs/Odometry: the odometer (distance travelled, turning)
 Serves      observe           viscover_interfaces/srv/Observe: the first cloud seen after the
                               request (within observe_timeout), put in map_frame with the
-                              transforms at its stamp
+                              transforms at its stamp; its non-finite points are dropped, and
+                              a cloud of points that are all non-finite is no view: refused
+                              (success false, the reason and the count of such clouds)
 Publishes   observations      viscover_interfaces/Observation (remap to /observations; reliable,
                               transient local): camera_pose is the robot's base pose in
                               map_frame at the cloud's stamp, points in map_frame, index -1;
@@ -24,7 +26,10 @@ Publishes   observations      viscover_interfaces/Observation (remap to /observa
 
 The controller models the camera as SPEC.md does: at camera_height above the base, looking
 along the robot's heading, with the fov and ranges of the parameters; points it cannot place in
-the scene's voxel grid are dropped there.
+the scene's voxel grid are dropped there. TF here is the robot's belief (map -> odom from its
+localiser): the view is placed where the robot thinks it is, as on any real robot; a simulated
+camera_sim puts the features in the optical frame of the truth, so the localisation error shows
+in the fused map as it would.
 """
 
 import threading
@@ -49,6 +54,7 @@ from viscover_ros.ros.tf import TfListener
 from viscover_ros.util.errors import ConfigError
 
 ROOM_TIMEOUT = 1.0  # [s] observe waits this long for the controller to acknowledge views
+NON_FINITE = 'non_finite'  # a cloud whose points are all NaN or infinite: not a view
 
 
 class ObservationAdapterNode(ViscoverNode):
@@ -66,6 +72,7 @@ class ObservationAdapterNode(ViscoverNode):
         self.waiter = Waiter()
         self.cloud = None  # the latest features cloud
         self.step = 0
+        self.dropped = {NON_FINITE: 0}  # clouds refused as views, by reason
         # kept until the controller acknowledges them, resent when missing
         keys = signing.TeamSigning.from_params(p)
         if not keys.holds(self.robot):
@@ -151,7 +158,19 @@ class ObservationAdapterNode(ViscoverNode):
             response.message = f'features cloud unusable: {exc}'
             return response
         xyz = np.column_stack([f['x'], f['y'], f['z']]).astype(np.float64)
-        xyz = xyz[np.isfinite(xyz).all(axis=1)]
+        finite = np.isfinite(xyz).all(axis=1)
+        if len(xyz) and not finite.any():
+            # a camera that saw nothing sends an empty cloud; one whose every point is NaN
+            # measured nothing: fused, it would count as a view of nothing
+            with self.lock:
+                self.dropped[NON_FINITE] += 1
+                count = self.dropped[NON_FINITE]
+            response.success = False
+            response.message = (f'features cloud dropped ({NON_FINITE}): all {len(xyz)} points '
+                                f'are NaN or infinite; {count} such clouds so far')
+            self.get_logger().warning(response.message, throttle_duration_sec=5.0)
+            return response
+        xyz = xyz[finite]
         points = T.apply(t_map_cloud, xyz)
         with self.lock:
             step = self.step
