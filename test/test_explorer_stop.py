@@ -225,3 +225,44 @@ def test_an_explorer_waiting_for_its_answer_goes_on_beating(held):
         assert spin_until(ex, lambda: time.monotonic() - since > 2.0, 10)
     after = [t for t in beats if t > since + 0.5]
     assert len(after) >= 4, f'{len(after)} heartbeats in 1.5 s of a held request'
+
+
+@requires_ros
+@pytest.mark.parametrize('there', [False, True])
+def test_a_controller_that_left_the_graph_is_not_waited_for_at_the_stop(there):
+    """finish(): with the controller's services gone from the graph the robot stops at once,
+    saying why and that the stop is unconfirmed (it waited request_timeout before); with them
+    there, the last request goes out and its answer ends the wait."""
+    import types
+
+    from rclpy.task import Future
+
+    from viscover_ros.ros.nodes.explorer import ExplorerNode
+
+    own, team = FakeClient(there), FakeClient(there)
+    warnings, states, sent = [], [], []
+
+    def call_async(request):
+        sent.append(request)
+        done = Future()
+        done.set_result('answer')
+        return done
+
+    own.call_async = call_async
+    me = fake_explorer((own, team))
+    me.answered_once.add(own)
+    me.controller_seen, me.sent, me.frame = True, 3, 'map'
+    me.params['request_timeout'] = 15.0
+    me.context = types.SimpleNamespace(ok=lambda: True)
+    me.signing = types.SimpleNamespace(sign=lambda req, robot: req)
+    me.publish_state = states.append
+    me.get_logger = lambda: types.SimpleNamespace(warning=warnings.append)
+    t0 = time.monotonic()
+    ExplorerNode.finish(me, 'battery')
+    assert time.monotonic() - t0 < 1.0
+    assert states == ['stopped: battery; observations 3']
+    if there:
+        assert [r.stopped for r in sent] == ['battery'] and not warnings
+    else:
+        assert not sent and len(warnings) == 1
+        assert 'stopped (battery)' in warnings[0] and 'not in the graph' in warnings[0]

@@ -412,7 +412,9 @@ class ExplorerNode(ViscoverNode):
         that the robot stopped rather than finding its explorer gone. A robot stopped before
         it has met the controller (still in discovery: a run interrupted at its start) tells it
         too if the controller's service appears within DISCOVERY_GRACE; a controller that is
-        not there at all (an explorer started alone) is not waited for longer.
+        not there at all (an explorer started alone), or that has left the graph (a graph
+        stopped controller-first), is not waited for: the robot stops at once, its last state
+        saying why, and a warning that the stop is not confirmed.
         """
         self.publish_state(f'stopped: {reason}; observations {self.sent}')
         if not self.answered_once.intersection(self.goal_clients) and not self.controller_seen \
@@ -425,6 +427,13 @@ class ExplorerNode(ViscoverNode):
         end = time.monotonic() + min(self.params['request_timeout'], FINAL_ACK_TIMEOUT)
         delay = 0.25
         while self.context.ok() and time.monotonic() < end:
+            # the graph, not the trust of a recent answer (ready_client): a controller gone
+            # would cost each explorer request_timeout here for an answer that cannot come
+            if not any(c.service_is_ready() for c in self.goal_clients):
+                self.get_logger().warning(
+                    f'robot {self.robot}: stopped ({reason}); the coverage controller is not in '
+                    f'the graph, so the stop is not confirmed')
+                return
             client = self.ready_client(self.goal_clients)
             if client is not None:
                 future = client.call_async(self.signing.sign(req, self.robot))
