@@ -1,8 +1,8 @@
 """In-process navigation (ros/fleet.py's InProcessNavigation, the explorers of a fleet) drives a
 simulator exactly as its navigate_to_pose action does: two simulators of one fleet at the same
 start with the noise off, one driven through the action and one by direct calls, end each goal
-with the same status, message and pose, both give feedback, a goal in another frame is refused
-by both, and a cancel stops both where they are."""
+with the same status, message and pose, both give feedback, a goal in a frame TF does not connect is
+aborted by both, and a cancel stops both where they are."""
 
 import os
 
@@ -99,9 +99,13 @@ def test_direct_calls_drive_the_robot_as_the_action_does(fleet):
         assert sim_a.distance == pytest.approx(sim_b.distance, abs=1e-9)
     assert a[1] in (GoalStatus.STATUS_SUCCEEDED, GoalStatus.STATUS_ABORTED)
 
-    # refused the same way: a goal in another frame
-    assert _drive(ex, client, _goal(x, y, 0.0, 'odom'))[0] is False
-    assert _drive(ex, local, _goal(x, y, 0.0, 'odom'))[0] is False
+    # aborted the same way: a goal in a frame TF does not connect (each robot's is
+    # robot_<i>/odom), accepted then aborted with TF_ERROR and the reason (bt_navigator's way)
+    a = _drive(ex, client, _goal(x, y, 0.0, 'odom'))
+    b = _drive(ex, local, _goal(x, y, 0.0, 'odom'))
+    assert a[:2] == b[:2] == (True, GoalStatus.STATUS_ABORTED)
+    for got in (a, b):
+        assert got[2].startswith("TF error: goal frame 'odom': no transform from 'odom'"), got
     assert sim_a.goal_seq == sim_b.goal_seq
 
     # a cancel stops the robot short of the goal, cancelled
