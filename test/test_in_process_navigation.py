@@ -1,8 +1,8 @@
 """In-process navigation (ros/fleet.py's InProcessNavigation, the explorers of a fleet) drives a
 simulator exactly as its navigate_to_pose action does: two simulators of one fleet at the same
 start with the noise off, one driven through the action and one by direct calls, end each goal
-with the same status, message and pose, both give feedback, a goal in a frame TF does not connect is
-aborted by both, and a cancel stops both where they are."""
+with the same status, message and pose, both give feedback, a goal in a frame TF does not
+connect is aborted by both, and a cancel stops both where they are."""
 
 import os
 
