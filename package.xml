@@ -15,6 +15,7 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>action_msgs</exec_depend>
   <exec_depend>tf2_msgs</exec_depend>
   <exec_depend>nav2_msgs</exec_depend>

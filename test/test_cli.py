@@ -33,8 +33,8 @@ def test_every_verb_module_has_its_help_and_its_main_or_sub_verbs():
             assert callable(sub.main) and sub.HELP and sub.DESCRIPTION, name
     paths = [' '.join(path) for path, _ in verb_parsers()]
     assert paths == ['scene build', 'scene info', 'scene synth', 'scene fetch', 'run', 'launch',
-                     'view', 'bench', 'bag info', 'bag recover', 'experiment', 'plot', 'rviz',
-                     'params', 'keys']
+                     'view', 'bench', 'bag info', 'bag recover', 'bag play', 'experiment', 'plot',
+                     'rviz', 'params', 'keys']
 
 
 def test_every_parameter_flag_takes_its_type_choices_and_help_from_the_schema():

@@ -1,9 +1,9 @@
 """``viscover bag``: the recorded bag verbs, one module per sub-verb."""
 
-from viscover_ros.cli.bag import info, recover
+from viscover_ros.cli.bag import info, play, recover
 
-HELP = 'inspect or repair a recorded rosbag2 (MCAP) folder'
+HELP = 'inspect, repair or replay a recorded rosbag2 (MCAP) folder'
 DESCRIPTION = ('Inspect a recorded bag, or repair one whose recorder was killed (no '
                'metadata.yaml, a truncated MCAP), whose MCAP file was damaged, or whose '
-               'metadata.yaml is unreadable.')
-SUBVERBS = {'info': info, 'recover': recover}
+               'metadata.yaml is unreadable; or play one back into a live graph.')
+SUBVERBS = {'info': info, 'recover': recover, 'play': play}
