@@ -17,6 +17,8 @@ setup(
          sorted(glob('config/*.yaml') + glob('config/*.rviz') + glob('config/*.json'))),
         ('share/' + package_name + '/config/experiments', glob('config/experiments/*.yaml')),
         ('share/' + package_name + '/maps/piazza', glob('maps/piazza/*')),
+        # `ros2 launch viscover_ros viscover.launch.py` finds it here
+        ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ],
     package_data={package_name: ['view/assets/*', 'view/vendor/three/*']},
     install_requires=['setuptools'],

@@ -70,6 +70,9 @@ def test_colcon_build_installs_every_node(workspace):
                  'view/vendor/three/three.core.js', 'view/vendor/three/MANIFEST.json'):
         assert list((ws / 'install' / 'viscover_ros').rglob(f'viscover_ros/{name}')), name
     assert (share / 'maps' / 'piazza' / 'points.npy').exists()
+    # where `ros2 launch viscover_ros viscover.launch.py` looks (test_launch_file runs it)
+    assert (share / 'launch' / 'viscover.launch.py').read_text() == \
+        (ROOT / 'launch' / 'viscover.launch.py').read_text()
     index = ws / 'install' / 'viscover_ros' / 'share' / 'ament_index' / 'resource_index'
     assert (index / 'packages' / 'viscover_ros').exists()
     generated = ws / 'install' / 'viscover_interfaces'

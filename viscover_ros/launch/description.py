@@ -218,3 +218,23 @@ class GraphDescription:
         for node, robot in kinds:
             lines.append(shlex.join(['ros2', 'run', PACKAGE, node] + self.ros_args(node, robot)))
         return lines
+
+    def launch_nodes(self):
+        """Return the graph as launch_ros Node actions' keyword arguments, one per
+        ``ros2_run_lines`` line and in its order (launch/viscover.launch.py makes them):
+        package, executable and ros_arguments (the line's words after --ros-args, so the
+        command launch_ros runs is that line's), respawn for the controller (the launcher
+        restarts it), and ``explorer``: started last, once the others are up."""
+        nodes = []
+        for line in self.ros2_run_lines():
+            if line.startswith('#'):
+                continue
+            words = shlex.split(line)
+            _, _, package, node, flag, *ros_arguments = words
+            if flag != '--ros-args':
+                raise ValueError(f'not a ros2 run line with --ros-args: {line}')
+            nodes.append({'package': package, 'executable': node,
+                          'ros_arguments': ros_arguments,
+                          'respawn': node == 'coverage_controller' and self.respawn,
+                          'explorer': node == 'explorer'})
+        return nodes
