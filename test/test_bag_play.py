@@ -176,6 +176,7 @@ def _play_into(bag, executor, domain, *flags, until=None, timeout=60.0):
     return rc, out, err
 
 
+@pytest.mark.ros
 @requires_ros
 def test_every_message_arrives_in_order_the_late_subscriber_gets_the_map_and_clock_follows(
         bag):
@@ -227,6 +228,7 @@ def _received(folder, *flags, topics=('/map', '/chatter', '/count'), until=None)
     return rc, out, rx
 
 
+@pytest.mark.ros
 @requires_ros
 def test_rate_2_plays_the_bag_in_about_half_its_time(bag):
     folder, want = bag
@@ -236,6 +238,7 @@ def test_rate_2_plays_the_bag_in_about_half_its_time(bag):
     assert 0.7 * SPAN / 2 <= spread <= 1.4 * SPAN / 2, spread  # rate 1 takes SPAN (2.9 s)
 
 
+@pytest.mark.ros
 @requires_ros
 def test_start_and_duration_select_the_window_with_the_map_before_it_and_loop_repeats_it(bag):
     folder, want = bag
