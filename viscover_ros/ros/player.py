@@ -42,7 +42,7 @@ from viscover_ros.util.interrupts import GATE
 NODE_NAME = 'viscover_player'
 CLOCK_TOPIC = '/clock'
 CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)  # rclcpp::ClockQoS
-ACK_TIMEOUT = 2.0  # [s] at the end, for reliable subscribers to have every message
+ACK_TIMEOUT = 2.0  # [s] in all, at the end, for reliable subscribers to have every message
 MAX_SLEEP = 0.05  # [s] between two looks at the clock (a Ctrl-C is taken within it)
 
 _RELIABILITY = {replay.RELIABLE: ReliabilityPolicy.RELIABLE,
@@ -212,9 +212,12 @@ class Player:
             if not self.loop:
                 break
         self._tick(pacer, win, force=True)
+        deadline = self.now() + ACK_TIMEOUT  # for all of them together, not each
         with GATE.deferred():
             for pub in pubs.values():  # the last messages reach who is there before we go
-                pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT))
+                left = deadline - self.now()
+                if left <= 0 or not pub.wait_for_all_acked(Duration(seconds=left)):
+                    break
         seconds = self.now() - began
         self.echo(f'played {sent} messages in {seconds:.3f} s')
         return {'messages': sent, 'passes': passes, 'seconds': seconds, 'window': win}
