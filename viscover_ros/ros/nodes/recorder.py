@@ -16,6 +16,12 @@ A write that fails (a full, read-only or vanished folder) closes the bag at its 
 chunk, with its summary and metadata.yaml (room for them is held from the start, RESERVE), says
 so on /storage_errors (ros/storage.py: the launcher ends the run and names the file) and ends
 the process with EXIT_STORAGE. Reliable topics are recorded KEEP_ALL (subscription_qos).
+
+The team follows the graph: a per-robot topic of record_topics (/robot_<i>/<name>,
+ros.topics.ROBOT_TOPIC) stands for that topic of every robot, so a robot that joins the running
+team (it is not in the launcher's list) is recorded too, as `ros2 bag record --all` would with
+discovery: every DISCOVERY_PERIOD the graph's topic names are matched, and a new one is taken
+in like the initial ones (its publishers' type and QoS, a channel added to the bag mid-file).
 """
 
 import contextlib
@@ -38,6 +44,7 @@ from viscover_ros.ros.graph import publishers_to_follow, ViscoverNode
 from viscover_ros.ros.parameters import declare_parameters
 from viscover_ros.ros.spin import spin_node
 from viscover_ros.ros.storage import EXIT_STORAGE, StorageReport
+from viscover_ros.ros.topics import robot_patterns, robot_topic_name
 from viscover_ros.runs.bagwriter import mcap_writer
 from viscover_ros.runs.typestore import typestore
 from viscover_ros.util import keys
@@ -103,7 +110,9 @@ FLUSH_PERIOD = 1.0  # [s] at most this much of the recording is lost if the reco
 # summary and metadata.yaml of a bag closed on a full disk (a 600-chunk bag's take ~80 KiB)
 RESERVE = 256 << 10
 RESERVE_NAME = '.recorder-reserve'
-DISCOVERY_PERIOD = 0.1  # [s] between two looks for publishers of the topics not recorded yet
+# [s] between two looks for publishers of the topics not recorded yet, and for the topics of
+# robots that joined the team
+DISCOVERY_PERIOD = 0.1
 
 
 class RecorderNode(ViscoverNode):
@@ -115,6 +124,7 @@ class RecorderNode(ViscoverNode):
         if not p['bag_path']:
             raise ConfigError('parameter bag_path: required (the rosbag2 folder to write)')
         self.wanted = dict(parse_topics(p['record_topics']))
+        self.patterns = robot_patterns(self.wanted.items())  # '/<name>' -> type, any robot's
         self.store = typestore()
         self.writer = mcap_writer(p['bag_path'])
         self.writer.open()
@@ -133,9 +143,21 @@ class RecorderNode(ViscoverNode):
         self.discovery_callback()
         self.get_logger().info(f'recording {len(self.wanted)} topics to {p["bag_path"]}')
 
+    def follow_team(self):
+        """Add to the wanted topics every robot's topic of a per-robot name recorded (a robot
+        that joined the team after the start)."""
+        if not self.patterns:
+            return
+        for topic, _ in self.get_topic_names_and_types():
+            name = robot_topic_name(topic)
+            if topic not in self.wanted and name in self.patterns:
+                self.wanted[topic] = self.patterns[name]
+                self.get_logger().info(f'{topic}: a robot that joined the team: recorded too')
+
     def discovery_callback(self):
         """Subscribe to every wanted topic that has publishers now."""
-        for topic, want in self.wanted.items():
+        self.follow_team()
+        for topic, want in list(self.wanted.items()):
             if topic in self.counts or topic in self.refused:
                 continue
             found = publishers_to_follow(self, topic, want, self.refused, 'recorded')
