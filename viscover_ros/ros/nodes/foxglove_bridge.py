@@ -15,7 +15,10 @@ viscover_interfaces, the recorder's) writes it into the bag. Messages are forwar
 not decoded, with the receive time. The protocol has no latching: the last message of each
 publisher of a transient-local topic (the map, the scene points, the voxels, the plans, every
 robot's /tf_static, ...) is kept and sent to every client that subscribes to it, so an app that
-connects mid-run shows them at once. foxglove_host is 127.0.0.1 by default: only this machine
+connects mid-run shows them at once. A robot that joins the running team (not counted in robots)
+is served too: every DISCOVERY_PERIOD the graph's /robot_<i>/<name> topics of a robot topic
+name (ros.topics.ROBOT_TOPICS) are matched, and a new one gets its channel, advertised to the
+clients connected then, and its subscription as the initial ones. foxglove_host is 127.0.0.1 by default: only this machine
 can connect.
 """
 
@@ -27,12 +30,14 @@ from viscover_ros.ros.graph import publishers_to_follow, ViscoverNode
 from viscover_ros.ros.nodes.recorder import message_class, subscription_qos
 from viscover_ros.ros.parameters import declare_parameters
 from viscover_ros.ros.spin import spin_node
-from viscover_ros.ros.topics import recorded_topics
+from viscover_ros.ros.topics import recorded_topics, ROBOT_TOPICS, robot_topic_name
 from viscover_ros.runs.typestore import typestore
 from viscover_ros.util.errors import ConfigError
 
 SERVER_NAME = 'viscover'
-DISCOVERY_PERIOD = 0.1  # [s] between two looks for publishers of the topics not served yet
+# [s] between two looks for publishers of the topics not served yet, and for the topics of
+# robots that joined the team
+DISCOVERY_PERIOD = 0.1
 
 
 def ros2msg_schema(store, type_name):
@@ -102,8 +107,26 @@ class FoxgloveBridgeNode(ViscoverNode):
                                f'serving {len(self.topics)} topics')
 
     def discovery_callback(self):
-        """Subscribe to every served topic that has publishers now (of the expected type)."""
-        for topic, type_name in self.types.items():
+        """Subscribe to every served topic that has publishers now (of the expected type); a
+        robot topic of a robot that joined the team gets its channel first."""
+        from foxglove import Channel, Schema
+
+        patterns = {f'/{name}': type_name for name, type_name in ROBOT_TOPICS}
+        for topic, _ in self.get_topic_names_and_types():
+            type_name = patterns.get(robot_topic_name(topic))
+            if type_name is None or topic in self.types:
+                continue
+            if getattr(self, 'joined_store', None) is None:
+                self.joined_store = typestore()
+            channel = Channel(topic, message_encoding='cdr',
+                              schema=Schema(name=type_name, encoding='ros2msg',
+                                            data=ros2msg_schema(self.joined_store,
+                                                                type_name).encode()))
+            self.channels[channel.id()] = channel
+            self.by_topic[topic] = channel
+            self.types[topic] = type_name
+            self.get_logger().info(f'{topic}: a robot that joined the team: served too')
+        for topic, type_name in list(self.types.items()):
             if topic in self.counts or topic in self.refused:
                 continue
             found = publishers_to_follow(self, topic, type_name, self.refused, 'served')
