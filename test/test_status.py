@@ -24,11 +24,13 @@ class Clock:
         return self.t
 
 
-def stats(energy, voxels, fused, lost, distance=None):
-    """A stand-in for viscover_interfaces/CoverageStats with the fields the status reads."""
+def stats(energy, voxels, fused, lost, distance=None, ids=None):
+    """A stand-in for viscover_interfaces/CoverageStats with the fields the status reads
+    (robot i lost[i], its id ids[i], by default i)."""
+    ids = range(len(lost)) if ids is None else ids
     return SimpleNamespace(energy_m=energy, distance_m=energy if distance is None else distance,
                            voxels_observed=voxels, observations_fused=fused,
-                           robots=[SimpleNamespace(lost=x) for x in lost])
+                           robots=[SimpleNamespace(lost=x, robot_id=r) for x, r in zip(lost, ids)])
 
 
 def test_status_from_stats_sums_the_team():
@@ -43,6 +45,17 @@ def test_status_from_stats_sums_the_team():
                  'observations fused 31', 'robots lost 2 of 3'):
         assert part in text, part
     assert '\n' not in text and '\r' not in text
+
+
+def test_status_counts_a_robot_that_joined_the_team():
+    """Robot 5 joined a team of 2 (the stats list it): the team is 3, its battery 3 x 100 m;
+    a robot the controller does not list yet still counts (the launched team)."""
+    s = status_from_stats(stats(10.0, 1, 2, [False, True, False], ids=[0, 1, 5]), 2, 100.0, 1.0)
+    assert (s.robots, s.robots_lost, s.battery_m) == (3, 1, 300.0)
+    assert 'battery spent 10.0 of 300 m (3%)' in format_status(s)
+    assert 'robots lost 1 of 3' in format_status(s)
+    early = status_from_stats(stats(0.0, 0, 0, [False], ids=[1]), 2, 100.0, 1.0)
+    assert (early.robots, early.battery_m) == (2, 200.0)
 
 
 def test_on_a_terminal_one_line_is_rewritten_about_once_a_second():

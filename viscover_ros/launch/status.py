@@ -33,15 +33,18 @@ class Status:
 def status_from_stats(stats, robots, max_travel, elapsed_s, storage=''):
     """Return a Status from a viscover_interfaces/CoverageStats message (None: no stats yet).
 
-    The team's battery is robots x max_travel metres; what is spent is the team's energy the
-    controller has been told (each robot's odometer with its latest observation: its distance
-    plus turn_energy x its turning). storage: the first line of /storage_errors ('' for none).
+    The team is the robots the stats list (a robot that joined the running team counts), at
+    least the ``robots`` launched; its battery is that many x max_travel metres; what is spent
+    is the team's energy the controller has been told (each robot's odometer with its latest
+    observation: its distance plus turn_energy x its turning). storage: the first line of
+    /storage_errors ('' for none).
     """
     if stats is None:
         return None
-    return Status(float(elapsed_s), float(stats.energy_m), float(robots * max_travel),
+    team = len(set(range(int(robots))) | {int(r.robot_id) for r in stats.robots})
+    return Status(float(elapsed_s), float(stats.energy_m), float(team * max_travel),
                   int(stats.voxels_observed), int(stats.observations_fused),
-                  sum(1 for r in stats.robots if r.lost), int(robots), storage)
+                  sum(1 for r in stats.robots if r.lost), team, storage)
 
 
 def format_status(s):
