@@ -18,7 +18,8 @@ _OBSERVATIONS = re.compile(r'observations (\d+)')
 
 
 class GraphWatcher(ViscoverNode):
-    """Discovers the graph and follows /coverage/stats and every /robot_<i>/explorer_state.
+    """Discovers the graph and follows /coverage/stats and every /robot_<i>/explorer_state:
+    the initial team's from the start, a robot's that joined the team once the stats list it.
 
     Every rclpy call is made inside ``GATE.deferred()`` (see viscover_ros.util.interrupts): a
     Ctrl-C reaches the launcher as KeyboardInterrupt once the call is over, never as
@@ -36,12 +37,34 @@ class GraphWatcher(ViscoverNode):
         self.stats_time = 0.0  # [s, steady clock] when the last stats arrived
         self.final_time = 0.0  # ... and the last one marked final (a controller's last)
         self.states = {}
+        self.followed = set()  # the robots whose explorer_state is subscribed
         self.storage_errors = []  # the lines of /storage_errors, in arrival order, once each
         self.create_subscription(CoverageStats, '/coverage/stats', self._stats, RELIABLE)
         self.create_subscription(StorageError, STORAGE_ERRORS, self._storage, STATUS)
         for r in range(robots):
-            self.create_subscription(ExplorerState, f'/robot_{r}/explorer_state',
-                                     lambda msg, r=r: self._state(r, msg), LATCHED)
+            self._follow(r)
+
+    def _follow(self, robot):
+        """Subscribe to ``robot``'s explorer_state (once)."""
+        if robot not in self.followed:
+            self.followed.add(robot)
+            self.create_subscription(ExplorerState, f'/robot_{robot}/explorer_state',
+                                     lambda msg, r=robot: self._state(r, msg), LATCHED)
+
+    def team(self):
+        """Return the sorted robot ids of the team: the initial ones and every robot the
+        controller's stats list (a robot that joined)."""
+        listed = [] if self.stats is None else [int(r.robot_id) for r in self.stats.robots]
+        return sorted(set(range(self.robots)) | set(listed))
+
+    def joined_running(self):
+        """Return the robots not of the initial team that the stats show neither finished nor
+        lost, and whose explorer has not said it stopped (they still run)."""
+        if self.stats is None:
+            return []
+        return [int(r.robot_id) for r in self.stats.robots
+                if int(r.robot_id) >= self.robots and not (r.finished or r.lost)
+                and not self.stopped(int(r.robot_id))]
 
     def _state(self, robot, msg):
         if int(msg.robot_id) == robot and self.signing.check(msg, STATE, robot) is None:
@@ -56,6 +79,8 @@ class GraphWatcher(ViscoverNode):
 
     def _stats(self, msg):
         self.stats = msg
+        for r in msg.robots:  # a robot that joined: its state is followed from now
+            self._follow(int(r.robot_id))
         self.stats_time = time.monotonic()
         if msg.final:
             self.final_time = self.stats_time
@@ -142,9 +167,23 @@ class GraphWatcher(ViscoverNode):
             self.spin(0.1)
         return False
 
+    def wait_gone(self, robots, timeout):
+        """Wait until the explorers of ``robots`` have left the graph (their stop service is
+        gone) or ``timeout``; return the robots still there."""
+        deadline = time.monotonic() + timeout
+        while True:
+            with GATE.deferred():
+                have = {name for name, _ in self.get_service_names_and_types()}
+            there = [r for r in robots if f'/robot_{r}/stop' in have]
+            if not there or time.monotonic() > deadline:
+                return there
+            self.spin(0.05)
+
     def stop_explorers(self, robots, reason, timeout, ended):
-        """Ask the explorers of ``robots`` to stop for ``reason`` (their stop service); wait
-        until ended() or ``timeout``; return the robots whose explorer did not answer."""
+        """Ask the explorers of ``robots`` (any robot of the team, a joined one too) to stop
+        for ``reason`` (their stop service, the request signed with that robot's key, which
+        the team key derives); wait until ended() or ``timeout``; return the robots whose
+        explorer did not answer."""
         with GATE.deferred():
             clients = {r: self.create_client(Stop, f'/robot_{r}/stop') for r in robots}
         futures = {}

@@ -370,18 +370,29 @@ class Launcher(Supervisor):
         if watcher is None:
             return
         self._sample_shm(force=True)
-        running = [r for c in self._active(watcher) for r in c.robots]
+        watcher.spin(0.0)  # the latest stats: the robots that joined the team
+        joined = watcher.joined_running()  # not the launcher's processes: their stop service
+        running = [r for c in self._active(watcher) for r in c.robots] + joined
         if running and reason:
             watcher.stop_explorers(running, reason, EXPLORER_STOP_TIMEOUT,
-                                   lambda: not self._active(watcher))
+                                   lambda: not self._active(watcher)
+                                   and not watcher.joined_running())
         for c in self._active(watcher):  # did not answer its stop service
             self.send(c, signal.SIGINT)
+        for r in watcher.joined_running():
+            result.notes.append(f'robot {r} (joined the team) did not stop when asked')
+            self.echo(result.notes[-1])
         self.watch(result.notes)
         done = [r for c in self.children if c.finishes and not self.failed(c)
                 for r in c.robots]
+        # a joined robot that said it stopped: the controller is to have its last views too
+        done += [r for r in watcher.team() if r >= self.n and watcher.stopped(r)]
         # from the controller running now: one restarted late has to restore and say so
         since = max([c.started_at for c in self.children if c.respawn], default=0.0)
         watcher.wait_settled(FUSE_TIMEOUT, done, since)
+        # a joined explorer ends once the controller confirmed its stop: before the
+        # controller is stopped, so it does not outlive the launcher waiting for it
+        watcher.wait_gone([r for r in joined if watcher.stopped(r)], EXPLORER_STOP_TIMEOUT)
         self._stop_final(watcher)
 
     def _stop_final(self, watcher):
