@@ -18,8 +18,8 @@ robot's /tf_static, ...) is kept and sent to every client that subscribes to it,
 connects mid-run shows them at once. A robot that joins the running team (not counted in robots)
 is served too: every DISCOVERY_PERIOD the graph's /robot_<i>/<name> topics of a robot topic
 name (ros.topics.ROBOT_TOPICS) are matched, and a new one gets its channel, advertised to the
-clients connected then, and its subscription as the initial ones. foxglove_host is 127.0.0.1 by default: only this machine
-can connect.
+clients connected then, and its subscription as the initial ones. foxglove_host is 127.0.0.1
+by default: only this machine can connect.
 """
 
 import threading
@@ -30,7 +30,7 @@ from viscover_ros.ros.graph import publishers_to_follow, ViscoverNode
 from viscover_ros.ros.nodes.recorder import message_class, subscription_qos
 from viscover_ros.ros.parameters import declare_parameters
 from viscover_ros.ros.spin import spin_node
-from viscover_ros.ros.topics import recorded_topics, ROBOT_TOPICS, robot_topic_name
+from viscover_ros.ros.topics import recorded_topics, robot_topic_name, ROBOT_TOPICS
 from viscover_ros.runs.typestore import typestore
 from viscover_ros.util.errors import ConfigError
 
