@@ -302,3 +302,61 @@ def test_the_printed_graph_has_the_bridge_and_its_port(tmp_path):
     params = printed[printed.index('EOF_VISCOVER_PARAMS') - 1::-1]
     assert f'    foxglove_port: {port}' in '\n'.join(params)
     assert not run.exists(), 'nothing was started, nothing written'
+
+
+@requires_ros
+@pytest.mark.ros
+def test_a_robot_that_joins_later_is_advertised_within_a_second(tmp_path):
+    """A bridge for a team of 1 serves the topics of a robot that appears later (robot 4, not
+    in its count): the channel is advertised to a client already connected within about a
+    second of the publisher (DISCOVERY_PERIOD 0.1 s plus discovery), and its messages flow."""
+    import threading
+
+    from nav_msgs.msg import Odometry
+
+    from ros_helpers import Processes, ros_context
+
+    domain, port = domain_id(), free_port()
+    procs = Processes(domain, tmp_path)
+    try:
+        bridge = procs.start('viscover_ros.ros.nodes.foxglove_bridge', '-p', 'robots:=1',
+                             '-p', f'foxglove_port:={port}')
+        client = FoxgloveClient(port)
+        client.advertised(['/robot_0/odom'])
+        assert '/robot_4/odom' not in client.channels
+        with ros_context(domain) as (_, node, ex):
+            pub = node.create_publisher(Odometry, '/robot_4/odom', 10)
+            appeared = time.monotonic()
+            done = threading.Event()
+
+            def publish():
+                while not done.wait(0.05):
+                    msg = Odometry()
+                    msg.header.frame_id = 'odom'
+                    msg.pose.pose.position.x = 4.5
+                    pub.publish(msg)
+
+            worker = threading.Thread(target=publish, daemon=True)
+            worker.start()
+            try:
+                channel = client.advertised(['/robot_4/odom'], timeout=10)['/robot_4/odom']
+                delay = time.monotonic() - appeared
+                assert channel['schemaName'] == 'nav_msgs/msg/Odometry'
+                assert channel['encoding'] == 'cdr' and channel['schemaEncoding'] == 'ros2msg'
+                # a second on a quiet machine; the bound allows for two loaded cores
+                assert delay < 2.0, f'advertised {delay:.2f} s after the publisher appeared'
+                client.subscribe(['/robot_4/odom'])
+                got = client.messages(['/robot_4/odom'], timeout=10)
+            finally:
+                done.set()
+                worker.join()
+        client.close()
+        assert got.get('/robot_4/odom'), 'no message of the joined robot forwarded'
+        from rclpy.serialization import deserialize_message
+
+        msg = deserialize_message(got['/robot_4/odom'][0], Odometry)
+        assert msg.header.frame_id == 'odom' and msg.pose.pose.position.x == 4.5
+        print(f'advertised {delay:.3f} s after the publisher appeared')
+        assert bridge.poll() is None
+    finally:
+        procs.close()
