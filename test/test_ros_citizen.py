@@ -351,6 +351,27 @@ def test_observation_adapter_turns_a_camera_cloud_and_tf_into_an_observation(
     assert np.allclose(xyz[order], truth[np.lexsort(truth.T)], atol=1e-4)
 
 
+def _join_robot_2(run, procs, scene, max_travel):
+    """Start robot 2's simulator and explorer by hand with the params file of the launched
+    team in ``run``, as the README's two lines do; return their processes (sim, explorer)."""
+    from viscover_ros.sim.episode import start_poses
+
+    x, y, yaw = (float(v) for v in start_poses(scene, 3, 10.0, 3)[2])
+    # its key, as docs/ros-interface.md says: viscover keys --team RUN/keys/team.key
+    made = run_cli(['keys', '--team', run / 'keys' / 'team.key', '--robot', '2',
+                    '--out', run / 'keys'])
+    assert made[0] == 0, made
+    common = ['--params-file', str(run / 'params.yaml'), '-r', '__ns:=/robot_2',
+              '-p', 'robot_id:=2', '-p', f'max_travel:={max_travel!r}',
+              '-p', f'key_file:={run / "keys" / "robot_2.key"}']
+    sim = procs.start('viscover_ros.ros.nodes.diffdrive_sim', *common, '-p', f'start_x:={x!r}',
+                      '-p', f'start_y:={y!r}', '-p', f'start_yaw:={yaw!r}', name='sim2')
+    # no remapping: robot 2 asks /coverage/next_goal until the controller, which it joins
+    # with its first request or view, serves /robot_2/next_goal, and then that one
+    explorer = procs.start('viscover_ros.ros.nodes.explorer', *common, name='explorer2')
+    return sim, explorer
+
+
 @pytest.mark.slow
 def test_a_third_robot_started_by_hand_joins_a_running_two_robot_graph(tmp_path, scene):
     """Robot 2's simulator and explorer, started by hand with the run's params file, join the
@@ -361,8 +382,6 @@ def test_a_third_robot_started_by_hand_joins_a_running_two_robot_graph(tmp_path,
 
     from test_ros_faults import Launch
 
-    from viscover_ros.sim.episode import start_poses
-
     run = tmp_path / 'team'
     # the team's batteries outlast robot 2's; the run is ended by Ctrl-C once robot 2 stopped
     launch = Launch(run, '--robots', '2', '--seed', '3', '--out', str(run),
@@ -370,19 +389,7 @@ def test_a_third_robot_started_by_hand_joins_a_running_two_robot_graph(tmp_path,
     procs = Processes(launch.domain, tmp_path)
     try:
         assert wait_for(lambda: len(launch.rows()) >= 2, 120), 'the team did not start'
-        x, y, yaw = (float(v) for v in start_poses(scene, 3, 10.0, 3)[2])
-        # its key, as docs/ros-interface.md says: viscover keys --team RUN/keys/team.key
-        made = run_cli(['keys', '--team', run / 'keys' / 'team.key', '--robot', '2',
-                        '--out', run / 'keys'])
-        assert made[0] == 0, made
-        common = ['--params-file', str(run / 'params.yaml'), '-r', '__ns:=/robot_2',
-                  '-p', 'robot_id:=2', '-p', 'max_travel:=20.0',
-                  '-p', f'key_file:={run / "keys" / "robot_2.key"}']
-        sim = procs.start('viscover_ros.ros.nodes.diffdrive_sim', *common, '-p', f'start_x:={x!r}',
-                          '-p', f'start_y:={y!r}', '-p', f'start_yaw:={yaw!r}', name='sim2')
-        # no remapping: robot 2 asks /coverage/next_goal until the controller, which it joins
-        # with its first request or view, serves /robot_2/next_goal, and then that one
-        explorer = procs.start('viscover_ros.ros.nodes.explorer', *common, name='explorer2')
+        sim, explorer = _join_robot_2(run, procs, scene, 20.0)
         assert wait_for(lambda: explorer.poll() is not None, 120), \
             'robot 2 did not finish: ' + explorer.log_path.read_text()[-2000:]
         assert explorer.returncode == 0, explorer.log_path.read_text()[-2000:]
@@ -413,3 +420,61 @@ def test_a_third_robot_started_by_hand_joins_a_running_two_robot_graph(tmp_path,
     robot2 = [s for r, s in services if r == '2']
     assert robot2 and robot2[-1] == 'own', robot2
     assert robot2 == sorted(robot2, reverse=True), 'team first, then its own'
+
+
+@pytest.mark.slow
+def test_a_joined_robot_is_recorded_counted_and_stopped_with_the_team(tmp_path, scene):
+    """Robot 2 joins a recorded two-robot launch and still runs at Ctrl-C: the bag has its
+    topics (the recorder followed the graph), the launcher asks it to stop with the team's
+    reason (signed with robot 2's key) and its explorer exits before the launcher does; the
+    metrics say so, and the status line counts the team of three."""
+    import json
+    import signal
+
+    from rosbags.highlevel import AnyReader
+    from test_ros_faults import Launch
+
+    from viscover_ros.ros.topics import robot_topics
+    from viscover_ros.runs.typestore import typestore
+
+    run = tmp_path / 'team'
+    launch = Launch(run, '--robots', '2', '--seed', '3', '--record', str(run),
+                    '--set', 'max_travel=1000.0')
+    procs = Processes(launch.domain, tmp_path)
+    try:
+        assert wait_for(lambda: len(launch.rows()) >= 2, 120), 'the team did not start'
+        sim, explorer = _join_robot_2(run, procs, scene, 1000.0)
+        assert wait_for(lambda: sum(r['robot'] == '2' for r in launch.rows()) >= 2, 120), \
+            'robot 2 did not observe: ' + explorer.log_path.read_text()[-2000:]
+        assert explorer.poll() is None and launch.proc.poll() is None
+        launch.proc.send_signal(signal.SIGINT)
+        status, out = launch.finish()
+        # the launcher waited for it: not left to time out on a controller that is gone
+        assert explorer.poll() is not None, 'robot 2 outlived the launcher'
+        assert explorer.returncode == 0, explorer.log_path.read_text()[-2000:]
+        log = explorer.log_path.read_text()
+        assert 'did not confirm' not in log, log[-2000:]
+        assert procs.stop(sim) == 0
+    finally:
+        procs.close()
+    assert status == 130, out
+    metrics = json.loads((run / 'metrics.json').read_text())
+    per = {r['robot']: r for r in metrics['per_robot']}
+    assert set(per) == {0, 1, 2}
+    assert per[2]['stopped'] == 'interrupted (Ctrl-C)' and not per[2]['lost']
+    assert per[0]['stopped'] == per[1]['stopped'] == 'interrupted (Ctrl-C)'
+    # the status line (plain lines: stdout is a file) counts the live team, and its battery
+    lines = [ln for ln in out.splitlines() if 'robots lost' in ln]
+    assert lines and 'robots lost 0 of 3' in lines[-1], lines[-3:]
+    assert 'of 3000 m' in lines[-1], lines[-1]
+    with AnyReader([run / 'bag'], default_typestore=typestore()) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        qos = {c.topic: c.ext.offered_qos_profiles for c in reader.connections}
+    for topic, _ in robot_topics(2):
+        assert topic in counts, f'{topic} not recorded: {sorted(counts)}'
+    for topic in ('odom', 'nav_status', 'explorer_state', 'observations_sent'):
+        assert counts[f'/robot_2/{topic}'] >= 1, topic
+    assert counts['/robot_2/odom'] > 10
+    # recorded with its publishers' QoS, as the initial team's: the latched state is latched
+    assert qos['/robot_2/explorer_state'] and \
+        qos['/robot_2/explorer_state'] == qos['/robot_0/explorer_state']
