@@ -448,13 +448,14 @@ def test_a_joined_robot_is_recorded_counted_and_stopped_with_the_team(tmp_path, 
             'robot 2 did not observe: ' + explorer.log_path.read_text()[-2000:]
         assert explorer.poll() is None and launch.proc.poll() is None
         launch.proc.send_signal(signal.SIGINT)
-        status, out = launch.finish()
+        launch.proc.wait(240)
         # the launcher waited for it: not left to time out on a controller that is gone
         assert explorer.poll() is not None, 'robot 2 outlived the launcher'
         assert explorer.returncode == 0, explorer.log_path.read_text()[-2000:]
         log = explorer.log_path.read_text()
         assert 'did not confirm' not in log, log[-2000:]
-        assert procs.stop(sim) == 0
+        assert procs.stop(sim) == 0  # its simulator is its starter's to stop
+        status, out = launch.finish()
     finally:
         procs.close()
     assert status == 130, out
