@@ -1,8 +1,10 @@
-"""viscover launch --foxglove: the live Foxglove WebSocket server, tested with a client that
-speaks the Foxglove protocol (v1: serverInfo, advertise, subscribe, binary message data; the
-subprotocol foxglove.sdk.v1, which is foxglove-sdk's name for foxglove.websocket.v1), and the
-Foxglove layout it ships. The same recorded run is then shown by viscover view, its
-trajectories read from the bag, in headless Chromium.
+"""viscover launch --foxglove: the live Foxglove WebSocket server, tested with clients that
+speak the Foxglove protocol (v1: serverInfo, advertise, subscribe, binary message data), one
+under each subprotocol name the bridge serves on its one port (foxglove.sdk.v1, foxglove-sdk's,
+and foxglove.websocket.v1, the protocol's published name, which Lichtblick offers), the second
+one also publishing a robot's goal (clientPublish), and the Foxglove layout it ships. The same
+recorded run is then shown by viscover view, its trajectories read from the bag, in headless
+Chromium.
 """
 
 import json
@@ -19,7 +21,9 @@ from helpers import REPO, run_cli
 from ros_helpers import domain_id, PIAZZA, requires_ros, wait_for
 
 SUBPROTOCOL = 'foxglove.sdk.v1'
+WS_SUBPROTOCOL = 'foxglove.websocket.v1'
 MESSAGE_DATA = 0x01  # opcode of a binary message from the server
+CLIENT_MESSAGE_DATA = 0x01  # opcode of a binary message from a client (clientPublish)
 WANTED = ('/map', '/scene/points', '/coverage/stats', '/coverage/voxels', '/observations',
           '/robot_0/ground_truth', '/robot_1/nav_status', '/tf', '/tf_static',
           '/coverage/markers')
@@ -34,7 +38,7 @@ def free_port():
 class FoxgloveClient:
     """A minimal Foxglove WebSocket protocol client (text ops as JSON, binary message data)."""
 
-    def __init__(self, port, timeout=60.0):
+    def __init__(self, port, timeout=60.0, subprotocol=SUBPROTOCOL):
         import websocket
 
         self.ws = None
@@ -42,16 +46,17 @@ class FoxgloveClient:
         def connected():  # the server listens once the bridge is up
             try:
                 self.ws = websocket.create_connection(f'ws://127.0.0.1:{port}',
-                                                      subprotocols=[SUBPROTOCOL], timeout=30)
+                                                      subprotocols=[subprotocol], timeout=30)
             except (OSError, websocket.WebSocketException):
                 return False
             return True
 
         assert wait_for(connected, timeout, 0.2), f'no Foxglove server on port {port}'
-        assert self.ws.getsubprotocol() == SUBPROTOCOL
+        assert self.ws.getsubprotocol() == subprotocol
         self.info = json.loads(self.ws.recv())
         self.channels = {}
         self.subscriptions = {}
+        self.statuses = []
 
     def advertised(self, topics, timeout=60.0):
         """Read advertise messages until every topic is advertised; return {topic: channel}."""
@@ -63,6 +68,13 @@ class FoxgloveClient:
                 if doc['op'] == 'advertise':
                     self.channels.update({c['topic']: c for c in doc['channels']})
         return self.channels
+
+    def publish(self, channel_id, topic, schema_name, payload, encoding='json'):
+        """Advertise a client channel (once) and publish one message on it."""
+        self.ws.send(json.dumps({'op': 'advertise', 'channels': [{
+            'id': channel_id, 'topic': topic, 'encoding': encoding,
+            'schemaName': schema_name}]}))
+        self.ws.send_binary(struct.pack('<BI', CLIENT_MESSAGE_DATA, channel_id) + payload)
 
     def subscribe(self, topics):
         subs = []
@@ -84,7 +96,19 @@ class FoxgloveClient:
             if isinstance(msg, bytes) and msg[0] == MESSAGE_DATA:
                 _, sid, _stamp = struct.unpack_from('<BIQ', msg)
                 got.setdefault(self.subscriptions[sid]['topic'], []).append(msg[13:])
+            elif isinstance(msg, str) and json.loads(msg)['op'] == 'status':
+                self.statuses.append(json.loads(msg))
         return got
+
+    def first(self, topic, condition, timeout=60.0):
+        """Return the first payload of ``topic`` for which condition(payload) holds, or None."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            for payload in self.messages({topic: 1}, timeout=deadline - time.monotonic()).get(
+                    topic, ()):
+                if condition(payload):
+                    return payload
+        return None
 
     def close(self):
         self.ws.close()
@@ -110,6 +134,7 @@ def live(tmp_path_factory):
         seen['channels'] = dict(first.advertised(WANTED))
         first.subscribe(WANTED)
         seen['messages'] = first.messages(WANTED)
+        seen['ws'] = ws_protocol_client(port)
         # a second app connecting later still gets the map, published once long before, and
         # the camera mount of each robot (/tf_static: one latched message per publisher)
         second = FoxgloveClient(port)
@@ -128,6 +153,44 @@ def live(tmp_path_factory):
                  if str(run) in ' '.join(p.info['cmdline'] or [])]
     assert not leftovers, f'processes left behind: {[p.info["cmdline"] for p in leftovers]}'
     return run, port, out, proc.returncode, seen
+
+
+def ws_protocol_client(port):
+    """A client offering only foxglove.websocket.v1 on the same port: what it is told and
+    receives, and what becomes of the goal it publishes for robot_0 (its own pose, so that it
+    is reachable), in json, and of a goal on a topic it may not publish."""
+    from viscover_ros.runs.typestore import typestore
+
+    store = typestore()
+    seen = {}
+    client = FoxgloveClient(port, subprotocol=WS_SUBPROTOCOL)
+    seen['info'] = client.info
+    topics = ['/map', '/tf_static', '/coverage/stats', '/robot_0/nav_status']
+    seen['channels'] = dict(client.advertised(topics))
+    client.subscribe(topics)
+    seen['messages'] = client.messages({'/map': 1, '/tf_static': 2, '/coverage/stats': 2,
+                                        '/robot_0/nav_status': 1})
+    status = store.deserialize_cdr(seen['messages']['/robot_0/nav_status'][-1],
+                                   'viscover_interfaces/msg/NavStatus')
+    goal = {'x': round(status.pose.position.x, 3), 'y': round(status.pose.position.y, 3)}
+    seen['goal'] = goal
+    doc = {'header': {'stamp': {'sec': 0, 'nsec': 0}, 'frame_id': 'map'},
+           'pose': {'position': {**goal, 'z': 0.0},
+                    'orientation': {'x': 0.0, 'y': 0.0, 'z': 0.0, 'w': 1.0}}}
+    client.publish(1, '/robot_0/goal_pose', 'geometry_msgs/msg/PoseStamped',
+                   json.dumps(doc).encode())
+    client.publish(2, '/coverage/stats', 'geometry_msgs/msg/PoseStamped', b'{}')
+
+    def ours(payload):
+        g = store.deserialize_cdr(payload, 'viscover_interfaces/msg/NavStatus').goal.pose
+        return abs(g.position.x - goal['x']) < 1e-9 and abs(g.position.y - goal['y']) < 1e-9
+
+    found = client.first('/robot_0/nav_status', ours, timeout=30)
+    seen['taken'] = None if found is None else store.deserialize_cdr(
+        found, 'viscover_interfaces/msg/NavStatus')
+    seen['statuses'] = client.statuses
+    client.close()
+    return seen
 
 
 @requires_ros
@@ -195,6 +258,54 @@ def test_a_subscription_delivers_messages_that_decode(live, piazza):
     assert metrics['observations'] >= 4 and (run / 'logs' / 'foxglove_bridge.log').exists()
     # and the status line was shown while it ran (stdout is a pipe: plain lines)
     assert 'battery spent' in out and 'voxels observed' in out and '\r' not in out
+
+
+@requires_ros
+@pytest.mark.ros
+@pytest.mark.slow
+def test_a_foxglove_websocket_v1_client_is_served_the_same_channels(live):
+    """Lichtblick's subprotocol on the same port: the same channels, schemas and messages,
+    the latched ones (the map, each robot's camera mount) sent to it on subscribing."""
+    from viscover_ros.runs.typestore import typestore
+
+    _, _, out, rc, seen = live
+    ws = seen['ws']
+    assert rc == 0, out[-3000:]
+    assert ws['info']['op'] == 'serverInfo' and ws['info']['name'] == 'viscover'
+    assert 'clientPublish' in ws['info']['capabilities']
+    assert set(ws['info']['supportedEncodings']) == {'cdr', 'json'}
+    for topic, c in ws['channels'].items():
+        sdk = seen['channels'][topic]
+        assert {k: c[k] for k in ('topic', 'encoding', 'schemaName', 'schema')} == \
+            {k: sdk[k] for k in ('topic', 'encoding', 'schemaName', 'schema')}
+        assert c['schemaEncoding'] == 'ros2msg'
+    store = typestore()
+    grid = store.deserialize_cdr(ws['messages']['/map'][0], 'nav_msgs/msg/OccupancyGrid')
+    assert grid.header.frame_id == 'map' and grid.info.width > 0
+    stats = [store.deserialize_cdr(m, 'viscover_interfaces/msg/CoverageStats')
+             for m in ws['messages']['/coverage/stats']]
+    assert len(stats[-1].robots) == 2
+    mounts = {t.child_frame_id for m in ws['messages']['/tf_static']
+              for t in store.deserialize_cdr(m, 'tf2_msgs/msg/TFMessage').transforms}
+    assert {'robot_0/camera_link', 'robot_1/camera_link'} <= mounts, mounts
+
+
+@requires_ros
+@pytest.mark.ros
+@pytest.mark.slow
+def test_a_client_publishes_a_goal_pose_that_the_robot_takes(live):
+    """clientPublish: the goal a foxglove.websocket.v1 client publishes in json on
+    /robot_0/goal_pose reaches diffdrive_sim (its nav_status carries that goal); a topic other
+    than a robot's goal_pose is refused with a status message naming what may be published."""
+    run, _, out, rc, seen = live
+    ws = seen['ws']
+    taken = ws['taken']
+    assert taken is not None, f'robot_0 never showed the goal {ws["goal"]}: {ws["statuses"]}'
+    assert taken.goal.header.frame_id == 'map'
+    assert any('/coverage/stats: cannot publish' in s['message'] and '/robot_0/goal_pose'
+               in s['message'] for s in ws['statuses']), ws['statuses']
+    log = (run / 'logs' / 'foxglove_bridge.log').read_text()
+    assert '/robot_0/goal_pose: a goal from a Foxglove client (json)' in log
 
 
 @requires_ros

@@ -6,8 +6,14 @@
               robot's odometry, ground truth, plan, navigation and explorer state), raw
               (serialized CDR); as the recorder does, each once a publisher of it is discovered,
               with the QoS its publishers offer (transient local when they all keep a history)
-  serves      ws://foxglove_host:foxglove_port, the Foxglove WebSocket protocol v1 (subprotocol
-              foxglove.sdk.v1: foxglove-sdk's name for foxglove.websocket.v1, the same messages)
+  serves      ws://foxglove_host:foxglove_port, the Foxglove WebSocket protocol v1 under both
+              subprotocol names: foxglove.sdk.v1 (and v1.1, foxglove-sdk's; relayed to the sdk
+              server on a loopback port) and foxglove.websocket.v1 (the protocol's published
+              name, Lichtblick's and older Foxglove apps'; served by foxglove-websocket), one
+              front server that looks at the subprotocol offered (ros/foxglove_ws.py)
+  publishes   /robot_<i>/goal_pose  geometry_msgs/PoseStamped (reliable, volatile), what a
+              foxglove.websocket.v1 client publishes there (capability clientPublish, cdr or
+              json); the publisher is created when a client first advertises the topic
 
 Each topic is one Foxglove channel, advertised from the start: message encoding cdr, schema
 encoding ros2msg, schema the type's definition as rosbags' typestore (ROS 2 Kilted plus
@@ -19,13 +25,17 @@ connects mid-run shows them at once. foxglove_host is 127.0.0.1 by default: only
 can connect.
 """
 
+import logging
 import threading
 
+from geometry_msgs.msg import PoseStamped
 from rclpy.qos import DurabilityPolicy
 
+from viscover_ros.ros.foxglove_ws import FrontServer, pose_stamped_from_json
 from viscover_ros.ros.graph import publishers_to_follow, ViscoverNode
 from viscover_ros.ros.nodes.recorder import message_class, subscription_qos
 from viscover_ros.ros.parameters import declare_parameters
+from viscover_ros.ros.qos import RELIABLE
 from viscover_ros.ros.spin import spin_node
 from viscover_ros.ros.topics import recorded_topics
 from viscover_ros.runs.typestore import typestore
@@ -33,6 +43,7 @@ from viscover_ros.util.errors import ConfigError
 
 SERVER_NAME = 'viscover'
 DISCOVERY_PERIOD = 0.1  # [s] between two looks for publishers of the topics not served yet
+GOAL_TYPES = ('geometry_msgs/msg/PoseStamped', 'geometry_msgs/PoseStamped')
 
 
 def ros2msg_schema(store, type_name):
@@ -82,24 +93,38 @@ class FoxgloveBridgeNode(ViscoverNode):
         self.by_topic = {}  # topic -> Channel
         self.counts = {}  # topic -> messages forwarded, for the topics subscribed so far
         self.refused = set()
-        try:
-            self.server = foxglove.start_server(name=SERVER_NAME, host=p['foxglove_host'],
-                                                port=p['foxglove_port'],
-                                                server_listener=Listener(self))
-        except RuntimeError as exc:
-            raise ConfigError(f'foxglove_port {p["foxglove_port"]}: cannot serve on '
-                              f'{p["foxglove_host"]}: {exc}') from None
+        self.goal_topics = {f'/robot_{i}/goal_pose' for i in range(p['robots'])}
+        self.goal_pubs = {}  # topic -> the publisher of what clients publish there
+        # the sdk listens on loopback only, on a port the system picks: clients reach it
+        # through the front server (both subprotocols on the public port)
+        self.server = foxglove.start_server(name=SERVER_NAME, host='127.0.0.1', port=0,
+                                            server_listener=Listener(self))
+        schemas = []
         for topic, type_name in self.topics:
+            text = ros2msg_schema(store, type_name)
+            schemas.append((topic, type_name, text))
             channel = Channel(topic, message_encoding='cdr',
                               schema=Schema(name=type_name, encoding='ros2msg',
-                                            data=ros2msg_schema(store, type_name).encode()))
+                                            data=text.encode()))
             self.channels[channel.id()] = channel
             self.by_topic[topic] = channel
+        self.front = FrontServer(SERVER_NAME, p['foxglove_host'], p['foxglove_port'],
+                                 self.server.port, schemas, self.latched_messages,
+                                 self.publishable, self.publish_callback,
+                                 logging.getLogger('foxglove_bridge.ws'))
+        try:
+            self.front.start()
+        except RuntimeError as exc:
+            self.close()
+            raise ConfigError(f'foxglove_port {p["foxglove_port"]}: cannot serve on '
+                              f'{p["foxglove_host"]}: {exc}') from None
         self.types = dict(self.topics)
         self.create_timer(DISCOVERY_PERIOD, self.discovery_callback)
         self.discovery_callback()
-        self.get_logger().info(f'Foxglove: ws://{p["foxglove_host"]}:{self.server.port} '
-                               f'serving {len(self.topics)} topics')
+        self.get_logger().info(f'Foxglove: ws://{p["foxglove_host"]}:{self.front.port} '
+                               f'serving {len(self.topics)} topics (foxglove.sdk.v1 and '
+                               f'foxglove.websocket.v1; clients may publish '
+                               f'/robot_<i>/goal_pose)')
 
     def discovery_callback(self):
         """Subscribe to every served topic that has publishers now (of the expected type)."""
@@ -128,7 +153,37 @@ class FoxgloveBridgeNode(ViscoverNode):
             with self.lock:
                 self.latest.setdefault(channel.id(), {})[publisher_key(info)] = (data, stamp)
         channel.log(data, log_time=stamp)
+        if self.front is not None:
+            self.front.log(topic, data, stamp)
         self.counts[topic] += 1
+
+    def latched_messages(self, topic):
+        """Return [(data, stamp)] of a latched topic, oldest first (any thread)."""
+        channel = self.by_topic.get(topic)
+        with self.lock:
+            kept = self.latest.get(channel.id(), {}) if channel is not None else {}
+            return sorted(kept.values(), key=lambda m: m[1])
+
+    def publishable(self, topic, schema_name):
+        """Return why a client may not publish ``topic`` (None: it may)."""
+        if topic not in self.goal_topics:
+            return f'clients may publish only {", ".join(sorted(self.goal_topics))}'
+        if schema_name not in GOAL_TYPES:
+            return f'schema {schema_name!r}: a goal is a {GOAL_TYPES[0]}'
+        return None
+
+    def publish_callback(self, topic, encoding, payload):
+        """Publish a client's goal (cdr bytes as they are, json built into a PoseStamped);
+        diffdrive_sim rejects a goal that is not a pose, as from any publisher."""
+        with self.lock:
+            pub = self.goal_pubs.get(topic)
+            if pub is None:
+                pub = self.goal_pubs[topic] = self.create_publisher(PoseStamped, topic, RELIABLE)
+        if encoding == 'cdr':
+            pub.publish(payload)
+        else:
+            pub.publish(pose_stamped_from_json(payload, PoseStamped))
+        self.get_logger().info(f'{topic}: a goal from a Foxglove client ({encoding})')
 
     def resend_latched(self, client_id, channel_id):
         """Send a new subscriber the last message of each publisher of a latched topic (to
@@ -139,7 +194,11 @@ class FoxgloveBridgeNode(ViscoverNode):
             self.channels[channel_id].log(data, log_time=stamp, sink_id=client_id)
 
     def close(self):
-        """Stop the WebSocket server."""
+        """Stop the WebSocket servers."""
+        front = getattr(self, 'front', None)
+        if front is not None:
+            front.close()
+            self.front = None
         server = getattr(self, 'server', None)
         if server is not None:
             server.stop()
