@@ -24,6 +24,8 @@ SUBPROTOCOL = 'foxglove.sdk.v1'
 WS_SUBPROTOCOL = 'foxglove.websocket.v1'
 MESSAGE_DATA = 0x01  # opcode of a binary message from the server
 CLIENT_MESSAGE_DATA = 0x01  # opcode of a binary message from a client (clientPublish)
+SERVICE_CALL = 0x02  # opcode of a client's service call request (and of the server's response)
+SERVICE_RESPONSE = 0x03
 WANTED = ('/map', '/scene/points', '/coverage/stats', '/coverage/voxels', '/observations',
           '/robot_0/ground_truth', '/robot_1/nav_status', '/tf', '/tf_static',
           '/coverage/markers')
@@ -57,6 +59,7 @@ class FoxgloveClient:
         self.channels = {}
         self.subscriptions = {}
         self.statuses = []
+        self.services = {}
 
     def advertised(self, topics, timeout=60.0):
         """Read advertise messages until every topic is advertised; return {topic: channel}."""
@@ -67,7 +70,30 @@ class FoxgloveClient:
                 doc = json.loads(msg)
                 if doc['op'] == 'advertise':
                     self.channels.update({c['topic']: c for c in doc['channels']})
+                self.text(doc)
         return self.channels
+
+    def until(self, found, timeout=30.0):
+        """Return the first message (text ones as JSON) for which found(msg) holds, or None;
+        the status messages seen meanwhile are kept."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            msg = self.ws.recv()
+            if isinstance(msg, str):
+                msg = json.loads(msg)
+                self.text(msg)
+            if found(msg):
+                return msg
+        return None
+
+    def call(self, name, payload, call_id=1, timeout=30.0):
+        """Call a service in cdr; return the response's payload bytes, or None."""
+        service = self.services[name]
+        self.ws.send_binary(struct.pack('<BIII', SERVICE_CALL, service['id'], call_id, 3)
+                            + b'cdr' + bytes(payload))
+        msg = self.until(lambda m: isinstance(m, bytes) and m[0] == SERVICE_RESPONSE
+                         and struct.unpack_from('<BIII', m)[2] == call_id, timeout)
+        return None if msg is None else msg[13 + struct.unpack_from('<BIII', msg)[3]:]
 
     def publish(self, channel_id, topic, schema_name, payload, encoding='json'):
         """Advertise a client channel (once) and publish one message on it."""
@@ -96,9 +122,16 @@ class FoxgloveClient:
             if isinstance(msg, bytes) and msg[0] == MESSAGE_DATA:
                 _, sid, _stamp = struct.unpack_from('<BIQ', msg)
                 got.setdefault(self.subscriptions[sid]['topic'], []).append(msg[13:])
-            elif isinstance(msg, str) and json.loads(msg)['op'] == 'status':
-                self.statuses.append(json.loads(msg))
+            elif isinstance(msg, str):
+                self.text(json.loads(msg))
         return got
+
+    def text(self, doc):
+        """Keep what a text message says besides advertise: statuses, services."""
+        if doc['op'] == 'status':
+            self.statuses.append(doc)
+        elif doc['op'] == 'advertiseServices':
+            self.services.update({v['name']: v for v in doc['services']})
 
     def first(self, topic, condition, timeout=60.0):
         """Return the first payload of ``topic`` for which condition(payload) holds, or None."""
@@ -158,8 +191,9 @@ def live(tmp_path_factory):
 def ws_protocol_client(port):
     """A client offering only foxglove.websocket.v1 on the same port: what it is told and
     receives, and what becomes of the goal it publishes for robot_0 (its own pose, so that it
-    is reachable), in json, and of a goal on a topic it may not publish."""
-    from viscover_ros.runs.typestore import typestore
+    is reachable), in json, and of a goal on a topic it may not publish; the answer of robot
+    1's next_goal it calls; the controller's parameters it reads, and its change of alpha."""
+    from viscover_ros.runs.typestore import service_schemas, typestore
 
     store = typestore()
     seen = {}
@@ -188,9 +222,40 @@ def ws_protocol_client(port):
     found = client.first('/robot_0/nav_status', ours, timeout=30)
     seen['taken'] = None if found is None else store.deserialize_cdr(
         found, 'viscover_interfaces/msg/NavStatus')
+    seen['services'] = dict(client.services)
+    # next_goal for robot 1, from its own pose (the bridge fills it in: no frame given), signed
+    # by the bridge with robot 1's key; the answer is the controller's, signed for it
+    request_type = 'viscover_interfaces/msg/NextGoal_Request'
+    service_schemas(store, 'NextGoal')
+    request = store.types[request_type](**{
+        name: _zero(store, kind) for name, kind in store.get_msgdef(request_type).fields})
+    request.robot_id = 7  # the service is robot 1's: the bridge names robot 1
+    answer = client.call('/robot_1/next_goal', store.serialize_cdr(request, request_type))
+    seen['answer'] = None if answer is None else store.deserialize_cdr(
+        answer, 'viscover_interfaces/msg/NextGoal_Response')
+    # parameters: the controller's, read; a change refused, signing being on
+    client.ws.send(json.dumps({'op': 'getParameters', 'parameterNames': ['alpha', 'strategy'],
+                               'id': 'get'}))
+    seen['params'] = client.until(lambda m: isinstance(m, dict) and m.get('id') == 'get')
+    client.ws.send(json.dumps({'op': 'setParameters', 'id': 'set', 'parameters': [
+        {'name': 'alpha', 'value': 123.0, 'type': 'float64'}]}))
+    seen['set'] = client.until(lambda m: isinstance(m, dict) and m.get('id') == 'set')
     seen['statuses'] = client.statuses
     client.close()
     return seen
+
+
+def _zero(store, kind):
+    """Return the zero value of a rosbags field kind (a nested message built the same way)."""
+    node, what = kind
+    if node == 1:  # a base type
+        return '' if what[0] == 'string' else (False if what[0] == 'bool' else 0)
+    if node == 2:
+        return store.types[what](**{n: _zero(store, k) for n, k in
+                                    store.get_msgdef(what).fields})
+    import numpy
+    length = what[1] if node == 3 else 0  # a fixed array (the signature's mac), a sequence
+    return numpy.zeros(length, dtype=numpy.uint8)
 
 
 @requires_ros
@@ -306,6 +371,51 @@ def test_a_client_publishes_a_goal_pose_that_the_robot_takes(live):
                in s['message'] for s in ws['statuses']), ws['statuses']
     log = (run / 'logs' / 'foxglove_bridge.log').read_text()
     assert '/robot_0/goal_pose: a goal from a Foxglove client (json)' in log
+
+
+@requires_ros
+@pytest.mark.ros
+@pytest.mark.slow
+def test_a_client_calls_next_goal_for_a_robot_signed_by_the_bridge(live):
+    """services: one /robot_<i>/next_goal per robot, with the NextGoal schemas; robot 1's
+    call is answered by the controller (its answer signed for the bridge's signed request:
+    else the bridge would have dropped it and told a status), from robot 1's own pose."""
+    run, _, out, rc, seen = live
+    ws = seen['ws']
+    assert 'services' in ws['info']['capabilities']
+    assert set(ws['services']) == {'/robot_0/next_goal', '/robot_1/next_goal'}
+    service = ws['services']['/robot_1/next_goal']
+    assert service['type'] == 'viscover_interfaces/srv/NextGoal'
+    assert service['requestSchema'].startswith('uint32 robot_id\n')
+    assert 'MSG: viscover_interfaces/Signature' in service['responseSchema']
+    answer = ws['answer']
+    assert answer is not None, ws['statuses']
+    assert answer.success, answer.message
+    assert answer.goal.header.frame_id == 'map' and answer.candidates > 0
+    assert len(answer.signature.mac) == 32, 'the controller signed its answer'
+    assert 'refused' not in ' '.join(s['message'] for s in ws['statuses'] if 'next_goal'
+                                     in s['message'])
+
+
+@requires_ros
+@pytest.mark.ros
+@pytest.mark.slow
+def test_the_controller_parameters_are_read_and_a_change_refused_while_signing(live):
+    """parameters: the controller's live values (alpha a float64), and with signing on (the
+    default) a change is refused by the controller, with its reason, the value kept."""
+    from viscover_ros.core import params as P
+
+    ws = live[4]['ws']
+    assert 'parameters' in ws['info']['capabilities']
+    values = {p['name']: p for p in ws['params']['parameters']}
+    assert values['alpha']['type'] == 'float64'
+    assert isinstance(values['alpha']['value'], float) and values['alpha']['value'] != 123.0
+    assert values['strategy']['value'] == 'coordinated'
+    kept = {p['name']: p['value'] for p in ws['set']['parameters']}
+    assert kept == {'alpha': values['alpha']['value']}, 'the controller kept its alpha'
+    assert P.BY_NAME['alpha'].lo <= kept['alpha']
+    assert any('parameter alpha: refused: ' in s['message'] and 'signing is on' in s['message']
+               for s in ws['statuses']), ws['statuses']
 
 
 @requires_ros

@@ -12,7 +12,8 @@ the protocol's published name) with HTTP 400. This module listens on the bridge'
   channels (topic, cdr, ros2msg schema) and the same messages, the latched topics' last
   messages sent to every new subscriber as the sdk side does, and the capability clientPublish:
   a client may advertise a channel on the topics ``publishable`` allows (a robot's goal_pose)
-  and its messages (cdr, or json) are handed to ``on_publish``.
+  and its messages (cdr, or json) are handed to ``on_publish``; the capabilities services
+  (called in cdr through ``call``) and parameters (``parameters``' get and set) when given.
 
 A client offering neither is closed (1002, protocol error) with a reason naming both. The
 asyncio loop runs in a thread of its own: ``log`` may be called from any thread (the rclpy
@@ -33,6 +34,7 @@ WS_SUBPROTOCOL = 'foxglove.websocket.v1'
 WS_PACKAGE_VERSIONS = ('0.1.',)  # foxglove-websocket releases whose private methods are used
 START_TIMEOUT = 10.0  # [s] for the server to listen
 CLIENT_ENCODINGS = ['cdr', 'json']  # what a client may publish in
+SERVICE_TIMEOUT = 30.0  # [s] for a service or parameter call's answer
 CLOSE_TIMEOUT = 1.0  # [s] for a client to answer the closing handshake
 
 _client = contextvars.ContextVar('foxglove_ws_client')  # the connection a handler serves
@@ -57,14 +59,20 @@ class FrontServer:
     latched(topic) -> [(data bytes, stamp ns)], the messages a new subscriber gets first.
     publishable(topic, schema name) -> an error text, or None when a client may publish it.
     on_publish(topic, encoding, payload bytes) -> None, called from the server's thread.
+    services: [(name, type, request schema, response schema)], ros2msg, called in cdr through
+    call(name, request cdr bytes) -> a concurrent.futures.Future of the response's cdr bytes.
+    parameters: None, or an object with get(names) and set(params), each returning a
+    concurrent.futures.Future of [{'name', 'value'}] (set's: [(parameter, refusal or None)]).
     """
 
     def __init__(self, name, host, port, sdk_port, channels, latched, publishable, on_publish,
-                 logger):
+                 logger, services=(), call=None, parameters=None):
         self.name, self.host, self.port, self.sdk_port = name, host, port, sdk_port
         self.channel_list = channels
         self.latched, self.publishable, self.on_publish = latched, publishable, on_publish
         self.logger = logger
+        self.service_list, self.call, self.parameters = list(services), call, parameters
+        self.service_ids = {}  # service id -> name
         self.ids = {}  # topic -> the foxglove-websocket channel id
         self.topics = {}  # channel id -> topic
         self.loop = None
@@ -88,10 +96,18 @@ class FrontServer:
         server = _package()
         self.loop = asyncio.get_running_loop()
         self.stopped = self.loop.create_future()
+        capabilities = ['clientPublish']
+        capabilities += ['services'] if self.service_list else []
+        capabilities += ['parameters'] if self.parameters is not None else []
         self.server = _server_class()(self, server, self.host, self.port, self.name,
-                              capabilities=['clientPublish'],
-                              supported_encodings=CLIENT_ENCODINGS, logger=self.logger)
+                                      capabilities=capabilities,
+                                      supported_encodings=CLIENT_ENCODINGS, logger=self.logger)
         self.server.set_listener(_Listener(self))
+        for name, type_name, request, response in self.service_list:
+            sid = await self.server.add_service({
+                'name': name, 'type': type_name, 'requestSchema': request,
+                'responseSchema': response})
+            self.service_ids[sid] = name
         for topic, schema_name, schema in self.channel_list:
             cid = await self.server.add_channel({
                 'topic': topic, 'encoding': 'cdr', 'schemaName': schema_name,
@@ -242,6 +258,37 @@ class _Listener:
             self.front.on_publish(topic, encoding, bytes(payload))
         except (ValueError, TypeError, KeyError) as exc:
             await self.tell(server, f'{topic}: not published: {exc}')
+
+    async def on_service_request(self, server, service_id, call_id, encoding, payload):
+        """Call the service (cdr only: the app encodes the request with requestSchema); the
+        answer's bytes go back in the same encoding. A failure is told as a status (the
+        package answers nothing then)."""
+        name = self.front.service_ids[service_id]
+        if encoding != 'cdr':
+            raise ValueError(f'{name}: call it in cdr (not {encoding!r})')
+        try:
+            return await asyncio.wait_for(asyncio.wrap_future(
+                self.front.call(name, bytes(payload))), SERVICE_TIMEOUT)
+        except TimeoutError:
+            raise TimeoutError(f'{name}: no answer within {SERVICE_TIMEOUT:g} s') from None
+
+    async def on_get_parameters(self, server, param_names, request_id):
+        """The controller's parameters (all of them for an empty list)."""
+        return await asyncio.wait_for(asyncio.wrap_future(
+            self.front.parameters.get(list(param_names))), SERVICE_TIMEOUT)
+
+    async def on_set_parameters(self, server, params, request_id):
+        """Ask the controller to change them; a refusal is told to this client, and the
+        values it keeps are returned (to every subscriber of them too)."""
+        results = await asyncio.wait_for(asyncio.wrap_future(
+            self.front.parameters.set(list(params))), SERVICE_TIMEOUT)
+        for param, why in results:
+            if why is not None:
+                await self.tell(server, f'parameter {param["name"]}: refused: {why}')
+        return [param for param, _ in results]
+
+    async def on_parameters_subscribe(self, server, param_names, subscribe):
+        """Subscriptions are kept by the package; values are sent on changes made here."""
 
     @staticmethod
     async def tell(server, text):

@@ -30,3 +30,22 @@ def typestore():
     store = get_typestore(Stores.ROS2_KILTED)
     store.register(viscover_types())
     return store
+
+
+def service_schemas(store, srv):
+    """Return (request, response) ros2msg schema texts of viscover_interfaces' service ``srv``
+    ('NextGoal'), as the Foxglove WebSocket protocol advertises a service; its two halves are
+    registered in ``store`` as messages (rosbags knows no services)."""
+    folder = INTERFACES / 'srv'
+    if not folder.is_dir():
+        from ament_index_python.packages import get_package_share_directory
+        folder = Path(get_package_share_directory('viscover_interfaces')) / 'srv'
+    halves = (folder / f'{srv}.srv').read_text().split('\n---\n')
+    texts = []
+    for half, part in zip(halves, ('Request', 'Response')):
+        name = f'viscover_interfaces/msg/{srv}_{part}'
+        # relative names are the package's messages (rosbags would look under srv/msg/)
+        store.register(get_types_from_msg(half.replace('\nSignature ', '\nviscover_interfaces/'
+                                                       'Signature '), name))
+        texts.append(store.generate_msgdef(name, ros_version=2)[0])
+    return tuple(texts)

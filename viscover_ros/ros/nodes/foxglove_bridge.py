@@ -31,6 +31,8 @@ import threading
 from geometry_msgs.msg import PoseStamped
 from rclpy.qos import DurabilityPolicy
 
+from viscover_ros.ros import signing
+from viscover_ros.ros.foxglove_calls import BridgeCalls
 from viscover_ros.ros.foxglove_ws import FrontServer, pose_stamped_from_json
 from viscover_ros.ros.graph import publishers_to_follow, ViscoverNode
 from viscover_ros.ros.nodes.recorder import message_class, subscription_qos
@@ -38,11 +40,12 @@ from viscover_ros.ros.parameters import declare_parameters
 from viscover_ros.ros.qos import RELIABLE
 from viscover_ros.ros.spin import spin_node
 from viscover_ros.ros.topics import recorded_topics
-from viscover_ros.runs.typestore import typestore
+from viscover_ros.runs.typestore import service_schemas, typestore
 from viscover_ros.util.errors import ConfigError
 
 SERVER_NAME = 'viscover'
 DISCOVERY_PERIOD = 0.1  # [s] between two looks for publishers of the topics not served yet
+LOOPBACK = ('127.0.0.1', 'localhost', '::1')
 GOAL_TYPES = ('geometry_msgs/msg/PoseStamped', 'geometry_msgs/PoseStamped')
 
 
@@ -92,6 +95,7 @@ class FoxgloveBridgeNode(ViscoverNode):
         self.channels = {}  # channel id -> Channel
         self.by_topic = {}  # topic -> Channel
         self.counts = {}  # topic -> messages forwarded, for the topics subscribed so far
+        self.last_plain = {}  # topic -> the last message of a robot's observations_sent
         self.refused = set()
         self.goal_topics = {f'/robot_{i}/goal_pose' for i in range(p['robots'])}
         self.goal_pubs = {}  # topic -> the publisher of what clients publish there
@@ -108,10 +112,13 @@ class FoxgloveBridgeNode(ViscoverNode):
                                             data=text.encode()))
             self.channels[channel.id()] = channel
             self.by_topic[topic] = channel
+        self.calls = self.make_calls(p)
+        services = self.calls.services(*service_schemas(store, 'NextGoal')) if self.calls else []
         self.front = FrontServer(SERVER_NAME, p['foxglove_host'], p['foxglove_port'],
                                  self.server.port, schemas, self.latched_messages,
                                  self.publishable, self.publish_callback,
-                                 logging.getLogger('foxglove_bridge.ws'))
+                                 logging.getLogger('foxglove_bridge.ws'), services=services,
+                                 call=self.calls and self.calls.call, parameters=self.calls)
         try:
             self.front.start()
         except RuntimeError as exc:
@@ -124,7 +131,8 @@ class FoxgloveBridgeNode(ViscoverNode):
         self.get_logger().info(f'Foxglove: ws://{p["foxglove_host"]}:{self.front.port} '
                                f'serving {len(self.topics)} topics (foxglove.sdk.v1 and '
                                f'foxglove.websocket.v1; clients may publish '
-                               f'/robot_<i>/goal_pose)')
+                               f'/robot_<i>/goal_pose; services: {len(services)} next_goal; '
+                               f'parameters: {"the controller" if self.calls else "none"})')
 
     def discovery_callback(self):
         """Subscribe to every served topic that has publishers now (of the expected type)."""
@@ -152,10 +160,36 @@ class FoxgloveBridgeNode(ViscoverNode):
         if keep:
             with self.lock:
                 self.latest.setdefault(channel.id(), {})[publisher_key(info)] = (data, stamp)
+        elif topic.endswith('/observations_sent'):  # what a next_goal request says it sent
+            with self.lock:
+                self.last_plain[topic] = data
         channel.log(data, log_time=stamp)
         if self.front is not None:
             self.front.log(topic, data, stamp)
         self.counts[topic] += 1
+
+    def make_calls(self, p):
+        """Return the BridgeCalls of the services and parameters served, or None when signing
+        is on and no key_file was given (a hand-started bridge: topics only, said so)."""
+        try:
+            team = signing.TeamSigning.from_params(p)
+        except ConfigError as exc:
+            self.get_logger().warning(f'Foxglove: no services nor parameters: {exc}')
+            return None
+        if team.enabled and p['foxglove_host'] not in LOOPBACK:
+            self.get_logger().warning(
+                f'Foxglove: foxglove_host {p["foxglove_host"]} is not loopback: every client '
+                'that reaches it can call next_goal signed with the keys of the robots')
+        return BridgeCalls(self, team, range(p['robots']), self.last_message)
+
+    def last_message(self, topic):
+        """Return the newest message of a topic (cdr bytes) kept for the service calls (a
+        latched topic's, or a robot's observations_sent), or None."""
+        with self.lock:
+            if topic in self.last_plain:
+                return self.last_plain[topic]
+        kept = self.latched_messages(topic)
+        return kept[-1][0] if kept else None
 
     def latched_messages(self, topic):
         """Return [(data, stamp)] of a latched topic, oldest first (any thread)."""
