@@ -167,6 +167,9 @@ def live(tmp_path_factory):
         seen['channels'] = dict(first.advertised(WANTED))
         first.subscribe(WANTED)
         seen['messages'] = first.messages(WANTED)
+        from viscover_ros.runs.typestore import typestore
+        seen['sdk_goal'] = publish_goal(first, 1, typestore(),
+                                        seen['messages']['/robot_1/nav_status'][-1])
         seen['ws'] = ws_protocol_client(port)
         # a second app connecting later still gets the map, published once long before, and
         # the camera mount of each robot (/tf_static: one latched message per publisher)
@@ -188,6 +191,28 @@ def live(tmp_path_factory):
     return run, port, out, proc.returncode, seen
 
 
+def publish_goal(client, robot, store, status):
+    """Publish, in json, a goal for ``robot`` at its own pose (from its nav_status ``status``,
+    cdr: reachable); return (the goal {x, y}, the robot's first nav_status with that goal, or
+    None)."""
+    topic = f'/robot_{robot}/nav_status'
+    status = store.deserialize_cdr(status, 'viscover_interfaces/msg/NavStatus')
+    goal = {'x': round(status.pose.position.x, 3), 'y': round(status.pose.position.y, 3)}
+    doc = {'header': {'stamp': {'sec': 0, 'nsec': 0}, 'frame_id': 'map'},
+           'pose': {'position': {**goal, 'z': 0.0},
+                    'orientation': {'x': 0.0, 'y': 0.0, 'z': 0.0, 'w': 1.0}}}
+    client.publish(1, f'/robot_{robot}/goal_pose', 'geometry_msgs/msg/PoseStamped',
+                   json.dumps(doc).encode())
+
+    def ours(payload):
+        g = store.deserialize_cdr(payload, 'viscover_interfaces/msg/NavStatus').goal.pose
+        return abs(g.position.x - goal['x']) < 1e-9 and abs(g.position.y - goal['y']) < 1e-9
+
+    found = client.first(topic, ours, timeout=30)
+    return goal, None if found is None else store.deserialize_cdr(
+        found, 'viscover_interfaces/msg/NavStatus')
+
+
 def ws_protocol_client(port):
     """A client offering only foxglove.websocket.v1 on the same port: what it is told and
     receives, and what becomes of the goal it publishes for robot_0 (its own pose, so that it
@@ -204,24 +229,9 @@ def ws_protocol_client(port):
     client.subscribe(topics)
     seen['messages'] = client.messages({'/map': 1, '/tf_static': 2, '/coverage/stats': 2,
                                         '/robot_0/nav_status': 1})
-    status = store.deserialize_cdr(seen['messages']['/robot_0/nav_status'][-1],
-                                   'viscover_interfaces/msg/NavStatus')
-    goal = {'x': round(status.pose.position.x, 3), 'y': round(status.pose.position.y, 3)}
-    seen['goal'] = goal
-    doc = {'header': {'stamp': {'sec': 0, 'nsec': 0}, 'frame_id': 'map'},
-           'pose': {'position': {**goal, 'z': 0.0},
-                    'orientation': {'x': 0.0, 'y': 0.0, 'z': 0.0, 'w': 1.0}}}
-    client.publish(1, '/robot_0/goal_pose', 'geometry_msgs/msg/PoseStamped',
-                   json.dumps(doc).encode())
+    seen['goal'], seen['taken'] = publish_goal(client, 0, store,
+                                               seen['messages']['/robot_0/nav_status'][-1])
     client.publish(2, '/coverage/stats', 'geometry_msgs/msg/PoseStamped', b'{}')
-
-    def ours(payload):
-        g = store.deserialize_cdr(payload, 'viscover_interfaces/msg/NavStatus').goal.pose
-        return abs(g.position.x - goal['x']) < 1e-9 and abs(g.position.y - goal['y']) < 1e-9
-
-    found = client.first('/robot_0/nav_status', ours, timeout=30)
-    seen['taken'] = None if found is None else store.deserialize_cdr(
-        found, 'viscover_interfaces/msg/NavStatus')
     seen['services'] = dict(client.services)
     # next_goal for robot 1, from its own pose (the bridge fills it in: no frame given), signed
     # by the bridge with robot 1's key; the answer is the controller's, signed for it
@@ -359,18 +369,23 @@ def test_a_foxglove_websocket_v1_client_is_served_the_same_channels(live):
 @pytest.mark.ros
 @pytest.mark.slow
 def test_a_client_publishes_a_goal_pose_that_the_robot_takes(live):
-    """clientPublish: the goal a foxglove.websocket.v1 client publishes in json on
-    /robot_0/goal_pose reaches diffdrive_sim (its nav_status carries that goal); a topic other
+    """clientPublish: the goal a client of either subprotocol publishes in json on
+    /robot_<i>/goal_pose reaches diffdrive_sim (its nav_status carries that goal); a topic other
     than a robot's goal_pose is refused with a status message naming what may be published."""
     run, _, out, rc, seen = live
     ws = seen['ws']
     taken = ws['taken']
     assert taken is not None, f'robot_0 never showed the goal {ws["goal"]}: {ws["statuses"]}'
     assert taken.goal.header.frame_id == 'map'
+    # and through foxglove.sdk.v1 too (the sdk server's own clientPublish), for robot 1
+    assert 'clientPublish' in seen['info']['capabilities']
+    goal, taken = seen['sdk_goal']
+    assert taken is not None, f'robot_1 never showed the goal {goal}'
     assert any('/coverage/stats: cannot publish' in s['message'] and '/robot_0/goal_pose'
                in s['message'] for s in ws['statuses']), ws['statuses']
     log = (run / 'logs' / 'foxglove_bridge.log').read_text()
     assert '/robot_0/goal_pose: a goal from a Foxglove client (json)' in log
+    assert '/robot_1/goal_pose: a goal from a Foxglove client (json)' in log
 
 
 @requires_ros

@@ -12,8 +12,10 @@
               name, Lichtblick's and older Foxglove apps'; served by foxglove-websocket), one
               front server that looks at the subprotocol offered (ros/foxglove_ws.py)
   publishes   /robot_<i>/goal_pose  geometry_msgs/PoseStamped (reliable, volatile), what a
-              foxglove.websocket.v1 client publishes there (capability clientPublish, cdr or
-              json); the publisher is created when a client first advertises the topic
+              client of either subprotocol publishes there (capability clientPublish, cdr or
+              json); the publisher is created when a client first publishes on the topic
+  calls       /robot_<i>/next_goal (signed with robot i's key) and the controller's parameter
+              services, for foxglove.websocket.v1 clients (ros/foxglove_calls.py)
 
 Each topic is one Foxglove channel, advertised from the start: message encoding cdr, schema
 encoding ros2msg, schema the type's definition as rosbags' typestore (ROS 2 Kilted plus
@@ -33,7 +35,7 @@ from rclpy.qos import DurabilityPolicy
 
 from viscover_ros.ros import signing
 from viscover_ros.ros.foxglove_calls import BridgeCalls
-from viscover_ros.ros.foxglove_ws import FrontServer, pose_stamped_from_json
+from viscover_ros.ros.foxglove_ws import CLIENT_ENCODINGS, FrontServer, pose_stamped_from_json
 from viscover_ros.ros.graph import publishers_to_follow, ViscoverNode
 from viscover_ros.ros.nodes.recorder import message_class, subscription_qos
 from viscover_ros.ros.parameters import declare_parameters
@@ -70,6 +72,7 @@ class Listener:
 
     def __init__(self, bridge):
         self.bridge = bridge
+        self.advertised = {}  # (client id, client channel id) -> (topic, encoding)
 
     def on_subscribe(self, client, channel):
         """A client subscribed to a channel: a latched topic's last messages go to it."""
@@ -78,6 +81,31 @@ class Listener:
     def on_unsubscribe(self, client, channel):
         """A client unsubscribed (nothing to do: the channel stays advertised)."""
 
+    def on_client_advertise(self, client, channel):
+        """A client's channel: kept when it may publish there (a robot's goal_pose)."""
+        problem = self.bridge.publishable(channel.topic, channel.schema_name)
+        if problem is None and channel.encoding not in CLIENT_ENCODINGS:
+            problem = f'encoding {channel.encoding!r}'
+        if problem is not None:
+            self.bridge.get_logger().warning(f'Foxglove client {client.id}: cannot publish '
+                                             f'{channel.topic}: {problem}')
+            return
+        self.advertised[(client.id, channel.id)] = (channel.topic, channel.encoding)
+
+    def on_client_unadvertise(self, client, client_channel_id):
+        """A client's channel is gone."""
+        self.advertised.pop((client.id, client_channel_id), None)
+
+    def on_message_data(self, client, client_channel_id, data):
+        """A client's message on a channel it may publish on: published to ROS."""
+        found = self.advertised.get((client.id, client_channel_id))
+        if found is None:
+            return
+        try:
+            self.bridge.publish_callback(found[0], found[1], bytes(data))
+        except (ValueError, TypeError, KeyError) as exc:
+            self.bridge.get_logger().warning(f'{found[0]}: not published: {exc}')
+
 
 class FoxgloveBridgeNode(ViscoverNode):
     """Raw subscriptions forwarded to foxglove-sdk channels of a WebSocket server."""
@@ -85,6 +113,7 @@ class FoxgloveBridgeNode(ViscoverNode):
     def __init__(self, **kwargs):
         import foxglove
         from foxglove import Channel, Schema
+        from foxglove.websocket import Capability
 
         super().__init__('foxglove_bridge', **kwargs)
         p = declare_parameters(self, 'foxglove_bridge')
@@ -102,7 +131,9 @@ class FoxgloveBridgeNode(ViscoverNode):
         # the sdk listens on loopback only, on a port the system picks: clients reach it
         # through the front server (both subprotocols on the public port)
         self.server = foxglove.start_server(name=SERVER_NAME, host='127.0.0.1', port=0,
-                                            server_listener=Listener(self))
+                                            server_listener=Listener(self),
+                                            capabilities=[Capability.ClientPublish],
+                                            supported_encodings=CLIENT_ENCODINGS)
         schemas = []
         for topic, type_name in self.topics:
             text = ros2msg_schema(store, type_name)
