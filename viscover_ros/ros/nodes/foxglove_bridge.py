@@ -15,7 +15,8 @@
               client of either subprotocol publishes there (capability clientPublish, cdr or
               json); the publisher is created when a client first publishes on the topic
   calls       /robot_<i>/next_goal (signed with robot i's key) and the controller's parameter
-              services, for foxglove.websocket.v1 clients (ros/foxglove_calls.py)
+              services, for clients of either subprotocol (ros/foxglove_calls.py; the sdk's
+              handlers in ros/foxglove_sdk.py)
 
 Each topic is one Foxglove channel, advertised from the start: message encoding cdr, schema
 encoding ros2msg, schema the type's definition as rosbags' typestore (ROS 2 Kilted plus
@@ -35,6 +36,7 @@ from rclpy.qos import DurabilityPolicy
 
 from viscover_ros.ros import signing
 from viscover_ros.ros.foxglove_calls import BridgeCalls
+from viscover_ros.ros.foxglove_sdk import sdk_services, SdkParameters
 from viscover_ros.ros.foxglove_ws import CLIENT_ENCODINGS, FrontServer, pose_stamped_from_json
 from viscover_ros.ros.graph import publishers_to_follow, ViscoverNode
 from viscover_ros.ros.nodes.recorder import message_class, subscription_qos
@@ -96,6 +98,16 @@ class Listener:
         """A client's channel is gone."""
         self.advertised.pop((client.id, client_channel_id), None)
 
+    def on_get_parameters(self, client, param_names, request_id=None):
+        """The controller's parameters (ros/foxglove_sdk.py)."""
+        params = self.bridge.sdk_parameters
+        return [] if params is None else params.get(param_names)
+
+    def on_set_parameters(self, client, parameters, request_id=None):
+        """A change of the controller's parameters, validated (or refused) by it."""
+        params = self.bridge.sdk_parameters
+        return parameters if params is None else params.set(parameters)
+
     def on_message_data(self, client, client_channel_id, data):
         """A client's message on a channel it may publish on: published to ROS."""
         found = self.advertised.get((client.id, client_channel_id))
@@ -128,12 +140,18 @@ class FoxgloveBridgeNode(ViscoverNode):
         self.refused = set()
         self.goal_topics = {f'/robot_{i}/goal_pose' for i in range(p['robots'])}
         self.goal_pubs = {}  # topic -> the publisher of what clients publish there
+        self.calls = self.make_calls(p)
+        srv_schemas = service_schemas(store, 'NextGoal')
+        self.sdk_parameters = None if self.calls is None else SdkParameters(
+            self.calls, lambda: self.server)
+        capabilities = [Capability.ClientPublish]
+        capabilities += [Capability.Services, Capability.Parameters] if self.calls else []
         # the sdk listens on loopback only, on a port the system picks: clients reach it
         # through the front server (both subprotocols on the public port)
-        self.server = foxglove.start_server(name=SERVER_NAME, host='127.0.0.1', port=0,
-                                            server_listener=Listener(self),
-                                            capabilities=[Capability.ClientPublish],
-                                            supported_encodings=CLIENT_ENCODINGS)
+        self.server = foxglove.start_server(
+            name=SERVER_NAME, host='127.0.0.1', port=0, server_listener=Listener(self),
+            capabilities=capabilities, supported_encodings=CLIENT_ENCODINGS,
+            services=sdk_services(self.calls, *srv_schemas) if self.calls else None)
         schemas = []
         for topic, type_name in self.topics:
             text = ros2msg_schema(store, type_name)
@@ -143,8 +161,7 @@ class FoxgloveBridgeNode(ViscoverNode):
                                             data=text.encode()))
             self.channels[channel.id()] = channel
             self.by_topic[topic] = channel
-        self.calls = self.make_calls(p)
-        services = self.calls.services(*service_schemas(store, 'NextGoal')) if self.calls else []
+        services = self.calls.services(*srv_schemas) if self.calls else []
         self.front = FrontServer(SERVER_NAME, p['foxglove_host'], p['foxglove_port'],
                                  self.server.port, schemas, self.latched_messages,
                                  self.publishable, self.publish_callback,
