@@ -1,8 +1,10 @@
-"""viscover launch --foxglove: the live Foxglove WebSocket server, tested with a client that
-speaks the Foxglove protocol (v1: serverInfo, advertise, subscribe, binary message data; the
-subprotocol foxglove.sdk.v1, which is foxglove-sdk's name for foxglove.websocket.v1), and the
-Foxglove layout it ships. The same recorded run is then shown by viscover view, its
-trajectories read from the bag, in headless Chromium.
+"""viscover launch --foxglove: the live Foxglove WebSocket server, tested with clients that
+speak the Foxglove protocol (v1: serverInfo, advertise, subscribe, binary message data), one
+under each subprotocol name the bridge serves on its one port (foxglove.sdk.v1, foxglove-sdk's,
+and foxglove.websocket.v1, the protocol's published name, which Lichtblick offers), the second
+one also publishing a robot's goal (clientPublish), and the Foxglove layout it ships. The same
+recorded run is then shown by viscover view, its trajectories read from the bag, in headless
+Chromium.
 """
 
 import json
@@ -19,7 +21,11 @@ from helpers import REPO, run_cli
 from ros_helpers import domain_id, PIAZZA, requires_ros, wait_for
 
 SUBPROTOCOL = 'foxglove.sdk.v1'
+WS_SUBPROTOCOL = 'foxglove.websocket.v1'
 MESSAGE_DATA = 0x01  # opcode of a binary message from the server
+CLIENT_MESSAGE_DATA = 0x01  # opcode of a binary message from a client (clientPublish)
+SERVICE_CALL = 0x02  # opcode of a client's service call request (and of the server's response)
+SERVICE_RESPONSE = 0x03
 WANTED = ('/map', '/scene/points', '/coverage/stats', '/coverage/voxels', '/observations',
           '/robot_0/ground_truth', '/robot_1/nav_status', '/tf', '/tf_static',
           '/coverage/markers')
@@ -34,7 +40,7 @@ def free_port():
 class FoxgloveClient:
     """A minimal Foxglove WebSocket protocol client (text ops as JSON, binary message data)."""
 
-    def __init__(self, port, timeout=60.0):
+    def __init__(self, port, timeout=60.0, subprotocol=SUBPROTOCOL):
         import websocket
 
         self.ws = None
@@ -42,16 +48,18 @@ class FoxgloveClient:
         def connected():  # the server listens once the bridge is up
             try:
                 self.ws = websocket.create_connection(f'ws://127.0.0.1:{port}',
-                                                      subprotocols=[SUBPROTOCOL], timeout=30)
+                                                      subprotocols=[subprotocol], timeout=30)
             except (OSError, websocket.WebSocketException):
                 return False
             return True
 
         assert wait_for(connected, timeout, 0.2), f'no Foxglove server on port {port}'
-        assert self.ws.getsubprotocol() == SUBPROTOCOL
+        assert self.ws.getsubprotocol() == subprotocol
         self.info = json.loads(self.ws.recv())
         self.channels = {}
         self.subscriptions = {}
+        self.statuses = []
+        self.services = {}
 
     def advertised(self, topics, timeout=60.0):
         """Read advertise messages until every topic is advertised; return {topic: channel}."""
@@ -62,7 +70,37 @@ class FoxgloveClient:
                 doc = json.loads(msg)
                 if doc['op'] == 'advertise':
                     self.channels.update({c['topic']: c for c in doc['channels']})
+                self.text(doc)
         return self.channels
+
+    def until(self, found, timeout=30.0):
+        """Return the first message (text ones as JSON) for which found(msg) holds, or None;
+        the status messages seen meanwhile are kept."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            msg = self.ws.recv()
+            if isinstance(msg, str):
+                msg = json.loads(msg)
+                self.text(msg)
+            if found(msg):
+                return msg
+        return None
+
+    def call(self, name, payload, call_id=1, timeout=30.0):
+        """Call a service in cdr; return the response's payload bytes, or None."""
+        service = self.services[name]
+        self.ws.send_binary(struct.pack('<BIII', SERVICE_CALL, service['id'], call_id, 3)
+                            + b'cdr' + bytes(payload))
+        msg = self.until(lambda m: isinstance(m, bytes) and m[0] == SERVICE_RESPONSE
+                         and struct.unpack_from('<BIII', m)[2] == call_id, timeout)
+        return None if msg is None else msg[13 + struct.unpack_from('<BIII', msg)[3]:]
+
+    def publish(self, channel_id, topic, schema_name, payload, encoding='json'):
+        """Advertise a client channel (once) and publish one message on it."""
+        self.ws.send(json.dumps({'op': 'advertise', 'channels': [{
+            'id': channel_id, 'topic': topic, 'encoding': encoding,
+            'schemaName': schema_name}]}))
+        self.ws.send_binary(struct.pack('<BI', CLIENT_MESSAGE_DATA, channel_id) + payload)
 
     def subscribe(self, topics):
         subs = []
@@ -84,7 +122,26 @@ class FoxgloveClient:
             if isinstance(msg, bytes) and msg[0] == MESSAGE_DATA:
                 _, sid, _stamp = struct.unpack_from('<BIQ', msg)
                 got.setdefault(self.subscriptions[sid]['topic'], []).append(msg[13:])
+            elif isinstance(msg, str):
+                self.text(json.loads(msg))
         return got
+
+    def text(self, doc):
+        """Keep what a text message says besides advertise: statuses, services."""
+        if doc['op'] == 'status':
+            self.statuses.append(doc)
+        elif doc['op'] == 'advertiseServices':
+            self.services.update({v['name']: v for v in doc['services']})
+
+    def first(self, topic, condition, timeout=60.0):
+        """Return the first payload of ``topic`` for which condition(payload) holds, or None."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            for payload in self.messages({topic: 1}, timeout=deadline - time.monotonic()).get(
+                    topic, ()):
+                if condition(payload):
+                    return payload
+        return None
 
     def close(self):
         self.ws.close()
@@ -110,6 +167,11 @@ def live(tmp_path_factory):
         seen['channels'] = dict(first.advertised(WANTED))
         first.subscribe(WANTED)
         seen['messages'] = first.messages(WANTED)
+        from viscover_ros.runs.typestore import typestore
+        seen['sdk_goal'] = publish_goal(first, 1, typestore(),
+                                        seen['messages']['/robot_1/nav_status'][-1])
+        seen['sdk'] = calls_and_parameters(first, 0, typestore())
+        seen['ws'] = ws_protocol_client(port)
         # a second app connecting later still gets the map, published once long before, and
         # the camera mount of each robot (/tf_static: one latched message per publisher)
         second = FoxgloveClient(port)
@@ -128,6 +190,95 @@ def live(tmp_path_factory):
                  if str(run) in ' '.join(p.info['cmdline'] or [])]
     assert not leftovers, f'processes left behind: {[p.info["cmdline"] for p in leftovers]}'
     return run, port, out, proc.returncode, seen
+
+
+def publish_goal(client, robot, store, status):
+    """Publish, in json, a goal for ``robot`` at its own pose (from its nav_status ``status``,
+    cdr: reachable); return (the goal {x, y}, the robot's first nav_status with that goal, or
+    None)."""
+    topic = f'/robot_{robot}/nav_status'
+    status = store.deserialize_cdr(status, 'viscover_interfaces/msg/NavStatus')
+    goal = {'x': round(status.pose.position.x, 3), 'y': round(status.pose.position.y, 3)}
+    doc = {'header': {'stamp': {'sec': 0, 'nsec': 0}, 'frame_id': 'map'},
+           'pose': {'position': {**goal, 'z': 0.0},
+                    'orientation': {'x': 0.0, 'y': 0.0, 'z': 0.0, 'w': 1.0}}}
+    client.publish(1, f'/robot_{robot}/goal_pose', 'geometry_msgs/msg/PoseStamped',
+                   json.dumps(doc).encode())
+
+    def ours(payload):
+        g = store.deserialize_cdr(payload, 'viscover_interfaces/msg/NavStatus').goal.pose
+        return abs(g.position.x - goal['x']) < 1e-9 and abs(g.position.y - goal['y']) < 1e-9
+
+    found = client.first(topic, ours, timeout=30)
+    return goal, None if found is None else store.deserialize_cdr(
+        found, 'viscover_interfaces/msg/NavStatus')
+
+
+def calls_and_parameters(client, robot, store):
+    """Call robot ``robot``'s next_goal from its own pose (the bridge fills it in: no frame
+    given), signed by the bridge with that robot's key; read the controller's alpha and
+    strategy and ask for alpha 123. Return what came back."""
+    from viscover_ros.runs.typestore import service_schemas
+
+    seen = {'services': dict(client.services)}
+    request_type = 'viscover_interfaces/msg/NextGoal_Request'
+    service_schemas(store, 'NextGoal')
+    request = store.types[request_type](**{
+        name: _zero(store, kind) for name, kind in store.get_msgdef(request_type).fields})
+    request.robot_id = 7  # the service is the robot's own: the bridge names the robot
+    answer = client.call(f'/robot_{robot}/next_goal',
+                         store.serialize_cdr(request, request_type))
+    seen['answer'] = None if answer is None else store.deserialize_cdr(
+        answer, 'viscover_interfaces/msg/NextGoal_Response')
+    client.ws.send(json.dumps({'op': 'getParameters', 'parameterNames': ['alpha', 'strategy'],
+                               'id': 'get'}))
+    seen['params'] = client.until(lambda m: isinstance(m, dict) and m.get('id') == 'get')
+    client.ws.send(json.dumps({'op': 'setParameters', 'id': 'set', 'parameters': [
+        {'name': 'alpha', 'value': 123.0, 'type': 'float64'}]}))
+    seen['set'] = client.until(lambda m: isinstance(m, dict) and m.get('id') == 'set')
+    seen['refusal'] = [s['message'] for s in client.statuses if 'refused' in s['message']]
+    if not seen['refusal']:  # the status may come after the answer
+        msg = client.until(lambda m: isinstance(m, dict) and m.get('op') == 'status', 5)
+        seen['refusal'] = [msg['message']] if msg else []
+    return seen
+
+
+def ws_protocol_client(port):
+    """A client offering only foxglove.websocket.v1 on the same port: what it is told and
+    receives, and what becomes of the goal it publishes for robot_0 (its own pose, so that it
+    is reachable), in json, and of a goal on a topic it may not publish; the answer of robot
+    1's next_goal it calls; the controller's parameters it reads, and its change of alpha."""
+    from viscover_ros.runs.typestore import typestore
+
+    store = typestore()
+    seen = {}
+    client = FoxgloveClient(port, subprotocol=WS_SUBPROTOCOL)
+    seen['info'] = client.info
+    topics = ['/map', '/tf_static', '/coverage/stats', '/robot_0/nav_status']
+    seen['channels'] = dict(client.advertised(topics))
+    client.subscribe(topics)
+    seen['messages'] = client.messages({'/map': 1, '/tf_static': 2, '/coverage/stats': 2,
+                                        '/robot_0/nav_status': 1})
+    seen['goal'], seen['taken'] = publish_goal(client, 0, store,
+                                               seen['messages']['/robot_0/nav_status'][-1])
+    client.publish(2, '/coverage/stats', 'geometry_msgs/msg/PoseStamped', b'{}')
+    seen.update(calls_and_parameters(client, 1, store))
+    seen['statuses'] = client.statuses
+    client.close()
+    return seen
+
+
+def _zero(store, kind):
+    """Return the zero value of a rosbags field kind (a nested message built the same way)."""
+    node, what = kind
+    if node == 1:  # a base type
+        return '' if what[0] == 'string' else (False if what[0] == 'bool' else 0)
+    if node == 2:
+        return store.types[what](**{n: _zero(store, k) for n, k in
+                                    store.get_msgdef(what).fields})
+    import numpy
+    length = what[1] if node == 3 else 0  # a fixed array (the signature's mac), a sequence
+    return numpy.zeros(length, dtype=numpy.uint8)
 
 
 @requires_ros
@@ -195,6 +346,111 @@ def test_a_subscription_delivers_messages_that_decode(live, piazza):
     assert metrics['observations'] >= 4 and (run / 'logs' / 'foxglove_bridge.log').exists()
     # and the status line was shown while it ran (stdout is a pipe: plain lines)
     assert 'battery spent' in out and 'voxels observed' in out and '\r' not in out
+
+
+@requires_ros
+@pytest.mark.ros
+@pytest.mark.slow
+def test_a_foxglove_websocket_v1_client_is_served_the_same_channels(live):
+    """Lichtblick's subprotocol on the same port: the same channels, schemas and messages,
+    the latched ones (the map, each robot's camera mount) sent to it on subscribing."""
+    from viscover_ros.runs.typestore import typestore
+
+    _, _, out, rc, seen = live
+    ws = seen['ws']
+    assert rc == 0, out[-3000:]
+    assert ws['info']['op'] == 'serverInfo' and ws['info']['name'] == 'viscover'
+    assert 'clientPublish' in ws['info']['capabilities']
+    assert set(ws['info']['supportedEncodings']) == {'cdr', 'json'}
+    for topic, c in ws['channels'].items():
+        sdk = seen['channels'][topic]
+        assert {k: c[k] for k in ('topic', 'encoding', 'schemaName', 'schema')} == \
+            {k: sdk[k] for k in ('topic', 'encoding', 'schemaName', 'schema')}
+        assert c['schemaEncoding'] == 'ros2msg'
+    store = typestore()
+    grid = store.deserialize_cdr(ws['messages']['/map'][0], 'nav_msgs/msg/OccupancyGrid')
+    assert grid.header.frame_id == 'map' and grid.info.width > 0
+    stats = [store.deserialize_cdr(m, 'viscover_interfaces/msg/CoverageStats')
+             for m in ws['messages']['/coverage/stats']]
+    assert len(stats[-1].robots) == 2
+    mounts = {t.child_frame_id for m in ws['messages']['/tf_static']
+              for t in store.deserialize_cdr(m, 'tf2_msgs/msg/TFMessage').transforms}
+    assert {'robot_0/camera_link', 'robot_1/camera_link'} <= mounts, mounts
+
+
+@requires_ros
+@pytest.mark.ros
+@pytest.mark.slow
+def test_a_client_publishes_a_goal_pose_that_the_robot_takes(live):
+    """clientPublish: the goal a client of either subprotocol publishes in json on
+    /robot_<i>/goal_pose reaches diffdrive_sim (its nav_status carries that goal); a topic other
+    than a robot's goal_pose is refused with a status message naming what may be published."""
+    run, _, out, rc, seen = live
+    ws = seen['ws']
+    taken = ws['taken']
+    assert taken is not None, f'robot_0 never showed the goal {ws["goal"]}: {ws["statuses"]}'
+    assert taken.goal.header.frame_id == 'map'
+    # and through foxglove.sdk.v1 too (the sdk server's own clientPublish), for robot 1
+    assert 'clientPublish' in seen['info']['capabilities']
+    goal, taken = seen['sdk_goal']
+    assert taken is not None, f'robot_1 never showed the goal {goal}'
+    assert any('/coverage/stats: cannot publish' in s['message'] and '/robot_0/goal_pose'
+               in s['message'] for s in ws['statuses']), ws['statuses']
+    log = (run / 'logs' / 'foxglove_bridge.log').read_text()
+    assert '/robot_0/goal_pose: a goal from a Foxglove client (json)' in log
+    assert '/robot_1/goal_pose: a goal from a Foxglove client (json)' in log
+
+
+@requires_ros
+@pytest.mark.ros
+@pytest.mark.slow
+@pytest.mark.parametrize('subprotocol', [WS_SUBPROTOCOL, SUBPROTOCOL])
+def test_a_client_calls_next_goal_for_a_robot_signed_by_the_bridge(live, subprotocol):
+    """services: one /robot_<i>/next_goal per robot, with the NextGoal schemas; the call
+    (robot 1's under foxglove.websocket.v1, robot 0's under foxglove.sdk.v1) is answered by the
+    controller, its answer signed for the bridge's signed request (else the bridge would have
+    dropped it), from the robot's own pose."""
+    seen = live[4]
+    info, got = (seen['ws']['info'], seen['ws']) if subprotocol == WS_SUBPROTOCOL else \
+        (seen['info'], seen['sdk'])
+    assert 'services' in info['capabilities']
+    assert set(got['services']) == {'/robot_0/next_goal', '/robot_1/next_goal'}
+    service = got['services']['/robot_1/next_goal']
+    assert service['type'] == 'viscover_interfaces/srv/NextGoal'
+    request = service.get('requestSchema') or service['request']['schema']
+    response = service.get('responseSchema') or service['response']['schema']
+    assert request.startswith('uint32 robot_id\n')
+    assert 'MSG: viscover_interfaces/Signature' in response
+    answer = got['answer']
+    assert answer is not None, 'no answer'
+    assert answer.success, answer.message
+    assert answer.goal.header.frame_id == 'map' and answer.candidates > 0
+    assert any(answer.signature.mac), 'the controller signed its answer'
+
+
+@requires_ros
+@pytest.mark.ros
+@pytest.mark.slow
+@pytest.mark.parametrize('subprotocol', [WS_SUBPROTOCOL, SUBPROTOCOL])
+def test_the_controller_parameters_are_read_and_a_change_refused_while_signing(live,
+                                                                               subprotocol):
+    """parameters: the controller's live values (alpha a float64), and with signing on (the
+    default) a change is refused by the controller, with its reason, the value kept."""
+    from viscover_ros.core import params as P
+
+    seen = live[4]
+    info, got = (seen['ws']['info'], seen['ws']) if subprotocol == WS_SUBPROTOCOL else \
+        (seen['info'], seen['sdk'])
+    assert 'parameters' in info['capabilities']
+    values = {p['name']: p for p in got['params']['parameters']}
+    assert values['alpha']['type'] == 'float64'
+    assert isinstance(values['alpha']['value'], float) and values['alpha']['value'] != 123.0
+    assert values['strategy']['value'] == 'coordinated'
+    kept = {p['name']: p['value'] for p in got['set']['parameters']}
+    assert kept == {'alpha': values['alpha']['value']}, 'the controller kept its alpha'
+    assert P.BY_NAME['alpha'].lo <= kept['alpha']
+    assert any('parameter alpha: refused: ' in m and 'signing is on' in m
+               for m in got['refusal']), got['refusal']
 
 
 @requires_ros
