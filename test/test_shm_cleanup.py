@@ -78,7 +78,7 @@ DRIVER = textwrap.dedent("""
     fake = f'/dev/shm/fastdds_port{7400 + 250 * domain + 249}'  # in this launch's range
     state = {}
 
-    def progress(stats, elapsed):
+    def progress(stats, elapsed, *_):  # the status line's storage line too
         if 'killed' in state:
             return
         explorer = next(c for c in launcher.children if c.name.endswith('explorer'))
