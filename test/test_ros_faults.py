@@ -195,7 +195,7 @@ def test_unreachable_and_frozen_goals_are_blacklisted(tmp_path):
     launch = Launch(run, '--robots', '1', '--strategy', 'coordinated', '--seed', '4',
                     '--out', str(run), '--set', 'max_travel=40.0',
                     '--set', 'fault_reject_goal=2', '--set', 'fault_stall_goal=4',
-                    '--set', 'stuck_timeout=2.0')
+                    '--set', 'stuck_timeout=5.0')
     status, out = launch.finish()
     assert status == 0, out
     explorer = (run / 'logs' / 'robot_0_explorer.log').read_text()

@@ -65,7 +65,11 @@ def test_sixteen_robots_on_one_controller(tmp_path):
                                                log.read_text()))
     assert metrics['observations'] == sent
     assert sum(r['observations'] for r in metrics['per_robot']) == sent
-    assert not metrics['observations_dropped']
+    # nothing dropped but a resent copy of a view already held (its acknowledgement came after
+    # observation_resend: by design dropped as a duplicate, never fused twice; seen once in a
+    # run on two cores that a sweep was loading)
+    assert not set(metrics['observations_dropped']) - {'duplicate'}, \
+        metrics['observations_dropped']
     # the controller timed every request it answered: one row per decision, phases that fit in
     # the time the request spent in the controller
     with open(run / 'next_goal_timing.csv', newline='') as f:
