@@ -10,9 +10,11 @@ import contextlib
 import io
 import os
 from pathlib import Path
+import subprocess
 import time
 
 import numpy as np
+import pytest
 from scipy.spatial.transform import Rotation
 
 from viscover_ros import cli
@@ -127,3 +129,18 @@ def tree(folder):
             out[str(p.relative_to(folder))] = (None if p.is_dir() else p.read_bytes(),
                                                 p.lstat().st_mtime_ns)
     return out
+
+
+@contextlib.contextmanager
+def small_tmpfs(folder, size='1m'):
+    """Mount a tmpfs of ``size`` on ``folder`` (skip when mounting is not permitted); unmount
+    it afterwards."""
+    folder.mkdir(exist_ok=True)
+    done = subprocess.run(['mount', '-t', 'tmpfs', '-o', f'size={size}', 'tmpfs', str(folder)],
+                          capture_output=True, text=True)
+    if done.returncode:
+        pytest.skip(f'cannot mount a tmpfs here: {done.stderr.strip() or done.returncode}')
+    try:
+        yield folder
+    finally:
+        subprocess.run(['umount', '-l', str(folder)], check=True)

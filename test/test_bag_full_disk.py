@@ -2,13 +2,12 @@
 metadata.yaml, so that it reads (runs/bagwriter.py); and a write's ENOSPC names its file
 (util/atomic.py)."""
 
-import contextlib
 import errno
 import os
-import subprocess
 
 import pytest
 
+from helpers import small_tmpfs
 from viscover_ros.runs import bags
 from viscover_ros.runs.bagwriter import checked, mcap_writer
 
@@ -28,21 +27,6 @@ def _read(folder):
     store, _ = _store()
     with AnyReader([folder], default_typestore=store) as reader:
         return [reader.deserialize(raw, c.msgtype).data for c, _, raw in reader.messages()]
-
-
-@contextlib.contextmanager
-def small_tmpfs(folder, size='1m'):
-    """Mount a tmpfs of ``size`` on ``folder`` (skip when mounting is not permitted); unmount
-    it afterwards."""
-    folder.mkdir(exist_ok=True)
-    done = subprocess.run(['mount', '-t', 'tmpfs', '-o', f'size={size}', 'tmpfs', str(folder)],
-                          capture_output=True, text=True)
-    if done.returncode:
-        pytest.skip(f'cannot mount a tmpfs here: {done.stderr.strip() or done.returncode}')
-    try:
-        yield folder
-    finally:
-        subprocess.run(['umount', '-l', str(folder)], check=True)
 
 
 def test_close_committed_keeps_exactly_what_was_committed(tmp_path):

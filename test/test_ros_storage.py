@@ -15,6 +15,7 @@ import time
 import psutil
 import pytest
 
+from helpers import small_tmpfs
 from ros_helpers import domain_id, PIAZZA, requires_ros
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow, requires_ros]
@@ -48,16 +49,8 @@ def _bag_observations(bag):
 @pytest.fixture
 def small_disk(tmp_path):
     """A 3 MiB tmpfs on tmp_path/disk (skip when mounting is not permitted)."""
-    disk = tmp_path / 'disk'
-    disk.mkdir()
-    done = subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=3m', 'tmpfs', str(disk)],
-                          capture_output=True, text=True)
-    if done.returncode:
-        pytest.skip(f'cannot mount a tmpfs: {done.stderr.strip() or done.returncode}')
-    try:
+    with small_tmpfs(tmp_path / 'disk', '3m') as disk:
         yield disk
-    finally:
-        subprocess.run(['umount', '-l', str(disk)], check=True)
 
 
 def test_a_full_disk_launch_ends_in_order_and_names_the_path(small_disk):
