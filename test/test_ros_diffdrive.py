@@ -169,8 +169,14 @@ def test_tf_is_the_belief_and_the_truth_hangs_apart_as_nav2_publishes_them(noisy
             pose = convert.planar_pose(last.pose)
             estimate = convert.planar_pose(last.estimate)
             apart = max(apart, math.hypot(pose[0] - estimate[0], pose[1] - estimate[1]))
-        # at rest: every stream of this instant agrees
-        assert spin_until(ex, lambda: len(edges) > 10, 5.0)
+        # at rest: every stream of this instant agrees, once each has caught up with the last
+        # status (under load /tf, odom and ground_truth arrive behind nav_status: other topics)
+        rest = convert.stamp_ns(status[-1].header.stamp)
+        assert spin_until(ex, lambda: (
+            any(s >= rest and c == 'robot_0/base_link' for s, _, c in edges)
+            and any(s >= rest and c == 'robot_0/ground_truth/base_link' for s, _, c in edges)
+            and convert.stamp_ns(odom[-1].header.stamp) >= rest
+            and convert.stamp_ns(truth[-1].header.stamp) >= rest), 10.0)
         got = T.planar_pose(tree.lookup('map', 'robot_0/base_link'))
         assert got == pytest.approx(convert.planar_pose(status[-1].estimate), abs=1e-6)
         reading = T.planar_pose(tree.lookup('robot_0/odom', 'robot_0/base_link'))
