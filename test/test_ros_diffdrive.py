@@ -164,13 +164,16 @@ def test_tf_is_the_belief_and_the_truth_hangs_apart_as_nav2_publishes_them(noisy
             assert spin_until(ex, sent.done, 30.0) and sent.result().accepted
             done = sent.result().get_result_async()
             assert spin_until(ex, done.done, 120.0)
+            # the goal's last status went out before its result, on another topic: it may
+            # arrive after it
+            assert spin_until(ex, lambda: status[-1].status != NavStatus.ACTIVE, 5.0)
             last = status[-1]
             assert spin_until(ex, lambda: odom and truth and odom[-1].header.stamp.sec > 0, 5.0)
             pose = convert.planar_pose(last.pose)
             estimate = convert.planar_pose(last.estimate)
             apart = max(apart, math.hypot(pose[0] - estimate[0], pose[1] - estimate[1]))
         # at rest: every stream of this instant agrees, once each has caught up with the last
-        # status (under load /tf, odom and ground_truth arrive behind nav_status: other topics)
+        # status (under load /tf, odom and ground_truth may arrive behind it: other topics)
         rest = convert.stamp_ns(status[-1].header.stamp)
         assert spin_until(ex, lambda: (
             any(s >= rest and c == 'robot_0/base_link' for s, _, c in edges)
