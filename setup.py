@@ -37,6 +37,7 @@ setup(
             'recorder = viscover_ros.ros.nodes.recorder:main',
             'observation_adapter = viscover_ros.ros.nodes.observation_adapter:main',
             'foxglove_bridge = viscover_ros.ros.nodes.foxglove_bridge:main',
+            'lifecycle_manager = viscover_ros.ros.nodes.lifecycle_manager:main',
         ],
     },
 )

@@ -29,6 +29,7 @@
     signing: true  # sign the team's traffic (observations and their acknowledgements, next_goal requests and answers, explorer states, stop requests) and drop what is not signed by a key of the team; with it the controller refuses remote parameter changes (docs/design.md, "Signed team traffic"); true or false
     key_file: ''  # key file (viscover keys; viscover launch makes them): the team key for the coverage_controller and camera_sim, the robot's own for its explorer and observation_adapter; up to 4096 characters
     signing_window: 60.0  # signed messages older than this are refused as stale (a replay to a restarted node); the team's clocks must agree within it [s]; (0, inf)
+    autostart: true  # the managed nodes (coverage_controller, camera_sim, diffdrive_sim) configure and activate themselves as they start; false: they wait unconfigured for a lifecycle manager (viscover launch sets it false and starts lifecycle_manager; ros/lifecycle.py); true or false
     observation_window: 16  # observation senders (camera_sim, observation_adapter): unacknowledged observations kept per robot for resending; a view waits (back-pressure) while this many are unacknowledged [messages]; [1, 1000]
     observation_resend: 5.0  # observation senders: an observation the controller has not acknowledged for this long is sent again, the wait doubling with each send up to 8 times this (one it reports missing is resent at once) [s]; (0, inf); live
     # --- coverage_controller ---
@@ -98,6 +99,11 @@
     # --- foxglove_bridge ---
     foxglove_host: 127.0.0.1  # address the Foxglove WebSocket server binds (0.0.0.0: every interface); up to 4096 characters
     foxglove_port: 8765  # port of the Foxglove WebSocket server; [1, 65535]
+    # --- lifecycle_manager ---
+    managed_nodes: ''  # the managed nodes to bring up, fully qualified names separated by commas, in order (nav2's node_names); brought down in the reverse order; up to 1048576 characters
+    bringup: true  # configure and activate managed_nodes at start (nav2's autostart); false: wait for a manage_nodes STARTUP; true or false
+    lifecycle_check_period: 1.0  # how often the manager asks the state of each managed node, and brings back up one that was restarted (unconfigured while the system is active) [s]; (0, inf)
+    transition_timeout: 10.0  # how long one node's transition may take before the bring-up fails [s]; (0, inf)
     # --- the launcher and the headless runner ---
     start_area: centroid  # centre of the start area: centroid (of the free cells, the paper's centre of the map) or origin (the map origin: the centroid of the photographers' cameras); one of centroid, origin
     start_area_radius: 10.0  # robots start at random free cells within this distance of the start area's centre [m]; (0, inf)

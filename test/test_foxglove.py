@@ -553,7 +553,7 @@ def test_the_printed_graph_has_the_bridge_and_its_port(tmp_path):
     lines = [ln for ln in out.splitlines() if ln.startswith('ros2 run ')]
     assert [shlex.split(ln)[3] for ln in lines] == [
         'recorder', 'coverage_controller', 'camera_sim', 'foxglove_bridge', 'diffdrive_sim',
-        'diffdrive_sim', 'explorer', 'explorer']
+        'diffdrive_sim', 'lifecycle_manager', 'explorer', 'explorer']
     printed = out.splitlines()  # the params file is printed as a here-document
     params = printed[printed.index('EOF_VISCOVER_PARAMS') - 1::-1]
     assert f'    foxglove_port: {port}' in '\n'.join(params)

@@ -19,6 +19,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/NextGoal.srv"
   "srv/Observe.srv"
   "srv/Stop.srv"
+  "srv/SignedChangeState.srv"
   DEPENDENCIES std_msgs geometry_msgs sensor_msgs
 )
 

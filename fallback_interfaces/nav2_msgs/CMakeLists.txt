@@ -10,6 +10,7 @@ find_package(action_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "action/NavigateToPose.action"
+  "srv/ManageLifecycleNodes.srv"
   DEPENDENCIES builtin_interfaces geometry_msgs action_msgs
 )
 

@@ -3,7 +3,7 @@
 <package format="3">
   <name>nav2_msgs</name>
   <version>0.1.0</version>
-  <description>viscover's fallback build of nav2_msgs/action/NavigateToPose only, for machines where no nav2_msgs is installed. Field for field the ROS 2 Kilted definition.</description>
+  <description>viscover's fallback build of nav2_msgs/action/NavigateToPose and nav2_msgs/srv/ManageLifecycleNodes only, for machines where no nav2_msgs is installed. Field for field the ROS 2 Kilted definition.</description>
   <maintainer email="viscover@example.org">viscover developers</maintainer>
   <license>BSD-3-Clause</license>
 

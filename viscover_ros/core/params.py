@@ -25,6 +25,7 @@ from viscover_ros.core.schema import (
     FRAME_PREFIX,
     key_section,
     LAUNCHER,
+    LIFECYCLE_MANAGER,
     MAX_FRAME_CHARS,
     Param,
     RECORDER,
@@ -103,6 +104,11 @@ PARAMS = (
     Param('signing_window', SHARED, 60.0,
           'signed messages older than this are refused as stale (a replay to a restarted '
           "node); the team's clocks must agree within it", 's', 0.0, lo_open=True),
+    Param('autostart', SHARED, True,
+          'the managed nodes (coverage_controller, camera_sim, diffdrive_sim) configure and '
+          'activate themselves as they start; false: they wait unconfigured for a lifecycle '
+          'manager (viscover launch sets it false and starts lifecycle_manager; '
+          'ros/lifecycle.py)'),
     # --- the central coverage controller (planner) ---
     Param('strategy', CONTROLLER, 'coordinated', 'goal selection strategy (a running controller '
           'switches to uncoordinated only if it started so)', '', choices=STRATEGIES,
@@ -342,6 +348,21 @@ PARAMS = (
           100.0, lo_open=True),
     Param('ground_percentile', SCENE_BUILD, 5.0,
           'ground height = this percentile of point heights under the cameras', '%', 0.0, 100.0),
+    # --- the lifecycle manager (viscover launch): nav2_lifecycle_manager's job ---
+    Param('managed_nodes', LIFECYCLE_MANAGER, '',
+          'the managed nodes to bring up, fully qualified names separated by commas, in '
+          "order (nav2's node_names); brought down in the reverse order", '',
+          max_chars=1 << 20),
+    Param('bringup', LIFECYCLE_MANAGER, True,
+          "configure and activate managed_nodes at start (nav2's autostart); false: wait for "
+          'a manage_nodes STARTUP'),
+    Param('lifecycle_check_period', LIFECYCLE_MANAGER, 1.0,
+          'how often the manager asks the state of each managed node, and brings back '
+          'up one that was restarted (unconfigured while the system is active)', 's', 0.0,
+          lo_open=True),
+    Param('transition_timeout', LIFECYCLE_MANAGER, 30.0,
+          "how long one node's transition may take before the bring-up fails", 's', 0.0,
+          lo_open=True),
 )
 
 BY_NAME = {p.name: p for p in PARAMS}

@@ -28,7 +28,9 @@ NODE_MODULES = {
     'recorder': 'viscover_ros.ros.nodes.recorder',
     'observation_adapter': 'viscover_ros.ros.nodes.observation_adapter',
     'foxglove_bridge': 'viscover_ros.ros.nodes.foxglove_bridge',
+    'lifecycle_manager': 'viscover_ros.ros.nodes.lifecycle_manager',
 }
+MANAGED = ('coverage_controller', 'camera_sim', 'diffdrive_sim')  # lifecycle nodes
 CONTAINER_MODULE = 'viscover_ros.ros.container'  # several robots' nodes in one process
 PACKAGE = 'viscover_ros'
 ROBOT_NODES = ('diffdrive_sim', 'explorer')  # one of each per robot, in a robot's namespace
@@ -128,6 +130,7 @@ class GraphDescription:
                   'checkpoint': str(self.run_dir / 'checkpoint.npz')}
         if self.signing:
             values['key_file'] = str(self.team_key)  # the per-robot nodes': their own
+        values['managed_nodes'] = ','.join(self.managed_nodes())
         if self.foxglove_port is not None:
             values['foxglove_port'] = int(self.foxglove_port)
         if self.record:
@@ -136,9 +139,19 @@ class GraphDescription:
                                                recorded_topics(self.n))
         return P.render_yaml(values)
 
+    def managed_nodes(self):
+        """Return the fully qualified names of the managed nodes, in bring-up order: the
+        controller last, so that it answers only once every simulator and the camera are
+        active (the lifecycle manager activates them one by one)."""
+        return ([f'/robot_{r}/diffdrive_sim' for r in range(self.n)]
+                + ['/camera_sim', '/coverage_controller'])
+
     def ros_args(self, node, robot=None):
-        """Return the --ros-args of ``node`` (of robot ``robot`` for per-robot nodes)."""
+        """Return the --ros-args of ``node`` (of robot ``robot`` for per-robot nodes): a
+        managed node waits for the lifecycle manager (autostart false)."""
         args = ['--ros-args', '--params-file', str(self.params_file)]
+        if node in MANAGED:
+            args += ['-p', 'autostart:=false']
         if self.enclaves and self.per_process == 1:
             where = f'/viscover/{node}' if robot is None else f'/viscover/robot_{robot}/{node}'
             args += ['--enclave', where]
@@ -166,7 +179,7 @@ class GraphDescription:
     def processes(self):
         """Return every NodeProcess of the graph: one per node, or robots per container."""
         processes = [self._process('coverage_controller', respawn=self.respawn),
-                     self._process('camera_sim')]
+                     self._process('camera_sim'), self._process('lifecycle_manager')]
         if self.record:
             processes.insert(0, self._process('recorder', stage=2))
         if self.foxglove_port is not None:
@@ -209,11 +222,13 @@ class GraphDescription:
                  f'{self.params["seed"]}; run folder {self.run_dir}',
                  '# each line in its own shell, after sourcing ROS 2 and the workspace '
                  '(install/setup.bash, or setup.sh),',
-                 '# all with the same ROS_DOMAIN_ID; the explorers last, once the others are up']
+                 '# all with the same ROS_DOMAIN_ID; the explorers last, once the others are up',
+                 '# (the lifecycle_manager configures and activates the managed nodes)']
         kinds = [('recorder', None)] if self.record else []
         kinds += [('coverage_controller', None), ('camera_sim', None)]
         kinds += [('foxglove_bridge', None)] if self.foxglove_port is not None else []
         kinds += [('diffdrive_sim', r) for r in range(self.n)]
+        kinds += [('lifecycle_manager', None)]
         kinds += [('explorer', r) for r in range(self.n)]
         for node, robot in kinds:
             lines.append(shlex.join(['ros2', 'run', PACKAGE, node] + self.ros_args(node, robot)))

@@ -1,10 +1,12 @@
 """The launcher's window on the ROS graph: what is up, the latest stats, the explorers' states,
-the files the nodes could not write (/storage_errors), and the explorers' stop services."""
+the files the nodes could not write (/storage_errors), the lifecycle manager's is_active, and the
+explorers' stop services."""
 
 import re
 import time
 
 import rclpy
+from std_srvs.srv import Trigger
 
 from viscover_interfaces.msg import CoverageStats, ExplorerState, StorageError
 from viscover_interfaces.srv import Stop
@@ -14,6 +16,7 @@ from viscover_ros.ros.signing import STATE, TeamSigning
 from viscover_ros.ros.storage import STORAGE_ERRORS
 from viscover_ros.util.interrupts import GATE
 
+IS_ACTIVE = '/lifecycle_manager/is_active'  # nodes/lifecycle_manager.py
 _OBSERVATIONS = re.compile(r'observations (\d+)')
 
 
@@ -41,6 +44,7 @@ class GraphWatcher(ViscoverNode):
         self.storage_errors = []  # the lines of /storage_errors, in arrival order, once each
         self.create_subscription(CoverageStats, '/coverage/stats', self._stats, RELIABLE)
         self.create_subscription(StorageError, STORAGE_ERRORS, self._storage, STATUS)
+        self.is_active = self.create_client(Trigger, IS_ACTIVE)
         for r in range(robots):
             self._follow(r)
 
@@ -92,8 +96,8 @@ class GraphWatcher(ViscoverNode):
 
     def required(self, record):
         """Return (services, topics) that must exist for the graph to be up."""
-        services = ['/coverage/next_goal'] + [f'/robot_{r}/{name}' for r in range(self.robots)
-                                              for name in ('observe', 'next_goal')]
+        services = ['/coverage/next_goal', IS_ACTIVE] + [
+            f'/robot_{r}/{name}' for r in range(self.robots) for name in ('observe', 'next_goal')]
         topics = ['/map', '/coverage/stats', '/observations']
         topics += [f'/robot_{r}/nav_status' for r in range(self.robots)]
         return services, topics
@@ -123,6 +127,28 @@ class GraphWatcher(ViscoverNode):
             if not missing or abort() or time.monotonic() > deadline:
                 return missing
             self.spin(0.1)
+
+    def wait_active(self, timeout, abort):
+        """Wait until the lifecycle manager says every managed node is active; return '' then,
+        else what it said last (each node's state) or that it did not answer."""
+        deadline = time.monotonic() + timeout
+        said = f'no answer from {IS_ACTIVE}'
+        while not abort() and time.monotonic() < deadline:
+            with GATE.deferred():
+                ready = self.is_active.service_is_ready()
+            if ready:
+                future = self.is_active.call_async(Trigger.Request())
+                end = min(deadline, time.monotonic() + 2.0)
+                while not future.done() and time.monotonic() < end:
+                    self.spin(0.05)
+                if future.done():
+                    if future.result().success:
+                        return ''
+                    said = future.result().message
+                else:
+                    self.is_active.remove_pending_request(future)
+            self.spin(0.2)
+        return said
 
     def wait_graph(self, timeout, record, abort):
         """Wait until the graph is up; return what is still missing ([] when up)."""

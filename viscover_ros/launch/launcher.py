@@ -320,6 +320,11 @@ class Launcher(Supervisor):
             # the bridge subscribes once its server listens: then the app can connect
             missing = watcher.wait_recorder([t for t, _ in recorded_topics(self.n)],
                                             self.startup_timeout, abort, 'foxglove_bridge')
+        if not missing:
+            left = max(self.startup_timeout - (time.monotonic() - t0), 1.0)
+            inactive = watcher.wait_active(left, abort)
+            if inactive:
+                missing = [f'the managed nodes active ({inactive})']
         if missing:
             result.status = 1
             result.message = ('graph not up after '

@@ -24,6 +24,7 @@ from viscover_ros.core.controller import TeamFull, UnknownRobot
 from viscover_ros.core.planner import NO_BATTERY, NO_GAIN
 from viscover_ros.ros import convert, signing
 from viscover_ros.ros.answers import Answers
+from viscover_ros.ros.lifecycle import INACTIVE
 from viscover_ros.ros.qos import NEXT_GOAL
 from viscover_ros.ros.rclpy_ext import DeferredService
 from viscover_ros.ros.tf import PoseTransformer
@@ -121,6 +122,10 @@ class GoalRequests:
                                request)
         if request.stopped:
             return self.answer(service, call, self._stopped(robot, request), request)
+        if not node.is_active:  # configured, not active (lifecycle): the explorer asks again
+            return self.answer(service, call, NextGoal.Response(
+                success=False, message=f'{INACTIVE}the coverage controller is '
+                f'{node.lifecycle_label()}'), request)
         self.poses.transform(request.pose, lambda pose, why: self.take(
             request, call, own, service, robot, pose, why))
 

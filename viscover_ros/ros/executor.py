@@ -47,6 +47,7 @@ executor meanwhile (why: rclpy_ext.DeferredService, which nodes use).
 
 import time
 
+from lifecycle_msgs.srv import ChangeState, GetAvailableStates, GetAvailableTransitions, GetState
 from rcl_interfaces.srv import (
     DescribeParameters,
     GetParameters,
@@ -73,14 +74,19 @@ from rclpy.task import Future, Task
 from rclpy.utilities import timeout_sec_to_nsec
 from rclpy.waitable import NumberOfEntities
 
+from viscover_interfaces.srv import SignedChangeState
+
 try:  # the type-description service every node of Jazzy and later serves
     from type_description_interfaces.srv import GetTypeDescription
     _TYPE_DESCRIPTION = (GetTypeDescription,)
 except ImportError:  # pragma: no cover - older ROS 2
     _TYPE_DESCRIPTION = ()
 
+# a managed node's lifecycle services are asked a few times a run, like its parameters'
 COLD_SERVICE_TYPES = frozenset((DescribeParameters, GetParameters, GetParameterTypes,
-                                ListParameters, SetParameters, SetParametersAtomically)
+                                ListParameters, SetParameters, SetParametersAtomically,
+                                ChangeState, GetAvailableStates, GetAvailableTransitions,
+                                GetState, SignedChangeState)
                                + _TYPE_DESCRIPTION)
 COLD_PERIOD = 0.1  # [s] the cold services are in the wait set at least this often
 _AWAIT_CODE = Future.__await__.__code__

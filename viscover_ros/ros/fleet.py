@@ -10,6 +10,7 @@ exactly as through its navigate_to_pose action (test/test_in_process_navigation.
 
 from action_msgs.msg import GoalStatus
 from nav2_msgs.action import NavigateToPose
+from rclpy.node import Node
 from rclpy.task import Future
 from tf2_msgs.msg import TFMessage
 
@@ -110,25 +111,28 @@ class Fleet:
         return None if sim is None else InProcessNavigation(sim)
 
     def add(self, sim):
-        """Tick ``sim`` with the others (the first one's update_rate sets the period)."""
+        """Tick ``sim`` with the others (the first one's update_rate sets the period), from
+        its construction: the fleet's timer is no member's, and ticks the active ones."""
         self.sims.append(sim)
         if self.timer is None:
             self.tf_pub = sim.tf_pub
-            self.timer = sim.create_timer(1.0 / sim.params['update_rate'], self.tick)
+            # rclpy's Node.create_timer: not a managed member's, which a cleanup destroys
+            self.timer = Node.create_timer(sim, 1.0 / sim.params['update_rate'], self.tick)
         return self.timer
 
     def set_rate(self, rate):
         """A live update_rate change of any member changes the fleet's period."""
         owner = self.sims[0]
         self.timer.cancel()
-        owner.destroy_timer(self.timer)
-        self.timer = owner.create_timer(1.0 / rate, self.tick)
+        Node.destroy_timer(owner, self.timer)
+        self.timer = Node.create_timer(owner, 1.0 / rate, self.tick)
         for sim in self.sims:
             sim.timer = self.timer
 
     def tick(self):
         transforms = []
         for sim in self.sims:
-            transforms.extend(sim.step())
+            if sim.is_active:  # a managed member ticks while active (ros/lifecycle.py)
+                transforms.extend(sim.step())
         if transforms:
             self.tf_pub.publish(TFMessage(transforms=transforms))

@@ -33,6 +33,10 @@ visibility model (FoV cone, focus and resolution ranges, occlusion when enabled)
 scene from the robot's TRUE pose; the message carries that pose as camera_pose, as SPEC.md's
 observations.csv does. observe_on_arrival also takes a view on every arrival nav_status reports
 (for goals that no explorer sent).
+
+A managed (lifecycle) node (ros/lifecycle.py): configure builds it from the parameters;
+while inactive an observe call is answered `inactive: ...` (the explorer asks again); a cleanup
+keeps each robot's next step.
 """
 
 from concurrent.futures import ThreadPoolExecutor
@@ -49,7 +53,8 @@ from viscover_ros.core import transforms as T
 from viscover_ros.core.visibility import Camera, Occluder, PointVisibility
 from viscover_ros.ros import convert, signing
 from viscover_ros.ros.answers import Answers, Waiter
-from viscover_ros.ros.graph import matched_all, ViscoverNode
+from viscover_ros.ros.graph import matched_all
+from viscover_ros.ros.lifecycle import INACTIVE, ManagedNode
 from viscover_ros.ros.observation_sender import ObservationSender
 from viscover_ros.ros.parameters import declare_parameters
 from viscover_ros.ros.qos import LATCHED, RELIABLE, STATUS
@@ -78,12 +83,18 @@ class RobotView:
         self.last_goal = -1
 
 
-class CameraSimNode(ViscoverNode):
+class CameraSimNode(ManagedNode):
     """Publishes what each robot's camera sees."""
 
     def __init__(self, **kwargs):
         super().__init__('camera_sim', **kwargs)
-        self.params = p = declare_parameters(self, 'camera_sim', apply=self.apply_parameters)
+        self.params = declare_parameters(self, 'camera_sim', apply=self.apply_parameters)
+        self.steps = {}  # robot -> its next view's step, kept across a cleanup (no step twice)
+        self.bring_up()
+
+    def configure(self):
+        """Build the camera from the parameters of now (the lifecycle's configure)."""
+        p = self.params
         self.frame = p['map_frame']
         scene = Scene.load(resolve_scene(p['scene']))
         self.points = scene.points
@@ -128,6 +139,8 @@ class CameraSimNode(ViscoverNode):
                           callback_group=self.status_group)
 
     def apply_parameters(self, changed):
+        if not self.configured:
+            return  # the next configure reads them
         if self.sender is not None:
             self.sender.reconfigure(changed)
         if 'features_rate' in changed and self.features:
@@ -145,6 +158,7 @@ class CameraSimNode(ViscoverNode):
             if robot in self.robots or len(self.robots) >= self.params['max_robots']:
                 return
             self.robots[robot] = RobotView()
+            self.robots[robot].step = self.steps.get(robot, 0)
         ns = f'robot_{robot}'
         self.create_subscription(NavStatus, f'{ns}/nav_status',
                                  lambda msg, r=robot: self.status_callback(r, msg), STATUS,
@@ -201,7 +215,7 @@ class CameraSimNode(ViscoverNode):
                 view.last_goal = msg.goal_seq
         self.waiter.notify()
         if arrived and self.params['observe_on_arrival'] and not self.features \
-                and self.controller_listening():
+                and self.is_active and self.controller_listening():
             self.views.submit(self._guarded, self.observe, robot)
 
     def observe_later(self, robot, request, call):
@@ -223,13 +237,20 @@ class CameraSimNode(ViscoverNode):
         except Exception as exc:
             self.get_logger().error(f'view failed: {exc!r}')
 
-    def close(self):
-        """Finish the view being taken; drop the ones asked for after it (the node goes)."""
+    def release(self):
+        """Finish the view being taken; drop the ones asked for after it (cleanup, shutdown,
+        the process's end); keep each robot's next step."""
         self.views.shutdown(wait=True, cancel_futures=True)
+        with self.lock:
+            self.steps.update({r: v.step for r, v in self.robots.items()})
 
     def observe_callback(self, robot, request, response):
         """Observe: a view from the robot's true pose once it is at rest."""
         view = self.robots[robot]
+        if not self.is_active:  # configured, not active (lifecycle): the explorer asks again
+            response.success = False
+            response.message = f'{INACTIVE}camera_sim is {self.lifecycle_label()}'
+            return response
         if view.pose is None:
             response.success = False
             response.message = f'robot {robot}: no pose received yet'

@@ -49,6 +49,11 @@ what is held are ros/controller_durability.py's; metrics.json, the CSV files, th
 markers ros/controller_outputs.py's; where each next_goal's time goes, next_goal_timing.csv, is
 ros/request_timing.py's. A live parameter change reaches the component the schema names for it
 (core/schema.py, Param.applies), from its next use on.
+
+A managed (lifecycle) node (ros/lifecycle.py): configure builds all of the above from the
+parameters and resumes the checkpoint; while inactive a next_goal request is answered
+`inactive: ...` (the explorer asks again) and a view is not taken (its camera resends it);
+cleanup writes the run files as at the end.
 """
 
 import threading
@@ -69,7 +74,7 @@ from viscover_ros.ros import convert, signing
 from viscover_ros.ros.controller_durability import Durability
 from viscover_ros.ros.controller_outputs import Outputs, RunRecord
 from viscover_ros.ros.controller_requests import GoalRequests
-from viscover_ros.ros.graph import ViscoverNode
+from viscover_ros.ros.lifecycle import ManagedNode
 from viscover_ros.ros.parameters import declare_parameters
 from viscover_ros.ros.qos import LATCHED, OBSERVATIONS
 from viscover_ros.ros.request_timing import RequestTimer
@@ -87,7 +92,7 @@ HOUSEKEEPING_PERIOD = 0.05  # [s] between two looks at expired waits and a check
 OBSERVATION_DRAIN = 32  # views fused in one turn of the executor at most (_set_up_topics)
 
 
-class CoverageControllerNode(ViscoverNode):
+class CoverageControllerNode(ManagedNode):
     """Wiring of core.controller.CoverageController to topics and the next_goal service."""
 
     def __init__(self, **kwargs):
@@ -95,6 +100,11 @@ class CoverageControllerNode(ViscoverNode):
         self.params = declare_parameters(self, 'coverage_controller', check=self.check_parameters,
                                          apply=self.apply_parameters)
         self._pin_cpus()
+        self.bring_up()
+
+    def configure(self):
+        """Build the controller from the parameters of now (the lifecycle's configure): the
+        scene, the core, the outputs, the topics and services; the checkpoint resumed."""
         self._set_up_core()
         self._set_up_outputs()
         self._set_up_topics()
@@ -256,16 +266,21 @@ class CoverageControllerNode(ViscoverNode):
     def check_parameters(self, changed, merged):
         """Refuse a live change the controller cannot apply (raise ConfigError): any, when
         signing is on (a set_parameters request carries no signature)."""
-        if self.signing.enabled:
+        if self._team_signing is not None and self._team_signing.enabled:
             raise ConfigError('signing is on: the coverage_controller takes no parameter '
                               'change from the parameter services; restart it with the new '
                               'values (its checkpoint keeps the run)')
+        if not self.configured:
+            return  # unconfigured: the next configure reads them
         if changed.get('strategy') == 'uncoordinated' and not self.ctrl.own_maps:
             raise ConfigError("parameter strategy: uncoordinated needs each robot's own map "
                               'from its first view: start the controller with it')
 
     def apply_parameters(self, changed):
-        """Apply accepted live changes, each where the schema says it reaches."""
+        """Apply accepted live changes, each where the schema says it reaches (unconfigured:
+        the next configure reads them)."""
+        if not self.configured:
+            return
         reach = {}
         for name, value in changed.items():
             reach.setdefault(P.BY_NAME[name].applies, {})[name] = value
@@ -296,6 +311,8 @@ class CoverageControllerNode(ViscoverNode):
         dropped it counts as processed for its robot's waiting next_goal request; a robot not
         in the team joins with its first view."""
         self.events += 1
+        if not self.is_active:  # not acknowledged: its camera sends it again (deactivated)
+            return
         start = time.monotonic()
         untrusted = self.signing.check(msg, signing.OBSERVATION, msg.robot_id)
         if untrusted is not None:  # before anything: it changes neither the team nor a wait
@@ -366,8 +383,9 @@ class CoverageControllerNode(ViscoverNode):
         until this settles, so that a last view or state already received is in the end."""
         return self.events
 
-    def close(self):
-        """Write the run files and the checkpoint one last time, then the last stats.
+    def release(self):
+        """Write the run files and the checkpoint one last time, then the last stats (the
+        lifecycle's cleanup and shutdown, and the process's end).
 
         The stats go out after the last metrics.json, under the same lock, so the two agree;
         they wait (bounded) until every subscriber (the recorder, the launcher) has them.

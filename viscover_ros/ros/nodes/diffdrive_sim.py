@@ -51,6 +51,10 @@ velocity profiles within the speed and acceleration limits, sim_rate times faste
 time. A preempted or cancelled goal leaves the robot where it is, its localisation restarted
 around the estimate it had there. In a container the simulators form a fleet (ros/fleet.py):
 one timer, one /tf message, and navigation by direct calls for the explorers beside them.
+
+A managed (lifecycle) node (ros/lifecycle.py): configure builds the robot from the parameters;
+while inactive its goals are rejected (as nav2's servers do); deactivate stops the robot where
+it is; a cleanup keeps its pose and odometer.
 """
 
 import math
@@ -72,7 +76,8 @@ from viscover_ros.core.costs import energy_used, wrap
 from viscover_ros.core.navigation import Navigator, route_length
 from viscover_ros.ros import convert
 from viscover_ros.ros.fleet import ABORTED, CANCELED, LocalGoalHandle, SUCCEEDED
-from viscover_ros.ros.graph import frame_prefix, ViscoverNode
+from viscover_ros.ros.graph import frame_prefix
+from viscover_ros.ros.lifecycle import INACTIVE, ManagedNode
 from viscover_ros.ros.parameters import declare_parameters
 from viscover_ros.ros.qos import LATCHED, RELIABLE, STATUS, TF, TF_STATIC
 from viscover_ros.ros.spin import spin_node
@@ -114,13 +119,29 @@ def settle(future, outcome, message, code=None):
         future.set_result((outcome, message) if code is None else (outcome, message, code))
 
 
-class DiffDriveSimNode(ViscoverNode):
-    """Kinematics, odometry, TF and navigation of one robot (alone, or in a Fleet)."""
+class DiffDriveSimNode(ManagedNode):
+    """Kinematics, odometry, TF and navigation of one robot (alone, or in a Fleet).
+
+    A cleanup keeps where the robot is, its odometry reading and its odometer (the world's
+    state, not the node's): a configure builds the body there, from the parameters of then."""
 
     def __init__(self, fleet=None, **kwargs):
         super().__init__('diffdrive_sim', **kwargs)
         self.fleet = fleet
-        self.params = p = declare_parameters(self, 'diffdrive_sim', apply=self.apply_parameters)
+        self.params = declare_parameters(self, 'diffdrive_sim', apply=self.apply_parameters)
+        self.world = None  # (pose, odom_pose, distance, turning) kept by a cleanup
+        # tf2's topics are absolute (remap /tf:=tf to keep a robot's tree in its namespace);
+        # made here, so that a fleet's one /tf message has its publisher whatever its members'
+        # states
+        self.tf_pub = self.create_publisher(TFMessage, '/tf', TF)
+        self.tf_static_pub = self.create_publisher(TFMessage, '/tf_static', TF_STATIC)
+        if fleet is not None:
+            fleet.add(self)
+        self.bring_up()
+
+    def configure(self):
+        """Build the robot from the parameters of now (the lifecycle's configure)."""
+        p = self.params
         prefix = frame_prefix(self, p['frame_prefix'])
         self.map_frame = p['map_frame']
         self.odom_frame = prefix + p['odom_frame']
@@ -135,6 +156,12 @@ class DiffDriveSimNode(ViscoverNode):
         now = self.wall()
         self.clock_base = (now, now * self.rate)  # (wall, sim) at the last sim_rate change
         self.pose = np.array([p['start_x'], p['start_y'], float(wrap(p['start_yaw']))])
+        self.odom_pose = np.zeros(3)  # the odom frame starts at the start pose
+        self.distance = 0.0
+        self.turning = 0.0
+        if self.world is not None:
+            pose, self.odom_pose, self.distance, self.turning = self.world
+            self.pose = pose.copy()
         # the robot's body: the same core code and the same seeded streams as the headless
         # episode, so that the same seed gives the same motion and localisation
         self.body = Body(self.nav, scene.occupancy, p,
@@ -144,9 +171,6 @@ class DiffDriveSimNode(ViscoverNode):
         if not self.nav.is_free_xy(self.pose[:2]):
             self.get_logger().warning(f'start ({p["start_x"]}, {p["start_y"]}) is not on a free '
                                       f'cell: every goal will be aborted')
-        self.odom_pose = np.zeros(3)  # the odom frame starts at the start pose
-        self.distance = 0.0
-        self.turning = 0.0
         self.goal_seq = 0  # goals received (action and goal_pose), accepted or not
         self.goal = None
         self.active = None  # the Navigation being driven
@@ -158,9 +182,6 @@ class DiffDriveSimNode(ViscoverNode):
         self.truth_pub = self.create_publisher(Odometry, 'ground_truth', RELIABLE)
         self.plan_pub = self.create_publisher(convert.Path, 'plan', LATCHED)
         self.status_pub = self.create_publisher(NavStatus, 'nav_status', STATUS)
-        # tf2's topics are absolute (remap /tf:=tf to keep a robot's tree in its namespace)
-        self.tf_pub = self.create_publisher(TFMessage, '/tf', TF)
-        self.tf_static_pub = self.create_publisher(TFMessage, '/tf_static', TF_STATIC)
         group = ReentrantCallbackGroup()
         self.goals_tf = PoseTransformer(self, self.map_frame, GOAL_TF_TIMEOUT, group)
         self.create_subscription(PoseStamped, 'goal_pose', self.goal_pose_callback, RELIABLE,
@@ -169,11 +190,19 @@ class DiffDriveSimNode(ViscoverNode):
                                    self.execute_callback, goal_callback=self.goal_callback,
                                    handle_accepted_callback=self.accepted_callback,
                                    cancel_callback=self.cancel_callback, callback_group=group)
-        self.timer = (fleet.add(self) if fleet is not None
+        self.timer = (self.fleet.timer if self.fleet is not None
                       else self.create_timer(1.0 / p['update_rate'], self.timer_callback))
+
+    def activate(self):
+        """Publish the camera's mounting, the status and the state; goals are taken."""
         self.publish_static()
         self.publish_status(NavStatus.IDLE, 'waiting for a goal')
         self.publish_state()
+
+    def deactivate(self):
+        """Stop the robot where it is (its goal ends aborted); goals are refused."""
+        with self.lock:
+            self._preempt('diffdrive_sim deactivated (lifecycle)')
 
     # ------------------------------------------------------------------ clock, parameters
 
@@ -186,7 +215,10 @@ class DiffDriveSimNode(ViscoverNode):
         return sim0 + (self.wall() - wall0) * self.rate
 
     def apply_parameters(self, changed):
-        """Apply live changes: the clock rate, the timer; the rest is read per goal."""
+        """Apply live changes: the clock rate, the timer; the rest is read per goal (unconfigured:
+        the next configure reads them)."""
+        if not self.configured:
+            return
         with self.lock:
             if 'sim_rate' in changed:
                 self.clock_base = (self.wall(), self.sim_time())
@@ -210,6 +242,10 @@ class DiffDriveSimNode(ViscoverNode):
     def _acceptable(self, msg):
         """Count a new goal (PoseStamped ``msg``); return its sequence number if it is accepted,
         else None (logged)."""
+        if not self.is_active:  # nav2's servers refuse goals while inactive
+            self.get_logger().info(f'goal refused: {INACTIVE}diffdrive_sim is '
+                                   f'{self.lifecycle_label()}', throttle_duration_sec=5.0)
+            return None
         with self.lock:
             self.goal_seq += 1
             seq = self.goal_seq
@@ -322,6 +358,8 @@ class DiffDriveSimNode(ViscoverNode):
 
     def goal_pose_callback(self, msg):
         """A goal from the goal_pose topic: driven like an action goal, without a handle."""
+        if not self.is_active:
+            return
         with self.lock:
             self.goal_seq += 1
             seq = self.goal_seq
@@ -505,17 +543,16 @@ class DiffDriveSimNode(ViscoverNode):
 
     def request_stop(self, reason):
         """End the goal being driven (aborted, the robot stops) while the node still spins."""
-        with self.lock:
-            self._preempt(f'the simulator is stopping: {reason}')
+        if self.configured:
+            with self.lock:
+                self._preempt(f'the simulator is stopping: {reason}')
 
-    def close(self):
-        """End the goal being driven, before the node goes."""
+    def release(self):
+        """End the goal being driven (cleanup, shutdown, the process's end); keep where the
+        robot is."""
         with self.lock:
             self._preempt('the simulator is shutting down')
-
-    def teardown(self):
-        """Destroy the action server (spin_nodes, under its teardown watchdog)."""
-        self.action.destroy()
+            self.world = (self.pose.copy(), self.odom_pose.copy(), self.distance, self.turning)
 
 
 def main(args=None):

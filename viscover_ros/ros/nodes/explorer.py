@@ -55,6 +55,7 @@ from viscover_interfaces.srv import NextGoal, Observe, Stop
 from viscover_ros.core.costs import energy_used
 from viscover_ros.ros import convert, signing
 from viscover_ros.ros.graph import matched_all, ViscoverNode
+from viscover_ros.ros.lifecycle import INACTIVE
 from viscover_ros.ros.parameters import declare_parameters
 from viscover_ros.ros.qos import LATCHED, NEXT_GOAL
 from viscover_ros.ros.spin import spin_node
@@ -66,6 +67,7 @@ from viscover_ros.util.errors import ConfigError
 MAX_FAILED = 5  # failed goals in a row before the robot gives up
 BACKOFF_MAX = 8.0  # [s] longest wait between retries of a request
 POLL = 0.5  # [s] how often blocking waits re-check for a stop
+INACTIVE_RETRY = 0.5  # [s] between two requests to a controller that is not active
 FIRST_CALL_TIMEOUT = 5.0  # [s] the first call to a service (see call_with_retry)
 FINAL_ACK_TIMEOUT = 10.0  # [s] at most this long for the controller to take the last state
 DISCOVERY_GRACE = 3.0  # [s] a robot stopped before it met the controller waits this for it
@@ -483,6 +485,12 @@ class ExplorerNode(ViscoverNode):
             resp = self.call_with_retry(self.goal_clients, req, 'next_goal')
             if resp is None:
                 return None
+            if not resp.success and resp.message.startswith(INACTIVE):
+                # a controller brought up but not active yet, or paused (lifecycle): ask again
+                self.get_logger().info(f'robot {self.robot}: next_goal: {resp.message}; '
+                                       f'asking again', throttle_duration_sec=5.0)
+                self.stop_requested.wait(INACTIVE_RETRY)
+                continue
             if not resp.success:
                 # the controller refuses a robot whose battery affords no goal (core.planner
                 # NO_BATTERY) with a message naming the battery: it stopped by battery
