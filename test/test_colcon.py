@@ -25,7 +25,7 @@ from ros_helpers import domain_id, requires_ros, ROOT, ros_context, spin_until, 
 pytestmark = [pytest.mark.slow, requires_ros]
 
 NODES = ('coverage_controller', 'camera_sim', 'diffdrive_sim', 'explorer', 'recorder',
-         'observation_adapter', 'foxglove_bridge', 'viscover')
+         'observation_adapter', 'foxglove_bridge', 'lifecycle_manager', 'viscover')
 
 
 @pytest.fixture(scope='module')
@@ -117,7 +117,7 @@ def test_printed_ros2_run_lines_make_a_working_graph(workspace, tmp_path):
     subprocess.run(['sh', '-e'], input=script, text=True, check=True)
     nodes = [shlex.split(ln)[3] for ln in lines]
     assert nodes == ['coverage_controller', 'camera_sim', 'diffdrive_sim', 'diffdrive_sim',
-                     'explorer', 'explorer']
+                     'lifecycle_manager', 'explorer', 'explorer']
     assert all(ln.startswith('ros2 run viscover_ros ') for ln in lines)
     assert not list(run.glob('*.log')) and not (run / 'metrics.json').exists(), 'nothing ran'
     params = (run / 'params.yaml').read_text()
@@ -135,14 +135,14 @@ def test_printed_ros2_run_lines_make_a_working_graph(workspace, tmp_path):
         return procs[-1]
 
     try:
-        for k, line in enumerate(lines[:4]):
+        for k, line in enumerate(lines[:5]):  # the managed nodes wait for the lifecycle_manager
             start(line, k)
         with ros_context(domain) as (_, node, ex):
             clients = [node.create_client(NextGoal, '/coverage/next_goal')] + [
                 node.create_client(Observe, f'/robot_{r}/observe') for r in range(2)]
             assert spin_until(ex, lambda: all(c.service_is_ready() for c in clients), 90), \
                 'the graph did not come up'
-        explorers = [start(line, 4 + k) for k, line in enumerate(lines[4:])]
+        explorers = [start(line, 5 + k) for k, line in enumerate(lines[5:])]
         assert wait_for(lambda: all(p.poll() is not None for p in explorers), 180), \
             'the explorers did not finish'
         assert [p.returncode for p in explorers] == [0, 0]
