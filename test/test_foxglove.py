@@ -170,7 +170,7 @@ def live(tmp_path_factory):
         from viscover_ros.runs.typestore import typestore
         seen['sdk_goal'] = publish_goal(first, 1, typestore(),
                                         seen['messages']['/robot_1/nav_status'][-1])
-        seen['sdk'] = calls_and_parameters(first, 0, typestore())
+        seen['sdk'] = calls_and_parameters(first, 0, typestore(), 123.0)
         seen['ws'] = ws_protocol_client(port)
         # a second app connecting later still gets the map, published once long before, and
         # the camera mount of each robot (/tf_static: one latched message per publisher)
@@ -214,10 +214,10 @@ def publish_goal(client, robot, store, status):
         found, 'viscover_interfaces/msg/NavStatus')
 
 
-def calls_and_parameters(client, robot, store):
+def calls_and_parameters(client, robot, store, alpha):
     """Call robot ``robot``'s next_goal from its own pose (the bridge fills it in: no frame
     given), signed by the bridge with that robot's key; read the controller's alpha and
-    strategy and ask for alpha 123. Return what came back."""
+    strategy and ask for ``alpha``. Return what came back."""
     from viscover_ros.runs.typestore import service_schemas
 
     seen = {'services': dict(client.services)}
@@ -234,7 +234,7 @@ def calls_and_parameters(client, robot, store):
                                'id': 'get'}))
     seen['params'] = client.until(lambda m: isinstance(m, dict) and m.get('id') == 'get')
     client.ws.send(json.dumps({'op': 'setParameters', 'id': 'set', 'parameters': [
-        {'name': 'alpha', 'value': 123.0, 'type': 'float64'}]}))
+        {'name': 'alpha', 'value': alpha, 'type': 'float64'}]}))
     seen['set'] = client.until(lambda m: isinstance(m, dict) and m.get('id') == 'set')
     seen['refusal'] = [s['message'] for s in client.statuses if 'refused' in s['message']]
     if not seen['refusal']:  # the status may come after the answer
@@ -262,7 +262,7 @@ def ws_protocol_client(port):
     seen['goal'], seen['taken'] = publish_goal(client, 0, store,
                                                seen['messages']['/robot_0/nav_status'][-1])
     client.publish(2, '/coverage/stats', 'geometry_msgs/msg/PoseStamped', b'{}')
-    seen.update(calls_and_parameters(client, 1, store))
+    seen.update(calls_and_parameters(client, 1, store, -5.0))
     seen['statuses'] = client.statuses
     client.close()
     return seen
@@ -432,10 +432,11 @@ def test_a_client_calls_next_goal_for_a_robot_signed_by_the_bridge(live, subprot
 @pytest.mark.ros
 @pytest.mark.slow
 @pytest.mark.parametrize('subprotocol', [WS_SUBPROTOCOL, SUBPROTOCOL])
-def test_the_controller_parameters_are_read_and_a_change_refused_while_signing(live,
-                                                                               subprotocol):
-    """parameters: the controller's live values (alpha a float64), and with signing on (the
-    default) a change is refused by the controller, with its reason, the value kept."""
+def test_the_controller_parameters_are_read_and_changed_signed_by_the_bridge(live, subprotocol):
+    """parameters: the controller's live values (alpha a float64); with signing on (the
+    default) the bridge asks the controller's set_parameters_signed, signed with the team key:
+    the sdk client's alpha 123 is taken, the websocket client's -5 (below the schema's range,
+    asked after it) refused by the controller with its reason, 123 kept."""
     from viscover_ros.core import params as P
 
     seen = live[4]
@@ -444,13 +445,16 @@ def test_the_controller_parameters_are_read_and_a_change_refused_while_signing(l
     assert 'parameters' in info['capabilities']
     values = {p['name']: p for p in got['params']['parameters']}
     assert values['alpha']['type'] == 'float64'
-    assert isinstance(values['alpha']['value'], float) and values['alpha']['value'] != 123.0
     assert values['strategy']['value'] == 'coordinated'
     kept = {p['name']: p['value'] for p in got['set']['parameters']}
-    assert kept == {'alpha': values['alpha']['value']}, 'the controller kept its alpha'
-    assert P.BY_NAME['alpha'].lo <= kept['alpha']
-    assert any('parameter alpha: refused: ' in m and 'signing is on' in m
-               for m in got['refusal']), got['refusal']
+    assert kept == {'alpha': 123.0}
+    if subprotocol == SUBPROTOCOL:
+        assert values['alpha']['value'] == P.BY_NAME['alpha'].default != 123.0
+        assert not got['refusal'], got['refusal']
+    else:
+        assert values['alpha']['value'] == 123.0, 'read after the sdk client changed it'
+        assert any('parameter alpha: refused: ' in m and 'signing is on' not in m
+                   for m in got['refusal']), got['refusal']
 
 
 @requires_ros

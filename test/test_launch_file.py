@@ -147,8 +147,9 @@ def test_the_launch_file_starts_the_printed_graph_node_by_node(tmp_path):
     nodes, timers, declared = launch(robots=3, seed=1, run_dir=run)
     assert [command(n) for n in nodes] == lines
     assert [n.kwargs['executable'] for n in nodes] == [
-        'coverage_controller', 'camera_sim'] + ['diffdrive_sim'] * 3 + ['explorer'] * 3
-    assert [n.kwargs['respawn'] for n in nodes] == [True] + [False] * 7
+        'coverage_controller', 'camera_sim'] + ['diffdrive_sim'] * 3 + [
+        'lifecycle_manager'] + ['explorer'] * 3
+    assert [n.kwargs['respawn'] for n in nodes] == [True] + [False] * 8
     assert all(n.kwargs['output'] == 'screen' for n in nodes)
     # the explorers last, after the others: one timer of explorers_after's default
     assert len(timers) == 1 and timers[0].kwargs['period'] == float(declared['explorers_after'])

@@ -124,7 +124,8 @@ def test_print_ros2_run_writes_nothing_onto_an_old_launch_folder(tmp_path, monke
     params = '\n'.join(lines[start + 1:lines.index('EOF_VISCOVER_PARAMS')])
     assert f'bag_path: {run / "bag"}' in params and 'robots: 1' in params
     assert [ln.split()[3] for ln in lines if ln.startswith('ros2 run ')] == [
-        'recorder', 'coverage_controller', 'camera_sim', 'diffdrive_sim', 'explorer']
+        'recorder', 'coverage_controller', 'camera_sim', 'diffdrive_sim', 'lifecycle_manager',
+        'explorer']
     rc, _, err = run_cli([*PRINT, '--out', tmp_path / 'new' / 'deep'])
     assert rc == 0, err
     assert tree(tmp_path) == before, 'a new run folder is not made either'

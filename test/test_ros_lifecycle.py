@@ -4,7 +4,9 @@ up (nodes/lifecycle_manager.py), through their real services, with signing on an
 Signed graph: a coverage_controller, a camera_sim and robot 0's diffdrive_sim started with
 autostart false, and a lifecycle_manager without bring-up. They wait unconfigured; an unsigned
 change_state and badly signed change_state_signed requests change nothing; the manager's
-STARTUP brings them up, PAUSE makes each refuse what it is asked (with the reason an explorer
+STARTUP brings them up; set_parameters is refused, set_parameters_signed by the team key takes
+a change (checked as set_parameters checks it) and one signed by another key is refused; PAUSE
+makes each refuse what it is asked (with the reason an explorer
 retries on), RESUME serves again, a controller killed and restarted unconfigured is brought back
 by the manager alone, and RESET takes them down.
 
@@ -122,10 +124,12 @@ def test_a_signed_team_is_brought_up_paused_resumed_and_respawned_by_its_manager
     from lifecycle_msgs.srv import ChangeState
     from nav2_msgs.action import NavigateToPose
     from nav2_msgs.srv import ManageLifecycleNodes
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import GetParameters, SetParameters
     from rclpy.action import ActionClient
     from std_srvs.srv import Trigger
 
-    from viscover_interfaces.srv import SignedChangeState
+    from viscover_interfaces.srv import SignedChangeState, SignedSetParameters
     from viscover_ros.ros import convert
     from viscover_ros.ros.lifecycle import INACTIVE as INACTIVE_TEXT
     from viscover_ros.ros.signing import TeamSigning
@@ -160,6 +164,36 @@ def test_a_signed_team_is_brought_up_paused_resumed_and_respawned_by_its_manager
         is_active = node.create_client(Trigger, '/lifecycle_manager/is_active')
         assert call(ex, is_active, Trigger.Request()).success
         assert _next_goal(ex, node, team).success
+        # parameters: set_parameters carries no signature either
+        alpha = Parameter(name='alpha', value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
+                                                             double_value=7.5))
+        plain = node.create_client(SetParameters, '/coverage_controller/set_parameters')
+        result = call(ex, plain, SetParameters.Request(parameters=[alpha])).results[0]
+        assert not result.successful and 'signing is on' in result.reason
+        camera = node.create_client(SetParameters, '/camera_sim/set_parameters')
+        resend = Parameter(name='observation_resend', value=ParameterValue(
+            type=ParameterType.PARAMETER_DOUBLE, double_value=9.0))
+        result = call(ex, camera, SetParameters.Request(parameters=[resend])).results[0]
+        assert not result.successful and 'signing is on' in result.reason
+        signed_set = node.create_client(SignedSetParameters,
+                                        '/coverage_controller/set_parameters_signed')
+        forged = stranger.sign(SignedSetParameters.Request(
+            parameters=[alpha], node='/coverage_controller'), keys.TEAM)
+        result = call(ex, signed_set, forged).results[0]
+        assert not result.successful and 'bad_signature' in result.reason
+        get = node.create_client(GetParameters, '/coverage_controller/get_parameters')
+        assert call(ex, get, GetParameters.Request(names=['alpha'])).values[0].double_value \
+            == 15.0
+        request = team.sign(SignedSetParameters.Request(parameters=[alpha],
+                                                        node='/coverage_controller'), keys.TEAM)
+        result = call(ex, signed_set, request).results[0]
+        assert result.successful, result.reason
+        assert call(ex, get, GetParameters.Request(names=['alpha'])).values[0].double_value \
+            == 7.5
+        alpha.value.double_value = -1.0  # signed, and checked as set_parameters checks
+        result = call(ex, signed_set, team.sign(SignedSetParameters.Request(
+            parameters=[alpha], node='/coverage_controller'), keys.TEAM)).results[0]
+        assert not result.successful and 'alpha' in result.reason
         # paused: each refuses what it is asked, saying so
         assert _manage(ex, node, cmd.PAUSE)
         for name in MANAGED:

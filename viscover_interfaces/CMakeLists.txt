@@ -6,6 +6,7 @@ find_package(rosidl_default_generators REQUIRED)
 find_package(std_msgs REQUIRED)
 find_package(geometry_msgs REQUIRED)
 find_package(sensor_msgs REQUIRED)
+find_package(rcl_interfaces REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Observation.msg"
@@ -20,7 +21,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/Observe.srv"
   "srv/Stop.srv"
   "srv/SignedChangeState.srv"
-  DEPENDENCIES std_msgs geometry_msgs sensor_msgs
+  "srv/SignedSetParameters.srv"
+  DEPENDENCIES std_msgs geometry_msgs sensor_msgs rcl_interfaces
 )
 
 ament_export_dependencies(rosidl_default_runtime)

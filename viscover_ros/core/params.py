@@ -95,8 +95,9 @@ PARAMS = (
     Param('signing', SHARED, True,
           "sign the team's traffic (observations and their acknowledgements, next_goal "
           'requests and answers, explorer states, stop requests) and drop what is not signed '
-          'by a key of the team; with it the controller refuses remote parameter changes '
-          '(docs/design.md, "Signed team traffic")'),
+          'by a key of the team; with it the managed nodes take parameter changes and '
+          'lifecycle transitions only signed (set_parameters_signed, change_state_signed; '
+          'docs/design.md, "Signed team traffic")'),
     Param('key_file', SHARED, '',
           'key file (viscover keys; viscover launch makes them): the team key for the '
           "coverage_controller and camera_sim, the robot's own for its explorer and "

@@ -17,7 +17,9 @@ again).
 Parameters: the controller's (/coverage_controller), read through its get_parameters and
 list_parameters services, and changed through set_parameters, validated there as any remote
 change is (schema, live, cross-parameter rules), refused with the reason; with signing on the
-controller refuses every such change ('signing is on: ...'), as it refuses `ros2 param set`.
+controller refuses every change through set_parameters (as it refuses `ros2 param set`), so the
+bridge asks its set_parameters_signed (viscover_interfaces/srv/SignedSetParameters), signed
+with the team key, which the controller checks the same way.
 """
 
 import concurrent.futures
@@ -29,9 +31,10 @@ from rclpy.serialization import deserialize_message, serialize_message
 from std_msgs.msg import UInt32
 
 from viscover_interfaces.msg import NavStatus
-from viscover_interfaces.srv import NextGoal
+from viscover_interfaces.srv import NextGoal, SignedSetParameters
 from viscover_ros.ros import signing
 from viscover_ros.ros.qos import NEXT_GOAL
+from viscover_ros.util import keys
 
 CONTROLLER = '/coverage_controller'
 NEXT_GOAL_TYPE = 'viscover_interfaces/srv/NextGoal'
@@ -101,7 +104,10 @@ class BridgeCalls:
                              for r in self.robots}
         self.get_client = node.create_client(GetParameters, f'{CONTROLLER}/get_parameters')
         self.list_client = node.create_client(ListParameters, f'{CONTROLLER}/list_parameters')
-        self.set_client = node.create_client(SetParameters, f'{CONTROLLER}/set_parameters')
+        self.set_client = (
+            node.create_client(SignedSetParameters, f'{CONTROLLER}/set_parameters_signed')
+            if team.enabled else
+            node.create_client(SetParameters, f'{CONTROLLER}/set_parameters'))
         self.types = {}  # parameter name -> ParameterType, as last read
 
     def services(self, request_schema, response_schema):
@@ -204,7 +210,12 @@ class BridgeCalls:
                                 for n, why in zip(names, refusals)])
             now.add_done_callback(read)
 
-        self._call(self.set_client, SetParameters.Request(parameters=wanted),
+        if self.team.enabled:
+            request = self.team.sign(SignedSetParameters.Request(
+                parameters=wanted, node=CONTROLLER), keys.TEAM)
+        else:
+            request = SetParameters.Request(parameters=wanted)
+        self._call(self.set_client, request,
                    lambda r: [None if x.successful else x.reason for x in r.results]
                    ).add_done_callback(changed)
         return out

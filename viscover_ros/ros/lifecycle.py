@@ -26,20 +26,28 @@ refuses every transition asked through it, with the reason, and takes them from
 ``<node>/change_state_signed`` (viscover_interfaces/srv/SignedChangeState), signed with the team
 key (ros/signing.py, stream ``lifecycle``): someone on the domain can read a node's state, not
 change it. Its own autostart and a stop signal (spin.py) are not remote and need no signature.
+The parameter services alike: with signing on a change through set_parameters is refused and
+``<node>/set_parameters_signed`` (viscover_interfaces/srv/SignedSetParameters, stream
+``parameters``) takes it, checked as set_parameters would check it.
 """
 
 from lifecycle_msgs.msg import Transition
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.lifecycle import LifecycleNodeMixin, TransitionCallbackReturn
+from rclpy.parameter import Parameter
 
-from viscover_interfaces.srv import SignedChangeState
+from viscover_interfaces.srv import SignedChangeState, SignedSetParameters
 from viscover_ros.ros import signing
 from viscover_ros.ros.graph import ViscoverNode
 from viscover_ros.util import keys
+from viscover_ros.util.errors import ConfigError
 
 INACTIVE = 'inactive: '  # what a configured, inactive node's refusal begins with (ask again)
 UNSIGNED_CHANGE = 'signing is on: lifecycle_msgs/ChangeState carries no signature; ask ' \
                   'change_state_signed (viscover lifecycle_manager)'
+UNSIGNED_PARAMETERS = 'signing is on: no parameter change through the parameter services ' \
+                      '(rcl_interfaces/SetParameters carries no signature)'
 NO_KEY = 'signing is on and this node has no key_file: it takes no remote transition'
 LABELS = {Transition.TRANSITION_CONFIGURE: 'configure',
           Transition.TRANSITION_CLEANUP: 'cleanup',
@@ -73,6 +81,7 @@ class ManagedNode(LifecycleNodeMixin, ViscoverNode):
         self._timers = []  # the timers made since configure: they run while active
         self._building = False
         self._team_signing = None
+        self._signed = False  # a change of set_parameters_signed is being applied
 
     # ------------------------------------------------------------------ bring-up
 
@@ -87,9 +96,11 @@ class ManagedNode(LifecycleNodeMixin, ViscoverNode):
             {**p, 'signing': False} if self._keyless else p)
         if p['signing']:
             self._service_change_state.callback = self._refuse_unsigned
+        group = self._service_get_state.callback_group
         ViscoverNode.create_service(self, SignedChangeState, '~/change_state_signed',
-                                    self._signed_change_state,
-                                    callback_group=self._service_get_state.callback_group)
+                                    self._signed_change_state, callback_group=group)
+        ViscoverNode.create_service(self, SignedSetParameters, '~/set_parameters_signed',
+                                    self._signed_set_parameters, callback_group=group)
         if self.params['autostart']:
             if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
                 raise self.failure or RuntimeError(f'{self.get_name()}: configure failed')
@@ -140,6 +151,38 @@ class ManagedNode(LifecycleNodeMixin, ViscoverNode):
     def lifecycle_label(self):
         """Return the lifecycle state's label ('unconfigured', 'inactive', 'active', ...)."""
         return self._state_machine.current_state[1]
+
+    # ------------------------------------------------------------------ parameters
+
+    def check_parameters(self, changed, merged):
+        """Refuse a live change through the parameter services when signing is on (they
+        carry no signature): it comes through set_parameters_signed. A subclass adds its own
+        rules after calling this."""
+        if self._team_signing is not None and self.params['signing'] and not self._signed:
+            raise ConfigError(f'{UNSIGNED_PARAMETERS} ({self.get_name()}/'
+                              f'set_parameters_signed takes them, signed by the team key)')
+
+    def _signed_set_parameters(self, request, response):
+        """set_parameters_signed: a change signed with the team key, for this node; each
+        parameter checked as through set_parameters."""
+        why = (NO_KEY if self._keyless else
+               self._team_signing.check(request, signing.PARAMETERS, keys.TEAM))
+        if why is None and request.node != self.get_fully_qualified_name():
+            why = f'signed for {request.node!r}, not {self.get_fully_qualified_name()!r}'
+        if why is not None:
+            self.get_logger().warning(f'set_parameters_signed refused: {why}',
+                                      throttle_duration_sec=5.0)
+            response.results = [SetParametersResult(
+                successful=False, reason=f'refused: {why} (signed team traffic)')
+                for _ in request.parameters]
+            return response
+        self._signed = True
+        try:
+            response.results = self.set_parameters(
+                [Parameter.from_parameter_msg(p) for p in request.parameters])
+        finally:
+            self._signed = False
+        return response
 
     # ------------------------------------------------------------------ transitions
 

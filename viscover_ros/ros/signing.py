@@ -12,6 +12,7 @@ Streams, one per kind of message and robot, each with its own run of timestamps:
     state        ExplorerState, by the robot's explorer
     stop         Stop requests, by the launcher (with the robot's key)
     lifecycle    SignedChangeState requests, by the lifecycle manager (the team key)
+    parameters   SignedSetParameters requests, by a holder of the team key (the Foxglove bridge)
 
 ``TeamSigning.from_params`` reads parameters signing, key_file and signing_window: with signing
 on and no key file it is a configuration error (the node does not start); with signing off
@@ -29,8 +30,8 @@ from viscover_interfaces.msg import Signature
 from viscover_ros.util import keys, signing
 from viscover_ros.util.errors import ConfigError
 
-OBSERVATION, ACK, NEXT_GOAL, ANSWER, STATE, STOP, LIFECYCLE = (
-    'observation', 'ack', 'next_goal', 'answer', 'state', 'stop', 'lifecycle')
+OBSERVATION, ACK, NEXT_GOAL, ANSWER, STATE, STOP, LIFECYCLE, PARAMETERS = (
+    'observation', 'ack', 'next_goal', 'answer', 'state', 'stop', 'lifecycle', 'parameters')
 NOT_SIGNED = 'signing is on and key_file is empty: make the keys with `viscover keys` (or start ' \
              'the team with viscover launch, which makes them) or set signing:=false'
 

@@ -88,7 +88,8 @@ class CameraSimNode(ManagedNode):
 
     def __init__(self, **kwargs):
         super().__init__('camera_sim', **kwargs)
-        self.params = declare_parameters(self, 'camera_sim', apply=self.apply_parameters)
+        self.params = declare_parameters(self, 'camera_sim', check=self.check_parameters,
+                                         apply=self.apply_parameters)
         self.steps = {}  # robot -> its next view's step, kept across a cleanup (no step twice)
         self.bring_up()
 

@@ -264,12 +264,10 @@ class CoverageControllerNode(ManagedNode):
     # -------------------------------------------------------------- parameters
 
     def check_parameters(self, changed, merged):
-        """Refuse a live change the controller cannot apply (raise ConfigError): any, when
-        signing is on (a set_parameters request carries no signature)."""
-        if self._team_signing is not None and self._team_signing.enabled:
-            raise ConfigError('signing is on: the coverage_controller takes no parameter '
-                              'change from the parameter services; restart it with the new '
-                              'values (its checkpoint keeps the run)')
+        """Refuse a live change the controller cannot apply (raise ConfigError): any through
+        the parameter services when signing is on (ManagedNode: set_parameters_signed takes
+        them)."""
+        super().check_parameters(changed, merged)
         if not self.configured:
             return  # unconfigured: the next configure reads them
         if changed.get('strategy') == 'uncoordinated' and not self.ctrl.own_maps:

@@ -128,7 +128,8 @@ class DiffDriveSimNode(ManagedNode):
     def __init__(self, fleet=None, **kwargs):
         super().__init__('diffdrive_sim', **kwargs)
         self.fleet = fleet
-        self.params = declare_parameters(self, 'diffdrive_sim', apply=self.apply_parameters)
+        self.params = declare_parameters(self, 'diffdrive_sim', check=self.check_parameters,
+                                         apply=self.apply_parameters)
         self.world = None  # (pose, odom_pose, distance, turning) kept by a cleanup
         # tf2's topics are absolute (remap /tf:=tf to keep a robot's tree in its namespace);
         # made here, so that a fleet's one /tf message has its publisher whatever its members'
