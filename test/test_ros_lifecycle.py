@@ -299,3 +299,39 @@ def test_the_standard_change_state_reconfigures_an_unsigned_robot_where_it_stand
             status_code = procs.stop(started[name])
             assert status_code == 0, started[name].log_path.read_text()[-2000:]
         procs.close()
+
+
+def test_a_managed_node_keeps_every_timer_and_attribute_rclpy_gave_its_node():
+    """ManagedNode's own state must not replace rclpy's: a ``_timers`` of its own, reset at
+    configure, once hid the node's timers from the executor (a fleet's timer, made before
+    configure, never fired). A timer made before configure is still the node's after
+    configure and cleanup; each attribute rclpy's Node and LifecycleNodeMixin set keeps its
+    type; a timer made by configure is destroyed by cleanup."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
+
+    from viscover_ros.ros.lifecycle import ManagedNode
+
+    class Probe(ManagedNode):
+        def configure(self):
+            self.made = self.create_timer(10.0, lambda: None)
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain_id())
+    try:
+        plain = LifecycleNode('plain', context=ctx)
+        ours = Probe('probe', context=ctx)
+        for name in vars(plain):
+            assert type(getattr(ours, name)) is type(getattr(plain, name)), name
+        before = ours.create_timer(10.0, lambda: None)
+        assert ours.trigger_configure() == TransitionCallbackReturn.SUCCESS
+        assert before in list(ours.timers) and ours.made in list(ours.timers)
+        assert ours.trigger_activate() == TransitionCallbackReturn.SUCCESS
+        assert ours.trigger_deactivate() == TransitionCallbackReturn.SUCCESS
+        assert ours.trigger_cleanup() == TransitionCallbackReturn.SUCCESS
+        assert before in list(ours.timers) and ours.made not in list(ours.timers)
+        plain.destroy_node()
+        ours.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)

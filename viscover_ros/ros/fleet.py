@@ -1,4 +1,5 @@
-"""The simulators of one process as a fleet, and navigation by direct calls into them.
+"""The simulators of one process as a fleet, navigation by direct calls into them, and the
+goal a simulator drives (Navigation: its handle, future and playback; settle: its outcome).
 
 A container (ros/container.py) hosts several robots in one process. Their simulators
 (nodes/diffdrive_sim.py) form a Fleet: one timer ticks every robot's motion and one /tf message
@@ -15,6 +16,30 @@ from rclpy.task import Future
 from tf2_msgs.msg import TFMessage
 
 SUCCEEDED, ABORTED, CANCELED = 'succeeded', 'aborted', 'canceled'  # a goal's outcomes
+
+
+class Navigation:
+    """The goal being driven: its action handle (None for a goal_pose goal), the future its
+    execute callback awaits, and the playback."""
+
+    def __init__(self, seq, handle, future):
+        self.seq = seq
+        self.handle = handle
+        self.future = future
+        self.play = None
+        self.start = 0.0  # [s] sim time at the start of the playback
+        self.wall_start = 0.0  # [s] wall clock at the start
+        self.route_m = 0.0
+
+    def settle(self, outcome, message, code=None):
+        """End the goal: (outcome, message) or, with an error code, (outcome, message, code)."""
+        settle(self.future, outcome, message, code)
+
+
+def settle(future, outcome, message, code=None):
+    """Complete ``future`` (None: a goal_pose goal, nobody waits) with a goal's outcome."""
+    if future is not None and not future.done():
+        future.set_result((outcome, message) if code is None else (outcome, message, code))
 
 
 class LocalGoalHandle:

@@ -78,7 +78,7 @@ class ManagedNode(LifecycleNodeMixin, ViscoverNode):
         self.configured = False
         self.failure = None  # the exception of the last configure that failed
         self._owned = None  # [(kind, entity)] made since configure (None: not tracking)
-        self._timers = []  # the timers made since configure: they run while active
+        self._managed_timers = []  # the timers made since configure: they run while active
         self._building = False
         self._team_signing = None
         self._signed = False  # a change of set_parameters_signed is being applied
@@ -188,7 +188,7 @@ class ManagedNode(LifecycleNodeMixin, ViscoverNode):
 
     def on_configure(self, state):
         self.failure = None
-        self._owned, self._timers, self._building = [], [], True
+        self._owned, self._managed_timers, self._building = [], [], True
         try:
             self.configure()
         except Exception as exc:  # a bad value or scene: said, and back to unconfigured
@@ -198,13 +198,13 @@ class ManagedNode(LifecycleNodeMixin, ViscoverNode):
             self._destroy_owned()
             return TransitionCallbackReturn.FAILURE
         self._building = False
-        for timer in self._timers:
+        for timer in self._managed_timers:
             timer.cancel()  # still until activated
         self.configured = True
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state):
-        for timer in self._timers:
+        for timer in self._managed_timers:
             timer.reset()
         self.is_active = True
         self.activate()
@@ -213,7 +213,7 @@ class ManagedNode(LifecycleNodeMixin, ViscoverNode):
     def on_deactivate(self, state):
         self.is_active = False
         self.deactivate()
-        for timer in self._timers:
+        for timer in self._managed_timers:
             timer.cancel()
         return TransitionCallbackReturn.SUCCESS
 
@@ -242,7 +242,7 @@ class ManagedNode(LifecycleNodeMixin, ViscoverNode):
                 self._destroy_owned()
 
     def _destroy_owned(self):
-        owned, self._owned, self._timers = self._owned or [], None, []
+        owned, self._owned, self._managed_timers = self._owned or [], None, []
         for kind, entity in reversed(owned):
             if kind == 'waitable':
                 destroy = getattr(entity, 'destroy', None)
@@ -307,14 +307,14 @@ class ManagedNode(LifecycleNodeMixin, ViscoverNode):
     def create_timer(self, *args, **kwargs):
         timer = self._own('timer', super().create_timer(*args, **kwargs))
         if getattr(self, '_owned', None) is not None:
-            self._timers.append(timer)
+            self._managed_timers.append(timer)
             if not self.is_active and not self._building:
                 timer.cancel()  # made while inactive (a live rate change): runs from activate
         return timer
 
     def destroy_timer(self, timer):
-        if timer in self._timers:
-            self._timers.remove(timer)
+        if timer in self._managed_timers:
+            self._managed_timers.remove(timer)
         if self._owned is not None:
             self._owned = [(k, e) for k, e in self._owned if e is not timer]
         return super().destroy_timer(timer)

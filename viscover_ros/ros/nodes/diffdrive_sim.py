@@ -75,7 +75,14 @@ from viscover_ros.core.controller import generator, STREAM_LOCALISATION, STREAM_
 from viscover_ros.core.costs import energy_used, wrap
 from viscover_ros.core.navigation import Navigator, route_length
 from viscover_ros.ros import convert
-from viscover_ros.ros.fleet import ABORTED, CANCELED, LocalGoalHandle, SUCCEEDED
+from viscover_ros.ros.fleet import (
+    ABORTED,
+    CANCELED,
+    LocalGoalHandle,
+    Navigation,
+    settle,
+    SUCCEEDED,
+)
 from viscover_ros.ros.graph import frame_prefix
 from viscover_ros.ros.lifecycle import INACTIVE, ManagedNode
 from viscover_ros.ros.parameters import declare_parameters
@@ -93,30 +100,6 @@ HEARTBEAT = 1.0  # [s] nav_status is repeated this often (liveness, the camera's
 # by the first such goal, and its subscription is matched (and fills) within about a second
 GOAL_TF_TIMEOUT = 2.0
 TF_ERROR = NavigateToPose.Result.TF_ERROR
-
-
-class Navigation:
-    """The goal being driven: its action handle (None for a goal_pose goal), the future its
-    execute callback awaits, and the playback."""
-
-    def __init__(self, seq, handle, future):
-        self.seq = seq
-        self.handle = handle
-        self.future = future
-        self.play = None
-        self.start = 0.0  # [s] sim time at the start of the playback
-        self.wall_start = 0.0  # [s] wall clock at the start
-        self.route_m = 0.0
-
-    def settle(self, outcome, message, code=None):
-        """End the goal: (outcome, message) or, with an error code, (outcome, message, code)."""
-        settle(self.future, outcome, message, code)
-
-
-def settle(future, outcome, message, code=None):
-    """Complete ``future`` (None: a goal_pose goal, nobody waits) with a goal's outcome."""
-    if future is not None and not future.done():
-        future.set_result((outcome, message) if code is None else (outcome, message, code))
 
 
 class DiffDriveSimNode(ManagedNode):
