@@ -48,10 +48,10 @@ def test_launch_runs_to_the_end_and_exits_cleanly(recorded):
     run, done = recorded
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     # it says what it starts, with command lines, before running them
-    assert 'starting 6 processes' not in done.stdout  # 7 with the recorder
-    assert 'starting 7 processes' in done.stdout
+    # 7 nodes and the lifecycle manager: 8 with the recorder
+    assert 'starting 8 processes' in done.stdout
     for name in ('coverage_controller', 'camera_sim', 'robot_0/diffdrive_sim',
-                 'robot_1/explorer', 'recorder'):
+                 'robot_1/explorer', 'recorder', 'lifecycle_manager'):
         assert f'  {name}: ' in done.stdout
     assert 'graph up' in done.stdout and 'voxels per metre' in done.stdout
     metrics = json.loads((run / 'metrics.json').read_text())

@@ -399,6 +399,11 @@ class Launcher(Supervisor):
         # controller is stopped, so it does not outlive the launcher waiting for it
         watcher.wait_gone([r for r in joined if watcher.stopped(r)], EXPLORER_STOP_TIMEOUT)
         self._stop_final(watcher)
+        if self.progress is not None and self.t0 is not None:
+            # the last status is the controller's final stats (the whole team, a robot that
+            # joined and was stopped with it too), not the last one of the run loop
+            self.progress(watcher.stats, time.monotonic() - self.t0,
+                          (self._storage_lines(watcher) or [''])[0])
 
     def _stop_final(self, watcher):
         """Stop the simulators, the camera and the controller, then the recorder (and the
