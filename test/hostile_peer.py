@@ -17,6 +17,8 @@ import time
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from hostile_team_corpus import CASES
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState
 import numpy as np
 from rcl_interfaces.srv import SetParameters
 import rclpy
@@ -30,7 +32,7 @@ from viscover_interfaces.msg import (
     ObservationAck,
     StorageError,
 )
-from viscover_interfaces.srv import NextGoal, Stop
+from viscover_interfaces.srv import NextGoal, SignedChangeState, SignedSetParameters, Stop
 from viscover_ros.ros import convert
 from viscover_ros.ros.observation_sender import ACK_QOS
 from viscover_ros.ros.qos import LATCHED, NEXT_GOAL, OBSERVATIONS, STATUS
@@ -63,6 +65,14 @@ class Peer:
         self.team = node.create_client(NextGoal, '/coverage/next_goal', qos_profile=NEXT_GOAL)
         self.stop = node.create_client(Stop, '/robot_0/stop')
         self.params = node.create_client(SetParameters, '/coverage_controller/set_parameters')
+        self.sim_params = node.create_client(SetParameters,
+                                             '/robot_0/diffdrive_sim/set_parameters')
+        self.signed_params = node.create_client(SignedSetParameters,
+                                                '/coverage_controller/set_parameters_signed')
+        self.change = {name: node.create_client(ChangeState, f'{name}/change_state')
+                       for name in ('/coverage_controller', '/robot_0/diffdrive_sim')}
+        self.signed_change = node.create_client(SignedChangeState,
+                                                '/coverage_controller/change_state_signed')
         self.sent = {c.kind: 0 for c in CASES}
         self.answers = {c.kind: [] for c in CASES}
         self.pending = []  # (kind, future)
@@ -160,6 +170,20 @@ class Peer:
             Parameter('alpha', value=0.0).to_parameter_msg(),
             Parameter('strategy', value='random').to_parameter_msg(),
             Parameter('max_robots', value=256).to_parameter_msg()]))
+        self._call('set_parameters_sim', self.sim_params, SetParameters.Request(parameters=[
+            Parameter('sim_rate', value=0.01).to_parameter_msg(),
+            Parameter('odom_alpha1', value=2.0).to_parameter_msg()]))
+        self._call('set_parameters_forged', self.signed_params, self.stranger.sign(
+            SignedSetParameters.Request(parameters=[Parameter('alpha', value=0.0)
+                                                    .to_parameter_msg()],
+                                        node='/coverage_controller'), keys.TEAM))
+        for client in self.change.values():
+            request = ChangeState.Request()
+            request.transition.id = Transition.TRANSITION_DEACTIVATE
+            self._call('lifecycle_unsigned', client, request)
+        self._call('lifecycle_forged', self.signed_change, self.stranger.sign(
+            SignedChangeState.Request(transition=Transition.TRANSITION_ACTIVE_SHUTDOWN,
+                                      node='/coverage_controller'), keys.TEAM))
 
     def collect(self):
         left = []
@@ -168,8 +192,10 @@ class Peer:
                 left.append((kind, future))
                 continue
             resp = future.result()
-            if kind == 'set_parameters':
+            if kind.startswith('set_parameters'):
                 self.answers[kind] += [(r.successful, r.reason) for r in resp.results]
+            elif kind == 'lifecycle_unsigned':  # ChangeState answers success only
+                self.answers[kind].append((resp.success, ''))
             else:
                 self.answers[kind].append((resp.success, resp.message))
         self.pending = left

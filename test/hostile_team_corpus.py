@@ -60,6 +60,17 @@ CASES = (
          ('robot_0_explorer.log', 'stop request refused: unsigned')),
     Case("set_parameters of the controller's alpha, strategy and max_robots", 'set_parameters',
          None, 'signing is on'),
+    Case("set_parameters of robot 0's simulator's sim_rate and noise", 'set_parameters_sim',
+         None, 'signing is on'),
+    Case("set_parameters_signed of the controller's alpha, signed with a key not of the team",
+         'set_parameters_forged', None, 'bad_signature'),
+    # lifecycle transitions: no node deactivated, cleaned up or shut down by a stranger
+    # (ChangeState's answer has no message: refused is its success false, and the node says why)
+    Case('unsigned change_state deactivate of the controller and of a simulator',
+         'lifecycle_unsigned', None, '',
+         ('coverage_controller.log', 'change_state (deactivate) refused: signing is on')),
+    Case('change_state_signed shutdown of the controller, signed with a key not of the team',
+         'lifecycle_forged', None, 'refused: bad_signature'),
     # to the launcher: a forged full disk would end the run (the team's equality shows it ran on)
     Case("unsigned 'No space left on device' naming the run's checkpoint", 'storage_forged'),
 )

@@ -95,7 +95,7 @@ def test_each_hostile_case_is_refused_and_counted(attacked, kind):
         got = m['untrusted'].get(stream, {}).get(why, 0)
         per_round = -(-total // sent['rounds'])
         assert total - 2 * per_round <= got <= total, (case.name, got, total)
-    if case.refused:
+    if case.refused is not None:
         answers = sent['answers'][kind]
         assert answers, f'{case.name}: no answer'
         assert all(not ok and case.refused in text for ok, text in answers), answers[:3]
