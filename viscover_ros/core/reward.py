@@ -151,15 +151,12 @@ class RewardEngine:
         ci, cj = np.arange(i0, i0 + wx), np.arange(j0, j0 + wy)
         # cell i reads the correlation at i - R - a0 and the convolution at i + R - a0 (mod S)
         corr = ((p1 + p2) + 1j * (p4 - p3)).reshape((4,) + spec_shape)
-        rc = sfft.irfft2(corr, s=shape, axes=(1, 2), workers=-1)
-        del corr
         xs, ys = (ci - r - a0) % shape[0], (cj - r - b0) % shape[1]
-        out[:4] = rc[:, xs[:, None], ys[None, :]]
-        del rc
+        out[:4] = _irfft2_rows(corr, shape, xs)[:, :, ys]
+        del corr
         conv = ((p1 - p2) + 1j * (p3 + p4)).reshape((4,) + spec_shape)
-        rv = sfft.irfft2(conv, s=shape, axes=(1, 2), workers=-1)
         xs, ys = (ci + r - a0) % shape[0], (cj + r - b0) % shape[1]
-        out[4:] = rv[:, xs[:, None], ys[None, :]]
+        out[4:] = _irfft2_rows(conv, shape, xs)[:, :, ys]
         return out
 
     def _data_block(self, window, support=None):
@@ -210,6 +207,26 @@ class RewardEngine:
         idx = off + np.array([cell[0], cell[1], 0])
         ok = self.grid.inside(idx)
         return float(np.asarray(gain)[self.grid.flat(idx[ok])].sum())
+
+
+def _irfft2_rows(spec, shape, rows):
+    """Return rows ``rows`` (W,) of irfft2(spec, s=shape, axes=(1, 2)): (H, W, shape[1]) float64.
+
+    spec: (H, shape[0], shape[1] // 2 + 1) complex128. pocketfft's 2D inverse is a complex
+    inverse along axis 1, unscaled, then a real inverse along axis 2 whose output it multiplies
+    by 1 / (S0 S1) (computed in long double, rounded to double). Doing the same steps here, the
+    real inverse only on the rows a window reads (21 of 81 on the piazza), gives those rows bit
+    for bit (test_reward checks it) at about half the cost of the whole inverse.
+    """
+    tmp = sfft.ifft(spec, axis=1, norm='forward', workers=-1)[:, rows]
+    out = sfft.irfft(tmp, n=shape[1], axis=2, norm='forward', workers=-1)
+    out *= _inverse_scale(shape[0] * shape[1])
+    return out
+
+
+def _inverse_scale(n):
+    """Return pocketfft's backward scale for n points: 1 / n in long double, as float64."""
+    return np.float64(np.longdouble(1) / np.longdouble(n))
 
 
 def _circular_size(i0, w, r, a0, a1):
