@@ -21,6 +21,15 @@ that updates add up (each adds ~1e-13 of the largest reward).
 A gain array handed in is taken as never changed afterwards (CoverageMap.gain and
 CoverageController.gain_for hand out fresh arrays); the field is recognised by the identity of
 its gain array, which it keeps referenced.
+
+The last window's field is kept too, keyed by that identity and the window: a request asked
+again on the same gain and window (a goal whose route could not be planned, blacklisted and
+asked for again; negative_utility ``reward`` weighing the whole map twice) gets the same
+array back instead of the same FFT again. Nothing coarser is exact: a robot's own view, fused
+just before its request, changes gains within a stencil radius of it, so every cell of its
+next window depends on a changed voxel, and an update by linearity (as for the whole-map
+field) differs from a recomputation in the last bits (docs/measurements/
+2026-12-20-headless-decisions.md counts the repeats of a run).
 """
 
 import numpy as np
@@ -46,15 +55,27 @@ class RewardFields:
         self._updates = 0
         self._scratch = None  # (V,) float64 zeros, for sparse gain changes
         self._least = None  # cost of the smallest update (least_update_cost)
-        self.stats = {'window': 0, 'crop': 0, 'whole': 0, 'update': 0}
+        self._last = None  # (gain, window, (8, wx, wy) read-only field) of the last window
+        self.stats = {'window': 0, 'crop': 0, 'whole': 0, 'update': 0, 'repeat': 0}
 
     def __call__(self, gain, window):
-        """Return rewards (8, wx, wy) of ``window`` (i0, j0, wx, wy) for per-voxel ``gain``."""
+        """Return rewards (8, wx, wy) of ``window`` (i0, j0, wx, wy) for per-voxel ``gain``.
+
+        The array may be the one handed out for the same gain and window before: read only.
+        """
         if self._field is not None and gain is self._gain:
             self.stats['crop'] += 1
             return self.crop(window)
+        window = tuple(int(v) for v in window)
+        last = self._last
+        if last is not None and last[0] is gain and last[1] == window:
+            self.stats['repeat'] += 1
+            return last[2]
         self.stats['window'] += 1
-        return self.engine.fields(gain, window)
+        field = self.engine.fields(gain, window)
+        field.flags.writeable = False  # handed out again on a repeat: nobody may write it
+        self._last = (gain, window, field)
+        return field
 
     def crop(self, window):
         """Return the window (8, wx, wy) of the whole-map field (zeros outside the grid)."""
@@ -130,8 +151,9 @@ class RewardFields:
         return self._field
 
     def forget(self):
-        """Drop the whole-map field (its memory: 8 x nx x ny float64)."""
+        """Drop the whole-map field (its memory: 8 x nx x ny float64) and the last window's."""
         self._gain = self._field = None
+        self._last = None
 
     def _update(self, gain, changed):
         ids = np.unique(changed)
