@@ -89,13 +89,33 @@ class LikelihoodField:
         self._padded = np.pad(self.dist, 1, constant_values=self.max_dist)
         self._flat = self._padded.ravel()
         self._hi = np.array(self._padded.shape) - 1
+        self._log_q = {}  # (sigma_hit, max_range) -> log q of every sub-cell (log_likelihood)
 
     def distance(self, xy):
         """Return the distance (...) [m] of points xy (..., 2) [m]; max_dist off the map."""
         xy = np.asarray(xy, dtype=np.float64)
-        ix = np.clip(np.floor((xy[..., 0] - self.origin[0]) / self.step) + 1, 0, self._hi[0])
-        iy = np.clip(np.floor((xy[..., 1] - self.origin[1]) / self.step) + 1, 0, self._hi[1])
-        return self._flat[ix.astype(np.int64) * self._padded.shape[1] + iy.astype(np.int64)]
+        return self._flat[self.index(xy[..., 0], xy[..., 1])]
+
+    def index(self, x, y):
+        """Return the sub-cell (...) int64 of points (x, y) (...) [m], into ``log_likelihood``'s
+        table (off the map: a border sub-cell, at max_dist)."""
+        ix = np.clip(np.floor((x - self.origin[0]) / self.step) + 1, 0, self._hi[0])
+        iy = np.clip(np.floor((y - self.origin[1]) / self.step) + 1, 0, self._hi[1])
+        return ix.astype(np.int64) * self._padded.shape[1] + iy.astype(np.int64)
+
+    def log_likelihood(self, sigma_hit, max_range):
+        """Return log q (S,) float64 of a beam ending in each sub-cell (the module's q).
+
+        A beam's q depends on its end point only through the sub-cell's distance, so the
+        filter looks log q up instead of taking exp and log for every particle and beam; the
+        same elementwise formula on the same distances gives the same bits.
+        """
+        key = (float(sigma_hit), float(max_range))
+        if key not in self._log_q:
+            d = self._flat
+            q = Z_HIT * np.exp(-d * d / (2.0 * key[0] ** 2)) + Z_RAND / key[1]
+            self._log_q[key] = np.log(q)
+        return self._log_q[key]
 
 
 class Rangefinder:
@@ -176,11 +196,10 @@ class ParticleFilter:
         ang = self.laser.angles[ok]
         p = self.particles
         theta = p[:, 2:3] + ang[None, :]
-        ends = np.stack([p[:, 0:1] + z[None, :] * np.cos(theta),
-                         p[:, 1:2] + z[None, :] * np.sin(theta)], axis=-1)
-        d = self.field.distance(ends)
-        q = Z_HIT * np.exp(-d * d / (2.0 * self.sigma_hit ** 2)) + Z_RAND / self.laser.max_range
-        lw = LIKELIHOOD_TEMPER * np.sum(np.log(q), axis=1)
+        cell = self.field.index(p[:, 0:1] + z[None, :] * np.cos(theta),
+                                p[:, 1:2] + z[None, :] * np.sin(theta))
+        log_q = self.field.log_likelihood(self.sigma_hit, self.laser.max_range)[cell]
+        lw = LIKELIHOOD_TEMPER * np.sum(log_q, axis=1)
         top = float(lw.max())
         # the geometric mean over the beams of the likelihood of the average particle
         log_avg = top + math.log(float(self.weights @ np.exp(lw - top)))
