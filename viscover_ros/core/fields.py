@@ -45,6 +45,8 @@ class RewardFields:
     engine: core.reward.RewardEngine. ``stats`` counts how each field was obtained.
     """
 
+    keep_last = True  # hand a repeated request the last window's field (off: computed again)
+
     def __init__(self, engine):
         self.engine = engine
         self.grid = engine.grid
@@ -68,7 +70,7 @@ class RewardFields:
             return self.crop(window)
         window = tuple(int(v) for v in window)
         last = self._last
-        if last is not None and last[0] is gain and last[1] == window:
+        if self.keep_last and last is not None and last[0] is gain and last[1] == window:
             self.stats['repeat'] += 1
             return last[2]
         self.stats['window'] += 1
