@@ -216,7 +216,8 @@ def _irfft2_rows(spec, shape, rows):
     inverse along axis 1, unscaled, then a real inverse along axis 2 whose output it multiplies
     by 1 / (S0 S1) (computed in long double, rounded to double). Doing the same steps here, the
     real inverse only on the rows a window reads (21 of 81 on the piazza), gives those rows bit
-    for bit (test_reward checks it) at about half the cost of the whole inverse.
+    for bit (test/test_headless_shortcuts.py) for less work
+    (docs/measurements/2026-12-20-headless-decisions.md).
     """
     tmp = sfft.ifft(spec, axis=1, norm='forward', workers=-1)[:, rows]
     out = sfft.irfft(tmp, n=shape[1], axis=2, norm='forward', workers=-1)
