@@ -5,7 +5,8 @@ The same episode (scene, robots, strategy, seed: the paper's defaults otherwise)
 alternately with viscover_ros.bench.previous.previous_paths (the whole inverse FFT of every
 reward field, every repeated request computed again, exp and log per particle and beam) and
 without, --repeat times each, so that both see the same load. Printed per path: the episode's
-wall time, the time inside the reward fields (RewardEngine.fields) and inside the laser
+wall time and CPU time (the process's: less moved by other work on the machine than the wall
+clock), the wall time inside the reward fields (RewardEngine.fields) and inside the laser
 correction (ParticleFilter.correct), medians in seconds, and whether the two episodes' rows and
 metrics are identical (they must be: each shortcut is exact).
 
@@ -62,14 +63,14 @@ def rows(result):
 
 
 def once(scene, params, previous):
-    """Return ((wall, fields, laser) [s], rows) of one episode, previous paths or today's."""
+    """Return ((wall, cpu, fields, laser) [s], rows) of one episode, previous paths or today's."""
     # the previous paths first, so that the timers wrap what runs
     with (previous_paths() if previous else contextlib.nullcontext()), \
             Timed(RewardEngine, 'fields') as f, Timed(ParticleFilter, 'correct') as c:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         result = run_episode(scene, params)
-        wall = time.perf_counter() - t0
-    return (wall, f.seconds, c.seconds), rows(result)
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return (wall, cpu, f.seconds, c.seconds), rows(result)
 
 
 def main():
@@ -94,10 +95,10 @@ def main():
     identical = repr(outputs[True]) == repr(outputs[False])
     print(f'{Path(args.scene).name}, {args.robots} robots, {args.strategy}, seed {args.seed}: '
           f'medians of {args.repeat} episodes [s]')
-    print(f'{"path":10s} {"episode":>8s} {"fields":>8s} {"laser":>8s}')
+    print(f'{"path":10s} {"episode":>8s} {"cpu":>8s} {"fields":>8s} {"laser":>8s}')
     for previous, name in ((True, 'previous'), (False, 'today')):
-        med = [statistics.median(t[k] for t in times[previous]) for k in range(3)]
-        print(f'{name:10s} {med[0]:8.2f} {med[1]:8.2f} {med[2]:8.2f}')
+        med = [statistics.median(t[k] for t in times[previous]) for k in range(4)]
+        print(f'{name:10s} ' + ' '.join(f'{m:8.2f}' for m in med))
     print(f'identical rows and metrics: {"yes" if identical else "NO"}')
     return 0 if identical else 1
 
