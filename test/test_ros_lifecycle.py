@@ -11,7 +11,8 @@ retries on), RESUME serves again, a controller killed and restarted unconfigured
 by the manager alone, and RESET takes them down.
 
 Unsigned graph: the standard lifecycle_msgs/ChangeState (what any ROS 2 lifecycle manager
-calls) takes a simulator and the camera through cleanup and configure: the robot stays where it
+calls) deactivates the controller, which still takes a view sent to it, and takes a simulator
+and the camera through cleanup and configure: the robot stays where it
 drove to, and the camera's next view does not reuse a step the controller already holds.
 """
 
@@ -232,9 +233,10 @@ def test_the_standard_change_state_reconfigures_an_unsigned_robot_where_it_stand
     from rclpy.action import ActionClient
     from test_ros_citizen import _free_cell_towards
 
-    from viscover_interfaces.msg import NavStatus
+    from viscover_interfaces.msg import NavStatus, ObservationAck
     from viscover_interfaces.srv import Observe
     from viscover_ros.ros import convert
+    from viscover_ros.ros.observation_sender import ACK_QOS
     from viscover_ros.ros.qos import STATUS
     from viscover_ros.scene.model import Scene
 
@@ -270,6 +272,16 @@ def test_the_standard_change_state_reconfigures_an_unsigned_robot_where_it_stand
                                   or answer[-1].success, 30.0), answer[-1].message
                 return answer[-1].step
             first = view()
+            # an inactive controller still takes the views sent to it, in their order (held
+            # back, one would be fused after the decision it was to inform)
+            go('/coverage_controller', Transition.TRANSITION_DEACTIVATE)
+            assert _state(ex, node, '/coverage_controller') == INACTIVE
+            acks = []
+            node.create_subscription(ObservationAck, '/observations/ack', acks.append, ACK_QOS)
+            second = view()
+            assert spin_until(ex, lambda: any(a.robot_id == 0 and a.next_step > second
+                                              for a in acks), 10.0), 'not held while inactive'
+            go('/coverage_controller', Transition.TRANSITION_ACTIVATE)
             nav = ActionClient(node, NavigateToPose, '/robot_0/navigate_to_pose')
             assert spin_until(ex, nav.server_is_ready, 20.0)
             gx, gy = _free_cell_towards(scene, (x, y), 6.0)
@@ -292,7 +304,7 @@ def test_the_standard_change_state_reconfigures_an_unsigned_robot_where_it_stand
             again = convert.planar_pose(status[-1].pose)
             assert again == pytest.approx(there, abs=1e-9)
             assert status[-1].distance_m == pytest.approx(odometer)
-            assert view() == first + 1  # not a step the controller already holds
+            assert view() == second + 1 == first + 2  # no step the controller already holds
             nav.destroy()
     finally:
         for name in ('sim', 'camera', 'controller'):

@@ -52,8 +52,9 @@ ros/request_timing.py's. A live parameter change reaches the component the schem
 
 A managed (lifecycle) node (ros/lifecycle.py): configure builds all of the above from the
 parameters and resumes the checkpoint; while inactive a next_goal request is answered
-`inactive: ...` (the explorer asks again) and a view is not taken (its camera resends it);
-cleanup writes the run files as at the end.
+`inactive: ...` (the explorer asks again), while the views and states sent to it are still
+taken (a view held back until activation would be fused out of its order, or after the
+decision it was to inform); cleanup writes the run files as at the end.
 """
 
 import threading
@@ -309,8 +310,6 @@ class CoverageControllerNode(ManagedNode):
         dropped it counts as processed for its robot's waiting next_goal request; a robot not
         in the team joins with its first view."""
         self.events += 1
-        if not self.is_active:  # not acknowledged: its camera sends it again (deactivated)
-            return
         start = time.monotonic()
         untrusted = self.signing.check(msg, signing.OBSERVATION, msg.robot_id)
         if untrusted is not None:  # before anything: it changes neither the team nor a wait
