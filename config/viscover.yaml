@@ -102,7 +102,7 @@
     # --- lifecycle_manager ---
     managed_nodes: ''  # the managed nodes to bring up, fully qualified names separated by commas, in order (nav2's node_names); brought down in the reverse order; up to 1048576 characters
     bringup: true  # configure and activate managed_nodes at start (nav2's autostart); false: wait for a manage_nodes STARTUP; true or false
-    lifecycle_check_period: 1.0  # how often the manager asks the state of each managed node, and brings back up one that was restarted (unconfigured while the system is active) [s]; (0, inf)
+    lifecycle_check_period: 1.0  # how often the manager looks in the graph for each managed node (a new process is asked its state) and brings back up one that was restarted (unconfigured while the system is active) [s]; (0, inf)
     transition_timeout: 30.0  # how long one node's transition may take before the bring-up fails [s]; (0, inf)
     # --- the launcher and the headless runner ---
     start_area: centroid  # centre of the start area: centroid (of the free cells, the paper's centre of the map) or origin (the map origin: the centroid of the photographers' cameras); one of centroid, origin

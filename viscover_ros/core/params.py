@@ -358,8 +358,9 @@ PARAMS = (
           "configure and activate managed_nodes at start (nav2's autostart); false: wait for "
           'a manage_nodes STARTUP'),
     Param('lifecycle_check_period', LIFECYCLE_MANAGER, 1.0,
-          'how often the manager asks the state of each managed node, and brings back '
-          'up one that was restarted (unconfigured while the system is active)', 's', 0.0,
+          'how often the manager looks in the graph for each managed node (a new process is '
+          'asked its state) and brings back up one that was restarted (unconfigured while the '
+          'system is active)', 's', 0.0,
           lo_open=True),
     Param('transition_timeout', LIFECYCLE_MANAGER, 30.0,
           "how long one node's transition may take before the bring-up fails", 's', 0.0,

@@ -20,17 +20,21 @@ waits for every answer before the next transition. With signing on it asks each 
 key_file), else the standard ``change_state`` (lifecycle_msgs/srv/ChangeState), so that with
 signing off it also manages any lifecycle node, and nav2's own manager manages viscover's.
 
-Every lifecycle_check_period it asks each node's ``get_state`` (nav2's bond, by polling): a node
-found unconfigured while the system is active (the launcher restarted a controller that died,
-and it came back unconfigured) is configured and activated again, alone; a node that does not
-answer is reported lost once, and the others go on (nav2 would reset them all: a team keeps
-driving while its controller is restarted).
+It follows each node's ``transition_event`` (every transition, whoever asked for it), and every
+lifecycle_check_period looks at the graph for the processes publishing it (nav2's bond, from
+the graph: a local query, no call; a 16-robot team's manager spent 7 s of CPU in 119 s asking
+every node's get_state each second): a new process, or a node whose state is unknown, is asked
+its ``get_state``. A node found unconfigured while the system is active (the launcher restarted
+a controller that died, and it came back unconfigured, which it announces by no event) is
+configured and activated again, alone; a node that left the graph is reported lost once, and
+the others go on (nav2 would reset them all: a team keeps driving while its controller is
+restarted).
 """
 
 import threading
 import time
 
-from lifecycle_msgs.msg import State, Transition
+from lifecycle_msgs.msg import State, Transition, TransitionEvent
 from lifecycle_msgs.srv import ChangeState, GetState
 from nav2_msgs.srv import ManageLifecycleNodes
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
@@ -89,6 +93,14 @@ class Managed:
                                           callback_group=group))
         self.state = None  # the lifecycle_msgs State id last read, None before any
         self.lost = False
+        self.instances = frozenset()  # endpoint gids of its transition_event publisher
+        self.topic = f'{name}/transition_event'
+        # every transition the node makes, whoever asked for it: its state without a call
+        node.create_subscription(TransitionEvent, self.topic, self._event, 10,
+                                 callback_group=group)
+
+    def _event(self, msg):
+        self.state = int(msg.goal_state.id)
 
 
 class LifecycleManagerNode(ViscoverNode):
@@ -281,19 +293,28 @@ class LifecycleManagerNode(ViscoverNode):
                 self.check()
 
     def check(self):
-        """Read every node's state; bring back up one that came back unconfigured."""
+        """Follow every node: its instances in the graph (the publishers of its
+        transition_event, one per running process; a call only when they change or its state
+        is unknown), and its state from its transition events; bring back up one that came
+        back unconfigured (a restarted node starts there without an event)."""
         for m in self.nodes:
-            before = m.state
-            state = self.refresh(m, timeout=period_timeout(self.params))
-            if state is None:
-                if not m.lost and before is not None:
+            instances = frozenset(bytes(i.endpoint_gid) for i in
+                                  self.get_publishers_info_by_topic(m.topic))
+            if not instances:
+                if not m.lost and m.state is not None:
                     m.lost = True
-                    self.get_logger().warning(f'{m.name} does not answer: lost')
+                    self.get_logger().warning(f'{m.name} left the graph: lost')
+                m.instances, m.state = instances, None
+                continue
+            if instances - m.instances or m.state is None:  # a new process, or never read
+                m.state = self.refresh(m, timeout=period_timeout(self.params))
+            m.instances = instances
+            if m.state is None:
                 continue
             if m.lost:
                 m.lost = False
-                self.get_logger().info(f'{m.name} is back ({self._label(state)})')
-            if self.system_active and state == State.PRIMARY_STATE_UNCONFIGURED:
+                self.get_logger().info(f'{m.name} is back ({self._label(m.state)})')
+            if self.system_active and m.state == State.PRIMARY_STATE_UNCONFIGURED:
                 self.get_logger().info(f'{m.name} is unconfigured (restarted): bringing it up')
                 for transition in UP:
                     why = self._settle(m, transition, self._ask(m, transition))
