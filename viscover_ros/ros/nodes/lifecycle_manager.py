@@ -31,6 +31,7 @@ the others go on (nav2 would reset them all: a team keeps driving while its cont
 restarted).
 """
 
+import queue
 import threading
 import time
 
@@ -42,8 +43,10 @@ from std_srvs.srv import Trigger
 
 from viscover_interfaces.srv import SignedChangeState
 from viscover_ros.ros import signing
+from viscover_ros.ros.answers import Answers
 from viscover_ros.ros.graph import ViscoverNode
 from viscover_ros.ros.parameters import declare_parameters
+from viscover_ros.ros.rclpy_ext import DeferredService
 from viscover_ros.ros.spin import spin_node
 from viscover_ros.util import keys
 from viscover_ros.util.errors import ConfigError
@@ -116,12 +119,16 @@ class LifecycleManagerNode(ViscoverNode):
         self.clients_group = ReentrantCallbackGroup()
         self.nodes = [Managed(self, n, self.clients_group, self.signing.enabled)
                       for n in self.names]
-        self.lock = threading.Lock()  # one command at a time
         self.system_active = False
         self.stopping = threading.Event()
         group = MutuallyExclusiveCallbackGroup()
-        self.create_service(ManageLifecycleNodes, '~/manage_nodes', self.manage_callback,
-                            callback_group=group)
+        # a command waits for the nodes' answers: it runs in the manager's thread and is
+        # answered from there (a deferred service), so one executor thread serves the rest
+        self.commands = queue.Queue()
+        self.manage_service = DeferredService(
+            self, ManageLifecycleNodes, '~/manage_nodes',
+            lambda request, call: self.commands.put((request, call)), Answers(self),
+            callback_group=group)
         self.create_service(Trigger, '~/is_active', self.is_active_callback,
                             callback_group=group)
         self.thread = threading.Thread(target=self._run, name='lifecycle_manager', daemon=True)
@@ -130,7 +137,9 @@ class LifecycleManagerNode(ViscoverNode):
 
     # ------------------------------------------------------------------ commands
 
-    def manage_callback(self, request, response):
+    def run_command(self, request):
+        """Run a manage_nodes command (the manager's thread); return its response."""
+        response = ManageLifecycleNodes.Response()
         commands = {ManageLifecycleNodes.Request.STARTUP: self.startup,
                     ManageLifecycleNodes.Request.PAUSE: self.pause,
                     ManageLifecycleNodes.Request.RESUME: self.resume,
@@ -145,8 +154,7 @@ class LifecycleManagerNode(ViscoverNode):
             self.get_logger().error(f'manage_nodes: no command {request.command}')
             response.success = False
             return response
-        with self.lock:
-            response.success = bool(command())
+        response.success = bool(command())
         return response
 
     def is_active_callback(self, request, response):
@@ -284,13 +292,19 @@ class LifecycleManagerNode(ViscoverNode):
     # ------------------------------------------------------------------ the watch
 
     def _run(self):
+        """The manager's thread: the bring-up, then the commands and the checks in turn."""
         if self.params['bringup']:
-            with self.lock:
-                self.startup()
+            self.startup()
         period = self.params['lifecycle_check_period']
-        while not self.stopping.wait(period):
-            with self.lock:
+        due = time.monotonic() + period
+        while not self.stopping.is_set():
+            try:
+                request, call = self.commands.get(timeout=max(due - time.monotonic(), 0.0))
+            except queue.Empty:
                 self.check()
+                due = time.monotonic() + period
+                continue
+            self.manage_service.answer(self.run_command(request), call)
 
     def check(self):
         """Follow every node: its instances in the graph (the publishers of its
@@ -337,7 +351,7 @@ def period_timeout(p):
 
 def main(args=None):
     """Run the lifecycle_manager node."""
-    return spin_node(LifecycleManagerNode, args, threads=3)
+    return spin_node(LifecycleManagerNode, args)  # one thread: the waits are the manager's
 
 
 if __name__ == '__main__':
