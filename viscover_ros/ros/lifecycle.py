@@ -114,17 +114,23 @@ class ManagedNode(LifecycleNodeMixin, ViscoverNode):
         response.success = False
         return response
 
-    def _signed_change_state(self, request, response):
-        """change_state_signed: a transition signed with the team key, for this node."""
-        why = (NO_KEY if self._keyless else
-               self._team_signing.check(request, signing.LIFECYCLE, keys.TEAM))
+    def _refusal(self, request, stream, service):
+        """Return why a signed request on ``stream`` (for ``service``) is refused, logged
+        ('refused: <why> (signed team traffic)'), or None when it is the team's, for this node."""
+        why = NO_KEY if self._keyless else self._team_signing.check(request, stream, keys.TEAM)
         if why is None and request.node != self.get_fully_qualified_name():
             why = f'signed for {request.node!r}, not {self.get_fully_qualified_name()!r}'
-        if why is not None:
-            self.get_logger().warning(f'change_state_signed refused: {why}',
-                                      throttle_duration_sec=5.0)
+        if why is None:
+            return None
+        self.get_logger().warning(f'{service} refused: {why}', throttle_duration_sec=5.0)
+        return f'refused: {why} (signed team traffic)'
+
+    def _signed_change_state(self, request, response):
+        """change_state_signed: a transition signed with the team key, for this node."""
+        refused = self._refusal(request, signing.LIFECYCLE, 'change_state_signed')
+        if refused is not None:
             response.success = False
-            response.message = f'refused: {why} (signed team traffic)'
+            response.message = refused
             return response
         transition = int(request.transition)
         if transition in (Transition.TRANSITION_UNCONFIGURED_SHUTDOWN,
@@ -165,16 +171,10 @@ class ManagedNode(LifecycleNodeMixin, ViscoverNode):
     def _signed_set_parameters(self, request, response):
         """set_parameters_signed: a change signed with the team key, for this node; each
         parameter checked as through set_parameters."""
-        why = (NO_KEY if self._keyless else
-               self._team_signing.check(request, signing.PARAMETERS, keys.TEAM))
-        if why is None and request.node != self.get_fully_qualified_name():
-            why = f'signed for {request.node!r}, not {self.get_fully_qualified_name()!r}'
-        if why is not None:
-            self.get_logger().warning(f'set_parameters_signed refused: {why}',
-                                      throttle_duration_sec=5.0)
-            response.results = [SetParametersResult(
-                successful=False, reason=f'refused: {why} (signed team traffic)')
-                for _ in request.parameters]
+        refused = self._refusal(request, signing.PARAMETERS, 'set_parameters_signed')
+        if refused is not None:
+            response.results = [SetParametersResult(successful=False, reason=refused)
+                                for _ in request.parameters]
             return response
         self._signed = True
         try:
