@@ -170,7 +170,9 @@ def live(tmp_path_factory):
         from viscover_ros.runs.typestore import typestore
         seen['sdk_goal'] = publish_goal(first, 1, typestore(),
                                         seen['messages']['/robot_1/nav_status'][-1])
-        seen['sdk'] = calls_and_parameters(first, 0, typestore(), 123.0)
+        # alpha 16, near the default 15: the run it changes goes on as long (alpha 123 made the
+        # robots spend their batteries before the websocket client asked for a goal)
+        seen['sdk'] = calls_and_parameters(first, 0, typestore(), 16.0)
         seen['ws'] = ws_protocol_client(port)
         # a second app connecting later still gets the map, published once long before, and
         # the camera mount of each robot (/tf_static: one latched message per publisher)
@@ -435,8 +437,8 @@ def test_a_client_calls_next_goal_for_a_robot_signed_by_the_bridge(live, subprot
 def test_the_controller_parameters_are_read_and_changed_signed_by_the_bridge(live, subprotocol):
     """parameters: the controller's live values (alpha a float64); with signing on (the
     default) the bridge asks the controller's set_parameters_signed, signed with the team key:
-    the sdk client's alpha 123 is taken, the websocket client's -5 (below the schema's range,
-    asked after it) refused by the controller with its reason, 123 kept."""
+    the sdk client's alpha 16 is taken, the websocket client's -5 (below the schema's range,
+    asked after it) refused by the controller with its reason, 16 kept."""
     from viscover_ros.core import params as P
 
     seen = live[4]
@@ -447,12 +449,12 @@ def test_the_controller_parameters_are_read_and_changed_signed_by_the_bridge(liv
     assert values['alpha']['type'] == 'float64'
     assert values['strategy']['value'] == 'coordinated'
     kept = {p['name']: p['value'] for p in got['set']['parameters']}
-    assert kept == {'alpha': 123.0}
+    assert kept == {'alpha': 16.0}
     if subprotocol == SUBPROTOCOL:
-        assert values['alpha']['value'] == P.BY_NAME['alpha'].default != 123.0
+        assert values['alpha']['value'] == P.BY_NAME['alpha'].default != 16.0
         assert not got['refusal'], got['refusal']
     else:
-        assert values['alpha']['value'] == 123.0, 'read after the sdk client changed it'
+        assert values['alpha']['value'] == 16.0, 'read after the sdk client changed it'
         assert any('parameter alpha: refused: ' in m and 'signing is on' not in m
                    for m in got['refusal']), got['refusal']
 
