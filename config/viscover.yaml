@@ -110,6 +110,12 @@
     stuck_moves: 3  # headless episode: a robot whose goal this many moves in a row failed to get it closer is stuck, and the goal is blacklisted (0 disables) [moves]; [0, inf)
     progress_timeout: 60.0  # headless episode: a robot with no progress to its goal for this long (simulated time) is stuck, and the goal is blacklisted (0 disables) [s]; [0, inf)
     stuck_blacklist_radius: 2.0  # headless episode: a stuck robot's goal is blacklisted with the cells within this distance of it [m]; [0, inf)
+    team_mode: central  # central: one coverage controller fuses every robot's views and decides for all; decentralised: each robot keeps its own map and planner and exchanges views and goals with the peers its radio reaches (strategy coordinated, or coordinated_plus to share goals as reservations; docs/design.md, "Decentralised coverage"); one of central, decentralised
+    radio_range: 50.0  # decentralised: robots farther apart than this do not hear each other (0: none does, each robot alone; a range beyond the scene: unlimited) [m]; [0, inf)
+    radio_blocking: false  # decentralised: an occupied cell of the map on the line between two robots blocks their radio; true or false
+    radio_loss: 0.0  # decentralised: probability that a message is lost on its way to one peer; [0, 1)
+    radio_latency: 0.0  # decentralised: delay of every message, on top of its transmission time [s]; [0, inf)
+    radio_bandwidth: 0.0  # decentralised: what a robot's radio sends a second; its messages queue behind each other (0: unlimited) [bytes/s]; [0, inf)
     # --- viscover scene build / synth / fetch ---
     voxel_size: 1.0  # voxel edge s [m]; (0, inf)
     grid_offset: 0.0  # shift of the voxel lattice (and the occupancy cells) along x, y and z, in voxels: checks that a result does not hinge on where the lattice falls [voxels]; [0, 1)

@@ -35,6 +35,7 @@ STREAM_STARTS = 0  # seed-sequence spawn keys: one independent stream per purpos
 STREAM_NOISE = 1
 STREAM_RANDOM = 2
 STREAM_LOCALISATION = 3
+STREAM_RADIO = 4  # a decentralised team's message losses (core.radio)
 CHANGED_VIEWS = 3  # coordinated_plus: views whose reservations change between two robots
 
 
@@ -107,12 +108,14 @@ class GoalRequest:
 @dataclass(eq=False)
 class Reservation:
     """A goal handed to a robot: its cell, the voxels in view from it, and when it was given;
-    cost: the relative cost of a reward-field change over its view, once estimated."""
+    cost: the relative cost of a reward-field change over its view, once estimated; goal: its
+    pose (3,) (x, y, yaw) [m, rad], what a decentralised robot tells its peers."""
 
     cell: tuple
     voxels: np.ndarray
     stamp: float
     cost: float | None = None
+    goal: np.ndarray | None = None
 
 
 @dataclass
@@ -132,13 +135,17 @@ class RobotRecord:
 
 class CoverageController:
     """Team coverage state. scene: scene.model.Scene; config: ControllerConfig; robots: the
-    initial team's size (None: config.robots)."""
+    initial team's size (None: config.robots); like: a CoverageController to share the planner,
+    occluder and terrain of (None: its own)."""
 
-    def __init__(self, scene, config, robots=None):
+    def __init__(self, scene, config, robots=None, like=None):
         self.scene = scene
         self.config = config
         self.camera = config.camera
-        self.planner = Planner(scene, config.planner)
+        # like: a controller of the same scene and configuration whose planner, occluder and
+        # terrain this one shares (they hold no robot's state: a decentralised team's robots,
+        # core.peers, each keep a controller of their own in one process)
+        self.planner = Planner(scene, config.planner) if like is None else like.planner
         self.grid = scene.grid
         n = int(config.robots if robots is None else robots)
         self.robot_ids = []  # in the order they joined: 0..n-1, then any that join later
@@ -151,12 +158,13 @@ class CoverageController:
         self.reservations = {}
         self.positions = {}  # robot -> its cell when last heard of (coordinated_plus)
         self.rngs = {}
-        self.terrain = above_terrain(scene)  # (V,) voxels a camera on the ground could see
+        # (V,) voxels a camera on the ground could see
+        self.terrain = above_terrain(scene) if like is None else like.terrain
         self._field_basis = None  # (map, version, reservations) of the planner's whole-map field
         for r in range(n):
             self.add_robot(r)
-        self.occluder = None
-        if config.occlusion:
+        self.occluder = None if like is None else like.occluder
+        if config.occlusion and like is None:
             self.occluder = Occluder(self.grid, scene.point_voxels(), config.occlusion_min_points)
 
     @classmethod
@@ -231,10 +239,22 @@ class CoverageController:
         The descriptor uses the camera centre of the pose; the robot's reservation, if any, is
         released because the view it stood for has now arrived.
         """
+        self.record(robot)
+        obs = self.describe(pose, points)
+        self.fuse(robot, pose, obs, now, distance_m, turning_rad)
+        return obs
+
+    def describe(self, pose, points):
+        """Return the Observation (eq. 8) of points (M, 3) [m] seen from pose (x, y, yaw)."""
+        return describe(self.camera.centre(pose), self.camera.axis(pose[2]), points, self.grid,
+                        self.camera, self.occluder)
+
+    def fuse(self, robot, pose, obs, now=0.0, distance_m=None, turning_rad=None, current=True):
+        """Fuse ``robot``'s Observation ``obs``, taken from pose (x, y, yaw), as ``observe``
+        does once it has described the view (a peer's view arrives as point ids, core.peers).
+        current: the robot's newest view, which ends its reservation and says where it stands
+        (False: an older view relayed late, fused into the maps only)."""
         rec = self.record(robot)
-        c = self.camera.centre(pose)
-        obs = describe(c, self.camera.axis(pose[2]), points, self.grid, self.camera,
-                       self.occluder)
         self.team.fuse(obs)
         if robot in self.own:
             self.own[robot].fuse(obs)
@@ -246,9 +266,10 @@ class CoverageController:
             rec.distance = max(rec.distance, float(distance_m))
         if turning_rad is not None:
             rec.turning = max(rec.turning, float(turning_rad))
-        self.reservations.pop(robot, None)
-        self.positions[robot] = tuple(int(v) for v in self.grid.cell_of(np.asarray(pose[:2])))
-        return obs
+        if current:
+            self.reservations.pop(robot, None)
+            self.positions[robot] = tuple(int(v)
+                                          for v in self.grid.cell_of(np.asarray(pose[:2])))
 
     def gain_for(self, robot, now=0.0):
         """Return the per-voxel gain (V,) the strategy plans with for ``robot``."""
@@ -395,7 +416,8 @@ class CoverageController:
             c = self.camera.centre(decision.goal)
             self.reservations[robot] = Reservation(
                 decision.cell, voxels_in_view(self.camera, self.grid, c,
-                                              self.camera.axis(decision.goal[2])), now)
+                                              self.camera.axis(decision.goal[2])), now,
+                goal=np.asarray(decision.goal, dtype=np.float64))
         return decision
 
     def _excluded(self, robot):

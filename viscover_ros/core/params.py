@@ -1,9 +1,10 @@
 """The one parameter schema of viscover: names, defaults, units, ranges and who reads them.
 
-Every parameter is declared here once (core/schema.py is what a parameter is made of). The
-params file under ``config/`` holds them all in one ``/**`` section (names are unique across
-nodes): rcl ranks a node-specific section above a command-line ``-p name:=value`` (which is
-``/**`` too), so a flat file is what lets ``-p`` override it for every node. Each ROS node
+Every parameter is declared here once (those of a decentralised team in core/params_peers.py;
+core/schema.py is what a parameter is made of). The params file under ``config/`` holds them
+all in one ``/**`` section (names are unique across nodes): rcl ranks a node-specific section
+above a command-line ``-p name:=value`` (which is ``/**`` too), so a flat file is what lets
+``-p`` override it for every node. Each ROS node
 declares only its own parameters (its section and the shared ones) and ignores those of the
 other nodes; the headless runner reads the same file; docs/ros-interface.md's parameter table is
 generated from this table (a test keeps the three in step). ``live`` parameters may change in a
@@ -13,6 +14,7 @@ running node through its parameter services, and each names the component the ch
 
 from pathlib import Path
 
+from viscover_ros.core.params_peers import PEER_PARAMS
 from viscover_ros.core.schema import (
     ADAPTER,
     Applies,
@@ -365,7 +367,7 @@ PARAMS = (
     Param('transition_timeout', LIFECYCLE_MANAGER, 30.0,
           "how long one node's transition may take before the bring-up fails", 's', 0.0,
           lo_open=True),
-)
+) + PEER_PARAMS
 
 BY_NAME = {p.name: p for p in PARAMS}
 PREFIXED_FRAMES = ('odom_frame', 'base_frame', 'camera_frame', 'optical_frame',

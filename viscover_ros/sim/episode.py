@@ -36,6 +36,7 @@ from viscover_ros.core.controller import (
 from viscover_ros.core.costs import energy_used, wrap
 from viscover_ros.core.metrics import team_metrics
 from viscover_ros.core.navigation import Navigator
+from viscover_ros.core.peers import PeerTeam
 from viscover_ros.core.planner import NO_BATTERY, NO_GAIN
 from viscover_ros.core.stuck import cells_near, ProgressMonitor
 from viscover_ros.core.tally import RobotTally
@@ -249,13 +250,36 @@ class Episode:
         self.trajectory = [(rb.robot, 0, 0.0, *rb.pose, 0.0, *rb.body.estimate, 0.0)
                            for rb in self.robots]
         self.team_distance = 0.0  # [m] of the moves driven so far
+        # robot -> (start [s], times (K,) [s], poses (K, 3)) of its move under way (the radio)
+        self.paths = {rb.robot: (0.0, np.zeros(1), rb.pose[None, :].copy())
+                      for rb in self.robots}
+        # decentralised: each robot decides on its own map (core.peers); self.ctrl then only
+        # fuses every view, for the team's figures
+        self.peers = None
+        if params['team_mode'] == 'decentralised':
+            self.peers = PeerTeam(scene, params, n, self.positions)
+        self.decider = self.ctrl if self.peers is None else self.peers
+
+    def positions(self, t):
+        """Return {robot: (x, y) [m]}: where each robot truly is at time ``t`` [s]."""
+        out = {}
+        for r, (start, times, poses) in self.paths.items():
+            k = max(int(np.searchsorted(start + times, t, side='right')) - 1, 0)
+            out[r] = poses[k, :2]
+        return out
 
     def observe(self, rb, t, arrived_distance):
         """Fuse robot ``rb``'s view at time ``t`` [s], once its move of ``arrived_distance``
         [m] is driven (a move's distance counts for the team once it is)."""
         self.team_distance += arrived_distance
         idx = self.vis.visible(rb.pose)
-        self.ctrl.observe(rb.robot, rb.pose, self.scene.points[idx], t, rb.distance, rb.turning)
+        if self.peers is None:
+            self.ctrl.observe(rb.robot, rb.pose, self.scene.points[idx], t, rb.distance,
+                              rb.turning)
+        else:
+            obs = self.peers.observe(rb.robot, rb.pose, idx, self.scene.points[idx], t,
+                                     rb.distance, rb.turning)
+            self.ctrl.fuse(rb.robot, rb.pose, obs, t, rb.distance, rb.turning)
         rb.tally.observed(rb.distance, rb.turning)
         self.observations.append((rb.robot, rb.tally.observations - 1, *rb.pose, rb.distance))
         observed, full, _ = self.ctrl.team.counts()
@@ -288,7 +312,7 @@ class Episode:
         if goal_cell is not None and rb.monitor.arrived(
                 rb.reached, _distance_to_cell(self.nav, est, goal_cell), t):
             for cell in cells_near(goal_cell, self.stuck_radius, self.nav.free.shape):
-                self.ctrl.blacklist(rb.robot, cell)  # stuck: give the goal and its area up
+                self.decider.blacklist(rb.robot, cell)  # stuck: give the goal and its area up
             rb.monitor.clear()
             rb.stuck += 1
 
@@ -299,15 +323,15 @@ class Episode:
         r = rb.robot
         route = decision = None
         for _ in range(MAX_ROUTE_RETRIES):
-            decision = self.ctrl.next_goal(r, est, t)
+            decision = self.decider.next_goal(r, est, t)
             if decision is None:
                 break
             route = rb.body.route_to(self.nav, decision.goal[:2])
             if route is not None:
                 break
-            self.ctrl.blacklist(r, decision.cell)
+            self.decider.blacklist(r, decision.cell)
         if decision is None:
-            refusal = self.ctrl.record(r).refusal
+            refusal = self.decider.record(r).refusal
             if refusal is not None and refusal.reason == NO_BATTERY:
                 rb.stopped, rb.cheapest = STOP_BATTERY, refusal.cheapest
             elif refusal is not None and refusal.reason == NO_GAIN:
@@ -322,6 +346,7 @@ class Episode:
         """Drive ``rb`` along ``route`` to ``decision``'s goal from time ``t`` [s]; note its
         trajectory and the move; return the MoveResult."""
         res = rb.body.move(route, decision.goal[2], rb.battery)
+        self.paths[rb.robot] = (t, np.asarray(res.times), np.asarray(res.poses))
         step = rb.tally.moves + 1  # the move's number: its view is the robot's next
         for k in range(1, len(res.poses)):
             self.trajectory.append((rb.robot, step, t + res.times[k], *res.poses[k],
@@ -349,6 +374,8 @@ class Episode:
                                 'bumps': sum(rb.bumps for rb in self.robots),
                                 'stuck': sum(rb.stuck for rb in self.robots)},
                                terrain=self.ctrl.terrain)
+        if self.peers is not None:
+            metrics['peers'] = self.peers.finish(metrics['sim_time_s'])
         return EpisodeResult(metrics, self.observations, self.trajectory, self.curve,
                              self.decisions, self.ctrl, self.moves)
 

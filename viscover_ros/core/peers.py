@@ -1,0 +1,365 @@
+"""A decentralised team: each robot keeps its own map and planner and tells its peers what matters.
+
+The paper's next step ("each robot maintains its own visual map and exchanges with peers only
+relevant information"). Every robot has a CoverageController of its own (the same fusion,
+planner and reward as the central one; strategy coordinated, or coordinated_plus to share
+goals). It fuses its own view at once and broadcasts it (core.peer_codec: the pose and the
+ids of the points in view) with a summary of the views it holds. Through the radio
+(core.radio: range, blocking walls, loss, latency, bandwidth) a peer that hears it fuses the
+view into its map. The fused map is a sum over views, so views merge in any order without
+conflict; each is known by (robot, step) and fused once.
+
+When a robot hears a summary that lacks views it holds (a peer that was out of range, or lost
+a message), it sends that peer the missing views (a sync, to that peer only), with its own
+summary, so the peer sends back what it lacks in turn: robots that meet again catch up on what
+each missed, and views travel on from robot to robot. A view pushed to a peer is not pushed
+again for RESEND seconds (it may still be on its way).
+
+With coordinated_plus each robot also broadcasts the goal it committed to and the cell it
+planned from (an Intent); a peer that hears it holds it as a reservation, as the central
+coordinated_plus does, until the robot's next view or the reservation_timeout. Intents and
+views of one robot carry the robot's step, so an old view relayed late never undoes a newer
+goal.
+
+With unlimited range, no loss and no latency every robot's map is the central team's map
+whenever it decides, so the team decides exactly as the central controller would; with range
+0 every robot is alone, as in uncoordinated (test/test_peers.py pins both).
+
+Deterministic: one seeded loss stream per sender; messages in flight are delivered in the
+order of their arrival time, then of their sending.
+"""
+
+from dataclasses import dataclass, field
+import heapq
+
+import numpy as np
+
+from viscover_ros.core.controller import (
+    ControllerConfig,
+    CoverageController,
+    generator,
+    Reservation,
+    STREAM_RADIO,
+)
+from viscover_ros.core.peer_codec import (
+    decode_intent,
+    decode_summary,
+    decode_view,
+    encode_intent,
+    encode_summary,
+    encode_view,
+    Intent,
+    PeerView,
+    raw_size,
+)
+from viscover_ros.core.radio import Radio, RadioConfig
+from viscover_ros.core.visibility import voxels_in_view
+from viscover_ros.util.errors import ConfigError
+
+PEER_STRATEGIES = ('coordinated', 'coordinated_plus')
+RESEND = 2.0  # [s] before a view pushed to a peer is pushed to it again
+MESSAGE_HEADER = 8  # [bytes] kind, sender, lengths
+
+
+@dataclass
+class Message:
+    """What one robot sends: ``views`` (encoded PeerViews), its holding ``summary`` and an
+    ``intent`` (encoded; b'' for none). kind: 'view', 'intent' or 'sync'."""
+
+    kind: str
+    sender: int
+    views: tuple = ()
+    summary: bytes = b''
+    intent: bytes = b''
+
+    @property
+    def nbytes(self):
+        """Return its size on the radio [bytes]."""
+        return (MESSAGE_HEADER + sum(len(v) for v in self.views) + len(self.summary)
+                + len(self.intent))
+
+
+@dataclass
+class PeerRobot:
+    """One robot of a decentralised team. ctrl: its own CoverageController; hold: {(robot,
+    step): encoded view} the views it has; steps: {robot: set of steps} the same, by robot;
+    latest: {robot: (step, order)} the newest view or intent heard of each robot; known:
+    {peer: summary} the last summary heard from each; pushed: {(peer, key): time} views sent
+    to a peer; asked: {peer: time} summaries sent to a peer."""
+
+    robot: int
+    ctrl: CoverageController
+    hold: dict = field(default_factory=dict)
+    steps: dict = field(default_factory=dict)
+    latest: dict = field(default_factory=dict)
+    known: dict = field(default_factory=dict)
+    pushed: dict = field(default_factory=dict)
+    asked: dict = field(default_factory=dict)
+    bytes_sent: int = 0
+    messages_sent: int = 0
+    views_relayed: int = 0
+    step: int = -1
+    order: int = 0
+
+    def add(self, key, data):
+        """Take the encoded view ``key`` = (robot, step); return True when it is new."""
+        if key in self.hold:
+            return False
+        self.hold[key] = data
+        self.steps.setdefault(key[0], set()).add(key[1])
+        return True
+
+
+class PeerTeam:
+    """The robots of a decentralised team and the radio between them (see the module).
+
+    scene: scene.model.Scene; params: effective parameters; robots: the team's size;
+    positions: callable(t [s]) -> {robot: (x, y) [m]}, where each robot truly is then.
+    """
+
+    def __init__(self, scene, params, robots, positions):
+        if params['strategy'] not in PEER_STRATEGIES:
+            raise ConfigError('team_mode decentralised decides with '
+                              f"{' or '.join(PEER_STRATEGIES)} on each robot's own map, not "
+                              f"{params['strategy']} (each robot alone, as uncoordinated: "
+                              'radio_range 0)')
+        config = ControllerConfig.from_params(params)
+        self.scene = scene
+        first = CoverageController(scene, config, robots)
+        self.robots = {0: PeerRobot(0, first)}
+        for r in range(1, robots):
+            self.robots[r] = PeerRobot(r, CoverageController(scene, config, robots, like=first))
+        self.intents = config.strategy == 'coordinated_plus'
+        seed = int(params['seed'])
+        self.radio = Radio(RadioConfig.from_params(params), scene.occupancy,
+                           {r: generator(seed, STREAM_RADIO, r) for r in self.robots})
+        self.positions = positions
+        self.queue = []  # (arrival [s], sequence, receiver, Message)
+        self.sequence = 0
+        self.pending = {}  # robot -> time [s] of an intent not broadcast yet
+        self.described = {}  # (robot, step) -> Observation: a view is described once
+        self.raw_bytes = []  # [bytes] of each view as camera_sim publishes it
+        self.view_bytes = []  # [bytes] of each view as a peer gets it
+        self.meetings = {}  # (a, b) -> (time opened, views both must hold)
+        self.agreement = []  # [s] from a meeting to both robots holding what either held
+        self.now = 0.0
+
+    # ----------------------------------------------------------- what the episode calls
+
+    def observe(self, robot, pose, ids, points, now, distance, turning):
+        """Fuse ``robot``'s own view at ``now`` [s] from pose (x, y, yaw): ids (M,) of the
+        scene's points, points (M, 3) [m] them; broadcast it; return its Observation."""
+        self.deliver(now, robot)
+        me = self.robots[robot]
+        me.step += 1
+        me.order = 0
+        view = PeerView(robot, me.step, tuple(float(v) for v in pose), float(now),
+                        float(distance), float(turning), np.asarray(ids, dtype=np.int64))
+        data = encode_view(view)
+        obs = me.ctrl.describe(pose, points)
+        self.described[view.key] = obs
+        me.ctrl.fuse(robot, pose, obs, now, distance, turning)
+        me.add(view.key, data)
+        self.raw_bytes.append(raw_size(len(view.ids)))
+        self.view_bytes.append(len(data))
+        self._broadcast(robot, Message('view', robot, (data,), encode_summary(me.steps)), now)
+        return obs
+
+    def next_goal(self, robot, pose, now):
+        """Return ``robot``'s Decision from its own map (None: no goal), as
+        CoverageController.next_goal; its goal is broadcast (coordinated_plus)."""
+        self.deliver(now, robot)
+        decision = self.robots[robot].ctrl.next_goal(robot, pose, now)
+        self._intent_changed(robot, now)
+        return decision
+
+    def blacklist(self, robot, cell):
+        """``robot`` gives ``cell`` up (its goal there); its peers drop its reservation."""
+        self.robots[robot].ctrl.blacklist(robot, cell)
+        self._intent_changed(robot, self.now)
+
+    def record(self, robot):
+        """Return ``robot``'s RobotRecord in its own controller."""
+        return self.robots[robot].ctrl.record(robot)
+
+    def deliver(self, now, robot=None):
+        """Deliver every message that has arrived by ``now`` [s], in order; the intents of
+        robots other than ``robot`` are broadcast first (a robot's event ends before the next
+        robot's begins)."""
+        self.now = max(self.now, float(now))
+        self._flush(robot)
+        while self.queue and self.queue[0][0] <= now:
+            arrival, _, receiver, msg = heapq.heappop(self.queue)
+            self._receive(self.robots[receiver], msg, arrival)
+
+    def finish(self, now):
+        """Broadcast what is left and return the team's radio figures (metrics.json 'peers')
+        at ``now`` [s], the episode's end: what each robot sent, what its map holds against
+        the team's, how long robots took to agree after they met."""
+        self.deliver(now)
+        union = set()
+        for me in self.robots.values():
+            union.update(me.hold)
+        maps = self._maps()
+        return {
+            'radio': vars(self.radio.config).copy(),
+            'views': len(self.view_bytes),
+            'view_bytes_mean': _mean(self.view_bytes),
+            'raw_view_bytes_mean': _mean(self.raw_bytes),
+            'view_bytes_share': (sum(self.view_bytes) / sum(self.raw_bytes)
+                                 if self.raw_bytes else 0.0),
+            'bytes_sent': sum(me.bytes_sent for me in self.robots.values()),
+            'bytes_per_view': (sum(me.bytes_sent for me in self.robots.values())
+                               / max(1, len(self.view_bytes))),
+            'messages': sum(me.messages_sent for me in self.robots.values()),
+            'deliveries_lost': self.radio.lost,
+            'views_relayed': sum(me.views_relayed for me in self.robots.values()),
+            'per_robot': [{'robot': r, 'bytes_sent': me.bytes_sent,
+                           'messages_sent': me.messages_sent,
+                           'views_held': len(me.hold), 'views_of_team': len(union),
+                           'voxels_observed': maps[r]} for r, me in self.robots.items()],
+            'map_disagreement': _disagreement(maps, self._union_observed()),
+            'meetings_agreed': len(self.agreement),
+            'meetings_open': len(self.meetings),
+            'agreement_s_median': float(np.median(self.agreement)) if self.agreement else None,
+            'agreement_s_max': float(np.max(self.agreement)) if self.agreement else None,
+        }
+
+    # ---------------------------------------------------------------------- the radio
+
+    def _broadcast(self, sender, msg, now, to=None):
+        """Send ``msg`` from ``sender`` at ``now`` to every peer in reach (or to ``to``)."""
+        where = self.positions(now)
+        if to is not None:
+            where = {sender: where[sender], to: where[to]}
+        deliveries = self.radio.send(sender, where, msg.nbytes, now)
+        me = self.robots[sender]
+        if deliveries or to is not None:
+            me.bytes_sent += msg.nbytes
+            me.messages_sent += 1
+        for d in deliveries:
+            self.sequence += 1
+            heapq.heappush(self.queue, (d.arrival, self.sequence, d.receiver, msg))
+
+    def _intent_changed(self, robot, now):
+        if self.intents:
+            self.pending[robot] = now
+
+    def _flush(self, robot):
+        """Broadcast the pending intents of the robots other than ``robot``."""
+        for r in sorted(self.pending):
+            if r == robot:
+                continue
+            t = self.pending.pop(r)
+            me = self.robots[r]
+            res = me.ctrl.reservations.get(r)
+            me.order += 1
+            intent = Intent(r, me.step, None, None, t, me.ctrl.positions.get(r), me.order)
+            if res is not None:
+                goal = tuple(float(v) for v in res.goal)
+                intent = Intent(r, me.step, goal, tuple(res.cell), res.stamp,
+                                me.ctrl.positions.get(r), me.order)
+            self._broadcast(r, Message('intent', r, intent=encode_intent(intent)), t)
+
+    def _receive(self, me, msg, now):
+        """Take ``msg`` at robot ``me`` at ``now`` [s]."""
+        for data in msg.views:
+            view = decode_view(data)
+            if me.add(view.key, data):
+                self._fuse(me, view)
+        if msg.intent:
+            self._take_intent(me, decode_intent(msg.intent))
+        if msg.summary:
+            self._compare(me, msg.sender, decode_summary(msg.summary), now)
+        self._check_meetings(me.robot, msg.sender, now)
+
+    def _fuse(self, me, view):
+        """Fuse a peer's view into ``me``'s map; the newest view of a robot also ends its
+        reservation and says where it stands."""
+        obs = self.described.get(view.key)
+        if obs is None:
+            obs = me.ctrl.describe(view.pose, self.scene.points[view.ids])
+            self.described[view.key] = obs
+        me.ctrl.record(view.robot)
+        current = (view.step, 0) > me.latest.get(view.robot, (-1, 0))
+        if current:
+            me.latest[view.robot] = (view.step, 0)
+        me.ctrl.fuse(view.robot, view.pose, obs, view.stamp, view.distance, view.turning,
+                     current=current)
+
+    def _take_intent(self, me, intent):
+        """Hold a peer's goal as its reservation (or drop it), unless a newer word of that
+        peer has arrived."""
+        key = (intent.after, intent.order)
+        if key <= me.latest.get(intent.robot, (-1, 0)):
+            return
+        me.latest[intent.robot] = key
+        ctrl = me.ctrl
+        if intent.position is not None:
+            ctrl.positions[intent.robot] = tuple(intent.position)
+        if intent.goal is None:
+            ctrl.reservations.pop(intent.robot, None)
+            return
+        cam = ctrl.camera
+        goal = np.asarray(intent.goal, dtype=np.float64)
+        ctrl.reservations[intent.robot] = Reservation(
+            tuple(intent.cell), voxels_in_view(cam, ctrl.grid, cam.centre(goal),
+                                               cam.axis(goal[2])), intent.stamp, goal=goal)
+
+    def _compare(self, me, peer, theirs, now):
+        """A summary from ``peer``: send it the views ``me`` holds and it lacks, and ask for
+        what it holds and ``me`` lacks (with ``me``'s own summary)."""
+        me.known[peer] = theirs
+        lacks = [key for key in sorted(me.hold)
+                 if key[1] not in theirs.get(key[0], ())
+                 and now - me.pushed.get((peer, key), -np.inf) >= RESEND]
+        wants = any(not steps <= me.steps.get(r, set()) for r, steps in theirs.items())
+        if lacks or wants:
+            self._open_meeting(me, peer, theirs, now)
+        if not lacks and not (wants and now - me.asked.get(peer, -np.inf) >= RESEND):
+            return
+        for key in lacks:
+            me.pushed[(peer, key)] = now
+        me.asked[peer] = now
+        me.views_relayed += sum(1 for key in lacks if key[0] != me.robot)
+        msg = Message('sync', me.robot, tuple(me.hold[k] for k in lacks),
+                      encode_summary(me.steps))
+        self._broadcast(me.robot, msg, now, to=peer)
+
+    # ------------------------------------------------------------------ the figures
+
+    def _open_meeting(self, me, peer, theirs, now):
+        pair = tuple(sorted((me.robot, peer)))
+        if pair in self.meetings:
+            return
+        want = set(me.hold) | {(r, s) for r, steps in theirs.items() for s in steps}
+        self.meetings[pair] = (now, want)
+
+    def _check_meetings(self, a, b, now):
+        pair = tuple(sorted((a, b)))
+        if pair not in self.meetings:
+            return
+        opened, want = self.meetings[pair]
+        if all(want <= set(self.robots[r].hold) for r in pair):
+            del self.meetings[pair]
+            self.agreement.append(now - opened)
+
+    def _maps(self):
+        return {r: int(me.ctrl.team.counts()[0]) for r, me in self.robots.items()}
+
+    def _union_observed(self):
+        seen = np.zeros(self.robots[0].ctrl.team.n_voxels, dtype=bool)
+        for me in self.robots.values():
+            seen |= me.ctrl.team.full | me.ctrl.team.seen_empty
+        return int(seen.sum())
+
+
+def _mean(values):
+    return float(np.mean(values)) if values else 0.0
+
+
+def _disagreement(maps, union):
+    """Return the mean share (0-1) of the voxels the team observed that a robot's map lacks."""
+    if not union:
+        return 0.0
+    return float(np.mean([(union - n) / union for n in maps.values()]))
