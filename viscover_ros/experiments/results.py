@@ -30,12 +30,17 @@ METRIC_COLUMNS = ('voxels_observed', 'voxels_full', 'voxels_empty', 'distance_m'
                   'heading_error_max_rad',
                   # issue 20: every count per metre driven too, and the wedged robots
                   'terrain_voxels_per_metre', 'bumps_max', 'robots_wedged')
-RUN_COLUMNS = KEY_COLUMNS + ('status',) + METRIC_COLUMNS + ('overlap', 'wall_s', 'error')
+# issue 24: a decentralised team's radio (metrics.json 'peers'; empty for a central team)
+PEER_COLUMNS = {'peer_bytes_per_view': 'bytes_per_view', 'peer_view_share': 'view_bytes_share',
+                'peer_bytes_sent': 'bytes_sent', 'map_disagreement': 'map_disagreement',
+                'meetings_agreed': 'meetings_agreed', 'agreement_s_median': 'agreement_s_median'}
+RUN_COLUMNS = (KEY_COLUMNS + ('status',) + METRIC_COLUMNS + ('overlap', 'wall_s', 'error')
+               + tuple(PEER_COLUMNS))
 CURVE_COLUMNS = KEY_COLUMNS + ('t_s', 'team_distance_m', 'voxels_observed', 'voxels_full')
 INT_COLUMNS = {'robots', 'seed', 'voxels_observed', 'voxels_full', 'voxels_empty', 'rotations',
                'rotations_in_place', 'moves', 'observations', 'bumps', 'stuck',
                'voxels_above_terrain', 'robots_battery', 'robots_max_steps', 'unconverged',
-               'bumps_max', 'robots_wedged'}
+               'bumps_max', 'robots_wedged', 'peer_bytes_sent', 'meetings_agreed'}
 STR_COLUMNS = {'scene', 'strategy', 'variant', 'params_hash', 'status', 'error', 'engine',
                'launch_status', 'headless_hash'}
 STATUS_OK = 'ok'

@@ -93,6 +93,7 @@ def run_task(task, scene=None):
         return {'row': row, 'curve': [], 'artefacts': None}
     m = result.metrics
     row.update({c: m.get(c) for c in R.METRIC_COLUMNS}, status=R.STATUS_OK, error='')
+    row.update({c: m.get('peers', {}).get(k) for c, k in R.PEER_COLUMNS.items()})
     row['overlap'] = view_overlap(scene, params, result.observations)
     row['wall_s'] = time.perf_counter() - t
     curve = [(c[0], c[1], c[2], c[3]) for c in result.curve]
