@@ -23,6 +23,7 @@ from viscover_ros.experiments.claims import (
 )
 from viscover_ros.experiments.measures import BY_KEY
 from viscover_ros.experiments.report_alpha import alpha_best_lines, alpha_section
+from viscover_ros.experiments.report_peers import is_peers, peers_section
 from viscover_ros.experiments.report_sections import (
     battery_lines,
     Claim,
@@ -431,7 +432,8 @@ def _roles(loaded):
     sensitivity = [x for x in loaded if x[1]['name'].startswith(SENSITIVITY_PREFIX)]
     offset = next((x for x in loaded if x[1]['name'] == OFFSET_NAME), None)
     paper = next(((f, p, r) for f, p, r in loaded if 'alpha' not in p.get('sweep', {})
-                  and (f, p, r) not in sensitivity and (f, p, r) is not offset), None)
+                  and (f, p, r) not in sensitivity and (f, p, r) is not offset
+                  and not is_peers(p)), None)
     return paper, alpha, sensitivity, offset
 
 
@@ -465,7 +467,8 @@ def write_report(folders, out):
             continue
         if (folder, plan, rows) in sensitivity or (offset is not None and folder == offset[0]):
             continue
-        lines += _other_sections(folder, plan, rows)
+        lines += (peers_section(folder, plan, rows) if is_peers(plan)
+                  else _other_sections(folder, plan, rows))
     head = ['## Verdicts', '', '| claim | verdict | in numbers |', '|---|---|---|']
     head += [f'| {t} | **{v}** | {s} |' for t, v, s in verdicts]
     if measured is not None:
