@@ -51,6 +51,7 @@
     cpu_affinity: ''  # CPUs the controller's process runs on, as taskset -c writes them (1, 0,2-3; empty: wherever the system runs it); viscover launch then keeps the rest of the graph off them, so that the controller never waits for the simulated team's CPU; up to 4096 characters
     run_dir: ''  # folder for metrics.json, observations.csv and decisions.csv, brought up to date every stats_period (rows appended) (empty: none); up to 4096 characters
     observation_wait: 3.0  # a next_goal request waits this long for the robot's latest observation to be fused [s]; [0, inf); live
+    roles: area  # each robot's role, comma-separated, taken in turn (robot i the (i mod k)-th of k): area: eq. 13's gain, unseen voxels and the coverage of seen ones (the paper's); quality: the coverage of voxels already seen only, towards lim_cov (surfaces seen from one side), a mixed team with area; up to 4096 characters
     # --- camera_sim ---
     observe_on_arrival: false  # also observe when a robot reports an arrival on nav_status (for goals not sent by an explorer, which asks for its views itself); true or false; live
     observation_history: 10  # observations kept for late or restarted subscribers (transient local depth) [messages]; [1, 1000]

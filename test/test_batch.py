@@ -35,11 +35,11 @@ def start_poses(scene, k, rng):
                       rng.uniform(-np.pi, np.pi)]) for i in range(k)]
 
 
-def controller(scene, strategy, candidates, seed=3):
+def controller(scene, strategy, candidates, seed=3, roles='area'):
     """Return (controller, poses, views): a team that has observed from random free poses."""
     params = dict(P.resolve(), strategy=strategy, candidates=candidates, robots=ROBOTS,
                   delta_max=9.5, move_cost='path' if strategy == 'coordinated_plus'
-                  else 'straight')
+                  else 'straight', roles=roles)
     ctrl = CoverageController.from_params(scene, params)
     rng = np.random.default_rng(seed)
     vis = PointVisibility(scene.points, Camera.from_params(params))
@@ -95,6 +95,19 @@ def test_batched_answers_equal_answers_in_order(piazza, strategy, candidates):
         assert fields.stats['update'] > 0  # the reservations' changes were updates, not redone
     if strategy == 'coordinated':
         assert fields.stats['whole'] + fields.stats['update'] == 3  # one per map version
+
+
+@pytest.mark.parametrize('strategy', ['coordinated', 'coordinated_plus'])
+def test_a_mixed_team_batched_answers_equal_answers_in_order(piazza, strategy):
+    """Robots of two roles plan on two gains: a whole-map field of one is never updated into
+    the other's (the field's basis holds the role)."""
+    ctrls = [controller(piazza, strategy, 'local', roles='area,quality') for _ in range(2)]
+    (ctrl_a, poses, _), (ctrl_b, _, _) = ctrls
+    reqs = [GoalRequest(r, poses[r], 1.0) for r in range(ROBOTS)]
+    one_by_one = [ctrl_a.next_goal(r.robot, r.pose, r.now) for r in reqs]
+    batched = ctrl_b.next_goals(reqs, whole_map=True)
+    same_decisions(one_by_one, batched, max(d.reward for d in one_by_one if d is not None))
+    assert ctrl_b.planner.fields.stats['crop'] == ROBOTS
 
 
 def test_a_batch_with_an_unknown_robot_answers_nothing(piazza):

@@ -44,13 +44,15 @@ def _same_run(a, b):
     assert a.curve == b.curve
 
 
-@pytest.mark.parametrize('scene_name,seed', [('piazza', 7), ('piazza', 11), ('trafalgar', 7)])
+@pytest.mark.parametrize('scene_name,seed,roles', [('piazza', 7, 'area'), ('piazza', 11, 'area'),
+                                                 ('trafalgar', 7, 'area'),
+                                                 ('piazza', 7, 'area,quality')])
 @pytest.mark.parametrize('strategy', ['coordinated', 'coordinated_plus'])
 def test_an_unlimited_radio_decides_as_the_central_controller(request, scene_name, strategy,
-                                                              seed):
+                                                              seed, roles):
     scene = request.getfixturevalue(scene_name)
-    central = run_episode(scene, _params(strategy=strategy, seed=seed))
-    peers = run_episode(scene, _params(strategy=strategy, seed=seed,
+    central = run_episode(scene, _params(strategy=strategy, seed=seed, roles=roles))
+    peers = run_episode(scene, _params(strategy=strategy, seed=seed, roles=roles,
                                        team_mode='decentralised', radio_range=UNLIMITED))
     _same_run(central, peers)
     assert len(central.decisions) > 20

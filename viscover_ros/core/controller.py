@@ -24,9 +24,10 @@ import numpy as np
 from viscover_ros.core import params as P
 from viscover_ros.core.costs import energy_used
 from viscover_ros.core.descriptor import describe
-from viscover_ros.core.fusion import CoverageMap
+from viscover_ros.core.fusion import AREA, CoverageMap
 from viscover_ros.core.metrics import above_terrain
 from viscover_ros.core.navigation import SNAP_CELLS
+from viscover_ros.core.params_peers import parse_roles
 from viscover_ros.core.planner import NO_CANDIDATE, NoGoal, Planner, PlannerConfig
 from viscover_ros.core.schema import Applies, with_changes
 from viscover_ros.core.visibility import Occluder, voxels_in_view
@@ -63,7 +64,8 @@ class ControllerConfig:
     planner: its PlannerConfig; strategy: one of core.params.STRATEGIES; lim_cov: LimCov (eq.
     11); reservation_timeout: how long a coordinated_plus reservation holds [s]; max_travel:
     each robot's battery [m]; turn_energy [m/rad]; seed: of the robots' random streams; robots:
-    the initial team (ids 0..robots-1); occlusion, occlusion_min_points: the occluder's.
+    the initial team (ids 0..robots-1); occlusion, occlusion_min_points: the occluder's;
+    roles: each robot's role in turn (role_of).
     """
 
     planner: PlannerConfig
@@ -76,6 +78,7 @@ class ControllerConfig:
     robots: int
     occlusion: bool
     occlusion_min_points: int
+    roles: tuple = (AREA,)
 
     @classmethod
     def from_params(cls, p):
@@ -83,7 +86,12 @@ class ControllerConfig:
         return cls(PlannerConfig.from_params(p), p['strategy'], float(p['lim_cov']),
                    float(p['reservation_timeout']), float(p['max_travel']),
                    float(p['turn_energy']), int(p['seed']), int(p['robots']),
-                   bool(p['occlusion']), int(p['occlusion_min_points']))
+                   bool(p['occlusion']), int(p['occlusion_min_points']),
+                   parse_roles(p['roles']))
+
+    def role_of(self, robot):
+        """Return the role (core.fusion.AREA or QUALITY) of ``robot``."""
+        return self.roles[int(robot) % len(self.roles)]
 
     @property
     def camera(self):
@@ -160,7 +168,8 @@ class CoverageController:
         self.rngs = {}
         # (V,) voxels a camera on the ground could see
         self.terrain = above_terrain(scene) if like is None else like.terrain
-        self._field_basis = None  # (map, version, reservations) of the planner's whole-map field
+        # (map, version, reservations, role) of the planner's whole-map field
+        self._field_basis = None
         for r in range(n):
             self.add_robot(r)
         self.occluder = None if like is None else like.occluder
@@ -282,14 +291,16 @@ class CoverageController:
 
     def _planning_gain(self, robot, now):
         """Return (gain (V,) float64, basis): the gain for ``robot`` and what it derives from
-        (the team map, its version and the reservations discounted; None when not the team's)."""
+        (the team map, its version, the reservations discounted and the robot's role; None when
+        not the team's)."""
+        role = self.config.role_of(robot)
         if self.strategy == 'uncoordinated':
-            return self.own[robot].gain(self.lim_cov), None
-        gain = self.team.gain(self.lim_cov)
+            return self.own[robot].gain(self.lim_cov, role), None
+        gain = self.team.gain(self.lim_cov, role)
         if self.strategy != 'coordinated_plus':
-            return gain, (self.team, self.team.version, ())
+            return gain, (self.team, self.team.version, (), role)
         others = self._reserved_for(robot, now)
-        basis = (self.team, self.team.version, others)
+        basis = (self.team, self.team.version, others, role)
         if not others:
             return gain, basis
         ids, k = np.unique(np.concatenate([res.voxels for res in others]), return_counts=True)
@@ -305,7 +316,7 @@ class CoverageController:
         """Return the voxel ids where the gain of ``basis`` may differ from the gain of the
         planner's whole-map field, or None when that is not known."""
         old = self._field_basis
-        if old is None or basis is None or old[0] is not basis[0]:
+        if old is None or basis is None or old[0] is not basis[0] or old[3] != basis[3]:
             return None
         fused = basis[0].changed_since(old[1])
         if fused is None:

@@ -16,6 +16,7 @@ import numpy as np
 FIXED_ONE = 2**32  # fixed-point unit of the psi sums
 INCREMENTAL_SHARE = 0.25  # update the cached gain in place while fewer voxels than this changed
 CHANGE_LOG = 64  # fusions remembered by changed_since (derived fields update from them)
+AREA, QUALITY = 'area', 'quality'  # the roles of a robot: what its gain rewards (``gain``)
 
 
 def to_fixed(psi):
@@ -34,6 +35,7 @@ class CoverageMap:
         self.observations = 0
         self.version = 0  # bumped by every change; caches of derived fields key on it
         self._gain = None  # (lim_cov, version, (V,) float64) of the last gain computed
+        self._quality = None  # the same, of the QUALITY role's gain
         self._touched = []  # voxel ids fused since then ...
         self._touched_count = 0
         self._touched_version = -1  # ... a complete account up to this version
@@ -118,8 +120,12 @@ class CoverageMap:
         out[f] = self.sum_fixed[f] / (self.n[f].astype(np.float64) * FIXED_ONE)
         return out
 
-    def gain(self, lim_cov=0.5):
+    def gain(self, lim_cov=0.5, role=AREA):
         """Return delta_k (V,) float64 = |psi_hat_k - psi^P_k| / (n_k + 1) (eq. 13).
+
+        role: AREA (eq. 13 as it stands) or QUALITY (the gain of the full voxels only: views
+        that bring the coverage of surfaces already seen towards lim_cov, such as surfaces
+        seen from one side; unseen voxels gain 0), the roles of a mixed team.
 
         psi_hat is 0 on E and lim_cov elsewhere, so an unseen voxel gains lim_cov and one known
         to be empty gains 0. Cached until the map changes; after a few fusions only the voxels
@@ -128,6 +134,8 @@ class CoverageMap:
         (merge, or the arrays edited with a version bump) recomputes everything.
         """
         lim = float(lim_cov)
+        if role == QUALITY:
+            return self._quality_gain(lim)
         cached = self._gain
         if cached is not None and cached[0] == lim:
             if cached[1] == self.version:
@@ -142,6 +150,16 @@ class CoverageMap:
                 return g
         g = _gain_of(self.n, self.sum_fixed, self.seen_empty, lim)
         self._remember(lim, g)
+        return g
+
+    def _quality_gain(self, lim):
+        """Return the QUALITY gain: eq. 13's on the full voxels, 0 elsewhere (cached)."""
+        cached = self._quality
+        if cached is not None and cached[:2] == (lim, self.version):
+            return cached[2]
+        g = self.gain(lim).copy()
+        g[self.n == 0] = 0.0
+        self._quality = (lim, self.version, g)
         return g
 
     def _remember(self, lim, g):

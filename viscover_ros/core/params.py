@@ -1,20 +1,19 @@
 """The one parameter schema of viscover: names, defaults, units, ranges and who reads them.
 
-Every parameter is declared here once (those of a decentralised team in core/params_peers.py;
-core/schema.py is what a parameter is made of). The params file under ``config/`` holds them
-all in one ``/**`` section (names are unique across nodes): rcl ranks a node-specific section
-above a command-line ``-p name:=value`` (which is ``/**`` too), so a flat file is what lets
-``-p`` override it for every node. Each ROS node
-declares only its own parameters (its section and the shared ones) and ignores those of the
-other nodes; the headless runner reads the same file; docs/ros-interface.md's parameter table is
-generated from this table (a test keeps the three in step). ``live`` parameters may change in a
-running node through its parameter services, and each names the component the change reaches
-(``applies``); the others are read-only there (scene, voxel size, team layout, frames, ...).
+Every parameter is declared once, here or (a decentralised team's, the roles) in
+core/params_peers.py; core/schema.py is what a parameter is made of. The params file under
+``config/`` holds them all in one ``/**`` section (names are unique across nodes): rcl ranks a
+node-specific section above a command-line ``-p name:=value`` (``/**`` too), so a flat file is
+what lets ``-p`` override it for every node. Each ROS node declares only its own parameters
+(its section and the shared ones); the headless runner reads the same file;
+docs/ros-interface.md's parameter table is generated from this table (a test keeps the three
+in step). ``live`` parameters may change in a running node through its parameter services,
+each naming the component the change reaches (``applies``); the others are read-only there.
 """
 
 from pathlib import Path
 
-from viscover_ros.core.params_peers import PEER_PARAMS
+from viscover_ros.core.params_peers import parse_roles, PEER_PARAMS
 from viscover_ros.core.schema import (
     ADAPTER,
     Applies,
@@ -370,8 +369,7 @@ PARAMS = (
 ) + PEER_PARAMS
 
 BY_NAME = {p.name: p for p in PARAMS}
-PREFIXED_FRAMES = ('odom_frame', 'base_frame', 'camera_frame', 'optical_frame',
-                   'truth_frame')  # a robot's own
+PREFIXED_FRAMES = ('odom_frame', 'base_frame', 'camera_frame', 'optical_frame', 'truth_frame')
 assert len(BY_NAME) == len(PARAMS), 'duplicate parameter name'
 
 
@@ -412,6 +410,7 @@ def validate(values):
             f'(the grid is centred on the robot)')
     if merged['obstacle_min_z'] >= merged['obstacle_max_z']:
         raise ConfigError('parameter obstacle_min_z: must be below obstacle_max_z')
+    parse_roles(merged['roles'])
     return out
 
 

@@ -1,15 +1,34 @@
-"""The parameters of a decentralised team (core.peers) and its radio (core.radio).
+"""The parameters of a decentralised team (core.peers), its radio (core.radio) and the roles.
 
-Part of the one parameter schema (core/params.py takes them into PARAMS): read by the launcher
-and the headless runner, which simulates the radio between the robots from their true poses.
+Part of the one parameter schema (core/params.py takes them into PARAMS): the team mode and
+the radio are read by the launcher and the headless runner, which simulates the radio between
+the robots from their true poses; the roles by the coverage controller.
 """
 
-from viscover_ros.core.schema import LAUNCHER, Param
+from viscover_ros.core.fusion import AREA, QUALITY
+from viscover_ros.core.schema import CONTROLLER, LAUNCHER, Param
+from viscover_ros.util.errors import ConfigError
 
 TEAM_MODES = ('central', 'decentralised')
-ROLES = ('area', 'quality')
+ROLES = (AREA, QUALITY)
+
+
+def parse_roles(text):
+    """Return the roles (tuple of ROLES) of a ``roles`` value ('area,quality'), or raise
+    ConfigError naming the one that is not a role."""
+    roles = tuple(r.strip() for r in str(text).split(','))
+    for r in roles:
+        if r not in ROLES:
+            raise ConfigError(f'parameter roles: {r!r} is not a role (one of '
+                              f'{", ".join(ROLES)}, separated by commas)')
+    return roles
 
 PEER_PARAMS = (
+    Param('roles', CONTROLLER, AREA,
+          "each robot's role, comma-separated, taken in turn (robot i the (i mod k)-th of k): "
+          "area: eq. 13's gain, unseen voxels and the coverage of seen ones (the paper's); "
+          'quality: the coverage of voxels already seen only, towards lim_cov (surfaces seen '
+          'from one side), a mixed team with area', max_chars=4096),
     Param('team_mode', LAUNCHER, 'central',
           "central: one coverage controller fuses every robot's views and decides for all; "
           'decentralised: each robot keeps its own map and planner and exchanges views and '

@@ -180,11 +180,11 @@ def peers_section(folder, plan, rows):
     fig = figure(folder, plan, rows)
     lines = [f'## Decentralised coverage (`{folder}`)', '',
              f'Produced by `viscover experiment {plan["file"]} --out {folder}`; figure: '
-             f'`{fig}`. Each decentralised team decides with coordinated_plus on each robot\'s '
-             "own map (core/peers.py); `central` is the central coordinated team, "
+             f"`{fig}`. Each decentralised team decides with coordinated_plus on each robot's "
+             'own map (core/peers.py); `central` is the central coordinated team, '
              '`central_plus` central coordinated_plus. A range of 0 is each robot alone '
-             '(uncoordinated\'s decisions, exactly); an unlimited lossless radio is '
-             'central_plus\'s decisions, exactly (test/test_peers.py).', '']
+             "(uncoordinated's decisions, exactly); an unlimited lossless radio is "
+             "central_plus's decisions, exactly (test/test_peers.py).", '']
     lines += target_lines(plan, rows)
     for metric, title in MEASURES:
         lines += measure_lines(plan, rows, metric, title)
