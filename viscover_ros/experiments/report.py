@@ -23,7 +23,7 @@ from viscover_ros.experiments.claims import (
 )
 from viscover_ros.experiments.measures import BY_KEY
 from viscover_ros.experiments.report_alpha import alpha_best_lines, alpha_section
-from viscover_ros.experiments.report_peers import is_peers, peers_section
+from viscover_ros.experiments.report_peers import is_peers, is_roles, peers_section, roles_section
 from viscover_ros.experiments.report_sections import (
     battery_lines,
     Claim,
@@ -433,7 +433,7 @@ def _roles(loaded):
     offset = next((x for x in loaded if x[1]['name'] == OFFSET_NAME), None)
     paper = next(((f, p, r) for f, p, r in loaded if 'alpha' not in p.get('sweep', {})
                   and (f, p, r) not in sensitivity and (f, p, r) is not offset
-                  and not is_peers(p)), None)
+                  and not is_peers(p) and not is_roles(p)), None)
     return paper, alpha, sensitivity, offset
 
 
@@ -467,8 +467,12 @@ def write_report(folders, out):
             continue
         if (folder, plan, rows) in sensitivity or (offset is not None and folder == offset[0]):
             continue
-        lines += (peers_section(folder, plan, rows) if is_peers(plan)
-                  else _other_sections(folder, plan, rows))
+        if is_roles(plan):
+            lines += roles_section(folder, plan, rows)
+        elif is_peers(plan):
+            lines += peers_section(folder, plan, rows)
+        else:
+            lines += _other_sections(folder, plan, rows)
     head = ['## Verdicts', '', '| claim | verdict | in numbers |', '|---|---|---|']
     head += [f'| {t} | **{v}** | {s} |' for t, v, s in verdicts]
     if measured is not None:

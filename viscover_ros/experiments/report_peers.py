@@ -1,4 +1,4 @@
-"""REPORT.md's section on decentralised coverage: what a team loses as its radio shrinks.
+"""REPORT.md's sections on the paper's two next steps: decentralised coverage, and roles.
 
 For an experiment whose teams include decentralised ones (team_mode decentralised in a
 strategy's params, config/experiments/decentralised.yaml): each decentralised team against
@@ -7,6 +7,10 @@ by seed, with 95 % intervals) by voxels observed at a spent battery, per metre d
 full voxels; what its radio carried (bytes per view against camera_sim's Observation, bytes
 each robot sent), how far the robots' maps disagree at the end and how long robots took to
 agree after they met; and a figure of coverage against range.
+
+For an experiment of roles (a strategy's params name ``roles``, config/experiments/roles.yaml):
+the quality and mixed teams of each team mode against the area team of that mode, by the
+voxels observed, the full voxels, and the coverage of the full voxels (mean and deviation).
 """
 
 import math
@@ -31,6 +35,18 @@ TARGET_RANGE = 50.0  # [m] issue F: within TARGET_SHARE of the central team at t
 TARGET_SHARE = 0.05
 UNLIMITED_AT = 100.0  # [m] where the figure draws an unlimited range
 FIGURE = 'peers_range.png'
+
+
+ROLE_MEASURES = (('voxels_observed', 'voxels observed at a spent battery', True),
+                 ('voxels_full', 'full voxels at a spent battery', True),
+                 ('mean_coverage', 'mean coverage of the full voxels (0.5 is LimCov)', False),
+                 ('coverage_deviation', "deviation of the full voxels' coverage from 0.5",
+                  False))
+
+
+def is_roles(plan):
+    """Return True when the plan compares roles."""
+    return any('roles' in st.get('params', {}) for st in plan['strategies'])
 
 
 def is_peers(plan):
@@ -189,3 +205,47 @@ def peers_section(folder, plan, rows):
     for metric, title in MEASURES:
         lines += measure_lines(plan, rows, metric, title)
     return lines + radio_lines(plan, rows)
+
+
+def _role_cell(c, relative):
+    if relative:
+        return _cell(c)
+    if not math.isfinite(c.diff):
+        return 'n/a'
+    return f'{c.diff:+.4f} [{c.lo:+.4f}, {c.hi:+.4f}]'
+
+
+def roles_section(folder, plan, rows):
+    """Return the report's lines for an experiment of roles: in each team mode (the strategy
+    labels' prefix before '_'), each team against that mode's area team, paired by seed."""
+    modes = {}
+    for st in plan['strategies']:
+        mode, _, role = st['name'].partition('_')
+        modes.setdefault(mode, []).append((st['name'], role))
+    lines = [f'## Roles (`{folder}`)', '',
+             f'Produced by `viscover experiment {plan["file"]} --out {folder}`. Area robots '
+             "plan on eq. 13's gain (the paper's), quality robots on the coverage of voxels "
+             'already seen only (core/fusion.py); a mixed team takes them in turn. Each team '
+             "against the area team of its mode (paired by seed, 95 % interval): counts in "
+             'per cent, coverage as a difference.', '']
+    for metric, title, relative in ROLE_MEASURES:
+        for mode, teams in modes.items():
+            base = next((name for name, role in teams if role == 'area'), None)
+            others = [(name, role) for name, role in teams if name != base]
+            if base is None or not others:
+                continue
+            lines += [f'**{title}**, {mode}:', '',
+                      f'| scene | robots | {base} | '
+                      + ' | '.join(name for name, _ in others) + ' |',
+                      '|---|---|---|' + '---|' * len(others)]
+            for sc in plan['scenes']:
+                for n in plan['robots']:
+                    b = _by_seed(rows, sc['name'], n, base, metric)
+                    mean = (fmt(float(np.mean(list(b.values()))), 0 if relative else 3)
+                            if b else 'n/a')
+                    cells = [_role_cell(paired(_by_seed(rows, sc['name'], n, name, metric), b),
+                                        relative) for name, _ in others]
+                    lines.append(f'| {sc["name"]} | {n} | {mean} | ' + ' | '.join(cells)
+                                 + ' |')
+            lines.append('')
+    return lines
