@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from viscover_ros.core import params as P
+from viscover_ros.core.fusion import CoverageMap, to_fixed
 from viscover_ros.core.grid import FREE, OccupancyGrid, OCCUPIED
 from viscover_ros.core.peer_codec import (
     decode_intent,
@@ -162,14 +163,14 @@ def test_an_old_view_relayed_late_does_not_undo_a_newer_goal(piazza):
     me = team.robots[1]
     goal = (2.5, 3.5, 0.0)
     newer = Intent(0, 5, goal, (2, 3), 10.0, (0, 0), 1)
-    team._receive(me, Message('intent', 0, intent=encode_intent(newer)), 10.0)
+    me.receive(Message('intent', 0, intent=encode_intent(newer)), 10.0)
     assert me.ctrl.reservations[0].cell == (2, 3)
     old = PeerView(0, 4, (0.5, 0.5, 0.0), 9.0, 1.0, 0.0, np.arange(5))
-    team._receive(me, Message('sync', 0, (encode_view(old),)), 11.0)
+    me.receive(Message('sync', 0, (encode_view(old),)), 11.0)
     assert me.ctrl.reservations[0].cell == (2, 3)  # still held
     assert me.ctrl.team.observations == 1  # but the view is fused
     view = PeerView(0, 6, (0.5, 0.5, 0.0), 12.0, 2.0, 0.0, np.arange(5, 9))
-    team._receive(me, Message('view', 0, (encode_view(view),)), 12.0)
+    me.receive(Message('view', 0, (encode_view(view),)), 12.0)
     assert 0 not in me.ctrl.reservations  # its next view ends it, as the central one does
 
 
@@ -189,6 +190,18 @@ def test_views_summaries_and_intents_decode_to_what_was_sent(piazza):
                    Intent(1, 4, None, None, 9.5, None, 3)):
         assert decode_intent(encode_intent(intent)) == intent
     data = encode_view(PeerView(0, 1, (0.0, 0.0, 0.0), 0.0, 0.0, 0.0, np.arange(50)))
+    obs = result.controller.describe(np.array([1.25, -3.5, 0.785]), piazza.points[ids])
+    back = decode_view(encode_view(PeerView(2, 18, (1.25, -3.5, 0.785), 1.0, 0.0, 0.0, None,
+                                            obs)))
+    assert back.ids is None and back.obs.points == obs.points > 0
+    assert np.array_equal(back.obs.full, obs.full)
+    assert np.array_equal(back.obs.empty, obs.empty)
+    # exact where it counts: psi travels in the fusion's fixed point, so both fuse alike
+    assert np.array_equal(to_fixed(back.obs.psi), to_fixed(obs.psi))
+    a, b = CoverageMap(piazza.grid.n_voxels), CoverageMap(piazza.grid.n_voxels)
+    a.fuse(obs)
+    b.fuse(back.obs)
+    assert a == b
     with pytest.raises(ValueError, match='inflate'):
         decode_view(data[:-3])
     with pytest.raises(ValueError, match='shorter than its header'):

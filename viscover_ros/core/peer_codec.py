@@ -4,7 +4,10 @@ A view travels as the pose it was taken from and the ids of the scene points in 
 delta-coded and deflated (zlib): every robot holds the scene, so a peer rebuilds the points and
 describes the view exactly as its taker did (eq. 8; the same floats, so the same fused map).
 Against the Observation camera_sim publishes (16 bytes a point: x, y, z float32 and the index
-int32, in a PointCloud2) it is a few per cent (docs/measurements/2026-12-21-peers.md).
+int32, in a PointCloud2) it is about 5 % (docs/measurements/2026-12-21-peers.md). A view whose
+points are not the scene's (a real robot's features) travels as its descriptor instead: the
+ids of its full voxels with their psi in the fusion's fixed point, and its empty voxels, also
+delta-coded and deflated, and exact (about 2.7 times the ids' bytes on the piazza).
 
 A holding summary says which views a robot holds: per robot that took them, the ranges of
 their steps. A goal (intent) says where a robot committed to go, as coordinated_plus's
@@ -17,8 +20,13 @@ import zlib
 
 import numpy as np
 
-# robot, step, point ids, x, y, yaw, stamp, distance, turning
-VIEW_HEADER = struct.Struct('<HII6d')
+from viscover_ros.core.descriptor import Observation
+from viscover_ros.core.fusion import FIXED_ONE, to_fixed
+
+# robot, step, form, then (point ids, 0, 0) or (full voxels, empty voxels, points), x, y, yaw,
+# stamp, distance, turning
+VIEW_HEADER = struct.Struct('<HIBIII6d')
+IDS, DESCRIPTOR = 0, 1  # the forms of a view
 # robot, after, has a goal, goal x, y, yaw, stamp, order, goal cell x, y, position cell x, y
 INTENT = struct.Struct('<HIB5d4i')
 SUMMARY_ROBOT = struct.Struct('<HH')  # robot, its ranges
@@ -35,7 +43,7 @@ ZLIB_LEVEL = 6
 class PeerView:
     """One robot's view as its peers get it. robot, step: who took it, its number; pose (x, y,
     yaw) [m, rad]; stamp [s]; distance [m], turning [rad]: its odometer; ids: (M,) int64 sorted
-    indices of the scene points in view."""
+    indices of the scene points in view, or None when it travels as obs, its Observation."""
 
     robot: int
     step: int
@@ -43,7 +51,8 @@ class PeerView:
     stamp: float
     distance: float
     turning: float
-    ids: np.ndarray
+    ids: np.ndarray | None
+    obs: Observation | None = None
 
     @property
     def key(self):
@@ -66,29 +75,50 @@ class Intent:
     order: int = 0
 
 
+def _deltas(ids):
+    return np.diff(np.asarray(ids, dtype=np.int64), prepend=0).astype('<u4').tobytes()
+
+
 def encode_view(view):
-    """Return the bytes of a PeerView."""
-    ids = np.asarray(view.ids, dtype=np.int64)
-    deltas = np.diff(ids, prepend=0).astype('<u4')
-    body = zlib.compress(deltas.tobytes(), ZLIB_LEVEL)
-    head = VIEW_HEADER.pack(view.robot, view.step, len(ids), *view.pose, view.stamp,
+    """Return the bytes of a PeerView (as point ids, or as its descriptor when ids is None)."""
+    if view.ids is not None:
+        form, counts = IDS, (len(view.ids), 0, 0)
+        body = _deltas(view.ids)
+    else:
+        obs = view.obs
+        form, counts = DESCRIPTOR, (len(obs.full), len(obs.empty), int(obs.points))
+        body = (_deltas(obs.full) + to_fixed(obs.psi).astype('<u8').tobytes()
+                + _deltas(obs.empty))
+    head = VIEW_HEADER.pack(view.robot, view.step, form, *counts, *view.pose, view.stamp,
                             view.distance, view.turning)
-    return head + body
+    return head + zlib.compress(body, ZLIB_LEVEL)
 
 
 def decode_view(data):
     """Return the PeerView of bytes from ``encode_view``; ValueError when they are damaged."""
     if len(data) < VIEW_HEADER.size:
         raise ValueError(f'a view of {len(data)} bytes is shorter than its header')
-    robot, step, n, x, y, yaw, stamp, distance, turning = VIEW_HEADER.unpack_from(data)
+    robot, step, form, a, b, c, x, y, yaw, stamp, distance, turning = \
+        VIEW_HEADER.unpack_from(data)
     try:
         raw = zlib.decompress(data[VIEW_HEADER.size:])
     except zlib.error as exc:
-        raise ValueError(f'view {robot}/{step}: its point ids do not inflate ({exc})') from None
-    if len(raw) != 4 * n:
-        raise ValueError(f'view {robot}/{step}: {len(raw) // 4} point ids, its header says {n}')
-    ids = np.cumsum(np.frombuffer(raw, dtype='<u4').astype(np.int64))
-    return PeerView(robot, step, (x, y, yaw), stamp, distance, turning, ids)
+        raise ValueError(f'view {robot}/{step}: its body does not inflate ({exc})') from None
+    pose = (x, y, yaw)
+    if form == IDS:
+        if len(raw) != 4 * a:
+            raise ValueError(f'view {robot}/{step}: {len(raw) // 4} point ids, its header '
+                             f'says {a}')
+        ids = np.cumsum(np.frombuffer(raw, dtype='<u4').astype(np.int64))
+        return PeerView(robot, step, pose, stamp, distance, turning, ids)
+    if form != DESCRIPTOR or len(raw) != 12 * a + 4 * b:
+        raise ValueError(f'view {robot}/{step}: form {form} of {len(raw)} bytes does not '
+                         f'match its header')
+    full = np.cumsum(np.frombuffer(raw[:4 * a], dtype='<u4').astype(np.int64))
+    fixed = np.frombuffer(raw[4 * a:12 * a], dtype='<u8').astype(np.float64)
+    empty = np.cumsum(np.frombuffer(raw[12 * a:], dtype='<u4').astype(np.int64))
+    obs = Observation(full, fixed / FIXED_ONE, empty, c)
+    return PeerView(robot, step, pose, stamp, distance, turning, None, obs)
 
 
 def raw_size(points):

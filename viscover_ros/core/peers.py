@@ -29,7 +29,7 @@ Deterministic: one seeded loss stream per sender; messages in flight are deliver
 order of their arrival time, then of their sending.
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 import heapq
 
 import numpy as np
@@ -79,27 +79,33 @@ class Message:
                 + len(self.intent))
 
 
-@dataclass
-class PeerRobot:
-    """One robot of a decentralised team. ctrl: its own CoverageController; hold: {(robot,
-    step): encoded view} the views it has; steps: {robot: set of steps} the same, by robot;
-    latest: {robot: (step, order)} the newest view or intent heard of each robot; known:
-    {peer: summary} the last summary heard from each; pushed: {(peer, key): time} views sent
-    to a peer; asked: {peer: time} summaries sent to a peer."""
+class PeerAgent:
+    """One robot's side of the exchange: its own map and what it tells and asks its peers.
 
-    robot: int
-    ctrl: CoverageController
-    hold: dict = field(default_factory=dict)
-    steps: dict = field(default_factory=dict)
-    latest: dict = field(default_factory=dict)
-    known: dict = field(default_factory=dict)
-    pushed: dict = field(default_factory=dict)
-    asked: dict = field(default_factory=dict)
-    bytes_sent: int = 0
-    messages_sent: int = 0
-    views_relayed: int = 0
-    step: int = -1
-    order: int = 0
+    robot: its id; ctrl: its own CoverageController (its map, its planner); scene: the
+    scene.model.Scene (a view that travels as point ids is described from its points);
+    intents: share goals (coordinated_plus); described: {(robot, step): Observation}, a cache
+    of views already described that agents of one process share (None: its own).
+
+    The agent makes Messages and takes them; who carries them (core.radio in the headless
+    runner, topics in the ROS graph) is not its business. Its state: hold {(robot, step):
+    encoded view}, steps {robot: set of steps} the same by robot, latest {robot: (step,
+    order)} the newest view or intent heard of each robot, known {peer: summary} the last
+    summary heard of each, pushed {(peer, key): time} views sent to a peer, asked {peer:
+    time} summaries sent to one.
+    """
+
+    def __init__(self, robot, ctrl, scene, intents, described=None):
+        self.robot = int(robot)
+        self.ctrl = ctrl
+        self.scene = scene
+        self.intents = bool(intents)
+        self.described = {} if described is None else described
+        self.hold, self.steps, self.latest = {}, {}, {}
+        self.known, self.pushed, self.asked = {}, {}, {}
+        self.bytes_sent = self.messages_sent = self.views_relayed = 0
+        self.step = -1  # its own last view's step
+        self.order = 0  # intents sent since that view
 
     def add(self, key, data):
         """Take the encoded view ``key`` = (robot, step); return True when it is new."""
@@ -109,27 +115,137 @@ class PeerRobot:
         self.steps.setdefault(key[0], set()).add(key[1])
         return True
 
+    def summary(self):
+        """Return the bytes of the summary of what it holds."""
+        return encode_summary(self.steps)
+
+    def sent(self, msg):
+        """Count ``msg`` as sent."""
+        self.bytes_sent += msg.nbytes
+        self.messages_sent += 1
+
+    def own_view(self, view, obs):
+        """Fuse its own view (a PeerView, its step the next) described as ``obs``; return the
+        view's bytes and the Message that broadcasts it."""
+        self.step = view.step
+        self.order = 0
+        data = encode_view(view)
+        self.described[view.key] = obs
+        self.ctrl.fuse(self.robot, view.pose, obs, view.stamp, view.distance, view.turning)
+        self.add(view.key, data)
+        return data, Message('view', self.robot, (data,), self.summary())
+
+    def intent_message(self, now):
+        """Return the Message of the goal it is committed to now (none: no goal), stamped
+        ``now`` [s] unless the goal has its own stamp; None when goals are not shared."""
+        if not self.intents:
+            return None
+        ctrl, r = self.ctrl, self.robot
+        res = ctrl.reservations.get(r)
+        self.order += 1
+        intent = Intent(r, self.step, None, None, float(now), ctrl.positions.get(r), self.order)
+        if res is not None:
+            intent = Intent(r, self.step, tuple(float(v) for v in res.goal), tuple(res.cell),
+                            res.stamp, ctrl.positions.get(r), self.order)
+        return Message('intent', r, intent=encode_intent(intent))
+
+    def receive(self, msg, now):
+        """Take ``msg`` at ``now`` [s]; return the sync Message to send its sender back, or
+        None. ValueError when it does not decode (nothing of it is taken then)."""
+        views = [decode_view(data) for data in msg.views]
+        intent = decode_intent(msg.intent) if msg.intent else None
+        theirs = decode_summary(msg.summary) if msg.summary else None
+        for data, view in zip(msg.views, views):
+            if self.add(view.key, data):  # its own too: a robot restarted gets them back
+                self._fuse(view)
+        if intent is not None and intent.robot != self.robot:
+            self._take_intent(intent)
+        if theirs is None or msg.sender == self.robot:
+            return None
+        return self._compare(msg.sender, theirs, now)
+
+    def missing(self, theirs):
+        """Return (views it holds that a peer of summary ``theirs`` lacks, whether the peer
+        holds views it lacks)."""
+        lacks = [key for key in sorted(self.hold) if key[1] not in theirs.get(key[0], ())]
+        wants = any(not steps <= self.steps.get(r, set()) for r, steps in theirs.items())
+        return lacks, wants
+
+    def _fuse(self, view):
+        """Fuse a peer's view into its map; the newest view of a robot also ends that robot's
+        reservation and says where it stands."""
+        obs = view.obs if view.obs is not None else self.described.get(view.key)
+        if obs is None:
+            obs = self.ctrl.describe(view.pose, self.scene.points[view.ids])
+            self.described[view.key] = obs
+        if view.robot not in self.ctrl.records:
+            self.ctrl.add_robot(view.robot)
+        if view.robot == self.robot:
+            current = view.step > self.step
+            self.step = max(self.step, view.step)
+        else:
+            current = (view.step, 0) > self.latest.get(view.robot, (-1, 0))
+            if current:
+                self.latest[view.robot] = (view.step, 0)
+        self.ctrl.fuse(view.robot, view.pose, obs, view.stamp, view.distance, view.turning,
+                       current=current)
+
+    def _take_intent(self, intent):
+        """Hold a peer's goal as its reservation (or drop it), unless a newer word of that
+        peer has arrived."""
+        key = (intent.after, intent.order)
+        if key <= self.latest.get(intent.robot, (-1, 0)):
+            return
+        self.latest[intent.robot] = key
+        ctrl = self.ctrl
+        if intent.robot not in ctrl.records:
+            ctrl.add_robot(intent.robot)
+        if intent.position is not None:
+            ctrl.positions[intent.robot] = tuple(intent.position)
+        if intent.goal is None:
+            ctrl.reservations.pop(intent.robot, None)
+            return
+        cam = ctrl.camera
+        goal = np.asarray(intent.goal, dtype=np.float64)
+        ctrl.reservations[intent.robot] = Reservation(
+            tuple(intent.cell), voxels_in_view(cam, ctrl.grid, cam.centre(goal),
+                                               cam.axis(goal[2])), intent.stamp, goal=goal)
+
+    def _compare(self, peer, theirs, now):
+        """A summary from ``peer``: return the sync that sends it the views held here that it
+        lacks and asks for what it holds and this robot lacks, or None."""
+        self.known[peer] = theirs
+        lacks, wants = self.missing(theirs)
+        lacks = [key for key in lacks
+                 if now - self.pushed.get((peer, key), -np.inf) >= RESEND]
+        if not lacks and not (wants and now - self.asked.get(peer, -np.inf) >= RESEND):
+            return None
+        for key in lacks:
+            self.pushed[(peer, key)] = now
+        self.asked[peer] = now
+        self.views_relayed += sum(1 for key in lacks if key[0] != self.robot)
+        return Message('sync', self.robot, tuple(self.hold[k] for k in lacks), self.summary())
+
 
 class PeerTeam:
-    """The robots of a decentralised team and the radio between them (see the module).
+    """The robots of a decentralised team and the radio between them, in one process (the
+    headless runner; see the module).
 
     scene: scene.model.Scene; params: effective parameters; robots: the team's size;
     positions: callable(t [s]) -> {robot: (x, y) [m]}, where each robot truly is then.
     """
 
     def __init__(self, scene, params, robots, positions):
-        if params['strategy'] not in PEER_STRATEGIES:
-            raise ConfigError('team_mode decentralised decides with '
-                              f"{' or '.join(PEER_STRATEGIES)} on each robot's own map, not "
-                              f"{params['strategy']} (each robot alone, as uncoordinated: "
-                              'radio_range 0)')
+        check_strategy(params)
         config = ControllerConfig.from_params(params)
         self.scene = scene
         first = CoverageController(scene, config, robots)
-        self.robots = {0: PeerRobot(0, first)}
+        described = {}
+        intents = config.strategy == 'coordinated_plus'
+        self.robots = {0: PeerAgent(0, first, scene, intents, described)}
         for r in range(1, robots):
-            self.robots[r] = PeerRobot(r, CoverageController(scene, config, robots, like=first))
-        self.intents = config.strategy == 'coordinated_plus'
+            self.robots[r] = PeerAgent(r, CoverageController(scene, config, robots, like=first),
+                                       scene, intents, described)
         seed = int(params['seed'])
         self.radio = Radio(RadioConfig.from_params(params), scene.occupancy,
                            {r: generator(seed, STREAM_RADIO, r) for r in self.robots})
@@ -137,7 +253,6 @@ class PeerTeam:
         self.queue = []  # (arrival [s], sequence, receiver, Message)
         self.sequence = 0
         self.pending = {}  # robot -> time [s] of an intent not broadcast yet
-        self.described = {}  # (robot, step) -> Observation: a view is described once
         self.raw_bytes = []  # [bytes] of each view as camera_sim publishes it
         self.view_bytes = []  # [bytes] of each view as a peer gets it
         self.meetings = {}  # (a, b) -> (time opened, views both must hold)
@@ -151,18 +266,13 @@ class PeerTeam:
         scene's points, points (M, 3) [m] them; broadcast it; return its Observation."""
         self.deliver(now, robot)
         me = self.robots[robot]
-        me.step += 1
-        me.order = 0
-        view = PeerView(robot, me.step, tuple(float(v) for v in pose), float(now),
+        view = PeerView(robot, me.step + 1, tuple(float(v) for v in pose), float(now),
                         float(distance), float(turning), np.asarray(ids, dtype=np.int64))
-        data = encode_view(view)
         obs = me.ctrl.describe(pose, points)
-        self.described[view.key] = obs
-        me.ctrl.fuse(robot, pose, obs, now, distance, turning)
-        me.add(view.key, data)
+        data, msg = me.own_view(view, obs)
         self.raw_bytes.append(raw_size(len(view.ids)))
         self.view_bytes.append(len(data))
-        self._broadcast(robot, Message('view', robot, (data,), encode_summary(me.steps)), now)
+        self._broadcast(robot, msg, now)
         return obs
 
     def next_goal(self, robot, pose, now):
@@ -190,7 +300,13 @@ class PeerTeam:
         self._flush(robot)
         while self.queue and self.queue[0][0] <= now:
             arrival, _, receiver, msg = heapq.heappop(self.queue)
-            self._receive(self.robots[receiver], msg, arrival)
+            me = self.robots[receiver]
+            reply = me.receive(msg, arrival)
+            if msg.summary and msg.sender != receiver:
+                self._open_meeting(me, msg.sender, arrival)
+            if reply is not None:
+                self._broadcast(receiver, reply, arrival, to=msg.sender)
+            self._check_meetings(receiver, msg.sender, arrival)
 
     def finish(self, now):
         """Broadcast what is left and return the team's radio figures (metrics.json 'peers')
@@ -201,6 +317,7 @@ class PeerTeam:
         for me in self.robots.values():
             union.update(me.hold)
         maps = self._maps()
+        sent = sum(me.bytes_sent for me in self.robots.values())
         return {
             'radio': vars(self.radio.config).copy(),
             'views': len(self.view_bytes),
@@ -208,9 +325,8 @@ class PeerTeam:
             'raw_view_bytes_mean': _mean(self.raw_bytes),
             'view_bytes_share': (sum(self.view_bytes) / sum(self.raw_bytes)
                                  if self.raw_bytes else 0.0),
-            'bytes_sent': sum(me.bytes_sent for me in self.robots.values()),
-            'bytes_per_view': (sum(me.bytes_sent for me in self.robots.values())
-                               / max(1, len(self.view_bytes))),
+            'bytes_sent': sent,
+            'bytes_per_view': sent / max(1, len(self.view_bytes)),
             'messages': sum(me.messages_sent for me in self.robots.values()),
             'deliveries_lost': self.radio.lost,
             'views_relayed': sum(me.views_relayed for me in self.robots.values()),
@@ -233,16 +349,14 @@ class PeerTeam:
         if to is not None:
             where = {sender: where[sender], to: where[to]}
         deliveries = self.radio.send(sender, where, msg.nbytes, now)
-        me = self.robots[sender]
         if deliveries or to is not None:
-            me.bytes_sent += msg.nbytes
-            me.messages_sent += 1
+            self.robots[sender].sent(msg)
         for d in deliveries:
             self.sequence += 1
             heapq.heappush(self.queue, (d.arrival, self.sequence, d.receiver, msg))
 
     def _intent_changed(self, robot, now):
-        if self.intents:
+        if self.robots[robot].intents:
             self.pending[robot] = now
 
     def _flush(self, robot):
@@ -251,86 +365,15 @@ class PeerTeam:
             if r == robot:
                 continue
             t = self.pending.pop(r)
-            me = self.robots[r]
-            res = me.ctrl.reservations.get(r)
-            me.order += 1
-            intent = Intent(r, me.step, None, None, t, me.ctrl.positions.get(r), me.order)
-            if res is not None:
-                goal = tuple(float(v) for v in res.goal)
-                intent = Intent(r, me.step, goal, tuple(res.cell), res.stamp,
-                                me.ctrl.positions.get(r), me.order)
-            self._broadcast(r, Message('intent', r, intent=encode_intent(intent)), t)
-
-    def _receive(self, me, msg, now):
-        """Take ``msg`` at robot ``me`` at ``now`` [s]."""
-        for data in msg.views:
-            view = decode_view(data)
-            if me.add(view.key, data):
-                self._fuse(me, view)
-        if msg.intent:
-            self._take_intent(me, decode_intent(msg.intent))
-        if msg.summary:
-            self._compare(me, msg.sender, decode_summary(msg.summary), now)
-        self._check_meetings(me.robot, msg.sender, now)
-
-    def _fuse(self, me, view):
-        """Fuse a peer's view into ``me``'s map; the newest view of a robot also ends its
-        reservation and says where it stands."""
-        obs = self.described.get(view.key)
-        if obs is None:
-            obs = me.ctrl.describe(view.pose, self.scene.points[view.ids])
-            self.described[view.key] = obs
-        me.ctrl.record(view.robot)
-        current = (view.step, 0) > me.latest.get(view.robot, (-1, 0))
-        if current:
-            me.latest[view.robot] = (view.step, 0)
-        me.ctrl.fuse(view.robot, view.pose, obs, view.stamp, view.distance, view.turning,
-                     current=current)
-
-    def _take_intent(self, me, intent):
-        """Hold a peer's goal as its reservation (or drop it), unless a newer word of that
-        peer has arrived."""
-        key = (intent.after, intent.order)
-        if key <= me.latest.get(intent.robot, (-1, 0)):
-            return
-        me.latest[intent.robot] = key
-        ctrl = me.ctrl
-        if intent.position is not None:
-            ctrl.positions[intent.robot] = tuple(intent.position)
-        if intent.goal is None:
-            ctrl.reservations.pop(intent.robot, None)
-            return
-        cam = ctrl.camera
-        goal = np.asarray(intent.goal, dtype=np.float64)
-        ctrl.reservations[intent.robot] = Reservation(
-            tuple(intent.cell), voxels_in_view(cam, ctrl.grid, cam.centre(goal),
-                                               cam.axis(goal[2])), intent.stamp, goal=goal)
-
-    def _compare(self, me, peer, theirs, now):
-        """A summary from ``peer``: send it the views ``me`` holds and it lacks, and ask for
-        what it holds and ``me`` lacks (with ``me``'s own summary)."""
-        me.known[peer] = theirs
-        lacks = [key for key in sorted(me.hold)
-                 if key[1] not in theirs.get(key[0], ())
-                 and now - me.pushed.get((peer, key), -np.inf) >= RESEND]
-        wants = any(not steps <= me.steps.get(r, set()) for r, steps in theirs.items())
-        if lacks or wants:
-            self._open_meeting(me, peer, theirs, now)
-        if not lacks and not (wants and now - me.asked.get(peer, -np.inf) >= RESEND):
-            return
-        for key in lacks:
-            me.pushed[(peer, key)] = now
-        me.asked[peer] = now
-        me.views_relayed += sum(1 for key in lacks if key[0] != me.robot)
-        msg = Message('sync', me.robot, tuple(me.hold[k] for k in lacks),
-                      encode_summary(me.steps))
-        self._broadcast(me.robot, msg, now, to=peer)
+            self._broadcast(r, self.robots[r].intent_message(t), t)
 
     # ------------------------------------------------------------------ the figures
 
-    def _open_meeting(self, me, peer, theirs, now):
+    def _open_meeting(self, me, peer, now):
         pair = tuple(sorted((me.robot, peer)))
-        if pair in self.meetings:
+        theirs = me.known.get(peer, {})
+        lacks, wants = me.missing(theirs)
+        if pair in self.meetings or not (lacks or wants):
             return
         want = set(me.hold) | {(r, s) for r, steps in theirs.items() for s in steps}
         self.meetings[pair] = (now, want)
@@ -352,6 +395,15 @@ class PeerTeam:
         for me in self.robots.values():
             seen |= me.ctrl.team.full | me.ctrl.team.seen_empty
         return int(seen.sum())
+
+
+def check_strategy(params):
+    """Raise ConfigError unless ``params``' strategy decides on a robot's own map."""
+    if params['strategy'] not in PEER_STRATEGIES:
+        raise ConfigError('team_mode decentralised decides with '
+                          f"{' or '.join(PEER_STRATEGIES)} on each robot's own map, not "
+                          f"{params['strategy']} (each robot alone, as uncoordinated: "
+                          'radio_range 0)')
 
 
 def _mean(values):
