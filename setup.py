@@ -38,6 +38,7 @@ setup(
             'observation_adapter = viscover_ros.ros.nodes.observation_adapter:main',
             'foxglove_bridge = viscover_ros.ros.nodes.foxglove_bridge:main',
             'lifecycle_manager = viscover_ros.ros.nodes.lifecycle_manager:main',
+            'radio_sim = viscover_ros.ros.nodes.radio_sim:main',
         ],
     },
 )

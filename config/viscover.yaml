@@ -32,6 +32,7 @@
     autostart: true  # the managed nodes (coverage_controller, camera_sim, diffdrive_sim) configure and activate themselves as they start; false: they wait unconfigured for a lifecycle manager (viscover launch sets it false and starts lifecycle_manager; ros/lifecycle.py); true or false
     observation_window: 16  # observation senders (camera_sim, observation_adapter): unacknowledged observations kept per robot for resending; a view waits (back-pressure) while this many are unacknowledged [messages]; [1, 1000]
     observation_resend: 5.0  # observation senders: an observation the controller has not acknowledged for this long is sent again, the wait doubling with each send up to 8 times this (one it reports missing is resent at once) [s]; (0, inf); live
+    team_mode: central  # central: one coverage controller fuses every robot's views and decides for all; decentralised: each robot keeps its own map and planner and exchanges views and goals with the peers its radio reaches (strategy coordinated, or coordinated_plus to share goals as reservations; docs/design.md, "Decentralised coverage"); one of central, decentralised
     # --- coverage_controller ---
     strategy: coordinated  # goal selection strategy (a running controller switches to uncoordinated only if it started so); one of coordinated, uncoordinated, random, random_heading, coordinated_plus; live
     alpha: 15.0  # reward weight of the utility alpha * rew - moveCost (eq. 14); with reward_scale view, what a view of only unseen voxels is worth in metres of travel [m]; [0, inf); live
@@ -105,18 +106,18 @@
     bringup: true  # configure and activate managed_nodes at start (nav2's autostart); false: wait for a manage_nodes STARTUP; true or false
     lifecycle_check_period: 1.0  # how often the manager looks in the graph for each managed node (a new process is asked its state) and brings back up one that was restarted (unconfigured while the system is active) [s]; (0, inf)
     transition_timeout: 30.0  # how long one node's transition may take before the bring-up fails [s]; (0, inf)
+    # --- radio_sim ---
+    radio_range: 50.0  # decentralised: robots farther apart than this do not hear each other (0: none does, each robot alone; a range beyond the scene: unlimited) [m]; [0, inf)
+    radio_blocking: false  # decentralised: an occupied cell of the map on the line between two robots blocks their radio; true or false
+    radio_loss: 0.0  # decentralised: probability that a message is lost on its way to one peer; [0, 1)
+    radio_latency: 0.0  # decentralised: delay of every message, on top of its transmission time [s]; [0, inf)
+    radio_bandwidth: 0.0  # decentralised: what a robot's radio sends a second; its messages queue behind each other (0: unlimited) [bytes/s]; [0, inf)
     # --- the launcher and the headless runner ---
     start_area: centroid  # centre of the start area: centroid (of the free cells, the paper's centre of the map) or origin (the map origin: the centroid of the photographers' cameras); one of centroid, origin
     start_area_radius: 10.0  # robots start at random free cells within this distance of the start area's centre [m]; (0, inf)
     stuck_moves: 3  # headless episode: a robot whose goal this many moves in a row failed to get it closer is stuck, and the goal is blacklisted (0 disables) [moves]; [0, inf)
     progress_timeout: 60.0  # headless episode: a robot with no progress to its goal for this long (simulated time) is stuck, and the goal is blacklisted (0 disables) [s]; [0, inf)
     stuck_blacklist_radius: 2.0  # headless episode: a stuck robot's goal is blacklisted with the cells within this distance of it [m]; [0, inf)
-    team_mode: central  # central: one coverage controller fuses every robot's views and decides for all; decentralised: each robot keeps its own map and planner and exchanges views and goals with the peers its radio reaches (strategy coordinated, or coordinated_plus to share goals as reservations; docs/design.md, "Decentralised coverage"); one of central, decentralised
-    radio_range: 50.0  # decentralised: robots farther apart than this do not hear each other (0: none does, each robot alone; a range beyond the scene: unlimited) [m]; [0, inf)
-    radio_blocking: false  # decentralised: an occupied cell of the map on the line between two robots blocks their radio; true or false
-    radio_loss: 0.0  # decentralised: probability that a message is lost on its way to one peer; [0, 1)
-    radio_latency: 0.0  # decentralised: delay of every message, on top of its transmission time [s]; [0, inf)
-    radio_bandwidth: 0.0  # decentralised: what a robot's radio sends a second; its messages queue behind each other (0: unlimited) [bytes/s]; [0, inf)
     # --- viscover scene build / synth / fetch ---
     voxel_size: 1.0  # voxel edge s [m]; (0, inf)
     grid_offset: 0.0  # shift of the voxel lattice (and the occupancy cells) along x, y and z, in voxels: checks that a result does not hinge on where the lattice falls [voxels]; [0, 1)

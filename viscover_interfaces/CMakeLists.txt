@@ -17,6 +17,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Signature.msg"
   "msg/ExplorerState.msg"
   "msg/StorageError.msg"
+  "msg/PeerMessage.msg"
   "srv/NextGoal.srv"
   "srv/Observe.srv"
   "srv/Stop.srv"

@@ -30,13 +30,14 @@ RECORDER = 'recorder'
 ADAPTER = 'observation_adapter'
 FOXGLOVE = 'foxglove_bridge'
 LIFECYCLE_MANAGER = 'lifecycle_manager'
+RADIO = 'radio_sim'
 LAUNCHER = 'launcher'
 SCENE_BUILD = 'scene_build'
 SECTIONS = (SHARED, CONTROLLER, CAMERA, DIFFDRIVE, EXPLORER, RECORDER, ADAPTER, FOXGLOVE,
-            LIFECYCLE_MANAGER, LAUNCHER, SCENE_BUILD)
+            LIFECYCLE_MANAGER, RADIO, LAUNCHER, SCENE_BUILD)
 # the ROS nodes
 NODE_SECTIONS = (CONTROLLER, CAMERA, DIFFDRIVE, EXPLORER, RECORDER, ADAPTER, FOXGLOVE,
-                 LIFECYCLE_MANAGER)
+                 LIFECYCLE_MANAGER, RADIO)
 
 MAX_STRING_CHARS = 4096  # [characters] of a string parameter: PATH_MAX for a path
 MAX_FRAME_CHARS = 255  # [characters] of a frame id, prefix included (rmw's name length)

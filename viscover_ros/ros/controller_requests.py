@@ -16,7 +16,6 @@ taking views meanwhile. Where each request's time goes is noted (ros/request_tim
 """
 
 from dataclasses import dataclass
-import time
 
 from viscover_interfaces.srv import NextGoal
 from viscover_ros.core import plausibility
@@ -69,8 +68,10 @@ class GoalRequests:
                                                       callback_group=self.group)
 
     def serve_robot(self, robot):
-        """Create robot ``robot``'s own next_goal service."""
-        self.own[robot] = self._service(f'robot_{robot}/next_goal', robot)
+        """Create robot ``robot``'s own next_goal service (a decentralised robot's node, in
+        the robot's namespace: ``next_goal``)."""
+        name = 'next_goal' if self.node.peer_robot is not None else f'robot_{robot}/next_goal'
+        self.own[robot] = self._service(name, robot)
 
     def _service(self, name, own=None):
         """Return a next_goal service, answered when its request is ready (``answer``). own:
@@ -169,7 +170,7 @@ class GoalRequests:
         each sent as soon as it is decided, not after the decisions of the batch."""
         node = self.node
         with node.lock:
-            now = time.monotonic()
+            now = node.decision_time()
             asked = [q for q in node.queue.take() if self._plannable(q)]
             decision = None
             if asked:
@@ -182,6 +183,8 @@ class GoalRequests:
                                 self._decided(query, decision, stamp, wall), query.ticket.request)
             if decision is not None and node.outputs.wants_markers():
                 node.record.heat = node.ctrl.heat_map(asked[-1].robot, asked[-1].pose, now)
+            if asked and node.link is not None:
+                node.link.goal_changed()  # a decentralised robot tells its peers
 
     def _plannable(self, query):
         """Blacklist the goal the robot of ``query`` failed to reach, if any; return whether

@@ -60,6 +60,7 @@ decision it was to inform); cleanup writes the run files as at the end.
 import threading
 import time
 
+import numpy as np
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
@@ -68,6 +69,8 @@ from viscover_interfaces.msg import ExplorerState, Observation
 from viscover_ros.core import params as P
 from viscover_ros.core.controller import CoverageController, LIVE, TeamFull, UnknownRobot
 from viscover_ros.core.intake import Intake, Refused, View
+from viscover_ros.core.peer_codec import PeerView
+from viscover_ros.core.peers import check_strategy, PeerAgent
 from viscover_ros.core.requests import RequestQueue
 from viscover_ros.core.schema import Applies
 from viscover_ros.core.team import Team
@@ -77,6 +80,7 @@ from viscover_ros.ros.controller_outputs import Outputs, RunRecord
 from viscover_ros.ros.controller_requests import GoalRequests
 from viscover_ros.ros.lifecycle import ManagedNode
 from viscover_ros.ros.parameters import declare_parameters
+from viscover_ros.ros.peer_link import PeerLink
 from viscover_ros.ros.qos import LATCHED, OBSERVATIONS
 from viscover_ros.ros.request_timing import RequestTimer
 from viscover_ros.ros.spin import spin_node
@@ -132,6 +136,13 @@ class CoverageControllerNode(ManagedNode):
         self.scene_dir = resolve_scene(p['scene'])
         self.scene = Scene.load(self.scene_dir)
         self.ctrl = CoverageController.from_params(self.scene, p)
+        # decentralised: this node is robot robot_id's own (its map, its planner), and talks
+        # to its peers' nodes through ros/peer_link.py
+        self.peer_robot = None
+        if p['team_mode'] == 'decentralised':
+            check_strategy(p)
+            self.peer_robot = int(p['robot_id'])
+        self.link = None
         self.signing = signing.TeamSigning.from_params(p)
         self.lock = threading.RLock()  # the core and its parts are not thread-safe
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -162,7 +173,12 @@ class CoverageControllerNode(ManagedNode):
         services and the timers."""
         for r in list(self.ctrl.robot_ids):
             self.track(r)
-        self.durability.restore()
+        if self.peer_robot is not None:
+            agent = PeerAgent(self.peer_robot, self.ctrl, self.scene,
+                              self.ctrl.strategy == 'coordinated_plus')
+            self.link = PeerLink(self, agent, self.peers_changed, callback_group=self.obs_group)
+        else:
+            self.durability.restore()  # a decentralised robot's peers give its map back
         obs_sub = self.create_subscription(Observation, 'observations',
                                            self.observation_callback, OBSERVATIONS,
                                            callback_group=self.obs_group)
@@ -181,19 +197,37 @@ class CoverageControllerNode(ManagedNode):
         """Return the ROS clock's time [s] since the epoch."""
         return self.get_clock().now().nanoseconds * 1e-9
 
+    def decision_time(self):
+        """Return the time [s] a decision is stamped with (its reservation's): steady in the
+        central controller, the ROS clock in a decentralised robot, whose peers compare it
+        with theirs."""
+        return time.monotonic() if self.peer_robot is None else self.wall()
+
     # -------------------------------------------------------------- the team
 
     def track(self, robot):
         """Follow robot ``robot`` of the team: its tallies, its explorer's state, its own
-        next_goal service (once)."""
-        if robot in self.goals.own:
+        next_goal service (once). A decentralised robot's node follows its peers' tallies
+        only: their own nodes serve them."""
+        if robot in self.record.tallies:
             return
         for part in (self.team, self.queue, self.intake, self.record):
             part.track(robot)
-        self.create_subscription(ExplorerState, f'robot_{robot}/explorer_state',
+        if self.peer_robot is not None and robot != self.peer_robot:
+            return
+        state = ('explorer_state' if self.peer_robot is not None
+                 else f'robot_{robot}/explorer_state')
+        self.create_subscription(ExplorerState, state,
                                  lambda msg, r=robot: self.state_callback(r, msg), LATCHED,
                                  callback_group=self.misc)
         self.goals.serve_robot(robot)  # its own next_goal (ros/controller_requests.py)
+
+    def peers_changed(self):
+        """A peer's message changed the map: follow a robot it named first, show the map."""
+        with self.lock:
+            for r in list(self.ctrl.robot_ids):
+                self.track(r)
+            self.outputs.mark(voxels=True)
 
     def join(self, robot):
         """Make sure ``robot`` is in the team and return it; raise UnknownRobot or TeamFull
@@ -309,6 +343,8 @@ class CoverageControllerNode(ManagedNode):
         """Take one Observation: fuse it, or drop and count it (core.intake). Once fused or
         dropped it counts as processed for its robot's waiting next_goal request; a robot not
         in the team joins with its first view."""
+        if self.peer_robot is not None and int(msg.robot_id) != self.peer_robot:
+            return  # another robot's: its own node fuses it, and tells this one by radio
         self.events += 1
         start = time.monotonic()
         untrusted = self.signing.check(msg, signing.OBSERVATION, msg.robot_id)
@@ -354,12 +390,29 @@ class CoverageControllerNode(ManagedNode):
             self.intake.accept(view, n_bad)
             rec = self.ctrl.records[robot]
             lost = rec.lost
-            self.ctrl.observe(robot, view.pose, points, time.monotonic(), view.distance,
-                              view.turning)
+            if self.link is None:
+                self.ctrl.observe(robot, view.pose, points, time.monotonic(), view.distance,
+                                  view.turning)
+            else:
+                self._fuse_own(view, points, n_bad, now)
             rec.lost = lost  # a view is the camera's doing: only the explorer says it lives
             self.record.fused(view)
             self.outputs.fused(now - view.stamp if view.stamp > 0 else None, len(points))
             self.durability.fused()
+
+    def _fuse_own(self, view, points, n_bad, now):
+        """A decentralised robot's own view: fused, and broadcast to its peers as the ids of
+        its scene points when they are all the scene's, in order (a simulated camera's), else
+        as its descriptor (a real robot's features)."""
+        obs = self.ctrl.describe(view.pose, points)
+        index = np.asarray(view.index, dtype=np.int64)
+        ids = None
+        if (n_bad == 0 and len(index) == len(points) and (index >= 0).all()
+                and (np.diff(index) > 0).all()):
+            ids = index
+        self.link.own_view(PeerView(view.robot, view.step, tuple(view.pose), now,
+                                    view.distance, view.turning, ids,
+                                    None if ids is not None else obs), obs)
 
     # ---------------------------------------------------------------------- requests
 
