@@ -1,6 +1,7 @@
 """``viscover launch``: an episode through the real ROS 2 graph, one process per node (or K
 robots per process), supervised until every battery is spent or --duration passes."""
 
+import dataclasses
 import json
 import os
 from pathlib import Path
@@ -47,6 +48,11 @@ def add_arguments(parser):
                         'node)')
     parser.add_argument('--no-respawn', action='store_true',
                         help='do not restart the controller when it dies')
+    parser.add_argument('--decentralised', action='store_true',
+                        help='no central controller: each robot its own coverage_controller '
+                        '(its map, its planner), talking to its peers through radio_sim '
+                        '(the same as --set team_mode=decentralised; strategy coordinated or '
+                        'coordinated_plus)')
     parser.add_argument('--print-ros2-run', action='store_true',
                         help='start and write nothing: print the shell lines that write the '
                         "run folder's params file, then the graph as `ros2 run viscover_ros "
@@ -62,6 +68,12 @@ def main(args):
     from viscover_ros.launch.status import status_from_stats, StatusLine
 
     params = options.effective_params(args)
+    if args.decentralised:
+        params['team_mode'] = 'decentralised'
+    if params['team_mode'] == 'decentralised':
+        from viscover_ros.core.peers import check_strategy
+
+        check_strategy(params)  # a ConfigError: one line, exit status 2
     folder = resolve_scene(params['scene'])
     run_dir = Path(args.record or args.out or
                    f'runs/launch_{params["strategy"]}_{params["robots"]}_{params["seed"]}')
@@ -95,7 +107,10 @@ def main(args):
         result = launcher.run()
     finally:
         status.close()
-    _report(result, run_dir, launcher.final_output)
+    if params['team_mode'] == 'decentralised':
+        _report_peers(result, run_dir, params['robots'])
+    else:
+        _report(result, run_dir, launcher.final_output)
     return result.status
 
 
@@ -115,6 +130,23 @@ def _report(result, run_dir, figure):
         print(f'note: {note}')
     if result.message:
         print(f'viscover launch: {result.message}', file=sys.stderr)
+
+
+def _report_peers(result, run_dir, robots):
+    """Print what a decentralised run left: each robot's map and own tally, its files."""
+    from viscover_ros.launch.postrun import final_metrics
+
+    for r in range(robots):
+        m = final_metrics(run_dir / f'robot_{r}')
+        if m is None:
+            print(f'robot {r}: {run_dir / f"robot_{r}" / "metrics.json"} not written')
+            continue
+        own = next((e for e in m['per_robot'] if e['robot'] == r), {})
+        print(f'robot {r}: its map {m["voxels_observed"]} voxels observed (full '
+              f'{m["voxels_full"]}); it drove {own.get("distance_m", 0.0):.1f} m, '
+              f'{own.get("moves", 0)} moves, {own.get("observations", 0)} observations; '
+              f'metrics: {run_dir / f"robot_{r}" / "metrics.json"}')
+    _report(dataclasses.replace(result, metrics=None), run_dir, None)
 
 
 def _import_figures():

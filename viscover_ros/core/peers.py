@@ -126,14 +126,16 @@ class PeerAgent:
 
     def own_view(self, view, obs):
         """Fuse its own view (a PeerView, its step the next) described as ``obs``; return the
-        view's bytes and the Message that broadcasts it."""
-        self.step = view.step
+        view's bytes and the Message that broadcasts it. A view it holds already (a peer gave
+        it back after a restart, and the camera sent it again) is not fused twice."""
+        self.step = max(self.step, view.step)
         self.order = 0
         data = encode_view(view)
-        self.described[view.key] = obs
-        self.ctrl.fuse(self.robot, view.pose, obs, view.stamp, view.distance, view.turning)
-        self.add(view.key, data)
-        return data, Message('view', self.robot, (data,), self.summary())
+        if self.add(view.key, data):
+            self.described[view.key] = obs
+            self.ctrl.fuse(self.robot, view.pose, obs, view.stamp, view.distance, view.turning)
+        return self.hold[view.key], Message('view', self.robot, (self.hold[view.key],),
+                                            self.summary())
 
     def intent_message(self, now):
         """Return the Message of the goal it is committed to now (none: no goal), stamped

@@ -29,6 +29,7 @@ NODE_MODULES = {
     'observation_adapter': 'viscover_ros.ros.nodes.observation_adapter',
     'foxglove_bridge': 'viscover_ros.ros.nodes.foxglove_bridge',
     'lifecycle_manager': 'viscover_ros.ros.nodes.lifecycle_manager',
+    'radio_sim': 'viscover_ros.ros.nodes.radio_sim',
 }
 MANAGED = ('coverage_controller', 'camera_sim', 'diffdrive_sim')  # lifecycle nodes
 CONTAINER_MODULE = 'viscover_ros.ros.container'  # several robots' nodes in one process
@@ -97,6 +98,16 @@ class GraphDescription:
         return int(self.params['robots'])
 
     @property
+    def decentralised(self):
+        """Return True when each robot has a coverage_controller of its own (team_mode)."""
+        return self.params.get('team_mode') == 'decentralised'
+
+    def controller_dir(self, robot=None):
+        """Return where a coverage_controller writes its run files: the run folder, or a
+        decentralised robot's run_dir/robot_<i>."""
+        return self.run_dir if robot is None else self.run_dir / f'robot_{robot}'
+
+    @property
     def params_file(self):
         """Return the path of the run's params file."""
         return self.run_dir / 'params.yaml'
@@ -136,15 +147,17 @@ class GraphDescription:
         if self.record:
             values['bag_path'] = str(self.bag)
             values['record_topics'] = ','.join(f'{t}={ty}' for t, ty in
-                                               recorded_topics(self.n))
+                                               recorded_topics(self.n, self.decentralised))
         return P.render_yaml(values)
 
     def managed_nodes(self):
         """Return the fully qualified names of the managed nodes, in bring-up order: the
         controller last, so that it answers only once every simulator and the camera are
         active (the lifecycle manager activates them one by one)."""
-        return ([f'/robot_{r}/diffdrive_sim' for r in range(self.n)]
-                + ['/camera_sim', '/coverage_controller'])
+        sims = [f'/robot_{r}/diffdrive_sim' for r in range(self.n)] + ['/camera_sim']
+        if self.decentralised:
+            return sims + [f'/robot_{r}/coverage_controller' for r in range(self.n)]
+        return sims + ['/coverage_controller']
 
     def ros_args(self, node, robot=None):
         """Return the --ros-args of ``node`` (of robot ``robot`` for per-robot nodes): a
@@ -159,7 +172,12 @@ class GraphDescription:
             return args
         x, y, yaw = (float(v) for v in self.starts[robot])
         args += ['-r', f'__ns:=/robot_{robot}', '-p', f'robot_id:={robot}']
-        if node == 'diffdrive_sim':
+        if node == 'coverage_controller':  # a decentralised robot's own
+            where = self.controller_dir(robot)
+            args += ['-r', 'observations:=/observations', '-r',
+                     'observations/ack:=/observations/ack', '-p', f'run_dir:={where}',
+                     '-p', f'checkpoint:={where / "checkpoint.npz"}']
+        elif node == 'diffdrive_sim':
             args += ['-p', f'start_x:={x!r}', '-p', f'start_y:={y!r}',
                      '-p', f'start_yaw:={yaw!r}']
         elif node == 'explorer':
@@ -178,8 +196,13 @@ class GraphDescription:
 
     def processes(self):
         """Return every NodeProcess of the graph: one per node, or robots per container."""
-        processes = [self._process('coverage_controller', respawn=self.respawn),
-                     self._process('camera_sim'), self._process('lifecycle_manager')]
+        if self.decentralised:  # each robot its own controller, the radio between them
+            processes = [self._process('coverage_controller', r, respawn=self.respawn,
+                                       robots=(r,)) for r in range(self.n)]
+            processes += [self._process('radio_sim', respawn=self.respawn)]
+        else:
+            processes = [self._process('coverage_controller', respawn=self.respawn)]
+        processes += [self._process('camera_sim'), self._process('lifecycle_manager')]
         if self.record:
             processes.insert(0, self._process('recorder', stage=2))
         if self.foxglove_port is not None:
@@ -225,7 +248,11 @@ class GraphDescription:
                  '# all with the same ROS_DOMAIN_ID; the explorers last, once the others are up',
                  '# (the lifecycle_manager configures and activates the managed nodes)']
         kinds = [('recorder', None)] if self.record else []
-        kinds += [('coverage_controller', None), ('camera_sim', None)]
+        if self.decentralised:
+            kinds += [('coverage_controller', r) for r in range(self.n)] + [('radio_sim', None)]
+        else:
+            kinds += [('coverage_controller', None)]
+        kinds += [('camera_sim', None)]
         kinds += [('foxglove_bridge', None)] if self.foxglove_port is not None else []
         kinds += [('diffdrive_sim', r) for r in range(self.n)]
         kinds += [('lifecycle_manager', None)]

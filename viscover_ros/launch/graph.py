@@ -30,11 +30,17 @@ class GraphWatcher(ViscoverNode):
 
     keyring: the team's keys (util.keys.Keyring; None: signing off): the explorers' states are
     taken only when signed, and the stop requests are signed; window [s]: signing_window.
+    decentralised: each robot has its own coverage_controller, whose stats are
+    /robot_<i>/coverage/stats: ``stats`` is then the stats of the robot whose map holds the
+    most, its team list the robots' own entries, and ``final_time`` when the last robot's
+    final stats came.
     """
 
-    def __init__(self, robots, keyring=None, window=60.0):
+    def __init__(self, robots, keyring=None, window=60.0, decentralised=False):
         super().__init__('viscover_launcher')
         self.robots = robots
+        self.decentralised = decentralised
+        self.robot_stats = {}  # decentralised: robot -> its node's latest stats
         self.signing = TeamSigning(keyring, window)
         self.stats = None
         self.stats_time = 0.0  # [s, steady clock] when the last stats arrived
@@ -42,7 +48,12 @@ class GraphWatcher(ViscoverNode):
         self.states = {}
         self.followed = set()  # the robots whose explorer_state is subscribed
         self.storage_errors = []  # the lines of /storage_errors, in arrival order, once each
-        self.create_subscription(CoverageStats, '/coverage/stats', self._stats, RELIABLE)
+        if decentralised:
+            for r in range(robots):
+                self.create_subscription(CoverageStats, f'/robot_{r}/coverage/stats',
+                                         lambda msg, r=r: self._robot_stats(r, msg), RELIABLE)
+        else:
+            self.create_subscription(CoverageStats, '/coverage/stats', self._stats, RELIABLE)
         self.create_subscription(StorageError, STORAGE_ERRORS, self._storage, STATUS)
         self.is_active = self.create_client(Trigger, IS_ACTIVE)
         for r in range(robots):
@@ -89,6 +100,21 @@ class GraphWatcher(ViscoverNode):
         if msg.final:
             self.final_time = self.stats_time
 
+    def _robot_stats(self, robot, msg):
+        """A decentralised robot's stats: its own entry stands for it in the team's."""
+        self.robot_stats[robot] = msg
+        best = max(self.robot_stats.values(), key=lambda m: (m.voxels_observed, m.final))
+        team = best.__class__()
+        for name in best.get_fields_and_field_types():
+            setattr(team, name, getattr(best, name))
+        own = {r: next((e for e in m.robots if int(e.robot_id) == r), None)
+               for r, m in self.robot_stats.items()}
+        team.robots = [e for e in own.values() if e is not None]
+        team.observations_fused = sum(m.observations_fused for m in self.robot_stats.values())
+        team.final = (len(self.robot_stats) == self.robots
+                      and all(m.final for m in self.robot_stats.values()))
+        self._stats(team)
+
     def spin(self, seconds):
         """Process callbacks for up to ``seconds``."""
         with GATE.deferred():
@@ -96,9 +122,14 @@ class GraphWatcher(ViscoverNode):
 
     def required(self, record):
         """Return (services, topics) that must exist for the graph to be up."""
-        services = ['/coverage/next_goal', IS_ACTIVE] + [
-            f'/robot_{r}/{name}' for r in range(self.robots) for name in ('observe', 'next_goal')]
-        topics = ['/map', '/coverage/stats', '/observations']
+        services = [IS_ACTIVE] + [f'/robot_{r}/{name}' for r in range(self.robots)
+                                  for name in ('observe', 'next_goal')]
+        if self.decentralised:
+            topics = ['/observations'] + [f'/robot_{r}/coverage/stats'
+                                          for r in range(self.robots)]
+        else:
+            services.append('/coverage/next_goal')
+            topics = ['/map', '/coverage/stats', '/observations']
         topics += [f'/robot_{r}/nav_status' for r in range(self.robots)]
         return services, topics
 

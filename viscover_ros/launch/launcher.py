@@ -131,6 +131,12 @@ class Launcher(Supervisor):
         self.keyring = None  # the team's keys (util.keys.Keyring), from prepare() with signing
 
     @property
+    def metrics_dir(self):
+        """Return the folder of the metrics.json the run ends with: the run folder, or, in a
+        decentralised team, robot 0's (each robot's node writes run_dir/robot_<i>/)."""
+        return self.graph.controller_dir(0 if self.graph.decentralised else None)
+
+    @property
     def final_output(self):
         """Return what on_final returned (None before it has, or when it raised)."""
         return None if self._final is None else self._final.output
@@ -164,6 +170,9 @@ class Launcher(Supervisor):
         self.plan()
         outputs.claim(self.run_dir, 'launch', self.force)
         (self.run_dir / 'logs').mkdir(exist_ok=True)
+        if self.graph.decentralised:  # each robot's coverage_controller writes its own files
+            for r in range(self.n):
+                self.graph.controller_dir(r).mkdir(exist_ok=True)
         self._make_keys()
         atomic.write_text(self.params_file, self.graph.params_yaml())
         from viscover_ros.launch.rviz import rviz_config
@@ -245,7 +254,8 @@ class Launcher(Supervisor):
         try:
             with GATE.deferred():
                 watcher = GraphWatcher(self.n, self.keyring,
-                                       self.params.get('signing_window', 60.0))
+                                       self.params.get('signing_window', 60.0),
+                                       self.graph.decentralised)
             self.print_commands()
             if self._bring_up(watcher, result):
                 reason = self._run_loop(watcher, result)
@@ -313,13 +323,13 @@ class Launcher(Supervisor):
             return any(self.failed(c) for c in self.children)
 
         missing = watcher.wait_graph(self.startup_timeout, self.record, abort)
+        topics = [t for t, _ in recorded_topics(self.n, self.graph.decentralised)]
         if not missing and self.record:
-            missing = watcher.wait_recorder([t for t, _ in recorded_topics(self.n)],
-                                            self.startup_timeout, abort)
+            missing = watcher.wait_recorder(topics, self.startup_timeout, abort)
         if not missing and self.foxglove_port is not None:
             # the bridge subscribes once its server listens: then the app can connect
-            missing = watcher.wait_recorder([t for t, _ in recorded_topics(self.n)],
-                                            self.startup_timeout, abort, 'foxglove_bridge')
+            missing = watcher.wait_recorder(topics, self.startup_timeout, abort,
+                                            'foxglove_bridge')
         if not missing:
             left = max(self.startup_timeout - (time.monotonic() - t0), 1.0)
             inactive = watcher.wait_active(left, abort)
@@ -419,13 +429,13 @@ class Launcher(Supervisor):
         signalled = time.monotonic()
         for c in stage1:
             self.send(c, signal.SIGINT)
-        controller = next((c for c in stage1 if c.respawn), None)
-        if watcher is not None and controller is not None:
+        controllers = [c for c in stage1 if c.respawn]  # one, or each decentralised robot's
+        if watcher is not None and controllers:
             deadline = signalled + SIGINT_TIMEOUT
-            while controller.running and watcher.final_time <= signalled \
+            while any(c.running for c in controllers) and watcher.final_time <= signalled \
                     and time.monotonic() < deadline:
                 watcher.spin(0.02)
-        final = FinalStep(self.on_final, self.run_dir, self.echo)
+        final = FinalStep(self.on_final, self.metrics_dir, self.echo)
         self._final = final
         final.start()
         for c in recorder:
@@ -454,11 +464,11 @@ class Launcher(Supervisor):
         elif crashed and result.status == 0:
             result.status = 1
             result.message = 'crashed: ' + '; '.join(result.crashed)
-        result.metrics = final_metrics(self.run_dir)
+        result.metrics = final_metrics(self.metrics_dir)
         if result.metrics is None:
-            result.notes.append(f'{self.run_dir / "metrics.json"}: not written'
+            result.notes.append(f'{self.metrics_dir / "metrics.json"}: not written'
                                 + (f': {result.storage[0]}' if result.storage else ''))
-        elif self.record:
+        elif self.record and not self.graph.decentralised:
             note = record_bag_gap(self.bag, self.run_dir, result)
             if note:
                 result.notes.append(note)

@@ -30,17 +30,28 @@ ROBOT_TOPICS = (('odom', 'nav_msgs/msg/Odometry'),
                 ('observations_sent', 'std_msgs/msg/UInt32'))
 
 
-def robot_topics(robot):
-    """Return [(topic, type)] of robot ``robot``'s own topics (absolute names)."""
-    return [(f'/robot_{int(robot)}/{name}', type_name) for name, type_name in ROBOT_TOPICS]
+# a decentralised robot's too: its own coverage_controller's map and what it tells its peers
+PEER_ROBOT_TOPICS = (('map', 'nav_msgs/msg/OccupancyGrid'),
+                     ('coverage/voxels', 'sensor_msgs/msg/PointCloud2'),
+                     ('coverage/stats', 'viscover_interfaces/msg/CoverageStats'),
+                     ('coverage/markers', 'visualization_msgs/msg/MarkerArray'),
+                     ('peers/out', 'viscover_interfaces/msg/PeerMessage'),
+                     ('peers/in', 'viscover_interfaces/msg/PeerMessage'))
 
 
-def recorded_topics(robots):
+def robot_topics(robot, decentralised=False):
+    """Return [(topic, type)] of robot ``robot``'s own topics (absolute names); with
+    ``decentralised``, its coverage_controller's and its peer traffic too."""
+    names = ROBOT_TOPICS + (PEER_ROBOT_TOPICS if decentralised else ())
+    return [(f'/robot_{int(robot)}/{name}', type_name) for name, type_name in names]
+
+
+def recorded_topics(robots, decentralised=False):
     """Return [(topic, type)] of every topic a run of ``robots`` robots records (every topic the
     graph publishes); a robot that joins later adds its robot_topics."""
     topics = list(SHARED_TOPICS)
     for r in range(robots):
-        topics += robot_topics(r)
+        topics += robot_topics(r, decentralised)
     return topics
 
 

@@ -134,7 +134,7 @@ class FoxgloveBridgeNode(ViscoverNode):
 
         super().__init__('foxglove_bridge', **kwargs)
         p = declare_parameters(self, 'foxglove_bridge')
-        self.topics = recorded_topics(p['robots'])
+        self.topics = recorded_topics(p['robots'], p['team_mode'] == 'decentralised')
         store = typestore()
         self.lock = threading.Lock()
         self.latest = {}  # channel id -> {publisher: (data, stamp)} of a latched topic

@@ -1,0 +1,72 @@
+"""`viscover launch --decentralised` (issue F, items 3 and 4): no central controller; each robot's
+own coverage_controller and radio_sim; the run is recorded with each robot's map and peer
+traffic; a robot's node killed mid-run is restarted and gets its map back from its peers, the
+radio killed is restarted too while every robot goes on, and the run ends with both crashes
+reported (a crash recovered from is reported, as the central controller's)."""
+
+import json
+
+import pytest
+from test_ros_faults import Launch
+
+from helpers import wait_for
+from ros_helpers import requires_ros
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow, requires_ros]
+ROBOTS = 3
+
+
+def _metrics(run, robot):
+    path = run / f'robot_{robot}' / 'metrics.json'
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _own(metrics, robot):
+    return next(e for e in metrics['per_robot'] if e['robot'] == robot)
+
+
+def test_a_decentralised_team_survives_a_killed_node_and_a_killed_radio(tmp_path):
+    from rosbags.highlevel import AnyReader
+
+    from viscover_ros.runs.typestore import typestore
+
+    run = tmp_path / 'peers'
+    launch = Launch(run, '--robots', str(ROBOTS), '--decentralised', '--set',
+                    'strategy=coordinated_plus', '--set', 'max_travel=30', '--set',
+                    'radio_range=1000', '--set', 'stats_period=0.5', '--record', str(run))
+    try:
+        # robot 1's map holds views of every robot (the radio works), then its node dies
+        assert wait_for(lambda: (m := _metrics(run, 1)) is not None
+                        and m['voxels_observed'] > 0 and _own(m, 1)['observations'] >= 2,
+                        120.0, 0.2), \
+            launch.log('robot_1_coverage_controller')
+        before = _metrics(run, 1)['voxels_observed']
+        assert launch.children('viscover_ros.ros.nodes.radio_sim')
+        launch.kill('viscover_ros.ros.nodes.coverage_controller', '__ns:=/robot_1')
+        moves = {r: _own(_metrics(run, r), r)['moves'] for r in (0, 2)}
+        # restarted, it gets its map back from its peers (no checkpoint is read)
+        assert wait_for(lambda: (m := _metrics(run, 1)) is not None
+                        and m['voxels_observed'] >= before, 120.0, 0.2)
+        launch.kill('viscover_ros.ros.nodes.radio_sim')
+        rc, out = launch.finish(300)
+    finally:
+        if launch.proc.poll() is None:
+            launch.proc.kill()
+    assert rc == 1, out[-3000:]
+    assert 'robot_1/coverage_controller died (exit -9); restarting it' in out
+    assert 'radio_sim died (exit -9); restarting it' in out
+    for r in (0, 2):  # they went on
+        assert _own(_metrics(run, r), r)['moves'] > moves[r], out[-2000:]
+    for r in range(ROBOTS):
+        m = _metrics(run, r)
+        assert _own(m, r)['stopped'] or m['voxels_observed'] > 0
+        assert f'robot {r}: its map' in out
+    with AnyReader([run / 'bag'], default_typestore=typestore()) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    for r in range(ROBOTS):
+        assert counts.get(f'/robot_{r}/peers/out', 0) > 0, sorted(counts)
+        assert counts.get(f'/robot_{r}/coverage/stats', 0) > 0
+    assert '/coverage/stats' not in counts  # no central controller
