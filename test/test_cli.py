@@ -75,7 +75,8 @@ def test_parameter_flags_override_set_as_set_would(argv, expected):
 @pytest.mark.parametrize('argv, line', [
     (['launch', '--s', '1'], 'ambiguous option: --s could match --scene, --strategy, --seed, '
      '--startup-timeout, --set (see viscover launch --help)'),
-    (['launch', '--d', '1'], 'ambiguous option: --d could match --duration, --domain-id'),
+    (['launch', '--d', '1'], 'ambiguous option: --d could match --duration, --decentralised, '
+     '--domain-id'),
     (['launch', '--p'], 'ambiguous option: --p could match --print-ros2-run, --params'),
     (['bench', '--p', 'x'], 'ambiguous option: --p could match --plot, --paper-grid, --params'),
     (['scene', 'synth', '--se', '1'], 'ambiguous option: --se could match --seed, --set'),

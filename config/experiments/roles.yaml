@@ -5,12 +5,12 @@
 # (coordinated_plus on each robot's own map, a 50 m lossless radio).
 # Run:  viscover experiment config/experiments/roles.yaml --out results/roles
 #       viscover plot results/roles
-# 3 scenes x 2 team sizes x 6 teams x 10 seeds = 360 headless episodes.
+# 3 scenes x 2 team sizes x 6 teams x 5 seeds = 180 headless episodes.
 name: roles
 description: >-
   Mixed roles against homogeneous teams: every robot area (eq. 13's gain, the paper's), every
   robot quality (the coverage of voxels already seen only), or in turn area and quality; in
-  the central team and in a decentralised team with a 50 m radio; 2 and 4 robots; 10 seeds.
+  the central team and in a decentralised team with a 50 m radio; 2 and 4 robots; 5 seeds.
 scenes:
   - name: piazza
     bundle: maps/piazza
@@ -20,7 +20,7 @@ scenes:
     bal: ../shared/data/bal/dubrovnik/problem-16-22106-pre.txt.bz2
     note: automatic scale, as in paper.yaml (see the reason there)
 robots: [2, 4]
-seeds: 10
+seeds: 5
 strategies:
   - name: central_area
     strategy: coordinated_plus
