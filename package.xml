@@ -18,6 +18,7 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>action_msgs</exec_depend>
   <exec_depend>tf2_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>nav2_msgs</exec_depend>
   <exec_depend>viscover_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

@@ -156,6 +156,40 @@ def test_robots_that_meet_again_catch_up_on_what_each_missed(piazza):
     assert figures['agreement_s_max'] == 0.0  # no latency
 
 
+def test_a_robot_that_holds_nothing_is_sent_what_it_lacks(piazza):
+    from viscover_ros.core.peers import Message, PeerAgent
+
+    centre = piazza.occupancy.cell_centre(np.argwhere(piazza.occupancy.free)[0])
+    walk = _Walk({0: centre, 1: centre + [100.0, 0.0]})
+    team = PeerTeam(piazza, _params(robots=2, team_mode='decentralised', radio_range=5.0), 2,
+                    walk)
+    _view_of(piazza, team, 0, (*walk.where[0], 0.0), 0.0)
+    fresh = PeerAgent(1, team.robots[1].ctrl, piazza, False)  # a node restarted empty
+    # its empty summary says it holds nothing (not that it sent none): robot 0 sends it all
+    reply = team.robots[0].receive(Message('summary', 1, (), fresh.summary()), 1.0)
+    assert reply is not None and len(reply.views) == 1 and fresh.summary() == b''
+    assert team.robots[0].receive(Message('intent', 1), 1.5) is None  # an intent has none
+
+
+def test_an_agent_saved_and_loaded_holds_the_same_views(piazza):
+    import json
+
+    from viscover_ros.core.peers import PeerAgent
+
+    centre = piazza.occupancy.cell_centre(np.argwhere(piazza.occupancy.free)[0])
+    walk = _Walk({0: centre, 1: centre + [1.0, 0.0]})
+    team = PeerTeam(piazza, _params(robots=2, team_mode='decentralised'), 2, walk)
+    for k in range(2):
+        for r in range(2):
+            _view_of(piazza, team, r, (*walk.where[r], 0.7 * k), float(k))
+    team.deliver(2.0)
+    me = team.robots[1]
+    back = PeerAgent(1, me.ctrl, piazza, False)
+    back.load(json.loads(json.dumps(me.to_dict())))
+    assert back.hold == me.hold and back.summary() == me.summary() and len(back.hold) == 4
+    assert back.latest == me.latest and back.step == me.step == 1
+
+
 def test_an_old_view_relayed_late_does_not_undo_a_newer_goal(piazza):
     walk = _Walk({0: (0.0, 0.0), 1: (1.0, 0.0)})
     team = PeerTeam(piazza, _params(robots=2, strategy='coordinated_plus',

@@ -1,6 +1,7 @@
 """`viscover launch --decentralised` (issue F, items 3 and 4): no central controller; each robot's
 own coverage_controller and radio_sim; the run is recorded with each robot's map and peer
-traffic; a robot's node killed mid-run is restarted and gets its map back from its peers, the
+traffic; a robot's node killed mid-run is restarted from its checkpoint and its peers give it
+what it missed, the
 radio killed is restarted too while every robot goes on, and the run ends with both crashes
 reported (a crash recovered from is reported, as the central controller's)."""
 
@@ -47,8 +48,10 @@ def test_a_decentralised_team_survives_a_killed_node_and_a_killed_radio(tmp_path
         assert launch.children('viscover_ros.ros.nodes.radio_sim')
         launch.kill('viscover_ros.ros.nodes.coverage_controller', '__ns:=/robot_1')
         moves = {r: _own(_metrics(run, r), r)['moves'] for r in (0, 2)}
-        # restarted, it gets its map back from its peers (no checkpoint is read)
+        # restarted, it comes back from its checkpoint (its map and the views it is made of),
+        # and its peers give it what it missed meanwhile
         assert wait_for(lambda: (m := _metrics(run, 1)) is not None
+                        and m['restored_observations'] > 0
                         and m['voxels_observed'] >= before, 120.0, 0.2)
         launch.kill('viscover_ros.ros.nodes.radio_sim')
         rc, out = launch.finish(300)

@@ -95,6 +95,8 @@ def _free_pose(scene, k, yaw):
 
 
 def test_views_travel_by_radio_in_range_and_robots_catch_up(team, scene):
+    from diagnostic_msgs.msg import DiagnosticArray
+
     from viscover_interfaces.msg import CoverageStats, NavStatus, Observation, PeerMessage
     from viscover_interfaces.srv import NextGoal
     from viscover_ros.ros import convert
@@ -106,7 +108,9 @@ def test_views_travel_by_radio_in_range_and_robots_catch_up(team, scene):
     near1 = _free_pose(scene, 402, 1.5708)  # two cells on, in the same column
     far = (near1[0] + 500.0, near1[1], 0.0)  # out of every range (the radio knows no map)
     stats = {0: [], 1: []}
+    diagnostics = []
     with ros_context(domain) as (_, node, ex):
+        node.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, 10)
         status = {r: node.create_publisher(NavStatus, f'/robot_{r}/nav_status', STATUS)
                   for r in range(ROBOTS)}
         obs = node.create_publisher(Observation, '/observations', OBSERVATIONS)
@@ -115,7 +119,8 @@ def test_views_travel_by_radio_in_range_and_robots_catch_up(team, scene):
             node.create_subscription(CoverageStats, f'/robot_{r}/coverage/stats',
                                      stats[r].append, 10)
         assert spin_until(ex, lambda: all(stats.values()) and obs.get_subscription_count()
-                          >= ROBOTS and status[1].get_subscription_count() >= 1, WAIT), \
+                          >= ROBOTS and all(pub.get_subscription_count() >= 1
+                                            for pub in status.values()), WAIT), \
             'the team is not up'
 
         def voxels(r):
@@ -126,11 +131,13 @@ def test_views_travel_by_radio_in_range_and_robots_catch_up(team, scene):
 
         status[0].publish(_status(*near0[:2]))
         status[1].publish(_status(*near1[:2]))
-        ex.spin_once(timeout_sec=0.5)
+        assert spin_until(ex, lambda: any(v.key == 'located' and v.value == str(ROBOTS)
+                                          for d in diagnostics for s in d.status
+                                          for v in s.values), WAIT), 'robots not located'
         obs.publish(_view(node, scene, signing, 0, 0, near0))
         # robot 0's own node fuses it; robot 1's hears it over the radio
         assert settle(lambda: voxels(0) > 0 and voxels(1) == voxels(0)), \
-            (stats[0][-1].voxels_observed, stats[1][-1].voxels_observed)
+            (stats[0][-1].voxels_observed, stats[1][-1].voxels_observed, diagnostics[-1])
         assert stats[1][-1].observations_fused == 0  # not its own robot's view
         one = voxels(1)
         # robot 1 drives away; robot 0's next view does not reach it

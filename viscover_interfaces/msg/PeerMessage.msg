@@ -5,7 +5,7 @@
 std_msgs/Header header            # stamp: when it was sent
 uint32 sender                     # the robot that sent it
 int32 receiver                    # the one robot a sync is for; -1: every peer that hears it
-string kind                       # view, intent or sync
+string kind                       # view, intent, sync or summary (a heartbeat)
 uint8[] views                     # the encoded views, each after its length (uint32 LE)
 uint8[] summary                   # which views the sender holds (encode_summary)
 uint8[] intent                    # the sender's goal (encode_intent), or empty

@@ -29,6 +29,7 @@ Deterministic: one seeded loss stream per sender; messages in flight are deliver
 order of their arrival time, then of their sending.
 """
 
+import base64
 from dataclasses import dataclass
 import heapq
 
@@ -64,7 +65,8 @@ MESSAGE_HEADER = 8  # [bytes] kind, sender, lengths
 @dataclass
 class Message:
     """What one robot sends: ``views`` (encoded PeerViews), its holding ``summary`` and an
-    ``intent`` (encoded; b'' for none). kind: 'view', 'intent' or 'sync'."""
+    ``intent`` (encoded; b'' for none). kind: 'view', 'intent', 'sync' or 'summary' (a
+    summary alone, which a node sends as a heartbeat)."""
 
     kind: str
     sender: int
@@ -115,6 +117,22 @@ class PeerAgent:
         self.steps.setdefault(key[0], set()).add(key[1])
         return True
 
+    def to_dict(self):
+        """Return what a checkpoint keeps of it, JSON-ready: the views it holds (their bytes
+        in base64) and the newest word of each robot; saved with the map they are fused in."""
+        return {'hold': [[r, s, base64.b64encode(data).decode('ascii')]
+                         for (r, s), data in sorted(self.hold.items())],
+                'latest': [[r, a, b] for r, (a, b) in sorted(self.latest.items())],
+                'step': self.step}
+
+    def load(self, saved):
+        """Take the values of ``to_dict`` back (the map they were fused in is restored with
+        them: nothing is fused here)."""
+        for r, s, text in saved['hold']:
+            self.add((int(r), int(s)), base64.b64decode(text))
+        self.latest = {int(r): (int(a), int(b)) for r, a, b in saved['latest']}
+        self.step = int(saved['step'])
+
     def summary(self):
         """Return the bytes of the summary of what it holds."""
         return encode_summary(self.steps)
@@ -156,7 +174,8 @@ class PeerAgent:
         None. ValueError when it does not decode (nothing of it is taken then)."""
         views = [decode_view(data) for data in msg.views]
         intent = decode_intent(msg.intent) if msg.intent else None
-        theirs = decode_summary(msg.summary) if msg.summary else None
+        # every kind but an intent carries the sender's summary, empty when it holds nothing
+        theirs = decode_summary(msg.summary) if msg.kind != 'intent' else None
         for data, view in zip(msg.views, views):
             if self.add(view.key, data):  # its own too: a robot restarted gets them back
                 self._fuse(view)
@@ -304,7 +323,7 @@ class PeerTeam:
             arrival, _, receiver, msg = heapq.heappop(self.queue)
             me = self.robots[receiver]
             reply = me.receive(msg, arrival)
-            if msg.summary and msg.sender != receiver:
+            if msg.kind != 'intent' and msg.sender != receiver:
                 self._open_meeting(me, msg.sender, arrival)
             if reply is not None:
                 self._broadcast(receiver, reply, arrival, to=msg.sender)

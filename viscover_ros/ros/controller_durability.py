@@ -2,7 +2,8 @@
 
 With a checkpoint file (parameter checkpoint) the node's whole state is saved: the core
 controller's maps and records (lost and stopped robots too), the team's members, the robots'
-tallies, the rows of the run files, the steps taken in and the counts of what was dropped. It
+tallies, the rows of the run files, the steps taken in and the counts of what was dropped (and,
+for a decentralised robot's node, the views it holds, which its map is made of). It
 is saved after checkpoint_every fusions (at most every checkpoint_period), and at once at every
 change of a robot's state, and restored at start, so that a killed controller comes back where
 it was. A checkpoint is taken under the node's lock and written in a thread of its own: the
@@ -84,6 +85,8 @@ class Durability:
         node.intake.drops.counts = dict(extra['dropped'])
         node.intake.points_dropped = extra['points_dropped']
         node.intake.run_started = extra.get('run_started', node.intake.run_started)
+        if node.link is not None and 'peer' in extra:  # a decentralised robot's holdings
+            node.link.agent.load(extra['peer'])
         for robot, step, *_, distance in node.record.rows:
             node.intake.odometers.add(robot, step, distance)
 
@@ -104,6 +107,8 @@ class Durability:
                  'steps': {str(r): checkpoint.runs(v) for r, v in intake.steps.items()},
                  'dropped': dict(intake.drops.counts),
                  'points_dropped': intake.points_dropped, 'run_started': intake.run_started}
+        if node.link is not None:  # the views a decentralised robot's map is made of
+            extra['peer'] = node.link.agent.to_dict()
         snap = checkpoint.snapshot(node.ctrl, self.identity(), extra, {
             'rows': self.row_table.array(record.rows),
             'decisions': self.decision_table.array(record.decisions)})

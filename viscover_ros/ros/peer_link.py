@@ -8,6 +8,10 @@ arrives on ``peers/in``: radio_sim carries it between simulated robots by their 
 (core.radio), the network between real ones (remap both names to one topic, /peers). A message
 not signed by its sender's key is dropped and counted (stream ``peer``); one that does not
 decode is dropped with a warning; neither stops the node.
+
+Every HEARTBEAT seconds the node also broadcasts its summary alone (kind ``summary``): robots
+that come into range while neither takes a view (one stopped, say), or whose last message was
+lost (or sent before the radio had matched them), still find out what each lacks.
 """
 
 import struct
@@ -18,6 +22,7 @@ from viscover_interfaces.msg import PeerMessage
 from viscover_ros.core.peers import Message
 
 PEER = 'peer'  # the signing stream of peer traffic
+HEARTBEAT = 2.0  # [s] between two summaries a node broadcasts by itself
 BROADCAST = -1  # PeerMessage.receiver of a message for every peer that hears it
 _LENGTH = struct.Struct('<I')
 # a lossy radio: best effort (a lost message is not resent by DDS; the exchange asks again),
@@ -76,6 +81,14 @@ class PeerLink:
         self.sub = node.create_subscription(PeerMessage, 'peers/in', self.peers_callback, PEERS,
                                             callback_group=callback_group)
         self.refused = 0  # messages that did not decode
+        self.timer = node.create_timer(HEARTBEAT, self.heartbeat_callback,
+                                       callback_group=callback_group)
+
+    def heartbeat_callback(self):
+        """Broadcast the summary of what this robot holds (once it holds anything)."""
+        with self.node.lock:
+            if self.agent.hold:
+                self.send(Message('summary', self.agent.robot, (), self.agent.summary()))
 
     def send(self, message, receiver=BROADCAST):
         """Sign and publish a core.peers.Message (None: nothing to send)."""

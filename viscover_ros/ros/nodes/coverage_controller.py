@@ -177,8 +177,7 @@ class CoverageControllerNode(ManagedNode):
             agent = PeerAgent(self.peer_robot, self.ctrl, self.scene,
                               self.ctrl.strategy == 'coordinated_plus')
             self.link = PeerLink(self, agent, self.peers_changed, callback_group=self.obs_group)
-        else:
-            self.durability.restore()  # a decentralised robot's peers give its map back
+        self.durability.restore()
         obs_sub = self.create_subscription(Observation, 'observations',
                                            self.observation_callback, OBSERVATIONS,
                                            callback_group=self.obs_group)

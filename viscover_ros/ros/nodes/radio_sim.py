@@ -8,6 +8,9 @@ For each robot i (ids 0..robots-1) it
   publishes   robot_<j>/peers/in    viscover_interfaces/PeerMessage (best effort): each message
                                     to every robot j that hears it (receiver -1) or to the one
                                     robot of a sync, once its arrival time has come
+              /diagnostics          diagnostic_msgs/DiagnosticArray (reliable, depth 10), every
+                                    DIAGNOSTICS_PERIOD and when a robot is first located: the
+                                    robots located, messages delivered, lost, dropped, queued
 and applies the communication model of the headless runner: range (radio_range) and walls
 (radio_blocking) at the moment a message is sent, loss (radio_loss, drawn from each sender's
 stream of the run's seed), latency (radio_latency) and each robot's bandwidth (radio_bandwidth,
@@ -18,6 +21,7 @@ network is the radio and this node is not started.
 
 import heapq
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 from rclpy.node import Node
 
@@ -27,12 +31,13 @@ from viscover_ros.core.radio import Radio, RadioConfig
 from viscover_ros.ros import convert
 from viscover_ros.ros.parameters import declare_parameters
 from viscover_ros.ros.peer_link import BROADCAST, message_size, PEERS
-from viscover_ros.ros.qos import STATUS
+from viscover_ros.ros.qos import RELIABLE, STATUS
 from viscover_ros.ros.spin import spin_node
 from viscover_ros.scene.lookup import resolve_scene
 from viscover_ros.scene.model import Scene
 
 DELIVERY_PERIOD = 0.01  # [s] between two looks at the messages due
+DIAGNOSTICS_PERIOD = 1.0  # [s] between two /diagnostics
 
 
 class RadioSimNode(Node):
@@ -58,6 +63,8 @@ class RadioSimNode(Node):
                                      lambda msg, r=r: self.out_callback(r, msg), PEERS)
             self.ins[r] = self.create_publisher(PeerMessage, f'robot_{r}/peers/in', PEERS)
         self.create_timer(DELIVERY_PERIOD, self.delivery_callback)
+        self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
+        self.create_timer(DIAGNOSTICS_PERIOD, self.diagnostics_callback)
         self.get_logger().info(f'radio between {len(self.ins)} robots: range '
                                f'{p["radio_range"]:g} m, loss {p["radio_loss"]:g}, latency '
                                f'{p["radio_latency"]:g} s')
@@ -68,7 +75,23 @@ class RadioSimNode(Node):
 
     def status_callback(self, robot, msg):
         """nav_status: where robot ``robot`` truly is."""
+        first = robot not in self.where
         self.where[robot] = np.asarray(convert.planar_pose(msg.pose)[:2], dtype=np.float64)
+        if first:
+            self.diagnostics_callback()
+
+    def diagnostics_callback(self):
+        """Publish how the radio is doing on /diagnostics."""
+        values = {'located': len(self.where), 'delivered': self.delivered,
+                  'lost': self.radio.lost, 'dropped': self.dropped, 'queued': len(self.queue)}
+        status = DiagnosticStatus(level=DiagnosticStatus.OK, name='radio_sim',
+                                  hardware_id='radio_sim',
+                                  message=f'{len(self.where)} of {len(self.ins)} robots located',
+                                  values=[KeyValue(key=k, value=str(v))
+                                          for k, v in values.items()])
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.diagnostics.publish(msg)
 
     def out_callback(self, robot, msg):
         """A message robot ``robot`` sent: scheduled for every robot in reach that does not
