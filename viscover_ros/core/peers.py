@@ -104,6 +104,7 @@ class PeerAgent:
         self.intents = bool(intents)
         self.described = {} if described is None else described
         self.hold, self.steps, self.latest = {}, {}, {}
+        self._summary = None  # the bytes of summary() while nothing new is held
         self.known, self.pushed, self.asked = {}, {}, {}
         self.bytes_sent = self.messages_sent = self.views_relayed = 0
         self.step = -1  # its own last view's step
@@ -115,6 +116,7 @@ class PeerAgent:
             return False
         self.hold[key] = data
         self.steps.setdefault(key[0], set()).add(key[1])
+        self._summary = None
         return True
 
     def to_dict(self):
@@ -134,8 +136,10 @@ class PeerAgent:
         self.step = int(saved['step'])
 
     def summary(self):
-        """Return the bytes of the summary of what it holds."""
-        return encode_summary(self.steps)
+        """Return the bytes of the summary of what it holds (kept until it holds more)."""
+        if self._summary is None:
+            self._summary = encode_summary(self.steps)
+        return self._summary
 
     def sent(self, msg):
         """Count ``msg`` as sent."""
@@ -188,8 +192,12 @@ class PeerAgent:
     def missing(self, theirs):
         """Return (views it holds that a peer of summary ``theirs`` lacks, whether the peer
         holds views it lacks)."""
-        lacks = [key for key in sorted(self.hold) if key[1] not in theirs.get(key[0], ())]
-        wants = any(not steps <= self.steps.get(r, set()) for r, steps in theirs.items())
+        # set differences robot by robot: the same keys, in the same (robot, step) order, as
+        # filtering every key held (which was most of a decentralised run's time)
+        empty = set()
+        lacks = [(r, step) for r in sorted(self.steps)
+                 for step in sorted(self.steps[r] - theirs.get(r, empty))]
+        wants = any(not steps <= self.steps.get(r, empty) for r, steps in theirs.items())
         return lacks, wants
 
     def _fuse(self, view):
@@ -404,7 +412,7 @@ class PeerTeam:
         if pair not in self.meetings:
             return
         opened, want = self.meetings[pair]
-        if all(want <= set(self.robots[r].hold) for r in pair):
+        if all(want <= self.robots[r].hold.keys() for r in pair):
             del self.meetings[pair]
             self.agreement.append(now - opened)
 
