@@ -47,7 +47,10 @@ def team(tmp_path_factory):
                       f'    observation_wait: 0.5\n    key_file: {key}\n'
                       f'    team_mode: decentralised\n    strategy: coordinated_plus\n'
                       f'    radio_range: {RANGE}\n')
+    from viscover_ros.launch.shm import ShmTracker
+
     domain = domain_id()
+    shm = ShmTracker(domain)  # what robot 0's node, killed by the test, leaves in /dev/shm
     procs = Processes(domain, tmp)
     nodes = {'radio': procs.start('viscover_ros.ros.nodes.radio_sim', '--params-file',
                                   str(params))}
@@ -57,9 +60,10 @@ def team(tmp_path_factory):
                                '-r', 'observations:=/observations',
                                '-r', 'observations/ack:=/observations/ack',
                                name=f'robot_{r}_coverage')
-    yield domain, nodes, signing
+    yield domain, nodes, signing, shm
     statuses = {name: procs.stop(p) for name, p in nodes.items()}
     procs.close()
+    shm.clean()
     for name, status in statuses.items():
         if name != 0:  # robot 0's node is killed by a test
             assert status == 0, f'{name}: {nodes[name].log_path.read_text()[-2000:]}'
@@ -103,7 +107,7 @@ def test_views_travel_by_radio_in_range_and_robots_catch_up(team, scene):
     from viscover_ros.ros.peer_link import PEERS
     from viscover_ros.ros.qos import OBSERVATIONS, STATUS
 
-    domain, nodes, signing = team
+    domain, nodes, signing, shm = team
     near0 = _free_pose(scene, 400, 0.0)
     near1 = _free_pose(scene, 402, 1.5708)  # two cells on, in the same column
     far = (near1[0] + 500.0, near1[1], 0.0)  # out of every range (the radio knows no map)
@@ -163,6 +167,7 @@ def test_views_travel_by_radio_in_range_and_robots_catch_up(team, scene):
         req.pose = convert.pose_stamped(*near1, 'map', node.get_clock().now().to_msg())
         resp = call(ex, client, signing.sign(req, 1))
         assert resp.success, resp.message
+        shm.sample([p.pid for p in nodes.values()], force=True)
         nodes[0].kill()
         nodes[0].wait()
         req = NextGoal.Request(robot_id=1, observations_sent=1)
