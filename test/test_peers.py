@@ -243,6 +243,20 @@ def test_views_summaries_and_intents_decode_to_what_was_sent(piazza):
     assert len(result.observations) > 3
 
 
+def test_a_view_travels_as_ids_only_when_every_point_is_the_scenes_in_order():
+    from viscover_ros.core.descriptor import Observation
+    from viscover_ros.core.peer_codec import view_for_peers
+
+    obs = Observation(np.array([3]), np.array([0.5]), np.zeros(0, dtype=np.int64), 3)
+    args = (1, 4, (1.0, 2.0, 0.5), 9.0, 3.0, 0.1, obs)
+    ids = view_for_peers(*args, np.array([2, 5, 7]), 3)
+    assert np.array_equal(ids.ids, [2, 5, 7]) and ids.obs is None and ids.pose == (1.0, 2.0, 0.5)
+    for index, points in (([2, -1, 7], 3), ([2, 5, 7], 2), ([5, 2, 7], 3)):
+        # a feature without a scene point, a point dropped, an index out of order
+        view = view_for_peers(*args, np.array(index), points)
+        assert view.ids is None and view.obs is obs
+
+
 def test_a_view_travels_in_a_few_percent_of_the_observation(piazza):
     peers = run_episode(piazza, _params(team_mode='decentralised', radio_range=UNLIMITED))
     figures = peers.metrics['peers']

@@ -75,6 +75,19 @@ class Intent:
     order: int = 0
 
 
+def view_for_peers(robot, step, pose, stamp, distance, turning, obs, index, points):
+    """Return the PeerView of a view described as ``obs`` (an Observation): as the ids of its
+    scene points when every one of its ``points`` (their number) is a scene point, given in
+    order by ``index`` (M,) (a simulated camera's), else as its descriptor (a real robot's
+    features, index -1, or points dropped on the way in)."""
+    index = np.asarray(index, dtype=np.int64)
+    scene_ids = (len(index) == int(points) and bool((index >= 0).all())
+                 and bool((np.diff(index) > 0).all()))
+    return PeerView(int(robot), int(step), tuple(float(v) for v in pose), float(stamp),
+                    float(distance), float(turning), index if scene_ids else None,
+                    None if scene_ids else obs)
+
+
 def _deltas(ids):
     return np.diff(np.asarray(ids, dtype=np.int64), prepend=0).astype('<u4').tobytes()
 

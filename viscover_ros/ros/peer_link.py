@@ -19,7 +19,7 @@ import struct
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from viscover_interfaces.msg import PeerMessage
-from viscover_ros.core.peers import Message
+from viscover_ros.core.peers import Message, MESSAGE_HEADER
 
 PEER = 'peer'  # the signing stream of peer traffic
 HEARTBEAT = 2.0  # [s] between two summaries a node broadcasts by itself
@@ -64,8 +64,9 @@ def from_msg(msg):
 
 
 def message_size(msg):
-    """Return the bytes a PeerMessage puts on the radio (its payload and header)."""
-    return len(msg.views) + len(msg.summary) + len(msg.intent) + 8
+    """Return the bytes a PeerMessage puts on the radio: its payload (the views with their
+    lengths) and core.peers' header."""
+    return len(msg.views) + len(msg.summary) + len(msg.intent) + MESSAGE_HEADER
 
 
 class PeerLink:

@@ -60,7 +60,6 @@ decision it was to inform); cleanup writes the run files as at the end.
 import threading
 import time
 
-import numpy as np
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
@@ -69,7 +68,7 @@ from viscover_interfaces.msg import ExplorerState, Observation
 from viscover_ros.core import params as P
 from viscover_ros.core.controller import CoverageController, LIVE, TeamFull, UnknownRobot
 from viscover_ros.core.intake import Intake, Refused, View
-from viscover_ros.core.peer_codec import PeerView
+from viscover_ros.core.peer_codec import view_for_peers
 from viscover_ros.core.peers import check_strategy, PeerAgent
 from viscover_ros.core.requests import RequestQueue
 from viscover_ros.core.schema import Applies
@@ -393,25 +392,18 @@ class CoverageControllerNode(ManagedNode):
                 self.ctrl.observe(robot, view.pose, points, time.monotonic(), view.distance,
                                   view.turning)
             else:
-                self._fuse_own(view, points, n_bad, now)
+                self._fuse_own(view, points, now)
             rec.lost = lost  # a view is the camera's doing: only the explorer says it lives
             self.record.fused(view)
             self.outputs.fused(now - view.stamp if view.stamp > 0 else None, len(points))
             self.durability.fused()
 
-    def _fuse_own(self, view, points, n_bad, now):
-        """A decentralised robot's own view: fused, and broadcast to its peers as the ids of
-        its scene points when they are all the scene's, in order (a simulated camera's), else
-        as its descriptor (a real robot's features)."""
+    def _fuse_own(self, view, points, now):
+        """A decentralised robot's own view: fused, and broadcast to its peers
+        (core.peer_codec.view_for_peers: as point ids or as its descriptor)."""
         obs = self.ctrl.describe(view.pose, points)
-        index = np.asarray(view.index, dtype=np.int64)
-        ids = None
-        if (n_bad == 0 and len(index) == len(points) and (index >= 0).all()
-                and (np.diff(index) > 0).all()):
-            ids = index
-        self.link.own_view(PeerView(view.robot, view.step, tuple(view.pose), now,
-                                    view.distance, view.turning, ids,
-                                    None if ids is not None else obs), obs)
+        self.link.own_view(view_for_peers(view.robot, view.step, view.pose, now, view.distance,
+                                          view.turning, obs, view.index, len(points)), obs)
 
     # ---------------------------------------------------------------------- requests
 
