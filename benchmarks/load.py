@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""Load on one coverage controller, measured through the real ROS 2 graph.
+"""Load on one coverage controller (or, --decentralised, on each robot's own), measured
+through the real ROS 2 graph.
 
 1. Teams of N robots (default 16 and 32; 8 robots per process) run coordinated_plus episodes
    through the launcher: next_goal latency percentiles from every explorer's request log,
@@ -12,6 +13,11 @@
    published into a controller for --flood-seconds: offered against fused rate, the fusion lag
    (receive time - stamp), and the controller's resident memory over time.
 
+``--decentralised`` runs decentralised teams instead (``--radio-range``, default 50 m): each
+robot's coverage node in its robots' container (the launcher's --robots-per-process) answers
+its own explorer's next_goal, a radio_sim between them. Every team's peak memory (PSS summed
+over its processes) is printed, and the issues' targets for the sizes run, as met or not.
+
 ``--profile DIR`` also samples the controller and the first robots' process of every team with
 py-spy (``pip install py-spy``, ``--gil``: the thread holding the GIL) and prints where their
 Python time went. Every team's CPU time (user + system, by kind of process) is measured too:
@@ -21,6 +27,7 @@ graph on the others).
 
     .venv/bin/python benchmarks/load.py [--robots 1 16 32] [--flood-seconds 20] [--json out]
         [--max-travel 100] [--domain-id D] [--profile DIR] [--controller-cpus LIST]
+        [--decentralised [--radio-range M]]
 """
 
 import argparse
@@ -86,13 +93,36 @@ PROFILE_BUCKETS = (
 )
 
 
+# the processes of the simulated world (CpuMeter's kinds): robots' containers or nodes, camera
+SIMULATED_WORLD = ('container', 'diffdrive_sim', 'explorer', 'camera_sim')
+# (robots, decentralised, key, limit, what): the issues' targets on this 2-core machine
+TARGETS = ((16, False, 'p95_ms', 40.0, 'next_goal p95 < 40 ms'),
+           (64, False, 'p95_ms', 100.0, 'next_goal p95 < 100 ms'),
+           (64, False, 'world_cpu_ms_per_goal', 4.0, "the simulated world's CPU per goal <= 4 ms"),
+           (64, True, 'p95_ms', 20.0, 'next_goal answered locally: p95 < 20 ms'))
+
+
+def print_targets(teams):
+    """Print each target that a measured team size has, as met or not, beside its figure."""
+    for t in teams:
+        for robots, decentralised, key, limit, what in TARGETS:
+            if t['robots'] != robots or t['decentralised'] != decentralised or key not in t:
+                continue
+            ok = t[key] <= limit and t['responses_lost'] == 0 and t['exit'] == 0
+            print(f'target, {robots} robots' + (' (decentralised)' if decentralised else '')
+                  + f': {what}, none lost: {t[key]:.1f}, {t["responses_lost"]} lost, exit '
+                  f'{t["exit"]}: ' + ('met' if ok else 'NOT met'))
+
+
 def percentile(values, q):
     return float(np.percentile(values, q)) if len(values) else float('nan')
 
 
 def team(robots, domain, rate, max_travel, workdir, profile=None, per_process=8,
-         controller_cpus=None):
-    """Run one team; return its figures (profile: a folder for py-spy samples, or None)."""
+         controller_cpus=None, radio_range=None):
+    """Run one team; return its figures (profile: a folder for py-spy samples, or None;
+    radio_range: [m] a decentralised team with this radio (0: each robot alone), None:
+    central)."""
     run = Path(workdir) / f'team_{robots}'
     argv = [sys.executable, '-m', 'viscover_ros.cli', 'launch', '--scene', str(PIAZZA),
             '--robots', str(robots), '--strategy', 'coordinated_plus', '--seed', '0',
@@ -101,10 +131,12 @@ def team(robots, domain, rate, max_travel, workdir, profile=None, per_process=8,
             '--set', f'max_travel={max_travel}', '--startup-timeout', '180']
     if controller_cpus:
         argv += ['--controller-cpus', controller_cpus]
+    if radio_range is not None:  # each robot's coverage node in its robots' container
+        argv += ['--decentralised', '--set', f'radio_range={radio_range}']
     t0 = time.perf_counter()
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     cpu = CpuMeter(proc.pid)
-    spies = start_profilers(proc, robots, profile) if profile else []
+    spies = start_profilers(proc, robots, profile, radio_range is None) if profile else []
     try:
         proc.communicate(timeout=1800)
     finally:
@@ -126,23 +158,41 @@ def team(robots, domain, rate, max_travel, workdir, profile=None, per_process=8,
                               row['answered'] == 'True'))
     latencies = [1e3 * c[2] for c in calls if c[3]]
     lost = sum(1 for c in calls if not c[3])
-    metrics = json.loads((run / 'metrics.json').read_text()) if (run / 'metrics.json').exists() \
-        else {}
+    if radio_range is None:
+        metrics = read_json(run / 'metrics.json')
+        fused, dropped = metrics.get('observations'), metrics.get('observations_dropped')
+        timing = [run / TIMING_FILE]
+    else:  # each robot's node fuses its own views (and its peers')
+        per = [read_json(run / f'robot_{r}' / 'metrics.json') for r in range(robots)]
+        own = [next((e for e in m.get('per_robot', []) if e['robot'] == r), {})
+               for r, m in enumerate(per)]
+        fused = sum(e.get('observations', 0) for e in own)
+        dropped = collections.Counter()
+        for m in per:
+            dropped.update(m.get('observations_dropped') or {})
+        metrics = {'observations_missed': sum(m.get('observations_missed') or 0 for m in per)}
+        timing = [run / f'robot_{r}' / TIMING_FILE for r in range(robots)]
     out = {'robots': robots, 'exit': proc.returncode, 'wall_s': wall, 'calls': len(calls),
            'responses_lost': lost, 'p50_ms': percentile(latencies, 50),
            'p95_ms': percentile(latencies, 95), 'p99_ms': percentile(latencies, 99),
            'max_ms': max(latencies) if latencies else float('nan'),
            'observations_sent': observations_sent(run),
-           'observations_fused': metrics.get('observations'),
-           'observations_dropped': sum((metrics.get('observations_dropped') or {}).values()),
-           'observations_dropped_by_reason': metrics.get('observations_dropped') or {},
+           'observations_fused': fused,
+           'observations_dropped': sum((dropped or {}).values()),
+           'observations_dropped_by_reason': dict(dropped or {}),
            'observations_missed': metrics.get('observations_missed'),
-           'breakdown': breakdown(calls, run / TIMING_FILE),
+           'breakdown': breakdown(calls, timing),
            'cpu_s': cpu_s, 'cores_busy': sum(cpu_s.values()) / wall,
-           'main_threads': cpu.main_threads()}
+           'main_threads': cpu.main_threads(), 'peak_pss_mb': cpu.peak_pss_mb,
+           'decentralised': radio_range is not None}
     if spies:
         out['profile'] = {s['what']: summarise_profile(s['path']) for s in spies}
     return out
+
+
+def read_json(path):
+    """Return a JSON file's object ({} when it was not written)."""
+    return json.loads(path.read_text()) if path.exists() else {}
 
 
 class CpuMeter:
@@ -157,6 +207,10 @@ class CpuMeter:
     the time it ran and the time it waited for a CPU while runnable (Linux's
     /proc/PID/task/PID/schedstat), by kind: a node on a busy machine whose requests queue
     may be waiting for the CPU rather than working.
+
+    And the team's peak memory: the largest sum, over one poll, of every process's
+    proportional set size (PSS, /proc/PID/smaps_rollup: shared pages split between the
+    processes that share them, so the sum is what the team holds), in MiB.
     """
 
     def __init__(self, pid):
@@ -165,6 +219,8 @@ class CpuMeter:
         self.root = psutil.Process(pid)
         self.seen = {}  # pid -> (kind, CPU seconds)
         self.sched = {}  # pid -> (kind, main thread's run seconds, its run-queue wait seconds)
+        self.peak_pss_mb = 0.0
+        self._pss_kb = 0  # this poll's sum
         self.quit = threading.Event()
         self.thread = threading.Thread(target=self._poll, daemon=True)
         self.thread.start()
@@ -174,11 +230,18 @@ class CpuMeter:
             t = p.cpu_times()
             if kind is None:
                 cmd = p.cmdline()
-                mod = next((a for a in cmd if a.startswith('viscover_ros.ros.nodes.')), '')
+                mod = next((a for a in cmd if a.startswith('viscover_ros.ros.nodes.')
+                            or a == 'viscover_ros.ros.container'), '')
                 kind = mod.rsplit('.', 1)[-1] or 'other'
         except psutil.Error:
             return
         self.seen[p.pid] = (kind, t.user + t.system)
+        try:
+            with open(f'/proc/{p.pid}/smaps_rollup') as f:
+                self._pss_kb += next((int(line.split()[1]) for line in f
+                                      if line.startswith('Pss:')), 0)
+        except (OSError, ValueError):
+            pass
         try:
             with open(f'/proc/{p.pid}/task/{p.pid}/schedstat') as f:
                 ran, waited = (int(v) * 1e-9 for v in f.read().split()[:2])
@@ -188,6 +251,7 @@ class CpuMeter:
 
     def _poll(self):
         while not self.quit.wait(0.5):
+            self._pss_kb = 0
             self._read(self.root, 'launcher')
             try:
                 kids = self.root.children(recursive=True)
@@ -198,6 +262,7 @@ class CpuMeter:
                 # launcher's command line (its pre-exec CPU pinning widened that window)
                 kind = self.seen.get(k.pid, (None,))[0]
                 self._read(k, None if kind == 'other' else kind)
+            self.peak_pss_mb = max(self.peak_pss_mb, self._pss_kb / 1024)
 
     def stop(self):
         """Stop polling; return {kind: CPU seconds}."""
@@ -231,20 +296,26 @@ def observations_sent(run):
     return sent
 
 
-def breakdown(calls, timing_csv):
+def breakdown(calls, timing_csvs):
     """Return where the time of the answered next_goal calls went: per phase, ms percentiles.
+
+    timing_csvs: the controllers' next_goal_timing.csv files (one, or a decentralised team's
+    one per robot).
 
     Each explorer call (robot, end, latency) is matched with the controller's timing row of the
     same robot received within the call; transport_s is the latency minus the controller's
     server time (the request and response in DDS, and the wait for an executor thread).
     """
-    if not timing_csv.exists():
-        return None
     rows = collections.defaultdict(list)
-    with open(timing_csv, newline='') as f:
-        for row in csv.DictReader(f):
-            rows[int(row['robot'])].append({k: v if k in TEXT_COLUMNS else float(v)
-                                            for k, v in row.items()})
+    for timing_csv in timing_csvs:
+        if not timing_csv.exists():
+            continue
+        with open(timing_csv, newline='') as f:
+            for row in csv.DictReader(f):
+                rows[int(row['robot'])].append({k: v if k in TEXT_COLUMNS else float(v)
+                                                for k, v in row.items()})
+    if not rows:
+        return None
     joined = []
     for robot, end, latency, answered in calls:
         if not answered:
@@ -296,8 +367,9 @@ def print_breakdown(n, b):
               f'{100 * v["share"]:5.1f}%')
 
 
-def start_profilers(launch, robots, folder):
-    """Attach py-spy to the controller and the first robots' process of a launch; return them.
+def start_profilers(launch, robots, folder, central=True):
+    """Attach py-spy to the controller (``central``: a decentralised team has none) and the
+    first robots' process of a launch; return them.
 
     Waits (up to 120 s) for the launcher to start them. Samples are written as py-spy's raw
     (collapsed) stacks, ``folder/team_<N>_<what>.txt``.
@@ -310,6 +382,8 @@ def start_profilers(launch, robots, folder):
     wanted = {'controller': 'viscover_ros.ros.nodes.coverage_controller',
               'robots': 'viscover_ros.ros.container' if robots > 1
               else 'viscover_ros.ros.nodes.explorer'}
+    if not central:
+        wanted.pop('controller')
     found = {}
     deadline = time.monotonic() + 120
     parent = psutil.Process(launch.pid)
@@ -505,8 +579,15 @@ def main(argv=None):
                          "each team's graph on the others")
     ap.add_argument('--profile', metavar='DIR', help='py-spy the controller and a robots '
                     'process of each team; raw stacks in DIR')
+    ap.add_argument('--decentralised', action='store_true',
+                    help="decentralised teams: each robot's coverage node in its robots' "
+                         'container, answering its own next_goal, a radio_sim between them')
+    ap.add_argument('--radio-range', type=float, default=50.0, metavar='M',
+                    help="[m] the decentralised teams' radio_range (0: each robot alone; "
+                         'default 50)')
     ap.add_argument('--json', help='write the figures here')
     args = ap.parse_args(argv)
+    radio = args.radio_range if args.decentralised else None
     sizes = [1] + [n for n in args.robots if n != 1]
     # the teams use domains D, D+1, ..., the flood D+50; Fast DDS takes 0 to 232
     top = args.domain_id + (FLOOD_DOMAIN_OFFSET if args.flood_seconds > 0 else len(sizes) - 1)
@@ -515,7 +596,7 @@ def main(argv=None):
                  f'above {MAX_DOMAIN} (Fast DDS computes its ports from it)')
     out = {'teams': [], 'flood': None, 'max_travel': args.max_travel, 'sim_rate': args.rate,
            'robots_per_process': args.robots_per_process,
-           'controller_cpus': args.controller_cpus,
+           'controller_cpus': args.controller_cpus, 'radio_range': radio,
            'cpus': os.cpu_count(), 'load_average_start': os.getloadavg()}
     with tempfile.TemporaryDirectory(prefix='viscover_load_') as work:
         head = (f'{"robots":>6} {"wall s":>7} {"calls":>6} {"lost":>5} {"p50 ms":>7} '
@@ -527,7 +608,7 @@ def main(argv=None):
         print(head)
         for k, n in enumerate(sizes):
             t = team(n, args.domain_id + k, args.rate, args.max_travel, work, args.profile,
-                     args.robots_per_process, args.controller_cpus)
+                     args.robots_per_process, args.controller_cpus, radio)
             out['teams'].append(t)
             print(f'{n:>6} {t["wall_s"]:7.1f} {t["calls"]:6d} {t["responses_lost"]:5d} '
                   f'{t["p50_ms"]:7.1f} {t["p95_ms"]:7.1f} {t["p99_ms"]:7.1f} {t["max_ms"]:7.1f} '
@@ -544,9 +625,19 @@ def main(argv=None):
                       + ', '.join(f'{k} {v["ran_s"]:.0f} / {v["waited_s"]:.0f} s'
                                   for k, v in sorted(main.items(),
                                                      key=lambda kv: -kv[1]['ran_s'])))
+            sim = sum(v for k, v in t['cpu_s'].items() if k in SIMULATED_WORLD)
+            if not t['decentralised'] and t['calls']:  # (there, containers hold coverage too)
+                t['world_cpu_ms_per_goal'] = 1e3 * sim / t['calls']
+                print(f'  {t["robots"]} robots: the simulated world\'s CPU per goal '
+                      f'{t["world_cpu_ms_per_goal"]:.1f} ms ({sim:.0f} s over {t["calls"]} '
+                      f'goals: ' + ', '.join(k for k in SIMULATED_WORLD if k in t['cpu_s'])
+                      + ')')
+            print(f'  {t["robots"]} robots: peak memory {t["peak_pss_mb"]:.0f} MiB (PSS summed '
+                  f'over every process of the team)')
             print_breakdown(t['robots'], t['breakdown'])
             if t.get('profile'):
                 print_profile(t['robots'], t['profile'])
+        print_targets(out['teams'])
         if args.flood_seconds > 0:
             f = flood(args.domain_id + FLOOD_DOMAIN_OFFSET, args.flood_seconds, args.flood_robots,
                       args.flood_points, args.flood_hz, work)

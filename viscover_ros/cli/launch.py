@@ -43,9 +43,9 @@ def add_arguments(parser):
                         f'{STARTUP_TIMEOUT:g})')
     options.add_param_flag(parser, '--controller-cpus', metavar='LIST')
     parser.add_argument('--robots-per-process', type=options.number(int, 1), default=1,
-                        metavar='K', help='host K robots (simulator and explorer nodes) per '
-                        'process, as a component container does (default 1: one process per '
-                        'node)')
+                        metavar='K', help='host K robots (simulator and explorer nodes, '
+                        "and a decentralised robot's coverage_controller) per process, as a "
+                        'component container does (default 1: one process per node)')
     parser.add_argument('--no-respawn', action='store_true',
                         help='do not restart the controller when it dies')
     parser.add_argument('--decentralised', action='store_true',

@@ -4,7 +4,9 @@ parameters, remappings and namespaces, in which environment.
 Every node runs as its own process with the run's params file (one flat /** section), its
 namespace and per-robot ``-p`` values (robot id, start pose, request log), a private
 ROS_DOMAIN_ID and discovery limited to localhost; with ``robots_per_process`` > 1 the robots'
-simulators and explorers share container processes (ros/container.py) instead. The description
+simulators and explorers share container processes (ros/container.py) instead, and so do a
+decentralised team's per-robot coverage_controllers (each with its robots, as a robot's own
+computer would run it). The description
 starts and writes nothing: the supervisor starts its processes, the launcher writes the files it
 names (params.yaml, the container specs), and ``ros2_run_lines`` gives the same graph as
 ``ros2 run`` commands.
@@ -77,9 +79,10 @@ class GraphDescription:
     params: effective parameters (robots, strategy, seed, ...); scene_dir, run_dir: absolute
     folders; starts: (robots, 3) start poses (x [m], y [m], yaw [rad]); record: with the
     recorder (a rosbag2 folder run_dir/bag); foxglove_port: with the Foxglove bridge on this
-    port; per_process: robots (simulator and explorer) per process; respawn: restart the
-    controller when it dies; enclaves: give each node its SROS2 enclave (--enclave
-    /viscover/<node>, a robot's /viscover/robot_<i>/<node>; ROS_SECURITY_ENABLE=true).
+    port; per_process: robots (simulator and explorer, and a decentralised robot's
+    coverage_controller) per process; respawn: restart the controller when it dies; enclaves:
+    give each node its SROS2 enclave (--enclave /viscover/<node>, a robot's
+    /viscover/robot_<i>/<node>; ROS_SECURITY_ENABLE=true).
     """
 
     params: dict
@@ -197,8 +200,9 @@ class GraphDescription:
     def processes(self):
         """Return every NodeProcess of the graph: one per node, or robots per container."""
         if self.decentralised:  # each robot its own controller, the radio between them
-            processes = [self._process('coverage_controller', r, respawn=self.respawn,
-                                       robots=(r,)) for r in range(self.n)]
+            processes = [] if self.per_process > 1 else [  # else in the robots' containers
+                self._process('coverage_controller', r, respawn=self.respawn, robots=(r,))
+                for r in range(self.n)]
             processes += [self._process('radio_sim', respawn=self.respawn)]
         else:
             processes = [self._process('coverage_controller', respawn=self.respawn)]
@@ -237,7 +241,14 @@ class GraphDescription:
             return {}
         return {self.run_dir / f'{name}.yaml': yamlio.dump(
             [{'kind': kind, 'args': self.ros_args(kind, r)} for r in group
-             for kind in ROBOT_NODES]) for name, group in self._groups()}
+             for kind in self.robot_nodes()]) for name, group in self._groups()}
+
+    def robot_nodes(self):
+        """Return the kinds of node a container runs per robot: its simulator and explorer, and
+        a decentralised robot's coverage_controller (before its explorer, which asks it)."""
+        if self.decentralised:
+            return ROBOT_NODES[:1] + ('coverage_controller',) + ROBOT_NODES[1:]
+        return ROBOT_NODES
 
     def ros2_run_lines(self):
         """Return the graph as `ros2 run` commands, one per node process."""
