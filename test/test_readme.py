@@ -119,7 +119,7 @@ def test_every_topic_is_in_the_ros_interface():
     from viscover_ros.ros.topics import recorded_topics
 
     doc = text(ROS_INTERFACE)
-    for topic, type_name in recorded_topics(1):
+    for topic, type_name in recorded_topics(1, decentralised=True):  # central's and more
         shown = topic.replace('/robot_0/', '/robot_<i>/')
         assert f'`{shown}`' in doc, topic
         assert type_name.replace('/msg/', '/') in doc, type_name

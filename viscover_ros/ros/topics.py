@@ -39,6 +39,12 @@ PEER_ROBOT_TOPICS = (('map', 'nav_msgs/msg/OccupancyGrid'),
                      ('peers/in', 'viscover_interfaces/msg/PeerMessage'))
 
 
+# a decentralised team's shared topics besides SHARED_TOPICS: radio_sim's reports, one
+# DiagnosticStatus named RADIO_STATUS (its keys: located, delivered, lost, dropped, queued)
+DECENTRALISED_TOPICS = (('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray'),)
+RADIO_STATUS = 'radio_sim'  # name and hardware_id of radio_sim's DiagnosticStatus
+
+
 def robot_topics(robot, decentralised=False):
     """Return [(topic, type)] of robot ``robot``'s own topics (absolute names); with
     ``decentralised``, its coverage_controller's and its peer traffic too."""
@@ -48,8 +54,9 @@ def robot_topics(robot, decentralised=False):
 
 def recorded_topics(robots, decentralised=False):
     """Return [(topic, type)] of every topic a run of ``robots`` robots records (every topic the
-    graph publishes); a robot that joins later adds its robot_topics."""
-    topics = list(SHARED_TOPICS)
+    graph publishes); a robot that joins later adds its robot_topics. With ``decentralised``,
+    the radio's /diagnostics and every robot's coverage node and peer traffic too."""
+    topics = list(SHARED_TOPICS) + list(DECENTRALISED_TOPICS if decentralised else ())
     for r in range(robots):
         topics += robot_topics(r, decentralised)
     return topics

@@ -33,6 +33,7 @@ from viscover_ros.ros.parameters import declare_parameters
 from viscover_ros.ros.peer_link import BROADCAST, message_size, PEERS
 from viscover_ros.ros.qos import RELIABLE, STATUS
 from viscover_ros.ros.spin import spin_node
+from viscover_ros.ros.topics import RADIO_STATUS
 from viscover_ros.scene.lookup import resolve_scene
 from viscover_ros.scene.model import Scene
 
@@ -84,8 +85,8 @@ class RadioSimNode(Node):
         """Publish how the radio is doing on /diagnostics."""
         values = {'located': len(self.where), 'delivered': self.delivered,
                   'lost': self.radio.lost, 'dropped': self.dropped, 'queued': len(self.queue)}
-        status = DiagnosticStatus(level=DiagnosticStatus.OK, name='radio_sim',
-                                  hardware_id='radio_sim',
+        status = DiagnosticStatus(level=DiagnosticStatus.OK, name=RADIO_STATUS,
+                                  hardware_id=RADIO_STATUS,
                                   message=f'{len(self.where)} of {len(self.ins)} robots located',
                                   values=[KeyValue(key=k, value=str(v))
                                           for k, v in values.items()])
