@@ -292,7 +292,8 @@ def test_channels_are_advertised_with_ros2msg_schemas(live):
 
     run, port, out, rc, seen = live
     assert rc == 0, out[-3000:]
-    assert f'Foxglove: connect the app to ws://localhost:{port}' in out
+    assert f'Foxglove: connect the app to ws://localhost:{port} (layout: ' \
+        'config/foxglove-layout.json)' in out
     assert seen['info']['op'] == 'serverInfo' and seen['info']['name'] == 'viscover'
     store = typestore()
     channels = seen['channels']
@@ -482,50 +483,116 @@ def test_viscover_view_of_the_ros_run_draws_the_bag_trajectories(live, tmp_path)
         assert len(vertices) == 2 and min(vertices) > 5  # dense ground truth, not the views
 
 
+def _panels(mosaic):
+    """Return the panel ids a layout's mosaic tree places."""
+    if isinstance(mosaic, str):
+        return {mosaic}
+    return _panels(mosaic['first']) | _panels(mosaic['second'])
+
+
+def _field_exists(store, types, path):
+    """Assert that the message path ``path`` (/topic.field.field) names a topic of ``types``
+    and fields of its message definitions (a sequence of messages: its element's)."""
+    topic, _, fields = path.partition('.')
+    assert topic in types, f'{path}: no topic {topic} in the graph'
+    msgtype = types[topic]
+    for name in fields.split('.'):
+        assert msgtype is not None, f'{path}: {name} of a field that is not a message'
+        defs = {f[0]: f[1] for f in store.get_msgdef(msgtype).fields}
+        assert name in defs, f'{path}: {msgtype} has no field {name}'
+        kind = defs[name]
+        # nested messages: (NODETYPE, name) or a sequence of them
+        msgtype = kind[1] if kind[0] == 2 else (kind[1][0][1] if kind[0] == 4 else None)
+
+
 @requires_ros
-def test_the_layout_names_only_topics_and_fields_the_graph_has():
+@pytest.mark.parametrize('decentralised', [False, True], ids=['central', 'decentralised'])
+def test_the_layout_names_only_topics_and_fields_the_graph_has(decentralised):
+    """config/foxglove-layout.json is the module's output and names the central graph's
+    topics and fields; config/foxglove-layout-decentralised.json the decentralised graph's
+    (recorded_topics(n, True): what its bridge serves), none of the central controller's."""
     from viscover_ros.launch import foxglove_layout as L
-    from viscover_ros.ros.topics import recorded_topics
+    from viscover_ros.ros.topics import recorded_topics, SHARED_TOPICS
     from viscover_ros.runs.typestore import typestore
 
-    text = (REPO / 'config' / 'foxglove-layout.json').read_text()
-    assert text == L.render(), 'regenerate: python -m viscover_ros.launch.foxglove_layout > ' \
-        'config/foxglove-layout.json'
+    name = L.FILES[decentralised]
+    text = (REPO / name).read_text()
+    flag = ' --decentralised' if decentralised else ''
+    assert text == L.render(decentralised=decentralised), \
+        f'regenerate: python -m viscover_ros.launch.foxglove_layout{flag} > {name}'
     doc = json.loads(text)
-    types = dict(recorded_topics(L.LAYOUT_ROBOTS))
+    types = dict(recorded_topics(L.LAYOUT_ROBOTS, decentralised))
     store = typestore()
     config = doc['configById']
     kinds = {k.split('!')[0] for k in config}
-    assert {'3D', 'Plot', 'Table', 'StateTransitions'} <= kinds
-    panels = set()
-
-    def walk(node):
-        if isinstance(node, str):
-            panels.add(node)
-        else:
-            walk(node['first'])
-            walk(node['second'])
-    walk(doc['layout'])
-    assert panels == set(config), 'every panel is placed, and only those'
-    for topic in config['3D!viscover']['topics']:
+    assert _panels(doc['layout']) == set(config), 'every panel is placed, and only those'
+    topics = config['3D!viscover']['topics']
+    for topic in topics:
         assert topic in types, topic
-
-    def field_exists(path):
-        topic, _, fields = path.partition('.')
-        msgtype = types[topic]
-        for name in fields.split('.'):
-            defs = {f[0]: f[1] for f in store.get_msgdef(msgtype).fields}
-            assert name in defs, f'{path}: {msgtype} has no field {name}'
-            kind = defs[name]
-            # nested messages: (NODETYPE, name) or a sequence of them
-            msgtype = kind[1] if kind[0] == 2 else (kind[1][0][1] if kind[0] == 4 else None)
-        return True
-
     paths = [p['value'] for k, c in config.items() if 'paths' in c for p in c['paths']]
-    paths.append(config['Table!robots']['topicPath'])
-    assert '/coverage/stats.voxels_observed' in paths and '/coverage/stats.mean_coverage' in paths
     for path in paths:
-        assert field_exists(path)
+        _field_exists(store, types, path)
+    named = set(topics) | {p.partition('.')[0] for p in paths}
+    if not decentralised:
+        assert {'3D', 'Plot', 'Table', 'StateTransitions'} <= kinds
+        _field_exists(store, types, config['Table!robots']['topicPath'])
+        assert '/coverage/stats.voxels_observed' in paths
+        assert '/coverage/stats.mean_coverage' in paths
+        return
+    assert {'3D', 'Plot', 'DiagnosticStatusPanel', 'StateTransitions'} <= kinds
+    # no central controller: none of its topics (they are served, but nothing publishes them)
+    central = {t for t, _ in SHARED_TOPICS} - {'/tf', '/tf_static', '/observations'}
+    assert not named & central, named & central
+    # each robot's own voxels, toggled per robot: robot 0's shown, the others' hidden
+    for r in range(L.LAYOUT_ROBOTS):
+        voxels = topics[f'/robot_{r}/coverage/voxels']
+        assert voxels['visible'] == (r == 0) and voxels['colorField'] == 'rgb'
+        assert topics[f'/robot_{r}/ground_truth']['color'] == L.ROBOT_COLOURS[r]
+        assert topics[f'/robot_{r}/plan']['visible']
+    # one series per robot, in its colour, from its own stats
+    for panel, field in (('Plot!voxels', 'voxels_observed'), ('Plot!coverage', 'mean_coverage')):
+        series = config[panel]['paths']
+        assert [p['value'] for p in series] == [f'/robot_{r}/coverage/stats.{field}'
+                                                for r in range(L.LAYOUT_ROBOTS)]
+        assert [p['color'] for p in series] == list(L.ROBOT_COLOURS[:L.LAYOUT_ROBOTS])
+    # the radio's status, as radio_sim names it
+    radio = config['DiagnosticStatusPanel!radio']
+    assert types[radio['topicToRender']] == 'diagnostic_msgs/msg/DiagnosticArray'
+    assert radio['selectedName'] == radio['selectedHardwareId'] == radio_status()
+    peers = [p['value'] for p in config['StateTransitions!peers']['paths']]
+    assert peers == [f'/robot_{r}/peers/out.kind' for r in range(L.PEER_PANEL_ROBOTS)]
+
+
+def radio_status():
+    """Return the name of the one DiagnosticStatus radio_sim publishes (its diagnostics
+    callback on a stand-in node), checking that it has the values the docs name."""
+    from types import SimpleNamespace
+
+    from rclpy.clock import Clock
+
+    from viscover_ros.ros.nodes.radio_sim import RadioSimNode
+
+    sent = []
+    node = SimpleNamespace(where={0: (0.0, 0.0)}, ins={0: None, 1: None}, delivered=3,
+                           dropped=1, queue=[()], radio=SimpleNamespace(lost=2),
+                           get_clock=Clock, diagnostics=SimpleNamespace(publish=sent.append))
+    RadioSimNode.diagnostics_callback(node)
+    (status,) = sent[0].status
+    assert status.name == status.hardware_id and status.message == '1 of 2 robots located'
+    assert {v.key: v.value for v in status.values} == {
+        'located': '1', 'delivered': '3', 'lost': '2', 'dropped': '1', 'queued': '1'}
+    return status.name
+
+
+def test_the_launcher_names_the_layout_of_the_team_it_runs():
+    from viscover_ros.launch import foxglove_layout as L
+
+    assert L.connect_line(8765) == ('Foxglove: connect the app to ws://localhost:8765 '
+                                    '(layout: config/foxglove-layout.json)')
+    assert L.connect_line(9000, decentralised=True).endswith(
+        '(layout: config/foxglove-layout-decentralised.json)')
+    for decentralised in (False, True):
+        assert (REPO / L.FILES[decentralised]).is_file()
 
 
 @requires_ros

@@ -102,7 +102,8 @@ PARAM_FLAGS = {
     '--rate': ('sim_rate', ''),
     '--foxglove': ('foxglove_port', 'serve the live topics to the Foxglove app at '
                    'ws://localhost:PORT (binds 127.0.0.1 unless --set foxglove_host=...; '
-                   'layout: config/foxglove-layout.json); PORT:'),
+                   'layout: config/foxglove-layout.json, with --decentralised '
+                   'config/foxglove-layout-decentralised.json); PORT:'),
     '--controller-cpus': ('cpu_affinity', ''),
     '--voxel-size': ('voxel_size', ''),
     '--map-frame': ('map_frame', ''),

@@ -26,6 +26,7 @@ import sys
 import threading
 import time
 
+from viscover_ros.launch import foxglove_layout
 from viscover_ros.launch.description import GraphDescription, ros_env
 from viscover_ros.launch.postrun import (
     crash_lines,
@@ -347,8 +348,8 @@ class Launcher(Supervisor):
         self.echo(f'graph up in {self.t0 - t0:.1f} s: controller, camera, {self.n} robots'
                   f'{", recorder" if self.record else ""}')
         if self.foxglove_port is not None:
-            self.echo(f'Foxglove: connect the app to ws://localhost:{self.foxglove_port}'
-                      f' (layout: config/foxglove-layout.json)')
+            self.echo(foxglove_layout.connect_line(self.foxglove_port,
+                                                   self.graph.decentralised))
         return True
 
     def _active(self, watcher):
