@@ -2,9 +2,9 @@
 speak the Foxglove protocol (v1: serverInfo, advertise, subscribe, binary message data), one
 under each subprotocol name the bridge serves on its one port (foxglove.sdk.v1, foxglove-sdk's,
 and foxglove.websocket.v1, the protocol's published name, which Lichtblick offers), the second
-one also publishing a robot's goal (clientPublish), and the Foxglove layout it ships. The same
-recorded run is then shown by viscover view, its trajectories read from the bag, in headless
-Chromium.
+one also publishing a robot's goal (clientPublish), and the Foxglove layouts it ships (a
+decentralised team's bridge serves what its layout names). The same recorded run is then shown
+by viscover view, its trajectories read from the bag, in headless Chromium.
 """
 
 import json
@@ -582,6 +582,56 @@ def radio_status():
     assert {v.key: v.value for v in status.values} == {
         'located': '1', 'delivered': '3', 'lost': '2', 'dropped': '1', 'queued': '1'}
     return status.name
+
+
+@requires_ros
+@pytest.mark.ros
+@pytest.mark.slow
+def test_a_decentralised_bridge_serves_what_its_layout_names(tmp_path):
+    """A 2-robot decentralised launch with --foxglove: the launcher names the decentralised
+    layout, and its bridge advertises every topic that layout names for robots 0 and 1 (each
+    robot's voxels, markers, stats and peer messages, radio_sim's /diagnostics) with the
+    graph's type; the radio's status arrives under the name the layout's panel selects."""
+    from viscover_ros.launch import foxglove_layout as L
+    from viscover_ros.ros.topics import recorded_topics, ROBOT_TOPIC
+    from viscover_ros.runs.typestore import typestore
+
+    run, port = tmp_path / 'run', free_port()
+    argv = [sys.executable, '-m', 'viscover_ros.cli', 'launch', '--scene', str(PIAZZA),
+            '--robots', '2', '--seed', '1', '--rate', '25', '--domain-id', str(domain_id()),
+            '--decentralised', '--set', 'max_travel=10.0', '--out', str(run),
+            '--foxglove', str(port), '--duration', '20']
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        client = FoxgloveClient(port)
+        config = L.layout(decentralised=True)['configById']
+        named = set(config['3D!viscover']['topics']) | {config['DiagnosticStatusPanel!radio'][
+            'topicToRender']} | {p['value'].partition('.')[0] for c in config.values()
+                                 for p in c.get('paths', ())}
+        wanted = sorted(t for t in named if (m := ROBOT_TOPIC.fullmatch(t)) is None
+                        or int(m.group(1)) < 2)  # the shared topics and robot 0's and 1's
+        channels = client.advertised(wanted)
+        client.subscribe(['/diagnostics'])
+        got = client.messages(['/diagnostics'], timeout=30)
+        client.close()
+    finally:
+        try:
+            out, _ = proc.communicate(timeout=120)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            out, _ = proc.communicate()
+    leftovers = [p for p in psutil.process_iter(['cmdline'])
+                 if str(run) in ' '.join(p.info['cmdline'] or [])]
+    assert not leftovers, f'processes left behind: {[p.info["cmdline"] for p in leftovers]}'
+    assert proc.returncode == 0, out[-3000:]
+    assert L.connect_line(port, decentralised=True) in out
+    types = dict(recorded_topics(2, decentralised=True))
+    assert set(wanted) <= set(channels), sorted(set(wanted) - set(channels))
+    for topic in wanted:
+        assert channels[topic]['schemaName'] == types[topic], topic
+    status = typestore().deserialize_cdr(got['/diagnostics'][0],
+                                         'diagnostic_msgs/msg/DiagnosticArray').status
+    assert [s.name for s in status] == [config['DiagnosticStatusPanel!radio']['selectedName']]
 
 
 def test_the_launcher_names_the_layout_of_the_team_it_runs():
