@@ -78,6 +78,9 @@ PROFILE_BUCKETS = (
     ('decision: candidates, costs, argmax', ('decide (viscover_ros/core/planner.py',
                                              'next_goal (viscover_ros/core/controller.py')),
     ('fusion: descriptor and map (core)', ('observe (viscover_ros/core/controller.py',)),
+    ('peers: codec, summaries, syncs (not fusion)', ('viscover_ros/core/peer_codec.py',
+                                                    'viscover_ros/core/peers.py',
+                                                    'viscover_ros/ros/peer_link.py')),
     ('checkpoint', ('viscover_ros/ros/controller_durability.py',)),
     ('observation: conversion and checks', ('_fuse (viscover_ros/ros/nodes/coverage_controller',
                                             'observation_callback (',
@@ -136,8 +139,8 @@ def team(robots, domain, rate, max_travel, workdir, profile=None, per_process=8,
     t0 = time.perf_counter()
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     cpu = CpuMeter(proc.pid)
-    spies = start_profilers(proc, robots, profile, radio_range is None) if profile else []
     try:
+        spies = start_profilers(proc, robots, profile, radio_range is None) if profile else []
         proc.communicate(timeout=1800)
     finally:
         if proc.poll() is None:

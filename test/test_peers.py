@@ -26,7 +26,7 @@ from viscover_ros.core.peer_codec import (
     PeerView,
     raw_size,
 )
-from viscover_ros.core.peers import Message, PeerTeam
+from viscover_ros.core.peers import Message, PeerAgent, PeerTeam
 from viscover_ros.core.radio import Radio, RadioConfig
 from viscover_ros.sim.episode import run_episode
 from viscover_ros.util.errors import ConfigError
@@ -311,3 +311,28 @@ def test_the_radio_queues_behind_its_bandwidth_adds_latency_and_loses_at_its_rat
     assert got + lossy.lost == 4000
     assert 0.27 < lossy.lost / 4000 < 0.33
     assert radio.send(0, {0: (0.0, 0.0), 1: (50.0, 0.0)}, 10, 5.0) == []
+
+
+def test_a_summary_equal_to_the_robots_own_gets_the_reply_a_full_comparison_gives():
+    """receive() answers a summary equal to the robot's own without comparing holdings (the
+    heartbeats of robots that agree, most of a team's peer traffic): for random holdings, its
+    reply (the sync's views, or none) and what it records of the peer are _compare's."""
+    rng = np.random.default_rng(3)
+    for trial in range(200):
+        mine = {r: set(rng.choice(12, rng.integers(0, 6), replace=False).tolist())
+                for r in range(3)}
+        theirs = mine if trial % 2 else {
+            r: set(rng.choice(12, rng.integers(0, 6), replace=False).tolist()) for r in range(3)}
+        fast, full = PeerAgent(0, None, None, False), PeerAgent(0, None, None, False)
+        for agent in (fast, full):
+            for r, steps in mine.items():
+                for s in steps:
+                    agent.add((r, s), f'{r}:{s}'.encode())
+        message = Message('summary', 1, (), encode_summary(theirs))
+        reply = fast.receive(message, 100.0)
+        expected = full._compare(1, decode_summary(message.summary), 100.0)
+        assert (reply is None) == (expected is None)
+        if reply is not None:
+            assert reply.views == expected.views and reply.summary == expected.summary
+        assert fast.known[1] == full.known[1] == decode_summary(message.summary)
+        assert fast.pushed == full.pushed and fast.asked == full.asked
