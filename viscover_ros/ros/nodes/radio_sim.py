@@ -15,8 +15,10 @@ and applies the communication model of the headless runner: range (radio_range) 
 (radio_blocking) at the moment a message is sent, loss (radio_loss, drawn from each sender's
 stream of the run's seed), latency (radio_latency) and each robot's bandwidth (radio_bandwidth,
 its messages queue). It forwards messages as they are, signature included: the receivers check
-them. A robot whose pose it has not heard yet hears and reaches nobody. On real robots the
-network is the radio and this node is not started.
+them; it takes each message serialised (raw) and forwards those bytes, so a message heard by
+n robots is deserialised once and serialised never, rather than n times. A robot whose pose it
+has not heard yet hears and reaches nobody. On real robots the network is the radio and this
+node is not started.
 """
 
 import heapq
@@ -24,6 +26,7 @@ import heapq
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 
 from viscover_interfaces.msg import NavStatus, PeerMessage
 from viscover_ros.core.controller import generator, STREAM_RADIO
@@ -53,7 +56,7 @@ class RadioSimNode(Node):
         self.radio = Radio(RadioConfig.from_params(p), scene.occupancy,
                            {r: generator(int(p['seed']), STREAM_RADIO, r) for r in robots})
         self.where = {}  # robot -> (x, y) [m], its last true position
-        self.queue = []  # (arrival [s], sequence, receiver, PeerMessage)
+        self.queue = []  # (arrival [s], sequence, receiver, PeerMessage's serialised bytes)
         self.sequence = 0
         self.delivered = self.dropped = 0
         self.ins = {}
@@ -61,7 +64,8 @@ class RadioSimNode(Node):
             self.create_subscription(NavStatus, f'robot_{r}/nav_status',
                                      lambda msg, r=r: self.status_callback(r, msg), STATUS)
             self.create_subscription(PeerMessage, f'robot_{r}/peers/out',
-                                     lambda msg, r=r: self.out_callback(r, msg), PEERS)
+                                     lambda data, r=r: self.out_callback(r, data), PEERS,
+                                     raw=True)
             self.ins[r] = self.create_publisher(PeerMessage, f'robot_{r}/peers/in', PEERS)
         self.create_timer(DELIVERY_PERIOD, self.delivery_callback)
         self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
@@ -94,9 +98,15 @@ class RadioSimNode(Node):
         msg.header.stamp = self.get_clock().now().to_msg()
         self.diagnostics.publish(msg)
 
-    def out_callback(self, robot, msg):
-        """A message robot ``robot`` sent: scheduled for every robot in reach that does not
-        lose it. One that names another sender is not the radio's to carry."""
+    def out_callback(self, robot, data):
+        """A message robot ``robot`` sent (its serialised bytes): scheduled for every robot in
+        reach that does not lose it. One that names another sender, or that does not
+        deserialise, is not the radio's to carry."""
+        try:
+            msg = deserialize_message(data, PeerMessage)
+        except Exception:  # whatever rclpy raises on bytes that do not decode
+            self.dropped += 1
+            return
         if int(msg.sender) != robot or robot not in self.where:
             self.dropped += 1
             return
@@ -110,14 +120,14 @@ class RadioSimNode(Node):
             return
         for d in self.radio.send(robot, where, message_size(msg), self.now()):
             self.sequence += 1
-            heapq.heappush(self.queue, (d.arrival, self.sequence, d.receiver, msg))
+            heapq.heappush(self.queue, (d.arrival, self.sequence, d.receiver, data))
 
     def delivery_callback(self):
         """Publish every message whose arrival time has come."""
         now = self.now()
         while self.queue and self.queue[0][0] <= now:
-            _, _, receiver, msg = heapq.heappop(self.queue)
-            self.ins[receiver].publish(msg)
+            _, _, receiver, data = heapq.heappop(self.queue)
+            self.ins[receiver].publish(data)
             self.delivered += 1
 
 
