@@ -94,7 +94,8 @@ class PeerAgent:
     encoded view}, steps {robot: set of steps} the same by robot, latest {robot: (step,
     order)} the newest view or intent heard of each robot, known {peer: summary} the last
     summary heard of each, pushed {(peer, key): time} views sent to a peer, asked {peer:
-    time} summaries sent to one.
+    time} summaries sent to one. on_hold: None, or callable(key) called once for every view
+    it holds (fuses) from now on, in that order (the headless runner's peers.csv).
     """
 
     def __init__(self, robot, ctrl, scene, intents, described=None):
@@ -109,6 +110,7 @@ class PeerAgent:
         self.bytes_sent = self.messages_sent = self.views_relayed = 0
         self.step = -1  # its own last view's step
         self.order = 0  # intents sent since that view
+        self.on_hold = None
 
     def add(self, key, data):
         """Take the encoded view ``key`` = (robot, step); return True when it is new."""
@@ -117,6 +119,8 @@ class PeerAgent:
         self.hold[key] = data
         self.steps.setdefault(key[0], set()).add(key[1])
         self._summary = None
+        if self.on_hold is not None:
+            self.on_hold(key)
         return True
 
     def to_dict(self):
@@ -287,6 +291,12 @@ class PeerTeam:
         self.meetings = {}  # (a, b) -> (time opened, views both must hold)
         self.agreement = []  # [s] from a meeting to both robots holding what either held
         self.now = 0.0
+        # peers.csv: (robot, view robot, view step, t [s], team step) of every view a robot
+        # came to hold, in order; the team step counts the views taken by the team by then
+        self.held = []
+        self._at = (0.0, 0)  # (t [s], team step) of what is held now
+        for r, me in self.robots.items():
+            me.on_hold = lambda key, r=r: self.held.append((r, *key, *self._at))
 
     # ----------------------------------------------------------- what the episode calls
 
@@ -298,6 +308,7 @@ class PeerTeam:
         view = PeerView(robot, me.step + 1, tuple(float(v) for v in pose), float(now),
                         float(distance), float(turning), np.asarray(ids, dtype=np.int64))
         obs = me.ctrl.describe(pose, points)
+        self._at = (float(now), len(self.view_bytes) + 1)  # this view is the team's next
         data, msg = me.own_view(view, obs)
         self.raw_bytes.append(raw_size(len(view.ids)))
         self.view_bytes.append(len(data))
@@ -330,6 +341,7 @@ class PeerTeam:
         while self.queue and self.queue[0][0] <= now:
             arrival, _, receiver, msg = heapq.heappop(self.queue)
             me = self.robots[receiver]
+            self._at = (float(arrival), len(self.view_bytes))
             reply = me.receive(msg, arrival)
             if msg.kind != 'intent' and msg.sender != receiver:
                 self._open_meeting(me, msg.sender, arrival)

@@ -23,6 +23,11 @@ CURVE_HEADER = ('t_s', 'team_distance_m', 'voxels_observed', 'voxels_full', 'mea
 REQUEST_LOG_HEADER = ('wall_time_s', 'latency_s', 'answered', 'attempt')
 DECISIONS_HEADER = ('robot', 'step', 't_s', 'goal_x', 'goal_y', 'goal_yaw', 'utility', 'reward',
                     'move_cost', 'candidates')
+# peers.csv of a decentralised headless run, one row per view a robot came to hold (its own when
+# taken, a peer's when it arrived), in that order: the view is observations.csv's (view_robot,
+# view_step); team_step: the views the team had taken by then (that robot's map holds it from
+# the replay's step team_step on)
+PEERS_HEADER = ('robot', 'view_robot', 'view_step', 't_s', 'team_step')
 
 
 def csv_text(header, rows, with_header=True):
@@ -55,6 +60,8 @@ def write_run(out, result, force=False):
         (tmp / 'trajectory.csv').write_text(csv_text(TRAJECTORY_HEADER, result.trajectory))
         (tmp / 'coverage_curve.csv').write_text(csv_text(CURVE_HEADER, result.curve))
         (tmp / 'decisions.csv').write_text(csv_text(DECISIONS_HEADER, result.decisions))
+        if result.peers is not None:  # a decentralised team: what each robot's map held, when
+            (tmp / 'peers.csv').write_text(csv_text(PEERS_HEADER, result.peers.held))
     return out
 
 

@@ -69,7 +69,8 @@ FOLDER_KINDS = {k.name: k for k in (
     Kind('scene', 'scene bundle', ('points.npy', 'cameras.npy', 'scene.yaml', 'map.pgm',
                                    'map.yaml')),
     Kind('run', 'run folder', ('metrics.json', 'observations.csv', 'trajectory.csv',
-                               'coverage_curve.csv', 'decisions.csv', 'params.yaml') + VIEWS),
+                               'coverage_curve.csv', 'decisions.csv', 'params.yaml',
+                               'peers.csv') + VIEWS),
     # the launcher's files, the controller's, the explorers' request logs, rcl's logs (the
     # launcher points ROS_LOG_DIR at logs/ros) and the recorder's bag
     Kind('launch', 'launch run folder', ('params.yaml', 'robots_*.yaml', 'metrics.json',
