@@ -87,8 +87,22 @@ class Timeline:
         return np.arange(visible), state[:visible]
 
 
-def _fine_log(scene, params, poses):
-    """Replay ``poses``; return (cmap, counts (K+1, 2) int64, mean (K+1,) float64, log).
+def describe_views(scene, params, poses):
+    """Return the core.descriptor.Observation of each pose (K, 3) (x, y, yaw), as the replay
+    describes it: a list that several timelines of the same views can share."""
+    return list(replay_steps(scene, params, poses, CoverageMap(scene.grid.n_voxels)))
+
+
+def _fused(cmap, observations):
+    """Fuse ``observations`` into ``cmap`` one at a time, yielding each (as replay_steps)."""
+    for obs in observations:
+        cmap.fuse(obs)
+        yield obs
+
+
+def _fine_log(scene, params, poses, observations=None):
+    """Replay ``poses`` (or fuse ``observations``, theirs); return (cmap, counts (K+1, 2)
+    int64, mean (K+1,) float64, log).
 
     log: per step (ids (F,) int64 of the voxels the view saw full, their psi^P before and after
     the step (F,) float64 each, newly full (F,) bool).
@@ -98,12 +112,14 @@ def _fine_log(scene, params, poses):
     observed = np.zeros(n_voxels, dtype=bool)
     fine_psi = np.zeros(n_voxels)
     steps = len(np.asarray(poses).reshape(-1, 3))
+    views = (replay_steps(scene, params, poses, cmap) if observations is None
+             else _fused(cmap, observations))
     counts = np.zeros((steps + 1, 2), dtype=np.int64)
     mean = np.full(steps + 1, np.nan)
     psi_sum = 0.0  # sum of psi^P over F, kept incrementally (float drift ~1e-15 per step)
     n_observed = n_full = 0
     log = []
-    for step, obs in enumerate(replay_steps(scene, params, poses, cmap), start=1):
+    for step, obs in enumerate(views, start=1):
         ids = obs.full
         n = cmap.n[ids]
         psi = cmap.sum_fixed[ids] / (n.astype(np.float64) * FIXED_ONE)
@@ -136,14 +152,16 @@ def _parents(dims, level):
     return parent, tuple(int(v) for v in coarse)
 
 
-def build_timeline(scene, params, poses, max_voxels=MAX_VOXELS, max_changes=MAX_CHANGES):
+def build_timeline(scene, params, poses, max_voxels=MAX_VOXELS, max_changes=MAX_CHANGES,
+                   observations=None):
     """Replay observations at poses (K, 3) (x, y, yaw) [m, rad] on ``scene``; return a Timeline.
 
     params: the run's effective parameters (fov_deg, delta_min, delta_max, camera_height,
-    occlusion, ...); max_voxels, max_changes: the decimation budgets (module docstring).
+    occlusion, ...); max_voxels, max_changes: the decimation budgets (module docstring);
+    observations: the K Observations of the poses already described (describe_views), or None.
     """
     grid = scene.grid
-    cmap, counts, mean, log = _fine_log(scene, params, poses)
+    cmap, counts, mean, log = _fine_log(scene, params, poses, observations)
     steps = len(log)
     ever = np.flatnonzero(cmap.n)
     level = 1

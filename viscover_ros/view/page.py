@@ -10,7 +10,9 @@ What a page holds, per run (see assets/viewer.js for how it is drawn):
 - every observation's pose and robot (the camera frustums), each robot's trajectory with, per
   vertex, the step by which it was driven: trajectory.csv (headless runs), the ground truth of the
   bag (ROS runs recorded with --record), or straight lines between the views (neither);
-- metrics.json as it is (every key, so metrics added later show up too).
+- metrics.json as it is (every key, so metrics added later show up too);
+- a decentralised run's team (view.team): each robot's own map as a timeline of its own, and
+  the pairs of robots in radio contact at each step.
 
 The arrays are packed into one blob (gzip, base64) that the page inflates with the browser's
 DecompressionStream; three.js and the viewer are inlined the same way and loaded as ES modules
@@ -37,6 +39,8 @@ from viscover_ros.sim.timeline import build_timeline, MAX_CHANGES, MAX_VOXELS
 from viscover_ros.util import atomic, outputs
 from viscover_ros.util.errors import ViscoverError
 from viscover_ros.view.inputs import check_metrics, ViewError
+from viscover_ros.view.packing import Blob, pack_team, pack_timeline, uint_kind
+from viscover_ros.view.team import read_team
 from viscover_ros.view.trajectories import (
     trajectories_from_bag,
     trajectories_from_csv,
@@ -68,6 +72,9 @@ def read_metrics(folder):
     try:
         doc = json.loads(path.read_text())
     except FileNotFoundError:
+        if (Path(folder) / 'robot_0' / 'metrics.json').is_file():
+            raise ViewError(f"{path}: missing: a decentralised launch writes each robot's files "
+                            f'in {Path(folder) / "robot_<i>"} (view one of them)') from None
         raise ViewError(f'{path}: missing (not a run folder?)') from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise ViewError(f'{path}: not valid JSON ({" ".join(str(exc).split())})') from None
@@ -135,58 +142,6 @@ def effective_params(metrics):
 
 # ------------------------------------------------------------------------------- packing
 
-class Blob:
-    """Numeric arrays packed one after the other (8-byte aligned), described for the page.
-
-    Multi-byte arrays can be stored byte-shuffled (all first bytes, then all second bytes, ...,
-    as blosc does): the high bytes of small integers are then long runs of zeros, which gzip
-    squeezes to nothing.
-    """
-
-    TYPES = {'u1': np.uint8, 'u2': np.uint16, 'u4': np.uint32, 'i1': np.int8,
-             'f4': np.float32}
-
-    def __init__(self):
-        self.parts = []
-        self.size = 0
-
-    def add(self, array, kind, shuffle=False):
-        """Append ``array`` as ``kind`` (u1, u2, u4, i1, f4; little endian); return its
-        descriptor {o: byte offset, n: length, t: kind, s: byte-shuffled}."""
-        src = np.asarray(array).ravel()
-        if kind.startswith('u') and src.size and (
-                src.min() < 0 or src.max() > np.iinfo(self.TYPES[kind]).max):
-            raise ValueError(f'array of {src.min()}..{src.max()} does not fit {kind}')
-        data = np.ascontiguousarray(src, dtype=np.dtype(self.TYPES[kind]).newbyteorder('<'))
-        raw = data.view(np.uint8).reshape(-1, data.itemsize)
-        raw = (raw.T if shuffle else raw).tobytes()
-        desc = {'o': self.size, 'n': int(data.size), 't': kind, 's': bool(shuffle)}
-        pad = (-len(raw)) % 8
-        self.parts.append(raw + b'\0' * pad)
-        self.size += len(raw) + pad
-        return desc
-
-    def packed(self):
-        """Return the gzip-compressed bytes (deterministic: no timestamp)."""
-        return gzip.compress(b''.join(self.parts), compresslevel=6, mtime=0)
-
-
-def _uint(values):
-    """Return the smallest unsigned kind that holds ``values`` (>= 0)."""
-    top = int(np.max(values)) if len(values) else 0
-    return 'u1' if top < 2**8 else 'u2' if top < 2**16 else 'u4'
-
-
-def group_deltas(values, starts):
-    """Return values (M,) as differences from the previous value, restarting (the value
-    itself) where ``starts`` (M,) bool is set: ascending runs become small numbers."""
-    values = np.asarray(values, dtype=np.int64)
-    out = values.copy()
-    out[1:] -= values[:-1]
-    out[np.asarray(starts, dtype=bool)] = values[np.asarray(starts, dtype=bool)]
-    return out
-
-
 def _lut():
     """Return the coverage colour map as 256 x (r, g, b) bytes: the topics' own colours."""
     from viscover_ros.ros.convert import coverage_rgb
@@ -211,7 +166,8 @@ class Run:
     """A run folder as the page shows it.
 
     obs: (K, 6) float64 rows of observations.csv; trajectories: {robot: (xy (T, 2), step (T,))};
-    timeline: sim.timeline.Timeline of the replay on ``scene``.
+    timeline: sim.timeline.Timeline of the replay on ``scene``; team: a decentralised run's
+    view.team.TeamView (None: a central run).
     """
 
     label: str
@@ -225,6 +181,7 @@ class Run:
     trajectories: dict
     trajectory_source: str
     notes: list
+    team: object = None
 
 
 def read_run(folder, scene_dir=None, max_voxels=MAX_VOXELS, max_changes=MAX_CHANGES):
@@ -236,8 +193,10 @@ def read_run(folder, scene_dir=None, max_voxels=MAX_VOXELS, max_changes=MAX_CHAN
     obs = read_observations(folder, robots)
     scene_dir = find_scene(folder, metrics, scene_dir)
     scene = Scene.load(scene_dir)
-    notes = []
-    timeline = build_timeline(scene, params, obs[:, 2:5], max_voxels, max_changes)
+    team, notes, described = read_team(folder, metrics, params, scene, obs, robots,
+                                       max_voxels, max_changes)
+    timeline = build_timeline(scene, params, obs[:, 2:5], max_voxels, max_changes,
+                              observations=described)
     observed, full = int(timeline.observed[-1]), int(timeline.full[-1])
     if (observed, full) != (metrics.get('voxels_observed'), metrics.get('voxels_full')):
         notes.append(f'replaying observations.csv on {scene_dir} gives {observed} voxels '
@@ -262,7 +221,7 @@ def read_run(folder, scene_dir=None, max_voxels=MAX_VOXELS, max_changes=MAX_CHAN
     if traj is None:
         traj = trajectories_from_views(obs, fusion_step)
     return Run(str(folder), metrics, params, robots, obs, Path(scene_dir), scene, timeline,
-               traj, source, notes)
+               traj, source, notes, team)
 
 
 def pack_run(run, blob, max_points=MAX_POINTS):
@@ -284,32 +243,16 @@ def pack_run(run, blob, max_points=MAX_POINTS):
     quantised = np.rint((points - lo) / span * 65535.0)
     occ = scene.occupancy
     g = scene.grid
-    # the drawn voxels are sorted by first step, then id; the changes of a frame by slot: both
-    # are stored as differences within their runs (restarting at each new step / frame)
-    first = timeline.first
-    voxel_delta = group_deltas(timeline.voxel, np.r_[True, first[1:] != first[:-1]][:len(first)])
-    frame_start = np.zeros(len(timeline.change_slot), dtype=bool)
-    starts = timeline.change_offsets[:-1]
-    frame_start[starts[starts < len(frame_start)]] = True
-    slot_delta = group_deltas(timeline.change_slot, frame_start)
     arrays = {
         'points': blob.add(quantised, 'u2', shuffle=True),
         'occupancy': blob.add(occ.cells, 'i1'),
         'obs_pose': blob.add(obs[:, 2:5], 'f4', shuffle=True),
-        'obs_robot': blob.add(obs[:, 0], _uint(obs[:, 0])),
-        'obs_step': blob.add(obs[:, 1], _uint(obs[:, 1])),
+        'obs_robot': blob.add(obs[:, 0], uint_kind(obs[:, 0])),
+        'obs_step': blob.add(obs[:, 1], uint_kind(obs[:, 1])),
         'team_distance': blob.add(team, 'f4', shuffle=True),
-        'observed': blob.add(timeline.observed, 'u4', shuffle=True),
-        'full': blob.add(timeline.full, 'u4', shuffle=True),
-        'mean_coverage': blob.add(timeline.mean_coverage, 'f4', shuffle=True),
-        'voxel_delta': blob.add(voxel_delta, 'u4', shuffle=True),
-        'first': blob.add(first, _uint(first), shuffle=True),
-        'first_psi': blob.add(timeline.first_psi, 'u1'),
-        'frame_end': blob.add(timeline.frame_end, 'u4', shuffle=True),
-        'change_offsets': blob.add(timeline.change_offsets, 'u4', shuffle=True),
-        'change_slot_delta': blob.add(slot_delta, _uint(slot_delta), shuffle=True),
-        'change_psi': blob.add(timeline.change_psi, 'u1'),
     }
+    timeline_meta, timeline_arrays = pack_timeline(timeline, blob)
+    arrays.update(timeline_arrays)
     trajectories = [{'robot': int(r), 'xy': blob.add(xy, 'f4', shuffle=True),
                      'step': blob.add(step, 'u4', shuffle=True)}
                     for r, (xy, step) in sorted(run.trajectories.items())]
@@ -332,15 +275,12 @@ def pack_run(run, blob, max_points=MAX_POINTS):
                   'occupancy': {'origin': list(map(float, occ.origin)),
                                 'resolution': float(occ.resolution),
                                 'shape': list(map(int, occ.cells.shape))}},
-        'timeline': {'steps': timeline.steps, 'level': timeline.level, 'size': timeline.size,
-                     'origin': timeline.origin.tolist(), 'dims': list(timeline.dims),
-                     'voxels': int(len(timeline.voxel)),
-                     'frames': int(len(timeline.frame_end)),
-                     'changes': int(len(timeline.change_slot))},
+        'timeline': timeline_meta,
         'trajectory_source': run.trajectory_source,
         'notes': run.notes,
         'arrays': arrays,
         'trajectories': trajectories,
+        'team': pack_team(run.team, blob),
     }
 
 
