@@ -254,3 +254,170 @@ def test_the_page_of_a_million_voxel_scene_stays_under_the_limit(tmp_path):
     # the worst case: every decimation budget used, on the same scene
     page, _ = V.page_of([V.budget_run(scene, result.metrics, params)])
     assert len(page.encode()) < SIZE_LIMIT, f'{len(page.encode()) / 1e6:.1f} MB'
+
+
+# ------------------------------------------------------------------ a decentralised team
+
+PEER_SETTINGS = {'robots': 3, 'max_travel': 25.0, 'seed': 4, 'team_mode': 'decentralised',
+                 'strategy': 'coordinated_plus', 'radio_range': 15.0, 'radio_blocking': True,
+                 'radio_loss': 0.2, 'radio_latency': 0.5}
+
+
+@pytest.fixture(scope='module')
+def peer_run(tmp_path_factory, piazza):
+    """A headless decentralised 3-robot run on the piazza (a short, walled, lossy radio) and
+    its EpisodeResult, whose PeerTeam holds each robot's own map."""
+    params = P.resolve(overrides={**PEER_SETTINGS, 'scene': str(REPO / 'maps' / 'piazza')})
+    result = run_episode(piazza, params)
+    result.metrics['scene'] = str(REPO / 'maps' / 'piazza')
+    out = tmp_path_factory.mktemp('peers') / 'run'
+    write_run(out, result)
+    return out, result
+
+
+def timeline_of(arrays, blob):
+    """Return a sim.timeline.Timeline of a packed timeline's arrays (what psi_at needs)."""
+    from viscover_ros.sim.timeline import Timeline
+
+    a = {k: array(blob, d) for k, d in arrays.items()}
+    first = a['first'].astype(np.int64)
+    voxel = undelta(a['voxel_delta'], np.r_[True, first[1:] != first[:-1]])
+    starts = np.zeros(len(a['change_slot_delta']), dtype=bool)
+    starts[a['change_offsets'][:-1][a['change_offsets'][:-1] < len(starts)]] = True
+    return a, Timeline(len(a['observed']) - 1, 1, None, 1.0, None, a['observed'], a['full'],
+                       a['mean_coverage'], voxel, first, a['first_psi'], a['frame_end'],
+                       a['change_offsets'], undelta(a['change_slot_delta'], starts),
+                       a['change_psi'], None)
+
+
+def test_each_robots_map_on_the_page_is_its_own_map_in_the_core(peer_run, tmp_path):
+    from viscover_ros.core.fusion import FIXED_ONE
+    from viscover_ros.sim.timeline import quantise
+
+    folder, result = peer_run
+    agents = result.peers.robots
+    rows = np.loadtxt(folder / 'peers.csv', delimiter=',', skiprows=1, ndmin=2)
+    read = V.read_run(folder)
+    data, _, blob = decode(V.page_of([read])[0])
+    (run,) = data['runs']
+    assert [m['robot'] for m in run['team']['maps']] == [0, 1, 2]
+    steps = run['timeline']['steps']
+    views = sorted({key for me in agents.values() for key in me.hold})
+    assert steps == len(views) == result.metrics['observations']
+    sizes = set()
+    for m in run['team']['maps']:
+        me = agents[m['robot']]
+        team = me.ctrl.team  # the robot's own fused map in the core
+        mine = rows[rows[:, 0] == m['robot']]
+        # the views it held, in the order it got them
+        assert [tuple(map(int, r[1:3])) for r in mine] == list(me.hold)
+        a, timeline = timeline_of(m['arrays'], blob)
+        assert m['views'] == len(me.hold) == timeline.steps
+        assert np.array_equal(a['held_step'], mine[:, 4])
+        # at the end of the replay: the same voxels full with the same psi, the same counts
+        slots, psi = timeline.psi_at(timeline.steps)
+        ids = np.flatnonzero(team.n)
+        assert np.array_equal(np.sort(timeline.voxel[slots]), ids)
+        exact = team.sum_fixed[ids] / (team.n[ids].astype(np.float64) * FIXED_ONE)
+        order = np.argsort(timeline.voxel[slots])
+        assert np.array_equal(psi[order], quantise(exact))
+        assert (a['observed'][-1], a['full'][-1]) == team.counts()[:2]
+        assert a['observed'][-1] == me.ctrl.team.counts()[0] == next(
+            e['voxels_observed'] for e in result.metrics['peers']['per_robot']
+            if e['robot'] == m['robot'])
+        # and the full-resolution map the page was built from is the core's, bit for bit
+        cmap = read.team.maps[m['robot']][0].cmap
+        assert np.array_equal(cmap.n, team.n) and np.array_equal(cmap.sum_fixed, team.sum_fixed)
+        assert np.array_equal(cmap.seen_empty, team.seen_empty)
+        sizes.add(len(ids))
+    assert len(sizes) > 1  # the radio kept the maps apart: each robot's is its own
+    # the team's map is every view's, as before
+    assert array(blob, run['arrays']['observed'])[-1] == result.metrics['voxels_observed']
+
+
+def test_the_radio_contact_at_each_step_is_the_cores_reach(peer_run, piazza):
+    from viscover_ros.core.radio import Radio, RadioConfig
+
+    folder, result = peer_run
+    run = V.read_run(folder)
+    team = run.team
+    obs = run.obs
+    # where the robots were: the robot of view k stood at that view's pose
+    for k in range(1, len(obs) + 1):
+        r = int(obs[k - 1, 0])
+        assert team.placed[k, r] and np.array_equal(team.positions[k, r], obs[k - 1, 2:4])
+    assert team.placed.all()  # every robot has its start pose from step 0 on
+    radio = Radio(RadioConfig.from_params(run.params), piazza.occupancy, {})
+    assert radio.config == RadioConfig(15.0, True, 0.2, 0.5, 0.0)
+    expected = [[(a, b) for a in range(3) for b in range(a + 1, 3)
+                 if radio.hears(team.positions[k, a], team.positions[k, b])]
+                for k in range(len(obs) + 1)]
+    assert team.contacts == expected
+    # the pairs could have been otherwise: some steps in contact, some not, and some pair
+    # within range but behind a wall
+    assert any(expected) and not all(expected)
+    near = [(k, a, b) for k in range(len(obs) + 1) for a in range(3) for b in range(a + 1, 3)
+            if np.hypot(*(team.positions[k, a] - team.positions[k, b])) <= 15.0]
+    assert any((a, b) not in expected[k] for k, a, b in near)
+    # the page ships the same pairs
+    data, _, blob = decode(V.page_of([run])[0])
+    t = data['runs'][0]['team']
+    off, pair = array(blob, t['arrays']['contact_offsets']), array(blob, t['arrays']['contact_pair'])
+    shipped = [[(int(p) // 3, int(p) % 3) for p in pair[off[k]:off[k + 1]]]
+               for k in range(len(obs) + 1)]
+    assert shipped == expected
+    assert t['radio'] == {'range_m': 15.0, 'blocking': True, 'loss': 0.2, 'latency': 0.5,
+                          'bandwidth': 0.0}
+
+
+def test_a_central_run_has_no_team_and_no_peers_file(run_dir):
+    assert not (run_dir / 'peers.csv').exists()
+    data, _, _ = decode(V.page_of([V.read_run(run_dir)])[0])
+    assert data['runs'][0]['team'] is None
+
+
+@pytest.mark.parametrize('line, row, message', [
+    (2, '0,0,x,0.0,1', 'peers.csv, line 2: expected robot,view_robot,view_step,t_s,team_step'),
+    (3, '0,9,0,0.0,1', 'peers.csv, line 3: expected robot,view_robot'),
+    (2, '0,0,99,0.0,1', 'peers.csv, line 2: robot 0 view 99 is not in observations.csv'),
+    (3, '1,1,0,0.0,1', 'peers.csv, line 3: team step 1 is before the view was taken'),
+    (3, '0,0,0,0.0,1', 'peers.csv, line 3: robot 0 holds robot 0 view 0 twice'),
+    (2, '0,0,0,0.0', 'peers.csv, line 2: expected robot'),
+])
+def test_a_malformed_peers_file_is_refused_in_one_line(peer_run, tmp_path, line, row, message):
+    folder, _ = peer_run
+    bad = tmp_path / 'bad'
+    bad.mkdir()
+    for name in ('metrics.json', 'observations.csv', 'trajectory.csv', 'coverage_curve.csv'):
+        (bad / name).write_bytes((folder / name).read_bytes())
+    lines = (folder / 'peers.csv').read_text().splitlines()
+    lines[line - 1] = row
+    (bad / 'peers.csv').write_text('\n'.join(lines) + '\n')
+    rc, _, err = run_cli(['view', bad])
+    assert rc == 2, err
+    assert message in err and 'Traceback' not in err and len(err.strip().splitlines()) == 1
+    assert not (bad / 'view.html').exists()
+
+
+def test_a_ros_robots_folder_says_its_map_cannot_be_shown(peer_run, tmp_path):
+    """A decentralised launch's robot_<i>/ has no peers.csv (its observations.csv holds only
+    its own views): the page says so; the launch's own folder names where to look."""
+    from viscover_ros.view.team import NO_PEERS_ROS
+
+    folder, _ = peer_run
+    launch = tmp_path / 'launch'
+    robot = launch / 'robot_0'
+    robot.mkdir(parents=True)
+    doc = json.loads((folder / 'metrics.json').read_text())
+    doc['engine'] = 'ros'
+    (robot / 'metrics.json').write_text(json.dumps(doc))
+    rows = [r for r in (folder / 'observations.csv').read_text().splitlines()
+            if r.startswith(('robot', '0,'))]
+    (robot / 'observations.csv').write_text('\n'.join(rows) + '\n')
+    run = V.read_run(robot)
+    assert NO_PEERS_ROS in run.notes and run.team.maps == {}
+    assert run.team.position_source == 'each robot\'s latest view pose'
+    data, _, _ = decode(V.page_of([run])[0])
+    assert data['runs'][0]['team']['maps'] == [] and NO_PEERS_ROS in data['runs'][0]['notes']
+    rc, _, err = run_cli(['view', launch])
+    assert rc == 2 and 'robot_<i>' in err and len(err.strip().splitlines()) == 1

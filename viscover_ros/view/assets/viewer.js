@@ -17,6 +17,8 @@ const MAX_CUBES = 100000; // voxels drawn as cubes at most (more: as square spri
 const REPLAY_SECONDS = 20; // a full replay at speed 1
 const DISTANCE_POSITIONS = 1000; // slider positions when two runs share a distance axis
 const FREE = 0, OCCUPIED = 100; // OccupancyGrid cell values
+const RADIO_COLOUR = '#ffd400'; // the lines between robots in radio contact
+const RADIO_HEIGHT = 2.2; // [m] above the ground, over the robots' cones
 const TYPED = { u1: Uint8Array, u2: Uint16Array, u4: Uint32Array, i1: Int8Array, f4: Float32Array };
 
 function view(buffer, d) { // a packed array (page.py's Blob), un-shuffled if it was shuffled
@@ -32,6 +34,18 @@ function undelta(delta, starts) { // page.py's group_deltas, inverted: starts(i)
   const out = new Uint32Array(delta.length);
   for (let i = 0; i < delta.length; i++) out[i] = starts(i) ? delta[i] : out[i - 1] + delta[i];
   return out;
+}
+
+function decodeTimeline(buffer, arrays) { // page.py's pack_timeline (and more), as typed arrays
+  const A = {};
+  for (const [k, d] of Object.entries(arrays)) A[k] = view(buffer, d);
+  A.voxel = undelta(A.voxel_delta, i => i === 0 || A.first[i] !== A.first[i - 1]);
+  const starts = new Uint8Array(A.change_slot_delta.length);
+  for (let f = 0; f + 1 < A.change_offsets.length; f++) {
+    if (A.change_offsets[f] < starts.length) starts[A.change_offsets[f]] = 1;
+  }
+  A.change_slot = undelta(A.change_slot_delta, i => starts[i] === 1);
+  return A;
 }
 
 function upperBound(arr, x) { // first index whose value is > x (arr ascending)
@@ -65,21 +79,115 @@ function fmt(v) {
 
 function srgbToLinear(c) { return c <= 0.04045 ? c / 12.92 : Math.pow((c + 0.055) / 1.055, 2.4); }
 
+// ------------------------------------------------------------------ one map's voxels
+
+class VoxelMap {
+  // The voxels of one timeline (page.py's pack_timeline): the team's map, or one robot's
+  // (``own``: {robot, views}; its step k is the k-th view it held, at a.held_step[k - 1] of
+  // the team's replay).
+  constructor(timeline, a, own, rv) {
+    this.t = timeline;
+    this.a = a;
+    this.own = own;
+    this.lutLinear = rv.lutLinear;
+    this.build(rv);
+    this.psi = new Uint8Array(a.first_psi); // the quantised psi the viewer shows
+    this.frame = 0; // frames applied so far
+    this.step = -1;
+    this.count = 0;
+  }
+
+  build(rv) {
+    // up to MAX_CUBES voxels as lit instanced cubes; more as square sprites of the voxel's size
+    // (one vertex each instead of 24: at the distance where that many voxels fit on the
+    // screen, a cube and a square of the same size and colour look alike)
+    const t = this.t, ids = this.a.voxel, n = ids.length;
+    const [, ny, nz] = t.dims, size = t.size;
+    const centre = new Float32Array(Math.max(n, 1) * 3);
+    for (let i = 0; i < n; i++) {
+      const id = ids[i], iz = id % nz, rest = (id - iz) / nz, iy = rest % ny, ix = (rest - iy) / ny;
+      centre[3 * i] = t.origin[0] + (ix + 0.5) * size;
+      centre[3 * i + 1] = t.origin[1] + (iy + 0.5) * size;
+      centre[3 * i + 2] = t.origin[2] + (iz + 0.5) * size;
+    }
+    this.colours = new Float32Array(Math.max(n, 1) * 3);
+    let obj;
+    if (n <= MAX_CUBES) {
+      const edge = size * VOXEL_FILL;
+      obj = new THREE.InstancedMesh(new THREE.BoxGeometry(edge, edge, edge),
+        new THREE.MeshLambertMaterial(), Math.max(n, 1));
+      const m = new THREE.Matrix4();
+      for (let i = 0; i < n; i++) {
+        m.makeTranslation(centre[3 * i], centre[3 * i + 1], centre[3 * i + 2]);
+        obj.setMatrixAt(i, m);
+      }
+      obj.instanceMatrix.needsUpdate = true;
+      obj.instanceColor = new THREE.InstancedBufferAttribute(this.colours, 3);
+      this.colourAttr = obj.instanceColor;
+      this.showVoxels = k => { obj.count = k; };
+    } else {
+      const g = new THREE.BufferGeometry();
+      g.setAttribute('position', new THREE.BufferAttribute(centre, 3));
+      this.colourAttr = new THREE.BufferAttribute(this.colours, 3);
+      g.setAttribute('color', this.colourAttr);
+      // three.js scales sizes by (canvas height / 2) / depth: size / tan(fov / 2) is the
+      // voxel's true projected size
+      obj = new THREE.Points(g, new THREE.PointsMaterial({ vertexColors: true,
+        size: size * VOXEL_FILL / Math.tan(rv.camera.fov * Math.PI / 360), sizeAttenuation: true }));
+      this.showVoxels = k => { g.setDrawRange(0, k); };
+    }
+    this.showVoxels(0);
+    obj.frustumCulled = false;
+    rv.scene.add(obj);
+    this.object = obj;
+  }
+
+  ownStep(step) { // the step of this map at the team's replay step ``step``
+    return this.own ? upperBound(this.a.held_step, step) : step;
+  }
+
+  setStep(step) { // the map at the team's replay step ``step``
+    const k = this.ownStep(step);
+    this.applyFrames(k);
+    this.step = k;
+    this.count = upperBound(this.a.first, k);
+    this.showVoxels(this.count);
+  }
+
+  colourSlot(i) {
+    const c = this.colours, q = this.psi[i] * 3;
+    c[3 * i] = this.lutLinear[q]; c[3 * i + 1] = this.lutLinear[q + 1]; c[3 * i + 2] = this.lutLinear[q + 2];
+  }
+
+  applyFrames(step) {
+    // frames that ended by ``step``; going back replays from the start (cheap: typed arrays)
+    const ends = this.a.frame_end, off = this.a.change_offsets, slot = this.a.change_slot,
+      val = this.a.change_psi;
+    const target = upperBound(ends, step);
+    if (target < this.frame) {
+      this.psi.set(this.a.first_psi);
+      this.frame = 0;
+      for (let i = 0; i < this.psi.length; i++) this.colourSlot(i);
+    } else if (this.frame === 0 && this.step < 0) {
+      for (let i = 0; i < this.psi.length; i++) this.colourSlot(i);
+    }
+    for (let f = this.frame; f < target; f++) {
+      for (let j = off[f]; j < off[f + 1]; j++) { this.psi[slot[j]] = val[j]; this.colourSlot(slot[j]); }
+    }
+    this.frame = target;
+    this.colourAttr.needsUpdate = true;
+  }
+}
+
 // ------------------------------------------------------------------------------- one run
 
 class RunView {
   constructor(run, buffer, lut, container, index) {
     this.run = run;
     this.index = index;
-    const A = {};
-    for (const [k, d] of Object.entries(run.arrays)) A[k] = view(buffer, d);
-    A.voxel = undelta(A.voxel_delta, i => i === 0 || A.first[i] !== A.first[i - 1]);
-    const starts = new Uint8Array(A.change_slot_delta.length);
-    for (let f = 0; f + 1 < A.change_offsets.length; f++) {
-      if (A.change_offsets[f] < starts.length) starts[A.change_offsets[f]] = 1;
-    }
-    A.change_slot = undelta(A.change_slot_delta, i => starts[i] === 1);
+    const A = decodeTimeline(buffer, run.arrays);
     this.a = A;
+    this.buffer = buffer;
     this.steps = run.timeline.steps;
     this.lutLinear = new Float32Array(256 * 3);
     for (let i = 0; i < 256 * 3; i++) this.lutLinear[i] = srgbToLinear(lut[i] / 255);
@@ -104,6 +212,7 @@ class RunView {
     this.buildViews();
     this.buildTrajectories();
     this.buildRobots();
+    this.buildRadio();
     this.home();
     this.step = -1;
   }
@@ -152,77 +261,36 @@ class RunView {
   }
 
   buildVoxels() {
-    // up to MAX_CUBES voxels as lit instanced cubes; more as square sprites of the voxel's size
-    // (one vertex each instead of 24: at the distance where that many voxels fit on the
-    // screen, a cube and a square of the same size and colour look alike)
-    const t = this.run.timeline, ids = this.a.voxel, n = ids.length;
-    const [, ny, nz] = t.dims, size = t.size;
-    const centre = new Float32Array(Math.max(n, 1) * 3);
-    for (let i = 0; i < n; i++) {
-      const id = ids[i], iz = id % nz, rest = (id - iz) / nz, iy = rest % ny, ix = (rest - iy) / ny;
-      centre[3 * i] = t.origin[0] + (ix + 0.5) * size;
-      centre[3 * i + 1] = t.origin[1] + (iy + 0.5) * size;
-      centre[3 * i + 2] = t.origin[2] + (iz + 0.5) * size;
+    // maps[0] is the team's map; maps[1 + i] robot i's own (a decentralised run), built when
+    // first shown
+    this.maps = [new VoxelMap(this.run.timeline, this.a, null, this)];
+    for (const m of this.run.team ? this.run.team.maps : []) {
+      this.maps.push({ robot: m.robot, views: m.views, timeline: m.timeline, arrays: m.arrays });
     }
-    this.colours = new Float32Array(Math.max(n, 1) * 3);
-    let obj;
-    if (n <= MAX_CUBES) {
-      const edge = size * VOXEL_FILL;
-      obj = new THREE.InstancedMesh(new THREE.BoxGeometry(edge, edge, edge),
-        new THREE.MeshLambertMaterial(), Math.max(n, 1));
-      const m = new THREE.Matrix4();
-      for (let i = 0; i < n; i++) {
-        m.makeTranslation(centre[3 * i], centre[3 * i + 1], centre[3 * i + 2]);
-        obj.setMatrixAt(i, m);
-      }
-      obj.instanceMatrix.needsUpdate = true;
-      obj.instanceColor = new THREE.InstancedBufferAttribute(this.colours, 3);
-      this.colourAttr = obj.instanceColor;
-      this.showVoxels = k => { obj.count = k; };
-    } else {
-      const g = new THREE.BufferGeometry();
-      g.setAttribute('position', new THREE.BufferAttribute(centre, 3));
-      this.colourAttr = new THREE.BufferAttribute(this.colours, 3);
-      g.setAttribute('color', this.colourAttr);
-      // three.js scales sizes by (canvas height / 2) / depth: size / tan(fov / 2) is the
-      // voxel's true projected size
-      obj = new THREE.Points(g, new THREE.PointsMaterial({ vertexColors: true,
-        size: size * VOXEL_FILL / Math.tan(this.camera.fov * Math.PI / 360), sizeAttenuation: true }));
-      this.showVoxels = k => { g.setDrawRange(0, k); };
-    }
-    this.showVoxels(0);
-    this.voxelCount = 0;
-    obj.frustumCulled = false;
-    this.scene.add(obj);
-    this.voxels = obj;
-    this.psi = new Uint8Array(this.a.first_psi); // the quantised psi the viewer shows
-    this.frame = 0; // frames applied so far
-    this.layers.voxels = [obj];
+    this.mapIndex = 0;
+    this.map = this.maps[0];
+    this.layers.voxels = [this.map.object];
   }
 
-  colourSlot(i) {
-    const c = this.colours, q = this.psi[i] * 3;
-    c[3 * i] = this.lutLinear[q]; c[3 * i + 1] = this.lutLinear[q + 1]; c[3 * i + 2] = this.lutLinear[q + 2];
+  selectMap(index) { // 0: the team's map, 1 + i: robot i's; returns whether there is such a map
+    if (!(index >= 0 && index < this.maps.length)) return false;
+    let m = this.maps[index];
+    if (!(m instanceof VoxelMap)) {
+      const a = decodeTimeline(this.buffer, m.arrays);
+      m = this.maps[index] = new VoxelMap(m.timeline, a, { robot: m.robot, views: m.views }, this);
+    }
+    this.map.object.visible = false;
+    this.map = m;
+    this.mapIndex = index;
+    this.layers.voxels = [m.object];
+    m.object.visible = this.layerOn('voxels');
+    this.setStep(this.step, true);
+    return true;
   }
 
-  applyFrames(step) {
-    // frames that ended by ``step``; going back replays from the start (cheap: typed arrays)
-    const ends = this.a.frame_end, off = this.a.change_offsets, slot = this.a.change_slot,
-      val = this.a.change_psi;
-    const target = upperBound(ends, step);
-    if (target < this.frame) {
-      this.psi.set(this.a.first_psi);
-      this.frame = 0;
-      for (let i = 0; i < this.psi.length; i++) this.colourSlot(i);
-    } else if (this.frame === 0 && this.step < 0) {
-      for (let i = 0; i < this.psi.length; i++) this.colourSlot(i);
-    }
-    for (let f = this.frame; f < target; f++) {
-      for (let j = off[f]; j < off[f + 1]; j++) { this.psi[slot[j]] = val[j]; this.colourSlot(slot[j]); }
-    }
-    this.frame = target;
-    this.colourAttr.needsUpdate = true;
-  }
+  get psi() { return this.map.psi; }
+
+  get voxelCount() { return this.map.count; }
 
   buildViews() {
     const cam = this.run.camera, pose = this.a.obs_pose, robot = this.a.obs_robot;
@@ -328,6 +396,55 @@ class RunView {
     this.layers.robots = this.robots;
   }
 
+  buildRadio() {
+    // a decentralised run: a line between every two robots in radio contact at this step
+    // (page.py computed the pairs with the core's own reach test), and a dot where each robot
+    // was when the radio was asked
+    this.layers.radio = [];
+    const team = this.run.team;
+    if (!team) return;
+    const R = this.run.robots, A = {};
+    for (const [k, d] of Object.entries(team.arrays)) A[k] = view(this.buffer, d);
+    this.radio = A;
+    const lg = new THREE.BufferGeometry();
+    lg.setAttribute('position', new THREE.BufferAttribute(new Float32Array(Math.max(1, R * (R - 1)) * 3), 3));
+    this.contactLines = new THREE.LineSegments(lg, new THREE.LineBasicMaterial({
+      color: RADIO_COLOUR, depthTest: false, transparent: true, linewidth: 2 }));
+    const dg = new THREE.BufferGeometry();
+    dg.setAttribute('position', new THREE.BufferAttribute(new Float32Array(R * 3), 3));
+    this.radioDots = new THREE.Points(dg, new THREE.PointsMaterial({ color: RADIO_COLOUR,
+      size: 7, sizeAttenuation: false, depthTest: false }));
+    for (const o of [this.contactLines, this.radioDots]) {
+      o.renderOrder = 4; o.frustumCulled = false; this.scene.add(o);
+    }
+    this.layers.radio = [this.contactLines, this.radioDots];
+    this.contacts = [];
+  }
+
+  contactsAt(step) { // [[a, b], ...] the pairs in radio contact at ``step``
+    if (!this.radio) return [];
+    const R = this.run.robots, off = this.radio.contact_offsets, pair = this.radio.contact_pair;
+    const out = [];
+    for (let j = off[step]; j < off[step + 1]; j++) out.push([Math.floor(pair[j] / R), pair[j] % R]);
+    return out;
+  }
+
+  drawRadio(step) {
+    if (!this.radio) return;
+    const R = this.run.robots, xy = this.radio.radio_xy, placed = this.radio.radio_placed;
+    const at = r => [xy[(step * R + r) * 2], xy[(step * R + r) * 2 + 1], RADIO_HEIGHT];
+    this.contacts = this.contactsAt(step);
+    const lines = this.contactLines.geometry.attributes.position;
+    this.contacts.forEach(([a, b], j) => { lines.array.set(at(a), 6 * j); lines.array.set(at(b), 6 * j + 3); });
+    lines.needsUpdate = true;
+    this.contactLines.geometry.setDrawRange(0, 2 * this.contacts.length);
+    const dots = this.radioDots.geometry.attributes.position;
+    let n = 0;
+    for (let r = 0; r < R; r++) if (placed[step * R + r]) dots.array.set(at(r), 3 * n++);
+    dots.needsUpdate = true;
+    this.radioDots.geometry.setDrawRange(0, n);
+  }
+
   home(top = false) {
     const s = this.run.scene, lo = s.points_lo, span = s.points_span;
     const cx = lo[0] + span[0] / 2, cy = lo[1] + span[1] / 2;
@@ -357,9 +474,7 @@ class RunView {
   setStep(step, force = false) {
     step = Math.max(0, Math.min(this.steps, step | 0));
     if (step === this.step && !force) return;
-    this.applyFrames(step);
-    this.voxelCount = upperBound(this.a.first, step);
-    this.showVoxels(this.voxelCount);
+    this.map.setStep(step);
     this.frusta.geometry.setDrawRange(0, step * 16);
     for (const p of this.paths) p.line.geometry.setDrawRange(0, 6 * Math.max(0, upperBound(p.step, step) - 1));
     const last = new Array(this.run.robots).fill(-1);
@@ -371,6 +486,7 @@ class RunView {
       if (i >= 0) { m.position.set(pose[3 * i], pose[3 * i + 1], 0.8); m.rotation.set(0, 0, pose[3 * i + 2]); }
     });
     if (step > 0) this.drawCurrent(step - 1); else this.current.visible = false;
+    this.drawRadio(step);
     this.step = step;
   }
 
@@ -394,6 +510,15 @@ class RunView {
       ` (${fmt(a.full[step])} full)`;
     const mc = a.mean_coverage[step];
     if (Number.isFinite(mc)) text += ` \u00b7 mean coverage ${mc.toFixed(4)}`;
+    const m = this.map;
+    if (m.own) {
+      text += ` \u00b7 robot ${m.own.robot}'s map: ${m.step} of its ${m.own.views} views held, ` +
+        `${fmt(m.a.observed[m.step])} voxels observed (${fmt(m.a.full[m.step])} full)`;
+    }
+    if (this.radio) {
+      text += ' \u00b7 in radio contact: ' + (this.contacts.length
+        ? this.contacts.map(([x, y]) => `${x}\u2013${y}`).join(', ') : 'none');
+    }
     return text;
   }
 }
@@ -520,6 +645,30 @@ function paramsTable(run) {
     el('table', {}, ...rows));
 }
 
+function teamControls(views, teams, robots, render) {
+  // a decentralised run: which map colours the voxels (the team's, or one robot's own), and
+  // the legend of the radio contact lines
+  const select = el('select', { 'aria-label': 'map shown', id: 'map-select' },
+    el('option', { value: 0, text: 'team (every view)' }));
+  const most = Math.max(...teams.map(r => r.team.maps.length));
+  for (let r = 0; r < Math.min(most, robots); r++) select.append(el('option', { value: r + 1, text: `robot ${r}` }));
+  select.addEventListener('change', () => {
+    for (const v of views) if (!v.selectMap(Number(select.value))) v.selectMap(0);
+    for (const v of views) v.now.textContent = v.describe(v.step);
+    render();
+  });
+  const out = [el('h2', { text: 'map' }), el('label', {}, 'voxels of ', select)];
+  out.push(el('div', { class: 'caption', text: teams[0].team.maps.length
+    ? "a robot's map: the views it held by this step (its own, and its peers' as they reached it)"
+    : "each robot's map is not known for this run (see what is drawn)" }));
+  const r = teams[0].team.radio;
+  const bits = [`range ${fmt(r.range_m)} m`, r.blocking ? 'occupied cells block' : 'walls do not block'];
+  out.push(el('h2', { text: 'radio' }), el('div', { class: 'legend' },
+    el('span', {}, el('i', { class: 'line', style: `background:${RADIO_COLOUR}` }),
+      `in radio contact at this step (${bits.join(', ')})`)));
+  return out;
+}
+
 function subtitle(run) {
   const m = run.metrics;
   const bits = [m.strategy, `${m.robots} robots`, `seed ${m.seed}`,
@@ -607,8 +756,11 @@ export function start(data, buffer) {
     legend.append(s);
   }
   aside.append(el('h2', { text: 'robots' }), legend);
+  const teams = runs.filter(r => r.team);
+  if (teams.length) aside.append(...teamControls(views, teams, robots, render));
   const layerNames = { points: 'scene points', voxels: 'voxels', map: 'occupancy map',
     paths: 'trajectories', views: 'views', current: 'current view', robots: 'robots' };
+  if (teams.length) layerNames.radio = 'radio contact';
   const on = {};
   const layers = el('div', { class: 'layers' });
   for (const [k, text] of Object.entries(layerNames)) {
@@ -638,6 +790,8 @@ export function start(data, buffer) {
   runs.forEach((r, i) => {
     const t = r.timeline, s = r.scene;
     const lines = [`${fmt(s.points_shown)} of ${fmt(s.points_total)} scene points drawn`,
+      ...(r.team ? [`radio contact at ${r.team.position_source}`,
+        `each robot's map: ${r.team.maps.length ? 'from peers.csv' : 'not known'}`] : []),
       `${fmt(t.voxels)} voxels ever full` + (t.level > 1 ? `, merged ${t.level}\u00b3 (${t.size} m)` : ''),
       `${t.steps} views replayed in ${t.frames} frames (${fmt(t.changes)} coverage changes)`,
       `trajectories: ${r.trajectory_source}`, ...r.notes];
@@ -684,6 +838,7 @@ export function start(data, buffer) {
   window.viscover = Object.assign(window.viscover || {}, {
     ready: false, slider, views, seek, steps: views.map(v => v.steps),
     shown: () => views.map(v => ({ step: v.step, voxels: v.voxelCount })),
+    contacts: () => views.map(v => v.contacts || []),
   });
   views.forEach(v => { v.resize(); v.home(); });
   seek(Number(slider.max)); // open at the end of the run: the whole coverage
