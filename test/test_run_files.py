@@ -136,7 +136,7 @@ def test_the_graph_runs_files_and_metrics_json_are_named_in_the_user_guide(writt
 
     section = files_section()
     # the files only `viscover launch` and `--engine ros` write: their headers as constants
-    for header in (TIMING_HEADER, F.REQUEST_LOG_HEADER, COMPARISON_COLUMNS):
+    for header in (TIMING_HEADER, F.REQUEST_LOG_HEADER, COMPARISON_COLUMNS, F.PEERS_HEADER):
         assert [c for c in header if not named(section, c)] == []
     rc, _, err = run_cli(['run', '--scene', PIAZZA, '--robots', 1, '--seed', 0, '--out',
                           tmp_path / 'r', '--set', 'max_travel=3'])

@@ -362,7 +362,8 @@ def test_the_radio_contact_at_each_step_is_the_cores_reach(peer_run, piazza):
     # the page ships the same pairs
     data, _, blob = decode(V.page_of([run])[0])
     t = data['runs'][0]['team']
-    off, pair = array(blob, t['arrays']['contact_offsets']), array(blob, t['arrays']['contact_pair'])
+    off = array(blob, t['arrays']['contact_offsets'])
+    pair = array(blob, t['arrays']['contact_pair'])
     shipped = [[(int(p) // 3, int(p) % 3) for p in pair[off[k]:off[k + 1]]]
                for k in range(len(obs) + 1)]
     assert shipped == expected
@@ -416,7 +417,7 @@ def test_a_ros_robots_folder_says_its_map_cannot_be_shown(peer_run, tmp_path):
     (robot / 'observations.csv').write_text('\n'.join(rows) + '\n')
     run = V.read_run(robot)
     assert NO_PEERS_ROS in run.notes and run.team.maps == {}
-    assert run.team.position_source == 'each robot\'s latest view pose'
+    assert run.team.position_source == "each robot's latest view pose"
     data, _, _ = decode(V.page_of([run])[0])
     assert data['runs'][0]['team']['maps'] == [] and NO_PEERS_ROS in data['runs'][0]['notes']
     rc, _, err = run_cli(['view', launch])

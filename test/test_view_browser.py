@@ -3,7 +3,9 @@
 The page loads from file:// with no request but its own file and its blob: modules, draws a
 non-blank 3D canvas, logs no console error, and the slider changes what is drawn; the viewer's
 state after a seek is the replay's (core.timeline); the play button replays; the per-robot
-table shows every key of metrics.json; two runs are drawn side by side on one slider.
+table shows every key of metrics.json; two runs are drawn side by side on one slider; a
+decentralised run's map selector switches the voxels to one robot's own map, and the radio
+contact it reports is the payload's.
 Chromium is installed from Debian if missing (test/browser_helpers.py).
 """
 
@@ -156,6 +158,69 @@ def test_two_runs_side_by_side_share_one_slider(browser, runs, tmp_path):
     seek_by_slider(browser, 500)
     half = json.loads(browser.evaluate('JSON.stringify(window.viscover.shown())'))
     assert all(0 < s['step'] for s in half)
+
+
+def test_the_map_selector_shows_each_robots_own_map(browser, piazza, tmp_path):
+    from test_view import decode, PEER_SETTINGS, timeline_of
+
+    params = P.resolve(overrides={**PEER_SETTINGS, 'scene': str(REPO / 'maps' / 'piazza')})
+    result = run_episode(piazza, params)
+    result.metrics['scene'] = str(REPO / 'maps' / 'piazza')
+    write_run(tmp_path / 'peers', result)
+    page = tmp_path / 'peers.html'
+    assert run_cli(['view', tmp_path / 'peers', '--out', page])[0] == 0
+    data, _, blob = decode(page.read_text())
+    team = data['runs'][0]['team']
+    browser.console.clear()
+    browser.open(page)
+    assert browser.errors() == [] and browser.evaluate('window.viscover.error || null') is None
+    options = browser.evaluate('[...document.querySelectorAll("#map-select option")]'
+                               '.map(o => o.textContent)')
+    assert options == ['team (every view)', 'robot 0', 'robot 1', 'robot 2']
+    steps = data['runs'][0]['timeline']['steps']
+    team_end = browser.evaluate('JSON.stringify(window.viscover.shown())')
+    team_pixels = canvas_pixels(browser)
+
+    def select(value):
+        browser.evaluate(f'(() => {{ const s = document.getElementById("map-select"); '
+                         f's.value = "{value}"; s.dispatchEvent(new Event("change")); }})()')
+
+    def shown():
+        return browser.evaluate('(() => { const v = window.viscover.views[0]; return '
+                                '[v.mapIndex, v.voxelCount, Array.from(v.psi.slice(0, '
+                                'v.voxelCount))]; })()')
+
+    for robot in (1, 0):
+        select(robot + 1)
+        a, timeline = timeline_of(team['maps'][robot]['arrays'], blob)
+        for step in (steps, steps // 2, 1, 0, steps - 3):
+            seek_by_slider(browser, step)
+            own = int(np.searchsorted(a['held_step'], step, side='right'))
+            slots, psi = timeline.psi_at(own)
+            assert shown() == [robot + 1, len(slots), psi.tolist()], (robot, step)
+            label = browser.evaluate('document.querySelector(".view .now").textContent')
+            assert f"robot {robot}'s map: {own} of its {len(a['held_step'])} views held" in label
+    seek_by_slider(browser, steps)
+    robot_pixels = canvas_pixels(browser)
+    assert float(np.mean(np.any(robot_pixels != team_pixels, axis=2))) > 0.005
+    select(0)  # back to the team's map: as it was
+    assert browser.evaluate('JSON.stringify(window.viscover.shown())') == team_end
+    assert browser.evaluate('window.viscover.views[0].mapIndex') == 0
+    # the contact lines drawn are the payload's pairs at each step
+    off = array_of(blob, team['arrays']['contact_offsets'])
+    pair = array_of(blob, team['arrays']['contact_pair'])
+    for step in (0, 1, steps // 3, steps):
+        seek_by_slider(browser, step)
+        drawn = browser.evaluate('JSON.stringify(window.viscover.contacts()[0])')
+        assert json.loads(drawn) == [[int(p) // 3, int(p) % 3]
+                                     for p in pair[off[step]:off[step + 1]]], step
+    assert browser.errors() == []
+
+
+def array_of(blob, d):
+    from test_view import array
+
+    return array(blob, d)
 
 
 def test_a_browser_session_leaves_nothing_in_the_temporary_folder():

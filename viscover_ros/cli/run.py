@@ -35,6 +35,7 @@ def main(args):
     write_run(args.out, result, force=args.force)
     for line in summary_lines(result.metrics):
         print(line)
+    peers = ', peers.csv' if result.peers_held is not None else ''
     print(f'wrote {args.out}/metrics.json, observations.csv, trajectory.csv, '
-          f'coverage_curve.csv, decisions.csv ({wall:.2f} s)')
+          f'coverage_curve.csv, decisions.csv{peers} ({wall:.2f} s)')
     return 0

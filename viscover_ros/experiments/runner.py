@@ -101,7 +101,7 @@ def run_task(task, scene=None):
     if task.get('keep'):
         artefacts = {'metrics': m, 'observations': result.observations,
                      'trajectory': result.trajectory, 'curve': result.curve,
-                     'decisions': result.decisions}
+                     'decisions': result.decisions, 'peers_held': result.peers_held}
     return {'row': row, 'curve': curve, 'artefacts': artefacts}
 
 

@@ -60,8 +60,9 @@ def write_run(out, result, force=False):
         (tmp / 'trajectory.csv').write_text(csv_text(TRAJECTORY_HEADER, result.trajectory))
         (tmp / 'coverage_curve.csv').write_text(csv_text(CURVE_HEADER, result.curve))
         (tmp / 'decisions.csv').write_text(csv_text(DECISIONS_HEADER, result.decisions))
-        if result.peers is not None:  # a decentralised team: what each robot's map held, when
-            (tmp / 'peers.csv').write_text(csv_text(PEERS_HEADER, result.peers.held))
+        held = getattr(result, 'peers_held', None)
+        if held is not None:  # a decentralised team: what each robot's map held, and when
+            (tmp / 'peers.csv').write_text(csv_text(PEERS_HEADER, held))
     return out
 
 

@@ -184,8 +184,9 @@ class EpisodeResult:
     voxels_observed, voxels_full, mean_coverage); decisions: rows (robot, step, t, goal x, y,
     yaw, utility, reward, move_cost, candidates); moves: rows (robot, step, goal x, y, yaw,
     true x, y, yaw, estimate x, y, yaw, reached, reason) at the end of every move; controller:
-    the final CoverageController; peers: a decentralised team's core.peers.PeerTeam, its
-    ``held`` the rows of peers.csv (None: a central team)."""
+    the final CoverageController; peers: a decentralised team's core.peers.PeerTeam (each
+    robot's own map) and peers_held the rows of peers.csv, its ``held`` (both None: a central
+    team)."""
 
     metrics: dict
     observations: list
@@ -195,6 +196,7 @@ class EpisodeResult:
     controller: object
     moves: list = field(default_factory=list)
     peers: object = None
+    peers_held: list = None
 
 
 def run_episode(scene, params, starts=None, progress=None, world=None):
@@ -379,7 +381,8 @@ class Episode:
         if self.peers is not None:
             metrics['peers'] = self.peers.finish(metrics['sim_time_s'])
         return EpisodeResult(metrics, self.observations, self.trajectory, self.curve,
-                             self.decisions, self.ctrl, self.moves, self.peers)
+                             self.decisions, self.ctrl, self.moves, self.peers,
+                             None if self.peers is None else self.peers.held)
 
 
 def _distance_to_cell(nav, pose, cell):

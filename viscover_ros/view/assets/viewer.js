@@ -663,9 +663,9 @@ function teamControls(views, teams, robots, render) {
     : "each robot's map is not known for this run (see what is drawn)" }));
   const r = teams[0].team.radio;
   const bits = [`range ${fmt(r.range_m)} m`, r.blocking ? 'occupied cells block' : 'walls do not block'];
-  out.push(el('h2', { text: 'radio' }), el('div', { class: 'legend' },
-    el('span', {}, el('i', { class: 'line', style: `background:${RADIO_COLOUR}` }),
-      `in radio contact at this step (${bits.join(', ')})`)));
+  out.push(el('h2', { text: 'radio' }), el('div', { class: 'legend radio' },
+    el('i', { class: 'line', style: `background:${RADIO_COLOUR}` }),
+    `two robots in radio contact at this step (the core's reach test: ${bits.join(', ')})`));
   return out;
 }
 
