@@ -63,6 +63,7 @@ import time
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
+from rclpy.subscription_content_filter_options import ContentFilterOptions
 
 from viscover_interfaces.msg import ExplorerState, Observation
 from viscover_ros.core import params as P
@@ -179,17 +180,31 @@ class CoverageControllerNode(ManagedNode):
         self.durability.restore()
         obs_sub = self.create_subscription(Observation, 'observations',
                                            self.observation_callback, OBSERVATIONS,
-                                           callback_group=self.obs_group)
+                                           callback_group=self.obs_group,
+                                           content_filter_options=self._own_views_only())
         # the views queued together are fused in one turn of the executor (LeanExecutor's
         # drain): a request taken with its robot's view queued behind others' would wait one
         # turn per view before it (see docs/performance.md)
         obs_sub.drain = OBSERVATION_DRAIN
+        if self.peer_robot is not None and not obs_sub.is_cft_enabled:
+            self.get_logger().info('the rmw has no content filters: every view of the team '
+                                   "reaches this node, which drops its peers'")
         self.goals.serve()
         self.create_timer(HOUSEKEEPING_PERIOD, self.housekeeping_callback,
                           callback_group=self.misc)
         self.stats_timer = self.create_timer(self.params['stats_period'], self.stats_callback,
                                              callback_group=self.misc)
         self.create_timer(LIVENESS_PERIOD, self.liveness_callback, callback_group=self.misc)
+
+    def _own_views_only(self):
+        """Return the content filter of a decentralised robot's node on /observations (its own
+        robot's views only, so DDS does not hand it, and rclpy does not deserialise, every view
+        of the team: 64 nodes would take each view 64 times), or None for the central node.
+        The callback checks the robot again (an rmw without content filters delivers all)."""
+        if self.peer_robot is None:
+            return None
+        return ContentFilterOptions(filter_expression='robot_id = %0',
+                                    expression_parameters=[str(int(self.peer_robot))])
 
     def wall(self):
         """Return the ROS clock's time [s] since the epoch."""
