@@ -131,3 +131,32 @@ def test_tables_in_append_only_files_written_again_and_again(piazza, tmp_path):
     files.file('rows').write_bytes(files.file('rows').read_bytes()[:16 + 48])
     with pytest.raises(checkpoint.CheckpointError, match='rows, the checkpoint counts'):
         checkpoint.load(path, CoverageController.from_params(piazza, params), identity)
+
+
+def test_byte_strings_come_back_bit_for_bit_through_the_append_only_table_files(tmp_path,
+                                                                                 piazza):
+    """A decentralised robot's views are kept as ByteTable rows in a checkpoint's table files:
+    every byte pattern (NaN payloads among the float64 rows they make) comes back as it was,
+    each write appends only the new strings' rows, and a restored table goes on appending."""
+    params = P.resolve(overrides={'robots': 2})
+    ctrl = CoverageController.from_params(piazza, params)
+    identity = {'scene': 'piazza', 'strategy': params['strategy'], 'robots': 2}
+    rng = np.random.default_rng(5)
+    items = []
+    table = checkpoint.ByteTable()
+    path = tmp_path / 'checkpoint.npz'
+    files = checkpoint.TableFiles(path)
+    sizes = []
+    for n in (3, 0, 20):
+        items += [rng.bytes(int(rng.integers(0, 40))) for _ in range(n)]
+        items.append(b'\xff' * 8 + b'\x01\x00\x00\x00\x00\x00\xf0\x7f')  # NaN bits
+        checkpoint.write(path, checkpoint.snapshot(ctrl, identity, {}, {
+            'views': table.array(items)}), files)
+        sizes.append(files.file('views').stat().st_size)
+    rows = [sum(-(-len(b) // 8) for b in items[:k]) for k in (4, 5, 26)]
+    assert sizes == [16 + 8 * r for r in rows]  # each write: the new strings' rows only
+    back = checkpoint.load(path, CoverageController.from_params(piazza, params), identity,
+                           checkpoint.TableFiles(path))
+    assert checkpoint.ByteTable.split(back['views'], [len(b) for b in items]) == items
+    with pytest.raises(checkpoint.CheckpointError, match='views table'):
+        checkpoint.ByteTable.split(back['views'], [len(b) for b in items] + [9])

@@ -172,6 +172,7 @@ def test_a_robot_that_holds_nothing_is_sent_what_it_lacks(piazza):
 
 
 def test_an_agent_saved_and_loaded_holds_the_same_views(piazza):
+    import base64
     import json
 
     from viscover_ros.core.peers import PeerAgent
@@ -185,9 +186,15 @@ def test_an_agent_saved_and_loaded_holds_the_same_views(piazza):
     team.deliver(2.0)
     me = team.robots[1]
     back = PeerAgent(1, me.ctrl, piazza, False)
-    back.load(json.loads(json.dumps(me.to_dict())))
+    back.load(json.loads(json.dumps(me.to_dict())), [(k, me.hold[k]) for k in me.taken])
     assert back.hold == me.hold and back.summary() == me.summary() and len(back.hold) == 4
+    assert back.taken == me.taken  # in the order taken: a checkpoint appends after them
     assert back.latest == me.latest and back.step == me.step == 1
+    # a checkpoint of before (its views in the JSON, base64) is read too
+    older = PeerAgent(1, me.ctrl, piazza, False)
+    older.load({**me.to_dict(), 'hold': [[r, s, base64.b64encode(d).decode()]
+                                         for (r, s), d in sorted(me.hold.items())]})
+    assert older.hold == me.hold
 
 
 def test_an_old_view_relayed_late_does_not_undo_a_newer_goal(piazza):

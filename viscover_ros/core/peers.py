@@ -92,7 +92,8 @@ class PeerAgent:
     The agent makes Messages and takes them; who carries them (core.radio in the headless
     runner, topics in the ROS graph) is not its business. Its state: hold {(robot, step):
     encoded view}, steps {robot: set of steps} the same by robot, latest {robot: (step,
-    order)} the newest view or intent heard of each robot, known {peer: summary} the last
+    order)} the newest view or intent heard of each robot, taken [(robot, step)] the keys of
+    hold in the order it took them, known {peer: summary} the last
     summary heard of each, pushed {(peer, key): time} views sent to a peer, asked {peer:
     time} summaries sent to one. on_hold: None, or callable(key) called once for every view
     it holds (fuses) from now on, in that order (the headless runner's peers.csv).
@@ -105,6 +106,7 @@ class PeerAgent:
         self.intents = bool(intents)
         self.described = {} if described is None else described
         self.hold, self.steps, self.latest = {}, {}, {}
+        self.taken = []  # the keys of hold in the order they were taken
         self._summary = None  # the bytes of summary() while nothing new is held
         self.known, self.pushed, self.asked = {}, {}, {}
         self.bytes_sent = self.messages_sent = self.views_relayed = 0
@@ -117,6 +119,7 @@ class PeerAgent:
         if key in self.hold:
             return False
         self.hold[key] = data
+        self.taken.append(key)
         self.steps.setdefault(key[0], set()).add(key[1])
         self._summary = None
         if self.on_hold is not None:
@@ -124,17 +127,21 @@ class PeerAgent:
         return True
 
     def to_dict(self):
-        """Return what a checkpoint keeps of it, JSON-ready: the views it holds (their bytes
-        in base64) and the newest word of each robot; saved with the map they are fused in."""
-        return {'hold': [[r, s, base64.b64encode(data).decode('ascii')]
-                         for (r, s), data in sorted(self.hold.items())],
-                'latest': [[r, a, b] for r, (a, b) in sorted(self.latest.items())],
+        """Return what a checkpoint keeps of it besides its views, JSON-ready: the newest
+        word of each robot and its own last step. The views (``taken``, in the order it took
+        them, each with ``hold[key]``, its bytes) only ever grow: a checkpoint appends the new
+        ones to a table file instead (ros/controller_durability.py), so that its cost does not
+        grow with all the team's views held."""
+        return {'latest': [[r, a, b] for r, (a, b) in sorted(self.latest.items())],
                 'step': self.step}
 
-    def load(self, saved):
-        """Take the values of ``to_dict`` back (the map they were fused in is restored with
-        them: nothing is fused here)."""
-        for r, s, text in saved['hold']:
+    def load(self, saved, views=()):
+        """Take the values of ``to_dict`` back, and ``views`` [((robot, step), bytes)] in
+        the order they were taken (the map they were fused in is restored with them: nothing
+        is fused here). An older checkpoint's ``hold`` (base64 in the JSON) is read too."""
+        for key, data in views:
+            self.add((int(key[0]), int(key[1])), bytes(data))
+        for r, s, text in saved.get('hold', ()):
             self.add((int(r), int(s)), base64.b64decode(text))
         self.latest = {int(r): (int(a), int(b)) for r, a, b in saved['latest']}
         self.step = int(saved['step'])

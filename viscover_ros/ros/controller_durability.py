@@ -21,6 +21,8 @@ from pathlib import Path
 import threading
 import time
 
+import numpy as np
+
 from viscover_interfaces.msg import ObservationAck
 from viscover_ros.ros.observation_sender import ACK_QOS, ack_topic
 from viscover_ros.runs import checkpoint
@@ -46,6 +48,11 @@ class Durability:
         self.row_table = checkpoint.Table(len(OBSERVATIONS_HEADER), ints=(0, 1))
         self.decision_table = checkpoint.Table(len(DECISIONS_HEADER),
                                                ints=(0, 1, len(DECISIONS_HEADER) - 1))
+        # a decentralised robot's views, append-only: (robot, step, bytes) and their bytes
+        self.view_index = checkpoint.Table(3, ints=(0, 1, 2))
+        self.view_index_rows = []
+        self.view_bytes = checkpoint.ByteTable()
+        self.view_data = []
         self.since = 0  # fusions since the last checkpoint
         self.last = -math.inf  # [s, steady clock] when the last checkpoint was taken
         self.unacked = set()  # robots whose senders have not been told what is held
@@ -86,7 +93,11 @@ class Durability:
         node.intake.points_dropped = extra['points_dropped']
         node.intake.run_started = extra.get('run_started', node.intake.run_started)
         if node.link is not None and 'peer' in extra:  # a decentralised robot's holdings
-            node.link.agent.load(extra['peer'])
+            index = self.view_index.rows(extra.get('peer_views', np.zeros((0, 3))))
+            data = checkpoint.ByteTable.split(extra.get('peer_bytes', np.zeros((0, 1))),
+                                              [n for _, _, n in index])
+            node.link.agent.load(extra['peer'], [((r, s), d) for (r, s, _), d in
+                                                 zip(index, data)])
         for robot, step, *_, distance in node.record.rows:
             node.intake.odometers.add(robot, step, distance)
 
@@ -107,11 +118,12 @@ class Durability:
                  'steps': {str(r): checkpoint.runs(v) for r, v in intake.steps.items()},
                  'dropped': dict(intake.drops.counts),
                  'points_dropped': intake.points_dropped, 'run_started': intake.run_started}
+        tables = {'rows': self.row_table.array(record.rows),
+                  'decisions': self.decision_table.array(record.decisions)}
         if node.link is not None:  # the views a decentralised robot's map is made of
             extra['peer'] = node.link.agent.to_dict()
-        snap = checkpoint.snapshot(node.ctrl, self.identity(), extra, {
-            'rows': self.row_table.array(record.rows),
-            'decisions': self.decision_table.array(record.decisions)})
+            tables.update(self._views(node.link.agent))
+        snap = checkpoint.snapshot(node.ctrl, self.identity(), extra, tables)
         with self.ack_lock:
             acks = {r: intake.steps[r].copy() for r in self.unacked}
             self.unacked = set()
@@ -120,6 +132,16 @@ class Durability:
         job = self.writer.submit(self._write, snap, acks)
         if wait:
             job.result()
+
+    def _views(self, agent):
+        """Return the tables of the views ``agent`` holds, in the order it took them (only
+        those taken since the last checkpoint are converted, and appended to the files)."""
+        for key in agent.taken[len(self.view_data):]:
+            data = agent.hold[key]
+            self.view_index_rows.append((key[0], key[1], len(data)))
+            self.view_data.append(data)
+        return {'peer_views': self.view_index.array(self.view_index_rows),
+                'peer_bytes': self.view_bytes.array(self.view_data)}
 
     def fused(self):
         """Count a fusion; take a checkpoint in the background when one is due (lock held)."""

@@ -85,6 +85,44 @@ class Table:
         return list(zip(*cols))
 
 
+class ByteTable:
+    """An append-only list of byte strings (a decentralised robot's encoded views) as one
+    (M, 1) float64 array for a checkpoint's table files: each string padded with zeros to a
+    multiple of 8 bytes, so that appending never changes a row written before, and only the
+    strings appended since the last call are converted. The float64 values are the bytes' bits:
+    they are only ever copied, written and read, never computed with; ``split`` gives the
+    strings back from their lengths.
+    """
+
+    def __init__(self):
+        self.packed = np.zeros((0, 1))
+        self.count = 0  # strings in packed
+
+    def array(self, items):
+        """Return ``items`` (a list of bytes only ever appended to) as (M, 1) float64."""
+        if len(items) < self.count:  # not the list it was: start again
+            self.packed, self.count = np.zeros((0, 1)), 0
+        if len(items) > self.count:
+            new = b''.join(b + bytes(-len(b) % 8) for b in items[self.count:])
+            self.packed = np.concatenate([self.packed,
+                                          np.frombuffer(new, dtype='<f8').reshape(-1, 1)])
+            self.count = len(items)
+        return self.packed
+
+    @staticmethod
+    def split(array, lengths):
+        """Return the byte strings of ``lengths`` (each's length in bytes) from ``array``'s
+        rows; CheckpointError when it holds fewer bytes than they need."""
+        data = np.ascontiguousarray(array, dtype='<f8').tobytes()
+        out, at = [], 0
+        for n in lengths:
+            if at + n > len(data):
+                raise CheckpointError(f'views table: {len(data)} bytes, the index needs more')
+            out.append(data[at:at + n])
+            at += n + (-n % 8)
+        return out
+
+
 def runs(values):
     """Return a set of ints as sorted [start, end) runs: [[0, 290]] for steps 0..289.
 
