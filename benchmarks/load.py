@@ -294,7 +294,9 @@ def observations_sent(run):
     logs = list((run / 'logs').glob('robots_*.log')) + list(
         (run / 'logs').glob('robot_*_explorer.log'))
     for log in logs:
-        sent += sum(int(n) for n in re.findall(r'stopped: [^;]*; observations (\d+)',
+        # 'robot 3: stopped: ...' is the explorer's; 'robot 3 stopped: ...' the controller's
+        # (in one container's log beside it when a decentralised robot's node is there)
+        sent += sum(int(n) for n in re.findall(r'robot \d+: stopped: [^;]*; observations (\d+)',
                                                log.read_text(errors='replace')))
     return sent
 

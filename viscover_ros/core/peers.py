@@ -198,7 +198,7 @@ class PeerAgent:
             self._take_intent(intent)
         if theirs is None or msg.sender == self.robot:
             return None
-        if msg.summary == self.summary():  # both hold the same views: neither lacks any
+        if theirs == self.steps:  # both hold the same views: neither lacks any
             self.known[msg.sender] = theirs
             return None
         return self._compare(msg.sender, theirs, now)

@@ -33,6 +33,22 @@ PEERS = QoSProfile(depth=200, history=HistoryPolicy.KEEP_LAST,
                    durability=DurabilityPolicy.VOLATILE)
 
 
+_DESCRIBED = {}  # (scene, camera and grid parameters) -> {(robot, step): Observation}
+# the parameters a view's description depends on besides the scene (core.descriptor)
+DESCRIPTION_PARAMS = ('fov_deg', 'delta_min', 'delta_max', 'camera_height', 'occlusion',
+                      'occlusion_min_points', 'voxel_size')
+
+
+def shared_descriptions(params):
+    """Return the cache of peers' views already described that the decentralised nodes of
+    one process (a container's robots) share, for the scene, camera and grid of ``params``:
+    each peer view is described once per process instead of once per robot's node (a
+    description is a function of the view and those parameters alone, as the headless team
+    shares it)."""
+    key = (str(params['scene']),) + tuple(repr(params.get(name)) for name in DESCRIPTION_PARAMS)
+    return _DESCRIBED.setdefault(key, {})
+
+
 def to_msg(message, receiver=BROADCAST):
     """Return the PeerMessage of a core.peers.Message (for ``receiver``, or every peer)."""
     msg = PeerMessage()

@@ -74,7 +74,7 @@ from viscover_ros.core.peers import check_strategy, PeerAgent
 from viscover_ros.core.requests import RequestQueue
 from viscover_ros.core.schema import Applies
 from viscover_ros.core.team import Team
-from viscover_ros.ros import convert, signing
+from viscover_ros.ros import convert, peer_link, signing
 from viscover_ros.ros.controller_durability import Durability
 from viscover_ros.ros.controller_outputs import Outputs, RunRecord
 from viscover_ros.ros.controller_requests import GoalRequests
@@ -175,7 +175,8 @@ class CoverageControllerNode(ManagedNode):
             self.track(r)
         if self.peer_robot is not None:
             agent = PeerAgent(self.peer_robot, self.ctrl, self.scene,
-                              self.ctrl.strategy == 'coordinated_plus')
+                              self.ctrl.strategy == 'coordinated_plus',
+                              described=peer_link.shared_descriptions(self.params))
             self.link = PeerLink(self, agent, self.peers_changed, callback_group=self.obs_group)
         self.durability.restore()
         obs_sub = self.create_subscription(Observation, 'observations',
