@@ -131,7 +131,10 @@ def team(robots, domain, rate, max_travel, workdir, profile=None, per_process=8,
             '--robots', str(robots), '--strategy', 'coordinated_plus', '--seed', '0',
             '--domain-id', str(domain), '--rate', str(rate), '--out', str(run),
             '--robots-per-process', str(min(per_process, robots)),
-            '--set', f'max_travel={max_travel}', '--startup-timeout', '180']
+            '--set', f'max_travel={max_travel}', '--startup-timeout',
+            # a decentralised team brings up twice the managed nodes, its robots' own
+            # controllers one by one while the first robots' peer traffic already runs
+            '180' if radio_range is None else '900']
     if controller_cpus:
         argv += ['--controller-cpus', controller_cpus]
     if radio_range is not None:  # each robot's coverage node in its robots' container
