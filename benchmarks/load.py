@@ -307,13 +307,15 @@ def observations_sent(run):
 def breakdown(calls, timing_csvs):
     """Return where the time of the answered next_goal calls went: per phase, ms percentiles.
 
-    timing_csvs: the controllers' next_goal_timing.csv files (one, or a decentralised team's
-    one per robot).
+    timing_csvs: the controller's next_goal_timing.csv, or a list of them (a decentralised
+    team's, one per robot).
 
     Each explorer call (robot, end, latency) is matched with the controller's timing row of the
     same robot received within the call; transport_s is the latency minus the controller's
     server time (the request and response in DDS, and the wait for an executor thread).
     """
+    if isinstance(timing_csvs, (str, Path)):
+        timing_csvs = [timing_csvs]
     rows = collections.defaultdict(list)
     for timing_csv in timing_csvs:
         if not timing_csv.exists():

@@ -213,3 +213,31 @@ def test_the_cpu_meter_reads_each_main_thread_s_time_on_and_waiting_for_a_cpu():
     assert 0.5 <= main['other']['ran_s'] <= 1.3, main
     assert main['launcher']['ran_s'] < 0.5, main
     assert all(v['waited_s'] >= 0 for v in main.values())
+
+
+def test_the_load_benchmark_joins_a_decentralised_teams_timing_files(clock, tmp_path):
+    """A decentralised team has one next_goal_timing.csv per robot's node: the benchmark
+    matches each explorer call with its own robot's file, as it does with one file."""
+    from viscover_ros.runs.files import csv_text
+
+    timer = T.RequestTimer()
+    for robot in (0, 1):
+        phases = timer.request(robot, 'own', sent=1e9 + 100.0 - 0.03)
+        phases.ready(waited=False)
+        phases.locked()
+        phases.decided()
+        phases.done(True)
+    load = load_bench()
+    calls = [(0, 1e9 + 100.05, 0.08, True), (1, 1e9 + 100.05, 0.08, True)]
+    one = tmp_path / T.TIMING_FILE
+    one.write_text(csv_text(T.TIMING_HEADER, timer.rows))
+    files = []
+    for robot in (0, 1):
+        path = tmp_path / f'robot_{robot}' / T.TIMING_FILE
+        path.parent.mkdir()
+        path.write_text(csv_text(T.TIMING_HEADER, [r for r in timer.rows if r[0] == robot]))
+        files.append(path)
+    both = load.breakdown(calls, files)
+    assert both['matched'] == 2
+    assert both == load.breakdown(calls, one)
+    assert load.breakdown(calls, files[:1])['matched'] == 1
