@@ -183,14 +183,7 @@ def live(tmp_path_factory):
         first.close()
         second.close()
     finally:
-        try:
-            out, _ = proc.communicate(timeout=240)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            out, _ = proc.communicate()
-    leftovers = [p for p in psutil.process_iter(['cmdline'])
-                 if str(run) in ' '.join(p.info['cmdline'] or [])]
-    assert not leftovers, f'processes left behind: {[p.info["cmdline"] for p in leftovers]}'
+        out = _finish(proc, run, 240)
     return run, port, out, proc.returncode, seen
 
 
@@ -615,14 +608,7 @@ def test_a_decentralised_bridge_serves_what_its_layout_names(tmp_path):
         got = client.messages(['/diagnostics'], timeout=30)
         client.close()
     finally:
-        try:
-            out, _ = proc.communicate(timeout=120)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            out, _ = proc.communicate()
-    leftovers = [p for p in psutil.process_iter(['cmdline'])
-                 if str(run) in ' '.join(p.info['cmdline'] or [])]
-    assert not leftovers, f'processes left behind: {[p.info["cmdline"] for p in leftovers]}'
+        out = _finish(proc, run, 120)
     assert proc.returncode == 0, out[-3000:]
     assert L.connect_line(port, decentralised=True) in out
     types = dict(recorded_topics(2, decentralised=True))
@@ -739,3 +725,17 @@ def test_a_robot_that_joins_later_is_advertised_within_a_second(tmp_path):
         assert bridge.poll() is None
     finally:
         procs.close()
+
+
+def _finish(proc, run, timeout):
+    """Return the launcher's output once it has ended (killed after ``timeout`` s); assert that
+    no process of the run folder ``run`` is left behind."""
+    try:
+        out, _ = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, _ = proc.communicate()
+    leftovers = [p for p in psutil.process_iter(['cmdline'])
+                 if str(run) in ' '.join(p.info['cmdline'] or [])]
+    assert not leftovers, f'processes left behind: {[p.info["cmdline"] for p in leftovers]}'
+    return out

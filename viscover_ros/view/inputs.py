@@ -8,6 +8,7 @@ traceback. A field that is absent (or null) falls back as the page says: the sce
 or the parameters', the team size to the parameters', the counts to no check.
 """
 
+import csv
 import math
 
 from viscover_ros.core import params as P
@@ -83,3 +84,20 @@ def check_metrics(path, doc):
                 raise ViewError(f'{path}: per_robot[{i}]: expected a mapping, found '
                                 f'{_shown(row)}')
     return doc
+
+
+def csv_lines(path, header, missing='missing'):
+    """Yield (line number, row) of the CSV file ``path`` after its header, which must be
+    ``header``; ViewError of one line naming the file when it is missing (``missing`` says
+    what that means), unreadable or headed otherwise. Rows are checked by the caller."""
+    try:
+        with open(path, newline='') as f:
+            reader = csv.reader(f)
+            got = next(reader, None)
+            if got is None or tuple(got) != tuple(header):
+                raise ViewError(f'{path}: expected the header {",".join(header)}')
+            yield from enumerate(reader, start=2)
+    except FileNotFoundError:
+        raise ViewError(f'{path}: {missing}') from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ViewError(f'{path}: cannot read ({exc})') from None

@@ -21,7 +21,6 @@ Content-Security-Policy forbids any request.
 """
 
 import base64
-import csv
 from dataclasses import dataclass
 import gzip
 import html
@@ -38,7 +37,7 @@ from viscover_ros.scene.model import Scene
 from viscover_ros.sim.timeline import build_timeline, MAX_CHANGES, MAX_VOXELS
 from viscover_ros.util import atomic, outputs
 from viscover_ros.util.errors import ViscoverError
-from viscover_ros.view.inputs import check_metrics, ViewError
+from viscover_ros.view.inputs import check_metrics, csv_lines, ViewError
 from viscover_ros.view.packing import Blob, pack_team, pack_timeline, uint_kind
 from viscover_ros.view.team import read_team
 from viscover_ros.view.trajectories import (
@@ -89,29 +88,19 @@ def read_observations(folder, robots):
     from viscover_ros.runs.files import OBSERVATIONS_HEADER
 
     path = Path(folder) / 'observations.csv'
-    try:
-        with open(path, newline='') as f:
-            reader = csv.reader(f)
-            header = next(reader, None)
-            if header is None or tuple(header) != OBSERVATIONS_HEADER:
-                raise ViewError(f'{path}: expected the header {",".join(OBSERVATIONS_HEADER)}')
-            rows = []
-            for line, row in enumerate(reader, start=2):
-                try:
-                    values = [float(v) for v in row]
-                except ValueError:
-                    values = []
-                if len(values) != 6 or not all(map(math.isfinite, values)) \
-                        or not 0 <= values[0] < robots or values[1] < 0 \
-                        or not (values[0].is_integer() and values[1].is_integer()):
-                    raise ViewError(f'{path}, line {line}: expected robot,step,x,y,yaw,'
-                                    f'distance_m with finite numbers, a robot below {robots} '
-                                    f'and a step >= 0 (both integers)')
-                rows.append(values)
-    except FileNotFoundError:
-        raise ViewError(f'{path}: missing (not a run folder?)') from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ViewError(f'{path}: cannot read ({exc})') from None
+    rows = []
+    for line, row in csv_lines(path, OBSERVATIONS_HEADER, 'missing (not a run folder?)'):
+        try:
+            values = [float(v) for v in row]
+        except ValueError:
+            values = []
+        if len(values) != 6 or not all(map(math.isfinite, values)) \
+                or not 0 <= values[0] < robots or values[1] < 0 \
+                or not (values[0].is_integer() and values[1].is_integer()):
+            raise ViewError(f'{path}, line {line}: expected robot,step,x,y,yaw,'
+                            f'distance_m with finite numbers, a robot below {robots} '
+                            f'and a step >= 0 (both integers)')
+        rows.append(values)
     return np.asarray(rows, dtype=np.float64).reshape(-1, 6)
 
 

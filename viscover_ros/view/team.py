@@ -31,7 +31,7 @@ import numpy as np
 from viscover_ros.core.radio import Radio, RadioConfig
 from viscover_ros.runs.files import PEERS_HEADER
 from viscover_ros.sim.timeline import build_timeline, describe_views
-from viscover_ros.view.inputs import ViewError
+from viscover_ros.view.inputs import csv_lines, ViewError
 
 DECENTRALISED = 'decentralised'
 TRUE_POSITIONS = 'true positions at each view (trajectory.csv, coverage_curve.csv)'
@@ -78,41 +78,31 @@ def read_peers(path, robots, obs):
     row_of = {(int(r), int(s)): k for k, (r, s) in enumerate(obs[:, :2], start=1)}
     steps = len(obs)
     out, seen, last = [], set(), {}
-    try:
-        with open(path, newline='') as f:
-            reader = csv.reader(f)
-            header = next(reader, None)
-            if header is None or tuple(header) != PEERS_HEADER:
-                raise ViewError(f'{path}: expected the header {",".join(PEERS_HEADER)}')
-            for line, row in enumerate(reader, start=2):
-                where = f'{path}, line {line}'
-                try:
-                    if len(row) != len(PEERS_HEADER):
-                        raise ValueError('width')
-                    r, vr, vs, team = (_int(row[i]) for i in (0, 1, 2, 4))
-                    t = float(row[3])
-                    if not (0 <= r < robots and 0 <= vr < robots and vs >= 0
-                            and math.isfinite(t) and t >= 0.0 and 1 <= team <= steps):
-                        raise ValueError('range')
-                except ValueError:
-                    raise ViewError(f'{where}: expected robot,view_robot,view_step,t_s,'
-                                    f'team_step: robots below {robots}, a step >= 0, a time '
-                                    f'>= 0 [s] and a team step from 1 to {steps}') from None
-                taken = row_of.get((vr, vs))
-                if taken is None:
-                    raise ViewError(f'{where}: robot {vr} view {vs} is not in observations.csv')
-                if team < taken or team < last.get(r, 0):
-                    raise ViewError(f'{where}: team step {team} is before the view was taken '
-                                    f"(step {taken}) or before robot {r}'s previous row")
-                if (r, vr, vs) in seen:
-                    raise ViewError(f'{where}: robot {r} holds robot {vr} view {vs} twice')
-                seen.add((r, vr, vs))
-                last[r] = team
-                out.append((r, vr, vs, t, team))
-    except FileNotFoundError:
-        raise ViewError(f'{path}: missing') from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ViewError(f'{path}: cannot read ({exc})') from None
+    for line, row in csv_lines(path, PEERS_HEADER):
+        where = f'{path}, line {line}'
+        try:
+            if len(row) != len(PEERS_HEADER):
+                raise ValueError('width')
+            r, vr, vs, team = (_int(row[i]) for i in (0, 1, 2, 4))
+            t = float(row[3])
+            if not (0 <= r < robots and 0 <= vr < robots and vs >= 0
+                    and math.isfinite(t) and t >= 0.0 and 1 <= team <= steps):
+                raise ValueError('range')
+        except ValueError:
+            raise ViewError(f'{where}: expected robot,view_robot,view_step,t_s,'
+                            f'team_step: robots below {robots}, a step >= 0, a time '
+                            f'>= 0 [s] and a team step from 1 to {steps}') from None
+        taken = row_of.get((vr, vs))
+        if taken is None:
+            raise ViewError(f'{where}: robot {vr} view {vs} is not in observations.csv')
+        if team < taken or team < last.get(r, 0):
+            raise ViewError(f'{where}: team step {team} is before the view was taken '
+                            f"(step {taken}) or before robot {r}'s previous row")
+        if (r, vr, vs) in seen:
+            raise ViewError(f'{where}: robot {r} holds robot {vr} view {vs} twice')
+        seen.add((r, vr, vs))
+        last[r] = team
+        out.append((r, vr, vs, t, team))
     return out
 
 
