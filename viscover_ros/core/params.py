@@ -199,6 +199,14 @@ PARAMS = (
           choices=('observations', 'features')),
     Param('features_rate', CAMERA, 2.0, 'camera_output features: clouds per second per robot',
           'Hz', 0.0, 100.0, lo_open=True, applies=Applies.NODE),
+    Param('camera_robots', CAMERA, '',
+          'robots this camera serves, as ids and ranges (3, 0-3; empty: the team, 0..robots-1 '
+          "and those that join up to max_robots); a decentralised team's launch gives each "
+          "robot (or each container's robots) a camera of its own", numbers_as_text=True),
+    Param('step_dir', CAMERA, '',
+          "folder where the camera keeps each robot's next view step "
+          '(robot_<i>/camera_step.json, written before the view is sent) so that a restarted '
+          'camera goes on from it (empty: kept in memory only, across a lifecycle cleanup)'),
     # --- the differential-drive simulator (one per robot) ---
     Param('start_x', DIFFDRIVE, 0.0, 'start position x in the map frame', 'm'),
     Param('start_y', DIFFDRIVE, 0.0, 'start position y in the map frame', 'm'),
@@ -411,7 +419,32 @@ def validate(values):
     if merged['obstacle_min_z'] >= merged['obstacle_max_z']:
         raise ConfigError('parameter obstacle_min_z: must be below obstacle_max_z')
     parse_roles(merged['roles'])
+    parse_robot_ids(merged['camera_robots'])
     return out
+
+
+def parse_robot_ids(text, what='camera_robots'):
+    """Return the robot ids of ``text``, ids and ranges as '3' or '0,2-3' write them, a
+    sorted tuple of ints (0..255); () for an empty text (the whole team).
+
+    Raise ConfigError naming ``what`` when the text is malformed.
+    """
+    text = str(text).strip()
+    if not text:
+        return ()
+    ids = set()
+    for part in text.split(','):
+        lo, sep, hi = part.strip().partition('-')
+        try:
+            first, last = int(lo), int(hi if sep else lo)
+        except ValueError:
+            raise ConfigError(f'parameter {what}: {text!r} is not a list of robot ids like 3 '
+                              f'or 0,2-3') from None
+        if not 0 <= first <= last <= BY_NAME['robot_id'].hi:
+            raise ConfigError(f'parameter {what}: {part.strip()!r} in {text!r} is not a range '
+                              f'of robot ids (0..{BY_NAME["robot_id"].hi})')
+        ids.update(range(first, last + 1))
+    return tuple(sorted(ids))
 
 
 def parse_override(text):

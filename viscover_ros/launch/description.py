@@ -6,7 +6,9 @@ namespace and per-robot ``-p`` values (robot id, start pose, request log), a pri
 ROS_DOMAIN_ID and discovery limited to localhost; with ``robots_per_process`` > 1 the robots'
 simulators and explorers share container processes (ros/container.py) instead, and so do a
 decentralised team's per-robot coverage_controllers (each with its robots, as a robot's own
-computer would run it). The description
+computer would run it). A decentralised team has no central process: each robot's camera_sim
+is its own respawned process (or its container's, for the container's robots), and so is the
+radio. The description
 starts and writes nothing: the supervisor starts its processes, the launcher writes the files it
 names (params.yaml, the container specs), and ``ros2_run_lines`` gives the same graph as
 ``ros2 run`` commands.
@@ -57,7 +59,9 @@ def ros_env(domain_id, base=None):
 @dataclass
 class NodeProcess:
     """One process of the graph. finishes: it ends by itself when its robots stop (explorers);
-    respawn: restarted when it dies (the controller, which resumes from its checkpoint);
+    respawn: restarted when it dies (the controller, which resumes from its checkpoint; a
+    decentralised team's radio and each robot's camera, which goes on from its robot's next
+    step);
     stage: the order in which the launcher stops processes (explorers 0, then simulators,
     camera and controller 1, the recorder and the Foxglove bridge 2 last); ros2_run: the same
     as a `ros2 run` line; robots: the robots whose nodes it runs."""
@@ -80,7 +84,8 @@ class GraphDescription:
     folders; starts: (robots, 3) start poses (x [m], y [m], yaw [rad]); record: with the
     recorder (a rosbag2 folder run_dir/bag); foxglove_port: with the Foxglove bridge on this
     port; per_process: robots (simulator and explorer, and a decentralised robot's
-    coverage_controller) per process; respawn: restart the controller when it dies; enclaves:
+    coverage_controller) per process; respawn: restart the controller when it dies (a
+    decentralised team's controllers, cameras and radio); enclaves:
     give each node its SROS2 enclave (--enclave /viscover/<node>, a robot's
     /viscover/robot_<i>/<node>; ROS_SECURITY_ENABLE=true).
     """
@@ -155,12 +160,27 @@ class GraphDescription:
 
     def managed_nodes(self):
         """Return the fully qualified names of the managed nodes, in bring-up order: the
-        controller last, so that it answers only once every simulator and the camera are
+        controllers last, so that they answer only once every simulator and camera is
         active (the lifecycle manager activates them one by one)."""
-        sims = [f'/robot_{r}/diffdrive_sim' for r in range(self.n)] + ['/camera_sim']
+        sims = [f'/robot_{r}/diffdrive_sim' for r in range(self.n)]
         if self.decentralised:
-            return sims + [f'/robot_{r}/coverage_controller' for r in range(self.n)]
-        return sims + ['/coverage_controller']
+            return sims + [f'/robot_{first}/camera_sim' for first, _ in self.cameras()] + \
+                [f'/robot_{r}/coverage_controller' for r in range(self.n)]
+        return sims + ['/camera_sim', '/coverage_controller']
+
+    def cameras(self):
+        """Return [(robot whose namespace it is in, the robots it serves)] of a decentralised
+        team's cameras: one per robot, or one per container (its first robot's namespace);
+        [] for the central graph (its one camera serves the whole team)."""
+        if not self.decentralised:
+            return []
+        if self.per_process == 1:
+            return [(r, (r,)) for r in range(self.n)]
+        return [(group[0], group) for _, group in self._groups()]
+
+    def _camera_robots(self, robot):
+        """Return the robots that the camera in robot ``robot``'s namespace serves."""
+        return next(group for first, group in self.cameras() if first == robot)
 
     def ros_args(self, node, robot=None):
         """Return the --ros-args of ``node`` (of robot ``robot`` for per-robot nodes): a
@@ -183,6 +203,10 @@ class GraphDescription:
         elif node == 'diffdrive_sim':
             args += ['-p', f'start_x:={x!r}', '-p', f'start_y:={y!r}',
                      '-p', f'start_yaw:={yaw!r}']
+        elif node == 'camera_sim':  # a decentralised robot's (or container's robots') own
+            args += ['-p', 'camera_robots:=' + ','.join(str(r) for r in
+                                                        self._camera_robots(robot)),
+                     '-p', f'step_dir:={self.run_dir}']
         elif node == 'explorer':
             log = self.run_dir / 'logs' / f'robot_{robot}_requests.csv'
             args += ['-p', f'request_log:={log}']
@@ -199,14 +223,15 @@ class GraphDescription:
 
     def processes(self):
         """Return every NodeProcess of the graph: one per node, or robots per container."""
-        if self.decentralised:  # each robot its own controller, the radio between them
+        if self.decentralised:  # each robot its own controller and camera, the radio between
             processes = [] if self.per_process > 1 else [  # else in the robots' containers
-                self._process('coverage_controller', r, respawn=self.respawn, robots=(r,))
-                for r in range(self.n)]
+                self._process(node, r, respawn=self.respawn, robots=(r,))
+                for r in range(self.n) for node in ('coverage_controller', 'camera_sim')]
             processes += [self._process('radio_sim', respawn=self.respawn)]
         else:
-            processes = [self._process('coverage_controller', respawn=self.respawn)]
-        processes += [self._process('camera_sim'), self._process('lifecycle_manager')]
+            processes = [self._process('coverage_controller', respawn=self.respawn),
+                         self._process('camera_sim')]
+        processes += [self._process('lifecycle_manager')]
         if self.record:
             processes.insert(0, self._process('recorder', stage=2))
         if self.foxglove_port is not None:
@@ -236,12 +261,19 @@ class GraphDescription:
 
     def container_specs(self):
         """Return {spec file: its YAML text} of the containers (none with one robot per
-        process): the nodes each runs, with their arguments (ros/container.py reads it)."""
+        process): the nodes each runs, with their arguments (ros/container.py reads it): a
+        decentralised team's camera of the container's robots first, then each robot's
+        ``robot_nodes``."""
         if self.per_process == 1:
             return {}
-        return {self.run_dir / f'{name}.yaml': yamlio.dump(
-            [{'kind': kind, 'args': self.ros_args(kind, r)} for r in group
-             for kind in self.robot_nodes()]) for name, group in self._groups()}
+        specs = {}
+        for name, group in self._groups():
+            entries = [{'kind': 'camera_sim', 'args': self.ros_args('camera_sim', group[0])}
+                       ] if self.decentralised else []
+            entries += [{'kind': kind, 'args': self.ros_args(kind, r)} for r in group
+                        for kind in self.robot_nodes()]
+            specs[self.run_dir / f'{name}.yaml'] = yamlio.dump(entries)
+        return specs
 
     def robot_nodes(self):
         """Return the kinds of node a container runs per robot: its simulator and explorer, and
@@ -261,9 +293,9 @@ class GraphDescription:
         kinds = [('recorder', None)] if self.record else []
         if self.decentralised:
             kinds += [('coverage_controller', r) for r in range(self.n)] + [('radio_sim', None)]
+            kinds += [('camera_sim', first) for first, _ in self.cameras()]
         else:
-            kinds += [('coverage_controller', None)]
-        kinds += [('camera_sim', None)]
+            kinds += [('coverage_controller', None), ('camera_sim', None)]
         kinds += [('foxglove_bridge', None)] if self.foxglove_port is not None else []
         kinds += [('diffdrive_sim', r) for r in range(self.n)]
         kinds += [('lifecycle_manager', None)]
@@ -276,8 +308,9 @@ class GraphDescription:
         """Return the graph as launch_ros Node actions' keyword arguments, one per
         ``ros2_run_lines`` line and in its order (launch/viscover.launch.py makes them):
         package, executable and ros_arguments (the line's words after --ros-args, so the
-        command launch_ros runs is that line's), respawn for the controller (the launcher
-        restarts it), and ``explorer``: started last, once the others are up."""
+        command launch_ros runs is that line's), respawn for the controller and a decentralised
+        robot's camera (the launcher restarts them), and ``explorer``: started last, once the
+        others are up."""
         nodes = []
         for line in self.ros2_run_lines():
             if line.startswith('#'):
@@ -288,6 +321,7 @@ class GraphDescription:
                 raise ValueError(f'not a ros2 run line with --ros-args: {line}')
             nodes.append({'package': package, 'executable': node,
                           'ros_arguments': ros_arguments,
-                          'respawn': node == 'coverage_controller' and self.respawn,
+                          'respawn': self.respawn and (node == 'coverage_controller' or (
+                              node == 'camera_sim' and self.decentralised)),
                           'explorer': node == 'explorer'})
         return nodes

@@ -63,6 +63,13 @@ def check_port_free(host, port):
                                 f'({exc.strerror or exc})') from None
 
 
+def _is_controller(child):
+    """Return True for a coverage_controller's process (the central one, or a decentralised
+    robot's own): the one whose final stats and restarts the wind-down waits for (a respawned
+    camera or radio has none)."""
+    return child.name.endswith('coverage_controller')
+
+
 @dataclass
 class LaunchResult:
     """How a launch went: exit status, crashes, where things are, and the final metrics."""
@@ -404,7 +411,7 @@ class Launcher(Supervisor):
         # a joined robot that said it stopped: the controller is to have its last views too
         done += [r for r in watcher.team() if r >= self.n and watcher.stopped(r)]
         # from the controller running now: one restarted late has to restore and say so
-        since = max([c.started_at for c in self.children if c.respawn], default=0.0)
+        since = max([c.started_at for c in self.children if _is_controller(c)], default=0.0)
         watcher.wait_settled(FUSE_TIMEOUT, done, since)
         # a joined explorer ends once the controller confirmed its stop: before the
         # controller is stopped, so it does not outlive the launcher waiting for it
@@ -430,7 +437,7 @@ class Launcher(Supervisor):
         signalled = time.monotonic()
         for c in stage1:
             self.send(c, signal.SIGINT)
-        controllers = [c for c in stage1 if c.respawn]  # one, or each decentralised robot's
+        controllers = [c for c in stage1 if _is_controller(c)]  # or each decentralised robot's
         if watcher is not None and controllers:
             deadline = signalled + SIGINT_TIMEOUT
             while any(c.running for c in controllers) and watcher.final_time <= signalled \

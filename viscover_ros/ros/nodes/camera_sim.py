@@ -1,7 +1,7 @@
-"""camera_sim: the team's camera simulator (the paper's "ad-hoc procedures").
+"""camera_sim: the robots' camera simulator (the paper's "ad-hoc procedures").
 
-For each robot i (ids 0..robots-1 from the start, and any robot_<i>/nav_status that appears in
-the graph later, up to max_robots) it
+For each robot i it serves (camera_robots; empty: ids 0..robots-1 from the start, and any
+robot_<i>/nav_status that appears in the graph later, up to max_robots) it
   subscribes  robot_<i>/nav_status   viscover_interfaces/NavStatus (the true pose and odometer,
                                      on every change and in the 1 s heartbeat; ground_truth at
                                      update_rate would cost a team of 32 robots 640 messages a
@@ -34,6 +34,31 @@ scene from the robot's TRUE pose; the message carries that pose as camera_pose, 
 observations.csv does. observe_on_arrival also takes a view on every arrival nav_status reports
 (for goals that no explorer sent).
 
+The central graph runs one camera for the team, in the root namespace. A decentralised team's
+launch gives each robot a camera of its own, /robot_<i>/camera_sim serving robot i
+(camera_robots i), or each container one, /robot_<first>/camera_sim serving the container's
+robots: no camera whose loss stops the team. A camera in a robot's namespace (/robot_3,
+/fleet/robot_3) names the team's topics from that namespace's parent, so the topics above are
+the same whichever camera serves a robot; one given camera_robots serves those robots only
+and never looks for others (another camera serves them).
+
+Step continuity. Every consumer knows a view as (robot, step): the robot's coverage node drops
+a step it holds as a duplicate (a reused step would be a lost view), and the peers' holdings
+are sets of steps per robot. A restarted camera (killed, respawned by the launcher) must go on
+after the last step it may have sent. With step_dir set (the decentralised launch: the run
+folder) it records each robot's next step in step_dir/robot_<i>/camera_step.json
+(runs/camera_steps.py: atomic, never over a file it did not write) before it sends a view,
+and reads it when it starts serving the robot. Chosen over asking the robot's coverage node
+(its acknowledgements, its checkpoint) because the camera alone knows what it has sent: a view
+sent and not yet held by the coverage node (still in flight, or the node down or restarting
+too) would be reused by a camera that asked the node, and the file needs no other node to be
+up. What it may cost is a gap, never a reuse: a step recorded and not sent (killed between
+the two), or views sent and never acknowledged that died with the camera's resend buffer.
+A gap breaks nothing: the coverage node counts it as observations_missed, its acknowledgements
+list it as missing (a sender resends only what it holds), and the peers compare holdings as
+sets, so none waits for it. Without step_dir (the central graph, which does not respawn its
+camera) the steps are kept in memory only.
+
 A managed (lifecycle) node (ros/lifecycle.py): configure builds it from the parameters;
 while inactive an observe call is answered `inactive: ...` (the explorer asks again); a cleanup
 keeps each robot's next step.
@@ -50,6 +75,7 @@ from std_msgs.msg import UInt32
 from viscover_interfaces.msg import NavStatus, Observation
 from viscover_interfaces.srv import Observe
 from viscover_ros.core import transforms as T
+from viscover_ros.core.params import parse_robot_ids
 from viscover_ros.core.visibility import Camera, Occluder, PointVisibility
 from viscover_ros.ros import convert, signing
 from viscover_ros.ros.answers import Answers, Waiter
@@ -61,6 +87,7 @@ from viscover_ros.ros.qos import LATCHED, RELIABLE, STATUS
 from viscover_ros.ros.rclpy_ext import DeferredService
 from viscover_ros.ros.spin import spin_node
 from viscover_ros.ros.tf import TfListener
+from viscover_ros.runs import camera_steps
 from viscover_ros.scene.lookup import resolve_scene
 from viscover_ros.scene.model import Scene
 
@@ -68,6 +95,16 @@ REST_TIMEOUT = 3.0  # [s] observe waits this long for a driving robot to come to
 ROOM_TIMEOUT = 1.0  # [s] observe waits this long for the controller to acknowledge views
 DISCOVERY_PERIOD = 1.0  # [s] between two looks for robots that joined
 _STATUS_TOPIC = re.compile(r'robot_(\d+)/nav_status$')
+_ROBOT_NAMESPACE = re.compile(r'(.*/)robot_\d+/')
+
+
+def team_namespace(namespace):
+    """Return the namespace of the team's topics, ending in '/', for a camera in
+    ``namespace``: the parent of a robot's namespace (/robot_3 gives /, /fleet/robot_3 gives
+    /fleet/), else the namespace itself."""
+    ns = namespace.rstrip('/') + '/'
+    m = _ROBOT_NAMESPACE.fullmatch(ns)
+    return m.group(1) if m else ns
 
 
 class RobotView:
@@ -105,6 +142,9 @@ class CameraSimNode(ManagedNode):
             occluder = Occluder(scene.grid, scene.point_voxels(), p['occlusion_min_points'])
         self.vis = PointVisibility(scene.points, camera, occluder)
         self.features = p['camera_output'] == 'features'
+        self.team_ns = team_namespace(self.get_namespace())
+        self.served = parse_robot_ids(p['camera_robots'])  # (): the team, joiners too
+        self.step_dir = p['step_dir']
         self.lock = threading.Lock()
         self.waiter = Waiter()
         self.robots = {}
@@ -117,7 +157,7 @@ class CameraSimNode(ManagedNode):
         if not self.features:
             # kept until the controller acknowledges them, resent when missing
             self.sender = ObservationSender(
-                self, 'observations', p['observation_window'], p['observation_resend'],
+                self, f'{self.team_ns}observations', p['observation_window'], p['observation_resend'],
                 p['observation_history'], callback_group=MutuallyExclusiveCallbackGroup(),
                 signing=signing.TeamSigning.from_params(p))
             self.pub = self.sender.pub
@@ -134,10 +174,11 @@ class CameraSimNode(ManagedNode):
             self.feature_timer = self.create_timer(1.0 / p['features_rate'],
                                                    self.features_callback,
                                                    callback_group=self.view_group)
-        for r in range(p['robots']):
+        for r in self.served or range(p['robots']):
             self.add_robot(r)
-        self.create_timer(DISCOVERY_PERIOD, self.discovery_callback,
-                          callback_group=self.status_group)
+        if not self.served:  # a camera of some robots leaves the others to theirs
+            self.create_timer(DISCOVERY_PERIOD, self.discovery_callback,
+                              callback_group=self.status_group)
 
     def apply_parameters(self, changed):
         if not self.configured:
@@ -154,13 +195,20 @@ class CameraSimNode(ManagedNode):
     # ---------------------------------------------------------------- the team
 
     def add_robot(self, robot):
-        """Serve robot ``robot`` (its nav_status, and its observe service or features)."""
+        """Serve robot ``robot`` (its nav_status, and its observe service or features); its
+        first step is the one after the last it may have sent (step_dir: kept across a
+        restart, see the module)."""
+        recorded = 0
+        if self.step_dir and not self.features:
+            recorded = camera_steps.read(self.step_dir, robot)  # StepFileError: not served
         with self.lock:
             if robot in self.robots or len(self.robots) >= self.params['max_robots']:
                 return
             self.robots[robot] = RobotView()
-            self.robots[robot].step = self.steps.get(robot, 0)
-        ns = f'robot_{robot}'
+            self.robots[robot].step = max(self.steps.get(robot, 0), recorded)
+        if recorded:
+            self.get_logger().info(f'robot {robot}: views go on from step {recorded}')
+        ns = f'{self.team_ns}robot_{robot}'
         self.create_subscription(NavStatus, f'{ns}/nav_status',
                                  lambda msg, r=robot: self.status_callback(r, msg), STATUS,
                                  callback_group=self.status_group)
@@ -180,7 +228,7 @@ class CameraSimNode(ManagedNode):
 
     def discovery_callback(self):
         """Serve the robots whose nav_status appeared in the graph (robots that join)."""
-        ns = self.get_namespace().rstrip('/') + '/'
+        ns = self.team_ns
         for name, _ in self.get_topic_names_and_types():
             m = _STATUS_TOPIC.match(name[len(ns):]) if name.startswith(ns) else None
             if m is not None and int(m.group(1)) not in self.robots:
@@ -189,7 +237,11 @@ class CameraSimNode(ManagedNode):
                         f'robot {m.group(1)} not served: max_robots ({self.params["max_robots"]})'
                         f' reached', throttle_duration_sec=10.0)
                     continue
-                self.add_robot(int(m.group(1)))
+                try:
+                    self.add_robot(int(m.group(1)))
+                except camera_steps.StepFileError as exc:
+                    self.get_logger().error(f'robot {m.group(1)} not served: {exc}',
+                                            throttle_duration_sec=10.0)
 
     # ---------------------------------------------------------------- status and views
 
@@ -302,8 +354,12 @@ class CameraSimNode(ManagedNode):
             view = self.robots[robot]
             pose = view.pose
             step = view.step
-            view.step += 1
             distance, turning = view.distance, view.turning
+        if self.step_dir:
+            # recorded before it is sent: a camera restarted after this never sends it again
+            camera_steps.write(self.step_dir, robot, step + 1)  # OSError: no view taken
+        with self.lock:
+            view.step = step + 1
         idx = self.vis.visible(np.asarray(pose))
         msg = Observation()
         msg.header.frame_id = self.frame
