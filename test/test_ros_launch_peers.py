@@ -3,7 +3,8 @@ own coverage_controller and radio_sim; the run is recorded with each robot's map
 traffic; a robot's node killed mid-run is restarted from its checkpoint and its peers give it
 what it missed, the
 radio killed is restarted too while every robot goes on, and the run ends with both crashes
-reported (a crash recovered from is reported, as the central controller's)."""
+reported (a crash recovered from is reported, as the central controller's). A robot's camera
+killed mid-run is restarted while the others go on, and its views go on from its next step."""
 
 import json
 
@@ -12,6 +13,7 @@ from test_ros_faults import Launch
 
 from helpers import wait_for
 from ros_helpers import requires_ros
+from viscover_ros.runs import camera_steps
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow, requires_ros]
 ROBOTS = 3
@@ -73,3 +75,38 @@ def test_a_decentralised_team_survives_a_killed_node_and_a_killed_radio(tmp_path
         assert counts.get(f'/robot_{r}/peers/out', 0) > 0, sorted(counts)
         assert counts.get(f'/robot_{r}/coverage/stats', 0) > 0
     assert '/coverage/stats' not in counts  # no central controller
+
+
+def test_a_robots_killed_camera_is_restarted_and_goes_on_from_its_next_step(tmp_path):
+    """No central camera: robot 1's camera killed, the others go on; restarted, it takes its
+    robot's views again from the step after its last (none dropped as a duplicate)."""
+    run = tmp_path / 'cams'
+    launch = Launch(run, '--robots', str(ROBOTS), '--decentralised', '--out', str(run),
+                    '--set', 'max_travel=40', '--set', 'stats_period=0.5')
+    try:
+        assert wait_for(lambda: (m := _metrics(run, 1)) is not None
+                        and _own(m, 1)['observations'] >= 2, 120.0, 0.2), \
+            launch.log('robot_1_camera_sim')
+        launch.kill('viscover_ros.ros.nodes.camera_sim', '__ns:=/robot_1')
+        seen = _own(_metrics(run, 1), 1)['observations']
+        moves = {r: _own(_metrics(run, r), r)['moves'] for r in (0, 2)}
+        # the others go on meanwhile; robot 1's camera comes back and its views go on
+        assert wait_for(lambda: 'views go on from step' in launch.log('robot_1_camera_sim'),
+                        120.0, 0.2), launch.log('robot_1_camera_sim')
+        assert wait_for(lambda: all(_own(_metrics(run, r), r)['moves'] > moves[r]
+                                    for r in (0, 2)), 120.0, 0.2)
+        assert wait_for(lambda: _own(_metrics(run, 1), 1)['observations'] > seen, 120.0, 0.2), \
+            launch.log('robot_1_camera_sim')
+        rc, out = launch.finish(300)
+    finally:
+        if launch.proc.poll() is None:
+            launch.proc.kill()
+    assert rc == 1, out[-3000:]  # a crash recovered from is reported
+    assert 'robot_1/camera_sim died (exit -9); restarting it' in out
+    m = _metrics(run, 1)
+    assert _own(m, 1)['observations'] > seen
+    assert m['observations_dropped'].get('duplicate', 0) == 0, m['observations_dropped']
+    steps = camera_steps.read(run, 1)
+    assert steps >= _own(m, 1)['observations']  # held steps are below the recorded next one
+    for r in range(ROBOTS):
+        assert f'robot {r}: its map' in out

@@ -157,8 +157,9 @@ class CameraSimNode(ManagedNode):
         if not self.features:
             # kept until the controller acknowledges them, resent when missing
             self.sender = ObservationSender(
-                self, f'{self.team_ns}observations', p['observation_window'], p['observation_resend'],
-                p['observation_history'], callback_group=MutuallyExclusiveCallbackGroup(),
+                self, f'{self.team_ns}observations', p['observation_window'],
+                p['observation_resend'], p['observation_history'],
+                callback_group=MutuallyExclusiveCallbackGroup(),
                 signing=signing.TeamSigning.from_params(p))
             self.pub = self.sender.pub
         self.status_group = ReentrantCallbackGroup()
