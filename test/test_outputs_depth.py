@@ -160,3 +160,40 @@ def test_a_run_folder_with_a_users_subfolder_is_kept_and_its_view_page_is_ours(t
     rc, _, err = run_cli([*RUN, '--seed', 3, '--out', out])
     assert rc == 0, err
     assert not (out / 'view.html').exists()  # the page went with the run it showed
+
+
+def _decentralised_launch_folder(path, seal):
+    """The run folder a finished 2-robot decentralised launch leaves: each robot's
+    robot_<i>/ with its coverage_controller's files and its camera's step record."""
+    run = launch_folder(path, seal=False)
+    for r in (0, 1):
+        own = run / f'robot_{r}'
+        own.mkdir()
+        for name in ('metrics.json', 'observations.csv', 'decisions.csv',
+                     'next_goal_timing.csv', 'checkpoint.npz', 'checkpoint.npz.rows.table',
+                     'trajectories.png', 'trajectories.svg', 'camera_step.json'):
+            (own / name).write_text(name)
+    if seal:
+        outputs.seal(run, 'launch')
+    return run
+
+
+@pytest.mark.parametrize('seal', [True, False], ids=['sealed', 'unfinished'])
+def test_a_decentralised_launch_folder_is_replaced_and_a_user_file_in_it_is_kept(tmp_path,
+                                                                                 seal):
+    run = _decentralised_launch_folder(tmp_path / 'L', seal)
+    assert outputs.foreign_entries(run) == []
+    assert outputs.claim(run, 'launch') == run  # the next launch takes it over
+    assert sorted(p.name for p in run.iterdir()) == [atomic.MARKER]
+    for rel in ('robot_0/notes.txt', 'robot_1/sub/', 'robot_0.yaml', 'robot_notes/'):
+        run = _decentralised_launch_folder(tmp_path / rel.replace('/', '_'), seal)
+        target = run / rel
+        if rel.endswith('/'):
+            target.mkdir()
+        else:
+            target.write_text('mine\n')
+        before = tree(run)
+        with pytest.raises(outputs.OutputError, match='not even with --force') as exc:
+            outputs.claim(run, 'launch', force=True)
+        assert repr(rel) in str(exc.value), str(exc.value)
+        assert tree(run) == before

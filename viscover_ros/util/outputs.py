@@ -65,6 +65,13 @@ class Kind:
 
 
 VIEWS = ('view.html', 'view_vs_*.html')  # the pages `viscover view RUN` writes into a run
+# a decentralised launch's robot_<i>/: that robot's coverage_controller's files and its
+# camera's step record (a pattern ending in '/' names folders only: robot_0.yaml is no robot's)
+ROBOT_FOLDERS = ('robot_[0-9]*/',) + tuple(
+    f'robot_[0-9]*/{name}' for name in (
+        'metrics.json', 'observations.csv', 'decisions.csv', 'next_goal_timing.csv',
+        'checkpoint.npz', 'checkpoint.npz.*.table', 'trajectories.png', 'trajectories.svg',
+        'camera_step.json'))
 FOLDER_KINDS = {k.name: k for k in (
     Kind('scene', 'scene bundle', ('points.npy', 'cameras.npy', 'scene.yaml', 'map.pgm',
                                    'map.yaml')),
@@ -82,7 +89,8 @@ FOLDER_KINDS = {k.name: k for k in (
                                          'logs/ros/*.log', 'bag', 'bag/*.mcap',
                                          'bag/metadata.yaml', 'bag/*.mcap.truncated*',
                                          'bag/*.mcap.damaged*', 'bag/metadata.yaml.*', 'keys',
-                                         'keys/team.key', 'keys/robot_*.key') + VIEWS),
+                                         'keys/team.key', 'keys/robot_*.key')
+         + VIEWS + ROBOT_FOLDERS),
     Kind('results', 'results folder', ('runs.csv', 'curves.csv', 'experiment.json',
                                        'sweeps.jsonl', 'runs', 'scenes', 'summary.csv',
                                        'summary.md', 'figures', 'figures/*.png',
@@ -177,7 +185,8 @@ def foreign_entries(path):
                     inner = atomic.read_marker_doc(entry.path)
                     if inner is not None and _named(name, nested):
                         judge(entry.path, inner, f'{prefix}{name}/')
-                    elif name in listed_folders or _named(name, named):
+                    elif (name in listed_folders or _named(name, named)
+                          or _named(name + '/', named)):
                         walk(entry.path, name + '/')
                     else:
                         out.append((prefix + name + '/', 'unlisted'))
