@@ -101,6 +101,20 @@ def test_point_visibility_matches_a_plain_loop(rng):
         assert list(vis.visible(pose)) == expected
 
 
+
+def test_point_visibility_is_the_cameras_test_of_every_point_bit_for_bit(rng):
+    """The bucketed lookup tests a subset of the points, in bucket order, and sorts what passes:
+    it must give exactly Camera.visible applied to the whole cloud in id order (the same
+    arithmetic per point, whatever the order or the subset), points on the cone's edge too."""
+    pts = rng.uniform([-60, -60, -2], [60, 60, 15], (40000, 3))
+    cam = Camera(fov_deg=30.0, delta_min=0.5, delta_max=25.0, height=1.5)
+    vis = PointVisibility(pts, cam)
+    for _ in range(40):
+        pose = (rng.uniform(-50, 50), rng.uniform(-50, 50), rng.uniform(-math.pi, math.pi))
+        whole = np.flatnonzero(cam.visible(pts - cam.centre(pose), cam.axis(pose[2])))
+        got = vis.visible(pose)
+        assert got.dtype == np.int64 and np.array_equal(got, whole)
+
 @settings(max_examples=60, deadline=None)
 @given(st.floats(-8, 8), st.floats(-8, 8), st.floats(-1, 6), st.floats(-math.pi, math.pi),
        st.floats(5, 120), st.floats(0.3, 4), st.floats(0.4, 1.7))

@@ -348,9 +348,9 @@ class PointVisibility:
         near = self.candidates(pose)
         if len(near) == 0:
             return near
-        near.sort()
-        ok = self.camera.visible(self.points[near] - c, axis)
-        idx = near[ok]
+        # each point's test is its own (row-wise arithmetic), so sort only what passes it
+        idx = near[self.camera.visible(self.points[near] - c, axis)]
+        idx.sort()
         if self.occluder is not None and len(idx):
             idx = idx[~self.occluder.hidden(c, self.points[idx])]
         return idx
