@@ -106,3 +106,39 @@ def test_copy_and_checkpoint_round_trip():
     twin.fuse(Observation(np.array([1]), np.array([0.5]), np.array([], dtype=np.int64), 1))
     assert twin != cmap
     assert cmap.n[1] == 0
+
+
+def _whole_grid(cmap):
+    """counts and mean_coverage computed over the whole grid (the definitions, no cache)."""
+    f = cmap.n > 0
+    empty = int(np.count_nonzero(cmap.seen_empty & ~f))
+    full = int(np.count_nonzero(f))
+    mean = (float(np.mean(cmap.sum_fixed[f] / (cmap.n[f].astype(np.float64) * 2**32)))
+            if f.any() else float('nan'))
+    return (full + empty, full, empty), mean
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(observation(), st.sampled_from(['ask', 'skip', 'merge', 'restore'])),
+                max_size=14))
+def test_counts_and_mean_coverage_follow_every_change_bit_for_bit(steps):
+    """The sets F and E kept up to date from the fusions (CoverageMap._tally) give the same
+    counts and the same mean bits as a pass over the grid, whether asked after every fusion,
+    after several (repeated ids), or after a merge or a restore (changes it is not told of)."""
+    cmap = CoverageMap(V)
+    for obs, then in steps:
+        cmap.fuse(obs)
+        if then == 'merge':
+            other = CoverageMap(V)
+            other.fuse(obs)
+            cmap.merge(other)
+        elif then == 'restore':
+            cmap = CoverageMap.from_arrays({k: np.array(v) for k, v in cmap.to_arrays().items()})
+        if then != 'skip':
+            counts, mean = _whole_grid(cmap)
+            assert cmap.counts() == counts
+            got = cmap.mean_coverage()
+            assert (np.isnan(got) and np.isnan(mean)) or got == mean
+    counts, mean = _whole_grid(cmap)
+    assert cmap.counts() == counts
+    assert (np.isnan(cmap.mean_coverage()) and np.isnan(mean)) or cmap.mean_coverage() == mean

@@ -40,6 +40,7 @@ class CoverageMap:
         self._touched_count = 0
         self._touched_version = -1  # ... a complete account up to this version
         self._changes = deque(maxlen=CHANGE_LOG)  # (version after, voxel ids) of recent fusions
+        self._sets = None  # (version, F's sorted ids, (V,) bool F, (V,) bool E, |E|): _tally
 
     def fuse(self, obs):
         """Fuse one Observation (eq. 9). Its ``full`` ids must be unique (they are, sorted)."""
@@ -170,16 +171,51 @@ class CoverageMap:
 
     def counts(self):
         """Return (observed |F u E|, full |F|, empty |E|)."""
-        full = int(np.count_nonzero(self.n))
-        empty = int(np.count_nonzero(self.empty))
-        return full + empty, full, empty
+        full, _, _, empty = self._tally()
+        return len(full) + empty, len(full), empty
 
     def mean_coverage(self):
-        """Return the mean of psi^P over F (NaN when F is empty)."""
-        f = self.n > 0
-        if not f.any():
+        """Return the mean of psi^P over F (NaN when F is empty).
+
+        The mean of the same values in the same (voxel id) order as over the mask ``n > 0``,
+        so the same bits, from F's ids kept up to date instead of a pass over the grid.
+        """
+        full = self._tally()[0]
+        if not len(full):
             return float('nan')
-        return float(np.mean(self.sum_fixed[f] / (self.n[f].astype(np.float64) * FIXED_ONE)))
+        return float(np.mean(self.sum_fixed[full] / (self.n[full].astype(np.float64)
+                                                     * FIXED_ONE)))
+
+    def _tally(self):
+        """Return (F's sorted ids (F,) int64, F (V,) bool, E (V,) bool, |E|) of this version.
+
+        An episode asks after every fusion; a fusion changes only its own voxels (n only
+        grows, seen_empty only becomes True), so the sets are updated at those voxels
+        (changed_since) and computed over the whole grid only when the change is not known.
+        """
+        sets = self._sets
+        if sets is not None and sets[0] == self.version:
+            return sets[1:]
+        changed = None if sets is None else self.changed_since(sets[0])
+        if changed is None:
+            is_full = self.n > 0
+            is_empty = self.seen_empty & ~is_full
+            full = np.flatnonzero(is_full)
+            empty = int(np.count_nonzero(is_empty))
+        else:
+            _, full, is_full, is_empty, empty = sets
+            # one fusion's ids are unique (its full and empty voxels are disjoint sets)
+            ids = changed if sets[0] == self.version - 1 else np.unique(changed)
+            now_full = self.n[ids] > 0
+            new = ids[now_full & ~is_full[ids]]
+            if len(new):
+                is_full[new] = True
+                full = np.insert(full, np.searchsorted(full, new), new)
+            now_empty = self.seen_empty[ids] & ~now_full
+            empty += int(np.count_nonzero(now_empty)) - int(np.count_nonzero(is_empty[ids]))
+            is_empty[ids] = now_empty
+        self._sets = (self.version, full, is_full, is_empty, empty)
+        return self._sets[1:]
 
     def to_arrays(self):
         """Return the state as a dict of arrays (for checkpoints)."""
