@@ -117,6 +117,19 @@ def print_targets(teams):
                   f'{t["exit"]}: ' + ('met' if ok else 'NOT met'))
 
 
+def steal_s():
+    """Return the CPU time [s] the host has taken from this machine's CPUs since boot (the
+    steal column of /proc/stat: a virtual machine's CPUs run other guests meanwhile), or None
+    where there is no such figure. A team measured while the host took much of it was
+    measured on fewer cores than it seems."""
+    try:
+        with open('/proc/stat') as f:
+            fields = f.readline().split()
+        return int(fields[8]) / os.sysconf('SC_CLK_TCK')
+    except (OSError, IndexError, ValueError):
+        return None
+
+
 def percentile(values, q):
     return float(np.percentile(values, q)) if len(values) else float('nan')
 
@@ -140,6 +153,7 @@ def team(robots, domain, rate, max_travel, workdir, profile=None, per_process=8,
     if radio_range is not None:  # each robot's coverage node in its robots' container
         argv += ['--decentralised', '--set', f'radio_range={radio_range}']
     t0 = time.perf_counter()
+    stolen0 = steal_s()
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     cpu = CpuMeter(proc.pid)
     try:
@@ -150,6 +164,7 @@ def team(robots, domain, rate, max_travel, workdir, profile=None, per_process=8,
             proc.kill()
             proc.wait()
     wall = time.perf_counter() - t0
+    stolen1 = steal_s()
     cpu_s = cpu.stop()
     for spy in spies:
         spy['proc'].wait(timeout=120)
@@ -190,7 +205,9 @@ def team(robots, domain, rate, max_travel, workdir, profile=None, per_process=8,
            'breakdown': breakdown(calls, timing),
            'cpu_s': cpu_s, 'cores_busy': sum(cpu_s.values()) / wall,
            'main_threads': cpu.main_threads(), 'peak_pss_mb': cpu.peak_pss_mb,
-           'decentralised': radio_range is not None}
+           'decentralised': radio_range is not None,
+           'host_steal_s': None if None in (stolen0, stolen1) else stolen1 - stolen0,
+           'profiled': bool(spies)}
     if spies:
         out['profile'] = {s['what']: summarise_profile(s['path']) for s in spies}
     return out
@@ -629,6 +646,12 @@ def main(argv=None):
             print(f'  {t["robots"]} robots: CPU {sum(t["cpu_s"].values()):.0f} s in '
                   f'{t["wall_s"]:.0f} s = {t["cores_busy"]:.2f} of {os.cpu_count()} cores busy ('
                   + ', '.join(f'{k} {v:.0f} s' for k, v in t['cpu_s'].items()) + ')')
+            if t.get('host_steal_s') is not None:
+                print(f'  {t["robots"]} robots: the host took {t["host_steal_s"]:.0f} s of CPU '
+                      f'({t["host_steal_s"] / t["wall_s"]:.2f} of a core on average; '
+                      f'steal in /proc/stat)' + ('; py-spy sampled the team: its latencies '
+                                                 'are not figures to quote' if t['profiled']
+                                                 else ''))
             main = t.get('main_threads') or {}
             if main:
                 print(f'  {t["robots"]} robots: main threads on a CPU / waiting for one: '

@@ -5,6 +5,8 @@ arrives, is fused, then wakes the request; one that needs no wait; one whose wai
 The phases must add up to the request's own time and be attributed to the right stage.
 """
 
+import os
+
 import pytest
 
 from viscover_ros.ros import request_timing as T
@@ -241,3 +243,22 @@ def test_the_load_benchmark_joins_a_decentralised_teams_timing_files(clock, tmp_
     assert both['matched'] == 2
     assert both == load.breakdown(calls, one)
     assert load.breakdown(calls, files[:1])['matched'] == 1
+
+
+def test_load_reads_the_hosts_steal_time_from_proc_stat(monkeypatch, tmp_path):
+    """load.py reports how much CPU the host took from the machine while a team ran: the
+    eighth figure of /proc/stat's cpu line, in clock ticks; None where it cannot be read."""
+    import builtins
+
+    load = load_bench()
+    stat = tmp_path / 'stat'
+    stat.write_text('cpu  5554666 1315397 750924 3341306 22667 0 26536 640742 0 0\n'
+                    'cpu0 1 2 3 4 5 6 7 8 0 0\n')
+    real_open = builtins.open
+    monkeypatch.setattr(builtins, 'open', lambda p, *a, **k: real_open(
+        stat if p == '/proc/stat' else p, *a, **k))
+    assert load.steal_s() == pytest.approx(640742 / os.sysconf('SC_CLK_TCK'))
+    stat.write_text('cpu  1 2 3\n')  # a kernel without the column
+    assert load.steal_s() is None
+    stat.unlink()
+    assert load.steal_s() is None
