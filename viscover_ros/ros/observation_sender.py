@@ -57,13 +57,16 @@ class ObservationSender:
     (observation_resend); history: the publisher's transient-local depth (for a late or
     restarted controller); callback_group: for the ack subscription and the resend timer (a
     group other than the one of a callback that blocks in ``send``); signing: a
-    ros/signing.TeamSigning (None: unsigned).
+    ros/signing.TeamSigning (None: unsigned); on_acknowledged: callable(robot, steps) called,
+    outside the sender's lock, with the steps an acknowledgement made it forget (camera_sim
+    keeps its record of the unacknowledged views by it).
     """
 
     def __init__(self, node, topic='observations', window=16, resend_after=5.0, history=10,
-                 callback_group=None, signing=None):
+                 callback_group=None, signing=None, on_acknowledged=None):
         self.node = node
         self.signing = signing
+        self.on_acknowledged = on_acknowledged
         self.publish_lock = threading.Lock()  # copies signed and published in timestamp order
         self.window = int(window)
         self.resend_after = float(resend_after)  # live: observation_resend (reconfigure)
@@ -104,7 +107,8 @@ class ObservationSender:
 
         With ``timeout`` (seconds), wait that long for room first (the acks must be handled by
         another executor thread meanwhile) and return False, sending nothing, when there is
-        none; without, send at once (the caller checked ``has_room``).
+        none; without, send at once (the caller checked ``has_room``, or hands over views an
+        earlier sender had sent and not seen acknowledged: a restarted camera's).
         """
         robot = int(msg.robot_id)
         if timeout is not None and not self.wait_for_room(robot, timeout):
@@ -168,6 +172,8 @@ class ObservationSender:
                 self.cond.notify_all()
         for msg in again:
             self._publish(msg)
+        if held and self.on_acknowledged is not None:
+            self.on_acknowledged(int(ack.robot_id), held)
 
     def resend_callback(self):
         """Send again what has been unacknowledged for resend_after seconds, doubling the wait
