@@ -67,6 +67,7 @@ keeps each robot's next step.
 from concurrent.futures import ThreadPoolExecutor
 import re
 import threading
+import zlib
 
 import numpy as np
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
@@ -94,6 +95,7 @@ from viscover_ros.scene.model import Scene
 REST_TIMEOUT = 3.0  # [s] observe waits this long for a driving robot to come to rest
 ROOM_TIMEOUT = 1.0  # [s] observe waits this long for the controller to acknowledge views
 DISCOVERY_PERIOD = 1.0  # [s] between two looks for robots that joined
+RECORD_PERIOD = 1.0  # [s] at most this often, a step file rewritten for acknowledgements
 _STATUS_TOPIC = re.compile(r'robot_(\d+)/nav_status$')
 _ROBOT_NAMESPACE = re.compile(r'(.*/)robot_\d+/')
 
@@ -107,6 +109,47 @@ def team_namespace(namespace):
     return m.group(1) if m else ns
 
 
+def take_view(vis, points, robot, step, pose, distance, turning, stamp, frame):
+    """Return the Observation of ``robot``'s view ``step`` from its true ``pose``.
+
+    vis: core.visibility.PointVisibility of the scene; points: (N, 3) float64 [m] the scene's
+    points; pose: (x, y, yaw) [m, rad]; distance [m], turning [rad]: the odometer; stamp:
+    builtin_interfaces/Time; frame: the map frame. Unsigned (the sender signs each copy).
+    A deterministic function of its arguments: what a restarted camera rebuilds a view from.
+    """
+    idx = vis.visible(np.asarray(pose))
+    msg = Observation()
+    msg.header.frame_id = frame
+    msg.header.stamp = stamp
+    msg.robot_id = int(robot)
+    msg.step = int(step)
+    msg.camera_pose = convert.pose_msg(*pose)
+    msg.distance_m = float(distance)
+    msg.turning_rad = float(turning)
+    msg.points = convert.points_cloud(points[idx], idx, frame, stamp)
+    return msg
+
+
+def pending_view(msg, pose):
+    """Return the camera_steps.PendingView that rebuilds Observation ``msg`` (take_view's),
+    seen from ``pose`` (x, y, yaw) [m, rad], the floats it was taken from."""
+    return camera_steps.PendingView(int(msg.step), tuple(float(v) for v in pose),
+                                    float(msg.distance_m), float(msg.turning_rad),
+                                    convert.stamp_ns(msg.header.stamp), msg.header.frame_id,
+                                    int(msg.points.width), zlib.crc32(msg.points.data))
+
+
+def rebuild_view(vis, points, robot, pending):
+    """Return the Observation that ``pending`` (camera_steps.PendingView) records, as
+    take_view built it, or None when the points differ from those sent (the scene or the
+    camera's parameters changed since): a different view is never sent under its step."""
+    msg = take_view(vis, points, robot, pending.step, pending.pose, pending.distance,
+                    pending.turning, convert.time_msg(pending.stamp), pending.frame)
+    if msg.points.width != pending.points or zlib.crc32(msg.points.data) != pending.crc32:
+        return None
+    return msg
+
+
 class RobotView:
     """What the camera knows of one robot."""
 
@@ -118,6 +161,7 @@ class RobotView:
         self.turning = 0.0
         self.step = 0
         self.last_goal = -1
+        self.pending = {}  # step -> camera_steps.PendingView: sent, not acknowledged (step_dir)
 
 
 class CameraSimNode(ManagedNode):
@@ -146,6 +190,11 @@ class CameraSimNode(ManagedNode):
         self.served = parse_robot_ids(p['camera_robots'])  # (): the team, joiners too
         self.step_dir = p['step_dir']
         self.lock = threading.Lock()
+        # a step file is written by the views thread (before a view) and by the record timer
+        # (after acknowledgements): one at a time, each from the views recorded at that moment,
+        # so that no write of an older list lands after a newer one
+        self.record_lock = threading.Lock()
+        self.dirty = set()  # robots whose views were acknowledged since their file's last write
         self.waiter = Waiter()
         self.robots = {}
         self.count_pubs = {}
@@ -160,7 +209,8 @@ class CameraSimNode(ManagedNode):
                 self, f'{self.team_ns}observations', p['observation_window'],
                 p['observation_resend'], p['observation_history'],
                 callback_group=MutuallyExclusiveCallbackGroup(),
-                signing=signing.TeamSigning.from_params(p))
+                signing=signing.TeamSigning.from_params(p),
+                on_acknowledged=self.acknowledged if self.step_dir else None)
             self.pub = self.sender.pub
         self.status_group = ReentrantCallbackGroup()
         self.view_group = MutuallyExclusiveCallbackGroup()  # one view at a time, in order
@@ -180,6 +230,9 @@ class CameraSimNode(ManagedNode):
         if not self.served:  # a camera of some robots leaves the others to theirs
             self.create_timer(DISCOVERY_PERIOD, self.discovery_callback,
                               callback_group=self.status_group)
+        if self.step_dir and not self.features:
+            self.record_timer = self.create_timer(RECORD_PERIOD, self.record_callback,
+                                                  callback_group=self.status_group)
 
     def apply_parameters(self, changed):
         if not self.configured:
@@ -197,11 +250,13 @@ class CameraSimNode(ManagedNode):
 
     def add_robot(self, robot):
         """Serve robot ``robot`` (its nav_status, and its observe service or features); its
-        first step is the one after the last it may have sent (step_dir: kept across a
-        restart, see the module)."""
-        recorded = 0
+        first step is the one after the last it may have sent, and the views it had sent and
+        not seen acknowledged are sent again (step_dir: kept across a restart, see the
+        module)."""
+        recorded, pending = 0, []
         if self.step_dir and not self.features:
-            recorded = camera_steps.read(self.step_dir, robot)  # StepFileError: not served
+            # StepFileError: not served
+            recorded, pending = camera_steps.read_record(self.step_dir, robot)
         with self.lock:
             if robot in self.robots or len(self.robots) >= self.params['max_robots']:
                 return
@@ -209,6 +264,8 @@ class CameraSimNode(ManagedNode):
             self.robots[robot].step = max(self.steps.get(robot, 0), recorded)
         if recorded:
             self.get_logger().info(f'robot {robot}: views go on from step {recorded}')
+        if pending:
+            self.resend_recorded(robot, pending)
         ns = f'{self.team_ns}robot_{robot}'
         self.create_subscription(NavStatus, f'{ns}/nav_status',
                                  lambda msg, r=robot: self.status_callback(r, msg), STATUS,
@@ -226,6 +283,63 @@ class CameraSimNode(ManagedNode):
             callback_group=self.view_group)
         if robot >= self.params['robots']:
             self.get_logger().info(f'robot {robot} joined')
+
+    def resend_recorded(self, robot, pending):
+        """Rebuild the views of ``robot`` its step file lists as sent and not acknowledged
+        (camera_steps.PendingView), and hand them to the sender as unacknowledged: sent again
+        now and until the coverage node acknowledges them (one it holds already it drops as a
+        duplicate, and acknowledges)."""
+        msgs, changed = [], []
+        for v in pending:
+            msg = rebuild_view(self.vis, self.points, robot, v)
+            if msg is None:
+                changed.append(v.step)
+            else:
+                msgs.append((v, msg))
+        if changed:
+            self.get_logger().error(
+                f'robot {robot}: views {changed} not sent again: the scene or the camera '
+                f'parameters changed since they were sent (their points differ)')
+        view = self.robots[robot]
+        with self.lock:
+            view.pending = {v.step: v for v, _ in msgs}
+            if changed:
+                self.dirty.add(robot)
+        for _, msg in msgs:
+            self.sender.send(msg)
+        if msgs:
+            self.get_logger().info(f'robot {robot}: views {[v.step for v, _ in msgs]} sent '
+                                   f'again (not acknowledged before the restart)')
+
+    def acknowledged(self, robot, steps):
+        """The sender forgot ``robot``'s ``steps`` (the coverage node holds them): take them
+        off the robot's record, rewritten by record_callback."""
+        view = self.robots.get(robot)
+        if view is None:
+            return
+        with self.lock:
+            n = len(view.pending)
+            for s in steps:
+                view.pending.pop(int(s), None)
+            if len(view.pending) != n:
+                self.dirty.add(robot)
+
+    def record_callback(self):
+        """Rewrite the step files of the robots whose views were acknowledged since: at most
+        once every RECORD_PERIOD, not once per acknowledgement."""
+        with self.record_lock:
+            with self.lock:
+                due = [(r, self.robots[r].step, list(self.robots[r].pending.values()))
+                       for r in sorted(self.dirty)]
+                self.dirty.clear()
+            for robot, step, pending in due:
+                try:
+                    camera_steps.write(self.step_dir, robot, step, pending)
+                except OSError as exc:  # kept longer: sent again after a restart, not lost
+                    self.get_logger().warning(f'robot {robot}: step file not rewritten: {exc}',
+                                              throttle_duration_sec=10.0)
+                    with self.lock:
+                        self.dirty.add(robot)
 
     def discovery_callback(self):
         """Serve the robots whose nav_status appeared in the graph (robots that join)."""
@@ -297,6 +411,8 @@ class CameraSimNode(ManagedNode):
         self.views.shutdown(wait=True, cancel_futures=True)
         with self.lock:
             self.steps.update({r: v.step for r, v in self.robots.items()})
+        if self.step_dir and not self.features:
+            self.record_callback()  # the next configure reads it
 
     def observe_callback(self, robot, request, response):
         """Observe: a view from the robot's true pose once it is at rest."""
@@ -356,24 +472,33 @@ class CameraSimNode(ManagedNode):
             pose = view.pose
             step = view.step
             distance, turning = view.distance, view.turning
+        msg = take_view(self.vis, self.points, robot, step, pose, distance, turning,
+                        self.get_clock().now().to_msg(), self.frame)
         if self.step_dir:
-            # recorded before it is sent: a camera restarted after this never sends it again
-            camera_steps.write(self.step_dir, robot, step + 1)  # OSError: no view taken
-        with self.lock:
-            view.step = step + 1
-        idx = self.vis.visible(np.asarray(pose))
-        msg = Observation()
-        msg.header.frame_id = self.frame
-        msg.header.stamp = self.get_clock().now().to_msg()
-        msg.robot_id = robot
-        msg.step = step
-        msg.camera_pose = convert.pose_msg(*pose)
-        msg.distance_m = float(distance)
-        msg.turning_rad = float(turning)
-        msg.points = convert.points_cloud(self.points[idx], idx, self.frame, msg.header.stamp)
+            # recorded before it is sent, with the views not yet acknowledged: a camera
+            # restarted after this never sends the step as another view, and sends this one
+            # and the others again until they are acknowledged
+            entry = pending_view(msg, pose)
+            with self.record_lock:
+                with self.lock:
+                    view.pending[step] = entry
+                    view.step = step + 1  # before record_callback can write it
+                    pending = list(view.pending.values())
+                    self.dirty.discard(robot)  # this write holds every acknowledgement so far
+                try:
+                    camera_steps.write(self.step_dir, robot, step + 1, pending)
+                except OSError:  # no view taken
+                    with self.lock:
+                        view.pending.pop(step, None)
+                        view.step = step
+                        self.dirty.add(robot)
+                    raise
+        else:
+            with self.lock:
+                view.step = step + 1
         self.sender.send(msg)
         self.count_pubs[robot].publish(UInt32(data=step + 1))
-        return step, len(idx), pose, distance, turning, msg.header.stamp
+        return step, msg.points.width, pose, distance, turning, msg.header.stamp
 
     # ---------------------------------------------------------------- features mode
 
