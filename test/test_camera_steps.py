@@ -144,7 +144,7 @@ def test_a_rebuilt_view_is_the_one_sent_field_by_field_and_its_points_bit_for_bi
     pytest.importorskip('rclpy')
     from builtin_interfaces.msg import Time
 
-    from viscover_ros.ros.nodes.camera_sim import pending_view, rebuild_view, take_view
+    from viscover_ros.ros.camera_views import pending_view, rebuild_view, take_view
     from viscover_ros.sim.episode import start_poses
 
     vis = _camera(piazza)
@@ -173,7 +173,7 @@ def test_a_view_whose_points_changed_since_it_was_sent_is_not_rebuilt(piazza):
     pytest.importorskip('rclpy')
     from builtin_interfaces.msg import Time
 
-    from viscover_ros.ros.nodes.camera_sim import pending_view, rebuild_view, take_view
+    from viscover_ros.ros.camera_views import pending_view, rebuild_view, take_view
     from viscover_ros.sim.episode import start_poses
 
     pose = tuple(start_poses(piazza, 1, 10.0, 0)[0])

@@ -42,44 +42,54 @@ robots: no camera whose loss stops the team. A camera in a robot's namespace (/r
 the same whichever camera serves a robot; one given camera_robots serves those robots only
 and never looks for others (another camera serves them).
 
-Step continuity. Every consumer knows a view as (robot, step): the robot's coverage node drops
-a step it holds as a duplicate (a reused step would be a lost view), and the peers' holdings
-are sets of steps per robot. A restarted camera (killed, respawned by the launcher) must go on
-after the last step it may have sent. With step_dir set (the decentralised launch: the run
-folder) it records each robot's next step in step_dir/robot_<i>/camera_step.json
-(runs/camera_steps.py: atomic, never over a file it did not write) before it sends a view,
-and reads it when it starts serving the robot. Chosen over asking the robot's coverage node
-(its acknowledgements, its checkpoint) because the camera alone knows what it has sent: a view
-sent and not yet held by the coverage node (still in flight, or the node down or restarting
-too) would be reused by a camera that asked the node, and the file needs no other node to be
-up. What it may cost is a gap, never a reuse: a step recorded and not sent (killed between
-the two), or views sent and never acknowledged that died with the camera's resend buffer.
-A gap breaks nothing: the coverage node counts it as observations_missed, its acknowledgements
-list it as missing (a sender resends only what it holds), and the peers compare holdings as
-sets, so none waits for it. Without step_dir (the central graph, which does not respawn its
-camera) the steps are kept in memory only.
+Step continuity, and no view lost. Every consumer knows a view as (robot, step): the robot's
+coverage node drops a step it holds as a duplicate (a reused step would be a lost view), and
+the peers' holdings are sets of steps per robot. A restarted camera (killed, respawned by the
+launcher) must go on after the last step it may have sent, and send again the views it had sent
+that were never acknowledged (its sender's buffer died with it). With step_dir set (the
+decentralised launch: the run folder) it records, per robot, in
+step_dir/robot_<i>/camera_step.json (runs/camera_steps.py: atomic, never over a file it did not
+write) the next step and the views sent and not yet acknowledged, each as what rebuilds its
+Observation exactly (ros/camera_views.py: a view is a deterministic function of the true pose,
+the odometer, the stamp and the frame; the cloud's count and CRC-32 tell a camera whose scene
+or parameters changed that its rebuilt view is another). It writes the record before it sends a
+view, and again when acknowledgements take views off it, batched: at most once every
+RECORD_PERIOD per robot (a record that still lists a view acknowledged meanwhile costs one
+duplicate copy after a restart, not a loss). When it starts serving the robot it reads the
+record, goes on from its next step, and hands the rebuilt views to its ObservationSender as
+unacknowledged: sent again until acknowledged, and one the coverage node holds is dropped there
+as a duplicate and acknowledged. Chosen over asking the robot's coverage node (its
+acknowledgements, its checkpoint) because the camera alone knows what it has sent: a view sent
+and not yet held by the coverage node (still in flight, or the node down or restarting too)
+would be reused, or lost, by a camera that asked the node, and the file needs no other node to
+be up. What it may still cost is a gap, never a reuse: a step recorded and not sent (killed
+between the two), or a recorded view whose points differ now. A gap breaks nothing: the
+coverage node counts it as observations_missed, its acknowledgements list it as missing (a
+sender resends only what it holds), and the peers compare holdings as sets, so none waits for
+it. Without step_dir (the central graph, which does not respawn its camera) the steps are kept
+in memory only.
 
 A managed (lifecycle) node (ros/lifecycle.py): configure builds it from the parameters;
 while inactive an observe call is answered `inactive: ...` (the explorer asks again); a cleanup
-keeps each robot's next step.
+keeps each robot's next step (and its record, rewritten with the acknowledgements so far).
 """
 
 from concurrent.futures import ThreadPoolExecutor
 import re
 import threading
-import zlib
 
 import numpy as np
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from std_msgs.msg import UInt32
 
-from viscover_interfaces.msg import NavStatus, Observation
+from viscover_interfaces.msg import NavStatus
 from viscover_interfaces.srv import Observe
 from viscover_ros.core import transforms as T
 from viscover_ros.core.params import parse_robot_ids
 from viscover_ros.core.visibility import Camera, Occluder, PointVisibility
 from viscover_ros.ros import convert, signing
 from viscover_ros.ros.answers import Answers, Waiter
+from viscover_ros.ros.camera_views import pending_view, rebuild_view, take_view
 from viscover_ros.ros.graph import matched_all
 from viscover_ros.ros.lifecycle import INACTIVE, ManagedNode
 from viscover_ros.ros.observation_sender import ObservationSender
@@ -107,47 +117,6 @@ def team_namespace(namespace):
     ns = namespace.rstrip('/') + '/'
     m = _ROBOT_NAMESPACE.fullmatch(ns)
     return m.group(1) if m else ns
-
-
-def take_view(vis, points, robot, step, pose, distance, turning, stamp, frame):
-    """Return the Observation of ``robot``'s view ``step`` from its true ``pose``.
-
-    vis: core.visibility.PointVisibility of the scene; points: (N, 3) float64 [m] the scene's
-    points; pose: (x, y, yaw) [m, rad]; distance [m], turning [rad]: the odometer; stamp:
-    builtin_interfaces/Time; frame: the map frame. Unsigned (the sender signs each copy).
-    A deterministic function of its arguments: what a restarted camera rebuilds a view from.
-    """
-    idx = vis.visible(np.asarray(pose))
-    msg = Observation()
-    msg.header.frame_id = frame
-    msg.header.stamp = stamp
-    msg.robot_id = int(robot)
-    msg.step = int(step)
-    msg.camera_pose = convert.pose_msg(*pose)
-    msg.distance_m = float(distance)
-    msg.turning_rad = float(turning)
-    msg.points = convert.points_cloud(points[idx], idx, frame, stamp)
-    return msg
-
-
-def pending_view(msg, pose):
-    """Return the camera_steps.PendingView that rebuilds Observation ``msg`` (take_view's),
-    seen from ``pose`` (x, y, yaw) [m, rad], the floats it was taken from."""
-    return camera_steps.PendingView(int(msg.step), tuple(float(v) for v in pose),
-                                    float(msg.distance_m), float(msg.turning_rad),
-                                    convert.stamp_ns(msg.header.stamp), msg.header.frame_id,
-                                    int(msg.points.width), zlib.crc32(msg.points.data))
-
-
-def rebuild_view(vis, points, robot, pending):
-    """Return the Observation that ``pending`` (camera_steps.PendingView) records, as
-    take_view built it, or None when the points differ from those sent (the scene or the
-    camera's parameters changed since): a different view is never sent under its step."""
-    msg = take_view(vis, points, robot, pending.step, pending.pose, pending.distance,
-                    pending.turning, convert.time_msg(pending.stamp), pending.frame)
-    if msg.points.width != pending.points or zlib.crc32(msg.points.data) != pending.crc32:
-        return None
-    return msg
 
 
 class RobotView:
