@@ -99,3 +99,80 @@ def test_a_view_that_fails_is_answered_all_the_same(camera):
     del cam.observe_callback  # the node goes on: the next view is taken
     answer = client.call_async(Observe.Request())
     assert spin_until(ex, answer.done, 10) and answer.result().success
+
+
+def test_a_restarted_camera_sends_again_the_views_never_acknowledged(tmp_path):
+    """A camera with step_dir records each view it sends until the controller acknowledges it;
+    one started again (the same step_dir) sends those views again, the same messages, until an
+    acknowledgement, which empties the record."""
+    import rclpy
+    from rclpy.context import Context
+
+    from viscover_interfaces.msg import NavStatus, Observation, ObservationAck
+    from viscover_interfaces.srv import Observe
+    from viscover_ros.ros.graph import ViscoverNode
+    from viscover_ros.ros.nodes.camera_sim import CameraSimNode
+    from viscover_ros.ros.observation_sender import ACK_QOS
+    from viscover_ros.ros.qos import OBSERVATIONS, STATUS
+    from viscover_ros.ros.rclpy_ext import make_executor
+    from viscover_ros.runs import camera_steps
+
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain_id())
+    key, team = team_keys(tmp_path / 'keys')
+    steps = tmp_path / 'run'
+    args = ['--ros-args', '-p', f'scene:={PIAZZA}', '-p', 'robots:=1', '-p', f'key_file:={key}',
+            '-p', f'step_dir:={steps}', '-p', 'observation_resend:=0.5']
+    ctl = ViscoverNode('coverage_controller', context=ctx)  # takes views, acknowledges none
+    views = []
+    ctl.create_subscription(Observation, '/observations', views.append, OBSERVATIONS)
+    status = ctl.create_publisher(NavStatus, '/robot_0/nav_status', STATUS)
+    acks = ctl.create_publisher(ObservationAck, '/observations/ack', ACK_QOS)
+    client = ctl.create_client(Observe, '/robot_0/observe')
+    ex = make_executor(context=ctx)
+    ex.add_node(ctl)
+    cams = []
+    try:
+        cam = CameraSimNode(context=ctx, cli_args=args)
+        cams.append(cam)
+        ex.add_node(cam)
+        assert spin_until(ex, lambda: client.service_is_ready() and cam.controller_listening()
+                          and status.get_subscription_count() == 1, 20)
+        for x in (0.0, 2.0):
+            status.publish(_status(ctl, NavStatus.SUCCEEDED, x))
+            assert spin_until(ex, lambda x=x: cam.robots[0].pose == (x, 0.5, 0.0), 10)
+            answer = client.call_async(Observe.Request())
+            assert spin_until(ex, answer.done, 10) and answer.result().success
+        assert spin_until(ex, lambda: {int(v.step) for v in views} == {0, 1}, 10)
+        sent = {int(v.step): v for v in reversed(views)}  # the first copy of each
+        assert [v.step for v in camera_steps.read_record(steps, 0)[1]] == [0, 1]
+        # the camera dies (its sender's buffer with it); another starts from the record
+        ex.remove_node(cam)
+        cam.close()
+        cams.remove(cam)
+        cam.destroy_node()
+        views.clear()
+        cam = CameraSimNode(context=ctx, cli_args=args)
+        cams.append(cam)
+        ex.add_node(cam)
+        assert spin_until(ex, lambda: {int(v.step) for v in views} == {0, 1}, 20)
+        assert cam.robots[0].step == 2 and cam.sender.pending(0) == 2
+        for again in views[:2]:
+            first = sent[int(again.step)]
+            for name in ('header', 'robot_id', 'step', 'camera_pose', 'distance_m',
+                         'turning_rad', 'points'):  # the signature is made afresh
+                assert getattr(again, name) == getattr(first, name), name
+            assert again.signature.timestamp > first.signature.timestamp
+        assert spin_until(ex, lambda: len(views) >= 4, 10)  # resent until acknowledged
+        ack = ObservationAck(robot_id=0, next_step=2, received_until=2)
+        acks.publish(team.sign(ack, 0))
+        assert spin_until(ex, lambda: cam.sender.pending(0) == 0, 10)
+        assert spin_until(ex, lambda: camera_steps.read_record(steps, 0) == (2, []), 10)
+    finally:
+        for cam in cams:
+            cam.close()
+        ex.shutdown()
+        for n in [*cams, ctl]:
+            n.destroy_node()
+        rclpy.try_shutdown(context=ctx)

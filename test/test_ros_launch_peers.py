@@ -6,6 +6,7 @@ radio killed is restarted too while every robot goes on, and the run ends with b
 reported (a crash recovered from is reported, as the central controller's). A robot's camera
 killed mid-run is restarted while the others go on, and its views go on from its next step."""
 
+import csv
 import json
 
 import pytest
@@ -105,8 +106,59 @@ def test_a_robots_killed_camera_is_restarted_and_goes_on_from_its_next_step(tmp_
     assert 'robot_1/camera_sim died (exit -9); restarting it' in out
     m = _metrics(run, 1)
     assert _own(m, 1)['observations'] > seen
-    assert m['observations_dropped'].get('duplicate', 0) == 0, m['observations_dropped']
+    # no step taken twice: every held step once, none missing (a copy the camera sent again
+    # after its restart, of a view the node held, is dropped as a duplicate: not a reuse)
+    held = _held_steps(run, 1)
+    assert held == list(range(len(held))), held
+    assert m['observations_missed'] == 0
     steps = camera_steps.read(run, 1)
     assert steps >= _own(m, 1)['observations']  # held steps are below the recorded next one
     for r in range(ROBOTS):
         assert f'robot {r}: its map' in out
+
+
+def _held_steps(run, robot):
+    """Return the steps of ``robot``'s views its own coverage node fused, in step order."""
+    path = run / f'robot_{robot}' / 'observations.csv'
+    if not path.exists():
+        return []
+    with open(path, newline='') as f:
+        return sorted(int(row['step']) for row in csv.DictReader(f)
+                      if int(row['robot']) == robot)
+
+
+def test_views_unacknowledged_when_a_robots_camera_and_node_die_are_sent_again(tmp_path):
+    """Robot 1's camera and its coverage node killed together while the camera's step file
+    lists views sent and not acknowledged (acknowledged with a checkpoint, written at most
+    every checkpoint_period: long here): the node comes back from a checkpoint without them,
+    and the restarted camera sends them again from its record, so no step is missing."""
+    run = tmp_path / 'resend'
+    launch = Launch(run, '--robots', str(ROBOTS), '--decentralised', '--out', str(run),
+                    '--set', 'max_travel=40', '--set', 'stats_period=0.5',
+                    '--set', 'checkpoint_period=20')
+    try:
+        assert wait_for(lambda: (m := _metrics(run, 1)) is not None
+                        and _own(m, 1)['observations'] >= 2
+                        and camera_steps.read_record(run, 1)[1], 120.0, 0.05), \
+            launch.log('robot_1_camera_sim')
+        launch.kill('viscover_ros.ros.nodes.camera_sim', '__ns:=/robot_1')
+        launch.kill('viscover_ros.ros.nodes.coverage_controller', '__ns:=/robot_1')
+        next_step, pending = camera_steps.read_record(run, 1)
+        assert pending, 'acknowledged between the wait and the kill'
+        assert wait_for(lambda: 'sent again' in launch.log('robot_1_camera_sim'), 120.0, 0.2), \
+            launch.log('robot_1_camera_sim')
+        # the views it goes on with make any step still missing below them a gap
+        assert wait_for(lambda: max(_held_steps(run, 1), default=-1) >= next_step, 120.0, 0.2), \
+            launch.log('robot_1_coverage_controller')
+        rc, out = launch.finish(300)
+    finally:
+        if launch.proc.poll() is None:
+            launch.proc.kill()
+    assert rc == 1, out[-3000:]  # crashes recovered from are reported
+    assert 'robot_1/camera_sim died (exit -9); restarting it' in out
+    assert 'robot_1/coverage_controller died (exit -9); restarting it' in out
+    m = _metrics(run, 1)
+    held = _held_steps(run, 1)
+    assert m['observations_missed'] == 0, (m['observations_missed'], held)
+    assert held == list(range(len(held))), held
+    assert len(held) > next_step
