@@ -59,7 +59,7 @@
     camera_output: observations  # observations: publish Observation and serve robot_<i>/observe; features: publish what each camera sees as robot_<i>/features (PointCloud2 in its optical frame) for an observation_adapter, as a real camera would; one of observations, features
     features_rate: 2.0  # camera_output features: clouds per second per robot [Hz]; (0, 100]; live
     camera_robots: ''  # robots this camera serves, as ids and ranges (3, 0-3; empty: the team, 0..robots-1 and those that join up to max_robots); a decentralised team's launch gives each robot (or each container's robots) a camera of its own; up to 4096 characters
-    step_dir: ''  # folder where the camera keeps each robot's next view step (robot_<i>/camera_step.json, written before the view is sent) so that a restarted camera goes on from it (empty: kept in memory only, across a lifecycle cleanup); up to 4096 characters
+    step_dir: ''  # folder where the camera keeps each robot's next view step and the views it sent that are not acknowledged yet (robot_<i>/camera_step.json, written before the view is sent) so that a restarted camera goes on from that step and sends those views again (empty: steps kept in memory only, across a lifecycle cleanup); up to 4096 characters
     # --- diffdrive_sim ---
     start_x: 0.0  # start position x in the map frame [m]; any
     start_y: 0.0  # start position y in the map frame [m]; any

@@ -204,9 +204,10 @@ PARAMS = (
           "and those that join up to max_robots); a decentralised team's launch gives each "
           "robot (or each container's robots) a camera of its own", numbers_as_text=True),
     Param('step_dir', CAMERA, '',
-          "folder where the camera keeps each robot's next view step "
-          '(robot_<i>/camera_step.json, written before the view is sent) so that a restarted '
-          'camera goes on from it (empty: kept in memory only, across a lifecycle cleanup)'),
+          "folder where the camera keeps each robot's next view step and the views it sent "
+          'that are not acknowledged yet (robot_<i>/camera_step.json, written before the view '
+          'is sent) so that a restarted camera goes on from that step and sends those views '
+          'again (empty: steps kept in memory only, across a lifecycle cleanup)'),
     # --- the differential-drive simulator (one per robot) ---
     Param('start_x', DIFFDRIVE, 0.0, 'start position x in the map frame', 'm'),
     Param('start_y', DIFFDRIVE, 0.0, 'start position y in the map frame', 'm'),
