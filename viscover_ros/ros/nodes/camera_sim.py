@@ -42,26 +42,36 @@ robots: no camera whose loss stops the team. A camera in a robot's namespace (/r
 the same whichever camera serves a robot; one given camera_robots serves those robots only
 and never looks for others (another camera serves them).
 
-Step continuity. Every consumer knows a view as (robot, step): the robot's coverage node drops
-a step it holds as a duplicate (a reused step would be a lost view), and the peers' holdings
-are sets of steps per robot. A restarted camera (killed, respawned by the launcher) must go on
-after the last step it may have sent. With step_dir set (the decentralised launch: the run
-folder) it records each robot's next step in step_dir/robot_<i>/camera_step.json
-(runs/camera_steps.py: atomic, never over a file it did not write) before it sends a view,
-and reads it when it starts serving the robot. Chosen over asking the robot's coverage node
-(its acknowledgements, its checkpoint) because the camera alone knows what it has sent: a view
-sent and not yet held by the coverage node (still in flight, or the node down or restarting
-too) would be reused by a camera that asked the node, and the file needs no other node to be
-up. What it may cost is a gap, never a reuse: a step recorded and not sent (killed between
-the two), or views sent and never acknowledged that died with the camera's resend buffer.
-A gap breaks nothing: the coverage node counts it as observations_missed, its acknowledgements
-list it as missing (a sender resends only what it holds), and the peers compare holdings as
-sets, so none waits for it. Without step_dir (the central graph, which does not respawn its
-camera) the steps are kept in memory only.
+Step continuity, and no view lost. Every consumer knows a view as (robot, step): the robot's
+coverage node drops a step it holds as a duplicate (a reused step would be a lost view), and
+the peers' holdings are sets of steps per robot. A restarted camera (killed, respawned by the
+launcher) must go on after the last step it may have sent, and send again the views it had sent
+that were never acknowledged (its sender's buffer died with it). With step_dir set (the
+decentralised launch: the run folder) it records, per robot, in
+step_dir/robot_<i>/camera_step.json (runs/camera_steps.py: atomic, never over a file it did not
+write) the next step and the views sent and not yet acknowledged, each as what rebuilds its
+Observation exactly (ros/camera_views.py: a view is a deterministic function of the true pose,
+the odometer, the stamp and the frame; the cloud's count and CRC-32 tell a camera whose scene
+or parameters changed that its rebuilt view is another). It writes the record before it sends a
+view, and again when acknowledgements take views off it, batched: at most once every
+RECORD_PERIOD per robot (a record that still lists a view acknowledged meanwhile costs one
+duplicate copy after a restart, not a loss). When it starts serving the robot it reads the
+record, goes on from its next step, and hands the rebuilt views to its ObservationSender as
+unacknowledged: sent again until acknowledged, and one the coverage node holds is dropped there
+as a duplicate and acknowledged. Chosen over asking the robot's coverage node (its
+acknowledgements, its checkpoint) because the camera alone knows what it has sent: a view sent
+and not yet held by the coverage node (still in flight, or the node down or restarting too)
+would be reused, or lost, by a camera that asked the node, and the file needs no other node to
+be up. What it may still cost is a gap, never a reuse: a step recorded and not sent (killed
+between the two), or a recorded view whose points differ now. A gap breaks nothing: the
+coverage node counts it as observations_missed, its acknowledgements list it as missing (a
+sender resends only what it holds), and the peers compare holdings as sets, so none waits for
+it. Without step_dir (the central graph, which does not respawn its camera) the steps are kept
+in memory only.
 
 A managed (lifecycle) node (ros/lifecycle.py): configure builds it from the parameters;
 while inactive an observe call is answered `inactive: ...` (the explorer asks again); a cleanup
-keeps each robot's next step.
+keeps each robot's next step (and its record, rewritten with the acknowledgements so far).
 """
 
 from concurrent.futures import ThreadPoolExecutor
@@ -72,13 +82,14 @@ import numpy as np
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from std_msgs.msg import UInt32
 
-from viscover_interfaces.msg import NavStatus, Observation
+from viscover_interfaces.msg import NavStatus
 from viscover_interfaces.srv import Observe
 from viscover_ros.core import transforms as T
 from viscover_ros.core.params import parse_robot_ids
 from viscover_ros.core.visibility import Camera, Occluder, PointVisibility
 from viscover_ros.ros import convert, signing
 from viscover_ros.ros.answers import Answers, Waiter
+from viscover_ros.ros.camera_views import pending_view, rebuild_view, take_view
 from viscover_ros.ros.graph import matched_all
 from viscover_ros.ros.lifecycle import INACTIVE, ManagedNode
 from viscover_ros.ros.observation_sender import ObservationSender
@@ -94,6 +105,7 @@ from viscover_ros.scene.model import Scene
 REST_TIMEOUT = 3.0  # [s] observe waits this long for a driving robot to come to rest
 ROOM_TIMEOUT = 1.0  # [s] observe waits this long for the controller to acknowledge views
 DISCOVERY_PERIOD = 1.0  # [s] between two looks for robots that joined
+RECORD_PERIOD = 1.0  # [s] at most this often, a step file rewritten for acknowledgements
 _STATUS_TOPIC = re.compile(r'robot_(\d+)/nav_status$')
 _ROBOT_NAMESPACE = re.compile(r'(.*/)robot_\d+/')
 
@@ -118,6 +130,7 @@ class RobotView:
         self.turning = 0.0
         self.step = 0
         self.last_goal = -1
+        self.pending = {}  # step -> camera_steps.PendingView: sent, not acknowledged (step_dir)
 
 
 class CameraSimNode(ManagedNode):
@@ -146,6 +159,11 @@ class CameraSimNode(ManagedNode):
         self.served = parse_robot_ids(p['camera_robots'])  # (): the team, joiners too
         self.step_dir = p['step_dir']
         self.lock = threading.Lock()
+        # a step file is written by the views thread (before a view) and by the record timer
+        # (after acknowledgements): one at a time, each from the views recorded at that moment,
+        # so that no write of an older list lands after a newer one
+        self.record_lock = threading.Lock()
+        self.dirty = set()  # robots whose views were acknowledged since their file's last write
         self.waiter = Waiter()
         self.robots = {}
         self.count_pubs = {}
@@ -160,7 +178,8 @@ class CameraSimNode(ManagedNode):
                 self, f'{self.team_ns}observations', p['observation_window'],
                 p['observation_resend'], p['observation_history'],
                 callback_group=MutuallyExclusiveCallbackGroup(),
-                signing=signing.TeamSigning.from_params(p))
+                signing=signing.TeamSigning.from_params(p),
+                on_acknowledged=self.acknowledged if self.step_dir else None)
             self.pub = self.sender.pub
         self.status_group = ReentrantCallbackGroup()
         self.view_group = MutuallyExclusiveCallbackGroup()  # one view at a time, in order
@@ -180,6 +199,9 @@ class CameraSimNode(ManagedNode):
         if not self.served:  # a camera of some robots leaves the others to theirs
             self.create_timer(DISCOVERY_PERIOD, self.discovery_callback,
                               callback_group=self.status_group)
+        if self.step_dir and not self.features:
+            self.record_timer = self.create_timer(RECORD_PERIOD, self.record_callback,
+                                                  callback_group=self.status_group)
 
     def apply_parameters(self, changed):
         if not self.configured:
@@ -197,11 +219,13 @@ class CameraSimNode(ManagedNode):
 
     def add_robot(self, robot):
         """Serve robot ``robot`` (its nav_status, and its observe service or features); its
-        first step is the one after the last it may have sent (step_dir: kept across a
-        restart, see the module)."""
-        recorded = 0
+        first step is the one after the last it may have sent, and the views it had sent and
+        not seen acknowledged are sent again (step_dir: kept across a restart, see the
+        module)."""
+        recorded, pending = 0, []
         if self.step_dir and not self.features:
-            recorded = camera_steps.read(self.step_dir, robot)  # StepFileError: not served
+            # StepFileError: not served
+            recorded, pending = camera_steps.read_record(self.step_dir, robot)
         with self.lock:
             if robot in self.robots or len(self.robots) >= self.params['max_robots']:
                 return
@@ -209,6 +233,8 @@ class CameraSimNode(ManagedNode):
             self.robots[robot].step = max(self.steps.get(robot, 0), recorded)
         if recorded:
             self.get_logger().info(f'robot {robot}: views go on from step {recorded}')
+        if pending:
+            self.resend_recorded(robot, pending)
         ns = f'{self.team_ns}robot_{robot}'
         self.create_subscription(NavStatus, f'{ns}/nav_status',
                                  lambda msg, r=robot: self.status_callback(r, msg), STATUS,
@@ -226,6 +252,63 @@ class CameraSimNode(ManagedNode):
             callback_group=self.view_group)
         if robot >= self.params['robots']:
             self.get_logger().info(f'robot {robot} joined')
+
+    def resend_recorded(self, robot, pending):
+        """Rebuild the views of ``robot`` its step file lists as sent and not acknowledged
+        (camera_steps.PendingView), and hand them to the sender as unacknowledged: sent again
+        now and until the coverage node acknowledges them (one it holds already it drops as a
+        duplicate, and acknowledges)."""
+        msgs, changed = [], []
+        for v in pending:
+            msg = rebuild_view(self.vis, self.points, robot, v)
+            if msg is None:
+                changed.append(v.step)
+            else:
+                msgs.append((v, msg))
+        if changed:
+            self.get_logger().error(
+                f'robot {robot}: views {changed} not sent again: the scene or the camera '
+                f'parameters changed since they were sent (their points differ)')
+        view = self.robots[robot]
+        with self.lock:
+            view.pending = {v.step: v for v, _ in msgs}
+            if changed:
+                self.dirty.add(robot)
+        for _, msg in msgs:
+            self.sender.send(msg)
+        if msgs:
+            self.get_logger().info(f'robot {robot}: views {[v.step for v, _ in msgs]} sent '
+                                   f'again (not acknowledged before the restart)')
+
+    def acknowledged(self, robot, steps):
+        """The sender forgot ``robot``'s ``steps`` (the coverage node holds them): take them
+        off the robot's record, rewritten by record_callback."""
+        view = self.robots.get(robot)
+        if view is None:
+            return
+        with self.lock:
+            n = len(view.pending)
+            for s in steps:
+                view.pending.pop(int(s), None)
+            if len(view.pending) != n:
+                self.dirty.add(robot)
+
+    def record_callback(self):
+        """Rewrite the step files of the robots whose views were acknowledged since: at most
+        once every RECORD_PERIOD, not once per acknowledgement."""
+        with self.record_lock:
+            with self.lock:
+                due = [(r, self.robots[r].step, list(self.robots[r].pending.values()))
+                       for r in sorted(self.dirty)]
+                self.dirty.clear()
+            for robot, step, pending in due:
+                try:
+                    camera_steps.write(self.step_dir, robot, step, pending)
+                except OSError as exc:  # kept longer: sent again after a restart, not lost
+                    self.get_logger().warning(f'robot {robot}: step file not rewritten: {exc}',
+                                              throttle_duration_sec=10.0)
+                    with self.lock:
+                        self.dirty.add(robot)
 
     def discovery_callback(self):
         """Serve the robots whose nav_status appeared in the graph (robots that join)."""
@@ -297,6 +380,8 @@ class CameraSimNode(ManagedNode):
         self.views.shutdown(wait=True, cancel_futures=True)
         with self.lock:
             self.steps.update({r: v.step for r, v in self.robots.items()})
+        if self.step_dir and not self.features:
+            self.record_callback()  # the next configure reads it
 
     def observe_callback(self, robot, request, response):
         """Observe: a view from the robot's true pose once it is at rest."""
@@ -356,24 +441,33 @@ class CameraSimNode(ManagedNode):
             pose = view.pose
             step = view.step
             distance, turning = view.distance, view.turning
+        msg = take_view(self.vis, self.points, robot, step, pose, distance, turning,
+                        self.get_clock().now().to_msg(), self.frame)
         if self.step_dir:
-            # recorded before it is sent: a camera restarted after this never sends it again
-            camera_steps.write(self.step_dir, robot, step + 1)  # OSError: no view taken
-        with self.lock:
-            view.step = step + 1
-        idx = self.vis.visible(np.asarray(pose))
-        msg = Observation()
-        msg.header.frame_id = self.frame
-        msg.header.stamp = self.get_clock().now().to_msg()
-        msg.robot_id = robot
-        msg.step = step
-        msg.camera_pose = convert.pose_msg(*pose)
-        msg.distance_m = float(distance)
-        msg.turning_rad = float(turning)
-        msg.points = convert.points_cloud(self.points[idx], idx, self.frame, msg.header.stamp)
+            # recorded before it is sent, with the views not yet acknowledged: a camera
+            # restarted after this never sends the step as another view, and sends this one
+            # and the others again until they are acknowledged
+            entry = pending_view(msg, pose)
+            with self.record_lock:
+                with self.lock:
+                    view.pending[step] = entry
+                    view.step = step + 1  # before record_callback can write it
+                    pending = list(view.pending.values())
+                    self.dirty.discard(robot)  # this write holds every acknowledgement so far
+                try:
+                    camera_steps.write(self.step_dir, robot, step + 1, pending)
+                except OSError:  # no view taken
+                    with self.lock:
+                        view.pending.pop(step, None)
+                        view.step = step
+                        self.dirty.add(robot)
+                    raise
+        else:
+            with self.lock:
+                view.step = step + 1
         self.sender.send(msg)
         self.count_pubs[robot].publish(UInt32(data=step + 1))
-        return step, len(idx), pose, distance, turning, msg.header.stamp
+        return step, msg.points.width, pose, distance, turning, msg.header.stamp
 
     # ---------------------------------------------------------------- features mode
 
