@@ -8,8 +8,9 @@ same flags): the launch arguments become those flags, the run folder is prepared
 launch` prepares it (params.yaml, the team's keys when signing is on, the RViz config), and
 each printed `ros2 run viscover_ros NODE --ros-args ...` line becomes one Node action with the
 same package, executable and --ros-args (the namespace, the params file, the per-robot -p
-values), so the nodes launch starts are the lines' nodes. The controller is respawned as
-`viscover launch` restarts it; the explorers start ``explorers_after`` seconds after the others
+values), so the nodes launch starts are the lines' nodes. The controller and the lifecycle
+manager (and a decentralised team's cameras) are respawned as `viscover launch` restarts them;
+the explorers start ``explorers_after`` seconds after the others
 (the launcher waits for the graph; they retry until the controller answers anyway).
 
 What `viscover launch` adds and this does not: the wait for the graph, the ordered stop (the
@@ -43,7 +44,8 @@ ARGUMENTS = (
     ('run_dir', '', 'run folder (default runs/launch_<strategy>_<robots>_<seed>)'),
     ('record', 'false', 'true: record a rosbag2 (MCAP) folder run_dir/bag'),
     ('foxglove', '', 'a port: serve the topics to Foxglove (ws://localhost:PORT)'),
-    ('respawn', 'true', 'restart the controller when it dies (it resumes its checkpoint)'),
+    ('respawn', 'true', 'restart the controller (it resumes its checkpoint) and the lifecycle '
+                        'manager when they die'),
     ('force', 'false', 'true: replace what is at run_dir even if viscover did not write it'),
     ('explorers_after', '5.0', 'seconds after the other nodes the explorers start'),
 )

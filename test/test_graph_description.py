@@ -6,7 +6,8 @@ its simulator and before its explorer (which asks it), with the same arguments a
 process would have, and no coverage_controller process is left outside the containers. A
 decentralised team has no central camera either: each robot's camera_sim is its own respawned
 process serving that robot only, or the container's first node serving the container's robots;
-the lifecycle manager, the ros2 run lines and the launch file name each. The central graph keeps
+the lifecycle manager (itself respawned, in both graphs), the ros2 run lines and the launch
+file name each. The central graph keeps
 its one camera for the team.
 """
 
@@ -140,3 +141,14 @@ def test_the_central_graph_keeps_its_one_camera_for_the_team(per_process):
     assert len(lines) == 1
     assert [n['respawn'] for n in graph.launch_nodes() if n['executable'] == 'camera_sim'] == [
         False]
+
+
+@pytest.mark.parametrize('team_mode', ['central', 'decentralised'])
+def test_the_lifecycle_manager_is_respawned_in_both_graphs(team_mode):
+    """No central process whose loss leaves the team unable to recover: the manager is
+    restarted when it dies (it adopts the active nodes), in the launcher and the launch file."""
+    graph = _graph(3, 1, team_mode)
+    procs = {p.name: p for p in graph.processes()}
+    assert procs['lifecycle_manager'].respawn
+    assert [n['respawn'] for n in graph.launch_nodes()
+            if n['executable'] == 'lifecycle_manager'] == [True]

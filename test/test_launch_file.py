@@ -149,7 +149,8 @@ def test_the_launch_file_starts_the_printed_graph_node_by_node(tmp_path):
     assert [n.kwargs['executable'] for n in nodes] == [
         'coverage_controller', 'camera_sim'] + ['diffdrive_sim'] * 3 + [
         'lifecycle_manager'] + ['explorer'] * 3
-    assert [n.kwargs['respawn'] for n in nodes] == [True] + [False] * 8
+    # the controller and the lifecycle manager are restarted when they die
+    assert [n.kwargs['respawn'] for n in nodes] == [True] + [False] * 4 + [True] + [False] * 3
     assert all(n.kwargs['output'] == 'screen' for n in nodes)
     # the explorers last, after the others: one timer of explorers_after's default
     assert len(timers) == 1 and timers[0].kwargs['period'] == float(declared['explorers_after'])

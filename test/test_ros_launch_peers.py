@@ -162,3 +162,39 @@ def test_views_unacknowledged_when_a_robots_camera_and_node_die_are_sent_again(t
     assert m['observations_missed'] == 0, (m['observations_missed'], held)
     assert held == list(range(len(held))), held
     assert len(held) > next_step
+
+
+def test_a_killed_lifecycle_manager_is_restarted_and_still_brings_back_a_node_that_dies(
+        tmp_path):
+    """The lifecycle manager killed mid-run: the team goes on, the launcher restarts it, and
+    the restarted manager adopts the active nodes (it does not fail its bring-up on them), so
+    robot 1's node killed afterwards comes back configured and active, from its checkpoint."""
+    run = tmp_path / 'manager'
+    launch = Launch(run, '--robots', str(ROBOTS), '--decentralised', '--set',
+                    'max_travel=40', '--set', 'radio_range=1000', '--set', 'stats_period=0.5',
+                    '--out', str(run))
+    try:
+        assert wait_for(lambda: all((m := _metrics(run, r)) is not None
+                                    and _own(m, r)['observations'] >= 2
+                                    for r in range(ROBOTS)), 120.0, 0.2), \
+            launch.log('robot_1_coverage_controller')
+        launch.kill('viscover_ros.ros.nodes.lifecycle_manager')
+        moves = {r: _own(_metrics(run, r), r)['moves'] for r in range(ROBOTS)}
+        # restarted, it finds the team up and says so
+        assert wait_for(lambda: launch.log('lifecycle_manager').count(
+            'the managed nodes are active') >= 2, 120.0, 0.2), launch.log('lifecycle_manager')
+        assert 'bring-up failed' not in launch.log('lifecycle_manager')
+        launch.kill('viscover_ros.ros.nodes.coverage_controller', '__ns:=/robot_1')
+        assert wait_for(lambda: (m := _metrics(run, 1)) is not None
+                        and m['restored_observations'] > 0
+                        and _own(m, 1)['moves'] > moves[1], 120.0, 0.2), \
+            launch.log('robot_1_coverage_controller') + launch.log('lifecycle_manager')
+        rc, out = launch.finish(300)
+    finally:
+        if launch.proc.poll() is None:
+            launch.proc.kill()
+    assert rc == 1, out[-3000:]  # crashes recovered from are reported
+    assert 'lifecycle_manager died (exit -9); restarting it' in out
+    assert 'robot_1/coverage_controller died (exit -9); restarting it' in out
+    for r in (0, 2):  # they went on throughout
+        assert _own(_metrics(run, r), r)['moves'] > moves[r], out[-2000:]

@@ -47,7 +47,8 @@ def add_arguments(parser):
                         "and a decentralised robot's coverage_controller) per process, as a "
                         'component container does (default 1: one process per node)')
     parser.add_argument('--no-respawn', action='store_true',
-                        help='do not restart the controller when it dies')
+                        help='do not restart a node that dies (the controllers, the lifecycle '
+                             "manager, a decentralised robot's camera, the radio)")
     parser.add_argument('--decentralised', action='store_true',
                         help='no central controller: each robot its own coverage_controller '
                         '(its map, its planner), talking to its peers through radio_sim '

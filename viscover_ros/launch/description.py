@@ -231,7 +231,9 @@ class GraphDescription:
         else:
             processes = [self._process('coverage_controller', respawn=self.respawn),
                          self._process('camera_sim')]
-        processes += [self._process('lifecycle_manager')]
+        # restarted too: a team whose manager died goes on, and the manager restarted adopts
+        # its active nodes, so a node that dies afterwards is still brought back up
+        processes += [self._process('lifecycle_manager', respawn=self.respawn)]
         if self.record:
             processes.insert(0, self._process('recorder', stage=2))
         if self.foxglove_port is not None:
@@ -308,9 +310,9 @@ class GraphDescription:
         """Return the graph as launch_ros Node actions' keyword arguments, one per
         ``ros2_run_lines`` line and in its order (launch/viscover.launch.py makes them):
         package, executable and ros_arguments (the line's words after --ros-args, so the
-        command launch_ros runs is that line's), respawn for the controller and a decentralised
-        robot's camera (the launcher restarts them), and ``explorer``: started last, once the
-        others are up."""
+        command launch_ros runs is that line's), respawn for the controller, the lifecycle
+        manager and a decentralised robot's camera (the launcher restarts them), and
+        ``explorer``: started last, once the others are up."""
         nodes = []
         for line in self.ros2_run_lines():
             if line.startswith('#'):
@@ -321,7 +323,8 @@ class GraphDescription:
                 raise ValueError(f'not a ros2 run line with --ros-args: {line}')
             nodes.append({'package': package, 'executable': node,
                           'ros_arguments': ros_arguments,
-                          'respawn': self.respawn and (node == 'coverage_controller' or (
-                              node == 'camera_sim' and self.decentralised)),
+                          'respawn': self.respawn and (
+                              node in ('coverage_controller', 'lifecycle_manager') or (
+                                  node == 'camera_sim' and self.decentralised)),
                           'explorer': node == 'explorer'})
         return nodes

@@ -194,16 +194,22 @@ class LifecycleManagerNode(ViscoverNode):
 
     def transition_all(self, transition):
         """Ask every node for ``transition`` (in order, or the reverse going down) and wait
-        for all; a node already in its goal state is left alone. Return True when all are
-        there."""
+        for all; a node already in its goal state is left alone, and so is an active node
+        asked to configure (a manager the launcher restarted brings up a team that is up
+        already: it adopts the active nodes and configures only the others). Return True
+        when all are there."""
         order = self.nodes if transition in UP else list(reversed(self.nodes))
         at_once = transition not in ONE_BY_ONE
         asked = []
         ok = True
         for m in order:
+            # its state first (a manager just restarted discovers the nodes' services)
+            if not self._wait_service(m.get_state):
+                return False
             self.refresh(m)
-            if m.state == GOAL[transition]:
-                continue
+            if m.state == GOAL[transition] or (transition == Transition.TRANSITION_CONFIGURE
+                                               and m.state == State.PRIMARY_STATE_ACTIVE):
+                continue  # (configured and active: a manager restarted finds the team up)
             if not self._wait_service(m.change):
                 return False
             asked.append((m, self._ask(m, transition)))
