@@ -161,6 +161,11 @@ def _answered_while_busy(domain, clients, qos):
             team = [node.create_client(Trigger, 'ask', qos_profile=qos or QoSProfile(depth=10))
                     for _ in range(clients)]
             assert spin_until(ex, lambda: all(c.service_is_ready() for c in team), 30)
+            # and the server has discovered every client: an answer to a client whose reply
+            # reader the server has not matched yet is dropped by the rmw ("failed to send
+            # response (timeout)"), a loss of discovery, not of the reply history measured here
+            assert wait_for(lambda: server.count_clients('ask') >= clients, 30), \
+                'the server discovered every client'
             futures = [c.call_async(Trigger.Request()) for c in team]
             # not spinning meanwhile: the answers wait in the clients' reply histories
             assert wait_for(lambda: len(sent) == clients, 30), 'the server answered them all'
