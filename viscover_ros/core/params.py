@@ -37,6 +37,7 @@ from viscover_ros.core.schema import (
 )
 from viscover_ros.util import yamlio
 from viscover_ros.util.errors import ConfigError
+from viscover_ros.util.idlists import parse_ids
 
 STRATEGIES = ('coordinated', 'uncoordinated', 'random', 'random_heading', 'coordinated_plus')
 REWARD_SCALES = ('view', 'voxels')
@@ -430,22 +431,10 @@ def parse_robot_ids(text, what='camera_robots'):
 
     Raise ConfigError naming ``what`` when the text is malformed.
     """
-    text = str(text).strip()
-    if not text:
-        return ()
-    ids = set()
-    for part in text.split(','):
-        lo, sep, hi = part.strip().partition('-')
-        try:
-            first, last = int(lo), int(hi if sep else lo)
-        except ValueError:
-            raise ConfigError(f'parameter {what}: {text!r} is not a list of robot ids like 3 '
-                              f'or 0,2-3') from None
-        if not 0 <= first <= last <= BY_NAME['robot_id'].hi:
-            raise ConfigError(f'parameter {what}: {part.strip()!r} in {text!r} is not a range '
-                              f'of robot ids (0..{BY_NAME["robot_id"].hi})')
-        ids.update(range(first, last + 1))
-    return tuple(sorted(ids))
+    hi = BY_NAME['robot_id'].hi
+    return parse_ids(text, f'parameter {what}: {{text!r}} is not a list of robot ids like 3 '
+                     'or 0,2-3', f'parameter {what}: {{part!r}} in {{text!r}} is not a range '
+                     f'of robot ids (0..{hi})', hi)
 
 
 def parse_override(text):

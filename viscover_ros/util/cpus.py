@@ -13,6 +13,7 @@ import itertools
 import os
 
 from viscover_ros.util.errors import ConfigError
+from viscover_ros.util.idlists import parse_ids
 
 
 def parse_cpus(text, what='cpu_affinity'):
@@ -23,20 +24,11 @@ def parse_cpus(text, what='cpu_affinity'):
     may not run on (os.sched_getaffinity).
     """
     text = str(text).strip()
-    if not text:
+    cpus = set(parse_ids(text, f'parameter {what}: {{text!r}} is not a CPU list like 1 or '
+                         '0,2-3', f'parameter {what}: {{part!r}} in {{text!r}} is not a CPU '
+                         'range'))
+    if not cpus:
         return ()
-    cpus = set()
-    for part in text.split(','):
-        lo, sep, hi = part.strip().partition('-')
-        try:
-            first, last = int(lo), int(hi if sep else lo)
-        except ValueError:
-            raise ConfigError(f'parameter {what}: {text!r} is not a CPU list like 1 or '
-                              f'0,2-3') from None
-        if first < 0 or last < first:
-            raise ConfigError(f'parameter {what}: {part.strip()!r} in {text!r} is not a CPU '
-                              f'range')
-        cpus.update(range(first, last + 1))
     usable = available()
     if not cpus <= usable:
         raise ConfigError(f'parameter {what}: CPU {min(cpus - usable)} of {text!r} is not '
