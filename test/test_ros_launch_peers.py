@@ -32,6 +32,14 @@ def _own(metrics, robot):
     return next(e for e in metrics['per_robot'] if e['robot'] == robot)
 
 
+def _recovered(rc, out, *died):
+    """Assert the launch ended reporting that each of ``died`` (process names) was SIGKILLed
+    and restarted: exit 1, as a crash recovered from is reported."""
+    assert rc == 1, out[-3000:]
+    for name in died:
+        assert f'{name} died (exit -9); restarting it' in out, out[-3000:]
+
+
 def test_a_decentralised_team_survives_a_killed_node_and_a_killed_radio(tmp_path):
     from rosbags.highlevel import AnyReader
 
@@ -61,9 +69,7 @@ def test_a_decentralised_team_survives_a_killed_node_and_a_killed_radio(tmp_path
     finally:
         if launch.proc.poll() is None:
             launch.proc.kill()
-    assert rc == 1, out[-3000:]
-    assert 'robot_1/coverage_controller died (exit -9); restarting it' in out
-    assert 'radio_sim died (exit -9); restarting it' in out
+    _recovered(rc, out, 'robot_1/coverage_controller', 'radio_sim')
     for r in (0, 2):  # they went on
         assert _own(_metrics(run, r), r)['moves'] > moves[r], out[-2000:]
     for r in range(ROBOTS):
@@ -102,8 +108,7 @@ def test_a_robots_killed_camera_is_restarted_and_goes_on_from_its_next_step(tmp_
     finally:
         if launch.proc.poll() is None:
             launch.proc.kill()
-    assert rc == 1, out[-3000:]  # a crash recovered from is reported
-    assert 'robot_1/camera_sim died (exit -9); restarting it' in out
+    _recovered(rc, out, 'robot_1/camera_sim')
     m = _metrics(run, 1)
     assert _own(m, 1)['observations'] > seen
     # no step taken twice: every held step once, none missing (a copy the camera sent again
@@ -154,9 +159,7 @@ def test_views_unacknowledged_when_a_robots_camera_and_node_die_are_sent_again(t
     finally:
         if launch.proc.poll() is None:
             launch.proc.kill()
-    assert rc == 1, out[-3000:]  # crashes recovered from are reported
-    assert 'robot_1/camera_sim died (exit -9); restarting it' in out
-    assert 'robot_1/coverage_controller died (exit -9); restarting it' in out
+    _recovered(rc, out, 'robot_1/camera_sim', 'robot_1/coverage_controller')
     m = _metrics(run, 1)
     held = _held_steps(run, 1)
     assert m['observations_missed'] == 0, (m['observations_missed'], held)
@@ -193,8 +196,6 @@ def test_a_killed_lifecycle_manager_is_restarted_and_still_brings_back_a_node_th
     finally:
         if launch.proc.poll() is None:
             launch.proc.kill()
-    assert rc == 1, out[-3000:]  # crashes recovered from are reported
-    assert 'lifecycle_manager died (exit -9); restarting it' in out
-    assert 'robot_1/coverage_controller died (exit -9); restarting it' in out
+    _recovered(rc, out, 'lifecycle_manager', 'robot_1/coverage_controller')
     for r in (0, 2):  # they went on throughout
         assert _own(_metrics(run, r), r)['moves'] > moves[r], out[-2000:]
